@@ -1,0 +1,173 @@
+"""Planner configuration: frozen dataclasses with units, validated once at construction.
+
+The ROS adapter layer (``msg_adapters.params``) and the CLI build these from ROS
+parameters or YAML; the math core only ever sees validated instances.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+from typing import Tuple
+
+from .exceptions import InvalidInputError
+
+__all__ = ["PlannerConfig", "SOLVERS"]
+
+SOLVERS = ("lm", "gn", "dogleg")
+MANIPULABILITY_KINDS = ("full", "translation")
+
+
+def _positive(name: str, value, allow_zero: bool = False) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(name, value, "must be a number") from None
+    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
+        raise InvalidInputError(name, value, "must be finite and " + (">= 0" if allow_zero else "> 0"))
+    return v
+
+
+@dataclass(frozen=True)
+class PlannerConfig:
+    """Settings of one planning problem (METHOD.md section 5).
+
+    Attributes
+    ----------
+    n_support : int
+        Number of support intervals N (N + 1 support states). Default 10.
+    n_interp : int
+        GP-interpolated states per interval where singularity and collision costs are
+        also evaluated. Default 4.
+    duration : float
+        Trajectory duration T, s. Default 2.0.
+    qc : float
+        Power-spectral density of the white-noise acceleration, Q_c = qc * I,
+        (rad/s^2)^2 * s. Default 1e3 (the paper's value).
+    sigma_singularity : float
+        Final standard deviation sigma_S of the singularity residual ln(lambda_max/lambda)
+        (dimensionless). Default 0.01 (Sigma_S = 1e-4).
+    singularity_continuation : tuple of float
+        sigma_S values solved in turn, each stage warm-started from the last, ending
+        with ``sigma_singularity``. Default (1.0, 0.1).
+    sigma_obstacle : float
+        Standard deviation of the collision hinge, m. Default sqrt(1e-3).
+    epsilon : float
+        Collision safety distance eps of the hinge max(0, eps - d), m. Default 0.05.
+    sigma_goal : float
+        Standard deviation of the goal position residual, m. Default 1e-4.
+    sigma_goal_orientation : float
+        Standard deviation of the orientation residual, rad (used only with an
+        orientation goal). Default 1e-3.
+    sigma_start : float
+        Standard deviation of the start prior (rad, rad/s). Default 1e-6.
+    sigma_end_velocity : float
+        Standard deviation of the end-at-rest prior, rad/s. Default 1e-4.
+    sigma_limits : float
+        Standard deviation of the joint position and velocity limit hinges (rad, rad/s).
+        Default 1e-3.
+    joint_limit_margin : float
+        Margin kept inside the URDF position limits, rad. Default 0.05.
+    velocity_limit_margin : float
+        Fraction of the URDF velocity limit kept free, in [0, 1). Default 0.05.
+    velocity_limit_scale : float
+        Velocity limit used = scale * URDF limit * (1 - margin). Default 1.0.
+    manipulability : str
+        ``"full"`` (6 x n twist Jacobian) or ``"translation"`` (3 x n). Default ``"full"``.
+    lambda_floor : float
+        Floor lambda_f of the smooth clamp lambda_eff = sqrt(lambda^2 + lambda_f^2) that
+        keeps the singularity cost finite at an exact singularity. Default 1e-6.
+    solver : str
+        ``"lm"`` (Levenberg-Marquardt, default), ``"gn"`` (Gauss-Newton) or ``"dogleg"``.
+    max_iterations : int
+        Iteration limit per optimization stage. Default 100.
+    relative_error_tol : float
+        Relative decrease of the graph error below which a stage has converged. Default 1e-5.
+    goal_tolerance : float
+        Goal position error above which a plan fails with ``goal_not_reached``, m. Default 1e-3.
+    """
+
+    n_support: int = 10
+    n_interp: int = 4
+    duration: float = 2.0
+    qc: float = 1e3
+    sigma_singularity: float = 0.01
+    singularity_continuation: Tuple[float, ...] = (1.0, 0.1)
+    sigma_obstacle: float = math.sqrt(1e-3)
+    epsilon: float = 0.05
+    sigma_goal: float = 1e-4
+    sigma_goal_orientation: float = 1e-3
+    sigma_start: float = 1e-6
+    sigma_end_velocity: float = 1e-4
+    sigma_limits: float = 1e-3
+    joint_limit_margin: float = 0.05
+    velocity_limit_margin: float = 0.05
+    velocity_limit_scale: float = 1.0
+    manipulability: str = "full"
+    lambda_floor: float = 1e-6
+    solver: str = "lm"
+    max_iterations: int = 100
+    relative_error_tol: float = 1e-5
+    goal_tolerance: float = 1e-3
+
+    def __post_init__(self):
+        for name in ("n_support", "n_interp", "max_iterations"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int):
+                if isinstance(value, float) and value.is_integer():
+                    object.__setattr__(self, name, int(value))
+                else:
+                    raise InvalidInputError(name, value, "must be an integer")
+        if self.n_support < 1:
+            raise InvalidInputError("n_support", self.n_support, "must be >= 1")
+        if self.n_interp < 0:
+            raise InvalidInputError("n_interp", self.n_interp, "must be >= 0")
+        if self.max_iterations < 1:
+            raise InvalidInputError("max_iterations", self.max_iterations, "must be >= 1")
+        for name in ("duration", "qc", "sigma_singularity", "sigma_obstacle", "sigma_goal",
+                     "sigma_goal_orientation", "sigma_start", "sigma_end_velocity", "sigma_limits",
+                     "lambda_floor", "relative_error_tol", "goal_tolerance", "velocity_limit_scale"):
+            object.__setattr__(self, name, _positive(name, getattr(self, name)))
+        for name in ("epsilon", "joint_limit_margin"):
+            object.__setattr__(self, name, _positive(name, getattr(self, name), allow_zero=True))
+        m = _positive("velocity_limit_margin", self.velocity_limit_margin, allow_zero=True)
+        if m >= 1.0:
+            raise InvalidInputError("velocity_limit_margin", m, "must be in [0, 1)")
+        object.__setattr__(self, "velocity_limit_margin", m)
+        try:
+            cont = tuple(float(v) for v in self.singularity_continuation)
+        except (TypeError, ValueError):
+            raise InvalidInputError("singularity_continuation", self.singularity_continuation,
+                                    "must be a sequence of numbers") from None
+        for v in cont:
+            _positive("singularity_continuation", v)
+        object.__setattr__(self, "singularity_continuation", cont)
+        if self.solver not in SOLVERS:
+            raise InvalidInputError("solver", self.solver, f"must be one of {SOLVERS}")
+        if self.manipulability not in MANIPULABILITY_KINDS:
+            raise InvalidInputError("manipulability", self.manipulability,
+                                    f"must be one of {MANIPULABILITY_KINDS}")
+
+    @property
+    def dt(self) -> float:
+        """Support interval Delta t = T / N, s."""
+        return self.duration / self.n_support
+
+    def singularity_stages(self) -> Tuple[float, ...]:
+        """The continuation schedule of sigma_S: stages larger than the final one, then it."""
+        return tuple(s for s in self.singularity_continuation if s > self.sigma_singularity) + (
+            self.sigma_singularity,)
+
+    def with_changes(self, **changes) -> "PlannerConfig":
+        """A validated copy with some fields changed; unknown names raise InvalidInputError."""
+        known = {f.name for f in fields(self)}
+        for name in changes:
+            if name not in known:
+                raise InvalidInputError(name, changes[name], f"unknown planner setting; known: {sorted(known)}")
+        return replace(self, **changes)
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "PlannerConfig":
+        """Build from a plain mapping (YAML, ROS parameters); unknown keys raise InvalidInputError."""
+        return cls().with_changes(**dict(values))
+

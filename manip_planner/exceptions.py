@@ -1,0 +1,101 @@
+"""Typed exceptions raised at the public boundary of manip_planner.
+
+Every error names the offending field and value, so that a CLI, a service response
+or a log line can report it verbatim.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+
+class ManipPlannerError(Exception):
+    """Base class of every error raised by manip_planner.
+
+    Attributes
+    ----------
+    code : str
+        Stable machine-readable code (used as the CLI ``status`` and the service
+        ``error_code``).
+    """
+
+    code = "error"
+
+
+class InvalidInputError(ManipPlannerError, ValueError):
+    """An argument has the wrong shape, a non-finite value or is out of range.
+
+    Parameters
+    ----------
+    field : str
+        Name of the offending argument or configuration field.
+    value : Any
+        The rejected value (abbreviated in the message when large).
+    reason : str
+        What is wrong with it.
+    """
+
+    code = "invalid_input"
+
+    def __init__(self, field: str, value: Any, reason: str):
+        self.field = field
+        self.value = value
+        self.reason = reason
+        text = repr(value)
+        if len(text) > 200:
+            text = text[:197] + "..."
+        super().__init__(f"{field}={text}: {reason}")
+
+
+class RobotModelError(InvalidInputError):
+    """The URDF, a frame or a joint list cannot be turned into a serial-arm model."""
+
+    code = "invalid_robot_model"
+
+
+class UnknownFrameError(RobotModelError):
+    """A frame name is not in the robot model."""
+
+    code = "unknown_frame"
+
+
+class UnknownJointError(RobotModelError):
+    """A joint name is not in the robot model."""
+
+    code = "unknown_joint"
+
+
+class ObstacleSpecError(InvalidInputError):
+    """An obstacle specification is malformed."""
+
+    code = "invalid_obstacle"
+
+
+class StartInCollisionError(ManipPlannerError):
+    """The start configuration already penetrates an obstacle."""
+
+    code = "start_in_collision"
+
+    def __init__(self, clearance_m: float, link: str, obstacle: str):
+        self.clearance_m = clearance_m
+        self.link = link
+        self.obstacle = obstacle
+        super().__init__(
+            f"start configuration is in collision: link {link!r} is {clearance_m:.4f} m "
+            f"from obstacle {obstacle!r} (signed distance < 0)"
+        )
+
+
+class UnreachableGoalError(ManipPlannerError):
+    """The goal position is beyond the arm's reach."""
+
+    code = "goal_unreachable"
+
+    def __init__(self, goal, distance_m: float, reach_m: float):
+        self.goal = goal
+        self.distance_m = distance_m
+        self.reach_m = reach_m
+        super().__init__(
+            f"goal={list(map(float, goal))} is {distance_m:.3f} m from the first joint axis, "
+            f"beyond the arm's reach of {reach_m:.3f} m"
+        )
