@@ -50,6 +50,11 @@ class PlannerConfig:
     singularity_continuation : tuple of float
         sigma_S values solved in turn, each stage warm-started from the last, ending
         with ``sigma_singularity``. Default (1.0, 0.1).
+    singularity_huber : float
+        Threshold on h = ln(lambda_max/lambda) above which the singularity cost grows
+        linearly instead of quadratically (a Huber kernel at h / sigma_S); 0 disables it.
+        Bounds the pull of states that cannot escape a singularity quickly (next to a
+        nearly singular start) against the velocity limits. Default 0.
     sigma_obstacle : float
         Standard deviation of the collision hinge, m. Default sqrt(1e-3).
     epsilon : float
@@ -93,6 +98,7 @@ class PlannerConfig:
     qc: float = 1e3
     sigma_singularity: float = 0.01
     singularity_continuation: Tuple[float, ...] = (1.0, 0.1)
+    singularity_huber: float = 0.0
     sigma_obstacle: float = math.sqrt(1e-3)
     epsilon: float = 0.05
     sigma_goal: float = 1e-4
@@ -128,7 +134,7 @@ class PlannerConfig:
                      "sigma_goal_orientation", "sigma_start", "sigma_end_velocity", "sigma_limits",
                      "lambda_floor", "relative_error_tol", "goal_tolerance", "velocity_limit_scale"):
             object.__setattr__(self, name, _positive(name, getattr(self, name)))
-        for name in ("epsilon", "joint_limit_margin"):
+        for name in ("epsilon", "joint_limit_margin", "singularity_huber"):
             object.__setattr__(self, name, _positive(name, getattr(self, name), allow_zero=True))
         m = _positive("velocity_limit_margin", self.velocity_limit_margin, allow_zero=True)
         if m >= 1.0:

@@ -1,0 +1,130 @@
+"""``manip-plan``: plan from the command line, reproduce the paper, benchmark.
+
+Subcommands
+-----------
+plan
+    One plan; ``--json`` prints exactly one JSON object on stdout. Exit code 0 for
+    ok, 2 for invalid input, 1 for a planning failure.
+paper
+    The paper's experiments (:mod:`manip_planner.cli.paper`): table and figures.
+bench
+    Timing benchmarks (:mod:`manip_planner.cli.bench`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import List, Optional
+
+from ..exceptions import InvalidInputError, ManipPlannerError
+
+EXIT_OK, EXIT_FAILURE, EXIT_INVALID = 0, 1, 2
+
+
+class _ArgumentError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser that raises instead of exiting, so --json can report the error."""
+
+    def error(self, message):
+        raise _ArgumentError(message)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``manip-plan`` argument parser."""
+    parser = _Parser(prog="manip-plan", description="Singularity-aware GP trajectory planning.")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+    sub.required = True
+
+    p = sub.add_parser("plan", help="plan one trajectory")
+    p.add_argument("--start", required=True, help="start configuration Q1,..,Qn (rad)")
+    p.add_argument("--goal", required=True, help="goal position X,Y,Z of the tool in the base frame (m)")
+    p.add_argument("--robot", default="ur10", help="'ur10' (default) or a URDF file")
+    p.add_argument("--base", default=None, help="base frame (default: URDF root link; base_link for ur10)")
+    p.add_argument("--tool", default="tool0", help="tool frame (default tool0)")
+    p.add_argument("--joints", default=None, help="planned joints J1,..,Jn (default: the chain to the tool)")
+    p.add_argument("--no-singularity", action="store_true", help="plain GPMP2: no singularity factors")
+    p.add_argument("--support", type=int, default=None, help="number of support intervals N")
+    p.add_argument("--interp", type=int, default=None, help="interpolated states per interval")
+    p.add_argument("--duration", type=float, default=None, help="trajectory duration (s)")
+    p.add_argument("--sample-dt", type=float, default=0.01, help="output sample period (s), default 0.01")
+    p.add_argument("--obstacle", action="append", default=[],
+                   help="box:CX,CY,CZ,SX,SY,SZ | sphere:CX,CY,CZ,R | cylinder:CX,CY,CZ,R,H (repeatable)")
+    p.add_argument("--config", default=None, help="YAML file of planner settings")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+
+    pp = sub.add_parser("paper", help="reproduce the paper's experiments (table and figures)")
+    pp.add_argument("--out", default="docs/figures", help="directory for the PNG figures")
+    pp.add_argument("--interp-sweep", default="0,2,4,8", help="interpolated states per interval to sweep")
+    pp.add_argument("--random", type=int, default=20, help="random nearly singular problems to test (0: none)")
+    pp.add_argument("--seed", type=int, default=1)
+    pp.add_argument("--markdown", default=None, help="also write the tables as Markdown to this file")
+
+    pb = sub.add_parser("bench", help="timing benchmarks (medians over repeated runs)")
+    pb.add_argument("--runs", type=int, default=20, help="runs per figure (>= 1)")
+    pb.add_argument("--quick", action="store_true", help="fewer support-state sizes and runs, for smoke tests")
+    return parser
+
+
+def main(argv: Optional[List[str]] = None) -> int:
+    """Entry point of the ``manip-plan`` console script; returns the exit code."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    want_json = "--json" in argv
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except _ArgumentError as exc:
+        return _report_invalid(str(exc), want_json, parser)
+    except SystemExit as exc:  # --help
+        return int(exc.code or 0)
+    try:
+        if args.command == "plan":
+            from .plan_cmd import run_plan
+            return run_plan(args)
+        if args.command == "paper":
+            from .paper import run_paper
+            return run_paper(args)
+        from .bench import run_bench
+        return run_bench(args)
+    except InvalidInputError as exc:
+        return _report_invalid(str(exc), want_json, None, code=exc.code)
+    except ManipPlannerError as exc:
+        _emit({"status": exc.code, "message": str(exc)}, want_json)
+        return EXIT_FAILURE
+
+
+def _report_invalid(message: str, want_json: bool, parser, code: str = "invalid_input") -> int:
+    if want_json:
+        _emit({"status": "invalid_input", "error_code": code, "message": message}, True)
+    else:
+        if parser is not None:
+            parser.print_usage(sys.stderr)
+        print(f"manip-plan: invalid input: {message}", file=sys.stderr)
+    return EXIT_INVALID
+
+
+def _emit(obj: dict, want_json: bool) -> None:
+    if want_json:
+        print(json.dumps(_finite(obj)))
+    else:
+        print(f"{obj.get('status')}: {obj.get('message')}", file=sys.stderr)
+
+
+def _finite(obj):
+    """JSON has no NaN/inf: replace them by null."""
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, dict):
+        return {k: _finite(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite(v) for v in obj]
+    return obj
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

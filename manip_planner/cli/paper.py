@@ -1,0 +1,163 @@
+"""``manip-plan paper``: the paper's experiments (METHOD.md section 7) on the UR10.
+
+Runs the unconstrained and the table scenario, each with plain GPMP2 (no
+singularity factors) and with singularity factors, sweeps the interpolated states
+per interval, tests random nearly singular problems, compares with a reactive
+manipulability-gradient controller, prints the tables and writes the figures.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+from typing import Dict, List
+
+import numpy as np
+
+from ..config import PlannerConfig
+from ..ik import solve_position_ik
+from ..planner import Planner
+from ..problem import PlanRequest
+from ..robot_model import RobotModel
+from ..scenarios import SCENARIOS, Scenario
+from .main import EXIT_FAILURE, EXIT_OK
+from .metrics import NEARLY_SINGULAR_FRACTION, TrajectoryMetrics, metrics_of
+from .reactive import ReactiveResult, run_reactive
+
+__all__ = ["run_paper", "plan_scenario", "random_problems"]
+
+
+def plan_scenario(robot: RobotModel, scenario: Scenario, use_singularity: bool, lambda_max: float,
+                  **config_changes):
+    """Plan ``scenario`` with or without singularity factors; returns (planner, result)."""
+    config = PlannerConfig().with_changes(**{**scenario.config, **config_changes})
+    planner = Planner(robot, config, scenario.obstacles, lambda_max=lambda_max)
+    request = PlanRequest(start_q=scenario.start, goal_position=scenario.goal, use_singularity=use_singularity)
+    return planner, planner.plan(request, sample_dt=0.01)
+
+
+def random_problems(robot: RobotModel, count: int, seed: int):
+    """Random nearly singular starts (elbow straight, wrist nearly singular) and reachable goals.
+
+    The goal is the tool position of a random configuration, accepted when it lies
+    0.8-1.4 m from the start's tool position and the goal IK converges.
+    """
+    rng = np.random.default_rng(seed)
+    data = robot.create_data()
+    lim = robot.limits
+    problems = []
+    while len(problems) < count:
+        q = rng.uniform(np.maximum(lim.lower, -np.pi), np.minimum(lim.upper, np.pi))
+        q[2] = rng.uniform(-1e-3, 1e-3)          # elbow straight
+        q[4] = rng.choice([-1, 1]) * rng.uniform(5e-4, 3e-3)  # wrist nearly singular
+        q[1] = rng.uniform(-2.0, -0.6)
+        p0 = robot.tool_position(data, q)
+        if p0[2] < 0.2:
+            continue
+        qg = rng.uniform(np.maximum(lim.lower, -np.pi), np.minimum(lim.upper, np.pi))
+        goal = robot.tool_position(data, qg)
+        dist = np.linalg.norm(goal - p0)
+        if not (0.8 <= dist <= 1.4) or goal[2] < 0.2:
+            continue
+        if not solve_position_ik(robot, data, goal, q).converged:
+            continue
+        problems.append((q, goal))
+    return problems
+
+
+def _fmt(x, spec=".4f"):
+    return "-" if x is None else format(x, spec)
+
+
+def _row(name: str, m: TrajectoryMetrics, lam_max: float) -> str:
+    return (f"| {name} | {m.mean_lambda:.4f} ({m.mean_lambda / lam_max:.2f}) | {m.final_lambda:.4f} | "
+            f"{m.min_lambda_after:.2e} | {m.singular_fraction:.2f} | {m.goal_error_m:.1e} | "
+            f"{m.max_speed:.2f} ({m.max_speed_ratio:.2f}) | {_fmt(m.min_clearance_m)} | "
+            f"{m.solve_time_s * 1e3:.0f} | {m.status} |")
+
+
+HEADER = ("| run | mean lambda (/lambda_max) | final lambda | min lambda t>=0.2T | time nearly singular | "
+          "goal error m | max speed rad/s (/limit) | min clearance m | solve ms | status |\n"
+          "|---|---|---|---|---|---|---|---|---|---|")
+
+
+def run_paper(args) -> int:
+    """Run the experiments; prints Markdown tables, writes figures to ``args.out``."""
+    from . import plots
+
+    robot = RobotModel.ur10()
+    lam_max = Planner(robot).lambda_max
+    vlim = robot.limits.velocity
+    lines: List[str] = [f"UR10, lambda_max = {lam_max:.4f}; nearly singular = lambda < "
+                        f"{NEARLY_SINGULAR_FRACTION} lambda_max", "", "### Scenarios (N = 10, 4 interpolated, T = 2 s)",
+                        "", HEADER]
+    results: Dict[str, Dict[str, object]] = {}
+    ok = True
+    for name, scenario in SCENARIOS.items():
+        results[name] = {}
+        for label, use in (("GPMP2", False), ("singularity-aware", True)):
+            planner, result = plan_scenario(robot, scenario, use, lam_max)
+            m = metrics_of(result, vlim, scenario.start)
+            results[name][label] = (planner, result, m)
+            lines.append(_row(f"{name}: {label}", m, lam_max))
+            ok = ok and result.success
+        g = results[name]["GPMP2"][2]
+        s = results[name]["singularity-aware"][2]
+        lines.append(f"| {name}: ratio | {s.mean_lambda / g.mean_lambda:.1f}x | "
+                     f"{s.final_lambda / g.final_lambda:.1f}x | | | | | | | |")
+    # Reactive baseline at the same arrival time and speed limits.
+    sc = SCENARIOS["unconstrained"]
+    reactive: ReactiveResult = run_reactive(robot, sc.start, sc.goal, duration=2.0, lambda_max=lam_max)
+    lines += ["", "### Reactive manipulability-gradient controller (same T = 2 s, same speed limits)", "",
+              f"mean lambda {reactive.mean_manipulability:.4f}, final {reactive.final_manipulability:.4f}, "
+              f"goal error {reactive.goal_error_m:.1e} m, arrived at {_fmt(reactive.arrival_time_s, '.2f')} s, "
+              f"max speed ratio {reactive.max_speed_ratio:.2f}"]
+    # Interpolation sweep.
+    sweep = [int(v) for v in args.interp_sweep.split(",") if v.strip()]
+    lines += ["", "### Interpolated states per interval (singularity-aware; mean lambda, solve ms)", "",
+              "| scenario | " + " | ".join(f"interp {k}" for k in sweep) + " |",
+              "|---|" + "---|" * len(sweep)]
+    sweep_data: Dict[str, List[float]] = {}
+    for name, scenario in SCENARIOS.items():
+        cells, means = [], []
+        for k in sweep:
+            _, result = plan_scenario(robot, scenario, True, lam_max, n_interp=k)
+            means.append(result.mean_manipulability)
+            cells.append(f"{result.mean_manipulability:.4f} ({result.solve_time_s * 1e3:.0f} ms, {result.status.value})")
+        sweep_data[name] = means
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    # Random problems not tuned on.
+    if args.random > 0:
+        t0 = time.perf_counter()
+        rows = []
+        for q0, goal in random_problems(robot, args.random, args.seed):
+            sc = Scenario(name="random", start_q=tuple(q0), goal_position=tuple(goal),
+                          config=dict(SCENARIOS["unconstrained"].config))
+            _, rg = plan_scenario(robot, sc, False, lam_max)
+            _, rs = plan_scenario(robot, sc, True, lam_max)
+            mg, ms = metrics_of(rg, vlim, q0), metrics_of(rs, vlim, q0)
+            rows.append((ms.mean_lambda / max(mg.mean_lambda, 1e-12), ms.mean_lambda / lam_max,
+                         ms.final_lambda / lam_max, ms.min_lambda_after / lam_max, ms.goal_error_m,
+                         ms.max_speed_ratio, rs.success, rg.success, ms.solve_time_s))
+        a = np.array(rows, dtype=float)
+        q = lambda col: np.percentile(a[:, col], [0, 50, 100])  # noqa: E731
+        lines += ["", f"### {len(rows)} random nearly singular problems (seed {args.seed}; min / median / max)", "",
+                  "| figure | min | median | max |", "|---|---|---|---|"]
+        for label, col, fmt in (("mean lambda ratio vs GPMP2", 0, ".1f"), ("mean lambda / lambda_max", 1, ".2f"),
+                                ("final lambda / lambda_max", 2, ".2f"), ("min lambda t>=0.2T / lambda_max", 3, ".2f"),
+                                ("goal error m", 4, ".1e"), ("max speed / limit", 5, ".2f"),
+                                ("solve time s", 8, ".3f")):
+            lo, med, hi = q(col)
+            lines.append(f"| {label} | {lo:{fmt}} | {med:{fmt}} | {hi:{fmt}} |")
+        lines.append(f"| successes (singularity-aware / GPMP2) | {int(a[:, 6].sum())}/{len(rows)} | "
+                     f"{int(a[:, 7].sum())}/{len(rows)} | |")
+        lines.append(f"(random set took {time.perf_counter() - t0:.1f} s)")
+    text = "\n".join(lines)
+    print(text)
+    if args.markdown:
+        with open(args.markdown, "w", encoding="utf-8") as fh:
+            fh.write(text + "\n")
+    os.makedirs(args.out, exist_ok=True)
+    written = plots.paper_figures(robot, results, sweep, sweep_data, reactive, args.out)
+    print("\nfigures: " + ", ".join(written))
+    return EXIT_OK if ok else EXIT_FAILURE

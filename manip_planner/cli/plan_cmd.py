@@ -1,0 +1,132 @@
+"""``manip-plan plan``: one plan, as JSON or a human-readable summary."""
+
+from __future__ import annotations
+
+import os
+from typing import List
+
+from ..config import PlannerConfig
+from ..exceptions import InvalidInputError
+from ..obstacles import obstacle_from_dict, parse_obstacle_spec
+from ..planner import Planner
+from ..problem import PlanRequest
+from ..robot_model import RobotModel
+from .main import EXIT_FAILURE, EXIT_OK, _emit
+
+__all__ = ["run_plan", "parse_floats", "load_config_file", "load_robot"]
+
+
+def parse_floats(field: str, text: str) -> List[float]:
+    """Parse ``"a,b,c"`` into floats; raises InvalidInputError naming ``field``."""
+    try:
+        values = [float(part) for part in str(text).split(",") if part.strip() != ""]
+    except ValueError:
+        raise InvalidInputError(field, text, "expected comma-separated numbers") from None
+    if not values:
+        raise InvalidInputError(field, text, "expected comma-separated numbers")
+    return values
+
+
+def load_config_file(path: str):
+    """Read planner settings and obstacles from YAML.
+
+    Accepts either a flat mapping of :class:`PlannerConfig` fields (plus an optional
+    ``obstacles`` list of dicts) or the ROS form ``planner_node: ros__parameters: ...``
+    (keys that are not planner settings are ignored there).
+
+    Returns
+    -------
+    overrides : dict
+    obstacles : list
+    """
+    import yaml
+
+    try:
+        with open(path, "r", encoding="utf-8") as fh:
+            data = yaml.safe_load(fh) or {}
+    except OSError as exc:
+        raise InvalidInputError("--config", path, f"cannot be read: {exc.strerror}") from None
+    except yaml.YAMLError as exc:
+        raise InvalidInputError("--config", path, f"is not valid YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise InvalidInputError("--config", path, "must hold a mapping")
+    ros_form = "planner_node" in data
+    if ros_form:
+        data = dict((data.get("planner_node") or {}).get("ros__parameters") or {})
+    obstacles_spec = data.pop("obstacles", []) or []
+    if isinstance(obstacles_spec, str):
+        obstacles_spec = yaml.safe_load(obstacles_spec) or []
+    known = set(PlannerConfig.__dataclass_fields__)
+    if ros_form:
+        data = {k: v for k, v in data.items() if k in known}
+    else:
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise InvalidInputError("--config", unknown, f"unknown planner settings; known: {sorted(known)}")
+    if not isinstance(obstacles_spec, list):
+        raise InvalidInputError("obstacles", obstacles_spec, "must be a list of obstacle mappings")
+    return data, [obstacle_from_dict(o) for o in obstacles_spec]
+
+
+def load_robot(name: str, base, tool, joints) -> RobotModel:
+    """The robot of ``--robot`` (``ur10`` or a URDF file)."""
+    joint_names = None if joints is None else [j.strip() for j in joints.split(",") if j.strip()]
+    kwargs = {"tool_frame": tool, "joint_names": joint_names}
+    if base is not None:
+        kwargs["base_frame"] = base
+    if name == "ur10":
+        return RobotModel.ur10(**kwargs)
+    if not os.path.isfile(name):
+        raise InvalidInputError("--robot", name, "must be 'ur10' or an existing URDF file")
+    return RobotModel.from_urdf_file(name, **kwargs)
+
+
+def run_plan(args) -> int:
+    """Run ``manip-plan plan`` with parsed arguments; returns the exit code."""
+    overrides, obstacles = ({}, []) if args.config is None else load_config_file(args.config)
+    for attr, key in (("support", "n_support"), ("interp", "n_interp"), ("duration", "duration")):
+        value = getattr(args, attr)
+        if value is not None:
+            overrides[key] = value
+    config = PlannerConfig.from_dict(overrides)
+    obstacles += [parse_obstacle_spec(spec, name=f"obstacle_{i}") for i, spec in enumerate(args.obstacle)]
+    robot = load_robot(args.robot, args.base, args.tool, args.joints)
+    start = parse_floats("--start", args.start)
+    goal = parse_floats("--goal", args.goal)
+    request = PlanRequest(start_q=start, goal_position=goal, use_singularity=not args.no_singularity)
+    if len(start) != robot.n_dof:
+        raise InvalidInputError("--start", args.start,
+                                f"expected {robot.n_dof} values for joints {list(robot.joint_names)}")
+    planner = Planner(robot, config, obstacles)
+    result = planner.plan(request, sample_dt=args.sample_dt)
+    status = "ok" if result.success else result.status.value
+    s = result.sampled
+    payload = {
+        "status": status,
+        "message": result.message,
+        "joint_names": list(robot.joint_names),
+        "times": s.times.tolist(),
+        "positions": s.positions.tolist(),
+        "velocities": s.velocities.tolist(),
+        "manipulability": s.manipulability.tolist(),
+        "lambda_max": result.lambda_max,
+        "goal_error_m": result.goal_error_m,
+        "min_clearance_m": result.min_clearance_m,
+        "iterations": result.iterations,
+        "solve_time_s": result.solve_time_s,
+        "mean_manipulability": result.mean_manipulability,
+        "final_manipulability": result.final_manipulability,
+        "init_time_s": result.init_time_s,
+        "planner_status": result.status.value,
+    }
+    if args.json:
+        _emit(payload, True)
+    else:
+        print(f"status: {status} ({result.message})")
+        print(f"samples: {len(s.times)} over {s.times[-1]:.3f} s; iterations {result.iterations}; "
+              f"solve {result.solve_time_s * 1e3:.1f} ms + init {result.init_time_s * 1e3:.1f} ms")
+        print(f"manipulability: mean {result.mean_manipulability:.4f}, final {result.final_manipulability:.4f}, "
+              f"lambda_max {result.lambda_max:.4f}; goal error {result.goal_error_m:.2e} m")
+        if result.min_clearance_m is not None:
+            print(f"min clearance: {result.min_clearance_m:.4f} m")
+    return EXIT_OK if result.success else EXIT_FAILURE

@@ -1,0 +1,160 @@
+r"""Goal factors on the final support state: tool position, optionally orientation (METHOD.md section 5).
+
+Both use the :class:`~manip_planner.robot_model.RobotModel` kinematics in the base
+frame: ``robot.tool_position`` (m), ``robot.tool_placement`` and the
+LOCAL_WORLD_ALIGNED ``robot.tool_jacobian`` with rows ``[J_v; J_w]`` in base axes.
+``data`` is a work buffer from ``robot.create_data()`` reserved for the factor (it is
+overwritten on every evaluation; do not share it across threads).
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+import gtsam
+import numpy as np
+import pinocchio as pin
+
+from ..exceptions import InvalidInputError
+from ..robot_model import RobotModel, check_vector
+from ._common import check_key, check_positive, noise_model
+
+__all__ = ["goal_position_factor", "goal_pose_factor"]
+
+
+def _check_robot(robot) -> RobotModel:
+    if not isinstance(robot, RobotModel):
+        raise InvalidInputError("robot", robot, "must be a manip_planner.robot_model.RobotModel")
+    return robot
+
+
+def _check_rotation(field: str, R) -> np.ndarray:
+    try:
+        R = np.array(R, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInputError(field, R, "must be a 3 x 3 rotation matrix") from None
+    if R.shape != (3, 3) or not np.all(np.isfinite(R)):
+        raise InvalidInputError(field, R, "must be a finite 3 x 3 rotation matrix")
+    if not np.allclose(R.T @ R, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0.0:
+        raise InvalidInputError(field, R, "must be orthonormal with determinant +1 (tolerance 1e-6)")
+    U, _, Vt = np.linalg.svd(R)  # remove the rounding left within the tolerance
+    return U @ Vt
+
+
+def _position_error(key: int, robot: RobotModel, data, p_goal: np.ndarray,
+                    this: gtsam.CustomFactor, values: gtsam.Values, H) -> np.ndarray:
+    x = values.atVector(key)
+    n = robot.n_dof
+    q = x[:n]
+    e = robot.tool_position(data, q) - p_goal
+    if H is not None:
+        J = robot.tool_jacobian(data, q)
+        Hx = np.zeros((3, 2 * n))
+        Hx[:, :n] = J[:3]
+        H[0] = Hx
+    return e
+
+
+def goal_position_factor(key: int, robot: RobotModel, data, goal_position, sigma: float) -> gtsam.CustomFactor:
+    r"""Tool position at the final support equals a Cartesian goal (METHOD.md section 5).
+
+    Residual ``e = p_tool(q_N) - p_goal``, shape (3,), m, noise
+    ``Isotropic.Sigma(3, sigma)``.
+
+    Parameters
+    ----------
+    key : int
+        Key of ``x_N = [q_N; qd_N]``, a vector of shape (2n,).
+    robot : RobotModel
+        Kinematic model; n = ``robot.n_dof``.
+    data : pinocchio.Data
+        Work buffer of ``robot`` (``robot.create_data()``), reserved for this factor.
+    goal_position : array_like
+        Shape (3,): goal of the tool origin in the base frame, m.
+    sigma : float
+        Standard deviation, m (> 0).
+
+    Returns
+    -------
+    gtsam.CustomFactor
+        Jacobian ``H = [J_v(q_N), 0]``, shape (3, 2n).
+    """
+    key = check_key("key", key)
+    robot = _check_robot(robot)
+    p_goal = check_vector("goal_position", goal_position, 3)
+    sigma = check_positive("sigma", sigma)
+    return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(3, sigma), [key],
+                              partial(_position_error, key, robot, data, p_goal))
+
+
+def _pose_error(key: int, robot: RobotModel, data, p_goal: np.ndarray, R_goal_T: np.ndarray,
+                this: gtsam.CustomFactor, values: gtsam.Values, H) -> np.ndarray:
+    x = values.atVector(key)
+    n = robot.n_dof
+    q = x[:n]
+    e = np.empty(6)
+    if H is None:
+        bMtool = robot.tool_placement(data, q)
+    else:
+        J = robot.tool_jacobian(data, q)  # also updates the frame placements at q
+        bMtool = robot.oMbase.actInv(data.oMf[robot.tool_frame_id])
+    R_tool = bMtool.rotation
+    R_err = R_goal_T @ R_tool
+    e[:3] = bMtool.translation - p_goal
+    e[3:] = pin.log3(R_err)
+    if H is not None:
+        # dR_tool = [J_w dq]x R_tool (base axes) gives dR_err = R_err [R_tool^T J_w dq]x,
+        # a right perturbation of R_err, so d log(R_err) = Jlog3(R_err) R_tool^T J_w dq.
+        Hx = np.zeros((6, 2 * n))
+        Hx[:3, :n] = J[:3]
+        Hx[3:, :n] = pin.Jlog3(R_err) @ (R_tool.T @ J[3:])
+        H[0] = Hx
+    return e
+
+
+def goal_pose_factor(key: int, robot: RobotModel, data, goal_position, goal_rotation,
+                     sigma_position: float, sigma_rotation: float) -> gtsam.CustomFactor:
+    r"""Tool position and orientation at the final support equal a goal pose.
+
+    Residual, shape (6,)::
+
+        e = [p_tool(q_N) - p_goal;            (m)
+             log(R_goal^T R_tool(q_N))]       (rad, rotation vector in the goal frame)
+
+    noise ``Diagonal.Sigmas([sigma_position] * 3 + [sigma_rotation] * 3)``.
+
+    Parameters
+    ----------
+    key : int
+        Key of ``x_N = [q_N; qd_N]``, a vector of shape (2n,).
+    robot, data
+        As in :func:`goal_position_factor`.
+    goal_position : array_like
+        Shape (3,): goal of the tool origin in the base frame, m.
+    goal_rotation : array_like
+        Shape (3, 3): goal orientation of the tool frame in the base frame.
+    sigma_position : float
+        Standard deviation of the position rows, m (> 0).
+    sigma_rotation : float
+        Standard deviation of the rotation rows, rad (> 0).
+
+    Returns
+    -------
+    gtsam.CustomFactor
+        Jacobian, shape (6, 2n)::
+
+            H = [[J_v,                                  0],
+                 [Jlog3(R_err) R_tool^T J_w,            0]]
+
+        with ``R_err = R_goal^T R_tool`` and ``Jlog3`` pinocchio's Jacobian of
+        ``log3`` (right perturbation).
+    """
+    key = check_key("key", key)
+    robot = _check_robot(robot)
+    p_goal = check_vector("goal_position", goal_position, 3)
+    R_goal = _check_rotation("goal_rotation", goal_rotation)
+    sp = check_positive("sigma_position", sigma_position)
+    sr = check_positive("sigma_rotation", sigma_rotation)
+    noise = noise_model(np.array([sp, sp, sp, sr, sr, sr]))
+    return gtsam.CustomFactor(noise, [key],
+                              partial(_pose_error, key, robot, data, p_goal, np.ascontiguousarray(R_goal.T)))

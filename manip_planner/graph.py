@@ -1,0 +1,260 @@
+"""Factor-graph construction for one planning problem (METHOD.md section 5).
+
+:class:`TrajectoryGraph` assembles the factors of a request on the support states
+``X(0) .. X(N)`` and remembers, for every factor, its type and its index in the
+graph, so that solvers can report the error per factor type and the iSAM2 replanner
+can swap a goal or pin a measured state.
+
+Factor placement (the remedies of METHOD.md section 8 are applied here):
+
+* start prior on X(0); GP prior between consecutive supports; goal and end-at-rest
+  on X(N);
+* joint position and velocity limit hinges on X(1..N) and on the interpolated states
+  of every interval;
+* singularity factors on X(1..N) (never on the pinned start) and on the interpolated
+  states of intervals 1..N-1 (none in the first interval, whose interpolated states
+  sit next to the pinned, possibly singular start);
+* collision factors on X(1..N) and on the interpolated states of every interval.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import partial
+from typing import Dict, List, Optional
+
+import gtsam
+import numpy as np
+
+from .collision import ArmCollisionChecker
+from .config import PlannerConfig
+from .factors import collision as collision_factors
+from .factors import goal as goal_factors
+from .factors import limits as limit_factors
+from .factors import linear
+from .factors import singularity as singularity_factors
+from .gp import GPInterpolator
+from .manipulability import ManipulabilityModel
+from .robot_model import RobotModel
+
+__all__ = ["X", "FactorType", "TrajectoryGraph", "GraphSpec"]
+
+FactorType = str  # one of FACTOR_TYPES
+FACTOR_TYPES = ("start", "gp_prior", "goal", "end_velocity", "limits", "singularity", "collision",
+                "fixed_state")
+
+
+def X(i: int) -> int:
+    """gtsam key of support state i."""
+    return gtsam.symbol("x", i)
+
+
+@dataclass(frozen=True)
+class GraphSpec:
+    """Everything that defines the graph of one problem.
+
+    Attributes
+    ----------
+    start_state : np.ndarray
+        Shape (2n,): x_0 = [q_0; qd_0], rad and rad/s.
+    goal_position : np.ndarray
+        Shape (3,), base frame, m.
+    goal_rotation : np.ndarray or None
+        Shape (3, 3), optional goal orientation.
+    duration : float
+        Trajectory duration T, s.
+    use_singularity : bool
+        Whether singularity factors are added.
+    sigma_singularity : float
+        sigma_S of this stage (dimensionless).
+    """
+
+    start_state: np.ndarray
+    goal_position: np.ndarray
+    goal_rotation: Optional[np.ndarray]
+    duration: float
+    use_singularity: bool
+    sigma_singularity: float
+
+
+@dataclass
+class TrajectoryGraph:
+    """A factor graph plus the bookkeeping of which factor is which.
+
+    Attributes
+    ----------
+    graph : gtsam.NonlinearFactorGraph
+    types : list of str
+        ``types[i]`` is the factor type of ``graph.at(i)``.
+    goal_indices : list of int
+        Indices of the goal factor(s) in ``graph``.
+    """
+
+    graph: gtsam.NonlinearFactorGraph = field(default_factory=gtsam.NonlinearFactorGraph)
+    types: List[FactorType] = field(default_factory=list)
+    goal_indices: List[int] = field(default_factory=list)
+
+    def add(self, factor, kind: FactorType) -> int:
+        """Append ``factor`` of type ``kind``; returns its index."""
+        self.graph.add(factor)
+        self.types.append(kind)
+        return len(self.types) - 1
+
+    def error_by_type(self, values: gtsam.Values) -> Dict[str, float]:
+        """Graph error 0.5 * ||whitened residual||^2 summed per factor type."""
+        out: Dict[str, float] = {}
+        for i, kind in enumerate(self.types):
+            factor = self.graph.at(i)
+            if factor is None:
+                continue
+            out[kind] = out.get(kind, 0.0) + float(factor.error(values))
+        return out
+
+
+class FactorBuilder:
+    """Creates the factors of a problem for one robot, configuration and obstacle set.
+
+    Parameters
+    ----------
+    robot : RobotModel
+    config : PlannerConfig
+    manipulability : ManipulabilityModel
+    checker : ArmCollisionChecker or None
+        None when there are no obstacles.
+
+    Notes
+    -----
+    Every nonlinear factor gets its own pinocchio work buffer, so factors never share
+    scratch space even if gtsam linearizes them in parallel.
+    """
+
+    def __init__(self, robot: RobotModel, config: PlannerConfig, manipulability: ManipulabilityModel,
+                 checker: Optional[ArmCollisionChecker]):
+        self.robot = robot
+        self.config = config
+        self.manipulability = manipulability
+        self.checker = checker
+        n = robot.n_dof
+        margin = config.joint_limit_margin
+        self.q_lower = robot.limits.lower + margin
+        self.q_upper = robot.limits.upper - margin
+        self.v_max = robot.limits.velocity * config.velocity_limit_scale * (1.0 - config.velocity_limit_margin)
+        self.n = n
+
+    # ---------------------------------------------------------------- factors
+    def singularity_costs(self) -> dict:
+        """Keyword arguments ``cost_fn`` (q -> (h, dh/dq)) and ``cost_only_fn`` (q -> h) of a
+        singularity factor, bound to a fresh work buffer."""
+        data = self.robot.create_data()
+        return {"cost_fn": partial(self.manipulability.cost_and_gradient, data),
+                "cost_only_fn": partial(self.manipulability.cost, data)}
+
+    def distance_fns(self) -> dict:
+        """Keyword arguments ``distance_fn`` (q -> (d, dd/dq)), ``distance_only_fn`` (q -> d) and
+        ``n_pairs`` of a collision factor, bound to a fresh work buffer."""
+        data = self.robot.create_data()
+        checker = self.checker
+
+        def distance_only(q):
+            return checker.signed_distances(data, q, with_jacobian=False)[0]
+
+        return {"distance_fn": partial(checker.signed_distances, data), "distance_only_fn": distance_only,
+                "n_pairs": checker.n_pairs}
+
+    def goal_factor(self, goal_position: np.ndarray, goal_rotation: Optional[np.ndarray], key: int):
+        cfg = self.config
+        if goal_rotation is None:
+            return goal_factors.goal_position_factor(key, self.robot, self.robot.create_data(),
+                                                     goal_position, cfg.sigma_goal)
+        return goal_factors.goal_pose_factor(key, self.robot, self.robot.create_data(), goal_position,
+                                             goal_rotation, cfg.sigma_goal, cfg.sigma_goal_orientation)
+
+    def state_prior(self, key: int, state: np.ndarray):
+        return linear.state_prior_factor(key, state, self.config.sigma_start)
+
+    def build(self, spec: GraphSpec) -> TrajectoryGraph:
+        """The whole graph of ``spec``."""
+        cfg = self.config
+        N, n = cfg.n_support, self.n
+        dt = spec.duration / N
+        interp = GPInterpolator(dt, cfg.qc, n, cfg.n_interp) if cfg.n_interp > 0 else None
+        tg = TrajectoryGraph()
+        tg.add(linear.state_prior_factor(X(0), spec.start_state, cfg.sigma_start), "start")
+        for i in range(N):
+            tg.add(linear.gp_prior_factor(X(i), X(i + 1), dt, cfg.qc, n), "gp_prior")
+        tg.goal_indices.append(tg.add(self.goal_factor(spec.goal_position, spec.goal_rotation, X(N)), "goal"))
+        tg.add(linear.end_velocity_factor(X(N), n, cfg.sigma_end_velocity), "end_velocity")
+        for i in range(1, N + 1):
+            tg.add(limit_factors.limit_factor(X(i), self.q_lower, self.q_upper, self.v_max, cfg.sigma_limits),
+                   "limits")
+        if interp is not None:
+            for i in range(N):
+                tg.add(limit_factors.interpolated_limit_factor(X(i), X(i + 1), interp, self.q_lower, self.q_upper,
+                                                               self.v_max, cfg.sigma_limits), "limits")
+        if spec.use_singularity:
+            sigma = spec.sigma_singularity
+            huber = cfg.singularity_huber / sigma if cfg.singularity_huber > 0 else None
+            for i in range(1, N + 1):
+                tg.add(singularity_factors.singularity_factor(X(i), sigma=sigma, huber_k=huber,
+                                                             **self.singularity_costs()),
+                       "singularity")
+            if interp is not None:
+                for i in range(1, N):
+                    tg.add(singularity_factors.interpolated_singularity_factor(
+                        X(i), X(i + 1), interp, sigma=sigma, huber_k=huber, **self.singularity_costs()), "singularity")
+        self._add_collision(tg, interp)
+        return tg
+
+    def build_collision(self, spec: GraphSpec) -> TrajectoryGraph:
+        """Only the collision factors of ``spec`` (empty without obstacles)."""
+        cfg = self.config
+        interp = GPInterpolator(spec.duration / cfg.n_support, cfg.qc, self.n, cfg.n_interp) \
+            if cfg.n_interp > 0 else None
+        tg = TrajectoryGraph()
+        self._add_collision(tg, interp)
+        return tg
+
+    def _add_collision(self, tg: TrajectoryGraph, interp: Optional[GPInterpolator]) -> None:
+        if self.checker is None or self.checker.n_pairs == 0:
+            return
+        cfg = self.config
+        N = cfg.n_support
+        for i in range(1, N + 1):
+            tg.add(collision_factors.collision_factor(X(i), epsilon=cfg.epsilon, sigma=cfg.sigma_obstacle,
+                                                      **self.distance_fns()), "collision")
+        if interp is not None:
+            for i in range(N):
+                tg.add(collision_factors.interpolated_collision_factor(
+                    X(i), X(i + 1), interp, epsilon=cfg.epsilon, sigma=cfg.sigma_obstacle,
+                    **self.distance_fns()), "collision")
+
+
+def straight_line_values(q_start: np.ndarray, qd_start: np.ndarray, q_goal: np.ndarray,
+                         n_support: int, duration: float) -> gtsam.Values:
+    """Initial values: the straight line in joint space from start to goal at constant speed.
+
+    The start keeps its measured velocity; the other supports move at
+    (q_goal - q_start) / T, except the last, which is at rest.
+    """
+    values = gtsam.Values()
+    v = (q_goal - q_start) / duration
+    for i in range(n_support + 1):
+        s = i / n_support
+        q = (1.0 - s) * q_start + s * q_goal
+        qd = qd_start if i == 0 else (np.zeros_like(v) if i == n_support else v)
+        values.insert(X(i), np.concatenate([q, qd]))
+    return values
+
+
+def values_to_states(values: gtsam.Values, n_support: int) -> np.ndarray:
+    """Support states as an array of shape (N+1, 2n)."""
+    return np.stack([values.atVector(X(i)) for i in range(n_support + 1)])
+
+
+def states_to_values(states: np.ndarray) -> gtsam.Values:
+    """gtsam.Values from an array of support states of shape (N+1, 2n)."""
+    values = gtsam.Values()
+    for i, x in enumerate(states):
+        values.insert(X(i), np.asarray(x, dtype=float))
+    return values
+

@@ -1,0 +1,233 @@
+"""The planner facade: validate a request, initialize, solve, and report a result.
+
+Example
+-------
+>>> from manip_planner.robot_model import RobotModel
+>>> from manip_planner.planner import Planner
+>>> from manip_planner.problem import PlanRequest
+>>> planner = Planner(RobotModel.ur10())
+>>> result = planner.plan(PlanRequest(start_q=[0, -1.2, 0.001, -1.2, 0.001, 0],
+...                                   goal_position=[0.6, -0.6, 0.5]))
+>>> result.status, result.mean_manipulability  # doctest: +SKIP
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from typing import Optional, Sequence
+
+import numpy as np
+
+from .collision import ArmCollisionChecker
+from .collision_model import LinkCapsule, derive_link_capsules
+from .config import PlannerConfig
+from .exceptions import InvalidInputError, StartInCollisionError
+from .graph import FactorBuilder, GraphSpec, straight_line_values, values_to_states
+from .ik import check_goal_reachable, solve_position_ik
+from .manipulability import ManipulabilityModel
+from .problem import PlanRequest
+from .results import PlanResult, PlanStatus
+from .robot_model import RobotModel
+from .solver import SolveOutcome, solve_batch
+from .trajectory import SampledTrajectory, Trajectory
+
+__all__ = ["Planner", "PreparedProblem"]
+
+
+class PreparedProblem:
+    """A validated request with its initialization (what a solve starts from).
+
+    Attributes
+    ----------
+    request : PlanRequest
+    spec : GraphSpec
+    initial : gtsam.Values
+        The straight-line initialization.
+    q_ik : np.ndarray
+        Shape (n,): the IK solution used as the initial end configuration, rad.
+    init_time_s : float
+        Wall time of validation and IK, s.
+    """
+
+    def __init__(self, request, spec, initial, q_ik, init_time_s):
+        self.request = request
+        self.spec = spec
+        self.initial = initial
+        self.q_ik = q_ik
+        self.init_time_s = init_time_s
+
+
+class Planner:
+    """Singularity-aware GP trajectory planner for one robot.
+
+    Parameters
+    ----------
+    robot : RobotModel
+    config : PlannerConfig, optional
+    obstacles : sequence of Box, Sphere or Cylinder, optional
+        Static obstacles in the base frame.
+    capsules : sequence of LinkCapsule, optional
+        The arm's collision shapes; derived from the URDF when omitted.
+    lambda_max : float, optional
+        The robot's largest manipulability; estimated (once per model, cached) when omitted.
+
+    Notes
+    -----
+    A planner is safe to share between threads: :meth:`plan` serializes on an
+    internal lock (the factors hold pinocchio work buffers).
+    """
+
+    def __init__(self, robot: RobotModel, config: Optional[PlannerConfig] = None, obstacles: Sequence = (),
+                 capsules: Optional[Sequence[LinkCapsule]] = None, lambda_max: Optional[float] = None):
+        if not isinstance(robot, RobotModel):
+            raise InvalidInputError("robot", robot, "must be a RobotModel")
+        self.robot = robot
+        self.config = config if config is not None else PlannerConfig()
+        if not isinstance(self.config, PlannerConfig):
+            raise InvalidInputError("config", config, "must be a PlannerConfig")
+        self.obstacles = tuple(obstacles)
+        self.capsules = tuple(capsules) if capsules is not None else derive_link_capsules(robot)
+        self.manipulability = ManipulabilityModel(robot, kind=self.config.manipulability,
+                                                  lambda_floor=self.config.lambda_floor, lambda_max=lambda_max)
+        self.lambda_max = float(self.manipulability.lambda_max)
+        self.checker = ArmCollisionChecker(robot, self.capsules, self.obstacles) if self.obstacles else None
+        self.builder = FactorBuilder(robot, self.config, self.manipulability, self.checker)
+        self._data = robot.create_data()
+        self._lock = threading.RLock()
+
+    # ------------------------------------------------------------------ variants
+    def with_config(self, config: PlannerConfig) -> "Planner":
+        """A planner with another configuration (shares the robot, shapes and lambda_max)."""
+        lam = self.lambda_max if config.manipulability == self.config.manipulability else None
+        return Planner(self.robot, config, self.obstacles, self.capsules, lambda_max=lam)
+
+    def with_obstacles(self, obstacles: Sequence) -> "Planner":
+        """A planner with another obstacle set."""
+        return Planner(self.robot, self.config, obstacles, self.capsules, lambda_max=self.lambda_max)
+
+    # ------------------------------------------------------------------ planning
+    def prepare(self, request: PlanRequest) -> PreparedProblem:
+        """Validate ``request`` and compute the straight-line initialization.
+
+        Raises
+        ------
+        InvalidInputError
+            Wrong start length, start outside the joint limits.
+        UnreachableGoalError
+            Goal beyond the arm's reach.
+        StartInCollisionError
+            The start configuration penetrates an obstacle.
+        """
+        t0 = time.perf_counter()
+        if not isinstance(request, PlanRequest):
+            raise InvalidInputError("request", request, "must be a PlanRequest")
+        robot = self.robot
+        q0 = request.start_q
+        if q0.size != robot.n_dof:
+            raise InvalidInputError("start_q", q0.tolist(),
+                                    f"expected {robot.n_dof} joint positions for {list(robot.joint_names)}")
+        lim = robot.limits
+        bad = np.flatnonzero((q0 < lim.lower - 1e-9) | (q0 > lim.upper + 1e-9))
+        if bad.size:
+            j = int(bad[0])
+            raise InvalidInputError(
+                "start_q", q0.tolist(),
+                f"joint {robot.joint_names[j]!r} = {q0[j]:.4f} rad is outside its limits "
+                f"[{lim.lower[j]:.4f}, {lim.upper[j]:.4f}]")
+        check_goal_reachable(robot, request.goal_position)
+        if self.checker is not None:
+            clearance, link, obstacle = self.checker.min_clearance(self._data, q0)
+            if clearance < 0.0:
+                raise StartInCollisionError(clearance, link, obstacle)
+        duration = request.duration if request.duration is not None else self.config.duration
+        ik = solve_position_ik(robot, self._data, request.goal_position, q0, goal_rotation=request.goal_rotation)
+        initial = straight_line_values(q0, request.start_qd, ik.q, self.config.n_support, duration)
+        spec = GraphSpec(start_state=request.start_state, goal_position=request.goal_position,
+                         goal_rotation=request.goal_rotation, duration=duration,
+                         use_singularity=request.use_singularity,
+                         sigma_singularity=self.config.sigma_singularity)
+        return PreparedProblem(request, spec, initial, ik.q, time.perf_counter() - t0)
+
+    def plan(self, request: PlanRequest, sample_dt: float = 0.01) -> PlanResult:
+        """Plan a trajectory for ``request``.
+
+        Parameters
+        ----------
+        request : PlanRequest
+        sample_dt : float
+            Period of the returned samples (``result.sampled``), s.
+
+        Returns
+        -------
+        PlanResult
+            Planning failures are reported in ``status``; see :meth:`prepare` for the
+            exceptions raised on invalid input.
+        """
+        sample_dt = _check_dt(sample_dt)
+        with self._lock:
+            problem = self.prepare(request)
+            outcome = solve_batch(self.builder, problem.spec, problem.initial)
+            return self.make_result(problem.spec, outcome, problem.init_time_s, sample_dt,
+                                    method=f"batch-{self.config.solver}")
+
+    def make_result(self, spec: GraphSpec, outcome: SolveOutcome, init_time_s: float, sample_dt: float,
+                    method: str) -> PlanResult:
+        """Turn a solver outcome into a :class:`PlanResult` (status, metrics, samples)."""
+        cfg = self.config
+        states = values_to_states(outcome.values, cfg.n_support)
+        times = np.linspace(0.0, spec.duration, cfg.n_support + 1)
+        if not outcome.finite:
+            states = np.nan_to_num(states, nan=0.0, posinf=0.0, neginf=0.0)
+        trajectory = Trajectory(times=times, states=states, qc=cfg.qc, joint_names=self.robot.joint_names)
+        sampled = self.sample(trajectory, sample_dt)
+        lam = sampled.manipulability
+        goal_error = float(np.linalg.norm(
+            self.robot.tool_position(self._data, trajectory.positions[-1]) - spec.goal_position))
+        min_clearance = self._min_clearance(sampled.positions)
+        mean_lam = float(np.trapezoid(lam, sampled.times) / max(spec.duration, 1e-12)) if lam.size > 1 \
+            else float(lam[0])
+        if not outcome.finite:
+            status, message = PlanStatus.DIVERGED, "the optimizer produced non-finite states"
+        elif min_clearance is not None and min_clearance < 0.0:
+            status = PlanStatus.IN_COLLISION
+            message = f"trajectory penetrates an obstacle: minimum clearance {min_clearance:.4f} m"
+        elif goal_error > cfg.goal_tolerance:
+            status = PlanStatus.GOAL_NOT_REACHED
+            message = f"goal missed by {goal_error:.4f} m (tolerance {cfg.goal_tolerance} m)"
+        elif outcome.hit_iteration_limit:
+            status = PlanStatus.ITERATION_LIMIT
+            message = f"iteration limit {cfg.max_iterations} reached; goal error {goal_error:.2e} m"
+        else:
+            status = PlanStatus.CONVERGED
+            message = f"converged in {outcome.iterations} iterations; goal error {goal_error:.2e} m"
+        return PlanResult(status=status, message=message, trajectory=trajectory, sampled=sampled,
+                          iterations=outcome.iterations, final_error=outcome.final_error,
+                          error_by_factor=outcome.error_by_factor, solve_time_s=outcome.solve_time_s,
+                          init_time_s=init_time_s, goal_error_m=goal_error, min_clearance_m=min_clearance,
+                          lambda_max=self.lambda_max, mean_manipulability=mean_lam,
+                          final_manipulability=float(lam[-1]), min_manipulability=float(lam.min()),
+                          method=method)
+
+    def sample(self, trajectory: Trajectory, dt: float, t_start: Optional[float] = None) -> SampledTrajectory:
+        """Sample ``trajectory`` every ``dt`` s and attach the manipulability of each sample."""
+        sampled = trajectory.sample(_check_dt(dt), t_start=t_start)
+        with self._lock:
+            lam = self.manipulability.values(self._data, sampled.positions)
+        return sampled.with_manipulability(lam)
+
+    def _min_clearance(self, positions: np.ndarray) -> Optional[float]:
+        if self.checker is None or self.checker.n_pairs == 0:
+            return None
+        return float(min(self.checker.min_clearance(self._data, q)[0] for q in positions))
+
+
+def _check_dt(dt) -> float:
+    try:
+        value = float(dt)
+    except (TypeError, ValueError):
+        raise InvalidInputError("sample_dt", dt, "must be a number of seconds") from None
+    if not np.isfinite(value) or value <= 0:
+        raise InvalidInputError("sample_dt", dt, "must be finite and > 0 s")
+    return value
+

@@ -1,0 +1,93 @@
+"""Planner outcomes: a status enum and a result object (never a silent None)."""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Dict, Optional
+
+from .trajectory import SampledTrajectory, Trajectory
+
+__all__ = ["PlanStatus", "PlanResult"]
+
+
+class PlanStatus(str, enum.Enum):
+    """Outcome of a solve. ``CONVERGED`` and ``ITERATION_LIMIT`` (goal reached, no
+    collision, but the error still decreasing) are successes; the rest are failures."""
+
+    CONVERGED = "converged"
+    ITERATION_LIMIT = "iteration_limit"
+    DIVERGED = "diverged"
+    GOAL_NOT_REACHED = "goal_not_reached"
+    IN_COLLISION = "in_collision"
+
+    @property
+    def success(self) -> bool:
+        """True for a usable trajectory."""
+        return self in (PlanStatus.CONVERGED, PlanStatus.ITERATION_LIMIT)
+
+
+@dataclass(frozen=True)
+class PlanResult:
+    """What a plan produced and how.
+
+    Attributes
+    ----------
+    status : PlanStatus
+    message : str
+        Human-readable summary (what failed, with values).
+    trajectory : Trajectory
+        The optimized support states (also returned on failure, for inspection).
+    sampled : SampledTrajectory
+        The trajectory sampled at the requested rate, with manipulability per sample.
+    iterations : int
+        Optimizer iterations over all continuation stages (or iSAM2 updates).
+    final_error : float
+        Total factor-graph error 0.5 * sum ||whitened residual||^2 at the solution.
+    error_by_factor : dict
+        Graph error split by factor type ("gp_prior", "start", "goal", "end_velocity",
+        "singularity", "collision", "limits", "fixed_state").
+    solve_time_s : float
+        Wall time of the optimization, s.
+    init_time_s : float
+        Wall time of validation, IK initialization and graph construction, s.
+    goal_error_m : float
+        Distance of the final tool position from the goal, m.
+    min_clearance_m : float or None
+        Minimum signed distance of the arm to obstacles along the densely sampled
+        trajectory, m; None without obstacles.
+    lambda_max : float
+        The robot's largest manipulability, used to normalize.
+    mean_manipulability, final_manipulability, min_manipulability : float
+        Time-mean, last and minimum manipulability of the sampled trajectory.
+    method : str
+        "batch-<solver>" or "isam2".
+    """
+
+    status: PlanStatus
+    message: str
+    trajectory: Trajectory
+    sampled: SampledTrajectory
+    iterations: int
+    final_error: float
+    error_by_factor: Dict[str, float]
+    solve_time_s: float
+    init_time_s: float
+    goal_error_m: float
+    min_clearance_m: Optional[float]
+    lambda_max: float
+    mean_manipulability: float
+    final_manipulability: float
+    min_manipulability: float
+    method: str = "batch-lm"
+    extras: Dict[str, float] = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        """True when the trajectory is usable (see :class:`PlanStatus`)."""
+        return self.status.success
+
+    @property
+    def total_time_s(self) -> float:
+        """init_time_s + solve_time_s."""
+        return self.init_time_s + self.solve_time_s

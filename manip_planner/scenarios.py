@@ -1,0 +1,80 @@
+"""The paper's UR10 experiments (METHOD.md section 7) as data.
+
+Both scenarios start from a configuration in which the elbow is straight and the
+wrist nearly singular (lambda ~ 2e-7 with the full 6 x 6 Jacobian, lambda_max ~ 0.35),
+so that the straight-line initialization is nearly singular throughout, and reach a
+Cartesian goal position about 1.2 m away. Positions are in the UR10's ``base_link``
+frame (example-robot-data URDF), rad and m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Dict, Tuple
+
+import numpy as np
+
+from .obstacles import Box
+
+__all__ = ["Scenario", "UNCONSTRAINED", "TABLE", "SCENARIOS"]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A named planning problem.
+
+    Attributes
+    ----------
+    name : str
+    start_q : tuple of float
+        Start configuration, rad (UR10 joint order).
+    goal_position : tuple of float
+        Goal of the tool origin in ``base_link``, m.
+    obstacles : tuple
+        Obstacles in ``base_link``.
+    config : dict
+        PlannerConfig overrides of the scenario (the paper's Sigma_S and Q_c).
+    """
+
+    name: str
+    start_q: Tuple[float, ...]
+    goal_position: Tuple[float, ...]
+    obstacles: Tuple = ()
+    config: Dict[str, float] = field(default_factory=dict)
+
+    @property
+    def start(self) -> np.ndarray:
+        """Start configuration as an array, shape (6,), rad."""
+        return np.array(self.start_q, dtype=float)
+
+    @property
+    def goal(self) -> np.ndarray:
+        """Goal position as an array, shape (3,), m."""
+        return np.array(self.goal_position, dtype=float)
+
+
+#: Elbow straight, wrist nearly singular: lambda(start) ~ 1.8e-7.
+UR10_SINGULAR_START = (0.0, -1.2, 0.001, -1.2, 0.001, 0.0)
+#: About 1.27 m from the start's tool position (0.508, 0.256, 1.316).
+UR10_GOAL = (1.035, 0.595, 0.212)
+
+UNCONSTRAINED = Scenario(
+    name="unconstrained",
+    start_q=UR10_SINGULAR_START,
+    goal_position=UR10_GOAL,
+    config={"sigma_singularity": 1e-2, "qc": 1e3},
+)
+
+#: A table top (1.0 x 0.6 x 0.05 m slab on four legs) that the straight-line
+#: initialization passes through.
+TABLE = Scenario(
+    name="table",
+    start_q=UR10_SINGULAR_START,
+    goal_position=UR10_GOAL,
+    obstacles=(
+        Box(center=(0.75, -0.15, 0.85), size=(0.6, 1.0, 0.05), name="table_top"),
+    ),
+    config={"sigma_singularity": 0.1, "qc": 1e3, "sigma_obstacle": float(np.sqrt(1e-3))},
+)
+
+SCENARIOS = {s.name: s for s in (UNCONSTRAINED, TABLE)}
