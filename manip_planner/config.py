@@ -53,8 +53,14 @@ class PlannerConfig:
     singularity_huber : float
         Threshold on h = ln(lambda_max/lambda) above which the singularity cost grows
         linearly instead of quadratically (a Huber kernel at h / sigma_S); 0 disables it.
+        Default 0.3.
         Bounds the pull of states that cannot escape a singularity quickly (next to a
-        nearly singular start) against the velocity limits. Default 0.
+        nearly singular start) against the velocity limits.
+    singularity_skip_intervals : int
+        Singularity factors start at support state k = this value (and its interval):
+        none on the pinned start, none in the first k intervals, whose states sit next to
+        a possibly singular start and cannot escape it faster than the velocity limits
+        allow (METHOD.md section 8). Default 2, at least 1.
     sigma_obstacle : float
         Standard deviation of the collision hinge, m. Default sqrt(1e-3).
     epsilon : float
@@ -65,16 +71,18 @@ class PlannerConfig:
         Standard deviation of the orientation residual, rad (used only with an
         orientation goal). Default 1e-3.
     sigma_start : float
-        Standard deviation of the start prior (rad, rad/s). Default 1e-6.
+        Standard deviation of the start prior (rad, rad/s). Default 1e-4 (tighter makes the
+        linear systems too ill-conditioned for Gauss-Newton and iSAM2).
     sigma_end_velocity : float
         Standard deviation of the end-at-rest prior, rad/s. Default 1e-4.
     sigma_limits : float
         Standard deviation of the joint position and velocity limit hinges (rad, rad/s).
-        Default 1e-3.
+        Default 1e-2.
     joint_limit_margin : float
         Margin kept inside the URDF position limits, rad. Default 0.05.
     velocity_limit_margin : float
-        Fraction of the URDF velocity limit kept free, in [0, 1). Default 0.05.
+        Fraction of the URDF velocity limit kept free, in [0, 1): the hinge starts at
+        (1 - margin) * limit, so that its small violations stay within the limit. Default 0.1.
     velocity_limit_scale : float
         Velocity limit used = scale * URDF limit * (1 - margin). Default 1.0.
     manipulability : str
@@ -85,9 +93,9 @@ class PlannerConfig:
     solver : str
         ``"lm"`` (Levenberg-Marquardt, default), ``"gn"`` (Gauss-Newton) or ``"dogleg"``.
     max_iterations : int
-        Iteration limit per optimization stage. Default 100.
+        Iteration limit per optimization stage. Default 30.
     relative_error_tol : float
-        Relative decrease of the graph error below which a stage has converged. Default 1e-5.
+        Relative decrease of the graph error below which a stage has converged. Default 1e-2.
     goal_tolerance : float
         Goal position error above which a plan fails with ``goal_not_reached``, m. Default 1e-3.
     """
@@ -98,26 +106,27 @@ class PlannerConfig:
     qc: float = 1e3
     sigma_singularity: float = 0.01
     singularity_continuation: Tuple[float, ...] = (1.0, 0.1)
-    singularity_huber: float = 0.0
+    singularity_huber: float = 0.3
+    singularity_skip_intervals: int = 2
     sigma_obstacle: float = math.sqrt(1e-3)
     epsilon: float = 0.05
     sigma_goal: float = 1e-4
     sigma_goal_orientation: float = 1e-3
-    sigma_start: float = 1e-6
+    sigma_start: float = 1e-4
     sigma_end_velocity: float = 1e-4
-    sigma_limits: float = 1e-3
+    sigma_limits: float = 1e-2
     joint_limit_margin: float = 0.05
-    velocity_limit_margin: float = 0.05
+    velocity_limit_margin: float = 0.1
     velocity_limit_scale: float = 1.0
     manipulability: str = "full"
     lambda_floor: float = 1e-6
     solver: str = "lm"
-    max_iterations: int = 100
-    relative_error_tol: float = 1e-5
+    max_iterations: int = 30
+    relative_error_tol: float = 1e-2
     goal_tolerance: float = 1e-3
 
     def __post_init__(self):
-        for name in ("n_support", "n_interp", "max_iterations"):
+        for name in ("n_support", "n_interp", "max_iterations", "singularity_skip_intervals"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
                 if isinstance(value, float) and value.is_integer():
@@ -126,6 +135,9 @@ class PlannerConfig:
                     raise InvalidInputError(name, value, "must be an integer")
         if self.n_support < 1:
             raise InvalidInputError("n_support", self.n_support, "must be >= 1")
+        if not 1 <= self.singularity_skip_intervals <= self.n_support:
+            raise InvalidInputError("singularity_skip_intervals", self.singularity_skip_intervals,
+                                    f"must be in [1, n_support={self.n_support}]")
         if self.n_interp < 0:
             raise InvalidInputError("n_interp", self.n_interp, "must be >= 0")
         if self.max_iterations < 1:

@@ -96,6 +96,6 @@ class UnreachableGoalError(ManipPlannerError):
         self.distance_m = distance_m
         self.reach_m = reach_m
         super().__init__(
-            f"goal={list(map(float, goal))} is {distance_m:.3f} m from the first joint axis, "
+            f"goal={list(map(float, goal))} is {distance_m:.3f} m from the first joint's origin, "
             f"beyond the arm's reach of {reach_m:.3f} m"
         )

@@ -161,13 +161,16 @@ class FactorBuilder:
         return {"distance_fn": partial(checker.signed_distances, data), "distance_only_fn": distance_only,
                 "n_pairs": checker.n_pairs}
 
-    def goal_factor(self, goal_position: np.ndarray, goal_rotation: Optional[np.ndarray], key: int):
+    def goal_factor(self, goal_position: np.ndarray, goal_rotation: Optional[np.ndarray], key: int,
+                    sigma_scale: float = 1.0):
+        """Goal factor on ``key``; ``sigma_scale`` multiplies the configured goal sigmas."""
         cfg = self.config
         if goal_rotation is None:
             return goal_factors.goal_position_factor(key, self.robot, self.robot.create_data(),
-                                                     goal_position, cfg.sigma_goal)
+                                                     goal_position, cfg.sigma_goal * sigma_scale)
         return goal_factors.goal_pose_factor(key, self.robot, self.robot.create_data(), goal_position,
-                                             goal_rotation, cfg.sigma_goal, cfg.sigma_goal_orientation)
+                                             goal_rotation, cfg.sigma_goal * sigma_scale,
+                                             cfg.sigma_goal_orientation * sigma_scale)
 
     def state_prior(self, key: int, state: np.ndarray):
         return linear.state_prior_factor(key, state, self.config.sigma_start)
@@ -194,12 +197,13 @@ class FactorBuilder:
         if spec.use_singularity:
             sigma = spec.sigma_singularity
             huber = cfg.singularity_huber / sigma if cfg.singularity_huber > 0 else None
-            for i in range(1, N + 1):
+            first = max(1, int(cfg.singularity_skip_intervals))
+            for i in range(first, N + 1):
                 tg.add(singularity_factors.singularity_factor(X(i), sigma=sigma, huber_k=huber,
                                                              **self.singularity_costs()),
                        "singularity")
             if interp is not None:
-                for i in range(1, N):
+                for i in range(first, N):
                     tg.add(singularity_factors.interpolated_singularity_factor(
                         X(i), X(i + 1), interp, sigma=sigma, huber_k=huber, **self.singularity_costs()), "singularity")
         self._add_collision(tg, interp)

@@ -21,6 +21,7 @@ import gtsam
 import numpy as np
 
 from .exceptions import InvalidInputError
+from .factors import linear
 from .graph import FactorBuilder, GraphSpec, TrajectoryGraph, X, values_to_states
 from .collision import ArmCollisionChecker
 from .planner import Planner
@@ -29,7 +30,14 @@ from .results import PlanResult
 from .robot_model import check_vector
 from .solver import SolveOutcome, solve_batch
 
-__all__ = ["Replanner"]
+__all__ = ["Replanner", "GOAL_SIGMA_CONTINUATION"]
+
+#: A moved goal enters the graph with its sigma scaled by these factors in turn (one
+#: iSAM2 stage each), so that Gauss-Newton steps never face a residual of hundreds of
+#: sigmas at once.
+GOAL_SIGMA_CONTINUATION = (10.0, 1.0)
+USE_DOGLEG = False
+PROX_SIGMA = 0.01
 
 
 class Replanner:
@@ -77,6 +85,11 @@ class Replanner:
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(1e-3)
         params.relinearizeSkip = 1
+        params.setFactorization("QR")
+        dogleg = gtsam.ISAM2DoglegParams()
+        dogleg.setInitialDelta(0.1)
+        dogleg.setAdaptationMode("SEARCH_EACH_ITERATION")
+        params.setOptimizationParams(dogleg) if USE_DOGLEG else None
         self._isam = gtsam.ISAM2(params)
         self._types: List[str] = []
         self._pending = gtsam.NonlinearFactorGraph()
@@ -86,6 +99,9 @@ class Replanner:
         self._goal_indices: List[int] = []
         self._collision_indices: List[int] = []
         self._removed: set = set()
+        self._goal_changed = False
+        self._prox_indices: List[int] = []
+        self.prox_sigma = PROX_SIGMA
         res = self._isam.update(outcome.graph.graph, outcome.values)
         self._register(res, outcome.graph.types)
 
@@ -121,10 +137,7 @@ class Replanner:
         request = replace(self.request, goal_position=goal, goal_rotation=goal_rotation)
         self.request = request
         self.spec = replace(self.spec, goal_position=request.goal_position, goal_rotation=request.goal_rotation)
-        self._pending_remove.extend(self._goal_indices)
-        self._goal_indices = []
-        self._queue(self._builder.goal_factor(self.spec.goal_position, self.spec.goal_rotation,
-                                              X(self.config.n_support)), "goal")
+        self._goal_changed = True
 
     def fix_state(self, k: int, q, qd=None) -> None:
         """Queue a tight prior pinning support state k to a measured state.
@@ -169,27 +182,23 @@ class Replanner:
             ``method="isam2"``; ``iterations`` counts iSAM2 update steps.
         """
         t0 = time.perf_counter()
-        res = self._isam.update(self._pending, gtsam.Values(), self._pending_remove)
-        self._removed.update(self._pending_remove)
-        self._register(res, self._pending_types)
-        self._pending = gtsam.NonlinearFactorGraph()
-        self._pending_types = []
-        self._pending_remove = []
-        steps = 1
-        while steps < self.max_update_iterations:
-            delta = self._isam.getDelta()
-            largest = max((float(np.max(np.abs(delta.at(key)))) for key in delta.keys()), default=0.0)
-            if largest < self.step_tolerance:
-                break
-            self._isam.update()
-            steps += 1
+        scales = GOAL_SIGMA_CONTINUATION if self._goal_changed else (None,)
+        steps = 0
+        for scale in scales:
+            if scale is not None:
+                self._pending_remove.extend(self._goal_indices)
+                self._goal_indices = []
+                self._queue(self._builder.goal_factor(self.spec.goal_position, self.spec.goal_rotation,
+                                                      X(self.config.n_support), sigma_scale=scale), "goal")
+            steps += self._apply_pending_and_iterate()
+        self._goal_changed = False
         values = self._isam.calculateEstimate()
         elapsed = time.perf_counter() - t0
         finite = bool(np.all(np.isfinite(values_to_states(values, self.config.n_support))))
         tg = self.current_graph()
         final_error = float(tg.graph.error(values)) if finite else float("nan")
         outcome = SolveOutcome(values=values, graph=tg, iterations=steps,
-                               hit_iteration_limit=steps >= self.max_update_iterations,
+                               hit_iteration_limit=steps >= self.max_update_iterations * len(scales),
                                final_error=final_error,
                                error_by_factor=tg.error_by_type(values) if finite else {},
                                finite=finite, solve_time_s=elapsed)
@@ -197,6 +206,33 @@ class Replanner:
         return self.result
 
     # ------------------------------------------------------------------ internals
+    def _apply_pending_and_iterate(self) -> int:
+        """Apply the queued factor changes, then take damped steps until the change is small.
+
+        Each step re-centres weak proximal priors ``x_k ~ N(current x_k, sigma_prox^2)``
+        on the support states (Levenberg-Marquardt damping expressed as factors, since
+        iSAM2 itself only takes Gauss-Newton or Dogleg steps); at a fixed point they
+        are centred on the solution and contribute nothing.
+        """
+        steps = 0
+        while True:
+            estimate = self._isam.calculateEstimate()
+            self._pending_remove.extend(self._prox_indices)
+            self._prox_indices = []
+            for k in range(1, self.config.n_support + 1):
+                self._queue(linear.state_prior_factor(X(k), estimate.atVector(X(k)), self.prox_sigma), "proximal")
+            res = self._isam.update(self._pending, gtsam.Values(), self._pending_remove)
+            self._removed.update(self._pending_remove)
+            self._register(res, self._pending_types)
+            self._pending = gtsam.NonlinearFactorGraph()
+            self._pending_types = []
+            self._pending_remove = []
+            steps += 1
+            delta = self._isam.getDelta()
+            largest = float(np.max(np.abs(delta.vector()))) if delta.size() else 0.0
+            if largest < self.step_tolerance or steps >= self.max_update_iterations:
+                return steps
+
     def _queue(self, factor, kind: str) -> None:
         self._pending.add(factor)
         self._pending_types.append(kind)
@@ -213,6 +249,8 @@ class Replanner:
                 self._fixed_index = index
             elif kind == "collision":
                 self._collision_indices.append(index)
+            elif kind == "proximal":
+                self._prox_indices.append(index)
 
     def _set_obstacles(self, obstacles) -> None:
         planner = self.planner

@@ -338,9 +338,11 @@ class RobotModel:
         pin.updateFramePlacements(model, data)
         pin.computeJointKinematicHessians(model, data)
         Hj = pin.getJointKinematicHessian(model, data, self.tool_joint_id, pin.LOCAL_WORLD_ALIGNED)
-        # pinocchio 4.1 layout: Hj[k, j, r] = d J[r, j] / d q_k (checked against finite
-        # differences in test/test_robot_model.py); reorder to (k, r, j).
-        Hj = np.transpose(Hj, (0, 2, 1))
+        # pinocchio 4.1 reports shape (6, nv, nv) but the memory holds [k, j, r] =
+        # d J[r, j] / d q_k (checked against finite differences in test/test_robot_model.py,
+        # also for chains with nv != 6); reorder to (k, r, j).
+        nv = model.nv
+        Hj = np.transpose(np.asarray(Hj).reshape(nv, nv, 6), (0, 2, 1))
         Jj = pin.getJointJacobian(model, data, self.tool_joint_id, pin.LOCAL_WORLD_ALIGNED)
         r = data.oMf[self.tool_frame_id].translation - data.oMi[self.tool_joint_id].translation
         Jw = Jj[3:]

@@ -17,7 +17,11 @@ import gtsam
 from .config import PlannerConfig
 from .graph import FactorBuilder, GraphSpec, TrajectoryGraph
 
-__all__ = ["SolveOutcome", "optimize", "solve_batch"]
+__all__ = ["SolveOutcome", "optimize", "solve_batch", "ABSOLUTE_ERROR_TOL"]
+
+#: A stage stops when an iteration lowers the graph error (a chi-square, in units of
+#: the noise sigmas) by less than this.
+ABSOLUTE_ERROR_TOL = 1e-3
 
 
 @dataclass(frozen=True)
@@ -58,20 +62,23 @@ def _optimizer(graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values, config:
     if config.solver == "lm":
         params = gtsam.LevenbergMarquardtParams()
         params.setlambdaInitial(1e-2)
+        # The singularity costs make gradients of order 1e4 (sigma_S = 0.01): allow the
+        # damping to grow well past gtsam's default bound of 1e5 before giving up.
+        params.setlambdaUpperBound(1e12)
         params.setMaxIterations(config.max_iterations)
         params.setRelativeErrorTol(config.relative_error_tol)
-        params.setAbsoluteErrorTol(1e-9)
+        params.setAbsoluteErrorTol(ABSOLUTE_ERROR_TOL)
         return gtsam.LevenbergMarquardtOptimizer(graph, initial, params)
     if config.solver == "gn":
         params = gtsam.GaussNewtonParams()
         params.setMaxIterations(config.max_iterations)
         params.setRelativeErrorTol(config.relative_error_tol)
-        params.setAbsoluteErrorTol(1e-9)
+        params.setAbsoluteErrorTol(ABSOLUTE_ERROR_TOL)
         return gtsam.GaussNewtonOptimizer(graph, initial, params)
     params = gtsam.DoglegParams()
     params.setMaxIterations(config.max_iterations)
     params.setRelativeErrorTol(config.relative_error_tol)
-    params.setAbsoluteErrorTol(1e-9)
+    params.setAbsoluteErrorTol(ABSOLUTE_ERROR_TOL)
     return gtsam.DoglegOptimizer(graph, initial, params)
 
 

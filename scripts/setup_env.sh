@@ -2,22 +2,40 @@
 # Idempotent set-up: creates .venv, installs the pinned wheels from PyPI, builds the
 # manip_planner_msgs interfaces into the venv and the ROS packages with colcon.
 # Re-running is cheap: each step is skipped when its inputs have not changed.
+#
+# Usage: bash scripts/setup_env.sh [--colcon-only]
+#   --colcon-only   run only the colcon step (used by the ROS test fixtures; the venv
+#                   must already be set up).
+# Environment: MANIP_PLANNER_VENV (default <repo>/.venv), PYTHON (default python3).
+#
+# The colcon step builds the ament_python package manip_planner into <repo>/build,
+# <repo>/install and <repo>/log with AMENT_PREFIX_PATH=<venv>, giving
+# install/manip_planner/lib/manip_planner/<exe> and the ament index marker: what
+# `ros2 run manip_planner <exe>` looks up (with AMENT_PREFIX_PATH=install/manip_planner:<venv>).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="${MANIP_PLANNER_VENV:-$ROOT/.venv}"
 PY="${PYTHON:-python3}"
+ONLY_COLCON=0
+case "${1:-}" in
+  "") ;;
+  --colcon-only) ONLY_COLCON=1 ;;
+  *) echo "usage: $0 [--colcon-only]" >&2; exit 2 ;;
+esac
 cd "$ROOT"
 
 stamp() { cat "$@" 2>/dev/null | sha256sum | cut -c1-16; }
 
+if [ "$ONLY_COLCON" = 0 ]; then
 if [ ! -x "$VENV/bin/python" ]; then
   echo "[setup] creating $VENV"
   "$PY" -m venv "$VENV"
 fi
-REQ_STAMP="$(stamp requirements.txt requirements-dev.txt)"
+REQ_STAMP="$(stamp requirements.txt requirements-dev.txt requirements-build.txt)"
 if [ "$(cat "$VENV/.req_stamp" 2>/dev/null)" != "$REQ_STAMP" ]; then
   echo "[setup] installing pinned requirements"
-  "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check -r requirements.txt -r requirements-dev.txt
+  "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check \
+    -r requirements.txt -r requirements-dev.txt -r requirements-build.txt
   echo "$REQ_STAMP" > "$VENV/.req_stamp"
 fi
 
@@ -30,5 +48,42 @@ if [ "$(cat "$VENV/.pkg_stamp" 2>/dev/null)" != "$PKG_STAMP" ]; then
   echo "[setup] installing manip_planner (editable) into $VENV"
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
   echo "$PKG_STAMP" > "$VENV/.pkg_stamp"
+fi
+fi
+
+# colcon build of the ament_python package. Only the repo root is a base path: colcon does
+# not descend into a package's folder, so manip_planner_msgs (built above) is not rebuilt.
+# Skipped when the sources, the venv and the installed executables are unchanged.
+colcon_stamp() {
+  {
+    find manip_planner msg_adapters resource config launch -type f \
+      ! -path '*/__pycache__/*' ! -name '*.pyc' 2>/dev/null | LC_ALL=C sort | while read -r f; do
+      printf '%s\n' "$f"; cat "$f"
+    done
+    cat setup.py setup.cfg package.xml
+    echo "$VENV"
+  } | sha256sum | cut -c1-16
+}
+COLCON_STAMP="$(colcon_stamp)"
+COLCON_STAMP_FILE="$ROOT/build/.manip_planner_colcon_stamp"
+if [ "$(cat "$COLCON_STAMP_FILE" 2>/dev/null)" != "$COLCON_STAMP" ] \
+   || [ ! -f install/manip_planner/share/ament_index/resource_index/packages/manip_planner ] \
+   || [ ! -x install/manip_planner/lib/manip_planner/sim_arm ]; then
+  echo "[setup] colcon build of manip_planner into $ROOT/install"
+  if [ ! -x "$VENV/bin/colcon" ]; then
+    echo "[setup] error: $VENV/bin/colcon missing (run scripts/setup_env.sh without --colcon-only)" >&2
+    exit 1
+  fi
+  rm -f "$COLCON_STAMP_FILE"
+  mkdir -p "$ROOT/log"
+  if ! AMENT_PREFIX_PATH="$VENV" PATH="$VENV/bin:$PATH" "$VENV/bin/colcon" --log-base "$ROOT/log" build \
+      --base-paths "$ROOT" --build-base "$ROOT/build" --install-base "$ROOT/install" \
+      --packages-select manip_planner --event-handlers console_cohesion- summary- \
+      > "$ROOT/log/colcon_build.out" 2>&1; then
+    cat "$ROOT/log/colcon_build.out" >&2
+    echo "[setup] error: colcon build failed" >&2
+    exit 1
+  fi
+  echo "$COLCON_STAMP" > "$COLCON_STAMP_FILE"
 fi
 echo "[setup] ready: $VENV"

@@ -1,0 +1,244 @@
+"""``sim_arm``: a kinematic arm that follows ``JointTrajectory`` messages, like mock hardware.
+
+It stands in for a real arm plus ros2_control (mock hardware, ``joint_state_broadcaster``
+and ``joint_trajectory_controller``) in demos and tests:
+
+* publishes ``joint_states`` (``sensor_msgs/JointState``: positions and velocities of the
+  configured joints; ``/joint_states`` in the root namespace) at ``publish_rate``;
+* subscribes to ``trajectory_topic`` (``trajectory_msgs/JointTrajectory``) and follows an
+  accepted trajectory exactly, by cubic Hermite interpolation of the points' positions and
+  velocities (:class:`manip_planner.hermite.HermiteSpline`; piecewise linear when the
+  points carry no velocities). As the controller does, the arm moves from its current
+  state to the first point when that point's ``time_from_start`` is positive, a new
+  trajectory replaces the one being followed, ``header.stamp`` zero starts on receipt
+  and a non-zero stamp starts at that time (a trajectory that already ended is refused);
+* refuses an invalid trajectory with one logged line ``rejected trajectory: <field>=<value>:
+  <reason>`` and keeps its state: unknown, missing or repeated joints, a point with a wrong
+  number of values, NaN or inf, a negative or non-increasing ``time_from_start``, a point
+  outside the URDF's position limits, or speeds above the URDF's velocity limits
+  (waypoint velocities or the interpolated curve, more than :data:`SPEED_TOLERANCE` over);
+* never leaves the position limits (the interpolated curve is clamped).
+
+Parameters (all read-only after start)
+--------------------------------------
+joint_names : string[]
+    Simulated joints; default the UR10's six.
+initial_positions : double[]
+    Start positions, rad, one per joint; default zeros (clamped into the limits).
+publish_rate : double
+    ``joint_states`` rate, Hz, in [1, 1000]; default 100.
+trajectory_topic : string
+    Default ``/joint_trajectory_controller/joint_trajectory``.
+robot_urdf : string
+    URDF path giving the joints' position and velocity limits; default the UR10 of
+    ``example-robot-data``.
+
+Run: ``ros2 run manip_planner sim_arm --ros-args -p initial_positions:="[0.0, -1.57, 1.57,
+-1.57, -1.57, 0.0]"``.
+"""
+
+from __future__ import annotations
+
+import sys
+from typing import List, Optional, Tuple
+
+import numpy as np
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.executors import ExternalShutdownException
+from rclpy.logging import get_logger
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from manip_planner.exceptions import InvalidInputError, ManipPlannerError, UnknownJointError
+from manip_planner.hermite import HermiteSpline
+from manip_planner.robot_model import RobotModel, default_ur10_urdf_path
+from msg_adapters.joint_state import arrays_to_joint_state
+from msg_adapters.trajectory import joint_trajectory_to_arrays
+
+__all__ = ["SimArm", "main", "UR10_JOINTS", "SPEED_TOLERANCE"]
+
+UR10_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
+               "wrist_3_joint")
+#: Relative excess over a velocity limit tolerated in a trajectory (numerical slack).
+SPEED_TOLERANCE = 0.01
+#: Absolute excess over a position limit tolerated at a trajectory point, rad.
+POSITION_TOLERANCE = 1e-6
+DEFAULT_TRAJECTORY_TOPIC = "/joint_trajectory_controller/joint_trajectory"
+
+
+class SimArm(Node):
+    """Kinematic arm node (see the module docstring for topics and parameters).
+
+    Raises
+    ------
+    InvalidInputError, RobotModelError
+        At construction, for invalid parameters (unknown joints, wrong number of
+        initial positions, positions outside the limits, a bad rate or URDF).
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__("sim_arm", **kwargs)
+        ro = dict(read_only=True)
+        names = self.declare_parameter("joint_names", list(UR10_JOINTS), ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING_ARRAY, description="simulated joints", **ro)).value
+        initial = self.declare_parameter("initial_positions", Parameter.Type.DOUBLE_ARRAY, ParameterDescriptor(
+            type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+            description="start positions, rad, one per joint (default zeros)", **ro)).value
+        rate = self.declare_parameter("publish_rate", 100.0, ParameterDescriptor(
+            dynamic_typing=True, description="joint_states rate, Hz, in [1, 1000]", **ro)).value
+        topic = self.declare_parameter("trajectory_topic", DEFAULT_TRAJECTORY_TOPIC, ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING, description="JointTrajectory command topic", **ro)).value
+        try:
+            default_urdf = default_ur10_urdf_path()
+        except ManipPlannerError:
+            default_urdf = ""
+        urdf = self.declare_parameter("robot_urdf", default_urdf, ParameterDescriptor(
+            type=ParameterType.PARAMETER_STRING, description="URDF with the joints' limits", **ro)).value
+
+        self.joint_names: Tuple[str, ...] = tuple(str(n) for n in names)
+        if not self.joint_names or len(set(self.joint_names)) != len(self.joint_names):
+            raise InvalidInputError("joint_names", list(self.joint_names), "need unique joint names")
+        if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 1.0 <= float(rate) <= 1000.0:
+            raise InvalidInputError("publish_rate", rate, "must be a number in [1, 1000] Hz")
+        self.lower, self.upper, self.vmax = _limits(urdf, self.joint_names)
+        n = len(self.joint_names)
+        if initial is None or len(initial) == 0:
+            q0 = np.clip(np.zeros(n), self.lower, self.upper)
+        else:
+            q0 = np.asarray(initial, dtype=float)
+            if q0.size != n or not np.all(np.isfinite(q0)):
+                raise InvalidInputError("initial_positions", list(initial), f"expected {n} finite values (rad)")
+            if np.any(q0 < self.lower) or np.any(q0 > self.upper):
+                raise InvalidInputError("initial_positions", list(initial), "outside the joint position limits")
+        self._q = q0
+        self._qd = np.zeros(n)
+        self._spline: Optional[HermiteSpline] = None
+        self._start_ns = 0
+
+        self._pub = self.create_publisher(JointState, "joint_states", QoSProfile(
+            depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.VOLATILE))
+        self._sub = self.create_subscription(JointTrajectory, topic, self._on_trajectory, QoSProfile(
+            depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.VOLATILE))
+        self._timer = self.create_timer(1.0 / float(rate), self._on_timer)
+        self.get_logger().info(
+            f"sim_arm ready: joints {list(self.joint_names)}, joint_states at {float(rate):g} Hz, "
+            f"following {self._sub.topic_name}")
+
+    # ------------------------------------------------------------------ state
+    def state_at(self, now_ns: int) -> Tuple[np.ndarray, np.ndarray]:
+        """Joint positions (rad) and velocities (rad/s) at ``now_ns`` (ROS time, ns)."""
+        if self._spline is None or now_ns < self._start_ns:  # idle, or holding until a stamped start
+            return self._q.copy(), np.zeros_like(self._q)
+        q, qd = self._spline.evaluate((now_ns - self._start_ns) * 1e-9)
+        clamped = (q < self.lower) | (q > self.upper)
+        q = np.clip(q, self.lower, self.upper)
+        qd = np.where(clamped, 0.0, qd)
+        return q, qd
+
+    def _on_timer(self) -> None:
+        now = self.get_clock().now()
+        q, qd = self.state_at(now.nanoseconds)
+        self._q, self._qd = q, qd
+        if self._spline is not None and (now.nanoseconds - self._start_ns) * 1e-9 >= self._spline.end_time:
+            self._spline = None
+            self._qd = np.zeros_like(q)
+            self.get_logger().info(f"trajectory finished at {np.round(q, 4).tolist()}")
+        self._pub.publish(arrays_to_joint_state(self.joint_names, self._q, self._qd, stamp=now.to_msg()))
+
+    # ------------------------------------------------------------------ commands
+    def _on_trajectory(self, msg: JointTrajectory) -> None:
+        now_ns = self.get_clock().now().nanoseconds
+        try:
+            spline, start_ns = self._accept(msg, now_ns)
+        except InvalidInputError as exc:
+            self.get_logger().error(f"rejected trajectory: {exc}")
+            return
+        replaced = self._spline is not None
+        self._q, self._qd = self.state_at(now_ns)
+        self._spline, self._start_ns = spline, start_ns
+        self.get_logger().info(
+            f"accepted trajectory: {len(msg.points)} points over {spline.end_time:.3f} s"
+            + (" (replaces the current one)" if replaced else ""))
+
+    def _accept(self, msg: JointTrajectory, now_ns: int) -> Tuple[HermiteSpline, int]:
+        """Validate ``msg`` and build the curve to follow (time 0 = trajectory start)."""
+        times, positions, velocities = joint_trajectory_to_arrays(msg, self.joint_names, field="trajectory")
+        stamp_ns = Time.from_msg(msg.header.stamp).nanoseconds
+        start_ns = now_ns if stamp_ns == 0 else stamp_ns
+        if start_ns + times[-1] * 1e9 < now_ns:
+            raise InvalidInputError("trajectory.header.stamp", stamp_ns,
+                                    f"the trajectory ended {(now_ns - start_ns) * 1e-9 - times[-1]:.3f} s ago")
+        for k in range(times.size):
+            low = positions[k] < self.lower - POSITION_TOLERANCE
+            high = positions[k] > self.upper + POSITION_TOLERANCE
+            if np.any(low | high):
+                j = int(np.argmax(low | high))
+                raise InvalidInputError(f"trajectory.points[{k}].positions", positions[k].tolist(),
+                                        f"joint {self.joint_names[j]!r} at {positions[k, j]:.6g} rad is outside "
+                                        f"its limits [{self.lower[j]:.6g}, {self.upper[j]:.6g}]")
+            if velocities is not None:
+                fast = np.abs(velocities[k]) > self.vmax * (1.0 + SPEED_TOLERANCE)
+                if np.any(fast):
+                    j = int(np.argmax(fast))
+                    raise InvalidInputError(f"trajectory.points[{k}].velocities", velocities[k].tolist(),
+                                            f"joint {self.joint_names[j]!r} at {velocities[k, j]:.6g} rad/s "
+                                            f"exceeds its limit {self.vmax[j]:.6g} rad/s")
+        if times[0] > 0.0:
+            q_now, qd_now = self.state_at(now_ns)
+            times = np.concatenate([[0.0], times])
+            positions = np.vstack([q_now, positions])
+            if velocities is not None:
+                velocities = np.vstack([qd_now, velocities])
+        spline = HermiteSpline(times, positions, velocities)
+        peak = spline.max_abs_velocity()
+        fast = peak > self.vmax * (1.0 + SPEED_TOLERANCE)
+        if np.any(fast):
+            j = int(np.argmax(fast))
+            raise InvalidInputError("trajectory.points", f"peak speed {peak[j]:.6g} rad/s of {self.joint_names[j]!r}",
+                                    f"the interpolated motion exceeds the velocity limit {self.vmax[j]:.6g} rad/s")
+        return spline, start_ns
+
+
+def _limits(urdf: str, joint_names) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Position limits (lower, upper, rad) and speed limits (rad/s) of ``joint_names`` from a URDF."""
+    if not urdf:
+        raise InvalidInputError("robot_urdf", urdf, "no URDF given and the default UR10 URDF is not installed")
+    model = RobotModel.from_urdf_file(urdf)
+    known = list(model.joint_names)
+    unknown = [n for n in joint_names if n not in known]
+    if unknown:
+        raise UnknownJointError("joint_names", unknown, f"not joints of {urdf}; its joints: {known}")
+    idx = [known.index(n) for n in joint_names]
+    return (np.array(model.limits.lower)[idx], np.array(model.limits.upper)[idx],
+            np.array(model.limits.velocity)[idx])
+
+
+def main(args: Optional[List[str]] = None) -> int:
+    """Run the node until SIGINT / shutdown; returns the process exit code."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = SimArm()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except ManipPlannerError as exc:
+        get_logger("sim_arm").fatal(f"cannot start: {exc}")
+        code = 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,228 @@
+"""Sampled trajectories <-> ``trajectory_msgs/JointTrajectory``.
+
+:func:`sampled_to_joint_trajectory` turns a planner result into the message that
+ros2_control's ``joint_trajectory_controller`` accepts: every joint named, one point per
+sample with positions and velocities, ``time_from_start`` strictly increasing from 0 at the
+first sample, the final velocity exactly zero and ``header.stamp`` zero ("start now").
+
+:func:`joint_trajectory_to_arrays` reads such a message back into arrays in a chosen
+joint order, validating it as a controller would (used by the simulated arm and by
+replay).
+
+Units: s, rad, rad/s.
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence, Tuple
+
+import numpy as np
+from builtin_interfaces.msg import Duration
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from manip_planner.exceptions import InvalidInputError
+
+__all__ = [
+    "sampled_to_joint_trajectory",
+    "joint_trajectory_to_arrays",
+    "seconds_to_duration",
+    "duration_to_seconds",
+    "DEFAULT_FINAL_VELOCITY_TOL",
+]
+
+#: Largest final speed (rad/s) that :func:`sampled_to_joint_trajectory` rounds to exactly
+#: zero; a trajectory ending faster than this is not "at rest" and is rejected.
+DEFAULT_FINAL_VELOCITY_TOL = 1e-2
+
+
+def seconds_to_duration(t: float) -> Duration:
+    """``builtin_interfaces/Duration`` of ``t`` seconds (>= 0), rounded to the nanosecond.
+
+    Raises
+    ------
+    InvalidInputError
+        For a negative, NaN or infinite ``t``.
+    """
+    t = float(t)
+    if not np.isfinite(t) or t < 0.0:
+        raise InvalidInputError("duration", t, "must be finite and >= 0 s")
+    ns = int(round(t * 1e9))
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def duration_to_seconds(d: Duration) -> float:
+    """Seconds of a ``builtin_interfaces/Duration`` (``sec`` may be negative)."""
+    return float(d.sec) + float(d.nanosec) * 1e-9
+
+
+def sampled_to_joint_trajectory(trajectory, final_velocity_tol: Optional[float] = DEFAULT_FINAL_VELOCITY_TOL,
+                                frame_id: str = "") -> JointTrajectory:
+    """A ``JointTrajectory`` for ``joint_trajectory_controller`` from a sampled trajectory.
+
+    Parameters
+    ----------
+    trajectory : manip_planner.trajectory.SampledTrajectory or duck-typed equivalent
+        Anything with ``times`` (K,) s, ``positions`` (K, n) rad, ``velocities``
+        (K, n) rad/s and ``joint_names`` (n,); other attributes are ignored.
+    final_velocity_tol : float or None
+        The last point's velocities are set to exactly 0; when any of them exceeds this
+        (rad/s) the trajectory does not end at rest and is rejected. ``None``: no check.
+    frame_id : str
+        ``header.frame_id`` (the controller ignores it).
+
+    Returns
+    -------
+    trajectory_msgs.msg.JointTrajectory
+        ``header.stamp`` zero, ``joint_names`` as given, point ``k`` at
+        ``time_from_start = times[k] - times[0]`` with positions and velocities; no
+        accelerations or efforts.
+
+    Raises
+    ------
+    InvalidInputError
+        For missing attributes, shapes that disagree, NaN / inf, times that are not
+        strictly increasing (also after rounding to nanoseconds), empty or repeated joint
+        names, or a final speed above ``final_velocity_tol``.
+    """
+    for attr in ("times", "positions", "velocities", "joint_names"):
+        if not hasattr(trajectory, attr):
+            raise InvalidInputError("trajectory", type(trajectory).__name__, f"has no attribute {attr!r}")
+    times = _array("trajectory.times", trajectory.times, 1)
+    positions = _array("trajectory.positions", trajectory.positions, 2)
+    velocities = _array("trajectory.velocities", trajectory.velocities, 2)
+    names = [str(n) for n in trajectory.joint_names]
+    K = times.size
+    if K < 1:
+        raise InvalidInputError("trajectory.times", times.tolist(), "need at least one sample")
+    if positions.shape[0] != K or positions.shape[1] != len(names):
+        raise InvalidInputError("trajectory.positions", positions.shape,
+                                f"expected shape ({K}, {len(names)}) (samples, joint_names)")
+    if velocities.shape != positions.shape:
+        raise InvalidInputError("trajectory.velocities", velocities.shape, f"expected shape {positions.shape}")
+    if not names:
+        raise InvalidInputError("trajectory.joint_names", names, "no joints")
+    if len(set(names)) != len(names):
+        raise InvalidInputError("trajectory.joint_names", names, "joint names must be unique")
+    rel_ns = np.round((times - times[0]) * 1e9).astype(np.int64)
+    if np.any(np.diff(rel_ns) <= 0):
+        k = int(np.argmax(np.diff(rel_ns) <= 0)) + 1
+        raise InvalidInputError("trajectory.times", times.tolist(),
+                                f"must be strictly increasing by at least 1 ns (sample {k})")
+    final = velocities[-1]
+    if final_velocity_tol is not None and np.max(np.abs(final)) > float(final_velocity_tol):
+        raise InvalidInputError("trajectory.velocities[-1]", final.tolist(),
+                                f"the trajectory does not end at rest (|qd| > {final_velocity_tol} rad/s)")
+    msg = JointTrajectory()
+    msg.header.frame_id = frame_id
+    msg.joint_names = names
+    points = []
+    for k in range(K):
+        point = JointTrajectoryPoint()
+        point.positions = positions[k].tolist()
+        point.velocities = [0.0] * len(names) if k == K - 1 else velocities[k].tolist()
+        ns = int(rel_ns[k])
+        point.time_from_start = Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+        points.append(point)
+    msg.points = points
+    return msg
+
+
+def joint_trajectory_to_arrays(msg: JointTrajectory, joint_names: Optional[Sequence[str]] = None,
+                               field: str = "trajectory"
+                               ) -> Tuple[np.ndarray, np.ndarray, Optional[np.ndarray]]:
+    """Arrays of a ``JointTrajectory``, validated, in the order of ``joint_names``.
+
+    Parameters
+    ----------
+    msg : trajectory_msgs.msg.JointTrajectory
+        The message.
+    joint_names : sequence of str, optional
+        The expected joints, in the order of the returned columns. The message must name
+        exactly these joints, in any order. ``None``: the message's own order.
+    field : str
+        Prefix of :attr:`InvalidInputError.field` in error reports.
+
+    Returns
+    -------
+    times : np.ndarray
+        Shape (K,), ``time_from_start`` of each point, s (>= 0, strictly increasing).
+    positions : np.ndarray
+        Shape (K, n), rad.
+    velocities : np.ndarray or None
+        Shape (K, n), rad/s; ``None`` when no point carries velocities.
+
+    Raises
+    ------
+    InvalidInputError
+        No joints or points, repeated / unknown / missing joint names, a point whose
+        ``positions`` or ``velocities`` length differs from the joint count, velocities on
+        some points only, NaN / inf, negative or non-increasing ``time_from_start``.
+    """
+    names = [str(n) for n in msg.joint_names]
+    if not names:
+        raise InvalidInputError(f"{field}.joint_names", names, "no joints named")
+    if len(set(names)) != len(names):
+        raise InvalidInputError(f"{field}.joint_names", names, "joint names must be unique")
+    if joint_names is None:
+        order = np.arange(len(names))
+        wanted = names
+    else:
+        wanted = [str(n) for n in joint_names]
+        unknown = [n for n in names if n not in wanted]
+        if unknown:
+            raise InvalidInputError(f"{field}.joint_names", names, f"unknown joints {unknown} (expected {wanted})")
+        missing = [n for n in wanted if n not in names]
+        if missing:
+            raise InvalidInputError(f"{field}.joint_names", names, f"missing joints {missing} (expected {wanted})")
+        order = np.array([names.index(n) for n in wanted], dtype=int)
+    n = len(names)
+    K = len(msg.points)
+    if K == 0:
+        raise InvalidInputError(f"{field}.points", [], "no points")
+    times = np.empty(K)
+    positions = np.empty((K, n))
+    velocities = np.empty((K, n))
+    with_velocity = 0
+    for k, point in enumerate(msg.points):
+        if len(point.positions) != n:
+            raise InvalidInputError(f"{field}.points[{k}].positions", list(point.positions),
+                                    f"has {len(point.positions)} entries for {n} joints")
+        if len(point.velocities) not in (0, n):
+            raise InvalidInputError(f"{field}.points[{k}].velocities", list(point.velocities),
+                                    f"has {len(point.velocities)} entries for {n} joints (must be 0 or {n})")
+        times[k] = duration_to_seconds(point.time_from_start)
+        positions[k] = point.positions
+        if len(point.velocities):
+            velocities[k] = point.velocities
+            with_velocity += 1
+    if with_velocity not in (0, K):
+        raise InvalidInputError(f"{field}.points", f"{with_velocity} of {K} points with velocities",
+                                "velocities must be given on every point or on none")
+    for k in range(K):
+        if not np.all(np.isfinite(positions[k])):
+            raise InvalidInputError(f"{field}.points[{k}].positions", positions[k].tolist(), "contains NaN or inf")
+        if with_velocity and not np.all(np.isfinite(velocities[k])):
+            raise InvalidInputError(f"{field}.points[{k}].velocities", velocities[k].tolist(), "contains NaN or inf")
+    if times[0] < 0.0:
+        raise InvalidInputError(f"{field}.points[0].time_from_start", float(times[0]), "must be >= 0 s")
+    steps = np.diff(times)
+    if np.any(steps <= 0.0):
+        k = int(np.argmax(steps <= 0.0)) + 1
+        raise InvalidInputError(f"{field}.points[{k}].time_from_start", float(times[k]),
+                                f"must be strictly greater than the previous point's {float(times[k - 1])} s")
+    positions = positions[:, order]
+    vel = velocities[:, order] if with_velocity else None
+    return times, positions, vel
+
+
+def _array(field: str, value, ndim: int) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise InvalidInputError(field, value, f"not a numeric array ({exc})") from None
+    if arr.ndim != ndim:
+        raise InvalidInputError(field, arr.shape, f"expected a {ndim}-D array")
+    if not np.all(np.isfinite(arr)):
+        raise InvalidInputError(field, value, "contains NaN or inf")
+    return arr
+
