@@ -65,14 +65,14 @@ UNCONSTRAINED = Scenario(
     config={"sigma_singularity": 1e-2, "qc": 1e3},
 )
 
-#: A table top (1.0 x 0.6 x 0.05 m slab on four legs) that the straight-line
-#: initialization passes through.
+#: A 0.6 x 0.6 x 0.05 m table top at 0.5 m height that the straight-line
+#: initialization passes through (its arm shapes penetrate it by up to 0.10 m).
 TABLE = Scenario(
     name="table",
     start_q=UR10_SINGULAR_START,
     goal_position=UR10_GOAL,
     obstacles=(
-        Box(center=(0.75, -0.15, 0.85), size=(0.6, 1.0, 0.05), name="table_top"),
+        Box(center=(0.8, -0.1, 0.5), size=(0.6, 0.6, 0.05), name="table_top"),
     ),
     config={"sigma_singularity": 0.1, "qc": 1e3, "sigma_obstacle": float(np.sqrt(1e-3))},
 )

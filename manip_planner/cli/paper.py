@@ -24,7 +24,10 @@ from .main import EXIT_FAILURE, EXIT_OK
 from .metrics import NEARLY_SINGULAR_FRACTION, TrajectoryMetrics, metrics_of
 from .reactive import ReactiveResult, run_reactive
 
-__all__ = ["run_paper", "plan_scenario", "random_problems"]
+__all__ = ["run_paper", "plan_scenario", "random_problems", "REACTIVE_GAINS"]
+
+#: Null-space gains tried for the reactive baseline; the best one that arrives is plotted.
+REACTIVE_GAINS = (5.0, 20.0, 50.0, 200.0)
 
 
 def plan_scenario(robot: RobotModel, scenario: Scenario, use_singularity: bool, lambda_max: float,
@@ -107,11 +110,21 @@ def run_paper(args) -> int:
                      f"{s.final_lambda / g.final_lambda:.1f}x | | | | | | | |")
     # Reactive baseline at the same arrival time and speed limits.
     sc = SCENARIOS["unconstrained"]
-    reactive: ReactiveResult = run_reactive(robot, sc.start, sc.goal, duration=2.0, lambda_max=lam_max)
-    lines += ["", "### Reactive manipulability-gradient controller (same T = 2 s, same speed limits)", "",
-              f"mean lambda {reactive.mean_manipulability:.4f}, final {reactive.final_manipulability:.4f}, "
-              f"goal error {reactive.goal_error_m:.1e} m, arrived at {_fmt(reactive.arrival_time_s, '.2f')} s, "
-              f"max speed ratio {reactive.max_speed_ratio:.2f}"]
+    lines += ["", "### Reactive manipulability-gradient controller (unconstrained; same T = 2 s, same speed limits)",
+              "", "| null-space gain | mean lambda | final lambda | goal error m | arrival s | max speed / limit |",
+              "|---|---|---|---|---|---|"]
+    reactive: ReactiveResult = None
+    for gain in REACTIVE_GAINS:
+        run = run_reactive(robot, sc.start, sc.goal, duration=2.0, lambda_max=lam_max, null_gain=gain)
+        lines.append(f"| {gain:g} | {run.mean_manipulability:.4f} | {run.final_manipulability:.4f} | "
+                     f"{run.goal_error_m:.1e} | {_fmt(run.arrival_time_s, '.2f')} | {run.max_speed_ratio:.2f} |")
+        if run.arrival_time_s is not None and (reactive is None
+                                                or run.mean_manipulability > reactive.mean_manipulability):
+            reactive = run
+    aware = results["unconstrained"]["singularity-aware"][2]
+    if reactive is not None:
+        lines.append(f"| best reactive vs singularity-aware plan | {reactive.mean_manipulability:.4f} vs "
+                     f"{aware.mean_lambda:.4f} | | | | |")
     # Interpolation sweep.
     sweep = [int(v) for v in args.interp_sweep.split(",") if v.strip()]
     lines += ["", "### Interpolated states per interval (singularity-aware; mean lambda, solve ms)", "",

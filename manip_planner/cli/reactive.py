@@ -3,8 +3,9 @@
 Resolved-rate control of the tool position along a straight Cartesian line that
 arrives at time T, with the manipulability gradient projected into the null space of
 the position task (Yoshikawa's gradient projection; like NEO it maximizes
-manipulability step by step, without a QP), joint speeds scaled into the URDF
-limits. It sees only the present state: no look-ahead.
+manipulability step by step, without a QP). Joint speeds stay within the URDF
+limits: the task velocity has priority, the null-space motion gets the largest
+share that fits. It sees only the present state: no look-ahead.
 """
 
 from __future__ import annotations
@@ -54,6 +55,17 @@ class ReactiveResult:
     max_speed_ratio: float
 
 
+def _null_share(qd_task: np.ndarray, qd_null: np.ndarray, vlim: np.ndarray) -> float:
+    """Largest a in [0, 1] with |qd_task + a qd_null| <= vlim element-wise (qd_task within vlim)."""
+    a = 1.0
+    for t, d, v in zip(qd_task, qd_null, vlim):
+        if d > 1e-12:
+            a = min(a, (v - t) / d)
+        elif d < -1e-12:
+            a = min(a, (-v - t) / d)
+    return max(a, 0.0)
+
+
 def run_reactive(robot: RobotModel, q0: np.ndarray, goal: np.ndarray, duration: float, lambda_max: float,
                  dt: float = 0.01, position_gain: float = 5.0, null_gain: float = 20.0,
                  damping: float = 1e-3, extra_time: float = 1.0) -> ReactiveResult:
@@ -90,10 +102,14 @@ def run_reactive(robot: RobotModel, q0: np.ndarray, goal: np.ndarray, duration: 
         h, dh = manip.cost_and_gradient(data, q)
         value = manip.value(data, q)
         grad = -value * dh / lambda_max                           # d(lambda/lambda_max)/dq
-        qd = Jpinv @ (v_des + position_gain * (p_des - p)) + (np.eye(n) - Jpinv @ Jv) @ (null_gain * grad)
-        ratio = np.max(np.abs(qd) / vlim)
-        if ratio > 1.0:
-            qd /= ratio
+        qd_task = Jpinv @ (v_des + position_gain * (p_des - p))
+        Jexact = np.linalg.pinv(Jv, rcond=1e-6)
+        qd_null = (np.eye(n) - Jexact @ Jv) @ (null_gain * grad)     # exact null space of the task
+        ratio = np.max(np.abs(qd_task) / vlim)
+        if ratio > 1.0:                       # the task alone saturates: scale it, no null motion
+            qd = qd_task / ratio
+        else:                                 # largest share of the null motion within the limits
+            qd = qd_task + _null_share(qd_task, qd_null, vlim) * qd_null
         times.append(t)
         Q.append(q.copy())
         QD.append(qd.copy())

@@ -1,0 +1,87 @@
+"""The ``manip-plan plan`` contract: one JSON object, exit codes 0 / 1 / 2."""
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from manip_planner.cli.main import main
+from manip_planner.scenarios import TABLE, UNCONSTRAINED
+
+START = ",".join(str(v) for v in UNCONSTRAINED.start)
+GOAL = ",".join(str(v) for v in UNCONSTRAINED.goal)
+KEYS = {"status", "message", "joint_names", "times", "positions", "velocities", "manipulability",
+        "lambda_max", "goal_error_m", "min_clearance_m", "iterations", "solve_time_s"}
+
+
+def run(capsys, *args):
+    code = main(["plan", *args, "--json"])
+    out = capsys.readouterr().out.strip().splitlines()
+    assert len(out) == 1, out
+    return code, json.loads(out[0])
+
+
+def test_plain_plan_json(capsys):
+    code, obj = run(capsys, "--start", START, "--goal", GOAL, "--no-singularity", "--sample-dt", "0.05")
+    assert code == 0 and obj["status"] == "ok"
+    assert KEYS <= set(obj)
+    assert obj["joint_names"][0] == "shoulder_pan_joint"
+    n = len(obj["times"])
+    assert n == 41 and len(obj["positions"]) == n and len(obj["velocities"][0]) == 6
+    assert len(obj["manipulability"]) == n
+    assert obj["min_clearance_m"] is None and obj["goal_error_m"] <= 1e-3
+
+
+def test_obstacle_and_settings(capsys):
+    code, obj = run(capsys, "--start", START, "--goal", GOAL, "--obstacle", "box:0,-1.0,0.5,0.2,0.2,0.2",
+                    "--obstacle", "sphere:-0.8,0,0.5,0.1", "--support", "10", "--interp", "2", "--duration", "2.0")
+    assert code == 0, obj["message"]
+    assert obj["min_clearance_m"] > 0.05
+
+
+def test_table_through_cli(capsys, tmp_path):
+    cfg = tmp_path / "table.yaml"
+    cfg.write_text(f"sigma_singularity: {TABLE.config['sigma_singularity']}\n")
+    box = "box:" + ",".join(str(v) for v in (*TABLE.obstacles[0].center, *TABLE.obstacles[0].size))
+    code, obj = run(capsys, "--start", START, "--goal", GOAL, "--obstacle", box, "--config", str(cfg))
+    assert code == 0, obj["message"]
+    assert obj["min_clearance_m"] >= 0.0
+
+
+def test_config_file(capsys, tmp_path):
+    cfg = tmp_path / "planner.yaml"
+    cfg.write_text("planner_node:\n  ros__parameters:\n    n_support: 8\n    duration: 2.5\n    base_frame: base_link\n")
+    code, obj = run(capsys, "--start", START, "--goal", GOAL, "--config", str(cfg), "--no-singularity")
+    assert code == 0 and obj["times"][-1] == pytest.approx(2.5)
+
+
+@pytest.mark.parametrize("args, field", [
+    (["--start", "a,b,c,d,e,f", "--goal", GOAL], "--start"),
+    (["--start", "0,0,0", "--goal", GOAL], "--start"),
+    (["--start", START, "--goal", "1,2"], "goal_position"),
+    (["--start", START, "--goal", "nan,0,0.5"], "goal_position"),
+    (["--start", START, "--goal", GOAL, "--obstacle", "box:1,2,3"], "box"),
+    (["--start", START, "--goal", GOAL, "--obstacle", "cone:1,2,3,4"], "obstacle"),
+    (["--start", START, "--goal", GOAL, "--robot", "/nonexistent.urdf"], "--robot"),
+    (["--start", START, "--goal", GOAL, "--tool", "no_such_frame"], "tool_frame"),
+    (["--start", START, "--goal", GOAL, "--support", "0"], "n_support"),
+    (["--start", START], "--goal"),
+])
+def test_invalid_input_exit_2(capsys, args, field):
+    code, obj = run(capsys, *args)
+    assert code == 2 and obj["status"] == "invalid_input"
+    assert field in obj["message"]
+
+
+def test_unreachable_goal_exit_1(capsys):
+    code, obj = run(capsys, "--start", START, "--goal", "4,0,0.5")
+    assert code == 1 and obj["status"] == "goal_unreachable"
+
+
+def test_console_script_runs():
+    proc = subprocess.run([sys.executable, "-m", "manip_planner.cli.main", "plan", "--start", START, "--goal", GOAL,
+                           "--no-singularity", "--json"], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["status"] == "ok"
+    assert "Traceback" not in proc.stderr
