@@ -14,7 +14,7 @@ from .exceptions import InvalidInputError
 
 __all__ = ["PlannerConfig", "SOLVERS"]
 
-SOLVERS = ("lm", "gn", "dogleg")
+SOLVERS = ("lm", "gn", "dogleg", "gtsam_lm")
 MANIPULABILITY_KINDS = ("full", "translation")
 
 
@@ -49,7 +49,9 @@ class PlannerConfig:
         (dimensionless). Default 0.01 (Sigma_S = 1e-4).
     singularity_continuation : tuple of float
         sigma_S values solved in turn, each stage warm-started from the last, ending
-        with ``sigma_singularity``. Default (1.0, 0.1).
+        with ``sigma_singularity``. Default (1.0, 0.1). With ``solver="lm"`` the stages
+        before the last are a short warm-up (see :mod:`manip_planner.solver`); ``()``
+        solves the final stage directly.
     singularity_huber : float
         Threshold on h = ln(lambda_max/lambda) above which the singularity cost grows
         linearly instead of quadratically (a Huber kernel at h / sigma_S); 0 disables it.
@@ -71,8 +73,8 @@ class PlannerConfig:
         Standard deviation of the orientation residual, rad (used only with an
         orientation goal). Default 1e-3.
     sigma_start : float
-        Standard deviation of the start prior (rad, rad/s). Default 1e-4 (tighter makes the
-        linear systems too ill-conditioned for Gauss-Newton and iSAM2).
+        Standard deviation of the start prior and of a pinned measured state (rad, rad/s).
+        Default 1e-6: the start is kept to about 1e-7 rad.
     sigma_end_velocity : float
         Standard deviation of the end-at-rest prior, rad/s. Default 1e-4.
     sigma_limits : float
@@ -91,9 +93,12 @@ class PlannerConfig:
         Floor lambda_f of the smooth clamp lambda_eff = sqrt(lambda^2 + lambda_f^2) that
         keeps the singularity cost finite at an exact singularity. Default 1e-6.
     solver : str
-        ``"lm"`` (Levenberg-Marquardt, default), ``"gn"`` (Gauss-Newton) or ``"dogleg"``.
+        ``"lm"`` (the trajectory Levenberg-Marquardt of :mod:`manip_planner.chain_lm`, default),
+        ``"gn"`` (gtsam Gauss-Newton), ``"dogleg"`` (gtsam Dogleg) or ``"gtsam_lm"`` (gtsam
+        Levenberg-Marquardt).
     max_iterations : int
-        Iteration limit per optimization stage. Default 30.
+        Iteration limit per optimization stage (the final one; earlier continuation
+        stages stop sooner, see :mod:`manip_planner.solver`). Default 30.
     relative_error_tol : float
         Relative decrease of the graph error below which a stage has converged. Default 1e-2.
     goal_tolerance : float
@@ -112,7 +117,7 @@ class PlannerConfig:
     epsilon: float = 0.05
     sigma_goal: float = 1e-4
     sigma_goal_orientation: float = 1e-3
-    sigma_start: float = 1e-4
+    sigma_start: float = 1e-6
     sigma_end_velocity: float = 1e-4
     sigma_limits: float = 1e-2
     joint_limit_margin: float = 0.05

@@ -19,13 +19,14 @@ Factor placement (the remedies of METHOD.md section 8 are applied here):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 from typing import Dict, List, Optional
 
 import gtsam
 import numpy as np
 
+from .chain_lm import LinearHinge
 from .collision import ArmCollisionChecker
 from .config import PlannerConfig
 from .factors import collision as collision_factors
@@ -88,17 +89,28 @@ class TrajectoryGraph:
         ``types[i]`` is the factor type of ``graph.at(i)``.
     goal_indices : list of int
         Indices of the goal factor(s) in ``graph``.
+    hinges : list of LinearHinge
+        The joint-limit factors as linear hinge rows (their ``index`` in ``graph``),
+        which the batch solver evaluates exactly (:mod:`manip_planner.chain_lm`).
     """
 
     graph: gtsam.NonlinearFactorGraph = field(default_factory=gtsam.NonlinearFactorGraph)
     types: List[FactorType] = field(default_factory=list)
     goal_indices: List[int] = field(default_factory=list)
+    hinges: List[LinearHinge] = field(default_factory=list)
 
-    def add(self, factor, kind: FactorType) -> int:
-        """Append ``factor`` of type ``kind``; returns its index."""
+    def add(self, factor, kind: FactorType, hinge: Optional[LinearHinge] = None) -> int:
+        """Append ``factor`` of type ``kind``; returns its index.
+
+        ``hinge`` describes the factor as linear hinge rows (its ``index`` is replaced
+        by the factor's index here).
+        """
         self.graph.add(factor)
         self.types.append(kind)
-        return len(self.types) - 1
+        index = len(self.types) - 1
+        if hinge is not None:
+            self.hinges.append(replace(hinge, index=index))
+        return index
 
     def error_by_type(self, values: gtsam.Values) -> Dict[str, float]:
         """Graph error 0.5 * ||whitened residual||^2 summed per factor type."""
@@ -149,6 +161,14 @@ class FactorBuilder:
         return {"cost_fn": partial(self.manipulability.cost_and_gradient, data),
                 "cost_only_fn": partial(self.manipulability.cost, data)}
 
+    def batch_singularity_costs(self) -> dict:
+        """Keyword arguments ``batch_cost_fn`` (Q -> (h, dh/dQ)) and ``batch_cost_only_fn``
+        (Q -> h) of an interpolated singularity factor, bound to a fresh work buffer."""
+        data = self.robot.create_data()
+        return {"cost_fn": None,
+                "batch_cost_fn": partial(self.manipulability.costs_and_gradients, data),
+                "batch_cost_only_fn": partial(self.manipulability.costs, data)}
+
     def distance_fns(self) -> dict:
         """Keyword arguments ``distance_fn`` (q -> (d, dd/dq)), ``distance_only_fn`` (q -> d) and
         ``n_pairs`` of a collision factor, bound to a fresh work buffer."""
@@ -172,6 +192,32 @@ class FactorBuilder:
                                              goal_rotation, cfg.sigma_goal * sigma_scale,
                                              cfg.sigma_goal_orientation * sigma_scale)
 
+    def limit_hinge(self, first: int, interp: Optional[GPInterpolator], second: bool = False) -> LinearHinge:
+        """The hinge rows of a limit factor (see :class:`~manip_planner.chain_lm.LinearHinge`).
+
+        Parameters
+        ----------
+        first : int
+            Support index t of the interval (t, t+1) the rows are expressed on.
+        interp : GPInterpolator or None
+            Interpolated states of the interval; None for the support state itself,
+            ``x_{t+1}`` when ``second`` else ``x_t``.
+        """
+        D = 2 * self.n
+        lo = np.concatenate([self.q_lower, -self.v_max])
+        hi = np.concatenate([self.q_upper, self.v_max])
+        if interp is None:
+            eye, zero = np.eye(D), np.zeros((D, D))
+            A_first, A_second = (zero, eye) if second else (eye, zero)
+            reps = 1
+        else:
+            A_first = interp.Lambdas.reshape(-1, D)
+            A_second = interp.Psis.reshape(-1, D)
+            reps = interp.n_interp
+        inv_sigma = np.full(D * reps, 1.0 / self.config.sigma_limits)
+        return LinearHinge(index=-1, first=int(first), A_first=A_first, A_second=A_second,
+                           lower=np.tile(lo, reps), upper=np.tile(hi, reps), inv_sigma=inv_sigma)
+
     def state_prior(self, key: int, state: np.ndarray):
         return linear.state_prior_factor(key, state, self.config.sigma_start)
 
@@ -189,25 +235,53 @@ class FactorBuilder:
         tg.add(linear.end_velocity_factor(X(N), n, cfg.sigma_end_velocity), "end_velocity")
         for i in range(1, N + 1):
             tg.add(limit_factors.limit_factor(X(i), self.q_lower, self.q_upper, self.v_max, cfg.sigma_limits),
-                   "limits")
+                   "limits", self.limit_hinge(i - 1, None, second=True))
         if interp is not None:
             for i in range(N):
                 tg.add(limit_factors.interpolated_limit_factor(X(i), X(i + 1), interp, self.q_lower, self.q_upper,
-                                                               self.v_max, cfg.sigma_limits), "limits")
+                                                               self.v_max, cfg.sigma_limits), "limits",
+                       self.limit_hinge(i, interp))
         if spec.use_singularity:
-            sigma = spec.sigma_singularity
-            huber = cfg.singularity_huber / sigma if cfg.singularity_huber > 0 else None
-            first = max(1, int(cfg.singularity_skip_intervals))
-            for i in range(first, N + 1):
-                tg.add(singularity_factors.singularity_factor(X(i), sigma=sigma, huber_k=huber,
-                                                             **self.singularity_costs()),
-                       "singularity")
-            if interp is not None:
-                for i in range(first, N):
-                    tg.add(singularity_factors.interpolated_singularity_factor(
-                        X(i), X(i + 1), interp, sigma=sigma, huber_k=huber, **self.singularity_costs()), "singularity")
+            self._add_singularity(tg, spec.sigma_singularity, interp)
         self._add_collision(tg, interp)
         return tg
+
+    def with_sigma_singularity(self, tg: TrajectoryGraph, spec: GraphSpec) -> TrajectoryGraph:
+        """``build(spec)`` for a graph ``tg`` built from a spec that differs only in sigma_S.
+
+        Shares every other factor of ``tg`` (a continuation stage rebuilds only its
+        singularity factors); the factor order, and so ``hinges`` and
+        ``goal_indices``, may differ from ``build``'s.
+        """
+        cfg = self.config
+        interp = GPInterpolator(spec.duration / cfg.n_support, cfg.qc, self.n, cfg.n_interp) \
+            if cfg.n_interp > 0 else None
+        hinge_of = {h.index: h for h in tg.hinges}
+        out = TrajectoryGraph()
+        for i, kind in enumerate(tg.types):
+            if kind == "singularity":
+                continue
+            index = out.add(tg.graph.at(i), kind, hinge_of.get(i))
+            if i in tg.goal_indices:
+                out.goal_indices.append(index)
+        if spec.use_singularity:
+            self._add_singularity(out, spec.sigma_singularity, interp)
+        return out
+
+    def _add_singularity(self, tg: TrajectoryGraph, sigma: float, interp: Optional[GPInterpolator]) -> None:
+        cfg = self.config
+        N = cfg.n_support
+        huber = cfg.singularity_huber / sigma if cfg.singularity_huber > 0 else None
+        first = max(1, int(cfg.singularity_skip_intervals))
+        for i in range(first, N + 1):
+            tg.add(singularity_factors.singularity_factor(X(i), sigma=sigma, huber_k=huber,
+                                                         **self.singularity_costs()),
+                   "singularity")
+        if interp is not None:
+            for i in range(first, N):
+                tg.add(singularity_factors.interpolated_singularity_factor(
+                    X(i), X(i + 1), interp, sigma=sigma, huber_k=huber, **self.batch_singularity_costs()),
+                    "singularity")
 
     def build_collision(self, spec: GraphSpec) -> TrajectoryGraph:
         """Only the collision factors of ``spec`` (empty without obstacles)."""

@@ -67,6 +67,7 @@ import pinocchio as pin
 
 from .exceptions import InvalidInputError
 from .robot_model import RobotModel
+from .spatial_jacobian import log_det_gradients, spatial_jacobians, strict_ancestor_mask
 
 __all__ = ["yoshikawa", "ManipulabilityModel", "estimate_lambda_max", "clear_lambda_max_cache", "KINDS"]
 
@@ -203,6 +204,8 @@ class ManipulabilityModel:
             self.lambda_max = _positive("lambda_max", lambda_max)
             self.lambda_max_configuration = None
         self._log_lambda_max = math.log(self.lambda_max)
+        # Batched methods: Lie-bracket gradient (square J, fixed-axis joints) or a loop.
+        self._ancestors = strict_ancestor_mask(robot) if self._square else None
 
     # ------------------------------------------------------------------ core
     def _check(self, q) -> np.ndarray:
@@ -382,6 +385,59 @@ class ManipulabilityModel:
         if h <= 0.0:
             return 0.0, np.zeros(self._n)
         return h, half_dphi * (-1.0 / denom)
+
+    # ------------------------------------------------------------------ batched
+    def _check_batch(self, Q) -> np.ndarray:
+        try:
+            Q = np.asarray(Q, dtype=float)
+        except (TypeError, ValueError):
+            raise InvalidInputError("Q", Q, "not a numeric array") from None
+        if Q.ndim != 2 or Q.shape[1] != self._n or not math.isfinite(float(np.sum(Q * Q))):
+            raise InvalidInputError("Q", Q, f"must be a finite array of shape (K, {self._n})")
+        return Q
+
+    def costs(self, data: pin.Data, Q) -> np.ndarray:
+        """:meth:`cost` at every row of ``Q`` (shape (K, n), rad); returns shape (K,).
+
+        Raises :class:`InvalidInputError` when ``Q`` is not a finite (K, n) array.
+        """
+        Q = self._check_batch(Q)
+        if self._ancestors is None:
+            return np.array([self.cost(data, q) for q in Q])
+        det = np.linalg.det(spatial_jacobians(self.robot, data, Q))
+        return np.maximum(self._log_lambda_max - 0.5 * np.log(det * det + self._lf2), 0.0)
+
+    def costs_and_gradients(self, data: pin.Data, Q) -> Tuple[np.ndarray, np.ndarray]:
+        """:meth:`cost_and_gradient` at every row of ``Q`` (shape (K, n), rad), vectorized.
+
+        Returns ``h`` (K,) and ``dh/dq`` (K, n), 1/rad. A square Jacobian's gradient of
+        ``ln|det J|`` comes from Lie brackets (:mod:`manip_planner.spatial_jacobian`)
+        for all rows at once; rows too ill-conditioned for the inverse (module notes)
+        and non-square Jacobians use :meth:`cost_and_gradient`. Raises
+        :class:`InvalidInputError` when ``Q`` is not a finite (K, n) array.
+        """
+        Q = self._check_batch(Q)
+        K, n = Q.shape
+        h, G = np.empty(K), np.zeros((K, n))
+        if self._ancestors is None:
+            for k in range(K):
+                h[k], G[k] = self.cost_and_gradient(data, Q[k])
+            return h, G
+        J = spatial_jacobians(self.robot, data, Q)
+        det = np.linalg.det(J)
+        phi = det * det
+        good = (J * J).sum(axis=(1, 2)) ** 3 < _INVERSE_COND_MAX * np.abs(det)
+        denom = phi + self._lf2
+        h[:] = self._log_lambda_max - 0.5 * np.log(denom)
+        if good.any():
+            Jg = J if good.all() else J[good]
+            G[good] = log_det_gradients(Jg, self._ancestors) * (-phi[good] / denom[good])[:, None]
+        for k in np.flatnonzero(~good):
+            h[k], G[k] = self.cost_and_gradient(data, Q[k])
+        inactive = h <= 0.0
+        h[inactive] = 0.0
+        G[inactive] = 0.0
+        return h, G
 
     def log_lambda_and_gradient(self, data: pin.Data, q: np.ndarray) -> Tuple[float, np.ndarray]:
         """``ln(lambda_eff)`` and its gradient, shape (n,), 1/rad, without the one-sided clamp.

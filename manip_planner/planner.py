@@ -25,6 +25,7 @@ from .config import PlannerConfig
 from .exceptions import InvalidInputError, StartInCollisionError
 from .graph import FactorBuilder, GraphSpec, straight_line_values, values_to_states
 from .ik import check_goal_reachable, solve_position_ik
+from .initialization import manipulability_ascent
 from .manipulability import ManipulabilityModel
 from .problem import PlanRequest
 from .results import PlanResult, PlanStatus
@@ -45,7 +46,9 @@ class PreparedProblem:
     initial : gtsam.Values
         The straight-line initialization.
     q_ik : np.ndarray
-        Shape (n,): the IK solution used as the initial end configuration, rad.
+        Shape (n,): the IK solution used as the initial end configuration, rad (for
+        singularity-aware requests with a position goal, moved towards higher
+        manipulability by :func:`~manip_planner.initialization.manipulability_ascent`).
     init_time_s : float
         Wall time of validation and IK, s.
     """
@@ -142,12 +145,16 @@ class Planner:
                 raise StartInCollisionError(clearance, link, obstacle)
         duration = request.duration if request.duration is not None else self.config.duration
         ik = solve_position_ik(robot, self._data, request.goal_position, q0, goal_rotation=request.goal_rotation)
-        initial = straight_line_values(q0, request.start_qd, ik.q, self.config.n_support, duration)
+        q_end = ik.q
+        if request.use_singularity and request.goal_rotation is None and ik.converged:
+            # the most manipulable IK solution nearby (fewer optimizer iterations)
+            q_end = manipulability_ascent(self.manipulability, self._data, request.goal_position, ik.q)
+        initial = straight_line_values(q0, request.start_qd, q_end, self.config.n_support, duration)
         spec = GraphSpec(start_state=request.start_state, goal_position=request.goal_position,
                          goal_rotation=request.goal_rotation, duration=duration,
                          use_singularity=request.use_singularity,
                          sigma_singularity=self.config.sigma_singularity)
-        return PreparedProblem(request, spec, initial, ik.q, time.perf_counter() - t0)
+        return PreparedProblem(request, spec, initial, q_end, time.perf_counter() - t0)
 
     def plan(self, request: PlanRequest, sample_dt: float = 0.01) -> PlanResult:
         """Plan a trajectory for ``request``.
@@ -188,7 +195,8 @@ class Planner:
         mean_lam = float(np.trapezoid(lam, sampled.times) / max(spec.duration, 1e-12)) if lam.size > 1 \
             else float(lam[0])
         if not outcome.finite:
-            status, message = PlanStatus.DIVERGED, "the optimizer produced non-finite states"
+            status = PlanStatus.DIVERGED
+            message = f"the optimizer diverged: {getattr(outcome, 'failure', '') or 'non-finite states'}"
         elif min_clearance is not None and min_clearance < 0.0:
             status = PlanStatus.IN_COLLISION
             message = f"trajectory penetrates an obstacle: minimum clearance {min_clearance:.4f} m"

@@ -14,6 +14,14 @@ binds the robot model, its work buffer and ``lambda_max`` (e.g. with
   and with a list for ``linearize()``; without ``cost_only_fn`` the gradient is
   computed and discarded in the first case.
 
+The interpolated factor also accepts batched callables, which evaluate all its
+interpolated configurations in one call (e.g.
+:meth:`ManipulabilityModel.costs_and_gradients`, about three times faster than a loop):
+
+* ``batch_cost_fn(Q) -> (h, dh_dq)``: ``Q`` shape (K, n), ``h`` shape (K,), ``dh_dq``
+  shape (K, n);
+* ``batch_cost_only_fn(Q) -> h`` (optional).
+
 The callables must not keep references to the ``q`` they receive beyond the call.
 """
 
@@ -32,6 +40,8 @@ __all__ = ["singularity_factor", "interpolated_singularity_factor"]
 
 CostFn = Callable[[np.ndarray], Tuple[float, np.ndarray]]
 CostOnlyFn = Callable[[np.ndarray], float]
+BatchCostFn = Callable[[np.ndarray], Tuple[np.ndarray, np.ndarray]]
+BatchCostOnlyFn = Callable[[np.ndarray], np.ndarray]
 
 
 def _support_error(key: int, cost_fn: CostFn, cost_only_fn: Optional[CostOnlyFn],
@@ -104,15 +114,20 @@ def singularity_factor(key: int, cost_fn: CostFn, sigma: float,
                               partial(_support_error, key, cost_fn, cost_only_fn))
 
 
-def _interpolated_error(key_i: int, key_j: int, interpolator: GPInterpolator, cost_fn: CostFn,
-                        cost_only_fn: Optional[CostOnlyFn],
+def _interpolated_error(key_i: int, key_j: int, interpolator: GPInterpolator, cost_fn: Optional[CostFn],
+                        cost_only_fn: Optional[CostOnlyFn], batch_cost_fn: Optional[BatchCostFn],
+                        batch_cost_only_fn: Optional[BatchCostOnlyFn],
                         this: gtsam.CustomFactor, values: gtsam.Values, H) -> np.ndarray:
     x_i = values.atVector(key_i)
     x_j = values.atVector(key_j)
     Q = interpolator.interpolate_positions(x_i, x_j)
     m = Q.shape[0]
-    e = np.empty(m)
     if H is None:
+        if batch_cost_only_fn is not None:
+            return np.asarray(batch_cost_only_fn(Q), dtype=float)
+        if batch_cost_fn is not None:
+            return np.asarray(batch_cost_fn(Q)[0], dtype=float)
+        e = np.empty(m)
         if cost_only_fn is not None:
             for k in range(m):
                 e[k] = cost_only_fn(Q[k])
@@ -120,9 +135,14 @@ def _interpolated_error(key_i: int, key_j: int, interpolator: GPInterpolator, co
             for k in range(m):
                 e[k] = cost_fn(Q[k])[0]
         return e
-    G = np.empty((m, interpolator.n))
-    for k in range(m):
-        e[k], G[k] = cost_fn(Q[k])
+    if batch_cost_fn is not None:
+        e, G = batch_cost_fn(Q)
+        e = np.asarray(e, dtype=float)
+    else:
+        e = np.empty(m)
+        G = np.empty((m, interpolator.n))
+        for k in range(m):
+            e[k], G[k] = cost_fn(Q[k])
     # de_k/dx_i = dh/dq(q_k) d q_k/dx_i = G[k] Lambda_q[k]; likewise with Psi for x_j.
     H[0] = np.matmul(G[:, None, :], interpolator.Lambdas_q)[:, 0, :]
     H[1] = np.matmul(G[:, None, :], interpolator.Psis_q)[:, 0, :]
@@ -130,9 +150,11 @@ def _interpolated_error(key_i: int, key_j: int, interpolator: GPInterpolator, co
 
 
 def interpolated_singularity_factor(key_i: int, key_j: int, interpolator: GPInterpolator,
-                                    cost_fn: CostFn, sigma: float,
+                                    cost_fn: Optional[CostFn], sigma: float,
                                     cost_only_fn: Optional[CostOnlyFn] = None,
-                                    huber_k: Optional[float] = None) -> gtsam.CustomFactor:
+                                    huber_k: Optional[float] = None,
+                                    batch_cost_fn: Optional[BatchCostFn] = None,
+                                    batch_cost_only_fn: Optional[BatchCostOnlyFn] = None) -> gtsam.CustomFactor:
     r"""Singularity cost at the GP-interpolated states of one interval (METHOD.md sections 2, 4).
 
     Residual ``e_k = h(q(tau_k))`` for every ``tau_k`` of ``interpolator``, shape
@@ -147,7 +169,15 @@ def interpolated_singularity_factor(key_i: int, key_j: int, interpolator: GPInte
         Interpolation of the interval (its ``dt`` and ``n`` must match the graph).
     cost_fn, cost_only_fn, sigma, huber_k
         As in :func:`singularity_factor` (the Huber kernel acts on the whitened norm
-        of the factor's residual vector).
+        of the factor's residual vector). ``cost_fn`` may be None when
+        ``batch_cost_fn`` is given.
+    batch_cost_fn : callable, optional
+        ``batch_cost_fn(Q) -> (h, dh_dq)`` on all interpolated configurations at once,
+        ``Q`` shape (n_interp, n) rad, ``h`` shape (n_interp,), ``dh_dq`` shape
+        (n_interp, n) (1/rad); used instead of ``cost_fn`` when given.
+    batch_cost_only_fn : callable, optional
+        ``batch_cost_only_fn(Q) -> h``, shape (n_interp,), for evaluations without
+        Jacobians; used instead of ``cost_only_fn`` when given.
 
     Returns
     -------
@@ -158,9 +188,12 @@ def interpolated_singularity_factor(key_i: int, key_j: int, interpolator: GPInte
     key_i, key_j = check_key("key_i", key_i), check_key("key_j", key_j)
     check_distinct_keys(key_i, key_j)
     interpolator = check_interpolator(interpolator)
-    check_callable("cost_fn", cost_fn)
+    check_callable("batch_cost_fn", batch_cost_fn, optional=True)
+    check_callable("batch_cost_only_fn", batch_cost_only_fn, optional=True)
+    check_callable("cost_fn", cost_fn, optional=batch_cost_fn is not None)
     check_callable("cost_only_fn", cost_only_fn, optional=True)
     sigma = check_positive("sigma", sigma)
     noise = singularity_noise(interpolator.n_interp, sigma, huber_k)
     return gtsam.CustomFactor(noise, [key_i, key_j],
-                              partial(_interpolated_error, key_i, key_j, interpolator, cost_fn, cost_only_fn))
+                              partial(_interpolated_error, key_i, key_j, interpolator, cost_fn, cost_only_fn,
+                                      batch_cost_fn, batch_cost_only_fn))
