@@ -1,0 +1,51 @@
+# Parameters of planner_node (ros2 run manip_planner planner_node --ros-args --params-file <this file>).
+# `ros2 param describe /planner_node <name>` gives each parameter's unit and range; all can be
+# changed at run time (`ros2 param set`) except those marked read-only, and apply to the next plan.
+# Floating-point values need a decimal point. The planner values below are the defaults of
+# manip_planner.config.PlannerConfig (a test keeps them equal); the commented ones are the
+# finer settings, at their defaults when left out.
+planner_node:
+  ros__parameters:
+    # --- robot -------------------------------------------------------------------------------
+    robot_description: ""          # URDF XML (robot_state_publisher convention); wins over robot_urdf
+    robot_urdf: ""                 # URDF path; both empty = the UR10 of example-robot-data
+    robot_description_topic: ""    # read-only; e.g. /robot_description (std_msgs/String, transient local)
+    base_frame: base_link          # goals must be in this frame (or carry an empty frame_id)
+    tool_frame: tool0
+    joint_names: []                # [] = every 1-DOF joint on the base-to-tool chain
+    # --- obstacles (base frame, m): one YAML flow mapping per entry ------------------------------
+    # e.g. ["{type: box, name: table, center: [0.75, -0.15, 0.85], size: [0.6, 1.0, 0.05]}",
+    #       "{type: sphere, center: [0.5, 0.2, 0.6], radius: 0.1}",
+    #       "{type: cylinder, center: [0.4, -0.4, 0.3], radius: 0.05, length: 0.6}"]
+    obstacles: []
+    # --- GP trajectory and factor graph (METHOD.md section 5) -----------------------------------
+    n_support: 10                  # support intervals N
+    n_interp: 4                    # interpolated states per interval
+    duration: 2.0                  # s, default trajectory duration
+    qc: 1000.0                     # Q_c = qc I, (rad/s^2)^2 s
+    sigma_singularity: 0.01        # sigma_S (Sigma_S = 1e-4)
+    sigma_obstacle: 0.03162277660168379   # m (Sigma_obs = 1e-3)
+    epsilon: 0.05                  # m, collision safety distance
+    solver: lm                     # lm | gn | dogleg | gtsam_lm
+    max_iterations: 30             # per continuation stage
+    # singularity_continuation: [1.0, 0.1]
+    # singularity_huber: 0.3
+    # singularity_skip_intervals: 2
+    # sigma_goal: 0.0001             # m
+    # sigma_goal_orientation: 0.001  # rad
+    # sigma_start: 0.000001
+    # sigma_end_velocity: 0.0001     # rad/s
+    # sigma_limits: 0.01
+    # joint_limit_margin: 0.05       # rad
+    # velocity_limit_margin: 0.1
+    # velocity_limit_scale: 1.0
+    # manipulability: full           # full | translation
+    # lambda_floor: 0.000001
+    # relative_error_tol: 0.01
+    # goal_tolerance: 0.001          # m
+    # --- node ----------------------------------------------------------------------------------
+    sample_rate: 100.0             # Hz, points of the published trajectory
+    log_directory: ~/.ros/manip_planner/logs   # MCAP run logs; "" = none
+    joint_state_timeout: 1.0       # s; an older /joint_states is stale (0 = never)
+    trajectory_topic: /joint_trajectory_controller/joint_trajectory   # read-only
+    replan_during_execution: true  # iSAM2 update for goals arriving during execution

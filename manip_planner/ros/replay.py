@@ -1,0 +1,473 @@
+"""Replay a recorded bag through the planner offline and report regressions.
+
+``ros2 run manip_planner replay BAG [options]`` (or the ``replay`` console script)
+
+The joint states and goals of a rosbag2 MCAP bag (a planner_node run log, or any bag
+with sensor_msgs/JointState and geometry_msgs/PointStamped topics) are fed through
+:class:`~manip_planner.planner.Planner` without ROS communication: every goal is
+planned from the latest joint state logged before it. When the bag holds a
+trajectory_msgs/JointTrajectory after the goal (and before the next goal), the new
+plan is compared with it:
+
+* **max joint deviation**: the largest |q_new(t) - q_rec(t)| over the recorded points
+  and joints, rad (when the durations differ, both are compared at equal fractions of
+  their duration);
+* **manipulability change**: the relative drop of the time-mean manipulability,
+  ``(mean_rec - mean_new) / mean_rec``, both computed by the same model at the
+  recorded times (positive = the new plan is worse).
+
+A planner_node log also records the node's settings (``/planner_node/settings``)
+and a diagnostics record per plan; replay then uses the recorded settings (``--config``
+overrides them), the recorded per-plan options (singularity avoidance on or off,
+duration), and repeats the node's iSAM2 replans on the plan they updated (see
+:class:`_Replayer`). Without them, the defaults of ``config/planner.yaml`` apply.
+
+Exit status: 0 when every comparison is within the thresholds, 1 when a threshold is
+exceeded or a plan that succeeded in the recording fails now, 2 when the bag cannot be
+read or holds no goal.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from dataclasses import asdict, dataclass, field
+from typing import Any, Dict, List, Optional, Sequence
+
+import numpy as np
+import yaml
+
+from manip_planner.exceptions import ManipPlannerError
+from manip_planner.planner import Planner
+from manip_planner.problem import PlanRequest
+from msg_adapters.diagnostics import diagnostics_to_dicts
+from msg_adapters.goal import point_stamped_to_goal
+from msg_adapters.joint_state import joint_state_to_arrays
+from msg_adapters.params import PARAMETERS, load_parameter_file, robot_from_settings, settings_from_values
+from msg_adapters.plan_service import error_code_for
+from msg_adapters.trajectory import joint_trajectory_to_arrays
+
+__all__ = ["Episode", "ReplayReport", "replay_bag", "main"]
+
+DEFAULT_JOINT_STATES_TOPIC = "/joint_states"
+DEFAULT_GOAL_TOPIC = "/goal_point"
+DEFAULT_TRAJECTORY_TOPIC = "/joint_trajectory_controller/joint_trajectory"
+#: Where planner_node logs the inputs and results of its ~/plan service.
+SERVICE_START_TOPIC = "/planner_node/plan/start"
+SERVICE_GOAL_TOPIC = "/planner_node/plan/goal"
+SERVICE_TRAJECTORY_TOPIC = "/planner_node/plan/trajectory"
+#: Default threshold of the max joint deviation, rad.
+DEFAULT_MAX_JOINT_DEVIATION = 0.01
+#: Default threshold of the relative drop of the time-mean manipulability.
+DEFAULT_MAX_MANIPULABILITY_DROP = 0.05
+
+_JOINT_STATE = "sensor_msgs/msg/JointState"
+_POINT_STAMPED = "geometry_msgs/msg/PointStamped"
+_TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
+
+
+@dataclass
+class Episode:
+    """One replayed goal.
+
+    Attributes
+    ----------
+    index : int
+        1-based number of the goal in the bag.
+    time_s : float
+        Log time of the goal, s after the bag's first message.
+    goal : list of float
+        Shape (3,), m.
+    source : str
+        ``topic`` (a goal topic) or ``service`` (the node's ~/plan service).
+    recorded_method, recorded_status : str
+        From the node's diagnostics record ("" when absent).
+    status : str
+        The new plan's ``<method>/<status>``, or ``rejected: <error_code>``.
+    message : str
+    compared : bool
+        True when a recorded trajectory was compared.
+    max_joint_deviation : float or None
+        rad.
+    recorded_mean_manipulability, new_mean_manipulability : float or None
+        Time-means at the recorded times.
+    manipulability_drop : float or None
+        Relative drop (positive = worse).
+    exceeded : list of str
+        Which checks failed: ``joint_deviation``, ``manipulability``, ``plan_failed``.
+    """
+
+    index: int
+    time_s: float
+    goal: List[float]
+    source: str = "topic"
+    recorded_method: str = ""
+    recorded_status: str = ""
+    status: str = ""
+    message: str = ""
+    compared: bool = False
+    max_joint_deviation: Optional[float] = None
+    recorded_mean_manipulability: Optional[float] = None
+    new_mean_manipulability: Optional[float] = None
+    manipulability_drop: Optional[float] = None
+    exceeded: List[str] = field(default_factory=list)
+
+
+@dataclass
+class ReplayReport:
+    """The result of a replay.
+
+    Attributes
+    ----------
+    bag : str
+    settings_source : str
+        Where the planner settings came from.
+    episodes : list of Episode
+    max_joint_deviation_threshold, max_manipulability_drop_threshold : float
+    """
+
+    bag: str
+    settings_source: str
+    episodes: List[Episode]
+    max_joint_deviation_threshold: float
+    max_manipulability_drop_threshold: float
+
+    @property
+    def compared(self) -> int:
+        """Episodes with a recorded trajectory."""
+        return sum(e.compared for e in self.episodes)
+
+    @property
+    def failed(self) -> List[Episode]:
+        """Episodes that exceeded a threshold."""
+        return [e for e in self.episodes if e.exceeded]
+
+    @property
+    def ok(self) -> bool:
+        """True when no episode exceeded a threshold."""
+        return not self.failed
+
+    def to_dict(self) -> Dict[str, Any]:
+        """Plain-data form (for ``--json``)."""
+        return {"bag": self.bag, "settings_source": self.settings_source, "ok": self.ok,
+                "compared": self.compared, "max_joint_deviation_threshold": self.max_joint_deviation_threshold,
+                "max_manipulability_drop_threshold": self.max_manipulability_drop_threshold,
+                "episodes": [asdict(e) for e in self.episodes]}
+
+    def format(self) -> str:
+        """The printed regression report."""
+        lines = [f"replay of {self.bag}", f"settings: {self.settings_source}",
+                 f"{'#':>3} {'t [s]':>7} {'source':<8} {'recorded':<22} {'new':<26} {'max dev [rad]':>13} "
+                 f"{'mean lam rec':>12} {'mean lam new':>12} {'drop':>7}  verdict"]
+        for e in self.episodes:
+            recorded = "/".join(v for v in (e.recorded_method, e.recorded_status) if v) or "-"
+            dev = f"{e.max_joint_deviation:.2e}" if e.max_joint_deviation is not None else "-"
+            rec = f"{e.recorded_mean_manipulability:.4f}" if e.recorded_mean_manipulability is not None else "-"
+            new = f"{e.new_mean_manipulability:.4f}" if e.new_mean_manipulability is not None else "-"
+            drop = f"{100 * e.manipulability_drop:+.1f}%" if e.manipulability_drop is not None else "-"
+            verdict = ("EXCEEDED " + ",".join(e.exceeded)) if e.exceeded else ("ok" if e.compared else
+                                                                              "not compared")
+            lines.append(f"{e.index:>3} {e.time_s:>7.2f} {e.source:<8} {recorded[:22]:<22} {e.status[:26]:<26} "
+                         f"{dev:>13} {rec:>12} {new:>12} {drop:>7}  {verdict}")
+        devs = [e.max_joint_deviation for e in self.episodes if e.max_joint_deviation is not None]
+        drops = [e.manipulability_drop for e in self.episodes if e.manipulability_drop is not None]
+        lines.append(
+            f"summary: {len(self.episodes)} goals, {self.compared} compared, {len(self.failed)} exceeded; "
+            f"max joint deviation {max(devs) if devs else float('nan'):.2e} rad "
+            f"(threshold {self.max_joint_deviation_threshold}), largest manipulability drop "
+            f"{100 * max(drops) if drops else float('nan'):+.2f}% "
+            f"(threshold {100 * self.max_manipulability_drop_threshold:.1f}%)")
+        lines.append("RESULT: " + ("PASS" if self.ok else "FAIL"))
+        return "\n".join(lines)
+
+
+def _read(path: str, topics: Sequence[str]):
+    from manip_planner.ros.bag_log import bag_topics, read_bag
+
+    available = bag_topics(path)
+    wanted = [t for t in topics if t in available]
+    extra = [t for t, (type_name, _) in available.items()
+             if type_name in ("diagnostic_msgs/msg/DiagnosticArray", "std_msgs/msg/String")
+             and (t == "/diagnostics" or t.endswith("/settings"))]
+    return available, list(read_bag(path, topics=wanted + extra))
+
+
+def _recorded_settings(messages) -> Optional[Dict[str, Any]]:
+    known = {s.name for s in PARAMETERS}
+    for topic, msg, _ in messages:
+        if topic.endswith("/settings") and hasattr(msg, "data"):
+            try:
+                values = yaml.safe_load(msg.data)
+            except yaml.YAMLError:
+                continue
+            if isinstance(values, dict) and known & set(values):
+                return values  # the settings the run started with
+    return None
+
+
+def _mean(values: np.ndarray, times: np.ndarray) -> float:
+    if values.size == 1 or times[-1] <= times[0]:
+        return float(values[0])
+    return float(np.trapezoid(values, times) / (times[-1] - times[0]))
+
+
+def replay_bag(bag: str, joint_states_topic: str = DEFAULT_JOINT_STATES_TOPIC,
+               goal_topic: str = DEFAULT_GOAL_TOPIC, trajectory_topic: str = DEFAULT_TRAJECTORY_TOPIC,
+               max_joint_deviation: float = DEFAULT_MAX_JOINT_DEVIATION,
+               max_manipulability_drop: float = DEFAULT_MAX_MANIPULABILITY_DROP,
+               config: Optional[str] = None, include_service: bool = True) -> ReplayReport:
+    """Replay ``bag`` (see the module docstring).
+
+    Parameters
+    ----------
+    bag : str
+        rosbag2 folder or ``.mcap`` file.
+    joint_states_topic, goal_topic, trajectory_topic : str
+        Topics of the JointState inputs, PointStamped goals and recorded trajectories.
+    max_joint_deviation : float
+        rad.
+    max_manipulability_drop : float
+        Relative drop of the time-mean manipulability (0.05 = 5 %).
+    config : str, optional
+        A ``planner_node: ros__parameters:`` YAML file overriding the recorded settings.
+    include_service : bool
+        Also replay the node's service plans (``/planner_node/plan/{start,goal,trajectory}``)
+        when the bag has them.
+
+    Returns
+    -------
+    ReplayReport
+
+    Raises
+    ------
+    ManipPlannerError
+        When the bag cannot be read, holds no goal on ``goal_topic``, or the settings
+        are invalid.
+    """
+    from manip_planner.ros.bag_log import BagLogError
+
+    available, messages = _read(bag, [joint_states_topic, goal_topic, trajectory_topic, SERVICE_START_TOPIC,
+                                      SERVICE_GOAL_TOPIC, SERVICE_TRAJECTORY_TOPIC])
+    if goal_topic not in available:
+        raise BagLogError(bag, f"no goal topic {goal_topic!r} in the bag; topics: {sorted(available)}",
+                          code="bag_unreadable")
+    for topic, expected in ((goal_topic, _POINT_STAMPED), (joint_states_topic, _JOINT_STATE),
+                            (trajectory_topic, _TRAJECTORY)):
+        if topic in available and available[topic][0] != expected:
+            raise BagLogError(bag, f"topic {topic!r} has type {available[topic][0]}, expected {expected}",
+                              code="bag_unreadable")
+    recorded = _recorded_settings(messages)
+    values = dict(recorded or {})
+    source = "recorded in the bag" if recorded else "defaults"
+    if config:
+        values.update(load_parameter_file(config))
+        source += f" + {config}"
+    settings = settings_from_values(values)
+    robot = robot_from_settings(settings)
+    planner = Planner(robot, settings.planner, settings.obstacles)
+    data = robot.create_data()
+    t0 = messages[0][2] if messages else 0
+
+    streams = [(joint_states_topic, goal_topic, trajectory_topic,
+                "service" if goal_topic == SERVICE_GOAL_TOPIC else "topic")]
+    if include_service and goal_topic != SERVICE_GOAL_TOPIC and SERVICE_GOAL_TOPIC in available:
+        streams.append((SERVICE_START_TOPIC, SERVICE_GOAL_TOPIC, SERVICE_TRAJECTORY_TOPIC, "service"))
+    episodes_raw = sorted((raw for stream in streams for raw in _split(messages, *stream)),
+                          key=lambda raw: raw["stamp"])
+    if not episodes_raw:
+        raise BagLogError(bag, f"no messages on the goal topic {goal_topic!r}", code="bag_unreadable")
+
+    episodes = []
+    replayer = _Replayer(planner, settings, (recorded or {}).get("duration"))
+    for i, raw in enumerate(episodes_raw, start=1):
+        g = raw["goal"].point
+        episode = Episode(index=i, time_s=(raw["stamp"] - t0) * 1e-9, goal=[g.x, g.y, g.z], source=raw["source"])
+        diag = raw["diag"] or {}
+        episode.recorded_method = str(diag.get("method") or "")
+        episode.recorded_status = str(diag.get("status") or "")
+        try:
+            result, t_offset = replayer.plan(raw, diag)
+        except ManipPlannerError as exc:
+            episode.status = f"rejected: {error_code_for(exc)}"
+            episode.message = str(exc)
+            if raw["traj"] is not None:
+                episode.exceeded.append("plan_failed")
+            episodes.append(episode)
+            continue
+        episode.status = f"{result.method}/{result.status.value}"
+        episode.message = result.message
+        if raw["traj"] is not None:
+            _compare(episode, planner, data, result, raw["traj"], robot.joint_names, t_offset)
+            if not result.success:
+                episode.exceeded.append("plan_failed")
+            if episode.max_joint_deviation is not None and episode.max_joint_deviation > max_joint_deviation:
+                episode.exceeded.append("joint_deviation")
+            if episode.manipulability_drop is not None and episode.manipulability_drop > max_manipulability_drop:
+                episode.exceeded.append("manipulability")
+        episodes.append(episode)
+    return ReplayReport(bag=str(bag), settings_source=source, episodes=episodes,
+                        max_joint_deviation_threshold=float(max_joint_deviation),
+                        max_manipulability_drop_threshold=float(max_manipulability_drop))
+
+
+def _same_goal(status: Dict[str, Any], point) -> bool:
+    if "goal_x" not in status:  # rejected before the goal was read (e.g. NaN)
+        return True
+    return all(status.get(key) == value or (isinstance(status.get(key), float) and math.isnan(status[key])
+                                            and math.isnan(value))
+               for key, value in (("goal_x", point.x), ("goal_y", point.y), ("goal_z", point.z)))
+
+
+def _split(messages, js_topic: str, goal_topic: str, traj_topic: str, source: str) -> List[Dict[str, Any]]:
+    """The goals of one stream, each with the latest joint state logged before it, and
+    the first trajectory and the diagnostics record of ``source`` after it (until the
+    next goal; a trajectory after the record belongs to another plan)."""
+    out: List[Dict[str, Any]] = []
+    latest_js = None
+    for topic, msg, stamp in messages:
+        if topic == js_topic:
+            latest_js = msg
+        elif topic == goal_topic:
+            out.append({"goal": msg, "js": latest_js, "stamp": stamp, "traj": None, "diag": None,
+                        "source": source})
+        elif not out or out[-1]["diag"] is not None:
+            continue
+        elif topic == traj_topic and out[-1]["traj"] is None:
+            out[-1]["traj"] = msg
+        elif topic == "/diagnostics":
+            for status in diagnostics_to_dicts(msg):
+                if status.get("source") == source and _same_goal(status, out[-1]["goal"].point):
+                    out[-1]["diag"] = status
+                    break
+    return out
+
+
+class _Replayer:
+    """Plans the episodes in time order the way the node did.
+
+    A plan the node executed is kept in a :class:`~manip_planner.replanner.Replanner`;
+    an iSAM2 replan is repeated on it (pin support k to the logged joint state, move
+    the goal, update). Without that history (a foreign bag, or the first plan of the
+    chain missing) an iSAM2 replan is planned as the equivalent batch problem: from the
+    logged state over the remaining N - k intervals.
+    """
+
+    def __init__(self, planner: Planner, settings, recorded_default_duration: Optional[float]):
+        self.planner = planner
+        self.settings = settings
+        self.recorded_default_duration = recorded_default_duration
+        self.replanner = None
+
+    def plan(self, raw: Dict[str, Any], diag: Dict[str, Any]):
+        """``(result, t_offset)``: the new plan and the time of its timeline where the
+        recorded trajectory starts (t_k for an iSAM2 replan, else 0)."""
+        from manip_planner.replanner import Replanner
+        from msg_adapters.plan_service import no_joint_state_error
+
+        planner, settings = self.planner, self.settings
+        goal = point_stamped_to_goal(raw["goal"], settings.base_frame, field="goal")
+        if raw["js"] is None:
+            raise no_joint_state_error("the bag")
+        q, qd = joint_state_to_arrays(raw["js"], planner.robot.joint_names, field="joint_state")
+        use_singularity = diag.get("use_singularity_avoidance")
+        recorded_duration = diag.get("duration_s")
+        k = diag.get("fixed_index")
+        if diag.get("method") == "isam2" and isinstance(k, int):
+            if self.replanner is not None and self.replanner.config.n_support > k:
+                rp = self.replanner
+                rp.fix_state(k, q, qd)
+                rp.move_goal(goal)
+                return rp.update(), float(rp.times[k])
+            if isinstance(recorded_duration, float) and isinstance(diag.get("n_support"), int):
+                n_left = max(diag["n_support"] - k, 1)
+                equivalent = planner.with_config(planner.config.with_changes(n_support=n_left))
+                request = PlanRequest(start_q=q, start_qd=qd, goal_position=goal,
+                                      duration=recorded_duration - float(diag["t_fixed_s"]))
+                return equivalent.plan(request, sample_dt=settings.sample_dt), 0.0
+        duration = None
+        if isinstance(recorded_duration, float) and self.recorded_default_duration is not None \
+                and not math.isclose(recorded_duration, float(self.recorded_default_duration)):
+            duration = recorded_duration  # the request asked for its own duration
+        request = PlanRequest(start_q=q, start_qd=qd, goal_position=goal, duration=duration,
+                              use_singularity=True if use_singularity is None else bool(use_singularity))
+        executed = diag.get("executed") if diag else raw["traj"] is not None
+        if executed:
+            try:
+                self.replanner = Replanner(planner, request, sample_dt=settings.sample_dt)
+                return self.replanner.result, 0.0
+            except ManipPlannerError:
+                raise
+            except Exception:  # noqa: BLE001 - as the node: plan in batch when iSAM2 is unavailable
+                self.replanner = None
+        return planner.plan(request, sample_dt=settings.sample_dt), 0.0
+
+
+def _compare(episode: Episode, planner: Planner, data, result, traj_msg, joint_names, t_offset: float) -> None:
+    """Deviation and manipulability change of ``result`` (from ``t_offset`` on) against the recording."""
+    times, positions, _ = joint_trajectory_to_arrays(traj_msg, joint_names)
+    episode.compared = True
+    T_rec = float(times[-1]) if times[-1] > 0 else 1.0
+    T_new = result.trajectory.duration - t_offset
+    t_new = np.clip(t_offset + times / T_rec * T_new, 0.0, result.trajectory.duration)
+    q_new, _ = result.trajectory.states_at(t_new)
+    episode.max_joint_deviation = float(np.max(np.abs(q_new - positions)))
+    lam_rec = planner.manipulability.values(data, positions)
+    lam_new = planner.manipulability.values(data, q_new)
+    mean_rec, mean_new = _mean(lam_rec, times), _mean(lam_new, times)
+    episode.recorded_mean_manipulability = mean_rec
+    episode.new_mean_manipulability = mean_new
+    episode.manipulability_drop = (mean_rec - mean_new) / mean_rec if mean_rec > 0 else 0.0
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="replay", description=__doc__.split("\n\n")[1].strip(),
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("bag", help="rosbag2 folder or .mcap file")
+    p.add_argument("--joint-states-topic", default=DEFAULT_JOINT_STATES_TOPIC)
+    p.add_argument("--goal-topic", default=DEFAULT_GOAL_TOPIC)
+    p.add_argument("--trajectory-topic", default=DEFAULT_TRAJECTORY_TOPIC)
+    p.add_argument("--max-joint-deviation", type=float, default=DEFAULT_MAX_JOINT_DEVIATION, metavar="RAD",
+                   help=f"threshold of the max joint deviation, rad (default {DEFAULT_MAX_JOINT_DEVIATION})")
+    p.add_argument("--max-manipulability-drop", type=float, default=DEFAULT_MAX_MANIPULABILITY_DROP, metavar="X",
+                   help="threshold of the relative drop of the time-mean manipulability "
+                        f"(default {DEFAULT_MAX_MANIPULABILITY_DROP} = {100 * DEFAULT_MAX_MANIPULABILITY_DROP:.0f}%%)")
+    p.add_argument("--config", metavar="FILE", help="planner_node parameter YAML overriding the recorded settings")
+    p.add_argument("--no-service", action="store_true",
+                   help="do not replay the planner_node service plans logged in the bag")
+    p.add_argument("--json", metavar="FILE", help="also write the report as JSON to FILE")
+    return p
+
+
+def main(argv: Optional[Sequence[str]] = None) -> int:
+    """Console entry point; returns the exit status (0 pass, 1 regression, 2 unusable input)."""
+    if argv is None:
+        argv = sys.argv[1:]
+    try:  # drop ROS arguments that ros2 run may append
+        from rclpy.utilities import remove_ros_args
+        argv = remove_ros_args(["replay"] + list(argv))[1:]
+    except ImportError:
+        pass
+    args = _parser().parse_args(argv)
+    for name in ("max_joint_deviation", "max_manipulability_drop"):
+        value = getattr(args, name)
+        if not math.isfinite(value) or value < 0:
+            print(f"replay: --{name.replace('_', '-')}={value} must be finite and >= 0", file=sys.stderr)
+            return 2
+    try:
+        report = replay_bag(args.bag, args.joint_states_topic, args.goal_topic, args.trajectory_topic,
+                            args.max_joint_deviation, args.max_manipulability_drop, args.config,
+                            include_service=not args.no_service)
+    except ManipPlannerError as exc:
+        print(f"replay: [{getattr(exc, 'code', 'error')}] {exc}", file=sys.stderr)
+        return 2
+    print(report.format())
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(report.to_dict(), fh, indent=2)
+    return 0 if report.ok else 1
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,370 @@
+#!/usr/bin/env python3
+"""Benchmarks of the planner node (issue 3 targets); prints the figures.
+
+``.venv/bin/python scripts/bench_node.py [--goals 20] [--replans 8] [--flood-seconds 10] [--flood-rate 100]``
+
+Starts ``sim_arm`` and ``planner_node`` as processes (through the ament index, as
+``ros2 run`` does; build first with ``bash scripts/setup_env.sh``) on a private
+ROS_DOMAIN_ID and measures, from a probe node in this process:
+
+1. **node overhead**: goal published -> trajectory received, minus the planner's own
+   time reported by the node (``planning_time_s`` of the diagnostics record), p50/p95,
+   for batch plans (replanning off) and for iSAM2 replans;
+2. **iSAM2 replanning**: goals moved by 2 cm while the arm executes: the share of them
+   planned by the iSAM2 path (the others fall back to a batch plan, with the reason)
+   and its time against the batch plans';
+3. **goal flood**: goals at ``--flood-rate`` Hz for ``--flood-seconds`` s while the
+   ``~/plan`` service is called every 0.5 s: service response time minus its own
+   planning time, the node's resident memory before and after, and whether the last
+   goal got a plan.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+START = [0.0, -1.3, 1.4, -1.6, -1.57, 0.0]
+
+
+def rss_mib(pid: int) -> float:
+    """Resident set size of a process, MiB (from /proc)."""
+    with open(f"/proc/{pid}/status", encoding="utf-8") as fh:
+        for line in fh:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def percentile(values, p) -> float:
+    return float(np.percentile(np.asarray(values, dtype=float), p)) if len(values) else float("nan")
+
+
+class Probe:
+    """The benchmark's node: publishes goals, records trajectories and diagnostics."""
+
+    def __init__(self, domain: int):
+        import rclpy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PointStamped
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import qos_profile_sensor_data
+        from rcl_interfaces.srv import SetParameters
+        from sensor_msgs.msg import JointState
+        from trajectory_msgs.msg import JointTrajectory
+
+        from manip_planner_msgs.srv import PlanTrajectory
+        from msg_adapters.diagnostics import diagnostics_to_dicts
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node("bench_probe", context=self.context)
+        self.lock = threading.Lock()
+        self.trajectories = []   # (perf time, msg)
+        self.diagnostics = []    # (perf time, dict)
+        self.js = None
+        self._to_dicts = diagnostics_to_dicts
+        self.node.create_subscription(JointTrajectory, "/joint_trajectory_controller/joint_trajectory",
+                                      self._on_traj, 10)
+        self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 100)
+        self.node.create_subscription(JointState, "/joint_states", self._on_js, qos_profile_sensor_data)
+        self.goal_pub = self.node.create_publisher(PointStamped, "/goal_point", 100)
+        self.client = self.node.create_client(PlanTrajectory, "/planner_node/plan")
+        self.params = self.node.create_client(SetParameters, "/planner_node/set_parameters")
+        self.PlanTrajectory = PlanTrajectory
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        import gc
+
+        gc.freeze()  # as the node does: no full collector passes over the start-up objects
+        self.thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self.thread.start()
+
+    def _on_traj(self, msg):
+        with self.lock:
+            self.trajectories.append((time.perf_counter(), msg, time.time_ns()))
+
+    def _on_diag(self, msg):
+        t = time.perf_counter()
+        with self.lock:
+            self.diagnostics.extend((t, d) for d in self._to_dicts(msg))
+
+    def _on_js(self, msg):
+        with self.lock:
+            self.js = msg
+
+    def publish_goal(self, goal) -> float:
+        from geometry_msgs.msg import PointStamped
+
+        msg = PointStamped()  # built by hand: the recordings also send invalid goals
+        msg.header.frame_id = "base_link"
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.point.x, msg.point.y, msg.point.z = (float(v) for v in goal)
+        t = time.perf_counter()
+        self.goal_pub.publish(msg)
+        return t
+
+    def wait(self, predicate, timeout: float) -> bool:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self.lock:
+                if predicate():
+                    return True
+            time.sleep(0.002)
+        return False
+
+    def diag_for(self, goal, source="topic"):
+        for t, d in self.diagnostics:
+            if d.get("source") == source and (d.get("goal_x"), d.get("goal_y"), d.get("goal_z")) == tuple(goal):
+                return t, d
+        return None
+
+    def set_parameter(self, name: str, value) -> bool:
+        from rclpy.parameter import Parameter
+
+        request = self.params.srv_type.Request()
+        request.parameters = [Parameter(name, value=value).to_parameter_msg()]
+        future = self.params.call_async(request)
+        deadline = time.monotonic() + 5.0
+        while not future.done() and time.monotonic() < deadline:
+            time.sleep(0.005)
+        return bool(future.done() and future.result().results[0].successful)
+
+    def call_service(self, goal, timeout: float = 30.0):
+        from msg_adapters.goal import goal_to_point_stamped
+
+        request = self.PlanTrajectory.Request()
+        request.goal = goal_to_point_stamped(goal, "base_link")
+        done = {}
+        t0 = time.perf_counter()
+        future = self.client.call_async(request)
+        future.add_done_callback(lambda f: done.setdefault("t", time.perf_counter()))
+        deadline = time.monotonic() + timeout
+        while "t" not in done and time.monotonic() < deadline:
+            time.sleep(0.001)
+        if "t" not in done:
+            return None, None
+        return done["t"] - t0, future.result()
+
+    def wait_planner_has_joint_states(self, timeout: float = 30.0) -> bool:
+        """Until planner_node answers with something else than ``no_joint_state``.
+
+        An unreachable goal is refused right after the joint state is read, without planning.
+        """
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            _, response = self.call_service((100.0, 0.0, 0.0), timeout=10.0)
+            if response is not None and response.error_code != "no_joint_state":
+                return True
+            time.sleep(0.1)
+        return False
+
+    def close(self):
+        import rclpy
+
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def goal_set(n: int, seed: int, spread: float = 0.35):
+    """Reachable goals: tool positions of configurations near START (rad)."""
+    from manip_planner.robot_model import RobotModel
+
+    robot = RobotModel.ur10()
+    data = robot.create_data()
+    rng = np.random.default_rng(seed)
+    goals = []
+    while len(goals) < n:
+        q = np.array(START) + rng.uniform(-spread, spread, 6)
+        goals.append(tuple(float(round(v, 4)) for v in robot.tool_position(data, q)))
+    return goals
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--goals", type=int, default=20, help="goals of the latency benchmark")
+    p.add_argument("--replans", type=int, default=8, help="moved goals during execution")
+    p.add_argument("--flood-seconds", type=float, default=10.0)
+    p.add_argument("--flood-rate", type=float, default=100.0)
+    p.add_argument("--domain-id", type=int, default=None)
+    args = p.parse_args(argv)
+
+    from manip_planner.ros.demo import child_environment, find_package_prefix, start_executable
+
+    domain = args.domain_id or (os.getpid() % 100) + 1
+    prefix = find_package_prefix()
+    env = child_environment(prefix, domain)
+    out = Path(tempfile.mkdtemp(prefix="bench_node_"))
+    start = "[" + ", ".join(repr(v) for v in START) + "]"
+    sim = start_executable(prefix, "sim_arm", ["-p", f"initial_positions:={start}"], env, out / "sim_arm.log")
+    planner = start_executable(prefix, "planner_node", ["-p", f"log_directory:={out / 'logs'}"], env,
+                               out / "planner_node.log")
+    probe = None
+    try:
+        probe = Probe(domain)
+        if not (probe.wait(lambda: probe.client.service_is_ready() and probe.js is not None
+                           and probe.goal_pub.get_subscription_count() > 0, 60.0)
+                and probe.wait_planner_has_joint_states()):
+            print(f"nodes did not come up; logs in {out}", file=sys.stderr)
+            return 1
+        print(f"planner_node pid {planner.pid}, ROS_DOMAIN_ID {domain}, logs in {out}")
+        goals = goal_set(args.goals + args.replans + 40, seed=1)
+
+        # warm-up (first plan pays for imports and caches)
+        probe.publish_goal(goals[0])
+        probe.wait(lambda: probe.diag_for(goals[0]) is not None, 30.0)
+
+        # 1. node overhead on batch plans
+        probe.set_parameter("replan_during_execution", False)
+        overhead, internal, transport, batch_times, failures, failure_codes = [], [], [], [], 0, {}
+        parts, to_publish = [], []
+        for goal in goals[1:1 + args.goals]:
+            with probe.lock:
+                n_traj = len(probe.trajectories)
+            t_pub = probe.publish_goal(goal)
+            if not probe.wait(lambda: probe.diag_for(goal) is not None, 30.0):
+                failures += 1
+                continue
+            t_diag, d = probe.diag_for(goal)
+            if d.get("error_code"):
+                failures += 1
+                failure_codes[d["error_code"]] = failure_codes.get(d["error_code"], 0) + 1
+                continue
+            probe.wait(lambda: len(probe.trajectories) > n_traj, 5.0)
+            t_traj = probe.trajectories[n_traj][0]
+            overhead.append((t_traj - t_pub) - d["planning_time_s"])
+            internal.append(d["latency_s"] - d["planning_time_s"])
+            parts.append((d["wait_s"], d["publish_s"]))
+            transport.append(((d["goal_received_ns"] - d["goal_stamp_ns"]) * 1e-9,
+                              (probe.trajectories[n_traj][2] - d["published_ns"]) * 1e-9))
+            to_publish.append((d["published_ns"] - d["goal_stamp_ns"]) * 1e-9 - d["planning_time_s"])
+            batch_times.append(d["planning_time_s"])
+        print("\n1. goal in -> trajectory out, minus the planner's own time (batch plans)")
+        print(f"   {len(overhead)} plans ({failures} failed{' ' + str(failure_codes) if failure_codes else ''}); "
+              f"planner time p50 {1e3 * percentile(batch_times, 50):.0f} ms")
+        print(f"   goal published -> trajectory published by the node: p50 "
+              f"{1e3 * percentile(to_publish, 50):.2f} ms, p95 {1e3 * percentile(to_publish, 95):.2f} ms "
+              f"(target <= 10 ms p95)")
+        print(f"   goal published -> trajectory received by this probe: p50 {1e3 * percentile(overhead, 50):.2f} ms, "
+              f"p95 {1e3 * percentile(overhead, 95):.2f} ms (adds DDS delivery and deserializing 201 points)")
+        print(f"   of which inside the node (goal callback -> publish, minus planner): p50 "
+              f"{1e3 * percentile(internal, 50):.2f} ms, p95 {1e3 * percentile(internal, 95):.2f} ms")
+        goal_in = [a for a, _ in transport]
+        print(f"   inside the node: mailbox to worker p95 {1e3 * percentile([a for a, _ in parts], 95):.2f} ms, "
+              f"result to published (checks, message, publish) p50 {1e3 * percentile([b for _, b in parts], 50):.2f}"
+              f" ms, p95 {1e3 * percentile([b for _, b in parts], 95):.2f} ms")
+        if os.environ.get("BENCH_DEBUG"):
+            print("   goal_in ms:", [round(1e3 * a, 1) for a in goal_in])
+            print("   internal ms:", [round(1e3 * a, 1) for a in internal])
+        traj_out = [b for _, b in transport]
+        print(f"   transport: goal to the node's callback p50 {1e3 * percentile(goal_in, 50):.2f} ms, p95 "
+              f"{1e3 * percentile(goal_in, 95):.2f} ms; trajectory publish to this probe p50 "
+              f"{1e3 * percentile(traj_out, 50):.2f} ms, p95 {1e3 * percentile(traj_out, 95):.2f} ms")
+
+        # 2. iSAM2 replanning on moved goals during execution
+        probe.set_parameter("replan_during_execution", True)
+        time.sleep(2.5)  # let the arm finish
+        base = goals[1 + args.goals]
+        probe.publish_goal(base)
+        probe.wait(lambda: probe.diag_for(base) is not None, 30.0)
+        methods, isam_times, isam_overhead, isam_attempts = [], [], [], []
+        for i in range(args.replans):
+            time.sleep(0.12)
+            angle = 2.0 * np.pi * i / max(args.replans, 1)  # the goal moves by 2 cm, in a new direction each time
+            moved = (round(base[0] + 0.02 * np.cos(angle), 4), round(base[1] + 0.02 * np.sin(angle), 4), base[2])
+            with probe.lock:
+                n_traj = len(probe.trajectories)
+            t_pub = probe.publish_goal(moved)
+            if not probe.wait(lambda: probe.diag_for(moved) is not None, 30.0):
+                methods.append("timeout")
+                continue
+            _, d = probe.diag_for(moved)
+            methods.append(f"{d.get('method')}" + (f"(k={d.get('fixed_index')})" if d.get("fixed_index") else "")
+                           + (f"[iSAM2: {d.get('isam2_status')}]" if d.get("isam2_status") else ""))
+            if d.get("isam2_time_s") is not None:
+                isam_attempts.append(d["isam2_time_s"])
+            if d.get("method") == "isam2" and not d.get("error_code"):
+                isam_times.append(d["planning_time_s"])
+                if probe.wait(lambda: len(probe.trajectories) > n_traj, 5.0):
+                    isam_overhead.append((probe.trajectories[n_traj][0] - t_pub) - d["planning_time_s"])
+        print("\n2. moved goals during execution")
+        print(f"   methods: {', '.join(methods)}")
+        print(f"   iSAM2 path taken for {len(isam_times)}/{args.replans}; iSAM2 replan p50 "
+              f"{1e3 * percentile(isam_times, 50):.1f} ms vs batch plan p50 "
+              f"{1e3 * percentile(batch_times, 50):.0f} ms; "
+              f"node overhead on them p95 {1e3 * percentile(isam_overhead, 95):.2f} ms")
+        print(f"   iSAM2 updates attempted: {len(isam_attempts)}/{args.replans}, update time p50 "
+              f"{1e3 * percentile(isam_attempts, 50):.1f} ms (a failed update is followed by a batch plan)")
+
+        # 3. flood
+        if args.flood_seconds <= 0:
+            return 0
+        time.sleep(2.5)
+        rss_before = rss_mib(planner.pid)
+        flood = goals[-40:]
+        stop = threading.Event()
+        service = []
+
+        def call_loop():
+            k = 0
+            while not stop.is_set():
+                dt, resp = probe.call_service(flood[k % len(flood)])
+                if resp is not None:
+                    service.append((dt, resp.planning_time, resp.success, resp.error_code))
+                k += 1
+                stop.wait(0.5)
+
+        caller = threading.Thread(target=call_loop, daemon=True)
+        caller.start()
+        n_goals = int(args.flood_rate * args.flood_seconds)
+        period = 1.0 / args.flood_rate
+        t_start = time.perf_counter()
+        last = None
+        for i in range(n_goals):
+            g = flood[i % len(flood)]
+            last = (g[0], g[1], round(g[2] + 1e-4 * (i % 7), 6))
+            probe.publish_goal(last)
+            next_t = t_start + (i + 1) * period
+            time.sleep(max(0.0, next_t - time.perf_counter()))
+        t_flood = time.perf_counter() - t_start
+        got_last = probe.wait(lambda: probe.diag_for(last) is not None, 30.0)
+        stop.set()
+        caller.join(timeout=35.0)
+        time.sleep(1.0)
+        rss_after = rss_mib(planner.pid)
+        with probe.lock:
+            topic_plans = [d for _, d in probe.diagnostics if d.get("source") == "topic"]
+        last_diag = probe.diag_for(last)
+        slack = [dt - pt for dt, pt, _, _ in service]
+        print(f"\n3. {n_goals} goals at {n_goals / t_flood:.0f} Hz for {t_flood:.1f} s, service called every 0.5 s")
+        print(f"   service: {len(service)} answers, response time minus its planning time p50 "
+              f"{1e3 * percentile(slack, 50):.1f} ms, p95 {1e3 * percentile(slack, 95):.1f} ms, max "
+              f"{1e3 * max(slack) if slack else float('nan'):.1f} ms (target <= 200 ms); planning time p50 "
+              f"{1e3 * percentile([s[1] for s in service], 50):.0f} ms")
+        print(f"   node RSS {rss_before:.1f} MiB before, {rss_after:.1f} MiB after ({rss_after - rss_before:+.1f} MiB)")
+        print(f"   last goal planned: {got_last} ({last_diag[1].get('status') if last_diag else '-'}); "
+              f"topic plans during the flood: {len(topic_plans)}; coalesced goals: "
+              f"{last_diag[1].get('coalesced_goals') if last_diag else '-'}")
+        return 0
+    finally:
+        if probe is not None:
+            probe.close()
+        from manip_planner.ros.demo import _stop
+
+        _stop(planner)
+        _stop(sim)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

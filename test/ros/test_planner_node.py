@@ -1,0 +1,558 @@
+"""planner_node as a process (started as `ros2 run manip_planner planner_node` would start it).
+
+Two node set-ups are shared by the tests of this module (each on its own ROS domain):
+
+* ``system``: sim_arm (at the paper's nearly singular UR10 start) and planner_node;
+* ``lonely``: planner_node alone, whose /joint_states the test publishes itself (no
+  joint state yet, stale, NaN, wrong lengths, missing joints).
+
+Every bad input of issue 3 is driven through the real node; after each the node must
+still answer a good request. The run logs are read back with rosbags at the end.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import math
+import os
+import sys
+import tempfile
+import time
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped
+from rcl_interfaces.srv import SetParameters
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+from visualization_msgs.msg import Marker, MarkerArray
+
+from manip_planner.robot_model import RobotModel
+from manip_planner.scenarios import UNCONSTRAINED
+from manip_planner_msgs.srv import PlanTrajectory
+from msg_adapters.diagnostics import diagnostics_to_dicts
+from msg_adapters.trajectory import duration_to_seconds
+
+JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
+          "wrist_3_joint"]
+TRAJECTORY_TOPIC = "/joint_trajectory_controller/joint_trajectory"
+START = list(UNCONSTRAINED.start_q)
+GOAL = tuple(UNCONSTRAINED.goal_position)
+ROBOT = RobotModel.ur10()
+
+
+def _harness():
+    """The conftest module of this folder, however pytest imported it."""
+    path = str(Path(__file__).with_name("conftest.py"))
+    for module in list(sys.modules.values()):
+        if getattr(module, "__file__", None) == path:
+            return module
+    raise RuntimeError("test/ros/conftest.py is not loaded")
+
+
+def _reserve_domain():
+    """A ROS domain id reserved like the ``ros_domain`` fixture does (same lock files)."""
+    for k in range(100):
+        candidate = 1 + (os.getpid() * 13 + 50 + k) % 100
+        fh = open(Path(tempfile.gettempdir()) / f"manip_planner_ros_domain_{candidate}.lock", "w")
+        try:
+            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            return candidate, fh
+        except OSError:
+            fh.close()
+    pytest.fail("no free ROS_DOMAIN_ID")
+
+
+class Answer:
+    """A service response plus ``elapsed``: the call's wall time, s."""
+
+    def __init__(self, response, elapsed):
+        self.response = response
+        self.elapsed = elapsed
+
+    def __getattr__(self, name):
+        return getattr(self.response, name)
+
+
+class Probe:
+    """The test's node on a set-up's domain: goals, service and parameter calls, recorders."""
+
+    def __init__(self, domain: int):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, domain_id=domain)
+        self.node = rclpy.create_node("probe", context=self.context)
+        self.diagnostics, self.trajectories, self.markers, self.states = [], [], [], []
+        self.node.create_subscription(DiagnosticArray, "/diagnostics",
+                                      lambda m: self.diagnostics.extend(diagnostics_to_dicts(m)), 100)
+        self.node.create_subscription(JointTrajectory, TRAJECTORY_TOPIC, self.trajectories.append, 10)
+        self.node.create_subscription(MarkerArray, "/planner_node/markers", self.markers.append, 10)
+        self.node.create_subscription(JointState, "/joint_states", self.states.append, qos_profile_sensor_data)
+        self.goal_pub = self.node.create_publisher(PointStamped, "/goal_point", 100)
+        self.js_pub = self.node.create_publisher(JointState, "/joint_states", 10)
+        self.client = self.node.create_client(PlanTrajectory, "/planner_node/plan")
+        self.param_client = self.node.create_client(SetParameters, "/planner_node/set_parameters")
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def spin_until(self, predicate, timeout=10.0) -> bool:
+        return _harness().spin_until(self.executor, predicate, timeout)
+
+    def spin_for(self, seconds: float) -> None:
+        self.spin_until(lambda: False, seconds)
+
+    def call(self, goal=GOAL, frame="base_link", start=None, names=JOINTS, timeout=30.0, **fields):
+        req = PlanTrajectory.Request()
+        req.goal.header.frame_id = frame
+        req.goal.point.x, req.goal.point.y, req.goal.point.z = (float(v) for v in goal)
+        if start is not None:
+            req.start.name = list(names)
+            req.start.position = [float(v) for v in start]
+        for key, value in fields.items():
+            setattr(req, key, value)
+        t0 = time.monotonic()
+        future = self.client.call_async(req)
+        assert self.spin_until(future.done, timeout), "no service response"
+        return Answer(future.result(), time.monotonic() - t0)
+
+    def set_params(self, **values):
+        req = SetParameters.Request()
+        req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+        future = self.param_client.call_async(req)
+        assert self.spin_until(future.done, 10.0), "no set_parameters response"
+        return future.result().results
+
+    def publish_goal(self, goal, frame="base_link"):
+        msg = PointStamped()
+        msg.header.frame_id = frame
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.point.x, msg.point.y, msg.point.z = (float(v) for v in goal)
+        self.goal_pub.publish(msg)
+
+    def topic_record(self, goal, since=0):
+        """The diagnostics record of a topic goal (matched by its coordinates)."""
+        for d in self.diagnostics[since:]:
+            if d.get("source") == "topic" and (d.get("goal_x"), d.get("goal_y"), d.get("goal_z")) == \
+                    tuple(float(v) for v in goal):
+                return d
+        return None
+
+    def position(self):
+        msg = self.states[-1]
+        index = {n: i for i, n in enumerate(msg.name)}
+        return np.array([msg.position[index[n]] for n in JOINTS])
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
+
+
+def _start(h, exe, domain, params):
+    env = h.ros_run_env(dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
+    cmd = [str(h.resolve_executable("manip_planner", exe))] + h.ros_args(params)
+    return h.RosProcess(cmd, env, name=exe)
+
+
+@pytest.fixture(scope="module")
+def system(colcon_install, tmp_path_factory):
+    h = _harness()
+    domain, lock = _reserve_domain()
+    logs = tmp_path_factory.mktemp("system_logs")
+    arm = _start(h, "sim_arm", domain, {"initial_positions": START})
+    planner = _start(h, "planner_node", domain, {"log_directory": str(logs), "joint_state_timeout": 1.0})
+    probe = Probe(domain)
+    try:
+        planner.wait_for_line("planner_node.*ready", timeout=60.0)
+        assert probe.spin_until(lambda: probe.client.service_is_ready() and len(probe.states) > 2
+                                and probe.goal_pub.get_subscription_count() > 0, 30.0), planner.output
+        # until the node itself has discovered sim_arm and received its joint states
+        # (an unreachable goal is rejected right after the joint state is read: no plan is made)
+        deadline = time.monotonic() + 20.0
+        while probe.call(goal=(3.0, 0.0, 0.0)).error_code == "no_joint_state":
+            assert time.monotonic() < deadline, planner.output
+            probe.spin_for(0.1)
+        yield types.SimpleNamespace(probe=probe, planner=planner, arm=arm, logs=logs, domain=domain)
+    finally:
+        probe.close()
+        planner.stop()
+        arm.stop()
+        fcntl.flock(lock, fcntl.LOCK_UN)
+        lock.close()
+
+
+@pytest.fixture(scope="module")
+def lonely(colcon_install, tmp_path_factory):
+    h = _harness()
+    domain, lock = _reserve_domain()
+    logs = tmp_path_factory.mktemp("lonely_logs")
+    planner = _start(h, "planner_node", domain, {"log_directory": str(logs), "joint_state_timeout": 0.5})
+    probe = Probe(domain)
+    try:
+        planner.wait_for_line("planner_node.*ready", timeout=60.0)
+        assert probe.spin_until(lambda: probe.client.service_is_ready()
+                                and probe.js_pub.get_subscription_count() > 0, 30.0), planner.output
+        yield types.SimpleNamespace(probe=probe, planner=planner, logs=logs, domain=domain)
+    finally:
+        probe.close()
+        planner.stop()
+        fcntl.flock(lock, fcntl.LOCK_UN)
+        lock.close()
+
+
+def _check_controller_trajectory(traj, duration=None):
+    """What joint_trajectory_controller accepts (issue 3, section 2)."""
+    assert list(traj.joint_names) == JOINTS
+    assert (traj.header.stamp.sec, traj.header.stamp.nanosec) == (0, 0)
+    times = np.array([duration_to_seconds(p.time_from_start) for p in traj.points])
+    assert times[0] == 0.0 and np.all(np.diff(times) > 0)
+    for p in traj.points:
+        assert len(p.positions) == len(p.velocities) == 6
+    assert list(traj.points[-1].velocities) == [0.0] * 6
+    if duration is not None:
+        assert times[-1] == pytest.approx(duration)
+
+
+def _assert_still_serving(probe):
+    response = probe.call(goal=GOAL, start=START)
+    assert response.success, response.message
+
+
+# ---------------------------------------------------------------------- the happy paths
+def test_service_plan_succeeds_and_beats_plain_gpmp2(system):
+    probe = system.probe
+    ours = probe.call()  # start = latest /joint_states (the sim arm at the nearly singular start)
+    assert ours.success and ours.error_code == "", ours.message
+    _check_controller_trajectory(ours.trajectory, duration=2.0)
+    assert len(ours.manipulability) == len(ours.trajectory.points) == 201
+    assert ours.goal_error < 1e-3 and ours.planning_time > 0.0
+    # the first point is the start (up to the soft start prior)
+    np.testing.assert_allclose(ours.trajectory.points[0].positions, START, atol=1e-4)
+    plain = probe.call(use_singularity_avoidance=False)
+    assert plain.success, plain.message
+    assert ours.mean_manipulability > 1.3 * plain.mean_manipulability
+    assert min(ours.manipulability) > min(plain.manipulability)
+    assert not probe.trajectories  # execute=false: nothing was sent to the controller
+    assert probe.spin_until(lambda: sum(d.get("source") == "service" and d.get("status") != "rejected"
+                                        for d in probe.diagnostics) >= 2, 5.0)
+    record = [d for d in probe.diagnostics if d.get("source") == "service" and d.get("status") != "rejected"][0]
+    assert record["status"] in ("converged", "iteration_limit") and record["mean_manipulability"] == pytest.approx(
+        ours.mean_manipulability)
+    assert ours.elapsed - ours.planning_time < 0.2
+
+
+def test_moved_goal_during_execution_replans_on_isam2(system):
+    probe = system.probe
+    # from the nearly singular start (the arm is still there): the paper's goal, then moved by ~5 cm
+    first, moved = GOAL, (1.0, 0.6, 0.25)
+    n_traj = len(probe.trajectories)
+    probe.publish_goal(first)
+    assert probe.spin_until(lambda: len(probe.trajectories) > n_traj, 15.0)
+    probe.spin_for(0.6)  # the arm is executing
+    probe.publish_goal(moved)
+    assert probe.spin_until(lambda: probe.topic_record(moved) is not None, 15.0), system.planner.output
+    record = probe.topic_record(moved)
+    assert record["method"] == "isam2", {k: record.get(k) for k in ("isam2_status", "isam2_message", "t_exec_s")}
+    assert record["executed"] and 0 < record["fixed_index"] < 10
+    replan = probe.trajectories[-1]
+    _check_controller_trajectory(replan, duration=2.0 - record["t_fixed_s"])
+    final = np.array(replan.points[-1].positions)
+    assert probe.spin_until(lambda: np.allclose(probe.position(), final, atol=1e-6), 10.0)
+    tool = ROBOT.tool_position(ROBOT.create_data(), probe.position())
+    assert np.linalg.norm(tool - np.array(moved)) < 1e-3
+
+
+def test_goal_topic_publishes_a_trajectory_and_the_arm_arrives(system):
+    probe = system.probe
+    goal = (0.6, -0.5, 0.6)
+    n_traj = len(probe.trajectories)
+    probe.publish_goal(goal)
+    assert probe.spin_until(lambda: len(probe.trajectories) > n_traj, 15.0), system.planner.output
+    traj = probe.trajectories[n_traj]
+    _check_controller_trajectory(traj)
+    final = np.array(traj.points[-1].positions)
+    assert probe.spin_until(lambda: np.allclose(probe.position(), final, atol=1e-6), 10.0)
+    tool = ROBOT.tool_position(ROBOT.create_data(), probe.position())
+    assert np.linalg.norm(tool - np.array(goal)) < 1e-3
+    record = probe.topic_record(goal)
+    assert record is not None and record["executed"] and record["method"].startswith("batch")  # arm was idle
+    # markers: the tool path, one colored vertex per trajectory point, in the base frame
+    assert probe.spin_until(lambda: probe.markers, 5.0)
+    path = next(m for m in probe.markers[-1].markers if m.ns == "tool_path")
+    assert path.type == Marker.LINE_STRIP and path.header.frame_id == "base_link"
+    assert len(path.points) == len(path.colors) == len(traj.points)
+    assert path.points[-1].x == pytest.approx(goal[0], abs=1e-3)
+
+
+def test_goal_flood_is_coalesced_and_the_service_stays_responsive(system):
+    probe = system.probe
+    since = len(probe.diagnostics)
+    goals = [(0.55 + 0.001 * i, -0.45, 0.6) for i in range(60)]
+    for goal in goals[:30]:
+        probe.publish_goal(goal)
+        probe.spin_for(0.004)
+    during = probe.call(goal=(0.6, -0.55, 0.55))
+    for goal in goals[30:]:
+        probe.publish_goal(goal)
+        probe.spin_for(0.004)
+    assert during.success, during.message
+    assert during.elapsed - during.planning_time < 0.5
+    assert probe.spin_until(lambda: probe.topic_record(goals[-1], since) is not None, 20.0), \
+        "the last goal of the flood was not planned"
+    planned = [d for d in probe.diagnostics[since:] if d.get("source") == "topic"]
+    assert len(planned) < len(goals)
+    assert probe.topic_record(goals[-1], since)["coalesced_goals"] > 0
+
+
+# ---------------------------------------------------------------------- bad input
+@pytest.mark.parametrize("fields, code, words", [
+    (dict(goal=(math.nan, 0.0, 0.5)), "invalid_goal", "nan"),
+    (dict(goal=(0.5, math.inf, 0.5)), "invalid_goal", "inf"),
+    (dict(frame="world"), "unknown_frame", "'world'"),
+    (dict(goal=(3.0, 0.0, 0.5)), "goal_unreachable", "reach"),
+    (dict(start=[0.0, -1.2, math.nan, -1.2, 0.0, 0.0]), "invalid_joint_state", "elbow_joint"),
+    (dict(start=[0.0, -1.2, 0.1, -1.2, 0.0]), "joint_state_size_mismatch", "5 entries"),
+    (dict(start=[0.0, -1.2, 0.1, -1.2, 0.0], names=JOINTS[:5]), "missing_joints", "wrist_3_joint"),
+    (dict(start=[0.0, -1.2, 0.1, -1.2, 0.0, 9.0]), "start_out_of_limits", "wrist_3_joint"),
+    (dict(duration=-1.0), "invalid_duration", "-1.0"),
+], ids=["nan_goal", "inf_goal", "unknown_frame", "unreachable", "nan_start", "length_mismatch",
+        "missing_joints", "start_out_of_limits", "negative_duration"])
+def test_bad_service_requests_get_specific_errors(system, fields, code, words):
+    response = system.probe.call(**fields)
+    assert not response.success
+    assert response.error_code == code, response.message
+    assert words in response.message
+    system.planner.wait_for_line(rf"\[{code}\] service", timeout=5.0)
+    _assert_still_serving(system.probe)
+
+
+def test_bad_goals_on_the_topic_are_reported_and_skipped(system):
+    probe = system.probe
+    start = len(system.planner.lines())
+    since = len(probe.diagnostics)
+    probe.publish_goal((math.nan, 0.0, 0.5))
+    system.planner.wait_for_line(r"\[invalid_goal\] topic", timeout=5.0, start=start)
+    probe.publish_goal((0.6, -0.6, 0.5), frame="map")
+    system.planner.wait_for_line(r"\[unknown_frame\] topic.*'map'", timeout=5.0, start=start)
+    assert probe.spin_until(lambda: len([d for d in probe.diagnostics[since:] if d.get("status") == "rejected"])
+                            >= 2, 5.0)
+    codes = [d["error_code"] for d in probe.diagnostics[since:] if d.get("status") == "rejected"]
+    assert codes[:2] == ["invalid_goal", "unknown_frame"]
+    _assert_still_serving(probe)
+
+
+def test_a_plan_that_does_not_converge_is_an_error(system):
+    probe = system.probe
+    assert all(r.successful for r in probe.set_params(max_iterations=1, goal_tolerance=1e-9))
+    try:
+        response = probe.call(goal=GOAL, start=START)
+        assert not response.success
+        assert response.error_code == "goal_not_reached", response.message
+        assert "tolerance" in response.message
+        assert len(response.trajectory.points) > 0  # returned for inspection
+    finally:
+        assert all(r.successful for r in probe.set_params(max_iterations=100, goal_tolerance=1e-3))
+    _assert_still_serving(probe)
+
+
+@pytest.mark.parametrize("values, words", [
+    (dict(qc=-1.0), "qc"),
+    (dict(solver="adam"), "solver='adam'"),
+    (dict(obstacles=["{type: cone, center: [0, 0, 1]}"]), "obstacles[0]"),
+    (dict(tool_frame="no_such_frame"), "no_such_frame"),
+    (dict(sample_rate=0.0), "sample_rate"),
+    (dict(n_support=2.5), "INTEGER"),
+    (dict(trajectory_topic="/other"), "read-only"),
+], ids=["negative_qc", "unknown_solver", "bad_obstacle", "unknown_tool_frame", "zero_rate", "wrong_type",
+        "read_only"])
+def test_invalid_parameters_are_rejected_with_a_reason(system, values, words):
+    results = system.probe.set_params(**values)
+    assert not results[0].successful
+    assert words in results[0].reason
+    _assert_still_serving(system.probe)
+
+
+def test_parameter_changes_apply_to_the_next_plan(system):
+    probe = system.probe
+    assert probe.set_params(duration=3.0, sample_rate=50.0)[0].successful
+    try:
+        response = probe.call(goal=GOAL, start=START)
+        assert response.success
+        _check_controller_trajectory(response.trajectory, duration=3.0)
+        assert len(response.trajectory.points) == 151
+        sphere = "{type: sphere, name: ball, center: [-0.8, -0.8, 0.3], radius: 0.1}"
+        assert probe.set_params(obstacles=[sphere])[0].successful
+        n_markers = len(probe.markers)
+        response = probe.call(goal=GOAL, start=START)
+        assert response.success, response.message
+        assert probe.spin_until(lambda: len(probe.markers) > n_markers, 5.0)
+        ball = [m for m in probe.markers[-1].markers if m.ns == "obstacles"]
+        assert len(ball) == 1 and ball[0].type == Marker.SPHERE and ball[0].scale.x == pytest.approx(0.2)
+    finally:
+        assert probe.set_params(duration=2.0, sample_rate=100.0, obstacles=[""])[0].successful
+
+
+def test_unwritable_log_directory_is_reported_once_and_planning_continues(system, tmp_path):
+    probe = system.probe
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a directory")
+    start = len(system.planner.lines())
+    assert probe.set_params(log_directory=str(blocker / "logs"))[0].successful
+    try:
+        for _ in range(2):
+            response = probe.call(goal=GOAL, start=START)
+            assert response.success, response.message
+        errors = [line for line in system.planner.lines()[start:] if "[log_unwritable]" in line]
+        assert len(errors) == 1, system.planner.output
+        assert str(blocker) in errors[0]
+        assert probe.spin_until(lambda: probe.diagnostics and probe.diagnostics[-1].get("log_error"), 5.0)
+    finally:
+        assert probe.set_params(log_directory=str(system.logs))[0].successful
+
+
+# ---------------------------------------------------------------------- the node's own joint states
+def test_no_joint_state_yet(lonely):
+    response = lonely.probe.call()
+    assert (response.success, response.error_code) == (False, "no_joint_state")
+    assert "/joint_states" in response.message
+    lonely.probe.publish_goal(GOAL)
+    lonely.planner.wait_for_line(r"\[no_joint_state\] topic", timeout=5.0)
+    assert lonely.probe.call(start=START).success  # an explicit start needs no /joint_states
+
+
+def _publish_state(probe, names, position, velocity=(), age=0.0):
+    msg = JointState()
+    now = probe.node.get_clock().now().nanoseconds - int(age * 1e9)
+    msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(now, 1_000_000_000)
+    msg.name = list(names)
+    msg.position = [float(v) for v in position]
+    msg.velocity = [float(v) for v in velocity]
+    probe.js_pub.publish(msg)
+    probe.spin_for(0.2)
+
+
+@pytest.mark.parametrize("names, position, velocity, age, code, words", [
+    (JOINTS, [0.0, -1.2, math.nan, -1.2, 0.0, 0.0], (), 0.0, "invalid_joint_state", "elbow_joint"),
+    (JOINTS, [0.0, -1.2, 0.1, -1.2, 0.0, 0.0], [0.0] * 6, 5.0, "stale_joint_state", "5."),
+    (JOINTS, [0.0, -1.2, 0.1, -1.2, 0.0], (), 0.0, "joint_state_size_mismatch", "5 entries"),
+    (JOINTS, START, [0.0, 0.0, math.inf, 0.0, 0.0, 0.0], 0.0, "invalid_joint_state", "velocity"),
+    (JOINTS[1:], START[1:], (), 0.0, "missing_joints", "shoulder_pan_joint"),
+], ids=["nan_position", "stale", "length_mismatch", "inf_velocity", "missing_joints"])
+def test_bad_joint_states_get_specific_errors(lonely, names, position, velocity, age, code, words):
+    probe = lonely.probe
+    _publish_state(probe, names, position, velocity, age)
+    response = probe.call()
+    assert (response.success, response.error_code) == (False, code), response.message
+    assert words in response.message
+    _publish_state(probe, list(reversed(JOINTS)) + ["gripper_joint"], list(reversed(START)) + [math.nan])
+    good = probe.call()  # any joint order, extra joints ignored
+    assert good.success, good.message
+    np.testing.assert_allclose(good.trajectory.points[0].positions, START, atol=1e-4)
+
+
+def test_stale_joint_state_by_receive_time(lonely):
+    probe = lonely.probe
+    msg = JointState(name=JOINTS, position=START)  # zero stamp: aged from its receipt
+    probe.js_pub.publish(msg)
+    probe.spin_for(0.1)
+    assert probe.call().success
+    probe.spin_for(0.7)  # joint_state_timeout is 0.5 s
+    response = probe.call()
+    assert response.error_code == "stale_joint_state", response.message
+
+
+# ---------------------------------------------------------------------- run logs
+def _read_with_rosbags(folder):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    messages = []
+    with AnyReader([Path(folder)], default_typestore=store) as reader:
+        for connection in reader.connections:
+            assert connection.ext.offered_qos_profiles, connection.topic  # channel QoS metadata
+        for connection, stamp, raw in reader.messages():
+            messages.append((connection.topic, connection.msgtype, reader.deserialize(raw, connection.msgtype)))
+    return messages
+
+
+def test_run_logs_read_back_with_rosbags_after_sigint_and_sigterm(system, lonely):
+    import signal
+
+    for probe in (system.probe, lonely.probe):  # collect the last diagnostics records
+        probe.spin_for(0.5)
+    assert system.planner.stop() == 0  # SIGINT
+    lonely.planner.proc.send_signal(signal.SIGTERM)
+    assert lonely.planner.wait(timeout=10.0) == 0
+    bags = sorted(p for p in system.logs.iterdir() if p.is_dir())
+    assert bags, "no run log"
+    messages = [m for bag in bags for m in _read_with_rosbags(bag)]
+    topics = {(t, ty) for t, ty, _ in messages}
+    for expected in [("/joint_states", "sensor_msgs/msg/JointState"), ("/goal_point", "geometry_msgs/msg/PointStamped"),
+                     (TRAJECTORY_TOPIC, "trajectory_msgs/msg/JointTrajectory"),
+                     ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
+                     ("/planner_node/settings", "std_msgs/msg/String"),
+                     ("/planner_node/plan/goal", "geometry_msgs/msg/PointStamped"),
+                     ("/planner_node/plan/start", "sensor_msgs/msg/JointState"),
+                     ("/planner_node/plan/trajectory", "trajectory_msgs/msg/JointTrajectory")]:
+        assert expected in topics
+    records = [{kv.key: kv.value for kv in m.status[0].values} for t, _, m in messages if t == "/diagnostics"]
+    # every plan made while logging was possible is in the log (plan ids run 1, 2, ...)
+    logged_ids = {int(r["plan_id"]) for r in records}
+    unlogged = {d["plan_id"] for d in system.probe.diagnostics if d.get("log_error")}
+    assert logged_ids | unlogged == set(range(1, max(logged_ids | unlogged) + 1))
+    assert {d["plan_id"] for d in system.probe.diagnostics} - unlogged <= logged_ids
+    assert {r["status"] for r in records} >= {"converged", "rejected", "goal_not_reached"}
+    assert any(r.get("method") == "isam2" for r in records)
+    executed = [m for t, _, m in messages if t == TRAJECTORY_TOPIC]
+    assert len(executed) == sum(r.get("executed") == "true" for r in records)
+    lonely_bags = sorted(p for p in lonely.logs.iterdir() if p.is_dir())
+    lonely_records = [m for bag in lonely_bags for t, _, m in _read_with_rosbags(bag) if t == "/diagnostics"]
+    lonely_ids = {int(kv.value) for m in lonely_records for kv in m.status[0].values if kv.key == "plan_id"}
+    assert lonely_ids == set(range(1, len(lonely_records) + 1)) and len(lonely_ids) > 5
+
+
+def test_robot_description_topic_and_a_log_that_survives_kill_9(colcon_install, ros_process, rclpy_context,
+                                                                 tmp_path):
+    import signal
+
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from std_msgs.msg import String
+
+    from manip_planner.ros.bag_log import read_bag
+
+    planner = ros_process("manip_planner", "planner_node",
+                          params={"log_directory": str(tmp_path), "robot_description_topic": "/robot_description"})
+    node = rclpy.create_node("description_publisher", context=rclpy_context)
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    pub = node.create_publisher(String, "/robot_description", latched)
+    pub.publish(String(data=ROBOT.urdf_xml))  # as robot_state_publisher does
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(node)
+    planner.wait_for_line("planner_node.*ready", timeout=60.0)
+    planner.wait_for_line(r"parameters changed \(robot_description\)", timeout=10.0)
+    client = node.create_client(PlanTrajectory, "/planner_node/plan")
+    req = PlanTrajectory.Request()
+    req.start.name, req.start.position = JOINTS, START
+    req.goal.point.x, req.goal.point.y, req.goal.point.z = GOAL
+    assert _harness().spin_until(executor, client.service_is_ready, 10.0)
+    future = client.call_async(req)
+    assert _harness().spin_until(executor, future.done, 30.0)
+    assert future.result().success, future.result().message
+    time.sleep(0.5)  # the run log is written right after the answer
+    planner.proc.send_signal(signal.SIGKILL)
+    planner.proc.wait(timeout=5.0)
+    node.destroy_node()
+    bag = next(p for p in tmp_path.iterdir() if p.is_dir())
+    assert not (bag / "metadata.yaml").exists()  # never closed
+    topics = [topic for topic, _, _ in read_bag(bag)]
+    assert {"/planner_node/plan/start", "/planner_node/plan/goal", "/planner_node/plan/trajectory",
+            "/diagnostics"} <= set(topics)
+    settings = [msg.data for topic, msg, _ in read_bag(bag, topics=["/planner_node/settings"])]
+    assert len(settings) >= 2 and "<robot" in settings[-1]  # the URDF from the topic became the setting

@@ -1,0 +1,130 @@
+"""Offline bag replay: the committed run logs of bags/, regressions, foreign rosbag2 MCAP bags."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from manip_planner.ros.bag_log import read_bag
+from manip_planner.ros.replay import main as replay_main
+from manip_planner.ros.replay import replay_bag
+
+REPO = Path(__file__).resolve().parents[2]
+BAGS = sorted(p for p in (REPO / "bags").iterdir() if (p / "metadata.yaml").is_file())
+
+
+def test_committed_bags_exist_and_are_small():
+    assert len(BAGS) >= 2
+    for bag in BAGS:
+        assert sum(f.stat().st_size for f in bag.iterdir()) < 1_000_000, bag
+
+
+@pytest.mark.parametrize("bag", BAGS, ids=lambda p: p.name)
+def test_committed_bag_replays_clean_through_ros2_run(bag, colcon_install, ros_harness, tmp_path):
+    exe = ros_harness.resolve_executable("manip_planner", "replay")
+    report_file = tmp_path / "report.json"
+    run = subprocess.run([str(exe), str(bag), "--json", str(report_file)], env=ros_harness.ros_run_env(),
+                         capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stdout + run.stderr
+    assert "RESULT: PASS" in run.stdout and "settings: recorded in the bag" in run.stdout
+    report = json.loads(report_file.read_text())
+    compared = [e for e in report["episodes"] if e["compared"]]
+    assert len(compared) >= 3
+    assert {e["source"] for e in compared} == {"topic", "service"}
+    for e in compared:
+        assert e["max_joint_deviation"] < 1e-6, e  # same code, same inputs: the same plan
+        assert abs(e["manipulability_drop"]) < 1e-6, e
+
+
+def test_isam2_replans_are_repeated_on_the_plan_they_updated():
+    report = replay_bag(str(REPO / "bags" / "ur10_singular_start"))
+    isam2 = [e for e in report.episodes if e.recorded_method == "isam2"]
+    assert isam2, "the committed bag holds no iSAM2 replan (re-record: scripts/record_bags.py)"
+    for e in isam2:
+        assert e.compared and e.status.startswith("isam2/"), e
+        assert e.max_joint_deviation < 1e-6, e
+
+
+def test_a_planner_change_that_loses_manipulability_fails(tmp_path, capsys):
+    config = tmp_path / "plain.yaml"
+    # a singularity cost this weak is plain GPMP2: the paths run through the singular region
+    config.write_text("planner_node:\n  ros__parameters:\n    sigma_singularity: 1000.0\n"
+                      "    singularity_continuation: [1000.0]\n")
+    code = replay_main([str(REPO / "bags" / "ur10_singular_start"), "--config", str(config), "--no-service"])
+    out = capsys.readouterr().out
+    assert code == 1, out
+    assert "EXCEEDED" in out and "manipulability" in out and "RESULT: FAIL" in out
+    assert f"+ {config}" in out
+
+
+def test_thresholds_are_options(tmp_path, capsys):
+    config = tmp_path / "slow.yaml"
+    config.write_text("planner_node:\n  ros__parameters:\n    qc: 10.0\n")
+    bag = str(REPO / "bags" / "ur10_goal_sequence")
+    assert replay_main([bag, "--config", str(config), "--max-joint-deviation", "0.0"]) == 1
+    assert "joint_deviation" in capsys.readouterr().out
+    assert replay_main([bag, "--config", str(config), "--max-joint-deviation", "100", "--max-manipulability-drop",
+                        "100"]) == 0
+    assert replay_main([bag, "--max-joint-deviation", "-1"]) == 2
+
+
+def test_unusable_input_exits_2(tmp_path, capsys):
+    assert replay_main([str(tmp_path / "missing_bag")]) == 2
+    assert "bag_unreadable" in capsys.readouterr().err
+    assert replay_main([str(BAGS[0]), "--goal-topic", "/no_such_topic"]) == 2
+    assert "/no_such_topic" in capsys.readouterr().err
+    assert replay_main([str(BAGS[0]), "--goal-topic", "/joint_states"]) == 2
+    assert "expected geometry_msgs/msg/PointStamped" in capsys.readouterr().err
+
+
+def _write_foreign_bag(source: Path, target: Path) -> int:
+    """A rosbag2 MCAP bag written by rosbags (not by us) with other topic names.
+
+    It holds a 'live' joint-state stream (the recorded states, each repeated, plus a
+    decoy before it), goals as RViz clicks and the controller's trajectories, and no
+    settings or diagnostics. Returns the number of goals.
+    """
+    from rclpy.serialization import serialize_message
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+    from sensor_msgs.msg import JointState
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    names = {"/joint_states": ("/arm/joint_states", "sensor_msgs/msg/JointState"),
+             "/goal_point": ("/clicked_point", "geometry_msgs/msg/PointStamped"),
+             "/joint_trajectory_controller/joint_trajectory": ("/arm_controller/joint_trajectory",
+                                                               "trajectory_msgs/msg/JointTrajectory")}
+    goals = 0
+    with Writer(target, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        connections = {topic: writer.add_connection(new, msgtype, typestore=store)
+                       for topic, (new, msgtype) in names.items()}
+        for topic, msg, stamp in read_bag(source, topics=list(names)):
+            if topic == "/joint_states":
+                decoy = JointState(name=list(msg.name), position=[0.0] * len(msg.name))
+                writer.write(connections[topic], stamp - 3_000_000, serialize_message(decoy))
+                writer.write(connections[topic], stamp - 2_000_000, serialize_message(msg))
+            if topic == "/goal_point":
+                goals += 1
+            writer.write(connections[topic], stamp, serialize_message(msg))
+    return goals
+
+
+def test_any_rosbag2_mcap_with_the_topics_named(tmp_path):
+    bag = tmp_path / "foreign"
+    goals = _write_foreign_bag(REPO / "bags" / "ur10_goal_sequence", bag)
+    report = replay_bag(str(bag), joint_states_topic="/arm/joint_states", goal_topic="/clicked_point",
+                        trajectory_topic="/arm_controller/joint_trajectory")
+    assert report.settings_source == "defaults"
+    assert len(report.episodes) == goals == report.compared >= 3
+    assert report.ok, report.format()
+    assert max(e.max_joint_deviation for e in report.episodes) < 1e-6
+
+
+def test_module_runs_as_a_script():
+    run = subprocess.run([sys.executable, "-m", "manip_planner.ros.replay", "--help"], capture_output=True,
+                         text=True, timeout=60)
+    assert run.returncode == 0 and "--max-manipulability-drop" in run.stdout
