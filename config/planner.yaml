@@ -37,7 +37,7 @@ planner_node:
     # sigma_end_velocity: 0.0001     # rad/s
     # sigma_limits: 0.01
     # joint_limit_margin: 0.05       # rad
-    # velocity_limit_margin: 0.1
+    # velocity_limit_margin: 0.15
     # velocity_limit_scale: 1.0
     # manipulability: full           # full | translation
     # lambda_floor: 0.000001

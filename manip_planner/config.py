@@ -84,7 +84,7 @@ class PlannerConfig:
         Margin kept inside the URDF position limits, rad. Default 0.05.
     velocity_limit_margin : float
         Fraction of the URDF velocity limit kept free, in [0, 1): the hinge starts at
-        (1 - margin) * limit, so that its small violations stay within the limit. Default 0.1.
+        (1 - margin) * limit, so that its small violations stay within the limit. Default 0.15.
     velocity_limit_scale : float
         Velocity limit used = scale * URDF limit * (1 - margin). Default 1.0.
     manipulability : str
@@ -121,7 +121,7 @@ class PlannerConfig:
     sigma_end_velocity: float = 1e-4
     sigma_limits: float = 1e-2
     joint_limit_margin: float = 0.05
-    velocity_limit_margin: float = 0.1
+    velocity_limit_margin: float = 0.15
     velocity_limit_scale: float = 1.0
     manipulability: str = "full"
     lambda_floor: float = 1e-6

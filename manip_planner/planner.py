@@ -33,7 +33,10 @@ from .robot_model import RobotModel
 from .solver import SolveOutcome, solve_batch
 from .trajectory import SampledTrajectory, Trajectory
 
-__all__ = ["Planner", "PreparedProblem"]
+__all__ = ["Planner", "PreparedProblem", "LIMIT_TOLERANCE"]
+
+#: Relative (speed) and absolute (rad) slack of the URDF limit check of the samples.
+LIMIT_TOLERANCE = 1e-6
 
 
 class PreparedProblem:
@@ -194,12 +197,15 @@ class Planner:
         min_clearance = self._min_clearance(sampled.positions)
         mean_lam = float(np.trapezoid(lam, sampled.times) / max(spec.duration, 1e-12)) if lam.size > 1 \
             else float(lam[0])
+        violation = self._limit_violation(sampled)
         if not outcome.finite:
             status = PlanStatus.DIVERGED
             message = f"the optimizer diverged: {getattr(outcome, 'failure', '') or 'non-finite states'}"
         elif min_clearance is not None and min_clearance < 0.0:
             status = PlanStatus.IN_COLLISION
             message = f"trajectory penetrates an obstacle: minimum clearance {min_clearance:.4f} m"
+        elif violation:
+            status, message = PlanStatus.LIMIT_VIOLATION, violation
         elif goal_error > cfg.goal_tolerance:
             status = PlanStatus.GOAL_NOT_REACHED
             message = f"goal missed by {goal_error:.4f} m (tolerance {cfg.goal_tolerance} m)"
@@ -223,6 +229,21 @@ class Planner:
         with self._lock:
             lam = self.manipulability.values(self._data, sampled.positions)
         return sampled.with_manipulability(lam)
+
+    def _limit_violation(self, sampled: SampledTrajectory) -> str:
+        """A description of the worst URDF limit violation of the samples, or ""."""
+        lim = self.robot.limits
+        speed = np.abs(sampled.velocities) / lim.velocity[None, :]
+        k, j = np.unravel_index(int(np.argmax(speed)), speed.shape)
+        if speed[k, j] > 1.0 + LIMIT_TOLERANCE:
+            return (f"joint {self.robot.joint_names[j]!r} moves at {abs(sampled.velocities[k, j]):.3f} rad/s at "
+                    f"t = {sampled.times[k]:.3f} s, above its limit {lim.velocity[j]:.3f} rad/s")
+        worst = np.maximum(lim.lower[None, :] - sampled.positions, sampled.positions - lim.upper[None, :])
+        k, j = np.unravel_index(int(np.argmax(worst)), worst.shape)
+        if worst[k, j] > LIMIT_TOLERANCE:
+            return (f"joint {self.robot.joint_names[j]!r} = {sampled.positions[k, j]:.4f} rad at "
+                    f"t = {sampled.times[k]:.3f} s is outside [{lim.lower[j]:.4f}, {lim.upper[j]:.4f}]")
+        return ""
 
     def _min_clearance(self, positions: np.ndarray) -> Optional[float]:
         if self.checker is None or self.checker.n_pairs == 0:

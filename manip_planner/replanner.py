@@ -88,7 +88,7 @@ GOAL_PROJECTION = True
 #: iSAM2 factorization (the proximal priors keep the systems well conditioned).
 FACTORIZATION = "CHOLESKY"
 #: Default relative error decrease below which an update has converged.
-REPLAN_RELATIVE_TOL = 3e-3
+REPLAN_RELATIVE_TOL = 1e-3
 #: Factor types that belong to the update iterations, not to the problem.
 _SOLVER_KINDS = ("proximal",)
 

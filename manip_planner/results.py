@@ -13,13 +13,16 @@ __all__ = ["PlanStatus", "PlanResult"]
 
 class PlanStatus(str, enum.Enum):
     """Outcome of a solve. ``CONVERGED`` and ``ITERATION_LIMIT`` (goal reached, no
-    collision, but the error still decreasing) are successes; the rest are failures."""
+    collision, within the URDF limits, but the error still decreasing) are successes;
+    the rest are failures. ``LIMIT_VIOLATION``: a sample exceeds a URDF joint position or
+    velocity limit, so the trajectory is not executable."""
 
     CONVERGED = "converged"
     ITERATION_LIMIT = "iteration_limit"
     DIVERGED = "diverged"
     GOAL_NOT_REACHED = "goal_not_reached"
     IN_COLLISION = "in_collision"
+    LIMIT_VIOLATION = "limit_violation"
 
     @property
     def success(self) -> bool:

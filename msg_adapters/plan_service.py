@@ -21,7 +21,7 @@ error_code                 cause
 ``start_out_of_limits``    a start joint outside its position limits
 ``goal_unreachable``       the goal is beyond the arm's reach
 ``start_in_collision``     the start configuration penetrates an obstacle
-``diverged``, ``goal_not_reached``, ``in_collision``
+``diverged``, ``goal_not_reached``, ``in_collision``, ``limit_violation``
                            the optimization failed (the PlanStatus value)
 ``invalid_trajectory``     the result cannot be sent to a controller (e.g. it exceeds a joint
                            position or velocity limit of the URDF)
@@ -50,7 +50,7 @@ __all__ = ["ServiceInputs", "PlanInputError", "request_inputs", "fill_response",
 ERROR_CODES = ("invalid_goal", "unknown_frame", "invalid_joint_state", "joint_state_size_mismatch",
                "missing_joints", "no_joint_state", "stale_joint_state", "invalid_duration",
                "start_out_of_limits", "goal_unreachable", "start_in_collision", "diverged",
-               "goal_not_reached", "in_collision", "invalid_trajectory", "planner_unavailable",
+               "goal_not_reached", "in_collision", "limit_violation", "invalid_trajectory", "planner_unavailable",
                "invalid_request", "internal_error")
 
 

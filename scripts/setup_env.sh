@@ -49,6 +49,9 @@ if [ "$(cat "$VENV/.pkg_stamp" 2>/dev/null)" != "$PKG_STAMP" ]; then
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
   echo "$PKG_STAMP" > "$VENV/.pkg_stamp"
 fi
+# setup.cfg puts the console scripts under lib/manip_planner (where ros2 run looks);
+# link the command-line tool onto the venv's PATH as well.
+ln -sf "$VENV/lib/manip_planner/manip-plan" "$VENV/bin/manip-plan"
 fi
 
 # colcon build of the ament_python package. Only the repo root is a base path: colcon does

@@ -144,5 +144,13 @@ def test_bad_sample_period(planner, dt):
 def test_goal_not_reached_is_a_status_not_an_exception(planner):
     tight = planner.with_config(PlannerConfig(max_iterations=1, singularity_continuation=(), goal_tolerance=1e-9))
     result = tight.plan(PlanRequest(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal))
-    assert result.status in (PlanStatus.GOAL_NOT_REACHED, PlanStatus.ITERATION_LIMIT)
+    assert result.status in (PlanStatus.GOAL_NOT_REACHED, PlanStatus.ITERATION_LIMIT, PlanStatus.LIMIT_VIOLATION)
     assert result.trajectory is not None and result.message
+
+
+def test_speeds_above_the_urdf_limits_are_a_failure(planner, ur10):
+    loose = planner.with_config(PlannerConfig(velocity_limit_scale=10.0, duration=0.5))
+    result = loose.plan(PlanRequest(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal))
+    assert np.max(np.abs(result.sampled.velocities) / ur10.limits.velocity) > 1.0
+    assert result.status == PlanStatus.LIMIT_VIOLATION and not result.success
+    assert "rad/s" in result.message and "above its limit" in result.message

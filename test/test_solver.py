@@ -130,7 +130,7 @@ def test_iteration_limit_is_reported(planner):
     tight = planner.with_config(PlannerConfig(max_iterations=2, singularity_continuation=()))
     result = tight.plan(PlanRequest(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal))
     assert result.iterations == 2
-    assert result.status in (PlanStatus.ITERATION_LIMIT, PlanStatus.GOAL_NOT_REACHED)
+    assert result.status in (PlanStatus.ITERATION_LIMIT, PlanStatus.GOAL_NOT_REACHED, PlanStatus.LIMIT_VIOLATION)
     outcome = solve_batch(tight.builder, tight.prepare(PlanRequest(start_q=UNCONSTRAINED.start,
                                                                    goal_position=UNCONSTRAINED.goal)).spec,
                           tight.prepare(PlanRequest(start_q=UNCONSTRAINED.start,

@@ -2,9 +2,9 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 2035091308
+    nanoseconds: 1988426233
   starting_time:
-    nanoseconds_since_epoch: 1797272319167156331
+    nanoseconds_since_epoch: 1797272744009477737
   message_count: 18
   topics_with_message_count:
   - topic_metadata:
@@ -186,13 +186,13 @@ rosbag2_bagfile_information:
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
-  - planner_node_2026_12_14-18_18_39_0.mcap
+  - planner_node_2026_12_14-18_25_44_0.mcap
   files:
-  - path: planner_node_2026_12_14-18_18_39_0.mcap
+  - path: planner_node_2026_12_14-18_25_44_0.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797272319167156331
+      nanoseconds_since_epoch: 1797272744009477737
     duration:
-      nanoseconds: 2035091308
+      nanoseconds: 1988426233
     message_count: 18
   custom_data: null
   ros_distro: jazzy
