@@ -11,21 +11,12 @@ from dataclasses import dataclass, fields, replace
 from typing import Tuple
 
 from .exceptions import InvalidInputError
+from .validation import check_positive
 
 __all__ = ["PlannerConfig", "SOLVERS"]
 
 SOLVERS = ("lm", "gn", "dogleg", "gtsam_lm")
 MANIPULABILITY_KINDS = ("full", "translation")
-
-
-def _positive(name: str, value, allow_zero: bool = False) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInputError(name, value, "must be a number") from None
-    if not math.isfinite(v) or v < 0 or (v == 0 and not allow_zero):
-        raise InvalidInputError(name, value, "must be finite and " + (">= 0" if allow_zero else "> 0"))
-    return v
 
 
 @dataclass(frozen=True)
@@ -150,10 +141,10 @@ class PlannerConfig:
         for name in ("duration", "qc", "sigma_singularity", "sigma_obstacle", "sigma_goal",
                      "sigma_goal_orientation", "sigma_start", "sigma_end_velocity", "sigma_limits",
                      "lambda_floor", "relative_error_tol", "goal_tolerance", "velocity_limit_scale"):
-            object.__setattr__(self, name, _positive(name, getattr(self, name)))
+            object.__setattr__(self, name, check_positive(name, getattr(self, name)))
         for name in ("epsilon", "joint_limit_margin", "singularity_huber"):
-            object.__setattr__(self, name, _positive(name, getattr(self, name), allow_zero=True))
-        m = _positive("velocity_limit_margin", self.velocity_limit_margin, allow_zero=True)
+            object.__setattr__(self, name, check_positive(name, getattr(self, name), allow_zero=True))
+        m = check_positive("velocity_limit_margin", self.velocity_limit_margin, allow_zero=True)
         if m >= 1.0:
             raise InvalidInputError("velocity_limit_margin", m, "must be in [0, 1)")
         object.__setattr__(self, "velocity_limit_margin", m)
@@ -163,7 +154,7 @@ class PlannerConfig:
             raise InvalidInputError("singularity_continuation", self.singularity_continuation,
                                     "must be a sequence of numbers") from None
         for v in cont:
-            _positive("singularity_continuation", v)
+            check_positive("singularity_continuation", v)
         object.__setattr__(self, "singularity_continuation", cont)
         if self.solver not in SOLVERS:
             raise InvalidInputError("solver", self.solver, f"must be one of {SOLVERS}")

@@ -27,6 +27,7 @@ from typing import Optional, Tuple
 import numpy as np
 
 from .exceptions import InvalidInputError
+from .validation import check_array
 
 __all__ = ["HermiteSpline"]
 
@@ -58,8 +59,8 @@ class HermiteSpline:
     """
 
     def __init__(self, times, positions, velocities=None):
-        t = _finite_array("times", times, 1)
-        q = _finite_array("positions", positions, 2)
+        t = check_array("times", times, 1)
+        q = check_array("positions", positions, 2)
         if t.size < 1:
             raise InvalidInputError("times", times, "need at least one waypoint")
         if q.shape[0] != t.size or q.shape[1] < 1:
@@ -71,7 +72,7 @@ class HermiteSpline:
         if velocities is None:
             qd = None
         else:
-            qd = _finite_array("velocities", velocities, 2)
+            qd = check_array("velocities", velocities, 2)
             if qd.shape != q.shape:
                 raise InvalidInputError("velocities", qd.shape, f"expected shape {q.shape}")
         self._t = t
@@ -237,15 +238,3 @@ class HermiteSpline:
         kind = "linear" if self._qd is None else "cubic"
         return (f"HermiteSpline({kind}, n_dof={self.n_dof}, waypoints={self._t.size}, "
                 f"t=[{self.start_time:g}, {self.end_time:g}] s)")
-
-
-def _finite_array(field: str, value, ndim: int) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(field, value, f"not a numeric array ({exc})") from None
-    if arr.ndim != ndim:
-        raise InvalidInputError(field, arr.shape, f"expected a {ndim}-D array")
-    if not np.all(np.isfinite(arr)):
-        raise InvalidInputError(field, value, "contains NaN or inf")
-    return arr

@@ -28,7 +28,6 @@ axis) to the tool by the sum of the chain's link lengths (triangle inequality);
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Optional
 
@@ -36,7 +35,8 @@ import numpy as np
 import pinocchio as pin
 
 from .exceptions import InvalidInputError, UnreachableGoalError
-from .robot_model import RobotModel, check_vector
+from .robot_model import RobotModel
+from .validation import check_positive, check_vector
 
 __all__ = ["IKResult", "solve_position_ik", "reach_radius", "check_goal_reachable"]
 
@@ -96,18 +96,6 @@ def _check_rotation(value) -> np.ndarray:
     return R
 
 
-def _check_positive(field: str, value) -> float:
-    if isinstance(value, bool):
-        raise InvalidInputError(field, value, "must be a number")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInputError(field, value, "must be a number") from None
-    if not math.isfinite(v) or v <= 0.0:
-        raise InvalidInputError(field, value, "must be finite and > 0")
-    return v
-
-
 def solve_position_ik(robot: RobotModel, data: pin.Data, goal_position, q0,
                       goal_rotation: Optional[np.ndarray] = None, max_iterations: int = 300,
                       damping: float = 1e-2, tol: float = 1e-6, restarts: int = 8,
@@ -159,8 +147,8 @@ def solve_position_ik(robot: RobotModel, data: pin.Data, goal_position, q0,
     for field, value, minimum in (("max_iterations", max_iterations, 1), ("restarts", restarts, 0)):
         if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
             raise InvalidInputError(field, value, f"must be an integer >= {minimum}")
-    mu0 = _check_positive("damping", damping)
-    tol = _check_positive("tol", tol)
+    mu0 = check_positive("damping", damping)
+    tol = check_positive("tol", tol)
     lower, upper = robot.limits.lower, robot.limits.upper
     best = None
     total = 0

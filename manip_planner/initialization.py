@@ -26,7 +26,8 @@ import numpy as np
 import pinocchio as pin
 
 from .manipulability import ManipulabilityModel
-from .robot_model import RobotModel, check_vector
+from .robot_model import RobotModel
+from .validation import check_vector
 
 __all__ = ["manipulability_ascent"]
 

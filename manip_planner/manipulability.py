@@ -67,6 +67,7 @@ import pinocchio as pin
 
 from .exceptions import InvalidInputError
 from .robot_model import RobotModel
+from .validation import check_positive
 from .spatial_jacobian import log_det_gradients, spatial_jacobians, strict_ancestor_mask
 
 __all__ = ["yoshikawa", "ManipulabilityModel", "estimate_lambda_max", "clear_lambda_max_cache", "KINDS"]
@@ -188,7 +189,7 @@ class ManipulabilityModel:
         self._square = kind == "full" and robot.n_dof == 6
         self.robot = robot
         self.kind = kind
-        self.lambda_floor = _positive("lambda_floor", lambda_floor)
+        self.lambda_floor = check_positive("lambda_floor", lambda_floor)
         self._lf2 = self.lambda_floor ** 2
         self._n = robot.n_dof
         self._shape = (robot.n_dof,)
@@ -201,7 +202,7 @@ class ManipulabilityModel:
                 _LAMBDA_MAX_CACHE[key] = (lam, q_star)
             self.lambda_max, self.lambda_max_configuration = _LAMBDA_MAX_CACHE[key]
         else:
-            self.lambda_max = _positive("lambda_max", lambda_max)
+            self.lambda_max = check_positive("lambda_max", lambda_max)
             self.lambda_max_configuration = None
         self._log_lambda_max = math.log(self.lambda_max)
         # Batched methods: Lie-bracket gradient (square J, fixed-axis joints) or a loop.
@@ -483,18 +484,6 @@ def _svd_lambda_gradient(J: np.ndarray, H: np.ndarray):
     # dlambda/dq_k = sum_i c_i u_i^T H_k v_i = tr(C H_k), C = V diag(c) U^T (n x m).
     C = (Vt.T * c) @ U.T
     return lam, H.reshape(n, -1) @ C.T.ravel()
-
-
-def _positive(field: str, value) -> float:
-    if isinstance(value, bool):
-        raise InvalidInputError(field, value, "must be a number")
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInputError(field, value, "must be a number") from None
-    if not math.isfinite(v) or v <= 0.0:
-        raise InvalidInputError(field, value, "must be finite and > 0")
-    return v
 
 
 def estimate_lambda_max(robot: RobotModel, kind: str = "full", n_samples: int = 2000, seed: int = 0,

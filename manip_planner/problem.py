@@ -8,7 +8,7 @@ from typing import Optional
 import numpy as np
 
 from .exceptions import InvalidInputError
-from .robot_model import check_vector
+from .validation import check_vector
 
 __all__ = ["PlanRequest"]
 

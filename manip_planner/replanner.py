@@ -65,7 +65,7 @@ from .graph import FactorBuilder, GraphSpec, TrajectoryGraph, X, states_to_value
 from .planner import Planner
 from .problem import PlanRequest
 from .results import PlanResult
-from .robot_model import check_vector
+from .validation import check_vector
 from .solver import ABSOLUTE_ERROR_TOL, SolveOutcome, solve_batch
 
 __all__ = ["Replanner", "GOAL_SIGMA_CONTINUATION", "PROX_SIGMA", "RELINEARIZE_THRESHOLD"]

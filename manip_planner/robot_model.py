@@ -24,9 +24,10 @@ from typing import Optional, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .exceptions import InvalidInputError, RobotModelError, UnknownFrameError, UnknownJointError
+from .exceptions import RobotModelError, UnknownFrameError, UnknownJointError
+from .validation import check_vector
 
-__all__ = ["JointLimits", "RobotModel", "default_ur10_urdf_path", "check_vector"]
+__all__ = ["JointLimits", "RobotModel", "default_ur10_urdf_path"]
 
 
 def default_ur10_urdf_path() -> str:
@@ -49,25 +50,6 @@ def default_ur10_urdf_path() -> str:
         if os.path.isfile(path):
             return path
     raise RobotModelError("robot", "ur10", "the example-robot-data package (UR10 URDF) is not installed")
-
-
-def check_vector(field: str, value, size: int) -> np.ndarray:
-    """Return ``value`` as a finite float vector of length ``size`` or raise.
-
-    Raises
-    ------
-    InvalidInputError
-        Naming ``field`` when the length is wrong or an entry is NaN or inf.
-    """
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(field, value, f"not a numeric vector ({exc})") from None
-    if arr.size != size:
-        raise InvalidInputError(field, value, f"expected {size} values, got {arr.size}")
-    if not np.all(np.isfinite(arr)):
-        raise InvalidInputError(field, value, "contains NaN or inf")
-    return arr
 
 
 @dataclass(frozen=True)

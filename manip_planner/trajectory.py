@@ -16,6 +16,7 @@ from typing import Optional, Tuple, Union
 import numpy as np
 
 from .exceptions import InvalidInputError
+from .validation import check_array
 from .gp import check_qc, interpolation_coefficients
 
 __all__ = ["Trajectory", "SampledTrajectory", "TIME_SLACK"]
@@ -25,19 +26,6 @@ TIME_SLACK = 1e-9
 
 #: Largest number of samples :meth:`Trajectory.sample` will produce.
 MAX_SAMPLES = 10_000_000
-
-
-def _float_array(field: str, value, ndim: int) -> np.ndarray:
-    try:
-        arr = np.array(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(field, value, f"not a numeric array ({exc})") from None
-    if arr.ndim != ndim:
-        raise InvalidInputError(field, value, f"expected a {ndim}-D array, got shape {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise InvalidInputError(field, value, "contains NaN or inf")
-    arr.setflags(write=False)
-    return arr
 
 
 def _joint_names(value, n: int) -> tuple:
@@ -84,8 +72,8 @@ class Trajectory:
     joint_names: tuple
 
     def __post_init__(self):
-        times = _float_array("times", self.times, 1)
-        states = _float_array("states", self.states, 2)
+        times = check_array("times", self.times, 1, read_only=True)
+        states = check_array("states", self.states, 2, read_only=True)
         if times.size < 2:
             raise InvalidInputError("times", self.times, "need at least two support times")
         if states.shape[0] != times.size:
@@ -291,9 +279,9 @@ class SampledTrajectory:
     manipulability: Optional[np.ndarray] = None
 
     def __post_init__(self):
-        times = _float_array("times", self.times, 1)
-        positions = _float_array("positions", self.positions, 2)
-        velocities = _float_array("velocities", self.velocities, 2)
+        times = check_array("times", self.times, 1, read_only=True)
+        positions = check_array("positions", self.positions, 2, read_only=True)
+        velocities = check_array("velocities", self.velocities, 2, read_only=True)
         if times.size < 1:
             raise InvalidInputError("times", self.times, "need at least one sample")
         if positions.shape[0] != times.size or positions.shape[1] < 1:
@@ -307,7 +295,7 @@ class SampledTrajectory:
         object.__setattr__(self, "velocities", velocities)
         object.__setattr__(self, "joint_names", _joint_names(self.joint_names, positions.shape[1]))
         if self.manipulability is not None:
-            m = _float_array("manipulability", self.manipulability, 1)
+            m = check_array("manipulability", self.manipulability, 1, read_only=True)
             if m.size != times.size:
                 raise InvalidInputError("manipulability", m.shape, f"expected {times.size} values")
             object.__setattr__(self, "manipulability", m)

@@ -17,7 +17,7 @@ from builtin_interfaces.msg import Time
 from sensor_msgs.msg import JointState
 
 from manip_planner.exceptions import InvalidInputError
-from manip_planner.robot_model import check_vector
+from manip_planner.validation import check_vector
 
 __all__ = ["joint_state_to_arrays", "arrays_to_joint_state", "stamp_to_time_msg"]
 

@@ -21,6 +21,7 @@ from builtin_interfaces.msg import Duration
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from manip_planner.exceptions import InvalidInputError
+from manip_planner.validation import check_array
 
 __all__ = [
     "sampled_to_joint_trajectory",
@@ -87,9 +88,9 @@ def sampled_to_joint_trajectory(trajectory, final_velocity_tol: Optional[float] 
     for attr in ("times", "positions", "velocities", "joint_names"):
         if not hasattr(trajectory, attr):
             raise InvalidInputError("trajectory", type(trajectory).__name__, f"has no attribute {attr!r}")
-    times = _array("trajectory.times", trajectory.times, 1)
-    positions = _array("trajectory.positions", trajectory.positions, 2)
-    velocities = _array("trajectory.velocities", trajectory.velocities, 2)
+    times = check_array("trajectory.times", trajectory.times, 1)
+    positions = check_array("trajectory.positions", trajectory.positions, 2)
+    velocities = check_array("trajectory.velocities", trajectory.velocities, 2)
     names = [str(n) for n in trajectory.joint_names]
     K = times.size
     if K < 1:
@@ -213,16 +214,3 @@ def joint_trajectory_to_arrays(msg: JointTrajectory, joint_names: Optional[Seque
     positions = positions[:, order]
     vel = velocities[:, order] if with_velocity else None
     return times, positions, vel
-
-
-def _array(field: str, value, ndim: int) -> np.ndarray:
-    try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise InvalidInputError(field, value, f"not a numeric array ({exc})") from None
-    if arr.ndim != ndim:
-        raise InvalidInputError(field, arr.shape, f"expected a {ndim}-D array")
-    if not np.all(np.isfinite(arr)):
-        raise InvalidInputError(field, value, "contains NaN or inf")
-    return arr
-

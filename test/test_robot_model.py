@@ -5,7 +5,8 @@ import pinocchio as pin
 import pytest
 
 from manip_planner.exceptions import InvalidInputError, RobotModelError, UnknownFrameError, UnknownJointError
-from manip_planner.robot_model import RobotModel, check_vector, default_ur10_urdf_path
+from manip_planner.robot_model import RobotModel, default_ur10_urdf_path
+from manip_planner.validation import check_vector
 
 EPS = 1e-6        # rad, central differences
 TOL = 1e-7        # absolute, on entries of order 1 (truncation ~EPS^2, rounding ~1e-16/EPS)

@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import math
 
 import gtsam
 import numpy as np
 
 from ..exceptions import InvalidInputError
 from ..gp import GPInterpolator
+from ..validation import check_positive  # noqa: F401  (re-exported for the factor modules)
 
 _KEY_LIMIT = 2 ** 64
 
@@ -45,16 +45,6 @@ def check_sigmas(field: str, sigma, size: int) -> np.ndarray:
     if not np.all(np.isfinite(arr)) or not np.all(arr > 0.0):
         raise InvalidInputError(field, sigma, "every entry must be finite and > 0")
     return arr
-
-
-def check_positive(field: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InvalidInputError(field, value, "must be a number") from None
-    if not math.isfinite(v) or v <= 0.0:
-        raise InvalidInputError(field, value, "must be finite and > 0")
-    return v
 
 
 def check_callable(field: str, fn, optional: bool = False):

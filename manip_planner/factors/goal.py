@@ -16,7 +16,8 @@ import numpy as np
 import pinocchio as pin
 
 from ..exceptions import InvalidInputError
-from ..robot_model import RobotModel, check_vector
+from ..robot_model import RobotModel
+from ..validation import check_vector
 from ._common import check_key, check_positive, noise_model
 
 __all__ = ["goal_position_factor", "goal_pose_factor"]
