@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import time
+from dataclasses import replace
 from typing import Dict, List
 
 import numpy as np
@@ -20,11 +21,12 @@ from ..planner import Planner
 from ..problem import PlanRequest
 from ..robot_model import RobotModel
 from ..scenarios import SCENARIOS, Scenario
+from ..solver import SolveOutcome
 from .main import EXIT_FAILURE, EXIT_OK
 from .metrics import NEARLY_SINGULAR_FRACTION, TrajectoryMetrics, metrics_of
 from .reactive import ReactiveResult, run_reactive
 
-__all__ = ["run_paper", "plan_scenario", "random_problems", "REACTIVE_GAINS"]
+__all__ = ["run_paper", "plan_scenario", "ik_only", "random_problems", "REACTIVE_GAINS"]
 
 #: Null-space gains tried for the reactive baseline; the best one that arrives is plotted.
 REACTIVE_GAINS = (5.0, 20.0, 50.0, 200.0)
@@ -37,6 +39,18 @@ def plan_scenario(robot: RobotModel, scenario: Scenario, use_singularity: bool, 
     planner = Planner(robot, config, scenario.obstacles, lambda_max=lambda_max)
     request = PlanRequest(start_q=scenario.start, goal_position=scenario.goal, use_singularity=use_singularity)
     return planner, planner.plan(request, sample_dt=0.01)
+
+
+def ik_only(planner: Planner, scenario: Scenario):
+    """The IK-only baseline: the initialization itself (straight line in joint space to the
+    damped least-squares IK solution of the goal found from the start), unoptimized."""
+    problem = planner.prepare(PlanRequest(start_q=scenario.start, goal_position=scenario.goal,
+                                          use_singularity=False))
+    tg = planner.builder.build(problem.spec)
+    outcome = SolveOutcome(values=problem.initial, graph=tg, iterations=0, hit_iteration_limit=False,
+                           final_error=float(tg.graph.error(problem.initial)),
+                           error_by_factor=tg.error_by_type(problem.initial), finite=True, solve_time_s=0.0)
+    return planner.make_result(problem.spec, outcome, problem.init_time_s, 0.01, method="ik-only")
 
 
 def random_problems(robot: RobotModel, count: int, seed: int):
@@ -98,6 +112,11 @@ def run_paper(args) -> int:
     ok = True
     for name, scenario in SCENARIOS.items():
         results[name] = {}
+        ik = ik_only(Planner(robot, PlannerConfig().with_changes(**scenario.config), scenario.obstacles,
+                             lambda_max=lam_max), scenario)
+        m_ik = metrics_of(ik, vlim, scenario.start)
+        m_ik = replace(m_ik, status="not optimized" if ik.success else ik.status.value)
+        lines.append(_row(f"{name}: IK-only (initialization)", m_ik, lam_max))
         for label, use in (("GPMP2", False), ("singularity-aware", True)):
             planner, result = plan_scenario(robot, scenario, use, lam_max)
             m = metrics_of(result, vlim, scenario.start)
