@@ -68,11 +68,8 @@ from .results import PlanResult
 from .validation import check_vector
 from .solver import ABSOLUTE_ERROR_TOL, SolveOutcome, solve_batch
 
-__all__ = ["Replanner", "GOAL_SIGMA_CONTINUATION", "PROX_SIGMA", "RELINEARIZE_THRESHOLD"]
+__all__ = ["Replanner", "PROX_SIGMA", "RELINEARIZE_THRESHOLD"]
 
-#: Kept for compatibility: the goal now enters with its configured sigma at once (the
-#: damping of the update handles the large initial residual).
-GOAL_SIGMA_CONTINUATION = (1.0,)
 #: Initial standard deviation of the proximal priors of an update (rad, rad/s).
 PROX_SIGMA = 0.02
 #: Bounds of the proximal sigma during an update.
