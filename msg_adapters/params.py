@@ -47,7 +47,8 @@ from manip_planner.exceptions import InvalidInputError, ManipPlannerError, Obsta
 
 __all__ = ["ParamSpec", "PARAMETERS", "PLANNER_FIELDS", "ROBOT_PARAMETERS", "NodeSettings",
            "declare_planner_parameters", "parameter_values", "settings_from_values", "validate_changes",
-           "robot_from_settings", "parse_obstacles", "load_parameter_file", "DEFAULT_LOG_DIRECTORY"]
+           "robot_from_settings", "capsules_from_settings", "parse_link_capsules", "parse_obstacles",
+           "load_parameter_file", "DEFAULT_LOG_DIRECTORY"]
 
 #: Where run logs go by default (``~`` expanded when the node starts).
 DEFAULT_LOG_DIRECTORY = "~/.ros/manip_planner/logs"
@@ -229,6 +230,10 @@ _NODE_SPECS = (
     ParamSpec("trajectory_topic", "/joint_trajectory_controller/joint_trajectory", _T.PARAMETER_STRING,
               "Topic of the published trajectory_msgs/JointTrajectory (the controller's command topic).",
               read_only=True),
+    ParamSpec("link_capsules", "", _T.PARAMETER_STRING,
+              "Overrides of the arm's collision capsules, a YAML mapping link -> {radius: m, p0: [x, y, z], "
+              "p1: [x, y, z]} (link frame, m; a subset keeps the derived rest) or link -> {disabled: true}; "
+              "empty = every capsule derived from the URDF."),
     ParamSpec("replan_during_execution", True, _T.PARAMETER_BOOL,
               "A goal arriving while a trajectory executes updates the iSAM2 graph from the measured state "
               "(true) or is planned from scratch (false)."),
@@ -239,7 +244,8 @@ PLANNER_FIELDS: Tuple[str, ...] = tuple(row[0] for row in _PLANNER_TABLE + _unde
 #: PlannerConfig fields declared without a description of their own (should be empty).
 UNDESCRIBED_FIELDS: Tuple[str, ...] = tuple(row[0] for row in _undescribed_fields())
 #: Parameters that define the robot model (a change rebuilds the model).
-ROBOT_PARAMETERS: Tuple[str, ...] = ("robot_description", "robot_urdf", "base_frame", "tool_frame", "joint_names")
+ROBOT_PARAMETERS: Tuple[str, ...] = ("robot_description", "robot_urdf", "base_frame", "tool_frame", "joint_names",
+                                     "link_capsules")
 #: All declared parameters, node settings first.
 PARAMETERS: Tuple[ParamSpec, ...] = _NODE_SPECS + _planner_specs()
 _SPECS: Dict[str, ParamSpec] = {s.name: s for s in PARAMETERS}
@@ -267,6 +273,9 @@ class NodeSettings:
     joint_state_timeout : float
         s; 0 = never stale.
     trajectory_topic : str
+    link_capsules : str
+        The ``link_capsules`` parameter (YAML text); :attr:`capsule_overrides` is its
+        parsed mapping.
     replan_during_execution : bool
     """
 
@@ -284,6 +293,7 @@ class NodeSettings:
     joint_state_timeout: float = 1.0
     trajectory_topic: str = "/joint_trajectory_controller/joint_trajectory"
     replan_during_execution: bool = True
+    link_capsules: str = ""
     values: Dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
@@ -294,7 +304,13 @@ class NodeSettings:
     @property
     def robot_key(self) -> tuple:
         """Everything the robot model depends on (equal keys = same model)."""
-        return (self.robot_description, self.robot_urdf, self.base_frame, self.tool_frame, self.joint_names)
+        return (self.robot_description, self.robot_urdf, self.base_frame, self.tool_frame, self.joint_names,
+                self.link_capsules)
+
+    @property
+    def capsule_overrides(self) -> Dict[str, Dict[str, Any]]:
+        """``link_capsules`` parsed: ``link -> override mapping`` (empty = none)."""
+        return parse_link_capsules(self.link_capsules)
 
     def planner_key(self) -> tuple:
         """Everything a Planner depends on: robot, configuration and obstacle specs."""
@@ -398,6 +414,8 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
     specs = tuple(str(s) for s in merged["obstacles"])
     obstacles = parse_obstacles(specs)
     log_dir = merged["log_directory"].strip()
+    capsules = str(merged["link_capsules"])
+    parse_link_capsules(capsules)
     return NodeSettings(
         planner=planner, obstacles=obstacles, obstacle_specs=tuple(s for s in specs if s.strip()),
         robot_description=merged["robot_description"], robot_urdf=merged["robot_urdf"].strip(),
@@ -406,8 +424,43 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
         joint_names=joint_names, sample_rate=rate,
         log_directory=os.path.expanduser(log_dir) if log_dir else "",
         joint_state_timeout=timeout, trajectory_topic=topic,
-        replan_during_execution=bool(merged["replan_during_execution"]),
+        replan_during_execution=bool(merged["replan_during_execution"]), link_capsules=capsules,
         values={k: _plain(v) for k, v in merged.items()})
+
+
+def parse_link_capsules(text: str) -> Dict[str, Dict[str, Any]]:
+    """Parse the ``link_capsules`` parameter: a YAML mapping ``link -> mapping`` ("" = none).
+
+    Only the syntax is checked here; link names and values are checked against the robot
+    model by :func:`~manip_planner.collision_model.derive_link_capsules`.
+
+    Raises
+    ------
+    InvalidInputError
+        Naming ``link_capsules`` when the text is not such a mapping.
+    """
+    if not str(text).strip():
+        return {}
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise InvalidInputError("link_capsules", text, f"is not valid YAML: {exc}") from None
+    if not isinstance(data, dict) or not all(isinstance(v, dict) for v in data.values()):
+        raise InvalidInputError("link_capsules", text, "must be a mapping link -> {radius, p0, p1} or {disabled: true}")
+    return {str(k): dict(v) for k, v in data.items()}
+
+
+def capsules_from_settings(robot, settings: NodeSettings):
+    """The arm's collision capsules: derived from the URDF with ``link_capsules`` applied.
+
+    Raises
+    ------
+    UnknownFrameError, InvalidInputError
+        When an override names an unknown link or holds an invalid value.
+    """
+    from manip_planner.collision_model import derive_link_capsules
+
+    return derive_link_capsules(robot, overrides=settings.capsule_overrides or None)
 
 
 def robot_from_settings(settings: NodeSettings):

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from typing import List
 
+from ..collision_model import derive_link_capsules
 from ..config import PlannerConfig
 from ..exceptions import InvalidInputError
 from ..obstacles import obstacle_from_dict, parse_obstacle_spec
@@ -30,14 +31,17 @@ def parse_floats(field: str, text: str) -> List[float]:
 def load_config_file(path: str):
     """Read planner settings and obstacles from YAML.
 
-    Accepts either a flat mapping of :class:`PlannerConfig` fields (plus an optional
-    ``obstacles`` list of dicts) or the ROS form ``planner_node: ros__parameters: ...``
+    Accepts either a flat mapping of :class:`PlannerConfig` fields (plus optional
+    ``obstacles``, a list of dicts, and ``link_capsules``, a mapping) or the ROS form ``planner_node: ros__parameters: ...``
     (keys that are not planner settings are ignored there).
 
     Returns
     -------
     overrides : dict
     obstacles : list
+    capsules : dict
+        ``link_capsules`` overrides of the collision capsules (link frame, m), as
+        :func:`~manip_planner.collision_model.derive_link_capsules` takes them.
     """
     import yaml
 
@@ -54,6 +58,9 @@ def load_config_file(path: str):
     if ros_form:
         data = dict((data.get("planner_node") or {}).get("ros__parameters") or {})
     obstacles_spec = data.pop("obstacles", []) or []
+    capsules = data.pop("link_capsules", {}) or {}
+    if isinstance(capsules, str):                    # the ROS form holds it as YAML text
+        capsules = yaml.safe_load(capsules) or {}
     if isinstance(obstacles_spec, str):
         obstacles_spec = yaml.safe_load(obstacles_spec) or []
     known = set(PlannerConfig.__dataclass_fields__)
@@ -65,7 +72,9 @@ def load_config_file(path: str):
             raise InvalidInputError("--config", unknown, f"unknown planner settings; known: {sorted(known)}")
     if not isinstance(obstacles_spec, list):
         raise InvalidInputError("obstacles", obstacles_spec, "must be a list of obstacle mappings")
-    return data, [obstacle_from_dict(o) for o in obstacles_spec]
+    if not isinstance(capsules, dict) or not all(isinstance(v, dict) for v in capsules.values()):
+        raise InvalidInputError("link_capsules", capsules, "must be a mapping link -> {radius, p0, p1} or {disabled: true}")
+    return data, [obstacle_from_dict(o) for o in obstacles_spec], capsules
 
 
 def load_robot(name: str, base, tool, joints) -> RobotModel:
@@ -83,7 +92,7 @@ def load_robot(name: str, base, tool, joints) -> RobotModel:
 
 def run_plan(args) -> int:
     """Run ``manip-plan plan`` with parsed arguments; returns the exit code."""
-    overrides, obstacles = ({}, []) if args.config is None else load_config_file(args.config)
+    overrides, obstacles, capsules = ({}, [], {}) if args.config is None else load_config_file(args.config)
     for attr, key in (("support", "n_support"), ("interp", "n_interp"), ("duration", "duration")):
         value = getattr(args, attr)
         if value is not None:
@@ -97,7 +106,7 @@ def run_plan(args) -> int:
     if len(start) != robot.n_dof:
         raise InvalidInputError("--start", args.start,
                                 f"expected {robot.n_dof} values for joints {list(robot.joint_names)}")
-    planner = Planner(robot, config, obstacles)
+    planner = Planner(robot, config, obstacles, capsules=derive_link_capsules(robot, overrides=capsules or None))
     result = planner.plan(request, sample_dt=args.sample_dt)
     status = "ok" if result.success else result.status.value
     s = result.sampled

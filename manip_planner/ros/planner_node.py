@@ -79,8 +79,8 @@ from msg_adapters.diagnostics import plan_diagnostics
 from msg_adapters.goal import point_stamped_to_goal
 from msg_adapters.joint_state import joint_state_to_arrays
 from msg_adapters.markers import plan_markers, tool_path
-from msg_adapters.params import (NodeSettings, declare_planner_parameters, parameter_values, robot_from_settings,
-                                 settings_from_values, validate_changes)
+from msg_adapters.params import (NodeSettings, capsules_from_settings, declare_planner_parameters, parameter_values,
+                                 robot_from_settings, settings_from_values, validate_changes)
 from msg_adapters.plan_service import (PlanInputError, error_code_for, fill_error, fill_response, limit_violation,
                                        no_joint_state_error, request_inputs, stale_joint_state_error)
 from msg_adapters.trajectory import sampled_to_joint_trajectory
@@ -357,7 +357,8 @@ class PlannerNode(Node):
         with self._planner_lock:
             if self._base is None or self._base[0] != key:
                 robot = robot_from_settings(settings)
-                self._base = (key, Planner(robot, settings.planner))
+                self._base = (key, Planner(robot, settings.planner,
+                                           capsules=capsules_from_settings(robot, settings)))
             return self._base[1]
 
     def _planner(self, role: str, settings: NodeSettings) -> Planner:

@@ -45,7 +45,8 @@ from manip_planner.problem import PlanRequest
 from msg_adapters.diagnostics import diagnostics_to_dicts
 from msg_adapters.goal import point_stamped_to_goal
 from msg_adapters.joint_state import joint_state_to_arrays
-from msg_adapters.params import PARAMETERS, load_parameter_file, robot_from_settings, settings_from_values
+from msg_adapters.params import (PARAMETERS, capsules_from_settings, load_parameter_file, robot_from_settings,
+                                 settings_from_values)
 from msg_adapters.plan_service import error_code_for
 from msg_adapters.trajectory import joint_trajectory_to_arrays
 
@@ -266,7 +267,8 @@ def replay_bag(bag: str, joint_states_topic: str = DEFAULT_JOINT_STATES_TOPIC,
         source += f" + {config}"
     settings = settings_from_values(values)
     robot = robot_from_settings(settings)
-    planner = Planner(robot, settings.planner, settings.obstacles)
+    planner = Planner(robot, settings.planner, settings.obstacles,
+                      capsules=capsules_from_settings(robot, settings))
     data = robot.create_data()
     t0 = messages[0][2] if messages else 0
 

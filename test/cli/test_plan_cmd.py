@@ -85,3 +85,25 @@ def test_console_script_runs():
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["status"] == "ok"
     assert "Traceback" not in proc.stderr
+
+
+def test_link_capsule_overrides_from_the_config_file(capsys, tmp_path):
+    box = "box:0,-1.0,0.5,0.2,0.2,0.2"
+    base = ["--start", START, "--goal", GOAL, "--obstacle", box, "--no-singularity"]
+    code, plain = run(capsys, *base)
+    cfg = tmp_path / "capsules.yaml"
+    cfg.write_text("link_capsules:\n  shoulder_link: {radius: 0.2}\n  upper_arm_link: {radius: 0.2}\n"
+                   "  forearm_link: {radius: 0.2}\n")
+    code2, fat = run(capsys, *base, "--config", str(cfg))
+    assert code == code2 == 0
+    assert fat["min_clearance_m"] < plain["min_clearance_m"] - 0.09   # radii grew by >= 0.12 m
+
+
+@pytest.mark.parametrize("text, field", [("link_capsules:\n  no_such_link: {radius: 0.1}\n", "no_such_link"),
+                                         ("link_capsules: [1, 2]\n", "link_capsules"),
+                                         ("link_capsules:\n  forearm_link: {radius: -1}\n", "radius")])
+def test_bad_link_capsules_are_invalid_input(capsys, tmp_path, text, field):
+    cfg = tmp_path / "bad.yaml"
+    cfg.write_text(text)
+    code, obj = run(capsys, "--start", START, "--goal", GOAL, "--config", str(cfg))
+    assert code == 2 and obj["status"] == "invalid_input" and field in obj["message"]

@@ -157,3 +157,18 @@ def test_declare_on_a_node_reads_overrides_and_types_empty_arrays(node):
     # the descriptor's range is enforced by rclpy on set, before any callback
     result = node.set_parameters([Parameter("qc", Parameter.Type.DOUBLE, -1.0)])[0]
     assert not result.successful and "qc" in result.reason
+
+
+def test_link_capsules_parameter():
+    from msg_adapters.params import capsules_from_settings, robot_from_settings
+
+    settings = settings_from_values({"link_capsules": "{forearm_link: {radius: 0.09}, wrist_3_link: {disabled: true}}"})
+    assert settings.capsule_overrides == {"forearm_link": {"radius": 0.09}, "wrist_3_link": {"disabled": True}}
+    assert settings.robot_key[-1] == settings.link_capsules   # a change rebuilds the model
+    capsules = capsules_from_settings(robot_from_settings(settings), settings)
+    by_link = {c.link: c for c in capsules}
+    assert by_link["forearm_link"].radius == 0.09 and "wrist_3_link" not in by_link
+    for bad in ("[1, 2]", "{forearm_link: 3}", "{a: [unclosed"):
+        with pytest.raises(InvalidInputError) as err:
+            settings_from_values({"link_capsules": bad})
+        assert err.value.field == "link_capsules"
