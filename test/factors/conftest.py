@@ -6,11 +6,9 @@ import gtsam
 import numpy as np
 import pytest
 
+from manip_planner.graph import X
+
 FD_EPS = 1e-6
-
-
-def X(i):
-    return gtsam.symbol("x", i)
 
 
 def make_values(states):

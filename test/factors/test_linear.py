@@ -4,15 +4,12 @@ import gtsam
 import numpy as np
 import pytest
 
+from manip_planner.graph import X
 from manip_planner import gp
 from manip_planner.exceptions import InvalidInputError
 from manip_planner.factors.linear import (end_velocity_factor, gp_prior_factor, linear_container_factor,
                                           state_prior_factor)
 
-
-
-def X(i):
-    return gtsam.symbol("x", i)
 
 
 def make_values(states):
