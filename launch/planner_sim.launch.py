@@ -14,22 +14,41 @@ def generate_launch_description():
     import os
 
     from ament_index_python.packages import get_package_share_directory
-    from launch import LaunchDescription
     from launch.actions import DeclareLaunchArgument
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 
+    from launch import LaunchDescription
+
     share = get_package_share_directory("manip_planner")
     goal_topic = LaunchConfiguration("goal_topic")
     log_directory = LaunchConfiguration("log_directory")
-    return LaunchDescription([
-        DeclareLaunchArgument("goal_topic", default_value="/goal_point",
-                              description="Topic the planner takes goal points (PointStamped) from."),
-        DeclareLaunchArgument("log_directory", default_value="~/.ros/manip_planner/logs",
-                              description="Directory of the planner's MCAP run logs."),
-        Node(package="manip_planner", executable="sim_arm", name="sim_arm", output="screen",
-             parameters=[os.path.join(share, "config", "sim_arm.yaml")]),
-        Node(package="manip_planner", executable="planner_node", name="planner_node", output="screen",
-             parameters=[os.path.join(share, "config", "planner.yaml"), {"log_directory": log_directory}],
-             remappings=[("/goal_point", goal_topic)]),
-    ])
+    return LaunchDescription(
+        [
+            DeclareLaunchArgument(
+                "goal_topic",
+                default_value="/goal_point",
+                description="Topic the planner takes goal points (PointStamped) from.",
+            ),
+            DeclareLaunchArgument(
+                "log_directory",
+                default_value="~/.ros/manip_planner/logs",
+                description="Directory of the planner's MCAP run logs.",
+            ),
+            Node(
+                package="manip_planner",
+                executable="sim_arm",
+                name="sim_arm",
+                output="screen",
+                parameters=[os.path.join(share, "config", "sim_arm.yaml")],
+            ),
+            Node(
+                package="manip_planner",
+                executable="planner_node",
+                name="planner_node",
+                output="screen",
+                parameters=[os.path.join(share, "config", "planner.yaml"), {"log_directory": log_directory}],
+                remappings=[("/goal_point", goal_topic)],
+            ),
+        ]
+    )

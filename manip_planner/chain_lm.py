@@ -163,10 +163,10 @@ class HingeRows:
             r = 0
             for h in group:
                 m = h.lower.size
-                self.M[t, r:r + m, :D] = h.A_first
-                self.M[t, r:r + m, D:] = h.A_second
-                self.lo[t, r:r + m], self.hi[t, r:r + m] = h.lower, h.upper
-                self.w2[t, r:r + m] = h.inv_sigma ** 2
+                self.M[t, r : r + m, :D] = h.A_first
+                self.M[t, r : r + m, D:] = h.A_second
+                self.lo[t, r : r + m], self.hi[t, r : r + m] = h.lower, h.upper
+                self.w2[t, r : r + m] = h.inv_sigma**2
                 r += m
         self.Mt = self.M.transpose(0, 2, 1)
         self.D = D
@@ -185,8 +185,7 @@ class HingeRows:
         e = self.excess(z)
         return 0.5 * float(np.sum(self.w2 * e * e))
 
-    def add_rows(self, Dg: np.ndarray, U: np.ndarray, rhs: np.ndarray, weight: np.ndarray,
-                 offset: np.ndarray) -> None:
+    def add_rows(self, Dg: np.ndarray, U: np.ndarray, rhs: np.ndarray, weight: np.ndarray, offset: np.ndarray) -> None:
         """Add the rows ``sqrt(weight) (M [d_t; d_{t+1}] + offset)`` to the normal equations in place."""
         D = self.D
         G = self.Mt @ (self.M * weight[..., None])
@@ -246,8 +245,8 @@ def _normal_blocks(lin: gtsam.GaussianFactorGraph, n_blocks: int, D: int):
     Pb = np.zeros(P.shape[:2])
     Pb[ks, pos] = rhs[order]
     Pt = P.transpose(0, 2, 1)
-    G = Pt @ P                                       # (n_blocks, 2D, 2D)
-    h = np.einsum("kij,kj->ki", Pt, Pb)              # (n_blocks, 2D)
+    G = Pt @ P  # (n_blocks, 2D, 2D)
+    h = np.einsum("kij,kj->ki", Pt, Pb)  # (n_blocks, 2D)
     Dg = G[:, :D, :D].copy()
     Dg[1:] += G[:-1, D:, D:]
     U = G[:-1, :D, D:].copy()
@@ -277,7 +276,7 @@ def _solve(Dg: np.ndarray, U: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         When the system is singular.
     """
     n, D = rhs.shape
-    F = np.empty((n, D, D + 1))           # S_k^-1 [U_k | y_k]
+    F = np.empty((n, D, D + 1))  # S_k^-1 [U_k | y_k]
     S, y = Dg[0], rhs[0]
     for k in range(n - 1):
         F[k] = np.linalg.solve(S, np.column_stack((U[k], y)))
@@ -381,9 +380,14 @@ class _GoalCorrection:
             states[k] -= self.A.T @ np.linalg.lstsq(AAt, delta, rcond=None)[0]
 
 
-def optimize_chain(graph: gtsam.NonlinearFactorGraph, hinges: Sequence[LinearHinge],
-                   initial: np.ndarray, settings: LMSettings = LMSettings(),
-                   goal_indices: Sequence[int] = (), keys: Optional[Sequence[int]] = None) -> LMResult:
+def optimize_chain(
+    graph: gtsam.NonlinearFactorGraph,
+    hinges: Sequence[LinearHinge],
+    initial: np.ndarray,
+    settings: LMSettings = LMSettings(),
+    goal_indices: Sequence[int] = (),
+    keys: Optional[Sequence[int]] = None,
+) -> LMResult:
     """Levenberg-Marquardt on a chain graph, hinge rows exact (see the module notes).
 
     Parameters

@@ -97,6 +97,7 @@ def _rotation_z_to(axis: np.ndarray) -> np.ndarray:
 # of its point nearest the obstacle. Plain floats: for the handful of pairs of an arm,
 # scalar Python is several times faster than small-array numpy.
 
+
 def _t_sphere(a, u) -> float:
     """Nearest segment point to the sphere's centre (the origin)."""
     uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
@@ -338,13 +339,14 @@ class ArmCollisionChecker:
             self._fcl_capsules.append(fcl.CollisionObject(geom, fcl.Transform()))
 
     # ------------------------------------------------------------------ construction
-    def with_obstacles(self, obstacles: Sequence) -> "ArmCollisionChecker":
+    def with_obstacles(self, obstacles: Sequence) -> ArmCollisionChecker:
         """A new checker with the same robot and capsules and other obstacles."""
         return ArmCollisionChecker(self.robot, self.capsules, obstacles)
 
     # ------------------------------------------------------------------ queries
-    def signed_distances(self, data: pin.Data, q: np.ndarray, with_jacobian: bool = True
-                         ) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+    def signed_distances(
+        self, data: pin.Data, q: np.ndarray, with_jacobian: bool = True
+    ) -> Tuple[np.ndarray, Optional[np.ndarray]]:
         """Signed distances of all (capsule, obstacle) pairs and their Jacobian.
 
         Parameters
@@ -379,7 +381,7 @@ class ArmCollisionChecker:
         else:
             self.robot.forward(data, q)
         oMf = data.oMf
-        ends = np.array([oMf[fid].homogeneous for fid in self._frame_ids]) @ self._ends_h   # (C, 4, 2)
+        ends = np.array([oMf[fid].homogeneous for fid in self._frame_ids]) @ self._ends_h  # (C, 4, 2)
         A = ends[:, :3, 0]
         U = ends[:, :3, 1] - A
         A_list, U_list = A.tolist(), U.tolist()
@@ -419,9 +421,11 @@ class ArmCollisionChecker:
                     continue
                 nx, ny, nz = vx / g, vy / g, vz / g
                 if rotated:
-                    nx, ny, nz = (R[0][0] * nx + R[0][1] * ny + R[0][2] * nz,
-                                  R[1][0] * nx + R[1][1] * ny + R[1][2] * nz,
-                                  R[2][0] * nx + R[2][1] * ny + R[2][2] * nz)
+                    nx, ny, nz = (
+                        R[0][0] * nx + R[0][1] * ny + R[0][2] * nz,
+                        R[1][0] * nx + R[1][1] * ny + R[1][2] * nz,
+                        R[2][0] * nx + R[2][1] * ny + R[2][2] * nz,
+                    )
                 # Arm point p = s (world) on the core; row [n; p x n] maps the WORLD
                 # joint Jacobian to dd/dq = n^T (Jv_o - [p]x Jw).
                 px, py, pz = a_w[0] + t * u_w[0], a_w[1] + t * u_w[1], a_w[2] + t * u_w[2]

@@ -174,8 +174,10 @@ class LinkCapsule:
         return hash(self._key())
 
     def __repr__(self):
-        return (f"LinkCapsule(link={self.link!r}, frame_id={self.frame_id}, p0={self.p0.tolist()}, "
-                f"p1={self.p1.tolist()}, radius={self.radius})")
+        return (
+            f"LinkCapsule(link={self.link!r}, frame_id={self.frame_id}, p0={self.p0.tolist()}, "
+            f"p1={self.p1.tolist()}, radius={self.radius})"
+        )
 
 
 # ---------------------------------------------------------------------------- URDF parsing
@@ -279,8 +281,10 @@ def _contained(inner: LinkCapsule, outer: LinkCapsule, outer_in_inner_frame: Tup
     if slack < 0.0:
         return False
     tol = 1e-12
-    return (_point_segment_distance(inner.p0, a, b) <= slack + tol
-            and _point_segment_distance(inner.p1, a, b) <= slack + tol)
+    return (
+        _point_segment_distance(inner.p0, a, b) <= slack + tol
+        and _point_segment_distance(inner.p1, a, b) <= slack + tol
+    )
 
 
 def _drop_contained(model: pin.Model, capsules: list) -> list:
@@ -288,6 +292,7 @@ def _drop_contained(model: pin.Model, capsules: list) -> list:
 
     Of two identical capsules the first is kept.
     """
+
     def inside(c: LinkCapsule, o: LinkCapsule) -> bool:
         fc, fo = model.frames[c.frame_id], model.frames[o.frame_id]
         if fc.parentJoint != fo.parentJoint:
@@ -303,8 +308,11 @@ def _drop_contained(model: pin.Model, capsules: list) -> list:
     return keep
 
 
-def derive_link_capsules(robot: RobotModel, radius: Union[None, float, Mapping[str, float]] = None,
-                         overrides: Optional[Mapping[str, Mapping]] = None) -> Tuple[LinkCapsule, ...]:
+def derive_link_capsules(
+    robot: RobotModel,
+    radius: Union[None, float, Mapping[str, float]] = None,
+    overrides: Optional[Mapping[str, Mapping]] = None,
+) -> Tuple[LinkCapsule, ...]:
     """Collision capsules of the links moved by the planned joints (rule in the module docstring).
 
     Parameters
@@ -391,14 +399,23 @@ def derive_link_capsules(robot: RobotModel, radius: Union[None, float, Mapping[s
             missing = [k for k in ("p0", "p1", "radius") if k not in spec]
             base = current[-1] if current else None
             if base is None and missing:
-                raise InvalidInputError(f"overrides[{link!r}]", dict(spec),
-                                        f"the link has no derived shape; give p0, p1 and radius (missing {missing})")
+                raise InvalidInputError(
+                    f"overrides[{link!r}]",
+                    dict(spec),
+                    f"the link has no derived shape; give p0, p1 and radius (missing {missing})",
+                )
             p0 = spec.get("p0", base.p0 if base is not None else None)
             p1 = spec.get("p1", base.p1 if base is not None else None)
             r = spec.get("radius", base.radius if base is not None else None)
-            derived[link] = [LinkCapsule(link, fid, _finite_point(f"overrides[{link!r}].p0", p0),
-                                         _finite_point(f"overrides[{link!r}].p1", p1),
-                                         _positive_radius(f"overrides[{link!r}].radius", r))]
+            derived[link] = [
+                LinkCapsule(
+                    link,
+                    fid,
+                    _finite_point(f"overrides[{link!r}].p0", p0),
+                    _finite_point(f"overrides[{link!r}].p1", p1),
+                    _positive_radius(f"overrides[{link!r}].radius", r),
+                )
+            ]
         else:
             r = _positive_radius(f"overrides[{link!r}].radius", spec["radius"])
             derived[link] = [LinkCapsule(c.link, c.frame_id, c.p0, c.p1, r) for c in current]

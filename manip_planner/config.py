@@ -132,15 +132,30 @@ class PlannerConfig:
         if self.n_support < 1:
             raise InvalidInputError("n_support", self.n_support, "must be >= 1")
         if not 1 <= self.singularity_skip_intervals <= self.n_support:
-            raise InvalidInputError("singularity_skip_intervals", self.singularity_skip_intervals,
-                                    f"must be in [1, n_support={self.n_support}]")
+            raise InvalidInputError(
+                "singularity_skip_intervals",
+                self.singularity_skip_intervals,
+                f"must be in [1, n_support={self.n_support}]",
+            )
         if self.n_interp < 0:
             raise InvalidInputError("n_interp", self.n_interp, "must be >= 0")
         if self.max_iterations < 1:
             raise InvalidInputError("max_iterations", self.max_iterations, "must be >= 1")
-        for name in ("duration", "qc", "sigma_singularity", "sigma_obstacle", "sigma_goal",
-                     "sigma_goal_orientation", "sigma_start", "sigma_end_velocity", "sigma_limits",
-                     "lambda_floor", "relative_error_tol", "goal_tolerance", "velocity_limit_scale"):
+        for name in (
+            "duration",
+            "qc",
+            "sigma_singularity",
+            "sigma_obstacle",
+            "sigma_goal",
+            "sigma_goal_orientation",
+            "sigma_start",
+            "sigma_end_velocity",
+            "sigma_limits",
+            "lambda_floor",
+            "relative_error_tol",
+            "goal_tolerance",
+            "velocity_limit_scale",
+        ):
             object.__setattr__(self, name, check_positive(name, getattr(self, name)))
         for name in ("epsilon", "joint_limit_margin", "singularity_huber"):
             object.__setattr__(self, name, check_positive(name, getattr(self, name), allow_zero=True))
@@ -151,16 +166,16 @@ class PlannerConfig:
         try:
             cont = tuple(float(v) for v in self.singularity_continuation)
         except (TypeError, ValueError):
-            raise InvalidInputError("singularity_continuation", self.singularity_continuation,
-                                    "must be a sequence of numbers") from None
+            raise InvalidInputError(
+                "singularity_continuation", self.singularity_continuation, "must be a sequence of numbers"
+            ) from None
         for v in cont:
             check_positive("singularity_continuation", v)
         object.__setattr__(self, "singularity_continuation", cont)
         if self.solver not in SOLVERS:
             raise InvalidInputError("solver", self.solver, f"must be one of {SOLVERS}")
         if self.manipulability not in MANIPULABILITY_KINDS:
-            raise InvalidInputError("manipulability", self.manipulability,
-                                    f"must be one of {MANIPULABILITY_KINDS}")
+            raise InvalidInputError("manipulability", self.manipulability, f"must be one of {MANIPULABILITY_KINDS}")
 
     @property
     def dt(self) -> float:
@@ -169,10 +184,9 @@ class PlannerConfig:
 
     def singularity_stages(self) -> Tuple[float, ...]:
         """The continuation schedule of sigma_S: stages larger than the final one, then it."""
-        return tuple(s for s in self.singularity_continuation if s > self.sigma_singularity) + (
-            self.sigma_singularity,)
+        return tuple(s for s in self.singularity_continuation if s > self.sigma_singularity) + (self.sigma_singularity,)
 
-    def with_changes(self, **changes) -> "PlannerConfig":
+    def with_changes(self, **changes) -> PlannerConfig:
         """A validated copy with some fields changed; unknown names raise InvalidInputError."""
         known = {f.name for f in fields(self)}
         for name in changes:
@@ -181,7 +195,6 @@ class PlannerConfig:
         return replace(self, **changes)
 
     @classmethod
-    def from_dict(cls, values: dict) -> "PlannerConfig":
+    def from_dict(cls, values: dict) -> PlannerConfig:
         """Build from a plain mapping (YAML, ROS parameters); unknown keys raise InvalidInputError."""
         return cls().with_changes(**dict(values))
-

@@ -141,7 +141,7 @@ def process_covariance(dt: float, qc: QcLike, n: int) -> np.ndarray:
     """
     dt = _check_dt(dt)
     d = check_qc(qc, n)
-    s = np.array([[dt ** 3 / 3.0, dt ** 2 / 2.0], [dt ** 2 / 2.0, dt]])
+    s = np.array([[dt**3 / 3.0, dt**2 / 2.0], [dt**2 / 2.0, dt]])
     return _expand(s, d)
 
 
@@ -152,7 +152,7 @@ def process_precision(dt: float, qc: QcLike, n: int) -> np.ndarray:
     """
     dt = _check_dt(dt)
     d = check_qc(qc, n)
-    s = np.array([[12.0 / dt ** 3, -6.0 / dt ** 2], [-6.0 / dt ** 2, 4.0 / dt]])
+    s = np.array([[12.0 / dt**3, -6.0 / dt**2], [-6.0 / dt**2, 4.0 / dt]])
     return _expand(s, 1.0 / d)
 
 
@@ -169,7 +169,7 @@ def whitening_matrix(dt: float, qc: QcLike, n: int) -> np.ndarray:
     """
     dt = _check_dt(dt)
     d = check_qc(qc, n)
-    s = np.array([[math.sqrt(3.0) * dt ** -1.5, 0.0], [-3.0 * dt ** -1.5, 2.0 * dt ** -0.5]])
+    s = np.array([[math.sqrt(3.0) * dt**-1.5, 0.0], [-3.0 * dt**-1.5, 2.0 * dt**-0.5]])
     return _expand(s, 1.0 / np.sqrt(d))
 
 

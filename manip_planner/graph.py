@@ -41,8 +41,7 @@ from .robot_model import RobotModel
 __all__ = ["X", "FactorType", "TrajectoryGraph", "GraphSpec"]
 
 FactorType = str  # one of FACTOR_TYPES
-FACTOR_TYPES = ("start", "gp_prior", "goal", "end_velocity", "limits", "singularity", "collision",
-                "fixed_state")
+FACTOR_TYPES = ("start", "gp_prior", "goal", "end_velocity", "limits", "singularity", "collision", "fixed_state")
 
 
 def X(i: int) -> int:
@@ -140,8 +139,13 @@ class FactorBuilder:
     scratch space even if gtsam linearizes them in parallel.
     """
 
-    def __init__(self, robot: RobotModel, config: PlannerConfig, manipulability: ManipulabilityModel,
-                 checker: Optional[ArmCollisionChecker]):
+    def __init__(
+        self,
+        robot: RobotModel,
+        config: PlannerConfig,
+        manipulability: ManipulabilityModel,
+        checker: Optional[ArmCollisionChecker],
+    ):
         self.robot = robot
         self.config = config
         self.manipulability = manipulability
@@ -158,16 +162,20 @@ class FactorBuilder:
         """Keyword arguments ``cost_fn`` (q -> (h, dh/dq)) and ``cost_only_fn`` (q -> h) of a
         singularity factor, bound to a fresh work buffer."""
         data = self.robot.create_data()
-        return {"cost_fn": partial(self.manipulability.cost_and_gradient, data),
-                "cost_only_fn": partial(self.manipulability.cost, data)}
+        return {
+            "cost_fn": partial(self.manipulability.cost_and_gradient, data),
+            "cost_only_fn": partial(self.manipulability.cost, data),
+        }
 
     def batch_singularity_costs(self) -> dict:
         """Keyword arguments ``batch_cost_fn`` (Q -> (h, dh/dQ)) and ``batch_cost_only_fn``
         (Q -> h) of an interpolated singularity factor, bound to a fresh work buffer."""
         data = self.robot.create_data()
-        return {"cost_fn": None,
-                "batch_cost_fn": partial(self.manipulability.costs_and_gradients, data),
-                "batch_cost_only_fn": partial(self.manipulability.costs, data)}
+        return {
+            "cost_fn": None,
+            "batch_cost_fn": partial(self.manipulability.costs_and_gradients, data),
+            "batch_cost_only_fn": partial(self.manipulability.costs, data),
+        }
 
     def distance_fns(self) -> dict:
         """Keyword arguments ``distance_fn`` (q -> (d, dd/dq)), ``distance_only_fn`` (q -> d) and
@@ -178,19 +186,30 @@ class FactorBuilder:
         def distance_only(q):
             return checker.signed_distances(data, q, with_jacobian=False)[0]
 
-        return {"distance_fn": partial(checker.signed_distances, data), "distance_only_fn": distance_only,
-                "n_pairs": checker.n_pairs}
+        return {
+            "distance_fn": partial(checker.signed_distances, data),
+            "distance_only_fn": distance_only,
+            "n_pairs": checker.n_pairs,
+        }
 
-    def goal_factor(self, goal_position: np.ndarray, goal_rotation: Optional[np.ndarray], key: int,
-                    sigma_scale: float = 1.0):
+    def goal_factor(
+        self, goal_position: np.ndarray, goal_rotation: Optional[np.ndarray], key: int, sigma_scale: float = 1.0
+    ):
         """Goal factor on ``key``; ``sigma_scale`` multiplies the configured goal sigmas."""
         cfg = self.config
         if goal_rotation is None:
-            return goal_factors.goal_position_factor(key, self.robot, self.robot.create_data(),
-                                                     goal_position, cfg.sigma_goal * sigma_scale)
-        return goal_factors.goal_pose_factor(key, self.robot, self.robot.create_data(), goal_position,
-                                             goal_rotation, cfg.sigma_goal * sigma_scale,
-                                             cfg.sigma_goal_orientation * sigma_scale)
+            return goal_factors.goal_position_factor(
+                key, self.robot, self.robot.create_data(), goal_position, cfg.sigma_goal * sigma_scale
+            )
+        return goal_factors.goal_pose_factor(
+            key,
+            self.robot,
+            self.robot.create_data(),
+            goal_position,
+            goal_rotation,
+            cfg.sigma_goal * sigma_scale,
+            cfg.sigma_goal_orientation * sigma_scale,
+        )
 
     def limit_hinge(self, first: int, interp: Optional[GPInterpolator], second: bool = False) -> LinearHinge:
         """The hinge rows of a limit factor (see :class:`~manip_planner.chain_lm.LinearHinge`).
@@ -215,8 +234,15 @@ class FactorBuilder:
             A_second = interp.Psis.reshape(-1, D)
             reps = interp.n_interp
         inv_sigma = np.full(D * reps, 1.0 / self.config.sigma_limits)
-        return LinearHinge(index=-1, first=int(first), A_first=A_first, A_second=A_second,
-                           lower=np.tile(lo, reps), upper=np.tile(hi, reps), inv_sigma=inv_sigma)
+        return LinearHinge(
+            index=-1,
+            first=int(first),
+            A_first=A_first,
+            A_second=A_second,
+            lower=np.tile(lo, reps),
+            upper=np.tile(hi, reps),
+            inv_sigma=inv_sigma,
+        )
 
     def state_prior(self, key: int, state: np.ndarray):
         return linear.state_prior_factor(key, state, self.config.sigma_start)
@@ -234,13 +260,20 @@ class FactorBuilder:
         tg.goal_indices.append(tg.add(self.goal_factor(spec.goal_position, spec.goal_rotation, X(N)), "goal"))
         tg.add(linear.end_velocity_factor(X(N), n, cfg.sigma_end_velocity), "end_velocity")
         for i in range(1, N + 1):
-            tg.add(limit_factors.limit_factor(X(i), self.q_lower, self.q_upper, self.v_max, cfg.sigma_limits),
-                   "limits", self.limit_hinge(i - 1, None, second=True))
+            tg.add(
+                limit_factors.limit_factor(X(i), self.q_lower, self.q_upper, self.v_max, cfg.sigma_limits),
+                "limits",
+                self.limit_hinge(i - 1, None, second=True),
+            )
         if interp is not None:
             for i in range(N):
-                tg.add(limit_factors.interpolated_limit_factor(X(i), X(i + 1), interp, self.q_lower, self.q_upper,
-                                                               self.v_max, cfg.sigma_limits), "limits",
-                       self.limit_hinge(i, interp))
+                tg.add(
+                    limit_factors.interpolated_limit_factor(
+                        X(i), X(i + 1), interp, self.q_lower, self.q_upper, self.v_max, cfg.sigma_limits
+                    ),
+                    "limits",
+                    self.limit_hinge(i, interp),
+                )
         if spec.use_singularity:
             self._add_singularity(tg, spec.sigma_singularity, interp)
         self._add_collision(tg, interp)
@@ -254,8 +287,9 @@ class FactorBuilder:
         ``goal_indices``, may differ from ``build``'s.
         """
         cfg = self.config
-        interp = GPInterpolator(spec.duration / cfg.n_support, cfg.qc, self.n, cfg.n_interp) \
-            if cfg.n_interp > 0 else None
+        interp = (
+            GPInterpolator(spec.duration / cfg.n_support, cfg.qc, self.n, cfg.n_interp) if cfg.n_interp > 0 else None
+        )
         hinge_of = {h.index: h for h in tg.hinges}
         out = TrajectoryGraph()
         for i, kind in enumerate(tg.types):
@@ -274,20 +308,25 @@ class FactorBuilder:
         huber = cfg.singularity_huber / sigma if cfg.singularity_huber > 0 else None
         first = max(1, int(cfg.singularity_skip_intervals))
         for i in range(first, N + 1):
-            tg.add(singularity_factors.singularity_factor(X(i), sigma=sigma, huber_k=huber,
-                                                         **self.singularity_costs()),
-                   "singularity")
+            tg.add(
+                singularity_factors.singularity_factor(X(i), sigma=sigma, huber_k=huber, **self.singularity_costs()),
+                "singularity",
+            )
         if interp is not None:
             for i in range(first, N):
-                tg.add(singularity_factors.interpolated_singularity_factor(
-                    X(i), X(i + 1), interp, sigma=sigma, huber_k=huber, **self.batch_singularity_costs()),
-                    "singularity")
+                tg.add(
+                    singularity_factors.interpolated_singularity_factor(
+                        X(i), X(i + 1), interp, sigma=sigma, huber_k=huber, **self.batch_singularity_costs()
+                    ),
+                    "singularity",
+                )
 
     def build_collision(self, spec: GraphSpec) -> TrajectoryGraph:
         """Only the collision factors of ``spec`` (empty without obstacles)."""
         cfg = self.config
-        interp = GPInterpolator(spec.duration / cfg.n_support, cfg.qc, self.n, cfg.n_interp) \
-            if cfg.n_interp > 0 else None
+        interp = (
+            GPInterpolator(spec.duration / cfg.n_support, cfg.qc, self.n, cfg.n_interp) if cfg.n_interp > 0 else None
+        )
         tg = TrajectoryGraph()
         self._add_collision(tg, interp)
         return tg
@@ -298,17 +337,25 @@ class FactorBuilder:
         cfg = self.config
         N = cfg.n_support
         for i in range(1, N + 1):
-            tg.add(collision_factors.collision_factor(X(i), epsilon=cfg.epsilon, sigma=cfg.sigma_obstacle,
-                                                      **self.distance_fns()), "collision")
+            tg.add(
+                collision_factors.collision_factor(
+                    X(i), epsilon=cfg.epsilon, sigma=cfg.sigma_obstacle, **self.distance_fns()
+                ),
+                "collision",
+            )
         if interp is not None:
             for i in range(N):
-                tg.add(collision_factors.interpolated_collision_factor(
-                    X(i), X(i + 1), interp, epsilon=cfg.epsilon, sigma=cfg.sigma_obstacle,
-                    **self.distance_fns()), "collision")
+                tg.add(
+                    collision_factors.interpolated_collision_factor(
+                        X(i), X(i + 1), interp, epsilon=cfg.epsilon, sigma=cfg.sigma_obstacle, **self.distance_fns()
+                    ),
+                    "collision",
+                )
 
 
-def straight_line_values(q_start: np.ndarray, qd_start: np.ndarray, q_goal: np.ndarray,
-                         n_support: int, duration: float) -> gtsam.Values:
+def straight_line_values(
+    q_start: np.ndarray, qd_start: np.ndarray, q_goal: np.ndarray, n_support: int, duration: float
+) -> gtsam.Values:
     """Initial values: the straight line in joint space from start to goal at constant speed.
 
     The start keeps its measured velocity; the other supports move at
@@ -335,4 +382,3 @@ def states_to_values(states: np.ndarray) -> gtsam.Values:
     for i, x in enumerate(states):
         values.insert(X(i), np.asarray(x, dtype=float))
     return values
-

@@ -67,8 +67,9 @@ class HermiteSpline:
             raise InvalidInputError("positions", q.shape, f"expected shape ({t.size}, n) with n >= 1")
         if np.any(np.diff(t) <= 0.0):
             bad = int(np.argmax(np.diff(t) <= 0.0)) + 1
-            raise InvalidInputError("times", t.tolist(),
-                                    f"must be strictly increasing (waypoint {bad}: {t[bad]} <= {t[bad - 1]})")
+            raise InvalidInputError(
+                "times", t.tolist(), f"must be strictly increasing (waypoint {bad}: {t[bad]} <= {t[bad - 1]})"
+            )
         if velocities is None:
             qd = None
         else:
@@ -155,10 +156,12 @@ class HermiteSpline:
             return Q, QD
         v0, v1 = self._qd[idx], self._qd[idx + 1]
         s2, s3 = s * s, s * s * s
-        Q[inside] = ((2 * s3 - 3 * s2 + 1) * q0 + (s3 - 2 * s2 + s) * h * v0
-                     + (-2 * s3 + 3 * s2) * q1 + (s3 - s2) * h * v1)
-        QD[inside] = ((6 * s2 - 6 * s) * q0 / h + (3 * s2 - 4 * s + 1) * v0
-                      + (-6 * s2 + 6 * s) * q1 / h + (3 * s2 - 2 * s) * v1)
+        Q[inside] = (
+            (2 * s3 - 3 * s2 + 1) * q0 + (s3 - 2 * s2 + s) * h * v0 + (-2 * s3 + 3 * s2) * q1 + (s3 - s2) * h * v1
+        )
+        QD[inside] = (
+            (6 * s2 - 6 * s) * q0 / h + (3 * s2 - 4 * s + 1) * v0 + (-6 * s2 + 6 * s) * q1 / h + (3 * s2 - 2 * s) * v1
+        )
         return Q, QD
 
     # ------------------------------------------------------------------ bounds
@@ -185,7 +188,7 @@ class HermiteSpline:
         with np.errstate(divide="ignore", invalid="ignore"):
             s_star = np.where(np.abs(a) > 1e-300, -b / (2.0 * a), -1.0)
         interior = (s_star > 0.0) & (s_star < 1.0)
-        v_star = np.where(interior, a * s_star ** 2 + b * s_star + v0, 0.0)
+        v_star = np.where(interior, a * s_star**2 + b * s_star + v0, 0.0)
         best = np.maximum(best, np.abs(v_star))
         return np.max(best, axis=0)
 
@@ -224,17 +227,18 @@ class HermiteSpline:
             ok = np.isfinite(s) & (s > 0.0) & (s < 1.0)
             s_c = np.where(ok, s, 0.0)
             s2, s3 = s_c * s_c, s_c * s_c * s_c
-            q = ((2 * s3 - 3 * s2 + 1) * q0 + (s3 - 2 * s2 + s_c) * h * v0
-                 + (-2 * s3 + 3 * s2) * q1 + (s3 - s2) * h * v1)
+            q = (2 * s3 - 3 * s2 + 1) * q0 + (s3 - 2 * s2 + s_c) * h * v0 + (-2 * s3 + 3 * s2) * q1 + (s3 - s2) * h * v1
             lo = np.minimum(lo, np.min(np.where(ok, q, np.inf), axis=0))
             hi = np.maximum(hi, np.max(np.where(ok, q, -np.inf), axis=0))
         return lo, hi
 
-    def shifted(self, dt: float) -> "HermiteSpline":
+    def shifted(self, dt: float) -> HermiteSpline:
         """The same curve delayed by ``dt`` seconds."""
         return HermiteSpline(self._t + float(dt), self._q, self._qd)
 
     def __repr__(self) -> str:
         kind = "linear" if self._qd is None else "cubic"
-        return (f"HermiteSpline({kind}, n_dof={self.n_dof}, waypoints={self._t.size}, "
-                f"t=[{self.start_time:g}, {self.end_time:g}] s)")
+        return (
+            f"HermiteSpline({kind}, n_dof={self.n_dof}, waypoints={self._t.size}, "
+            f"t=[{self.start_time:g}, {self.end_time:g}] s)"
+        )

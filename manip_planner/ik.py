@@ -96,10 +96,18 @@ def _check_rotation(value) -> np.ndarray:
     return R
 
 
-def solve_position_ik(robot: RobotModel, data: pin.Data, goal_position, q0,
-                      goal_rotation: Optional[np.ndarray] = None, max_iterations: int = 300,
-                      damping: float = 1e-2, tol: float = 1e-6, restarts: int = 8,
-                      seed: int = 0) -> IKResult:
+def solve_position_ik(
+    robot: RobotModel,
+    data: pin.Data,
+    goal_position,
+    q0,
+    goal_rotation: Optional[np.ndarray] = None,
+    max_iterations: int = 300,
+    damping: float = 1e-2,
+    tol: float = 1e-6,
+    restarts: int = 8,
+    seed: int = 0,
+) -> IKResult:
     """Damped least-squares IK of the tool position (and optionally orientation).
 
     Parameters
@@ -169,12 +177,25 @@ def solve_position_ik(robot: RobotModel, data: pin.Data, goal_position, q0,
         if converged:
             break
     q, pos_err, rot_err = best
-    return IKResult(q=q, position_error_m=pos_err, iterations=total,
-                    converged=bool(pos_err < tol and rot_err < tol), orientation_error_rad=rot_err)
+    return IKResult(
+        q=q,
+        position_error_m=pos_err,
+        iterations=total,
+        converged=bool(pos_err < tol and rot_err < tol),
+        orientation_error_rad=rot_err,
+    )
 
 
-def _dls(robot: RobotModel, data: pin.Data, p_goal: np.ndarray, R_goal: Optional[np.ndarray],
-         q: np.ndarray, max_iterations: int, mu: float, tol: float):
+def _dls(
+    robot: RobotModel,
+    data: pin.Data,
+    p_goal: np.ndarray,
+    R_goal: Optional[np.ndarray],
+    q: np.ndarray,
+    max_iterations: int,
+    mu: float,
+    tol: float,
+):
     """One damped least-squares attempt from q; returns (q, position error, orientation error, iterations)."""
     rows = 3 if R_goal is None else 6
     lower, upper = robot.limits.lower, robot.limits.upper

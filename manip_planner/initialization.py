@@ -51,8 +51,9 @@ def _onto_goal(robot: RobotModel, data: pin.Data, q: np.ndarray, goal: np.ndarra
     return q
 
 
-def manipulability_ascent(model: ManipulabilityModel, data: pin.Data, goal_position, q0,
-                          iterations: int = 25, margin: float = 0.1) -> np.ndarray:
+def manipulability_ascent(
+    model: ManipulabilityModel, data: pin.Data, goal_position, q0, iterations: int = 25, margin: float = 0.1
+) -> np.ndarray:
     """Raise the manipulability of an IK solution while keeping the tool on the goal.
 
     Parameters

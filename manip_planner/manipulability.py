@@ -67,8 +67,8 @@ import pinocchio as pin
 
 from .exceptions import InvalidInputError
 from .robot_model import RobotModel
-from .validation import check_positive
 from .spatial_jacobian import log_det_gradients, spatial_jacobians, strict_ancestor_mask
+from .validation import check_positive
 
 __all__ = ["yoshikawa", "ManipulabilityModel", "estimate_lambda_max", "clear_lambda_max_cache", "KINDS"]
 
@@ -116,9 +116,9 @@ def _cofactor3(A: np.ndarray):
     """Cofactor matrix (= adjugate, for symmetric A) and determinant of a 3 x 3 matrix."""
     (a, b, c), (d, e, f), (g, h, i) = A.tolist()
     c00, c01, c02 = e * i - f * h, f * g - d * i, d * h - e * g
-    cof = np.array([[c00, c01, c02],
-                    [c * h - b * i, a * i - c * g, b * g - a * h],
-                    [b * f - c * e, c * d - a * f, a * e - b * d]])
+    cof = np.array(
+        [[c00, c01, c02], [c * h - b * i, a * i - c * g, b * g - a * h], [b * f - c * e, c * d - a * f, a * e - b * d]]
+    )
     return cof, a * c00 + b * c01 + c * c02
 
 
@@ -175,22 +175,26 @@ class ManipulabilityModel:
     ``robot.create_data()`` and overwrites its kinematic quantities.
     """
 
-    def __init__(self, robot: RobotModel, kind: str = "full", lambda_floor: float = 1e-6,
-                 lambda_max: Optional[float] = None):
+    def __init__(
+        self, robot: RobotModel, kind: str = "full", lambda_floor: float = 1e-6, lambda_max: Optional[float] = None
+    ):
         if not isinstance(robot, RobotModel):
             raise InvalidInputError("robot", robot, "must be a RobotModel")
         if kind not in KINDS:
             raise InvalidInputError("kind", kind, f"must be one of {KINDS}")
         rows = 6 if kind == "full" else 3
         if robot.n_dof < rows:
-            raise InvalidInputError("kind", kind, f"needs at least {rows} joints (the robot has {robot.n_dof}): "
-                                                  "lambda would vanish identically")
+            raise InvalidInputError(
+                "kind",
+                kind,
+                f"needs at least {rows} joints (the robot has {robot.n_dof}): lambda would vanish identically",
+            )
         # The fast LU gradient needs a square J (6 joints for "full").
         self._square = kind == "full" and robot.n_dof == 6
         self.robot = robot
         self.kind = kind
         self.lambda_floor = check_positive("lambda_floor", lambda_floor)
-        self._lf2 = self.lambda_floor ** 2
+        self._lf2 = self.lambda_floor**2
         self._n = robot.n_dof
         self._shape = (robot.n_dof,)
         self._rows = rows
@@ -220,7 +224,7 @@ class ManipulabilityModel:
         if self._square:
             det = np.linalg.det(J)
             return det * det
-        Jr = J[:self._rows]
+        Jr = J[: self._rows]
         if self._rows == 3:
             return max(_cofactor3(Jr @ Jr.T)[1], 0.0)
         return max(float(np.linalg.det(Jr @ Jr.T)), 0.0)
@@ -232,7 +236,7 @@ class ManipulabilityModel:
             det = np.linalg.det(J)
             phi = det * det
             fro2 = float(J.ravel() @ J.ravel())
-            if math.isfinite(det) and fro2 ** 3 < _INVERSE_COND_MAX * abs(det):
+            if math.isfinite(det) and fro2**3 < _INVERSE_COND_MAX * abs(det):
                 Jinv = np.linalg.inv(J)
                 # tr(J^-1 H_k) = sum_{r,i} J^-1[i, r] H[k, r, i]
                 return phi, phi * (H.reshape(n, -1) @ Jinv.T.ravel())
@@ -240,8 +244,8 @@ class ManipulabilityModel:
                 return math.nan, None
             lam, dlam = _svd_lambda_gradient(J, H)
             return phi, lam * dlam
-        Jr = J[:self._rows]
-        Hr = H[:, :self._rows, :]
+        Jr = J[: self._rows]
+        Hr = H[:, : self._rows, :]
         if self._rows == 3:
             adj, det = _cofactor3(Jr @ Jr.T)
             # (1/2) dphi/dq_k = tr(adj(A) J H_k^T) = sum_{r,i} (adj(A) J)[r, i] H[k, r, i]
@@ -460,8 +464,10 @@ class ManipulabilityModel:
         return 0.5 * math.log(denom), half_dphi / denom
 
     def __repr__(self) -> str:
-        return (f"ManipulabilityModel(kind={self.kind!r}, lambda_max={self.lambda_max:.6g}, "
-                f"lambda_floor={self.lambda_floor:g})")
+        return (
+            f"ManipulabilityModel(kind={self.kind!r}, lambda_max={self.lambda_max:.6g}, "
+            f"lambda_floor={self.lambda_floor:g})"
+        )
 
 
 def _svd_lambda_gradient(J: np.ndarray, H: np.ndarray):
@@ -486,8 +492,9 @@ def _svd_lambda_gradient(J: np.ndarray, H: np.ndarray):
     return lam, H.reshape(n, -1) @ C.T.ravel()
 
 
-def estimate_lambda_max(robot: RobotModel, kind: str = "full", n_samples: int = 2000, seed: int = 0,
-                        n_starts: int = 6) -> Tuple[float, np.ndarray]:
+def estimate_lambda_max(
+    robot: RobotModel, kind: str = "full", n_samples: int = 2000, seed: int = 0, n_starts: int = 6
+) -> Tuple[float, np.ndarray]:
     """Largest manipulability of the chain within its joint limits.
 
     Samples ``n_samples`` configurations uniformly within the position limits, then
@@ -531,7 +538,7 @@ def estimate_lambda_max(robot: RobotModel, kind: str = "full", n_samples: int = 
     lower, upper = robot.limits.lower, robot.limits.upper
     Q = rng.uniform(lower, upper, size=(int(n_samples), robot.n_dof))
     lam = model.values(data, Q)
-    order = np.argsort(lam)[::-1][:int(n_starts)]
+    order = np.argsort(lam)[::-1][: int(n_starts)]
     best_lam, best_q = float(lam[order[0]]), Q[order[0]].copy()
     for idx in order:
         q, value = _ascend(model, data, Q[idx], lower, upper)
@@ -540,8 +547,15 @@ def estimate_lambda_max(robot: RobotModel, kind: str = "full", n_samples: int = 
     return best_lam, best_q
 
 
-def _ascend(model: ManipulabilityModel, data, q0: np.ndarray, lower: np.ndarray, upper: np.ndarray,
-            max_iterations: int = 200, gtol: float = 1e-10):
+def _ascend(
+    model: ManipulabilityModel,
+    data,
+    q0: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    max_iterations: int = 200,
+    gtol: float = 1e-10,
+):
     """BFGS ascent on ln(lambda) from q0 within [lower, upper]; returns (q, lambda)."""
     n = q0.size
     q = np.clip(q0, lower, upper)
@@ -571,7 +585,7 @@ def _ascend(model: ManipulabilityModel, data, q0: np.ndarray, lower: np.ndarray,
             step *= 0.5
         if not accepted:
             break
-        s, y = q_new - q, g - g_new        # curvature pair of the minimized -ln(lambda)
+        s, y = q_new - q, g - g_new  # curvature pair of the minimized -ln(lambda)
         sy = float(s @ y)
         if sy > 1e-16:
             rho = 1.0 / sy

@@ -25,8 +25,16 @@ import numpy as np
 
 from .exceptions import ObstacleSpecError
 
-__all__ = ["Box", "Sphere", "Cylinder", "Obstacle", "OBSTACLE_TYPES",
-           "parse_obstacle_spec", "obstacle_from_dict", "obstacle_to_dict"]
+__all__ = [
+    "Box",
+    "Sphere",
+    "Cylinder",
+    "Obstacle",
+    "OBSTACLE_TYPES",
+    "parse_obstacle_spec",
+    "obstacle_from_dict",
+    "obstacle_to_dict",
+]
 
 
 def _vec3(kind: str, field: str, value) -> np.ndarray:
@@ -220,8 +228,9 @@ class Cylinder:
         return hash(self._key())
 
     def __repr__(self):
-        return (f"Cylinder(center={self.center.tolist()}, radius={self.radius}, "
-                f"length={self.length}, name={self.name!r})")
+        return (
+            f"Cylinder(center={self.center.tolist()}, radius={self.radius}, length={self.length}, name={self.name!r})"
+        )
 
 
 Obstacle = Union[Box, Sphere, Cylinder]
@@ -262,9 +271,11 @@ def parse_obstacle_spec(spec: str, name: str = None) -> Obstacle:
         raise ObstacleSpecError("obstacle", spec, f"unknown obstacle type {kind!r}; expected {_SPEC_SYNTAX}")
     tokens = [t.strip() for t in rest.split(",")]
     if len(tokens) != _SPEC_COUNTS[kind]:
-        raise ObstacleSpecError("obstacle", spec,
-                                f"{kind} takes {_SPEC_COUNTS[kind]} comma-separated values, got {len(tokens)}; "
-                                f"expected {_SPEC_SYNTAX}")
+        raise ObstacleSpecError(
+            "obstacle",
+            spec,
+            f"{kind} takes {_SPEC_COUNTS[kind]} comma-separated values, got {len(tokens)}; expected {_SPEC_SYNTAX}",
+        )
     values = []
     for token in tokens:
         try:
@@ -279,8 +290,7 @@ def parse_obstacle_spec(spec: str, name: str = None) -> Obstacle:
     return Cylinder(center=values[:3], radius=values[3], length=values[4], name=name)
 
 
-_DICT_FIELDS = {"box": ("center", "size"), "sphere": ("center", "radius"),
-                "cylinder": ("center", "radius", "length")}
+_DICT_FIELDS = {"box": ("center", "size"), "sphere": ("center", "radius"), "cylinder": ("center", "radius", "length")}
 
 
 def obstacle_from_dict(d: Mapping[str, Any]) -> Obstacle:
@@ -336,12 +346,20 @@ def obstacle_to_dict(obstacle: Obstacle) -> dict:
         When ``obstacle`` is not a Box, Sphere or Cylinder.
     """
     if isinstance(obstacle, Box):
-        return {"type": "box", "center": obstacle.center.tolist(), "size": obstacle.size.tolist(),
-                "name": obstacle.name}
+        return {
+            "type": "box",
+            "center": obstacle.center.tolist(),
+            "size": obstacle.size.tolist(),
+            "name": obstacle.name,
+        }
     if isinstance(obstacle, Sphere):
-        return {"type": "sphere", "center": obstacle.center.tolist(), "radius": obstacle.radius,
-                "name": obstacle.name}
+        return {"type": "sphere", "center": obstacle.center.tolist(), "radius": obstacle.radius, "name": obstacle.name}
     if isinstance(obstacle, Cylinder):
-        return {"type": "cylinder", "center": obstacle.center.tolist(), "radius": obstacle.radius,
-                "length": obstacle.length, "name": obstacle.name}
+        return {
+            "type": "cylinder",
+            "center": obstacle.center.tolist(),
+            "radius": obstacle.radius,
+            "length": obstacle.length,
+            "name": obstacle.name,
+        }
     raise ObstacleSpecError("obstacle", obstacle, "not a Box, Sphere or Cylinder")

@@ -84,8 +84,14 @@ class Planner:
     internal lock (the factors hold pinocchio work buffers).
     """
 
-    def __init__(self, robot: RobotModel, config: Optional[PlannerConfig] = None, obstacles: Sequence = (),
-                 capsules: Optional[Sequence[LinkCapsule]] = None, lambda_max: Optional[float] = None):
+    def __init__(
+        self,
+        robot: RobotModel,
+        config: Optional[PlannerConfig] = None,
+        obstacles: Sequence = (),
+        capsules: Optional[Sequence[LinkCapsule]] = None,
+        lambda_max: Optional[float] = None,
+    ):
         if not isinstance(robot, RobotModel):
             raise InvalidInputError("robot", robot, "must be a RobotModel")
         self.robot = robot
@@ -94,8 +100,9 @@ class Planner:
             raise InvalidInputError("config", config, "must be a PlannerConfig")
         self.obstacles = tuple(obstacles)
         self.capsules = tuple(capsules) if capsules is not None else derive_link_capsules(robot)
-        self.manipulability = ManipulabilityModel(robot, kind=self.config.manipulability,
-                                                  lambda_floor=self.config.lambda_floor, lambda_max=lambda_max)
+        self.manipulability = ManipulabilityModel(
+            robot, kind=self.config.manipulability, lambda_floor=self.config.lambda_floor, lambda_max=lambda_max
+        )
         self.lambda_max = float(self.manipulability.lambda_max)
         self.checker = ArmCollisionChecker(robot, self.capsules, self.obstacles) if self.obstacles else None
         self.builder = FactorBuilder(robot, self.config, self.manipulability, self.checker)
@@ -103,12 +110,12 @@ class Planner:
         self._lock = threading.RLock()
 
     # ------------------------------------------------------------------ variants
-    def with_config(self, config: PlannerConfig) -> "Planner":
+    def with_config(self, config: PlannerConfig) -> Planner:
         """A planner with another configuration (shares the robot, shapes and lambda_max)."""
         lam = self.lambda_max if config.manipulability == self.config.manipulability else None
         return Planner(self.robot, config, self.obstacles, self.capsules, lambda_max=lam)
 
-    def with_obstacles(self, obstacles: Sequence) -> "Planner":
+    def with_obstacles(self, obstacles: Sequence) -> Planner:
         """A planner with another obstacle set."""
         return Planner(self.robot, self.config, obstacles, self.capsules, lambda_max=self.lambda_max)
 
@@ -131,16 +138,19 @@ class Planner:
         robot = self.robot
         q0 = request.start_q
         if q0.size != robot.n_dof:
-            raise InvalidInputError("start_q", q0.tolist(),
-                                    f"expected {robot.n_dof} joint positions for {list(robot.joint_names)}")
+            raise InvalidInputError(
+                "start_q", q0.tolist(), f"expected {robot.n_dof} joint positions for {list(robot.joint_names)}"
+            )
         lim = robot.limits
         bad = np.flatnonzero((q0 < lim.lower - 1e-9) | (q0 > lim.upper + 1e-9))
         if bad.size:
             j = int(bad[0])
             raise InvalidInputError(
-                "start_q", q0.tolist(),
+                "start_q",
+                q0.tolist(),
                 f"joint {robot.joint_names[j]!r} = {q0[j]:.4f} rad is outside its limits "
-                f"[{lim.lower[j]:.4f}, {lim.upper[j]:.4f}]")
+                f"[{lim.lower[j]:.4f}, {lim.upper[j]:.4f}]",
+            )
         check_goal_reachable(robot, request.goal_position)
         if self.checker is not None:
             clearance, link, obstacle = self.checker.min_clearance(self._data, q0)
@@ -153,10 +163,14 @@ class Planner:
             # the most manipulable IK solution nearby (fewer optimizer iterations)
             q_end = manipulability_ascent(self.manipulability, self._data, request.goal_position, ik.q)
         initial = straight_line_values(q0, request.start_qd, q_end, self.config.n_support, duration)
-        spec = GraphSpec(start_state=request.start_state, goal_position=request.goal_position,
-                         goal_rotation=request.goal_rotation, duration=duration,
-                         use_singularity=request.use_singularity,
-                         sigma_singularity=self.config.sigma_singularity)
+        spec = GraphSpec(
+            start_state=request.start_state,
+            goal_position=request.goal_position,
+            goal_rotation=request.goal_rotation,
+            duration=duration,
+            use_singularity=request.use_singularity,
+            sigma_singularity=self.config.sigma_singularity,
+        )
         return PreparedProblem(request, spec, initial, q_end, time.perf_counter() - t0)
 
     def plan(self, request: PlanRequest, sample_dt: float = 0.01) -> PlanResult:
@@ -178,11 +192,13 @@ class Planner:
         with self._lock:
             problem = self.prepare(request)
             outcome = solve_batch(self.builder, problem.spec, problem.initial)
-            return self.make_result(problem.spec, outcome, problem.init_time_s, sample_dt,
-                                    method=f"batch-{self.config.solver}")
+            return self.make_result(
+                problem.spec, outcome, problem.init_time_s, sample_dt, method=f"batch-{self.config.solver}"
+            )
 
-    def make_result(self, spec: GraphSpec, outcome: SolveOutcome, init_time_s: float, sample_dt: float,
-                    method: str) -> PlanResult:
+    def make_result(
+        self, spec: GraphSpec, outcome: SolveOutcome, init_time_s: float, sample_dt: float, method: str
+    ) -> PlanResult:
         """Turn a solver outcome into a :class:`PlanResult` (status, metrics, samples)."""
         cfg = self.config
         states = values_to_states(outcome.values, cfg.n_support)
@@ -192,11 +208,13 @@ class Planner:
         trajectory = Trajectory(times=times, states=states, qc=cfg.qc, joint_names=self.robot.joint_names)
         sampled = self.sample(trajectory, sample_dt)
         lam = sampled.manipulability
-        goal_error = float(np.linalg.norm(
-            self.robot.tool_position(self._data, trajectory.positions[-1]) - spec.goal_position))
+        goal_error = float(
+            np.linalg.norm(self.robot.tool_position(self._data, trajectory.positions[-1]) - spec.goal_position)
+        )
         min_clearance = self._min_clearance(sampled.positions)
-        mean_lam = float(np.trapezoid(lam, sampled.times) / max(spec.duration, 1e-12)) if lam.size > 1 \
-            else float(lam[0])
+        mean_lam = (
+            float(np.trapezoid(lam, sampled.times) / max(spec.duration, 1e-12)) if lam.size > 1 else float(lam[0])
+        )
         violation = self._limit_violation(sampled)
         if not outcome.finite:
             status = PlanStatus.DIVERGED
@@ -215,13 +233,24 @@ class Planner:
         else:
             status = PlanStatus.CONVERGED
             message = f"converged in {outcome.iterations} iterations; goal error {goal_error:.2e} m"
-        return PlanResult(status=status, message=message, trajectory=trajectory, sampled=sampled,
-                          iterations=outcome.iterations, final_error=outcome.final_error,
-                          error_by_factor=outcome.error_by_factor, solve_time_s=outcome.solve_time_s,
-                          init_time_s=init_time_s, goal_error_m=goal_error, min_clearance_m=min_clearance,
-                          lambda_max=self.lambda_max, mean_manipulability=mean_lam,
-                          final_manipulability=float(lam[-1]), min_manipulability=float(lam.min()),
-                          method=method)
+        return PlanResult(
+            status=status,
+            message=message,
+            trajectory=trajectory,
+            sampled=sampled,
+            iterations=outcome.iterations,
+            final_error=outcome.final_error,
+            error_by_factor=outcome.error_by_factor,
+            solve_time_s=outcome.solve_time_s,
+            init_time_s=init_time_s,
+            goal_error_m=goal_error,
+            min_clearance_m=min_clearance,
+            lambda_max=self.lambda_max,
+            mean_manipulability=mean_lam,
+            final_manipulability=float(lam[-1]),
+            min_manipulability=float(lam.min()),
+            method=method,
+        )
 
     def sample(self, trajectory: Trajectory, dt: float, t_start: Optional[float] = None) -> SampledTrajectory:
         """Sample ``trajectory`` every ``dt`` s and attach the manipulability of each sample."""
@@ -236,13 +265,17 @@ class Planner:
         speed = np.abs(sampled.velocities) / lim.velocity[None, :]
         k, j = np.unravel_index(int(np.argmax(speed)), speed.shape)
         if speed[k, j] > 1.0 + LIMIT_TOLERANCE:
-            return (f"joint {self.robot.joint_names[j]!r} moves at {abs(sampled.velocities[k, j]):.3f} rad/s at "
-                    f"t = {sampled.times[k]:.3f} s, above its limit {lim.velocity[j]:.3f} rad/s")
+            return (
+                f"joint {self.robot.joint_names[j]!r} moves at {abs(sampled.velocities[k, j]):.3f} rad/s at "
+                f"t = {sampled.times[k]:.3f} s, above its limit {lim.velocity[j]:.3f} rad/s"
+            )
         worst = np.maximum(lim.lower[None, :] - sampled.positions, sampled.positions - lim.upper[None, :])
         k, j = np.unravel_index(int(np.argmax(worst)), worst.shape)
         if worst[k, j] > LIMIT_TOLERANCE:
-            return (f"joint {self.robot.joint_names[j]!r} = {sampled.positions[k, j]:.4f} rad at "
-                    f"t = {sampled.times[k]:.3f} s is outside [{lim.lower[j]:.4f}, {lim.upper[j]:.4f}]")
+            return (
+                f"joint {self.robot.joint_names[j]!r} = {sampled.positions[k, j]:.4f} rad at "
+                f"t = {sampled.times[k]:.3f} s is outside [{lim.lower[j]:.4f}, {lim.upper[j]:.4f}]"
+            )
         return ""
 
     def _min_clearance(self, positions: np.ndarray) -> Optional[float]:
@@ -259,4 +292,3 @@ def _check_dt(dt) -> float:
     if not np.isfinite(value) or value <= 0:
         raise InvalidInputError("sample_dt", dt, "must be finite and > 0 s")
     return value
-

@@ -73,4 +73,3 @@ class PlanRequest:
     def start_state(self) -> np.ndarray:
         """x_0 = [start_q; start_qd], shape (2n,)."""
         return np.concatenate([self.start_q, self.start_qd])
-

@@ -65,8 +65,8 @@ from .graph import FactorBuilder, GraphSpec, TrajectoryGraph, X, states_to_value
 from .planner import Planner
 from .problem import PlanRequest
 from .results import PlanResult
-from .validation import check_vector
 from .solver import ABSOLUTE_ERROR_TOL, SolveOutcome, solve_batch
+from .validation import check_vector
 
 __all__ = ["Replanner", "PROX_SIGMA", "RELINEARIZE_THRESHOLD"]
 
@@ -120,9 +120,15 @@ class Replanner:
         Support times, shape (N+1,), s.
     """
 
-    def __init__(self, planner: Planner, request: PlanRequest, sample_dt: float = 0.01,
-                 max_update_iterations: int = 12, step_tolerance: float = 1e-4,
-                 relative_error_tol: Optional[float] = None):
+    def __init__(
+        self,
+        planner: Planner,
+        request: PlanRequest,
+        sample_dt: float = 0.01,
+        max_update_iterations: int = 12,
+        step_tolerance: float = 1e-4,
+        relative_error_tol: Optional[float] = None,
+    ):
         self.planner = planner
         self.config = planner.config
         self.sample_dt = float(sample_dt)
@@ -133,8 +139,9 @@ class Replanner:
         outcome = solve_batch(planner.builder, problem.spec, problem.initial)
         self.request = request
         self.spec: GraphSpec = replace(problem.spec, sigma_singularity=self.config.sigma_singularity)
-        self.result = planner.make_result(self.spec, outcome, problem.init_time_s, self.sample_dt,
-                                          method=f"batch-{self.config.solver}")
+        self.result = planner.make_result(
+            self.spec, outcome, problem.init_time_s, self.sample_dt, method=f"batch-{self.config.solver}"
+        )
         self.times = np.linspace(0.0, self.spec.duration, self.config.n_support + 1)
         self._builder = planner.builder
         self._obstacles = list(planner.obstacles)
@@ -143,8 +150,8 @@ class Replanner:
         params.relinearizeSkip = 1
         params.setFactorization(FACTORIZATION)
         self._isam = gtsam.ISAM2(params)
-        self._types: List[str] = []                  # factor type by iSAM2 index
-        self._hinges: Dict[int, LinearHinge] = {}     # limit factors by iSAM2 index
+        self._types: List[str] = []  # factor type by iSAM2 index
+        self._hinges: Dict[int, LinearHinge] = {}  # limit factors by iSAM2 index
         self._removed: set = set()
         self._pending = gtsam.NonlinearFactorGraph()
         self._pending_types: List[str] = []
@@ -268,8 +275,10 @@ class Replanner:
             self._pending_remove.extend(self._goal_indices)
             self._goal_indices = []
             self._drop_pending("goal")
-            self._queue(self._builder.goal_factor(self.spec.goal_position, self.spec.goal_rotation,
-                                                  X(self.config.n_support)), "goal")
+            self._queue(
+                self._builder.goal_factor(self.spec.goal_position, self.spec.goal_rotation, X(self.config.n_support)),
+                "goal",
+            )
             self._goal_changed = False
         steps, hit, failure = self._iterate()
         values = states_to_values(self._states)
@@ -277,9 +286,17 @@ class Replanner:
         finite = not failure and bool(np.all(np.isfinite(self._states)))
         tg = self.current_graph()
         final_error = float(tg.graph.error(values)) if finite else float("nan")
-        outcome = SolveOutcome(values=values, graph=tg, iterations=steps, hit_iteration_limit=hit,
-                               final_error=final_error, error_by_factor=tg.error_by_type(values) if finite else {},
-                               finite=finite, solve_time_s=elapsed, failure=failure)
+        outcome = SolveOutcome(
+            values=values,
+            graph=tg,
+            iterations=steps,
+            hit_iteration_limit=hit,
+            final_error=final_error,
+            error_by_factor=tg.error_by_type(values) if finite else {},
+            finite=finite,
+            solve_time_s=elapsed,
+            failure=failure,
+        )
         self.result = self.planner.make_result(self.spec, outcome, 0.0, self.sample_dt, method="isam2")
         return self.result
 
@@ -309,8 +326,10 @@ class Replanner:
             err_new = self._problem_error(X_new) if np.all(np.isfinite(X_new)) else math.inf
             if err_new < err:
                 moved = float(np.max(np.abs(X_new - X_acc)))
-                converged = (err - err_new < max(self.relative_error_tol * err, ABSOLUTE_ERROR_TOL)
-                             or moved < self.step_tolerance)
+                converged = (
+                    err - err_new < max(self.relative_error_tol * err, ABSOLUTE_ERROR_TOL)
+                    or moved < self.step_tolerance
+                )
                 X_acc, err = X_new, err_new
                 sigma = min(sigma * SIGMA_GROWTH, PROX_SIGMA_MAX)
                 relinearize = True
@@ -356,7 +375,8 @@ class Replanner:
 
     def _apply_pending(self, relinearize: bool = True) -> None:
         structural = any(kind not in _SOLVER_KINDS for kind in self._pending_types) or any(
-            self._types[i] not in _SOLVER_KINDS for i in self._pending_remove)
+            self._types[i] not in _SOLVER_KINDS for i in self._pending_remove
+        )
         if relinearize:
             res = self._isam.update(self._pending, gtsam.Values(), self._pending_remove)
         else:

@@ -96,9 +96,15 @@ class RobotModel:
     space lives in the ``data`` buffer from :meth:`create_data`.
     """
 
-    def __init__(self, pin_model: pin.Model, base_frame: str, tool_frame: str,
-                 urdf_xml: Optional[str] = None, urdf_path: Optional[str] = None,
-                 velocity_limits: Optional[Sequence[float]] = None):
+    def __init__(
+        self,
+        pin_model: pin.Model,
+        base_frame: str,
+        tool_frame: str,
+        urdf_xml: Optional[str] = None,
+        urdf_path: Optional[str] = None,
+        velocity_limits: Optional[Sequence[float]] = None,
+    ):
         self._model = pin_model
         self.urdf_xml = urdf_xml
         self.urdf_path = urdf_path
@@ -106,23 +112,24 @@ class RobotModel:
         for j in range(1, pin_model.njoints):
             if pin_model.joints[j].nq != 1 or pin_model.joints[j].nv != 1:
                 raise RobotModelError(
-                    "joint_names", pin_model.names[j],
-                    "only 1-DOF revolute or prismatic joints are supported (continuous joints have nq=2)")
+                    "joint_names",
+                    pin_model.names[j],
+                    "only 1-DOF revolute or prismatic joints are supported (continuous joints have nq=2)",
+                )
         self.joint_names = names
         self.n_dof = len(names)
         if not pin_model.existFrame(base_frame):
-            raise UnknownFrameError("base_frame", base_frame,
-                                    f"not a frame of the model; frames: {self.frame_names()}")
+            raise UnknownFrameError("base_frame", base_frame, f"not a frame of the model; frames: {self.frame_names()}")
         if not pin_model.existFrame(tool_frame):
-            raise UnknownFrameError("tool_frame", tool_frame,
-                                    f"not a frame of the model; frames: {self.frame_names()}")
+            raise UnknownFrameError("tool_frame", tool_frame, f"not a frame of the model; frames: {self.frame_names()}")
         self.base_frame = base_frame
         self.tool_frame = tool_frame
         self.base_frame_id = pin_model.getFrameId(base_frame)
         self.tool_frame_id = pin_model.getFrameId(tool_frame)
         if pin_model.frames[self.base_frame_id].parentJoint != 0:
-            raise RobotModelError("base_frame", base_frame,
-                                  "must be fixed to the root link (it is moved by a planned joint)")
+            raise RobotModelError(
+                "base_frame", base_frame, "must be fixed to the root link (it is moved by a planned joint)"
+            )
         self.tool_joint_id = pin_model.frames[self.tool_frame_id].parentJoint
         if self.tool_joint_id == 0:
             raise RobotModelError("tool_frame", tool_frame, "is not moved by any planned joint")
@@ -130,8 +137,9 @@ class RobotModel:
         support = set(pin_model.supports[self.tool_joint_id])
         off_chain = [pin_model.names[j] for j in range(1, pin_model.njoints) if j not in support]
         if off_chain:
-            raise RobotModelError("joint_names", off_chain,
-                                  f"joints not on the chain from {base_frame!r} to {tool_frame!r}")
+            raise RobotModelError(
+                "joint_names", off_chain, f"joints not on the chain from {base_frame!r} to {tool_frame!r}"
+            )
         data = pin_model.createData()
         pin.framesForwardKinematics(pin_model, data, pin.neutral(pin_model))
         self.oMbase = data.oMf[self.base_frame_id].copy()
@@ -139,25 +147,37 @@ class RobotModel:
         self._base_is_world = bool(np.allclose(self._R_bo, np.eye(3), atol=1e-15))
         lower = np.array(pin_model.lowerPositionLimit, dtype=float)
         upper = np.array(pin_model.upperPositionLimit, dtype=float)
-        vel = np.array(pin_model.velocityLimit, dtype=float) if velocity_limits is None else \
-            check_vector("velocity_limits", velocity_limits, self.n_dof)
+        vel = (
+            np.array(pin_model.velocityLimit, dtype=float)
+            if velocity_limits is None
+            else check_vector("velocity_limits", velocity_limits, self.n_dof)
+        )
         if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper)) and np.all(lower < upper)):
-            raise RobotModelError("joint limits", (lower.tolist(), upper.tolist()),
-                                  "every planned joint needs finite position limits with lower < upper")
+            raise RobotModelError(
+                "joint limits",
+                (lower.tolist(), upper.tolist()),
+                "every planned joint needs finite position limits with lower < upper",
+            )
         if not np.all(vel > 0) or not np.all(np.isfinite(vel)):
-            raise RobotModelError("velocity limits", vel.tolist(),
-                                  "every planned joint needs a finite positive velocity limit")
+            raise RobotModelError(
+                "velocity limits", vel.tolist(), "every planned joint needs a finite positive velocity limit"
+            )
         self.limits = JointLimits(lower=lower, upper=upper, velocity=vel)
         for arr in (self.limits.lower, self.limits.upper, self.limits.velocity):
             arr.setflags(write=False)
 
     # ------------------------------------------------------------------ construction
     @classmethod
-    def from_urdf_string(cls, urdf_xml: str, base_frame: Optional[str] = None, tool_frame: str = "tool0",
-                         joint_names: Optional[Sequence[str]] = None,
-                         locked_positions: Optional[dict] = None,
-                         velocity_limits: Optional[Sequence[float]] = None,
-                         urdf_path: Optional[str] = None) -> "RobotModel":
+    def from_urdf_string(
+        cls,
+        urdf_xml: str,
+        base_frame: Optional[str] = None,
+        tool_frame: str = "tool0",
+        joint_names: Optional[Sequence[str]] = None,
+        locked_positions: Optional[dict] = None,
+        velocity_limits: Optional[Sequence[float]] = None,
+        urdf_path: Optional[str] = None,
+    ) -> RobotModel:
         """Build a model from URDF XML text.
 
         Parameters
@@ -181,8 +201,11 @@ class RobotModel:
         RobotModelError, UnknownFrameError, UnknownJointError
         """
         if not isinstance(urdf_xml, str) or "<robot" not in urdf_xml:
-            raise RobotModelError("urdf", (urdf_xml or "")[:80] if isinstance(urdf_xml, str) else urdf_xml,
-                                  "not a URDF document (no <robot> element)")
+            raise RobotModelError(
+                "urdf",
+                (urdf_xml or "")[:80] if isinstance(urdf_xml, str) else urdf_xml,
+                "not a URDF document (no <robot> element)",
+            )
         try:
             full = pin.buildModelFromXML(urdf_xml)
         except Exception as exc:  # pinocchio raises ValueError/RuntimeError on malformed XML
@@ -190,8 +213,9 @@ class RobotModel:
         if base_frame is None:
             base_frame = _root_link_name(full)
         if not full.existFrame(tool_frame):
-            raise UnknownFrameError("tool_frame", tool_frame,
-                                    f"not a frame of the model; frames: {[f.name for f in full.frames]}")
+            raise UnknownFrameError(
+                "tool_frame", tool_frame, f"not a frame of the model; frames: {[f.name for f in full.frames]}"
+            )
         tool_joint = full.frames[full.getFrameId(tool_frame)].parentJoint
         chain = [j for j in full.supports[tool_joint] if j != 0]
         all_names = [full.names[j] for j in range(1, full.njoints)]
@@ -220,23 +244,25 @@ class RobotModel:
         # serial chain that is the chain order, which we require.
         reduced_names = [model.names[j] for j in range(1, model.njoints)]
         if reduced_names != joint_names:
-            raise RobotModelError("joint_names", joint_names,
-                                  f"must list the chain's joints from base to tool, i.e. {reduced_names}")
-        return cls(model, base_frame, tool_frame, urdf_xml=urdf_xml, urdf_path=urdf_path,
-                   velocity_limits=velocity_limits)
+            raise RobotModelError(
+                "joint_names", joint_names, f"must list the chain's joints from base to tool, i.e. {reduced_names}"
+            )
+        return cls(
+            model, base_frame, tool_frame, urdf_xml=urdf_xml, urdf_path=urdf_path, velocity_limits=velocity_limits
+        )
 
     @classmethod
-    def from_urdf_file(cls, path: str, **kwargs) -> "RobotModel":
+    def from_urdf_file(cls, path: str, **kwargs) -> RobotModel:
         """Build a model from a URDF file; keyword arguments as :meth:`from_urdf_string`."""
         try:
-            with open(path, "r", encoding="utf-8") as fh:
+            with open(path, encoding="utf-8") as fh:
                 xml = fh.read()
         except OSError as exc:
             raise RobotModelError("urdf", path, f"cannot be read: {exc.strerror}") from None
         return cls.from_urdf_string(xml, urdf_path=os.path.abspath(path), **kwargs)
 
     @classmethod
-    def ur10(cls, **kwargs) -> "RobotModel":
+    def ur10(cls, **kwargs) -> RobotModel:
         """The default robot: the UR10 of ``example-robot-data`` (base ``base_link``, tool ``tool0``)."""
         kwargs.setdefault("base_frame", "base_link")
         return cls.from_urdf_file(default_ur10_urdf_path(), **kwargs)
@@ -379,8 +405,10 @@ class RobotModel:
         return out
 
     def __repr__(self) -> str:
-        return (f"RobotModel(n_dof={self.n_dof}, base_frame={self.base_frame!r}, "
-                f"tool_frame={self.tool_frame!r}, joints={list(self.joint_names)})")
+        return (
+            f"RobotModel(n_dof={self.n_dof}, base_frame={self.base_frame!r}, "
+            f"tool_frame={self.tool_frame!r}, joints={list(self.joint_names)})"
+        )
 
 
 def _skew(v: np.ndarray) -> np.ndarray:

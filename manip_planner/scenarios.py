@@ -71,9 +71,7 @@ TABLE = Scenario(
     name="table",
     start_q=UR10_SINGULAR_START,
     goal_position=UR10_GOAL,
-    obstacles=(
-        Box(center=(0.8, -0.1, 0.5), size=(0.6, 0.6, 0.05), name="table_top"),
-    ),
+    obstacles=(Box(center=(0.8, -0.1, 0.5), size=(0.6, 0.6, 0.05), name="table_top"),),
     config={"sigma_singularity": 0.1, "qc": 1e3, "sigma_obstacle": float(np.sqrt(1e-3))},
 )
 

@@ -37,8 +37,15 @@ from .chain_lm import LinearHinge, LMSettings, optimize_chain
 from .config import PlannerConfig
 from .graph import FactorBuilder, GraphSpec, TrajectoryGraph, X, states_to_values, values_to_states
 
-__all__ = ["SolveOutcome", "StageResult", "optimize", "optimize_stage", "solve_batch", "ABSOLUTE_ERROR_TOL",
-           "LAMBDA_INITIAL"]
+__all__ = [
+    "SolveOutcome",
+    "StageResult",
+    "optimize",
+    "optimize_stage",
+    "solve_batch",
+    "ABSOLUTE_ERROR_TOL",
+    "LAMBDA_INITIAL",
+]
 
 #: A stage stops when an iteration lowers the graph error (a chi-square, in units of
 #: the noise sigmas) by less than this.
@@ -144,9 +151,14 @@ def _values_finite(values: gtsam.Values) -> bool:
     return True
 
 
-def optimize_stage(graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values, config: PlannerConfig,
-                   hinges: Sequence[LinearHinge] = (), goal_indices: Sequence[int] = (),
-                   lambda_initial: Optional[float] = None) -> StageResult:
+def optimize_stage(
+    graph: gtsam.NonlinearFactorGraph,
+    initial: gtsam.Values,
+    config: PlannerConfig,
+    hinges: Sequence[LinearHinge] = (),
+    goal_indices: Sequence[int] = (),
+    lambda_initial: Optional[float] = None,
+) -> StageResult:
     """Run the configured optimizer once on ``graph`` from ``initial``.
 
     Parameters
@@ -177,22 +189,37 @@ def optimize_stage(graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values, con
             return StageResult(initial, 0, False, None, False, _first_line(exc))
         iterations = int(opt.iterations())
         finite = _values_finite(values) and math.isfinite(float(graph.error(values)))
-        return StageResult(values if finite else initial, iterations, iterations >= config.max_iterations,
-                           None, finite, "" if finite else "the optimizer produced non-finite states")
+        return StageResult(
+            values if finite else initial,
+            iterations,
+            iterations >= config.max_iterations,
+            None,
+            finite,
+            "" if finite else "the optimizer produced non-finite states",
+        )
     n_support = initial.size() - 1
     keys = [X(i) for i in range(n_support + 1)]
     states = values_to_states(initial, n_support)
-    settings = LMSettings(max_iterations=config.max_iterations, relative_error_tol=config.relative_error_tol,
-                          absolute_error_tol=ABSOLUTE_ERROR_TOL,
-                          lambda_initial=LAMBDA_INITIAL if lambda_initial is None else float(lambda_initial))
+    settings = LMSettings(
+        max_iterations=config.max_iterations,
+        relative_error_tol=config.relative_error_tol,
+        absolute_error_tol=ABSOLUTE_ERROR_TOL,
+        lambda_initial=LAMBDA_INITIAL if lambda_initial is None else float(lambda_initial),
+    )
     res = optimize_chain(graph, hinges, states, settings, goal_indices=goal_indices, keys=keys)
     failure = "" if res.finite else "the linearization or the graph error became non-finite"
-    return StageResult(states_to_values(res.states), res.iterations, res.hit_limit, res.lambda_final, res.finite,
-                       failure)
+    return StageResult(
+        states_to_values(res.states), res.iterations, res.hit_limit, res.lambda_final, res.finite, failure
+    )
 
 
-def optimize(graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values, config: PlannerConfig,
-             hinges: Sequence[LinearHinge] = (), goal_indices: Sequence[int] = ()) -> Tuple[gtsam.Values, int, bool]:
+def optimize(
+    graph: gtsam.NonlinearFactorGraph,
+    initial: gtsam.Values,
+    config: PlannerConfig,
+    hinges: Sequence[LinearHinge] = (),
+    goal_indices: Sequence[int] = (),
+) -> Tuple[gtsam.Values, int, bool]:
     """Run the configured optimizer once (see :func:`optimize_stage`).
 
     Returns
@@ -205,8 +232,9 @@ def optimize(graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values, config: P
     return res.values, res.iterations, res.hit_limit
 
 
-def optimize_graph(tg: TrajectoryGraph, initial: gtsam.Values, config: PlannerConfig,
-                   lambda_initial: Optional[float] = None) -> StageResult:
+def optimize_graph(
+    tg: TrajectoryGraph, initial: gtsam.Values, config: PlannerConfig, lambda_initial: Optional[float] = None
+) -> StageResult:
     """:func:`optimize_stage` on a :class:`TrajectoryGraph` (its hinges and goal)."""
     return optimize_stage(tg.graph, initial, config, tg.hinges, tg.goal_indices, lambda_initial)
 
@@ -239,9 +267,14 @@ def solve_batch(builder: FactorBuilder, spec: GraphSpec, initial: gtsam.Values) 
     for si, sigma in enumerate(stages):
         stage_spec = replace(spec, sigma_singularity=sigma)
         tg = builder.build(stage_spec) if tg is None else builder.with_sigma_singularity(tg, stage_spec)
-        cfg = config if si == len(stages) - 1 else config.with_changes(
-            relative_error_tol=max(config.relative_error_tol, INTERMEDIATE_STAGE_TOL),
-            max_iterations=min(config.max_iterations, INTERMEDIATE_STAGE_ITERATIONS))
+        cfg = (
+            config
+            if si == len(stages) - 1
+            else config.with_changes(
+                relative_error_tol=max(config.relative_error_tol, INTERMEDIATE_STAGE_TOL),
+                max_iterations=min(config.max_iterations, INTERMEDIATE_STAGE_ITERATIONS),
+            )
+        )
         stage = optimize_graph(tg, values, cfg, lambda_initial=lam)
         values, hit = stage.values, stage.hit_limit
         lam = None if stage.lambda_final is None else min(max(stage.lambda_final, 1e-3), 1e6)
@@ -255,6 +288,14 @@ def solve_batch(builder: FactorBuilder, spec: GraphSpec, initial: gtsam.Values) 
         by_type = tg.error_by_type(values)
     else:
         final_error, by_type = float("nan"), {}
-    return SolveOutcome(values=values, graph=tg, iterations=total, hit_iteration_limit=hit,
-                        final_error=final_error, error_by_factor=by_type, finite=finite,
-                        solve_time_s=elapsed, failure=failure)
+    return SolveOutcome(
+        values=values,
+        graph=tg,
+        iterations=total,
+        hit_iteration_limit=hit,
+        final_error=final_error,
+        error_by_factor=by_type,
+        finite=finite,
+        solve_time_s=elapsed,
+        failure=failure,
+    )

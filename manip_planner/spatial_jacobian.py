@@ -84,10 +84,10 @@ def log_det_gradients(J: np.ndarray, ancestors: np.ndarray) -> np.ndarray:
         Shape (K, 6): ``d ln|det J| / dq``, 1/rad.
     """
     K, _, n = J.shape
-    At = np.linalg.inv(J).transpose(0, 2, 1)          # column j = a_j
+    At = np.linalg.inv(J).transpose(0, 2, 1)  # column j = a_j
     outer = np.einsum("kaj,kbj->kjab", J, At).reshape(K, n, 36)
-    U = outer @ _BRACKET_T                             # row j = u_j
-    M = U @ J                                          # M[k, j, i] = u_j . s_i
+    U = outer @ _BRACKET_T  # row j = u_j
+    M = U @ J  # M[k, j, i] = u_j . s_i
     return (M * ancestors.T).sum(axis=1)
 
 
@@ -96,10 +96,10 @@ def _bracket_matrix() -> np.ndarray:
     eps = np.zeros((3, 3, 3))
     for a, b, c in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
         eps[a, b, c], eps[a, c, b] = 1.0, -1.0
-    T = np.zeros((6, 6, 6))                            # T[output, index in s, index in a]
-    T[0:3, 3:6, 0:3] = eps                             # w x alpha
-    T[3:6, 0:3, 0:3] = eps                             # v x alpha
-    T[3:6, 3:6, 3:6] = eps                             # w x beta
+    T = np.zeros((6, 6, 6))  # T[output, index in s, index in a]
+    T[0:3, 3:6, 0:3] = eps  # w x alpha
+    T[3:6, 0:3, 0:3] = eps  # v x alpha
+    T[3:6, 3:6, 3:6] = eps  # w x beta
     out = np.ascontiguousarray(T.reshape(6, 36).T)
     out.setflags(write=False)
     return out

@@ -16,8 +16,8 @@ from typing import Optional, Tuple, Union
 import numpy as np
 
 from .exceptions import InvalidInputError
-from .validation import check_array
 from .gp import check_qc, interpolation_coefficients
+from .validation import check_array
 
 __all__ = ["Trajectory", "SampledTrajectory", "TIME_SLACK"]
 
@@ -77,8 +77,7 @@ class Trajectory:
         if times.size < 2:
             raise InvalidInputError("times", self.times, "need at least two support times")
         if states.shape[0] != times.size:
-            raise InvalidInputError("states", states.shape,
-                                    f"expected {times.size} rows (one per support time)")
+            raise InvalidInputError("states", states.shape, f"expected {times.size} rows (one per support time)")
         if states.shape[1] < 2 or states.shape[1] % 2:
             raise InvalidInputError("states", states.shape, "rows must be [q; qd] of even length 2n >= 2")
         if not np.all(np.diff(times) > 0.0):
@@ -117,7 +116,7 @@ class Trajectory:
     @property
     def velocities(self) -> np.ndarray:
         """Support velocities, shape (N+1, n), rad/s."""
-        return self.states[:, self.n_dof:]
+        return self.states[:, self.n_dof :]
 
     # ------------------------------------------------------------------ queries
     def state_at(self, t: float) -> Tuple[np.ndarray, np.ndarray]:
@@ -188,13 +187,11 @@ class Trajectory:
         x_j = self.states[idx + 1]
         q_i, qd_i = x_i[:, :n], x_i[:, n:]
         q_j, qd_j = x_j[:, :n], x_j[:, n:]
-        Q = (lam[:, 0, 0, None] * q_i + lam[:, 0, 1, None] * qd_i
-             + psi[:, 0, 0, None] * q_j + psi[:, 0, 1, None] * qd_j)
-        QD = (lam[:, 1, 0, None] * q_i + lam[:, 1, 1, None] * qd_i
-              + psi[:, 1, 0, None] * q_j + psi[:, 1, 1, None] * qd_j)
+        Q = lam[:, 0, 0, None] * q_i + lam[:, 0, 1, None] * qd_i + psi[:, 0, 0, None] * q_j + psi[:, 0, 1, None] * qd_j
+        QD = lam[:, 1, 0, None] * q_i + lam[:, 1, 1, None] * qd_i + psi[:, 1, 0, None] * q_j + psi[:, 1, 1, None] * qd_j
         return Q, QD
 
-    def sample(self, dt: float, t_start: Optional[float] = None) -> "SampledTrajectory":
+    def sample(self, dt: float, t_start: Optional[float] = None) -> SampledTrajectory:
         """Sample uniformly every ``dt`` from ``t_start`` and at the final time.
 
         Parameters
@@ -308,7 +305,7 @@ class SampledTrajectory:
     def __len__(self) -> int:
         return self.times.size
 
-    def with_manipulability(self, values) -> "SampledTrajectory":
+    def with_manipulability(self, values) -> SampledTrajectory:
         """A copy carrying ``values`` (shape (K,), dimensionless) as its manipulability."""
         return replace(self, manipulability=values)
 

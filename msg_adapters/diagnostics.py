@@ -68,9 +68,17 @@ def parse_value(text: str) -> Any:
         return text
 
 
-def plan_diagnostics(stamp, node_name: str, *, source: str, error_code: str = "", message: str = "",
-                     result=None, values: Optional[Mapping[str, Any]] = None,
-                     hardware_id: str = "manip_planner") -> DiagnosticArray:
+def plan_diagnostics(
+    stamp,
+    node_name: str,
+    *,
+    source: str,
+    error_code: str = "",
+    message: str = "",
+    result=None,
+    values: Optional[Mapping[str, Any]] = None,
+    hardware_id: str = "manip_planner",
+) -> DiagnosticArray:
     """One plan's record.
 
     Parameters
@@ -96,14 +104,20 @@ def plan_diagnostics(stamp, node_name: str, *, source: str, error_code: str = ""
     """
     kv: Dict[str, Any] = {"source": source, "error_code": error_code}
     if result is not None:
-        kv.update(status=result.status.value, method=result.method, iterations=int(result.iterations),
-                  init_time_s=float(result.init_time_s), solve_time_s=float(result.solve_time_s),
-                  mean_manipulability=float(result.mean_manipulability),
-                  final_manipulability=float(result.final_manipulability),
-                  min_manipulability=float(result.min_manipulability),
-                  lambda_max=float(result.lambda_max), goal_error_m=float(result.goal_error_m),
-                  min_clearance_m=None if result.min_clearance_m is None else float(result.min_clearance_m),
-                  final_error=float(result.final_error) if math.isfinite(result.final_error) else None)
+        kv.update(
+            status=result.status.value,
+            method=result.method,
+            iterations=int(result.iterations),
+            init_time_s=float(result.init_time_s),
+            solve_time_s=float(result.solve_time_s),
+            mean_manipulability=float(result.mean_manipulability),
+            final_manipulability=float(result.final_manipulability),
+            min_manipulability=float(result.min_manipulability),
+            lambda_max=float(result.lambda_max),
+            goal_error_m=float(result.goal_error_m),
+            min_clearance_m=None if result.min_clearance_m is None else float(result.min_clearance_m),
+            final_error=float(result.final_error) if math.isfinite(result.final_error) else None,
+        )
         if not message:
             message = result.message
         if error_code:
@@ -117,8 +131,13 @@ def plan_diagnostics(stamp, node_name: str, *, source: str, error_code: str = ""
         level = DiagnosticStatus.ERROR
     if values:
         kv.update(values)
-    status = DiagnosticStatus(level=level, name=f"{node_name}: plan", message=message, hardware_id=hardware_id,
-                              values=[KeyValue(key=str(k), value=format_value(v)) for k, v in kv.items()])
+    status = DiagnosticStatus(
+        level=level,
+        name=f"{node_name}: plan",
+        message=message,
+        hardware_id=hardware_id,
+        values=[KeyValue(key=str(k), value=format_value(v)) for k, v in kv.items()],
+    )
     msg = DiagnosticArray()
     msg.header.stamp = stamp
     msg.status = [status]
@@ -128,8 +147,12 @@ def plan_diagnostics(stamp, node_name: str, *, source: str, error_code: str = ""
 def status_to_dict(status: DiagnosticStatus) -> Dict[str, Any]:
     """A DiagnosticStatus as ``{"name", "level", "message", "hardware_id", **values}`` (values parsed)."""
     level = status.level
-    out: Dict[str, Any] = {"name": status.name, "level": level[0] if isinstance(level, bytes) else int(level),
-                           "message": status.message, "hardware_id": status.hardware_id}
+    out: Dict[str, Any] = {
+        "name": status.name,
+        "level": level[0] if isinstance(level, bytes) else int(level),
+        "message": status.message,
+        "hardware_id": status.hardware_id,
+    }
     for kv in status.values:
         out[kv.key] = parse_value(kv.value)
     return out

@@ -44,9 +44,12 @@ def point_stamped_to_goal(msg: PointStamped, base_frame: str, field: str = "goal
     """
     frame = str(msg.header.frame_id)
     if frame not in ("", base_frame):
-        raise InvalidInputError(f"{field}.header.frame_id", frame,
-                                f"goals must be given in the base frame {base_frame!r} (or with an empty "
-                                f"frame_id); frame {frame!r} is not supported (no transforms are applied)")
+        raise InvalidInputError(
+            f"{field}.header.frame_id",
+            frame,
+            f"goals must be given in the base frame {base_frame!r} (or with an empty "
+            f"frame_id); frame {frame!r} is not supported (no transforms are applied)",
+        )
     p = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=float)
     if not np.all(np.isfinite(p)):
         raise InvalidInputError(f"{field}.point", p.tolist(), "contains NaN or inf")

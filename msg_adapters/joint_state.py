@@ -10,7 +10,7 @@ Units: positions rad (revolute) or m (prismatic), velocities rad/s or m/s.
 
 from __future__ import annotations
 
-from typing import Optional, Sequence, Tuple
+from typing import Sequence, Tuple
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -22,8 +22,9 @@ from manip_planner.validation import check_vector
 __all__ = ["joint_state_to_arrays", "arrays_to_joint_state", "stamp_to_time_msg"]
 
 
-def joint_state_to_arrays(msg: JointState, joint_names: Sequence[str],
-                          field: str = "joint_state") -> Tuple[np.ndarray, np.ndarray]:
+def joint_state_to_arrays(
+    msg: JointState, joint_names: Sequence[str], field: str = "joint_state"
+) -> Tuple[np.ndarray, np.ndarray]:
     """Positions and velocities of ``joint_names`` read from a ``JointState``.
 
     Parameters
@@ -65,11 +66,13 @@ def joint_state_to_arrays(msg: JointState, joint_names: Sequence[str],
     n_pos = len(msg.position)
     n_vel = len(msg.velocity)
     if n_pos != n_names:
-        raise InvalidInputError(f"{field}.position", list(msg.position),
-                                f"has {n_pos} entries but name has {n_names}")
+        raise InvalidInputError(f"{field}.position", list(msg.position), f"has {n_pos} entries but name has {n_names}")
     if n_vel not in (0, n_names):
-        raise InvalidInputError(f"{field}.velocity", list(msg.velocity),
-                                f"has {n_vel} entries but name has {n_names} (must be 0 or {n_names})")
+        raise InvalidInputError(
+            f"{field}.velocity",
+            list(msg.velocity),
+            f"has {n_vel} entries but name has {n_names} (must be 0 or {n_names})",
+        )
     index = {}
     for i, name in enumerate(names):
         if name in index:
@@ -77,8 +80,7 @@ def joint_state_to_arrays(msg: JointState, joint_names: Sequence[str],
         index[name] = i
     missing = [name for name in wanted if name not in index]
     if missing:
-        raise InvalidInputError(f"{field}.name", names,
-                                f"missing joints {missing} (needs {wanted})")
+        raise InvalidInputError(f"{field}.name", names, f"missing joints {missing} (needs {wanted})")
     order = np.array([index[name] for name in wanted], dtype=int)
     q = np.asarray(msg.position, dtype=float)[order]
     if not np.all(np.isfinite(q)):
@@ -94,8 +96,7 @@ def joint_state_to_arrays(msg: JointState, joint_names: Sequence[str],
     return q, qd
 
 
-def arrays_to_joint_state(joint_names: Sequence[str], q, qd=None, stamp=None,
-                          frame_id: str = "") -> JointState:
+def arrays_to_joint_state(joint_names: Sequence[str], q, qd=None, stamp=None, frame_id: str = "") -> JointState:
     """A ``JointState`` with the given joints, positions and (optional) velocities.
 
     Parameters
@@ -155,4 +156,3 @@ def stamp_to_time_msg(stamp) -> Time:
             raise InvalidInputError("stamp", stamp, "must be >= 0 ns")
         return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
     raise InvalidInputError("stamp", stamp, "must be None, integer nanoseconds or builtin_interfaces/Time")
-

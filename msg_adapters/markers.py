@@ -71,7 +71,7 @@ def obstacle_marker(obstacle, marker_id: int, frame_id: str, stamp) -> Optional[
     m = Marker(ns="obstacles", id=marker_id, action=Marker.ADD)
     m.header.frame_id = frame_id
     m.header.stamp = stamp
-    center = np.asarray(getattr(obstacle, "center"), dtype=float)
+    center = np.asarray(obstacle.center, dtype=float)
     m.pose.position = _point(center)
     m.pose.orientation.w = 1.0
     if kind == "box":
@@ -92,9 +92,18 @@ def obstacle_marker(obstacle, marker_id: int, frame_id: str, stamp) -> Optional[
     return m
 
 
-def plan_markers(points: np.ndarray, manipulability: np.ndarray, frame_id: str, stamp, *,
-                 full_scale: float, goal: Optional[Sequence[float]] = None, obstacles: Sequence = (),
-                 line_width: float = 0.01, text: Optional[str] = None) -> MarkerArray:
+def plan_markers(
+    points: np.ndarray,
+    manipulability: np.ndarray,
+    frame_id: str,
+    stamp,
+    *,
+    full_scale: float,
+    goal: Optional[Sequence[float]] = None,
+    obstacles: Sequence = (),
+    line_width: float = 0.01,
+    text: Optional[str] = None,
+) -> MarkerArray:
     """Markers of one plan.
 
     Parameters

@@ -36,19 +36,31 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field, fields
-from typing import Any, Callable, Dict, List, Mapping, Optional, Sequence, Tuple
+from typing import Any, Callable, Dict, Mapping, Optional, Sequence, Tuple
 
 import yaml
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType,
-                                SetParametersResult)
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType, SetParametersResult
 
 from manip_planner.config import SOLVERS, PlannerConfig
 from manip_planner.exceptions import InvalidInputError, ManipPlannerError, ObstacleSpecError
 
-__all__ = ["ParamSpec", "PARAMETERS", "PLANNER_FIELDS", "ROBOT_PARAMETERS", "NodeSettings",
-           "declare_planner_parameters", "parameter_values", "settings_from_values", "validate_changes",
-           "robot_from_settings", "capsules_from_settings", "parse_link_capsules", "parse_obstacles",
-           "load_parameter_file", "DEFAULT_LOG_DIRECTORY"]
+__all__ = [
+    "ParamSpec",
+    "PARAMETERS",
+    "PLANNER_FIELDS",
+    "ROBOT_PARAMETERS",
+    "NodeSettings",
+    "declare_planner_parameters",
+    "parameter_values",
+    "settings_from_values",
+    "validate_changes",
+    "robot_from_settings",
+    "capsules_from_settings",
+    "parse_link_capsules",
+    "parse_obstacles",
+    "load_parameter_file",
+    "DEFAULT_LOG_DIRECTORY",
+]
 
 #: Where run logs go by default (``~`` expanded when the node starts).
 DEFAULT_LOG_DIRECTORY = "~/.ros/manip_planner/logs"
@@ -87,15 +99,13 @@ class ParamSpec:
 
     def descriptor(self) -> ParameterDescriptor:
         """The ``ParameterDescriptor`` declared for this parameter."""
-        d = ParameterDescriptor(name=self.name, type=self.type, description=self.description,
-                                read_only=self.read_only)
+        d = ParameterDescriptor(name=self.name, type=self.type, description=self.description, read_only=self.read_only)
         if self.range is not None:
             low, high = self.range
             if self.type == _T.PARAMETER_INTEGER:
                 d.integer_range = [IntegerRange(from_value=int(low), to_value=int(high), step=0)]
             elif self.type == _T.PARAMETER_DOUBLE:
-                d.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high),
-                                                             step=0.0)]
+                d.floating_point_range = [FloatingPointRange(from_value=float(low), to_value=float(high), step=0.0)]
             d.additional_constraints = f"in [{low}, {high}]"
         if self.choices is not None:
             d.additional_constraints = "one of: " + ", ".join(self.choices)
@@ -107,56 +117,111 @@ _DEFAULT = PlannerConfig()
 # (name, type, description, range or choices) of every PlannerConfig field; the
 # defaults come from PlannerConfig itself so the two cannot drift apart.
 _PLANNER_TABLE = (
-    ("n_support", _T.PARAMETER_INTEGER, "Support intervals N of the GP trajectory (N + 1 support states).",
-     (1, 1000)),
-    ("n_interp", _T.PARAMETER_INTEGER,
-     "GP-interpolated states per interval where singularity and collision costs are also evaluated.",
-     (0, 100)),
-    ("duration", _T.PARAMETER_DOUBLE, "Default trajectory duration T, s (a service request may override it).",
-     (1e-3, 3600.0)),
-    ("qc", _T.PARAMETER_DOUBLE, "White-noise-acceleration power-spectral density Q_c = qc I, (rad/s^2)^2 s.",
-     (1e-9, 1e12)),
-    ("sigma_singularity", _T.PARAMETER_DOUBLE,
-     "Final standard deviation sigma_S of the singularity residual ln(lambda_max/lambda) (Sigma_S = sigma_S^2).",
-     (1e-9, 1e6)),
-    ("singularity_continuation", _T.PARAMETER_DOUBLE_ARRAY,
-     "sigma_S values solved in turn before sigma_singularity, each warm-started from the last.", None),
-    ("singularity_huber", _T.PARAMETER_DOUBLE,
-     "Threshold on ln(lambda_max/lambda) above which the singularity cost grows linearly (Huber); 0 = off.",
-     (0.0, 1e6)),
-    ("singularity_skip_intervals", _T.PARAMETER_INTEGER,
-     "Singularity factors start at support k = this value (none next to a possibly singular start).",
-     (1, 1000)),
-    ("sigma_obstacle", _T.PARAMETER_DOUBLE, "Standard deviation of the collision hinge (Sigma_obs = sigma^2), m.",
-     (1e-9, 1e6)),
-    ("epsilon", _T.PARAMETER_DOUBLE, "Collision safety distance eps of the hinge max(0, eps - d), m.",
-     (0.0, 10.0)),
+    ("n_support", _T.PARAMETER_INTEGER, "Support intervals N of the GP trajectory (N + 1 support states).", (1, 1000)),
+    (
+        "n_interp",
+        _T.PARAMETER_INTEGER,
+        "GP-interpolated states per interval where singularity and collision costs are also evaluated.",
+        (0, 100),
+    ),
+    (
+        "duration",
+        _T.PARAMETER_DOUBLE,
+        "Default trajectory duration T, s (a service request may override it).",
+        (1e-3, 3600.0),
+    ),
+    (
+        "qc",
+        _T.PARAMETER_DOUBLE,
+        "White-noise-acceleration power-spectral density Q_c = qc I, (rad/s^2)^2 s.",
+        (1e-9, 1e12),
+    ),
+    (
+        "sigma_singularity",
+        _T.PARAMETER_DOUBLE,
+        "Final standard deviation sigma_S of the singularity residual ln(lambda_max/lambda) (Sigma_S = sigma_S^2).",
+        (1e-9, 1e6),
+    ),
+    (
+        "singularity_continuation",
+        _T.PARAMETER_DOUBLE_ARRAY,
+        "sigma_S values solved in turn before sigma_singularity, each warm-started from the last.",
+        None,
+    ),
+    (
+        "singularity_huber",
+        _T.PARAMETER_DOUBLE,
+        "Threshold on ln(lambda_max/lambda) above which the singularity cost grows linearly (Huber); 0 = off.",
+        (0.0, 1e6),
+    ),
+    (
+        "singularity_skip_intervals",
+        _T.PARAMETER_INTEGER,
+        "Singularity factors start at support k = this value (none next to a possibly singular start).",
+        (1, 1000),
+    ),
+    (
+        "sigma_obstacle",
+        _T.PARAMETER_DOUBLE,
+        "Standard deviation of the collision hinge (Sigma_obs = sigma^2), m.",
+        (1e-9, 1e6),
+    ),
+    ("epsilon", _T.PARAMETER_DOUBLE, "Collision safety distance eps of the hinge max(0, eps - d), m.", (0.0, 10.0)),
     ("sigma_goal", _T.PARAMETER_DOUBLE, "Standard deviation of the goal position residual, m.", (1e-12, 1e6)),
-    ("sigma_goal_orientation", _T.PARAMETER_DOUBLE, "Standard deviation of the goal orientation residual, rad.",
-     (1e-12, 1e6)),
+    (
+        "sigma_goal_orientation",
+        _T.PARAMETER_DOUBLE,
+        "Standard deviation of the goal orientation residual, rad.",
+        (1e-12, 1e6),
+    ),
     ("sigma_start", _T.PARAMETER_DOUBLE, "Standard deviation of the start prior, rad and rad/s.", (1e-12, 1e6)),
-    ("sigma_end_velocity", _T.PARAMETER_DOUBLE, "Standard deviation of the end-at-rest prior, rad/s.",
-     (1e-12, 1e6)),
-    ("sigma_limits", _T.PARAMETER_DOUBLE, "Standard deviation of the joint limit hinges, rad and rad/s.",
-     (1e-12, 1e6)),
-    ("joint_limit_margin", _T.PARAMETER_DOUBLE, "Margin kept inside the URDF position limits, rad.",
-     (0.0, 3.2)),
-    ("velocity_limit_margin", _T.PARAMETER_DOUBLE, "Fraction of the URDF velocity limit kept free, in [0, 1).",
-     (0.0, 0.99)),
-    ("velocity_limit_scale", _T.PARAMETER_DOUBLE, "Velocity limit used = scale * URDF limit * (1 - margin).",
-     (1e-6, 100.0)),
-    ("manipulability", _T.PARAMETER_STRING,
-     "Manipulability measure: 'full' (6 x n Jacobian) or 'translation' (3 x n).", ("full", "translation")),
-    ("lambda_floor", _T.PARAMETER_DOUBLE,
-     "Floor lambda_f of the clamp sqrt(lambda^2 + lambda_f^2) keeping the singularity cost finite.",
-     (1e-15, 1.0)),
-    ("solver", _T.PARAMETER_STRING, "Batch optimizer: lm (trajectory Levenberg-Marquardt), gn (gtsam Gauss-Newton), dogleg (gtsam), gtsam_lm (gtsam Levenberg-Marquardt).",
-     tuple(SOLVERS)),
+    ("sigma_end_velocity", _T.PARAMETER_DOUBLE, "Standard deviation of the end-at-rest prior, rad/s.", (1e-12, 1e6)),
+    ("sigma_limits", _T.PARAMETER_DOUBLE, "Standard deviation of the joint limit hinges, rad and rad/s.", (1e-12, 1e6)),
+    ("joint_limit_margin", _T.PARAMETER_DOUBLE, "Margin kept inside the URDF position limits, rad.", (0.0, 3.2)),
+    (
+        "velocity_limit_margin",
+        _T.PARAMETER_DOUBLE,
+        "Fraction of the URDF velocity limit kept free, in [0, 1).",
+        (0.0, 0.99),
+    ),
+    (
+        "velocity_limit_scale",
+        _T.PARAMETER_DOUBLE,
+        "Velocity limit used = scale * URDF limit * (1 - margin).",
+        (1e-6, 100.0),
+    ),
+    (
+        "manipulability",
+        _T.PARAMETER_STRING,
+        "Manipulability measure: 'full' (6 x n Jacobian) or 'translation' (3 x n).",
+        ("full", "translation"),
+    ),
+    (
+        "lambda_floor",
+        _T.PARAMETER_DOUBLE,
+        "Floor lambda_f of the clamp sqrt(lambda^2 + lambda_f^2) keeping the singularity cost finite.",
+        (1e-15, 1.0),
+    ),
+    (
+        "solver",
+        _T.PARAMETER_STRING,
+        "Batch optimizer: lm (trajectory Levenberg-Marquardt), gn (gtsam Gauss-Newton), dogleg (gtsam), "
+        "gtsam_lm (gtsam Levenberg-Marquardt).",
+        tuple(SOLVERS),
+    ),
     ("max_iterations", _T.PARAMETER_INTEGER, "Optimizer iteration limit per continuation stage.", (1, 100000)),
-    ("relative_error_tol", _T.PARAMETER_DOUBLE, "Relative error decrease below which a stage has converged.",
-     (1e-15, 1.0)),
-    ("goal_tolerance", _T.PARAMETER_DOUBLE, "Goal position error above which a plan fails (goal_not_reached), m.",
-     (1e-9, 1.0)),
+    (
+        "relative_error_tol",
+        _T.PARAMETER_DOUBLE,
+        "Relative error decrease below which a stage has converged.",
+        (1e-15, 1.0),
+    ),
+    (
+        "goal_tolerance",
+        _T.PARAMETER_DOUBLE,
+        "Goal position error above which a plan fails (goal_not_reached), m.",
+        (1e-9, 1.0),
+    ),
 )
 
 
@@ -204,39 +269,85 @@ def _planner_specs() -> Tuple[ParamSpec, ...]:
 
 
 _NODE_SPECS = (
-    ParamSpec("robot_description", "", _T.PARAMETER_STRING,
-              "URDF XML of the robot (robot_state_publisher convention); takes precedence over robot_urdf."),
-    ParamSpec("robot_urdf", "", _T.PARAMETER_STRING,
-              "Path of the robot's URDF file; empty with an empty robot_description = the example-robot-data UR10."),
-    ParamSpec("robot_description_topic", "", _T.PARAMETER_STRING,
-              "std_msgs/String topic (transient local) carrying the URDF, e.g. /robot_description; "
-              "each message sets robot_description. Empty = not subscribed.", read_only=True),
-    ParamSpec("base_frame", "base_link", _T.PARAMETER_STRING,
-              "Planning frame: goals must carry this frame_id (or an empty one); markers are drawn in it."),
+    ParamSpec(
+        "robot_description",
+        "",
+        _T.PARAMETER_STRING,
+        "URDF XML of the robot (robot_state_publisher convention); takes precedence over robot_urdf.",
+    ),
+    ParamSpec(
+        "robot_urdf",
+        "",
+        _T.PARAMETER_STRING,
+        "Path of the robot's URDF file; empty with an empty robot_description = the example-robot-data UR10.",
+    ),
+    ParamSpec(
+        "robot_description_topic",
+        "",
+        _T.PARAMETER_STRING,
+        "std_msgs/String topic (transient local) carrying the URDF, e.g. /robot_description; "
+        "each message sets robot_description. Empty = not subscribed.",
+        read_only=True,
+    ),
+    ParamSpec(
+        "base_frame",
+        "base_link",
+        _T.PARAMETER_STRING,
+        "Planning frame: goals must carry this frame_id (or an empty one); markers are drawn in it.",
+    ),
     ParamSpec("tool_frame", "tool0", _T.PARAMETER_STRING, "Frame whose origin is driven to the goal point."),
-    ParamSpec("joint_names", [], _T.PARAMETER_STRING_ARRAY,
-              "Planned joints from base to tool; empty = every 1-DOF joint on the base-to-tool chain."),
-    ParamSpec("obstacles", [], _T.PARAMETER_STRING_ARRAY,
-              "Static obstacles in the base frame, one YAML/JSON mapping per entry, e.g. "
-              "'{type: box, name: table, center: [0.75, -0.15, 0.85], size: [0.6, 1.0, 0.05]}' or "
-              "'{type: sphere, center: [x, y, z], radius: r}' (m). Empty entries are ignored."),
-    ParamSpec("sample_rate", 100.0, _T.PARAMETER_DOUBLE,
-              "Rate of the published trajectory points, Hz.", range=(1.0, 1000.0)),
-    ParamSpec("log_directory", DEFAULT_LOG_DIRECTORY, _T.PARAMETER_STRING,
-              "Directory of the MCAP run logs (one bag per node run); empty = no logs."),
-    ParamSpec("joint_state_timeout", 1.0, _T.PARAMETER_DOUBLE,
-              "A /joint_states message older than this is stale and not planned from, s; 0 = never stale.",
-              range=(0.0, 1e6)),
-    ParamSpec("trajectory_topic", "/joint_trajectory_controller/joint_trajectory", _T.PARAMETER_STRING,
-              "Topic of the published trajectory_msgs/JointTrajectory (the controller's command topic).",
-              read_only=True),
-    ParamSpec("link_capsules", "", _T.PARAMETER_STRING,
-              "Overrides of the arm's collision capsules, a YAML mapping link -> {radius: m, p0: [x, y, z], "
-              "p1: [x, y, z]} (link frame, m; a subset keeps the derived rest) or link -> {disabled: true}; "
-              "empty = every capsule derived from the URDF."),
-    ParamSpec("replan_during_execution", True, _T.PARAMETER_BOOL,
-              "A goal arriving while a trajectory executes updates the iSAM2 graph from the measured state "
-              "(true) or is planned from scratch (false)."),
+    ParamSpec(
+        "joint_names",
+        [],
+        _T.PARAMETER_STRING_ARRAY,
+        "Planned joints from base to tool; empty = every 1-DOF joint on the base-to-tool chain.",
+    ),
+    ParamSpec(
+        "obstacles",
+        [],
+        _T.PARAMETER_STRING_ARRAY,
+        "Static obstacles in the base frame, one YAML/JSON mapping per entry, e.g. "
+        "'{type: box, name: table, center: [0.75, -0.15, 0.85], size: [0.6, 1.0, 0.05]}' or "
+        "'{type: sphere, center: [x, y, z], radius: r}' (m). Empty entries are ignored.",
+    ),
+    ParamSpec(
+        "sample_rate", 100.0, _T.PARAMETER_DOUBLE, "Rate of the published trajectory points, Hz.", range=(1.0, 1000.0)
+    ),
+    ParamSpec(
+        "log_directory",
+        DEFAULT_LOG_DIRECTORY,
+        _T.PARAMETER_STRING,
+        "Directory of the MCAP run logs (one bag per node run); empty = no logs.",
+    ),
+    ParamSpec(
+        "joint_state_timeout",
+        1.0,
+        _T.PARAMETER_DOUBLE,
+        "A /joint_states message older than this is stale and not planned from, s; 0 = never stale.",
+        range=(0.0, 1e6),
+    ),
+    ParamSpec(
+        "trajectory_topic",
+        "/joint_trajectory_controller/joint_trajectory",
+        _T.PARAMETER_STRING,
+        "Topic of the published trajectory_msgs/JointTrajectory (the controller's command topic).",
+        read_only=True,
+    ),
+    ParamSpec(
+        "link_capsules",
+        "",
+        _T.PARAMETER_STRING,
+        "Overrides of the arm's collision capsules, a YAML mapping link -> {radius: m, p0: [x, y, z], "
+        "p1: [x, y, z]} (link frame, m; a subset keeps the derived rest) or link -> {disabled: true}; "
+        "empty = every capsule derived from the URDF.",
+    ),
+    ParamSpec(
+        "replan_during_execution",
+        True,
+        _T.PARAMETER_BOOL,
+        "A goal arriving while a trajectory executes updates the iSAM2 graph from the measured state "
+        "(true) or is planned from scratch (false).",
+    ),
 )
 
 #: Every PlannerConfig field, as a parameter.
@@ -244,8 +355,14 @@ PLANNER_FIELDS: Tuple[str, ...] = tuple(row[0] for row in _PLANNER_TABLE + _unde
 #: PlannerConfig fields declared without a description of their own (should be empty).
 UNDESCRIBED_FIELDS: Tuple[str, ...] = tuple(row[0] for row in _undescribed_fields())
 #: Parameters that define the robot model (a change rebuilds the model).
-ROBOT_PARAMETERS: Tuple[str, ...] = ("robot_description", "robot_urdf", "base_frame", "tool_frame", "joint_names",
-                                     "link_capsules")
+ROBOT_PARAMETERS: Tuple[str, ...] = (
+    "robot_description",
+    "robot_urdf",
+    "base_frame",
+    "tool_frame",
+    "joint_names",
+    "link_capsules",
+)
 #: All declared parameters, node settings first.
 PARAMETERS: Tuple[ParamSpec, ...] = _NODE_SPECS + _planner_specs()
 _SPECS: Dict[str, ParamSpec] = {s.name: s for s in PARAMETERS}
@@ -304,8 +421,14 @@ class NodeSettings:
     @property
     def robot_key(self) -> tuple:
         """Everything the robot model depends on (equal keys = same model)."""
-        return (self.robot_description, self.robot_urdf, self.base_frame, self.tool_frame, self.joint_names,
-                self.link_capsules)
+        return (
+            self.robot_description,
+            self.robot_urdf,
+            self.base_frame,
+            self.tool_frame,
+            self.joint_names,
+            self.link_capsules,
+        )
 
     @property
     def capsule_overrides(self) -> Dict[str, Dict[str, Any]]:
@@ -353,8 +476,9 @@ def parse_obstacles(entries: Sequence[str]) -> tuple:
         except yaml.YAMLError as exc:
             raise ObstacleSpecError(f"obstacles[{i}]", entry, f"is not valid YAML: {_first_line(exc)}") from None
         if not isinstance(spec, (dict, str)):
-            raise ObstacleSpecError(f"obstacles[{i}]", entry,
-                                    "must be a mapping like {type: sphere, center: [x, y, z], radius: r}")
+            raise ObstacleSpecError(
+                f"obstacles[{i}]", entry, "must be a mapping like {type: sphere, center: [x, y, z], radius: r}"
+            )
         try:
             if isinstance(spec, str):  # the command-line syntax, e.g. sphere:0.5,0.2,0.6,0.1
                 obstacle = parse_obstacle_spec(spec.strip(), name=f"obstacle_{i}")
@@ -417,15 +541,23 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
     capsules = str(merged["link_capsules"])
     parse_link_capsules(capsules)
     return NodeSettings(
-        planner=planner, obstacles=obstacles, obstacle_specs=tuple(s for s in specs if s.strip()),
-        robot_description=merged["robot_description"], robot_urdf=merged["robot_urdf"].strip(),
+        planner=planner,
+        obstacles=obstacles,
+        obstacle_specs=tuple(s for s in specs if s.strip()),
+        robot_description=merged["robot_description"],
+        robot_urdf=merged["robot_urdf"].strip(),
         robot_description_topic=merged["robot_description_topic"].strip(),
-        base_frame=merged["base_frame"].strip(), tool_frame=merged["tool_frame"].strip(),
-        joint_names=joint_names, sample_rate=rate,
+        base_frame=merged["base_frame"].strip(),
+        tool_frame=merged["tool_frame"].strip(),
+        joint_names=joint_names,
+        sample_rate=rate,
         log_directory=os.path.expanduser(log_dir) if log_dir else "",
-        joint_state_timeout=timeout, trajectory_topic=topic,
-        replan_during_execution=bool(merged["replan_during_execution"]), link_capsules=capsules,
-        values={k: _plain(v) for k, v in merged.items()})
+        joint_state_timeout=timeout,
+        trajectory_topic=topic,
+        replan_during_execution=bool(merged["replan_during_execution"]),
+        link_capsules=capsules,
+        values={k: _plain(v) for k, v in merged.items()},
+    )
 
 
 def parse_link_capsules(text: str) -> Dict[str, Dict[str, Any]]:
@@ -476,8 +608,9 @@ def robot_from_settings(settings: NodeSettings):
     """
     from manip_planner.robot_model import RobotModel
 
-    kwargs = dict(base_frame=settings.base_frame, tool_frame=settings.tool_frame,
-                  joint_names=list(settings.joint_names) or None)
+    kwargs = dict(
+        base_frame=settings.base_frame, tool_frame=settings.tool_frame, joint_names=list(settings.joint_names) or None
+    )
     if settings.robot_description.strip():
         return RobotModel.from_urdf_string(settings.robot_description, **kwargs)
     if settings.robot_urdf:
@@ -510,8 +643,11 @@ def declare_planner_parameters(node) -> NodeSettings:
         try:
             declared = node.declare_parameter(spec.name, default, spec.descriptor())
         except InvalidParameterTypeException as exc:
-            raise InvalidInputError(spec.name, _override_value(node, spec.name),
-                                    f"wrong type: {exc}; expected {Parameter.Type(spec.type).name}") from None
+            raise InvalidInputError(
+                spec.name,
+                _override_value(node, spec.name),
+                f"wrong type: {exc}; expected {Parameter.Type(spec.type).name}",
+            ) from None
         except InvalidParameterValueException as exc:
             raise InvalidInputError(spec.name, _override_value(node, spec.name), str(exc)) from None
         if is_array and declared.type_ == Parameter.Type.NOT_SET:
@@ -541,9 +677,9 @@ def parameter_values(node, overrides: Sequence = ()) -> Dict[str, Any]:
     return values
 
 
-def validate_changes(current: Mapping[str, Any], changes: Sequence,
-                     check_robot: Optional[Callable[[NodeSettings], None]] = None
-                     ) -> Tuple[SetParametersResult, Optional[NodeSettings]]:
+def validate_changes(
+    current: Mapping[str, Any], changes: Sequence, check_robot: Optional[Callable[[NodeSettings], None]] = None
+) -> Tuple[SetParametersResult, Optional[NodeSettings]]:
     """Validate a ``set_parameters`` request against the current values.
 
     Parameters
@@ -587,7 +723,7 @@ def load_parameter_file(path: str, node_name: str = "planner_node") -> Dict[str,
         When the file cannot be read or has no such section.
     """
     try:
-        with open(path, "r", encoding="utf-8") as fh:
+        with open(path, encoding="utf-8") as fh:
             doc = yaml.safe_load(fh) or {}
     except (OSError, yaml.YAMLError) as exc:
         raise InvalidInputError("config", path, f"cannot be read as YAML: {_first_line(exc)}") from None
@@ -622,9 +758,14 @@ def _check_type(spec: ParamSpec, value) -> None:
             seq = value.tolist() if hasattr(value, "tolist") else value
             ok = all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in seq)
     if not ok:
-        kind = {_T.PARAMETER_BOOL: "a bool", _T.PARAMETER_INTEGER: "an integer", _T.PARAMETER_DOUBLE: "a number",
-                _T.PARAMETER_STRING: "a string", _T.PARAMETER_STRING_ARRAY: "a list of strings",
-                _T.PARAMETER_DOUBLE_ARRAY: "a list of numbers"}[spec.type]
+        kind = {
+            _T.PARAMETER_BOOL: "a bool",
+            _T.PARAMETER_INTEGER: "an integer",
+            _T.PARAMETER_DOUBLE: "a number",
+            _T.PARAMETER_STRING: "a string",
+            _T.PARAMETER_STRING_ARRAY: "a list of strings",
+            _T.PARAMETER_DOUBLE_ARRAY: "a list of numbers",
+        }[spec.type]
         raise InvalidInputError(spec.name, value, f"must be {kind}")
     if spec.range is not None and spec.type in (_T.PARAMETER_INTEGER, _T.PARAMETER_DOUBLE):
         low, high = spec.range

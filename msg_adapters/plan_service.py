@@ -44,14 +44,40 @@ from manip_planner.exceptions import InvalidInputError, ManipPlannerError
 from .goal import point_stamped_to_goal
 from .joint_state import joint_state_to_arrays
 
-__all__ = ["ServiceInputs", "PlanInputError", "request_inputs", "fill_response", "fill_error", "limit_violation",
-           "error_code_for", "no_joint_state_error", "stale_joint_state_error", "ERROR_CODES"]
+__all__ = [
+    "ServiceInputs",
+    "PlanInputError",
+    "request_inputs",
+    "fill_response",
+    "fill_error",
+    "limit_violation",
+    "error_code_for",
+    "no_joint_state_error",
+    "stale_joint_state_error",
+    "ERROR_CODES",
+]
 
-ERROR_CODES = ("invalid_goal", "unknown_frame", "invalid_joint_state", "joint_state_size_mismatch",
-               "missing_joints", "no_joint_state", "stale_joint_state", "invalid_duration",
-               "start_out_of_limits", "goal_unreachable", "start_in_collision", "diverged",
-               "goal_not_reached", "in_collision", "limit_violation", "invalid_trajectory", "planner_unavailable",
-               "invalid_request", "internal_error")
+ERROR_CODES = (
+    "invalid_goal",
+    "unknown_frame",
+    "invalid_joint_state",
+    "joint_state_size_mismatch",
+    "missing_joints",
+    "no_joint_state",
+    "stale_joint_state",
+    "invalid_duration",
+    "start_out_of_limits",
+    "goal_unreachable",
+    "start_in_collision",
+    "diverged",
+    "goal_not_reached",
+    "in_collision",
+    "limit_violation",
+    "invalid_trajectory",
+    "planner_unavailable",
+    "invalid_request",
+    "internal_error",
+)
 
 
 class PlanInputError(ManipPlannerError):
@@ -72,16 +98,20 @@ class PlanInputError(ManipPlannerError):
 
 def no_joint_state_error(topic: str) -> PlanInputError:
     """The ``no_joint_state`` error: nothing received on ``topic`` yet."""
-    return PlanInputError("no_joint_state",
-                          f"no sensor_msgs/JointState received on {topic} yet; cannot plan from the current "
-                          f"state (publish joint states or give the service request a start state)")
+    return PlanInputError(
+        "no_joint_state",
+        f"no sensor_msgs/JointState received on {topic} yet; cannot plan from the current "
+        f"state (publish joint states or give the service request a start state)",
+    )
 
 
 def stale_joint_state_error(topic: str, age_s: float, timeout_s: float) -> PlanInputError:
     """The ``stale_joint_state`` error: the latest state is ``age_s`` old."""
-    return PlanInputError("stale_joint_state",
-                          f"the latest joint state on {topic} is {age_s:.3f} s old, older than "
-                          f"joint_state_timeout={timeout_s} s; not planning from it")
+    return PlanInputError(
+        "stale_joint_state",
+        f"the latest joint state on {topic} is {age_s:.3f} s old, older than "
+        f"joint_state_timeout={timeout_s} s; not planning from it",
+    )
 
 
 @dataclass(frozen=True)
@@ -132,8 +162,13 @@ def request_inputs(request, joint_names: Sequence[str], base_frame: str) -> Serv
     duration = float(request.duration)
     if not math.isfinite(duration) or duration < 0.0:
         raise InvalidInputError("duration", duration, "must be finite and >= 0 s (0 = the configured default)")
-    return ServiceInputs(start=start, goal=goal, duration=duration if duration > 0.0 else None,
-                         use_singularity=bool(request.use_singularity_avoidance), execute=bool(request.execute))
+    return ServiceInputs(
+        start=start,
+        goal=goal,
+        duration=duration if duration > 0.0 else None,
+        use_singularity=bool(request.use_singularity_avoidance),
+        execute=bool(request.execute),
+    )
 
 
 def error_code_for(exc: BaseException) -> str:
@@ -200,10 +235,14 @@ def limit_violation(sampled, limits, speed_tolerance: float = 0.01) -> Optional[
             k, j = (int(v) for v in np.argwhere(mask)[0])
             t = float(sampled.times[k])
             if what == "position":
-                return (f"joint {names[j]!r} at t={t:.3f} s is at {q[k, j]:.4f} rad, outside its limits "
-                        f"[{limits.lower[j]:.4f}, {limits.upper[j]:.4f}]")
-            return (f"joint {names[j]!r} at t={t:.3f} s moves at {abs(qd[k, j]):.4f} rad/s, above its limit "
-                    f"{limits.velocity[j]:.4f} rad/s")
+                return (
+                    f"joint {names[j]!r} at t={t:.3f} s is at {q[k, j]:.4f} rad, outside its limits "
+                    f"[{limits.lower[j]:.4f}, {limits.upper[j]:.4f}]"
+                )
+            return (
+                f"joint {names[j]!r} at t={t:.3f} s moves at {abs(qd[k, j]):.4f} rad/s, above its limit "
+                f"{limits.velocity[j]:.4f} rad/s"
+            )
     return None
 
 

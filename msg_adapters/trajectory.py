@@ -56,8 +56,9 @@ def duration_to_seconds(d: Duration) -> float:
     return float(d.sec) + float(d.nanosec) * 1e-9
 
 
-def sampled_to_joint_trajectory(trajectory, final_velocity_tol: Optional[float] = DEFAULT_FINAL_VELOCITY_TOL,
-                                frame_id: str = "") -> JointTrajectory:
+def sampled_to_joint_trajectory(
+    trajectory, final_velocity_tol: Optional[float] = DEFAULT_FINAL_VELOCITY_TOL, frame_id: str = ""
+) -> JointTrajectory:
     """A ``JointTrajectory`` for ``joint_trajectory_controller`` from a sampled trajectory.
 
     Parameters
@@ -96,8 +97,9 @@ def sampled_to_joint_trajectory(trajectory, final_velocity_tol: Optional[float] 
     if K < 1:
         raise InvalidInputError("trajectory.times", times.tolist(), "need at least one sample")
     if positions.shape[0] != K or positions.shape[1] != len(names):
-        raise InvalidInputError("trajectory.positions", positions.shape,
-                                f"expected shape ({K}, {len(names)}) (samples, joint_names)")
+        raise InvalidInputError(
+            "trajectory.positions", positions.shape, f"expected shape ({K}, {len(names)}) (samples, joint_names)"
+        )
     if velocities.shape != positions.shape:
         raise InvalidInputError("trajectory.velocities", velocities.shape, f"expected shape {positions.shape}")
     if not names:
@@ -107,12 +109,16 @@ def sampled_to_joint_trajectory(trajectory, final_velocity_tol: Optional[float] 
     rel_ns = np.round((times - times[0]) * 1e9).astype(np.int64)
     if np.any(np.diff(rel_ns) <= 0):
         k = int(np.argmax(np.diff(rel_ns) <= 0)) + 1
-        raise InvalidInputError("trajectory.times", times.tolist(),
-                                f"must be strictly increasing by at least 1 ns (sample {k})")
+        raise InvalidInputError(
+            "trajectory.times", times.tolist(), f"must be strictly increasing by at least 1 ns (sample {k})"
+        )
     final = velocities[-1]
     if final_velocity_tol is not None and np.max(np.abs(final)) > float(final_velocity_tol):
-        raise InvalidInputError("trajectory.velocities[-1]", final.tolist(),
-                                f"the trajectory does not end at rest (|qd| > {final_velocity_tol} rad/s)")
+        raise InvalidInputError(
+            "trajectory.velocities[-1]",
+            final.tolist(),
+            f"the trajectory does not end at rest (|qd| > {final_velocity_tol} rad/s)",
+        )
     msg = JointTrajectory()
     msg.header.frame_id = frame_id
     msg.joint_names = names
@@ -128,9 +134,9 @@ def sampled_to_joint_trajectory(trajectory, final_velocity_tol: Optional[float] 
     return msg
 
 
-def joint_trajectory_to_arrays(msg: JointTrajectory, joint_names: Optional[Sequence[str]] = None,
-                               field: str = "trajectory"
-                               ) -> Tuple[np.ndarray, np.ndarray, Optional[np.ndarray]]:
+def joint_trajectory_to_arrays(
+    msg: JointTrajectory, joint_names: Optional[Sequence[str]] = None, field: str = "trajectory"
+) -> Tuple[np.ndarray, np.ndarray, Optional[np.ndarray]]:
     """Arrays of a ``JointTrajectory``, validated, in the order of ``joint_names``.
 
     Parameters
@@ -186,19 +192,28 @@ def joint_trajectory_to_arrays(msg: JointTrajectory, joint_names: Optional[Seque
     with_velocity = 0
     for k, point in enumerate(msg.points):
         if len(point.positions) != n:
-            raise InvalidInputError(f"{field}.points[{k}].positions", list(point.positions),
-                                    f"has {len(point.positions)} entries for {n} joints")
+            raise InvalidInputError(
+                f"{field}.points[{k}].positions",
+                list(point.positions),
+                f"has {len(point.positions)} entries for {n} joints",
+            )
         if len(point.velocities) not in (0, n):
-            raise InvalidInputError(f"{field}.points[{k}].velocities", list(point.velocities),
-                                    f"has {len(point.velocities)} entries for {n} joints (must be 0 or {n})")
+            raise InvalidInputError(
+                f"{field}.points[{k}].velocities",
+                list(point.velocities),
+                f"has {len(point.velocities)} entries for {n} joints (must be 0 or {n})",
+            )
         times[k] = duration_to_seconds(point.time_from_start)
         positions[k] = point.positions
         if len(point.velocities):
             velocities[k] = point.velocities
             with_velocity += 1
     if with_velocity not in (0, K):
-        raise InvalidInputError(f"{field}.points", f"{with_velocity} of {K} points with velocities",
-                                "velocities must be given on every point or on none")
+        raise InvalidInputError(
+            f"{field}.points",
+            f"{with_velocity} of {K} points with velocities",
+            "velocities must be given on every point or on none",
+        )
     for k in range(K):
         if not np.all(np.isfinite(positions[k])):
             raise InvalidInputError(f"{field}.points[{k}].positions", positions[k].tolist(), "contains NaN or inf")
@@ -209,8 +224,11 @@ def joint_trajectory_to_arrays(msg: JointTrajectory, joint_names: Optional[Seque
     steps = np.diff(times)
     if np.any(steps <= 0.0):
         k = int(np.argmax(steps <= 0.0)) + 1
-        raise InvalidInputError(f"{field}.points[{k}].time_from_start", float(times[k]),
-                                f"must be strictly greater than the previous point's {float(times[k - 1])} s")
+        raise InvalidInputError(
+            f"{field}.points[{k}].time_from_start",
+            float(times[k]),
+            f"must be strictly greater than the previous point's {float(times[k - 1])} s",
+        )
     positions = positions[:, order]
     vel = velocities[:, order] if with_velocity else None
     return times, positions, vel

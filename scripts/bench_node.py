@@ -57,9 +57,9 @@ class Probe:
         import rclpy
         from diagnostic_msgs.msg import DiagnosticArray
         from geometry_msgs.msg import PointStamped
+        from rcl_interfaces.srv import SetParameters
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import qos_profile_sensor_data
-        from rcl_interfaces.srv import SetParameters
         from sensor_msgs.msg import JointState
         from trajectory_msgs.msg import JointTrajectory
 
@@ -70,12 +70,13 @@ class Probe:
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node("bench_probe", context=self.context)
         self.lock = threading.Lock()
-        self.trajectories = []   # (perf time, msg)
-        self.diagnostics = []    # (perf time, dict)
+        self.trajectories = []  # (perf time, msg)
+        self.diagnostics = []  # (perf time, dict)
         self.js = None
         self._to_dicts = diagnostics_to_dicts
-        self.node.create_subscription(JointTrajectory, "/joint_trajectory_controller/joint_trajectory",
-                                      self._on_traj, 10)
+        self.node.create_subscription(
+            JointTrajectory, "/joint_trajectory_controller/joint_trajectory", self._on_traj, 10
+        )
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 100)
         self.node.create_subscription(JointState, "/joint_states", self._on_js, qos_profile_sensor_data)
         self.goal_pub = self.node.create_publisher(PointStamped, "/goal_point", 100)
@@ -208,14 +209,23 @@ def main(argv=None) -> int:
     out = Path(tempfile.mkdtemp(prefix="bench_node_"))
     start = "[" + ", ".join(repr(v) for v in START) + "]"
     sim = start_executable(prefix, "sim_arm", ["-p", f"initial_positions:={start}"], env, out / "sim_arm.log")
-    planner = start_executable(prefix, "planner_node", ["-p", f"log_directory:={out / 'logs'}"], env,
-                               out / "planner_node.log")
+    planner = start_executable(
+        prefix, "planner_node", ["-p", f"log_directory:={out / 'logs'}"], env, out / "planner_node.log"
+    )
     probe = None
     try:
         probe = Probe(domain)
-        if not (probe.wait(lambda: probe.client.service_is_ready() and probe.js is not None
-                           and probe.goal_pub.get_subscription_count() > 0, 60.0)
-                and probe.wait_planner_has_joint_states()):
+        if not (
+            probe.wait(
+                lambda: (
+                    probe.client.service_is_ready()
+                    and probe.js is not None
+                    and probe.goal_pub.get_subscription_count() > 0
+                ),
+                60.0,
+            )
+            and probe.wait_planner_has_joint_states()
+        ):
             print(f"nodes did not come up; logs in {out}", file=sys.stderr)
             return 1
         print(f"planner_node pid {planner.pid}, ROS_DOMAIN_ID {domain}, logs in {out}")
@@ -229,11 +239,11 @@ def main(argv=None) -> int:
         probe.set_parameter("replan_during_execution", False)
         overhead, internal, transport, batch_times, failures, failure_codes = [], [], [], [], 0, {}
         parts, to_publish = [], []
-        for goal in goals[1:1 + args.goals]:
+        for goal in goals[1 : 1 + args.goals]:
             with probe.lock:
                 n_traj = len(probe.trajectories)
             t_pub = probe.publish_goal(goal)
-            if not probe.wait(lambda: probe.diag_for(goal) is not None, 30.0):
+            if not probe.wait(lambda goal=goal: probe.diag_for(goal) is not None, 30.0):
                 failures += 1
                 continue
             t_diag, d = probe.diag_for(goal)
@@ -241,36 +251,52 @@ def main(argv=None) -> int:
                 failures += 1
                 failure_codes[d["error_code"]] = failure_codes.get(d["error_code"], 0) + 1
                 continue
-            probe.wait(lambda: len(probe.trajectories) > n_traj, 5.0)
+            probe.wait(lambda n_traj=n_traj: len(probe.trajectories) > n_traj, 5.0)
             t_traj = probe.trajectories[n_traj][0]
             overhead.append((t_traj - t_pub) - d["planning_time_s"])
             internal.append(d["latency_s"] - d["planning_time_s"])
             parts.append((d["wait_s"], d["publish_s"]))
-            transport.append(((d["goal_received_ns"] - d["goal_stamp_ns"]) * 1e-9,
-                              (probe.trajectories[n_traj][2] - d["published_ns"]) * 1e-9))
+            transport.append(
+                (
+                    (d["goal_received_ns"] - d["goal_stamp_ns"]) * 1e-9,
+                    (probe.trajectories[n_traj][2] - d["published_ns"]) * 1e-9,
+                )
+            )
             to_publish.append((d["published_ns"] - d["goal_stamp_ns"]) * 1e-9 - d["planning_time_s"])
             batch_times.append(d["planning_time_s"])
         print("\n1. goal in -> trajectory out, minus the planner's own time (batch plans)")
-        print(f"   {len(overhead)} plans ({failures} failed{' ' + str(failure_codes) if failure_codes else ''}); "
-              f"planner time p50 {1e3 * percentile(batch_times, 50):.0f} ms")
-        print(f"   goal published -> trajectory published by the node: p50 "
-              f"{1e3 * percentile(to_publish, 50):.2f} ms, p95 {1e3 * percentile(to_publish, 95):.2f} ms "
-              f"(target <= 10 ms p95)")
-        print(f"   goal published -> trajectory received by this probe: p50 {1e3 * percentile(overhead, 50):.2f} ms, "
-              f"p95 {1e3 * percentile(overhead, 95):.2f} ms (adds DDS delivery and deserializing 201 points)")
-        print(f"   of which inside the node (goal callback -> publish, minus planner): p50 "
-              f"{1e3 * percentile(internal, 50):.2f} ms, p95 {1e3 * percentile(internal, 95):.2f} ms")
+        print(
+            f"   {len(overhead)} plans ({failures} failed{' ' + str(failure_codes) if failure_codes else ''}); "
+            f"planner time p50 {1e3 * percentile(batch_times, 50):.0f} ms"
+        )
+        print(
+            f"   goal published -> trajectory published by the node: p50 "
+            f"{1e3 * percentile(to_publish, 50):.2f} ms, p95 {1e3 * percentile(to_publish, 95):.2f} ms "
+            f"(target <= 10 ms p95)"
+        )
+        print(
+            f"   goal published -> trajectory received by this probe: p50 {1e3 * percentile(overhead, 50):.2f} ms, "
+            f"p95 {1e3 * percentile(overhead, 95):.2f} ms (adds DDS delivery and deserializing 201 points)"
+        )
+        print(
+            f"   of which inside the node (goal callback -> publish, minus planner): p50 "
+            f"{1e3 * percentile(internal, 50):.2f} ms, p95 {1e3 * percentile(internal, 95):.2f} ms"
+        )
         goal_in = [a for a, _ in transport]
-        print(f"   inside the node: mailbox to worker p95 {1e3 * percentile([a for a, _ in parts], 95):.2f} ms, "
-              f"result to published (checks, message, publish) p50 {1e3 * percentile([b for _, b in parts], 50):.2f}"
-              f" ms, p95 {1e3 * percentile([b for _, b in parts], 95):.2f} ms")
+        print(
+            f"   inside the node: mailbox to worker p95 {1e3 * percentile([a for a, _ in parts], 95):.2f} ms, "
+            f"result to published (checks, message, publish) p50 {1e3 * percentile([b for _, b in parts], 50):.2f}"
+            f" ms, p95 {1e3 * percentile([b for _, b in parts], 95):.2f} ms"
+        )
         if os.environ.get("BENCH_DEBUG"):
             print("   goal_in ms:", [round(1e3 * a, 1) for a in goal_in])
             print("   internal ms:", [round(1e3 * a, 1) for a in internal])
         traj_out = [b for _, b in transport]
-        print(f"   transport: goal to the node's callback p50 {1e3 * percentile(goal_in, 50):.2f} ms, p95 "
-              f"{1e3 * percentile(goal_in, 95):.2f} ms; trajectory publish to this probe p50 "
-              f"{1e3 * percentile(traj_out, 50):.2f} ms, p95 {1e3 * percentile(traj_out, 95):.2f} ms")
+        print(
+            f"   transport: goal to the node's callback p50 {1e3 * percentile(goal_in, 50):.2f} ms, p95 "
+            f"{1e3 * percentile(goal_in, 95):.2f} ms; trajectory publish to this probe p50 "
+            f"{1e3 * percentile(traj_out, 50):.2f} ms, p95 {1e3 * percentile(traj_out, 95):.2f} ms"
+        )
 
         # 2. iSAM2 replanning on moved goals during execution
         probe.set_parameter("replan_during_execution", True)
@@ -286,26 +312,33 @@ def main(argv=None) -> int:
             with probe.lock:
                 n_traj = len(probe.trajectories)
             t_pub = probe.publish_goal(moved)
-            if not probe.wait(lambda: probe.diag_for(moved) is not None, 30.0):
+            if not probe.wait(lambda moved=moved: probe.diag_for(moved) is not None, 30.0):
                 methods.append("timeout")
                 continue
             _, d = probe.diag_for(moved)
-            methods.append(f"{d.get('method')}" + (f"(k={d.get('fixed_index')})" if d.get("fixed_index") else "")
-                           + (f"[iSAM2: {d.get('isam2_status')}]" if d.get("isam2_status") else ""))
+            methods.append(
+                f"{d.get('method')}"
+                + (f"(k={d.get('fixed_index')})" if d.get("fixed_index") else "")
+                + (f"[iSAM2: {d.get('isam2_status')}]" if d.get("isam2_status") else "")
+            )
             if d.get("isam2_time_s") is not None:
                 isam_attempts.append(d["isam2_time_s"])
             if d.get("method") == "isam2" and not d.get("error_code"):
                 isam_times.append(d["planning_time_s"])
-                if probe.wait(lambda: len(probe.trajectories) > n_traj, 5.0):
+                if probe.wait(lambda n_traj=n_traj: len(probe.trajectories) > n_traj, 5.0):
                     isam_overhead.append((probe.trajectories[n_traj][0] - t_pub) - d["planning_time_s"])
         print("\n2. moved goals during execution")
         print(f"   methods: {', '.join(methods)}")
-        print(f"   iSAM2 path taken for {len(isam_times)}/{args.replans}; iSAM2 replan p50 "
-              f"{1e3 * percentile(isam_times, 50):.1f} ms vs batch plan p50 "
-              f"{1e3 * percentile(batch_times, 50):.0f} ms; "
-              f"node overhead on them p95 {1e3 * percentile(isam_overhead, 95):.2f} ms")
-        print(f"   iSAM2 updates attempted: {len(isam_attempts)}/{args.replans}, update time p50 "
-              f"{1e3 * percentile(isam_attempts, 50):.1f} ms (a failed update is followed by a batch plan)")
+        print(
+            f"   iSAM2 path taken for {len(isam_times)}/{args.replans}; iSAM2 replan p50 "
+            f"{1e3 * percentile(isam_times, 50):.1f} ms vs batch plan p50 "
+            f"{1e3 * percentile(batch_times, 50):.0f} ms; "
+            f"node overhead on them p95 {1e3 * percentile(isam_overhead, 95):.2f} ms"
+        )
+        print(
+            f"   iSAM2 updates attempted: {len(isam_attempts)}/{args.replans}, update time p50 "
+            f"{1e3 * percentile(isam_attempts, 50):.1f} ms (a failed update is followed by a batch plan)"
+        )
 
         # 3. flood
         if args.flood_seconds <= 0:
@@ -348,14 +381,18 @@ def main(argv=None) -> int:
         last_diag = probe.diag_for(last)
         slack = [dt - pt for dt, pt, _, _ in service]
         print(f"\n3. {n_goals} goals at {n_goals / t_flood:.0f} Hz for {t_flood:.1f} s, service called every 0.5 s")
-        print(f"   service: {len(service)} answers, response time minus its planning time p50 "
-              f"{1e3 * percentile(slack, 50):.1f} ms, p95 {1e3 * percentile(slack, 95):.1f} ms, max "
-              f"{1e3 * max(slack) if slack else float('nan'):.1f} ms (target <= 200 ms); planning time p50 "
-              f"{1e3 * percentile([s[1] for s in service], 50):.0f} ms")
+        print(
+            f"   service: {len(service)} answers, response time minus its planning time p50 "
+            f"{1e3 * percentile(slack, 50):.1f} ms, p95 {1e3 * percentile(slack, 95):.1f} ms, max "
+            f"{1e3 * max(slack) if slack else float('nan'):.1f} ms (target <= 200 ms); planning time p50 "
+            f"{1e3 * percentile([s[1] for s in service], 50):.0f} ms"
+        )
         print(f"   node RSS {rss_before:.1f} MiB before, {rss_after:.1f} MiB after ({rss_after - rss_before:+.1f} MiB)")
-        print(f"   last goal planned: {got_last} ({last_diag[1].get('status') if last_diag else '-'}); "
-              f"topic plans during the flood: {len(topic_plans)}; coalesced goals: "
-              f"{last_diag[1].get('coalesced_goals') if last_diag else '-'}")
+        print(
+            f"   last goal planned: {got_last} ({last_diag[1].get('status') if last_diag else '-'}); "
+            f"topic plans during the flood: {len(topic_plans)}; coalesced goals: "
+            f"{last_diag[1].get('coalesced_goals') if last_diag else '-'}"
+        )
         return 0
     finally:
         if probe is not None:

@@ -41,8 +41,7 @@ from manip_planner.scenarios import UNCONSTRAINED  # noqa: E402
 
 START = list(UNCONSTRAINED.start_q)
 GOAL = tuple(UNCONSTRAINED.goal_position)
-JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
-          "wrist_3_joint"]
+JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
 
 
 def _arrived(probe, timeout=10.0) -> bool:
@@ -74,8 +73,8 @@ def singular_start(probe):
     d = _goal_and_wait(probe, (1.0, 0.6, 0.25))
     print(f"  moved goal: {d['method']} {d['status']} fixed_index={d.get('fixed_index')}")
     _arrived(probe)
-    from msg_adapters.joint_state import arrays_to_joint_state
     from msg_adapters.goal import goal_to_point_stamped
+    from msg_adapters.joint_state import arrays_to_joint_state
 
     request = probe.PlanTrajectory.Request()
     request.start = arrays_to_joint_state(JOINTS, START)
@@ -115,13 +114,22 @@ def record(name, scenario, out: Path, domain: int) -> Path:
     work = Path(tempfile.mkdtemp(prefix=f"record_{name}_"))
     start = "[" + ", ".join(repr(v) for v in START) + "]"
     sim = start_executable(prefix, "sim_arm", ["-p", f"initial_positions:={start}"], env, work / "sim_arm.log")
-    planner = start_executable(prefix, "planner_node", ["-p", f"log_directory:={work / 'logs'}"], env,
-                               work / "planner_node.log")
+    planner = start_executable(
+        prefix, "planner_node", ["-p", f"log_directory:={work / 'logs'}"], env, work / "planner_node.log"
+    )
     probe = Probe(domain)
     try:
-        if not (probe.wait(lambda: probe.client.service_is_ready() and probe.js is not None
-                           and probe.goal_pub.get_subscription_count() > 0, 60.0)
-                and probe.wait_planner_has_joint_states()):
+        if not (
+            probe.wait(
+                lambda: (
+                    probe.client.service_is_ready()
+                    and probe.js is not None
+                    and probe.goal_pub.get_subscription_count() > 0
+                ),
+                60.0,
+            )
+            and probe.wait_planner_has_joint_states()
+        ):
             raise RuntimeError(f"nodes did not come up; see {work}")
         print(f"recording {name}")
         scenario(probe)

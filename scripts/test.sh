@@ -6,6 +6,8 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$ROOT/scripts/setup_env.sh" || { echo "set-up failed" >&2; exit 1; }
 cd "$ROOT"
 export MPLBACKEND=Agg
+.venv/bin/ruff check . || { echo "ruff check failed" >&2; exit 1; }
+.venv/bin/ruff format --check . || { echo "ruff format --check failed (run .venv/bin/ruff format .)" >&2; exit 1; }
 .venv/bin/python -m pytest -q -p no:cacheprovider "$@" test
 rc=$?
 if [ "$rc" -eq 5 ]; then

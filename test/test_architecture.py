@@ -6,9 +6,24 @@ import pathlib
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-CORE = sorted(p for p in (ROOT / "manip_planner").glob("*.py")) + sorted((ROOT / "manip_planner" / "factors").glob("*.py"))
-FORBIDDEN = ("rclpy", "matplotlib", "sensor_msgs", "geometry_msgs", "trajectory_msgs", "visualization_msgs",
-             "std_msgs", "builtin_interfaces", "manip_planner_msgs", "msg_adapters", "mcap", "rosbags", "yaml")
+CORE = sorted(p for p in (ROOT / "manip_planner").glob("*.py")) + sorted(
+    (ROOT / "manip_planner" / "factors").glob("*.py")
+)
+FORBIDDEN = (
+    "rclpy",
+    "matplotlib",
+    "sensor_msgs",
+    "geometry_msgs",
+    "trajectory_msgs",
+    "visualization_msgs",
+    "std_msgs",
+    "builtin_interfaces",
+    "manip_planner_msgs",
+    "msg_adapters",
+    "mcap",
+    "rosbags",
+    "yaml",
+)
 
 
 def _imports(path):

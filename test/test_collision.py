@@ -10,8 +10,8 @@ from manip_planner.exceptions import InvalidInputError
 from manip_planner.obstacles import Box, Cylinder, Sphere
 from manip_planner.robot_model import RobotModel
 
-EPS = 1e-6   # rad, central differences
-TOL = 1e-7   # m/rad: distances are exact to rounding, FD truncation ~ EPS^2 / radius
+EPS = 1e-6  # rad, central differences
+TOL = 1e-7  # m/rad: distances are exact to rounding, FD truncation ~ EPS^2 / radius
 
 TABLE = Box(center=(0.75, -0.15, 0.85), size=(0.6, 1.0, 0.05), name="table_top")
 
@@ -31,8 +31,10 @@ def _fd(checker, data, q, eps=EPS):
     for k in range(q.size):
         dq = np.zeros_like(q)
         dq[k] = eps
-        cols.append((checker.signed_distances(data, q + dq, False)[0]
-                     - checker.signed_distances(data, q - dq, False)[0]) / (2 * eps))
+        cols.append(
+            (checker.signed_distances(data, q + dq, False)[0] - checker.signed_distances(data, q - dq, False)[0])
+            / (2 * eps)
+        )
     return np.column_stack(cols)
 
 
@@ -43,8 +45,10 @@ def _seg_point_distance(p, a, b):
 
 # ---------------------------------------------------------------------------- analytic distances
 def test_capsule_and_sphere_arm_vs_sphere_obstacle(ur10, ur10_data, rng):
-    arm = (LinkCapsule("forearm_link", ur10.frame_id("forearm_link"), [0, 0, 0], [0, 0, 0.5723], 0.06),
-           LinkCapsule("wrist_3_link", ur10.frame_id("wrist_3_link"), [0, 0.0922, 0], [0, 0.0922, 0], 0.04))
+    arm = (
+        LinkCapsule("forearm_link", ur10.frame_id("forearm_link"), [0, 0, 0], [0, 0, 0.5723], 0.06),
+        LinkCapsule("wrist_3_link", ur10.frame_id("wrist_3_link"), [0, 0.0922, 0], [0, 0.0922, 0], 0.04),
+    )
     ball = Sphere((0.4, 0.3, 0.5), 0.15, name="ball")
     checker = ArmCollisionChecker(ur10, arm, [ball])
     for _ in range(20):
@@ -77,7 +81,7 @@ def test_sphere_arm_vs_box_face_and_edge(ur10, ur10_data):
     assert d[1] == pytest.approx(np.hypot(0.1, 0.1) - 0.03, abs=1e-12)
     ur10.compute_joint_jacobians(data, q)
     Jp = ur10.frame_point_jacobian(data, tip.frame_id, p)
-    np.testing.assert_allclose(D[0], Jp[2], atol=1e-12)                       # normal +z
+    np.testing.assert_allclose(D[0], Jp[2], atol=1e-12)  # normal +z
     np.testing.assert_allclose(D[1], -(Jp[0] + Jp[1]) / np.sqrt(2), atol=1e-12)
 
 
@@ -96,9 +100,11 @@ def test_sphere_arm_vs_cylinder(ur10, ur10_data, rng):
         assert d[0] == pytest.approx(np.hypot(radial, axial) - 0.03, abs=1e-12)
 
 
-@pytest.mark.parametrize("obstacle", [TABLE, Sphere((0.5, 0.3, 0.4), 0.2, name="ball"),
-                                      Cylinder((0.5, -0.3, 0.4), 0.15, 0.7, name="post")],
-                         ids=["box", "sphere", "cylinder"])
+@pytest.mark.parametrize(
+    "obstacle",
+    [TABLE, Sphere((0.5, 0.3, 0.4), 0.2, name="ball"), Cylinder((0.5, -0.3, 0.4), 0.15, 0.7, name="post")],
+    ids=["box", "sphere", "cylinder"],
+)
 def test_sphere_arm_distances_equal_python_fcl(ur10, ur10_data, obstacle, rng):
     """fcl's unsigned sphere-primitive distances are exact: ours must agree to rounding."""
     tip = LinkCapsule("wrist_3_link", ur10.frame_id("wrist_3_link"), [0, 0.0922, 0], [0, 0.0922, 0], 0.05)
@@ -117,9 +123,11 @@ def test_sphere_arm_distances_equal_python_fcl(ur10, ur10_data, obstacle, rng):
     assert compared > 10
 
 
-@pytest.mark.parametrize("obstacle", [TABLE, Sphere((0.5, 0.3, 0.4), 0.2, name="ball"),
-                                      Cylinder((0.5, -0.3, 0.4), 0.15, 0.7, name="post")],
-                         ids=["box", "sphere", "cylinder"])
+@pytest.mark.parametrize(
+    "obstacle",
+    [TABLE, Sphere((0.5, 0.3, 0.4), 0.2, name="ball"), Cylinder((0.5, -0.3, 0.4), 0.15, 0.7, name="post")],
+    ids=["box", "sphere", "cylinder"],
+)
 def test_capsule_distances_agree_with_python_fcl(ur10, ur10_data, capsules, obstacle, rng):
     """Independent check: fcl's GJK (accurate to ~1e-4 m for capsules) on separated pairs."""
     checker = ArmCollisionChecker(ur10, capsules, [obstacle])
@@ -148,12 +156,16 @@ def _well_separated(checker, data, q, margin=1e-3):
     return np.all(d > margin)
 
 
-@pytest.mark.parametrize("obstacles", [
-    [TABLE],
-    [Sphere((0.5, 0.3, 0.4), 0.2, name="ball")],
-    [Cylinder((0.5, -0.3, 0.4), 0.15, 0.7, name="post")],
-    [TABLE, Sphere((-0.4, 0.2, 0.3), 0.1, name="ball"), Cylinder((0.0, 0.8, 0.0), 0.2, 2.0, name="post")],
-], ids=["box", "sphere", "cylinder", "mixed"])
+@pytest.mark.parametrize(
+    "obstacles",
+    [
+        [TABLE],
+        [Sphere((0.5, 0.3, 0.4), 0.2, name="ball")],
+        [Cylinder((0.5, -0.3, 0.4), 0.15, 0.7, name="post")],
+        [TABLE, Sphere((-0.4, 0.2, 0.3), 0.1, name="ball"), Cylinder((0.0, 0.8, 0.0), 0.2, 2.0, name="post")],
+    ],
+    ids=["box", "sphere", "cylinder", "mixed"],
+)
 def test_jacobian_matches_finite_differences_with_clearance(ur10, ur10_data, capsules, obstacles, rng):
     checker = ArmCollisionChecker(ur10, capsules, obstacles)
     tested = 0
@@ -172,7 +184,7 @@ def test_jacobian_in_shallow_penetration(ur10, ur10_data, capsules, rng):
     tested = 0
     while tested < 10:
         q = ur10.random_configuration(rng)
-        cap = capsules[rng.integers(1, 3)]                     # upper arm or forearm
+        cap = capsules[rng.integers(1, 3)]  # upper arm or forearm
         mid = _world(ur10, ur10_data, q, cap.link, 0.5 * (cap.p0 + cap.p1))
         depth = rng.uniform(0.2, 0.8) * cap.radius
         # A thin wide slab under the core midpoint: its top face is radius - depth below
@@ -183,7 +195,7 @@ def test_jacobian_in_shallow_penetration(ur10, ur10_data, capsules, rng):
         d, D = checker.signed_distances(ur10_data, q)
         if not (np.all(d < -1e-3) and np.all(d > -cap.radius + 1e-3)):
             continue
-        assert d[1] <= -depth + 1e-12          # the core comes at least this close to the ball
+        assert d[1] <= -depth + 1e-12  # the core comes at least this close to the ball
         np.testing.assert_allclose(D, _fd(checker, ur10_data, q), atol=TOL)
         tested += 1
 
@@ -192,7 +204,7 @@ def test_deep_penetration_uses_fcl_and_stays_finite_and_signed(ur10, ur10_data, 
     q = np.array([0.2, -1.1, 1.4, -1.9, -1.5, 0.3])
     fore = capsules[2]
     mid = _world(ur10, ur10_data, q, fore.link, 0.5 * (fore.p0 + fore.p1))
-    block = Box(center=mid + [0.0, 0.0, 0.02], size=(0.3, 0.3, 0.3), name="block")   # swallows the core
+    block = Box(center=mid + [0.0, 0.0, 0.02], size=(0.3, 0.3, 0.3), name="block")  # swallows the core
     checker = ArmCollisionChecker(ur10, [fore], [block])
     d, D = checker.signed_distances(ur10_data, q)
     assert d[0] < -fore.radius and np.all(np.isfinite(D))
@@ -225,12 +237,14 @@ def test_far_obstacle(ur10, ur10_data, capsules, rng):
 
 
 def test_rotated_base_gives_the_same_distances(ur10, capsules, rng):
-    rotated = RobotModel.ur10(base_frame="base")    # base_link turned by 180 deg about z
+    rotated = RobotModel.ur10(base_frame="base")  # base_link turned by 180 deg about z
     caps_r = derive_link_capsules(rotated)
     Rz = np.diag([-1.0, -1.0, 1.0])
     obstacles = [TABLE, Cylinder((0.5, -0.3, 0.4), 0.15, 0.7, name="post")]
-    moved = [Box(Rz @ TABLE.center, TABLE.size, name="table_top"),
-             Cylinder(Rz @ obstacles[1].center, 0.15, 0.7, name="post")]
+    moved = [
+        Box(Rz @ TABLE.center, TABLE.size, name="table_top"),
+        Cylinder(Rz @ obstacles[1].center, 0.15, 0.7, name="post"),
+    ]
     checker = ArmCollisionChecker(ur10, capsules, obstacles)
     checker_r = ArmCollisionChecker(rotated, caps_r, moved)
     data, data_r = ur10.create_data(), rotated.create_data()
@@ -256,8 +270,11 @@ def test_pair_order_min_clearance_and_with_obstacles(ur10, ur10_data, capsules):
     ball = Sphere((0.5, 0.3, 0.4), 0.2, name="ball")
     checker = ArmCollisionChecker(ur10, capsules, [TABLE, ball])
     assert checker.n_pairs == 2 * len(capsules)
-    assert checker.pair_names[:3] == [("shoulder_link", "table_top"), ("shoulder_link", "ball"),
-                                      ("upper_arm_link", "table_top")]
+    assert checker.pair_names[:3] == [
+        ("shoulder_link", "table_top"),
+        ("shoulder_link", "ball"),
+        ("upper_arm_link", "table_top"),
+    ]
     q = np.array([0.2, -1.1, 1.4, -1.9, -1.5, 0.3])
     d, D = checker.signed_distances(ur10_data, q, with_jacobian=True)
     d2, none = checker.signed_distances(ur10_data, q, with_jacobian=False)
@@ -281,5 +298,6 @@ def test_invalid_inputs(ur10, ur10_data, capsules):
     with pytest.raises(InvalidInputError):
         ArmCollisionChecker(ur10, [LinkCapsule("forearm_link", 3, [0, 0, 0], [0, 0, 1], 0.1)], [TABLE])
     with pytest.raises(InvalidInputError):
-        ArmCollisionChecker(ur10, [LinkCapsule("base_link", ur10.frame_id("base_link"), [0, 0, 0], [0, 0, 1], 0.1)],
-                            [TABLE])
+        ArmCollisionChecker(
+            ur10, [LinkCapsule("base_link", ur10.frame_id("base_link"), [0, 0, 0], [0, 0, 1], 0.1)], [TABLE]
+        )

@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 
-from manip_planner.collision_model import (DEFAULT_RADIUS, ROBOT_LINK_RADII, LinkCapsule,
-                                           derive_link_capsules)
+from manip_planner.collision_model import DEFAULT_RADIUS, ROBOT_LINK_RADII, LinkCapsule, derive_link_capsules
 from manip_planner.exceptions import InvalidInputError, RobotModelError, UnknownFrameError
 from manip_planner.robot_model import RobotModel
 
@@ -118,12 +117,15 @@ def test_robot_without_table_uses_default_radius(ur10):
 
 
 def test_overrides(ur10):
-    caps = derive_link_capsules(ur10, overrides={
-        "wrist_3_link": {"disabled": True},
-        "forearm_link": {"radius": 0.07},
-        "upper_arm_link": {"p0": [0.0, 0.0, 0.05], "p1": [0.0, -0.17, 0.6], "radius": 0.08},
-        "ee_link": {"p0": [0, 0, 0], "p1": [0, 0, 0], "radius": 0.2},      # a new shape
-    })
+    caps = derive_link_capsules(
+        ur10,
+        overrides={
+            "wrist_3_link": {"disabled": True},
+            "forearm_link": {"radius": 0.07},
+            "upper_arm_link": {"p0": [0.0, 0.0, 0.05], "p1": [0.0, -0.17, 0.6], "radius": 0.08},
+            "ee_link": {"p0": [0, 0, 0], "p1": [0, 0, 0], "radius": 0.2},  # a new shape
+        },
+    )
     by_link = {c.link: c for c in caps}
     assert "wrist_3_link" not in by_link
     assert by_link["forearm_link"].radius == 0.07
@@ -132,15 +134,18 @@ def test_overrides(ur10):
     assert by_link["ee_link"].is_sphere and by_link["ee_link"].radius == 0.2
 
 
-@pytest.mark.parametrize("overrides, error", [
-    ({"no_such_link": {"radius": 0.1}}, UnknownFrameError),
-    ({"base_link": {"radius": 0.1}}, UnknownFrameError),          # not moved by a joint
-    ({"forearm_link": {"radius": 0.0}}, InvalidInputError),
-    ({"forearm_link": {"colour": "red"}}, InvalidInputError),
-    ({"forearm_link": {"p1": [0, 0]}}, InvalidInputError),
-    ({"tool0": {"radius": 0.1}}, InvalidInputError),              # no derived shape to resize
-    ({"forearm_link": 0.1}, InvalidInputError),
-])
+@pytest.mark.parametrize(
+    "overrides, error",
+    [
+        ({"no_such_link": {"radius": 0.1}}, UnknownFrameError),
+        ({"base_link": {"radius": 0.1}}, UnknownFrameError),  # not moved by a joint
+        ({"forearm_link": {"radius": 0.0}}, InvalidInputError),
+        ({"forearm_link": {"colour": "red"}}, InvalidInputError),
+        ({"forearm_link": {"p1": [0, 0]}}, InvalidInputError),
+        ({"tool0": {"radius": 0.1}}, InvalidInputError),  # no derived shape to resize
+        ({"forearm_link": 0.1}, InvalidInputError),
+    ],
+)
 def test_invalid_overrides_raise(ur10, overrides, error):
     with pytest.raises(error):
         derive_link_capsules(ur10, overrides=overrides)

@@ -10,7 +10,7 @@ def test_defaults_are_the_papers():
     c = PlannerConfig()
     assert c.qc == 1e3
     assert c.sigma_singularity == 0.01
-    assert math.isclose(c.sigma_obstacle ** 2, 1e-3)
+    assert math.isclose(c.sigma_obstacle**2, 1e-3)
     assert c.dt == pytest.approx(0.2)
     assert c.singularity_stages() == (1.0, 0.1, 0.01)
 
@@ -20,11 +20,24 @@ def test_stages_end_with_the_final_sigma():
     assert PlannerConfig(sigma_singularity=2.0).singularity_stages() == (2.0,)
 
 
-@pytest.mark.parametrize("field,value", [
-    ("n_support", 0), ("n_support", 2.5), ("n_interp", -1), ("duration", 0.0), ("duration", float("nan")),
-    ("qc", -1.0), ("solver", "adam"), ("manipulability", "rotation"), ("velocity_limit_margin", 1.0),
-    ("epsilon", -0.1), ("max_iterations", 0), ("sigma_singularity", "x"), ("n_support", True),
-])
+@pytest.mark.parametrize(
+    "field,value",
+    [
+        ("n_support", 0),
+        ("n_support", 2.5),
+        ("n_interp", -1),
+        ("duration", 0.0),
+        ("duration", float("nan")),
+        ("qc", -1.0),
+        ("solver", "adam"),
+        ("manipulability", "rotation"),
+        ("velocity_limit_margin", 1.0),
+        ("epsilon", -0.1),
+        ("max_iterations", 0),
+        ("sigma_singularity", "x"),
+        ("n_support", True),
+    ],
+)
 def test_invalid_values_name_the_field(field, value):
     with pytest.raises(InvalidInputError) as err:
         PlannerConfig(**{field: value})
@@ -40,5 +53,5 @@ def test_unknown_key_rejected():
 def test_from_dict_and_frozen():
     c = PlannerConfig.from_dict({"n_support": 20, "solver": "dogleg"})
     assert c.n_support == 20 and c.solver == "dogleg"
-    with pytest.raises(Exception):
+    with pytest.raises(AttributeError):
         c.n_support = 3

@@ -66,8 +66,10 @@ def _reference_interpolation(tau, dt, qc, n):
     if tau == 0.0:
         Psi = np.zeros((2 * n, 2 * n))
     else:
-        Psi = np.linalg.solve(gp.process_covariance(dt, qc, n).T,
-                              (gp.process_covariance(tau, qc, n) @ gp.transition_matrix(dt - tau, n).T).T).T
+        Psi = np.linalg.solve(
+            gp.process_covariance(dt, qc, n).T,
+            (gp.process_covariance(tau, qc, n) @ gp.transition_matrix(dt - tau, n).T).T,
+        ).T
     Lam = gp.transition_matrix(tau, n) - Psi @ gp.transition_matrix(dt, n)
     return Lam, Psi
 
@@ -100,8 +102,8 @@ def test_interpolation_reproduces_cubic_motion():
     c = rng.normal(size=(4, n))
 
     def state(t):
-        q = c[0] + c[1] * t + c[2] * t ** 2 + c[3] * t ** 3
-        qd = c[1] + 2 * c[2] * t + 3 * c[3] * t ** 2
+        q = c[0] + c[1] * t + c[2] * t**2 + c[3] * t**3
+        qd = c[1] + 2 * c[2] * t + 3 * c[3] * t**2
         return np.concatenate([q, qd])
 
     x_i, x_j = state(0.0), state(dt)
@@ -152,21 +154,24 @@ def test_vectorized_coefficients_match_scalar():
         np.testing.assert_allclose(psi[k], Psi, atol=1e-15)
 
 
-@pytest.mark.parametrize("call", [
-    lambda: gp.transition_matrix(-0.1, 2),
-    lambda: gp.transition_matrix(0.1, 0),
-    lambda: gp.process_covariance(0.0, 1.0, 2),
-    lambda: gp.process_covariance(np.nan, 1.0, 2),
-    lambda: gp.process_covariance(0.1, -1.0, 2),
-    lambda: gp.process_covariance(0.1, [1.0, 2.0, 3.0], 2),
-    lambda: gp.whitening_matrix(0.1, 0.0, 2),
-    lambda: gp.whitening_matrix(0.1, "a", 2),
-    lambda: gp.interpolation_matrices(0.3, 0.2, 1.0, 2),
-    lambda: gp.interpolation_matrices(-1e-3, 0.2, 1.0, 2),
-    lambda: gp.GPInterpolator(0.2, 1.0, 2, 0),
-    lambda: gp.GPInterpolator(0.2, 1.0, 2, 2.5),
-    lambda: gp.GPInterpolator(0.2, 1.0, True, 2),
-])
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: gp.transition_matrix(-0.1, 2),
+        lambda: gp.transition_matrix(0.1, 0),
+        lambda: gp.process_covariance(0.0, 1.0, 2),
+        lambda: gp.process_covariance(np.nan, 1.0, 2),
+        lambda: gp.process_covariance(0.1, -1.0, 2),
+        lambda: gp.process_covariance(0.1, [1.0, 2.0, 3.0], 2),
+        lambda: gp.whitening_matrix(0.1, 0.0, 2),
+        lambda: gp.whitening_matrix(0.1, "a", 2),
+        lambda: gp.interpolation_matrices(0.3, 0.2, 1.0, 2),
+        lambda: gp.interpolation_matrices(-1e-3, 0.2, 1.0, 2),
+        lambda: gp.GPInterpolator(0.2, 1.0, 2, 0),
+        lambda: gp.GPInterpolator(0.2, 1.0, 2, 2.5),
+        lambda: gp.GPInterpolator(0.2, 1.0, True, 2),
+    ],
+)
 def test_invalid_inputs_raise(call):
     with pytest.raises(InvalidInputError):
         call()

@@ -71,15 +71,18 @@ def test_linear_without_velocities():
     np.testing.assert_allclose(spline.max_abs_velocity(), [1.0])
 
 
-@pytest.mark.parametrize("times, positions, velocities, field", [
-    ([0.0, 0.0], [[0.0], [1.0]], None, "times"),
-    ([1.0, 0.5], [[0.0], [1.0]], None, "times"),
-    ([0.0, 1.0], [[0.0], [np.nan]], None, "positions"),
-    ([0.0, 1.0], [[0.0], [1.0], [2.0]], None, "positions"),
-    ([0.0, 1.0], [[0.0], [1.0]], [[0.0, 1.0], [0.0, 0.0]], "velocities"),
-    ([0.0, 1.0], [[0.0], [1.0]], [[np.inf], [0.0]], "velocities"),
-    ([], np.zeros((0, 1)), None, "times"),
-])
+@pytest.mark.parametrize(
+    "times, positions, velocities, field",
+    [
+        ([0.0, 0.0], [[0.0], [1.0]], None, "times"),
+        ([1.0, 0.5], [[0.0], [1.0]], None, "times"),
+        ([0.0, 1.0], [[0.0], [np.nan]], None, "positions"),
+        ([0.0, 1.0], [[0.0], [1.0], [2.0]], None, "positions"),
+        ([0.0, 1.0], [[0.0], [1.0]], [[0.0, 1.0], [0.0, 0.0]], "velocities"),
+        ([0.0, 1.0], [[0.0], [1.0]], [[np.inf], [0.0]], "velocities"),
+        ([], np.zeros((0, 1)), None, "times"),
+    ],
+)
 def test_validation(times, positions, velocities, field):
     with pytest.raises(InvalidInputError) as err:
         HermiteSpline(times, positions, velocities)

@@ -63,8 +63,9 @@ def test_reach_radius_of_the_ur10(ur10, ur10_data, rng):
     expected = 0.220941 + np.hypot(0.1719, 0.612) + 0.5723 + 0.1149 + 0.1157 + 0.0922
     assert reach == pytest.approx(expected, abs=1e-9)
     shoulder = np.array([0.0, 0.0, 0.1273])
-    far = max(np.linalg.norm(ur10.tool_position(ur10_data, ur10.random_configuration(rng)) - shoulder)
-              for _ in range(2000))
+    far = max(
+        np.linalg.norm(ur10.tool_position(ur10_data, ur10.random_configuration(rng)) - shoulder) for _ in range(2000)
+    )
     assert far <= reach  # an upper bound ...
     assert far > 0.7 * reach  # ... and not a vacuous one
 
@@ -86,11 +87,20 @@ def test_invalid_goals_raise(ur10, ur10_data, goal):
         solve_position_ik(ur10, ur10_data, goal, np.zeros(6))
 
 
-@pytest.mark.parametrize("kwargs", [
-    {"q0": np.zeros(5)}, {"q0": np.full(6, np.nan)}, {"goal_rotation": np.eye(2)},
-    {"goal_rotation": 2.0 * np.eye(3)}, {"goal_rotation": np.diag([1.0, 1.0, -1.0])},
-    {"max_iterations": 0}, {"damping": 0.0}, {"tol": -1.0}, {"restarts": -1},
-])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"q0": np.zeros(5)},
+        {"q0": np.full(6, np.nan)},
+        {"goal_rotation": np.eye(2)},
+        {"goal_rotation": 2.0 * np.eye(3)},
+        {"goal_rotation": np.diag([1.0, 1.0, -1.0])},
+        {"max_iterations": 0},
+        {"damping": 0.0},
+        {"tol": -1.0},
+        {"restarts": -1},
+    ],
+)
 def test_invalid_settings_raise(ur10, ur10_data, kwargs):
     args = {"goal_position": [0.5, 0.2, 0.3], "q0": np.zeros(6)}
     args.update(kwargs)

@@ -50,7 +50,7 @@ def _lambda_gradient(model, data, q):
     """dlambda/dq recovered from the log-gradient: d ln(lambda_eff) = lambda dlambda / (lambda^2 + f^2)."""
     _, g = model.log_lambda_and_gradient(data, q)
     lam = model.value(data, q)
-    return g * (lam ** 2 + model.lambda_floor ** 2) / lam
+    return g * (lam**2 + model.lambda_floor**2) / lam
 
 
 # ---------------------------------------------------------------------------- yoshikawa
@@ -112,8 +112,9 @@ def test_gradient_matches_roboticstoolbox_jacobm(ur10, ur10_data, dh_ur10, kind,
 
 # ---------------------------------------------------------------------------- cost and gradient
 def _fd_cost(model, data, q, eps=EPS):
-    return np.array([(model.cost(data, q + eps * e) - model.cost(data, q - eps * e)) / (2 * eps)
-                     for e in np.eye(q.size)])
+    return np.array(
+        [(model.cost(data, q + eps * e) - model.cost(data, q - eps * e)) / (2 * eps) for e in np.eye(q.size)]
+    )
 
 
 @pytest.mark.parametrize("kind", ["full", "translation"])
@@ -151,20 +152,24 @@ def test_lu_and_svd_gradient_paths_agree(ur10, ur10_data, full):
         J, H = ur10.tool_jacobian_hessian(ur10_data, q)
         phi, half_dphi = full._phi_and_half_gradient(J, H)
         lam, dlam = manip_mod._svd_lambda_gradient(J, H)
-        assert lam ** 2 == pytest.approx(phi, rel=1e-10)
+        assert lam**2 == pytest.approx(phi, rel=1e-10)
         np.testing.assert_allclose(lam * dlam, half_dphi, rtol=1e-9, atol=1e-14)
 
 
 UPRIGHT = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
 
 
-@pytest.mark.parametrize("kind, q", [
-    ("full", np.zeros(6)),                                    # elbow straight and wrist singular
-    ("full", np.array([0.3, -1.0, 1.2, -0.7, 0.0, 0.4])),    # wrist singular (q5 = 0)
-    ("full", np.array([0.3, -1.0, 0.0, -0.7, 1.1, 0.4])),    # elbow singular (q3 = 0)
-    ("full", UPRIGHT),
-    ("translation", UPRIGHT),                                 # translation rank 2
-], ids=["full-zero", "full-wrist", "full-elbow", "full-upright", "translation-upright"])
+@pytest.mark.parametrize(
+    "kind, q",
+    [
+        ("full", np.zeros(6)),  # elbow straight and wrist singular
+        ("full", np.array([0.3, -1.0, 1.2, -0.7, 0.0, 0.4])),  # wrist singular (q5 = 0)
+        ("full", np.array([0.3, -1.0, 0.0, -0.7, 1.1, 0.4])),  # elbow singular (q3 = 0)
+        ("full", UPRIGHT),
+        ("translation", UPRIGHT),  # translation rank 2
+    ],
+    ids=["full-zero", "full-wrist", "full-elbow", "full-upright", "translation-upright"],
+)
 def test_exact_singularities_give_finite_cost_and_gradient(ur10, ur10_data, full, trans, kind, q):
     model = full if kind == "full" else trans
     lam = model.value(ur10_data, q)
@@ -185,7 +190,7 @@ def test_gradient_formulas_at_rank_deficient_jacobians(ur10, full, trans, kind, 
     m = 6 if kind == "full" else 3
     for _ in range(5):
         J = rng.normal(size=(6, 6))
-        J[m - 1, :] = rng.normal(size=m - 1) @ J[:m - 1, :]   # row m-1 in the span of the others
+        J[m - 1, :] = rng.normal(size=m - 1) @ J[: m - 1, :]  # row m-1 in the span of the others
         H = rng.normal(size=(6, 6, 6))
         phi, half_dphi = model._phi_and_half_gradient(J, H)
         assert phi == pytest.approx(0.0, abs=1e-18) and np.all(np.isfinite(half_dphi))
@@ -236,13 +241,20 @@ def test_lambda_max_refinement_beats_sampling_and_local_search(ur10):
     data = ur10.create_data()
     rng = np.random.default_rng(9)
     bounds = list(zip(ur10.limits.lower, ur10.limits.upper))
+
     def neg_log(q):
         f, g = model.log_lambda_and_gradient(data, q)
         return -f, -g
 
     for _ in range(5):
-        res = scipy_optimize.minimize(neg_log, ur10.random_configuration(rng), jac=True, method="L-BFGS-B",
-                                      bounds=bounds, options={"gtol": 1e-12, "ftol": 1e-15})
+        res = scipy_optimize.minimize(
+            neg_log,
+            ur10.random_configuration(rng),
+            jac=True,
+            method="L-BFGS-B",
+            bounds=bounds,
+            options={"gtol": 1e-12, "ftol": 1e-15},
+        )
         assert math.exp(-res.fun) <= lam_max * (1 + 1e-9)
 
 
@@ -270,17 +282,26 @@ def test_lambda_max_is_cached_per_robot_model(ur10, monkeypatch):
 
     monkeypatch.setattr(manip_mod, "estimate_lambda_max", counting)
     a = ManipulabilityModel(ur10)
-    b = ManipulabilityModel(RobotModel.ur10())          # same URDF and chain: cache hit
-    ManipulabilityModel(ur10, kind="translation")       # other kind: a new estimate
+    b = ManipulabilityModel(RobotModel.ur10())  # same URDF and chain: cache hit
+    ManipulabilityModel(ur10, kind="translation")  # other kind: a new estimate
     assert a.lambda_max == b.lambda_max
     assert calls == ["full", "translation"]
-    ManipulabilityModel(ur10, lambda_max=0.3)           # explicit lambda_max: no estimate
+    ManipulabilityModel(ur10, lambda_max=0.3)  # explicit lambda_max: no estimate
     assert len(calls) == 2
 
 
 # ---------------------------------------------------------------------------- validation
-@pytest.mark.parametrize("kwargs", [{"kind": "rotation"}, {"lambda_floor": 0.0}, {"lambda_floor": -1.0},
-                                    {"lambda_max": 0.0}, {"lambda_max": float("nan")}, {"lambda_floor": "x"}])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        {"kind": "rotation"},
+        {"lambda_floor": 0.0},
+        {"lambda_floor": -1.0},
+        {"lambda_max": 0.0},
+        {"lambda_max": float("nan")},
+        {"lambda_floor": "x"},
+    ],
+)
 def test_model_rejects_bad_settings(ur10, kwargs):
     kwargs.setdefault("lambda_max", 0.35)
     with pytest.raises(InvalidInputError):

@@ -44,8 +44,13 @@ def test_batch_gradient_matches_finite_differences(ur10, ur10_data, full):
     _, G = full.costs_and_gradients(ur10_data, Q)
     eps = 1e-6
     for q, g in zip(Q, G):
-        fd = np.array([(full.costs(ur10_data, (q + eps * e)[None])[0] - full.costs(ur10_data, (q - eps * e)[None])[0])
-                       / (2 * eps) for e in np.eye(6)])
+        fd = np.array(
+            [
+                (full.costs(ur10_data, (q + eps * e)[None])[0] - full.costs(ur10_data, (q - eps * e)[None])[0])
+                / (2 * eps)
+                for e in np.eye(6)
+            ]
+        )
         np.testing.assert_allclose(g, fd, rtol=1e-5, atol=1e-6)
 
 
@@ -62,7 +67,7 @@ def test_near_singular_rows_take_the_exact_path(ur10, ur10_data, full):
 
 def test_cost_is_zero_above_lambda_max(ur10, ur10_data):
     Q = _configs(ur10, 30, seed=13)
-    low = ManipulabilityModel(ur10, lambda_max=1e-3)         # most samples exceed this
+    low = ManipulabilityModel(ur10, lambda_max=1e-3)  # most samples exceed this
     h, G = low.costs_and_gradients(ur10_data, Q)
     above = low.values(ur10_data, Q) > 1e-3
     assert above.any()

@@ -5,8 +5,7 @@ import numpy as np
 import pytest
 
 from manip_planner.exceptions import InvalidInputError, ObstacleSpecError
-from manip_planner.obstacles import (Box, Cylinder, Sphere, obstacle_from_dict, obstacle_to_dict,
-                                     parse_obstacle_spec)
+from manip_planner.obstacles import Box, Cylinder, Sphere, obstacle_from_dict, obstacle_to_dict, parse_obstacle_spec
 
 
 def test_box_fields_are_read_only_arrays():
@@ -15,7 +14,7 @@ def test_box_fields_are_read_only_arrays():
     np.testing.assert_array_equal(box.size, [0.6, 1.0, 0.05])
     with pytest.raises(ValueError):
         box.center[0] = 1.0
-    with pytest.raises(Exception):
+    with pytest.raises(AttributeError):
         box.name = "other"  # frozen
     assert Box((0, 0, 0), (1, 1, 1)).name == "box"
 
@@ -28,21 +27,24 @@ def test_equality_and_hash():
     assert Box((0, 0, 0), (1, 1, 1)) != Cylinder((0, 0, 0), 1, 1)
 
 
-@pytest.mark.parametrize("make, field", [
-    (lambda: Box((0, 0), (1, 1, 1)), "box.center"),
-    (lambda: Box((0, 0, np.nan), (1, 1, 1)), "box.center"),
-    (lambda: Box((0, 0, 0), (1, 0, 1)), "box.size"),
-    (lambda: Box((0, 0, 0), (1, -1, 1)), "box.size"),
-    (lambda: Box((0, 0, 0), (1, 1, np.inf)), "box.size"),
-    (lambda: Box((0, 0, 0), ("a", 1, 1)), "box.size"),
-    (lambda: Box((0, 0, 0), (1, 1, 1), name=""), "box.name"),
-    (lambda: Sphere((0, 0, 0), 0.0), "sphere.radius"),
-    (lambda: Sphere((0, 0, 0), np.nan), "sphere.radius"),
-    (lambda: Sphere((0, 0, 0), True), "sphere.radius"),
-    (lambda: Sphere((0, 0, 0, 0), 1.0), "sphere.center"),
-    (lambda: Cylinder((0, 0, 0), 1.0, -2.0), "cylinder.length"),
-    (lambda: Cylinder((0, 0, 0), "r", 2.0), "cylinder.radius"),
-])
+@pytest.mark.parametrize(
+    "make, field",
+    [
+        (lambda: Box((0, 0), (1, 1, 1)), "box.center"),
+        (lambda: Box((0, 0, np.nan), (1, 1, 1)), "box.center"),
+        (lambda: Box((0, 0, 0), (1, 0, 1)), "box.size"),
+        (lambda: Box((0, 0, 0), (1, -1, 1)), "box.size"),
+        (lambda: Box((0, 0, 0), (1, 1, np.inf)), "box.size"),
+        (lambda: Box((0, 0, 0), ("a", 1, 1)), "box.size"),
+        (lambda: Box((0, 0, 0), (1, 1, 1), name=""), "box.name"),
+        (lambda: Sphere((0, 0, 0), 0.0), "sphere.radius"),
+        (lambda: Sphere((0, 0, 0), np.nan), "sphere.radius"),
+        (lambda: Sphere((0, 0, 0), True), "sphere.radius"),
+        (lambda: Sphere((0, 0, 0, 0), 1.0), "sphere.center"),
+        (lambda: Cylinder((0, 0, 0), 1.0, -2.0), "cylinder.length"),
+        (lambda: Cylinder((0, 0, 0), "r", 2.0), "cylinder.radius"),
+    ],
+)
 def test_invalid_obstacles_raise_naming_the_field(make, field):
     with pytest.raises(ObstacleSpecError) as info:
         make()
@@ -58,18 +60,34 @@ def test_parse_cli_specs():
     assert cyl == Cylinder((0.5, 0, 0.3), 0.1, 0.6, name="cylinder")
 
 
-@pytest.mark.parametrize("spec", ["", "box", "box:1,2,3", "box:1,2,3,4,5,6,7", "cone:1,2,3,4",
-                                  "sphere:1,2,x,4", "sphere:0,0,0,-1", "cylinder:0,0,0,1", None, 3])
+@pytest.mark.parametrize(
+    "spec",
+    [
+        "",
+        "box",
+        "box:1,2,3",
+        "box:1,2,3,4,5,6,7",
+        "cone:1,2,3,4",
+        "sphere:1,2,x,4",
+        "sphere:0,0,0,-1",
+        "cylinder:0,0,0,1",
+        None,
+        3,
+    ],
+)
 def test_parse_rejects_bad_specs(spec):
     with pytest.raises(ObstacleSpecError):
         parse_obstacle_spec(spec)
 
 
-@pytest.mark.parametrize("obstacle", [
-    Box((0.75, -0.15, 0.85), (0.6, 1.0, 0.05), name="table_top"),
-    Sphere((0.3, 0.4, 0.5), 0.2, name="ball"),
-    Cylinder((0.5, 0.0, 0.3), 0.1, 0.6, name="post"),
-])
+@pytest.mark.parametrize(
+    "obstacle",
+    [
+        Box((0.75, -0.15, 0.85), (0.6, 1.0, 0.05), name="table_top"),
+        Sphere((0.3, 0.4, 0.5), 0.2, name="ball"),
+        Cylinder((0.5, 0.0, 0.3), 0.1, 0.6, name="post"),
+    ],
+)
 def test_dict_round_trip(obstacle):
     d = obstacle_to_dict(obstacle)
     assert d["type"] == obstacle.kind and d["name"] == obstacle.name
@@ -105,7 +123,7 @@ def test_fcl_objects_have_the_right_pose_and_size():
     assert _distance_to_point_sphere(box.fcl_object(), (1.0 + 0.1 + 0.5, 2.0, 3.0)) == pytest.approx(0.5, abs=1e-9)
     sphere = Sphere((0.0, -1.0, 0.5), 0.25)
     assert _distance_to_point_sphere(sphere.fcl_object(), (0.0, 0.0, 0.5)) == pytest.approx(0.75, abs=1e-9)
-    cyl = Cylinder((0.0, 0.0, 1.0), 0.1, 0.4)            # axis along z, from z = 0.8 to 1.2
+    cyl = Cylinder((0.0, 0.0, 1.0), 0.1, 0.4)  # axis along z, from z = 0.8 to 1.2
     assert _distance_to_point_sphere(cyl.fcl_object(), (0.0, 0.0, 1.5)) == pytest.approx(0.3, abs=1e-9)
     assert _distance_to_point_sphere(cyl.fcl_object(), (0.6, 0.0, 1.1)) == pytest.approx(0.5, abs=1e-9)
     # Pure: every call builds a new object.

@@ -20,8 +20,10 @@ def planner(ur10):
 @pytest.fixture(scope="module")
 def unconstrained(planner):
     req = dict(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal)
-    return (planner.plan(PlanRequest(use_singularity=False, **req)),
-            planner.plan(PlanRequest(use_singularity=True, **req)))
+    return (
+        planner.plan(PlanRequest(use_singularity=False, **req)),
+        planner.plan(PlanRequest(use_singularity=True, **req)),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -44,9 +46,9 @@ def test_results_are_complete_and_executable(unconstrained, ur10):
         assert s.positions.shape == (len(s.times), 6) and s.velocities.shape == s.positions.shape
         assert np.all(np.diff(s.times) > 0) and s.times[0] == 0.0 and s.times[-1] == pytest.approx(2.0)
         assert result.goal_error_m <= 1e-3
-        np.testing.assert_allclose(s.positions[0], UNCONSTRAINED.start, atol=1e-5)   # start kept
-        np.testing.assert_allclose(s.velocities[-1], 0.0, atol=1e-3)                  # ends at rest
-        assert np.all(np.abs(s.velocities) <= ur10.limits.velocity[None, :])          # URDF speed limits
+        np.testing.assert_allclose(s.positions[0], UNCONSTRAINED.start, atol=1e-5)  # start kept
+        np.testing.assert_allclose(s.velocities[-1], 0.0, atol=1e-3)  # ends at rest
+        assert np.all(np.abs(s.velocities) <= ur10.limits.velocity[None, :])  # URDF speed limits
         assert np.all(s.positions >= ur10.limits.lower) and np.all(s.positions <= ur10.limits.upper)
         assert result.min_clearance_m is None
         assert {"start", "gp_prior", "goal", "end_velocity", "limits"} <= set(result.error_by_factor)
@@ -61,7 +63,7 @@ def test_singularity_factors_raise_manipulability(unconstrained, planner):
     assert aware.mean_manipulability >= 0.7 * lam_max
     assert aware.final_manipulability >= 0.8 * lam_max
     assert _after(aware).min() >= 0.5 * lam_max
-    assert _after(plain).min() < 0.05 * lam_max          # plain GPMP2 passes nearly singular states
+    assert _after(plain).min() < 0.05 * lam_max  # plain GPMP2 passes nearly singular states
 
 
 def test_sampled_manipulability_matches_the_model(unconstrained, planner, ur10):
@@ -88,9 +90,11 @@ def test_table_initialization_passes_through_the_table(table):
     problem = p.prepare(PlanRequest(start_q=TABLE.start, goal_position=TABLE.goal))
     from manip_planner.graph import values_to_states
     from manip_planner.trajectory import Trajectory
+
     states = values_to_states(problem.initial, p.config.n_support)
-    init = Trajectory(times=np.linspace(0, 2, len(states)), states=states, qc=p.config.qc,
-                      joint_names=p.robot.joint_names)
+    init = Trajectory(
+        times=np.linspace(0, 2, len(states)), states=states, qc=p.config.qc, joint_names=p.robot.joint_names
+    )
     data = p.robot.create_data()
     assert min(p.checker.min_clearance(data, q)[0] for q in init.sample(0.02).positions) < -0.05
 
@@ -101,10 +105,13 @@ def test_variants_share_lambda_max(planner):
     assert planner.with_obstacles([Box((2, 2, 2), (0.1, 0.1, 0.1))]).lambda_max == planner.lambda_max
 
 
-@pytest.mark.parametrize("start, match", [
-    ([0.0] * 5, "expected 6 joint positions"),
-    ([0.0, -1.2, 3.5, -1.2, 0.1, 0.0], "outside its limits"),
-])
+@pytest.mark.parametrize(
+    "start, match",
+    [
+        ([0.0] * 5, "expected 6 joint positions"),
+        ([0.0, -1.2, 3.5, -1.2, 0.1, 0.0], "outside its limits"),
+    ],
+)
 def test_bad_start_is_rejected(planner, start, match):
     with pytest.raises(InvalidInputError, match=match) as err:
         planner.plan(PlanRequest(start_q=start, goal_position=UNCONSTRAINED.goal))

@@ -13,8 +13,8 @@ from manip_planner.replanner import Replanner
 from manip_planner.scenarios import UNCONSTRAINED
 from manip_planner.solver import optimize_graph
 
-GOAL_TOL = 1e-3        # m
-COST_TOL = 0.01        # relative
+GOAL_TOL = 1e-3  # m
+COST_TOL = 0.01  # relative
 #: Errors closer than this are equal (chi-square: 0.05 is a total whitened residual of 0.3 sigma);
 #: it matters only for plain GPMP2, whose optimum has an error of ~1e-3.
 COST_FLOOR = 0.05
@@ -72,7 +72,7 @@ def test_fix_state_and_move_goal(planner, request_):
     q, qd = rp.result.trajectory.state_at(rp.times[k])
     q_meas = q + 0.01
     rp.fix_state(k, q_meas, qd)
-    rp.fix_state(k, q_meas, qd)                   # a second pin replaces the first
+    rp.fix_state(k, q_meas, qd)  # a second pin replaces the first
     rp.move_goal(UNCONSTRAINED.goal + np.array([0.0, 0.05, 0.0]))
     result = rp.update()
     _check_equivalent(rp, planner, before, result)
@@ -105,12 +105,12 @@ def test_add_and_remove_obstacle(planner, request_, ur10):
     assert 0.0 < before < planner.config.epsilon
     rp.add_obstacle(box)
     with pytest.raises(InvalidInputError):
-        rp.add_obstacle(box)                        # same name
+        rp.add_obstacle(box)  # same name
     start = rp.estimate()
     result = rp.update()
     _check_equivalent(rp, planner, np.array([start.atVector(k) for k in start.keys()]), result)
     assert "collision" in rp.current_graph().types
-    assert result.error_by_factor["collision"] > 0.0          # within the safety distance: active
+    assert result.error_by_factor["collision"] > 0.0  # within the safety distance: active
     assert result.min_clearance_m is not None and result.min_clearance_m >= 0.0
     rp.remove_obstacle("crate")
     with pytest.raises(InvalidInputError):
@@ -129,11 +129,14 @@ def test_invalid_support_index_is_rejected(planner, request_, k):
     assert err.value.field == "k"
 
 
-@pytest.mark.parametrize("q, qd, field", [
-    ([0.0, np.nan, 0.0, 0.0, 0.0, 0.0], None, "q"),
-    ([0.0] * 5, None, "q"),
-    ([0.0] * 6, [0.0, 0.0, np.inf, 0.0, 0.0, 0.0], "qd"),
-])
+@pytest.mark.parametrize(
+    "q, qd, field",
+    [
+        ([0.0, np.nan, 0.0, 0.0, 0.0, 0.0], None, "q"),
+        ([0.0] * 5, None, "q"),
+        ([0.0] * 6, [0.0, 0.0, np.inf, 0.0, 0.0, 0.0], "qd"),
+    ],
+)
 def test_invalid_state_is_rejected(planner, request_, q, qd, field):
     rp = Replanner(planner, request_)
     with pytest.raises(InvalidInputError) as err:
@@ -151,8 +154,9 @@ def test_invalid_goal_and_time_are_rejected(planner, request_):
 
 
 def test_plain_gpmp2_replanning(planner):
-    rp = Replanner(planner, PlanRequest(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal,
-                                        use_singularity=False))
+    rp = Replanner(
+        planner, PlanRequest(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal, use_singularity=False)
+    )
     before = rp.result.trajectory.states.copy()
     rp.move_goal(UNCONSTRAINED.goal + np.array([-0.05, 0.0, 0.0]))
     result = rp.update()

@@ -8,8 +8,8 @@ from manip_planner.exceptions import InvalidInputError, RobotModelError, Unknown
 from manip_planner.robot_model import RobotModel, default_ur10_urdf_path
 from manip_planner.validation import check_vector
 
-EPS = 1e-6        # rad, central differences
-TOL = 1e-7        # absolute, on entries of order 1 (truncation ~EPS^2, rounding ~1e-16/EPS)
+EPS = 1e-6  # rad, central differences
+TOL = 1e-7  # absolute, on entries of order 1 (truncation ~EPS^2, rounding ~1e-16/EPS)
 
 
 @pytest.fixture(scope="module")
@@ -85,7 +85,7 @@ def test_frame_point_jacobian_matches_finite_differences(ur10, ur10_data):
         for link in ("shoulder_link", "upper_arm_link", "forearm_link", "wrist_3_link"):
             fid = robot.frame_id(link)
 
-            def point(x):
+            def point(x, fid=fid):
                 robot.forward(data, x)
                 return robot.bMframe(data, fid).act(offset)
 
@@ -119,9 +119,16 @@ def test_base_moved_by_a_joint_is_rejected():
         RobotModel.ur10(base_frame="forearm_link")
 
 
-@pytest.mark.parametrize("text", ["", "not xml at all", "<robot name='x'><link name='a'>",
-                                  "<?xml version='1.0'?><robot name='r'><joint name='j' type='revolute'>"
-                                  "<parent link='nope'/><child link='none'/></joint></robot>"])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "",
+        "not xml at all",
+        "<robot name='x'><link name='a'>",
+        "<?xml version='1.0'?><robot name='r'><joint name='j' type='revolute'>"
+        "<parent link='nope'/><child link='none'/></joint></robot>",
+    ],
+)
 def test_malformed_urdf_raises(text):
     with pytest.raises(RobotModelError):
         RobotModel.from_urdf_string(text)
@@ -136,8 +143,9 @@ def test_from_string_equals_from_file(ur10):
     with open(default_ur10_urdf_path(), encoding="utf-8") as fh:
         robot = RobotModel.from_urdf_string(fh.read(), base_frame="base_link")
     q = _random_qs(ur10, 1, seed=5)[0]
-    np.testing.assert_allclose(robot.tool_position(robot.create_data(), q),
-                               ur10.tool_position(ur10.create_data(), q), atol=1e-14)
+    np.testing.assert_allclose(
+        robot.tool_position(robot.create_data(), q), ur10.tool_position(ur10.create_data(), q), atol=1e-14
+    )
     assert robot.joint_names == ur10.joint_names and robot.n_dof == 6
 
 

@@ -31,13 +31,13 @@ def problem(planner):
 # ---------------------------------------------------------------------------- linear algebra
 def _random_block_system(rng, n, D):
     A = rng.normal(size=(3 * n * D, n * D))
-    for r in range(A.shape[0]):          # keep a chain: each row touches two neighbouring blocks
+    for r in range(A.shape[0]):  # keep a chain: each row touches two neighbouring blocks
         k = r % (n - 1)
-        A[r, :k * D] = 0.0
-        A[r, (k + 2) * D:] = 0.0
+        A[r, : k * D] = 0.0
+        A[r, (k + 2) * D :] = 0.0
     H = A.T @ A + np.eye(n * D)
-    Dg = np.stack([H[k * D:(k + 1) * D, k * D:(k + 1) * D] for k in range(n)])
-    U = np.stack([H[k * D:(k + 1) * D, (k + 1) * D:(k + 2) * D] for k in range(n - 1)])
+    Dg = np.stack([H[k * D : (k + 1) * D, k * D : (k + 1) * D] for k in range(n)])
+    U = np.stack([H[k * D : (k + 1) * D, (k + 1) * D : (k + 2) * D] for k in range(n - 1)])
     return H, Dg, U
 
 
@@ -60,16 +60,16 @@ def test_normal_blocks_match_gtsam_hessian(planner, problem):
     H, eta = lin.hessian(order)
     Dg, U, Atb, _ = chain_lm._normal_blocks(lin, N + 1, 12)
     for k in range(N + 1):
-        np.testing.assert_allclose(Dg[k], H[12 * k:12 * k + 12, 12 * k:12 * k + 12], rtol=1e-9, atol=1e-6)
+        np.testing.assert_allclose(Dg[k], H[12 * k : 12 * k + 12, 12 * k : 12 * k + 12], rtol=1e-9, atol=1e-6)
     for k in range(N):
-        np.testing.assert_allclose(U[k], H[12 * k:12 * k + 12, 12 * k + 12:12 * k + 24], rtol=1e-9, atol=1e-6)
+        np.testing.assert_allclose(U[k], H[12 * k : 12 * k + 12, 12 * k + 12 : 12 * k + 24], rtol=1e-9, atol=1e-6)
     np.testing.assert_allclose(Atb.ravel(), eta, rtol=1e-9, atol=1e-6)
 
 
 def test_hinge_rows_reproduce_the_limit_factor_errors(planner, problem, rng):
     tg = planner.builder.build(replace(problem.spec, sigma_singularity=0.01))
     states = values_to_states(problem.initial, planner.config.n_support)
-    states[:, 6:] += rng.normal(scale=3.0, size=states[:, 6:].shape)        # speeds over the limits
+    states[:, 6:] += rng.normal(scale=3.0, size=states[:, 6:].shape)  # speeds over the limits
     values = states_to_values(states)
     gtsam_limits = tg.error_by_type(values)["limits"]
     assert gtsam_limits > 1.0
@@ -79,12 +79,19 @@ def test_hinge_rows_reproduce_the_limit_factor_errors(planner, problem, rng):
 
 def test_damped_step_is_the_minimizer_of_the_piecewise_quadratic_model(rng):
     """A 1-D check: min 1/2 h d^2 - g d + 1/2 w^2 max(0, z0 + d - hi)^2 + mu/2 d^2."""
-    hinge = LinearHinge(index=0, first=0, A_first=np.array([[1.0]]), A_second=np.array([[0.0]]),
-                        lower=np.array([-np.inf]), upper=np.array([1.0]), inv_sigma=np.array([10.0]))
+    hinge = LinearHinge(
+        index=0,
+        first=0,
+        A_first=np.array([[1.0]]),
+        A_second=np.array([[0.0]]),
+        lower=np.array([-np.inf]),
+        upper=np.array([1.0]),
+        inv_sigma=np.array([10.0]),
+    )
     rows = chain_lm.HingeRows([hinge], 2, 1)
     Dg = np.array([[[1.0]], [[1.0]]])
     U = np.zeros((1, 1, 1))
-    Atb = np.array([[5.0], [0.0]])               # the smooth model alone would step to d = 5
+    Atb = np.array([[5.0], [0.0]])  # the smooth model alone would step to d = 5
     z0 = rows.z(np.zeros((2, 1)))
     d, predicted = chain_lm._damped_step(Dg, U, Atb, rows, z0, mu=0.0)
     # stationarity of 1/2 d^2 - 5 d + 50 (d - 1)^2 for d > 1: d = (5 + 100) / 101
@@ -100,16 +107,17 @@ def test_chain_lm_solves_a_linear_least_squares_problem_exactly(rng):
         graph.add(linear.state_prior_factor(X(i), targets[i], 0.1))
     for i in range(3):
         graph.add(linear.linear_container_factor([(X(i), np.eye(2)), (X(i + 1), -np.eye(2))], np.zeros(2)))
-    res = optimize_chain(graph, [], np.zeros((4, 2)), LMSettings(max_iterations=50, relative_error_tol=1e-12,
-                                                                 absolute_error_tol=1e-14))
+    res = optimize_chain(
+        graph, [], np.zeros((4, 2)), LMSettings(max_iterations=50, relative_error_tol=1e-12, absolute_error_tol=1e-14)
+    )
     M = np.zeros((4 * 2 + 3 * 2, 8))
     b = np.zeros(14)
     for i in range(4):
-        M[2 * i:2 * i + 2, 2 * i:2 * i + 2] = 10.0 * np.eye(2)
-        b[2 * i:2 * i + 2] = 10.0 * targets[i]
+        M[2 * i : 2 * i + 2, 2 * i : 2 * i + 2] = 10.0 * np.eye(2)
+        b[2 * i : 2 * i + 2] = 10.0 * targets[i]
     for i in range(3):
-        M[8 + 2 * i:10 + 2 * i, 2 * i:2 * i + 2] = np.eye(2)
-        M[8 + 2 * i:10 + 2 * i, 2 * i + 2:2 * i + 4] = -np.eye(2)
+        M[8 + 2 * i : 10 + 2 * i, 2 * i : 2 * i + 2] = np.eye(2)
+        M[8 + 2 * i : 10 + 2 * i, 2 * i + 2 : 2 * i + 4] = -np.eye(2)
     expected = np.linalg.lstsq(M, b, rcond=None)[0].reshape(4, 2)
     assert res.finite and not res.hit_limit
     np.testing.assert_allclose(res.states, expected, atol=1e-6)
@@ -121,6 +129,7 @@ def test_non_chain_graph_is_rejected(rng):
     for i in range(3):
         graph.add(linear.state_prior_factor(X(i), np.zeros(2), 1.0))
     from manip_planner.exceptions import InvalidInputError
+
     with pytest.raises(InvalidInputError):
         optimize_chain(graph, [], np.ones((3, 2)))
 
@@ -131,16 +140,18 @@ def test_iteration_limit_is_reported(planner):
     result = tight.plan(PlanRequest(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal))
     assert result.iterations == 2
     assert result.status in (PlanStatus.ITERATION_LIMIT, PlanStatus.GOAL_NOT_REACHED, PlanStatus.LIMIT_VIOLATION)
-    outcome = solve_batch(tight.builder, tight.prepare(PlanRequest(start_q=UNCONSTRAINED.start,
-                                                                   goal_position=UNCONSTRAINED.goal)).spec,
-                          tight.prepare(PlanRequest(start_q=UNCONSTRAINED.start,
-                                                    goal_position=UNCONSTRAINED.goal)).initial)
+    outcome = solve_batch(
+        tight.builder,
+        tight.prepare(PlanRequest(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal)).spec,
+        tight.prepare(PlanRequest(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal)).initial,
+    )
     assert outcome.hit_iteration_limit and outcome.finite
 
 
 def test_converged_plan_reports_converged(planner):
-    result = planner.plan(PlanRequest(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal,
-                                      use_singularity=False))
+    result = planner.plan(
+        PlanRequest(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal, use_singularity=False)
+    )
     assert result.status == PlanStatus.CONVERGED, result.message
     assert result.iterations >= 1
 
@@ -183,8 +194,9 @@ def test_non_finite_error_is_diverged_not_a_crash():
 
 
 def test_lm_reaches_the_goal_of_plain_gpmp2(planner):
-    result = planner.plan(PlanRequest(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal,
-                                      use_singularity=False))
+    result = planner.plan(
+        PlanRequest(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal, use_singularity=False)
+    )
     assert result.success, result.message
     assert result.goal_error_m < 1e-3
 

@@ -14,8 +14,8 @@ NAMES = ("j1", "j2", "j3")
 
 def _cubic(c, t):
     t = np.asarray(t, dtype=float)[..., None]
-    q = c[0] + c[1] * t + c[2] * t ** 2 + c[3] * t ** 3
-    qd = c[1] + 2 * c[2] * t + 3 * c[3] * t ** 2
+    q = c[0] + c[1] * t + c[2] * t**2 + c[3] * t**3
+    qd = c[1] + 2 * c[2] * t + 3 * c[3] * t**2
     return q, qd
 
 
@@ -130,28 +130,33 @@ def test_sample_uneven_and_t_start(cubic_traj):
     np.testing.assert_array_equal(s.times, [0.5, 2.5])
 
 
-@pytest.mark.parametrize("kwargs", [dict(dt=0.0), dict(dt=-1.0), dict(dt=np.inf), dict(dt=0.1, t_start=0.0),
-                                    dict(dt=0.1, t_start=3.0), dict(dt=1e-9)])
+@pytest.mark.parametrize(
+    "kwargs",
+    [dict(dt=0.0), dict(dt=-1.0), dict(dt=np.inf), dict(dt=0.1, t_start=0.0), dict(dt=0.1, t_start=3.0), dict(dt=1e-9)],
+)
 def test_sample_invalid(cubic_traj, kwargs):
     traj, _ = cubic_traj
     with pytest.raises(InvalidInputError):
         traj.sample(**kwargs)
 
 
-@pytest.mark.parametrize("times, states, qc, names", [
-    ([0.0, 1.0], np.zeros((3, 6)), 1.0, NAMES),            # row count
-    ([0.0], np.zeros((1, 6)), 1.0, NAMES),                 # one support
-    ([0.0, 1.0, 1.0], np.zeros((3, 6)), 1.0, NAMES),       # not strictly increasing
-    ([0.0, 2.0, 1.0], np.zeros((3, 6)), 1.0, NAMES),
-    ([0.0, 1.0], np.zeros((2, 5)), 1.0, NAMES),            # odd state width
-    ([0.0, np.nan], np.zeros((2, 6)), 1.0, NAMES),
-    ([0.0, 1.0], np.full((2, 6), np.inf), 1.0, NAMES),
-    ([0.0, 1.0], np.zeros(6), 1.0, NAMES),                 # 1-D states
-    ([0.0, 1.0], np.zeros((2, 6)), -1.0, NAMES),           # qc
-    ([0.0, 1.0], np.zeros((2, 6)), [1.0, 2.0], NAMES),
-    ([0.0, 1.0], np.zeros((2, 6)), 1.0, ("a", "b")),       # names
-    ([0.0, 1.0], np.zeros((2, 6)), 1.0, ("a", "b", 3)),
-])
+@pytest.mark.parametrize(
+    "times, states, qc, names",
+    [
+        ([0.0, 1.0], np.zeros((3, 6)), 1.0, NAMES),  # row count
+        ([0.0], np.zeros((1, 6)), 1.0, NAMES),  # one support
+        ([0.0, 1.0, 1.0], np.zeros((3, 6)), 1.0, NAMES),  # not strictly increasing
+        ([0.0, 2.0, 1.0], np.zeros((3, 6)), 1.0, NAMES),
+        ([0.0, 1.0], np.zeros((2, 5)), 1.0, NAMES),  # odd state width
+        ([0.0, np.nan], np.zeros((2, 6)), 1.0, NAMES),
+        ([0.0, 1.0], np.full((2, 6), np.inf), 1.0, NAMES),
+        ([0.0, 1.0], np.zeros(6), 1.0, NAMES),  # 1-D states
+        ([0.0, 1.0], np.zeros((2, 6)), -1.0, NAMES),  # qc
+        ([0.0, 1.0], np.zeros((2, 6)), [1.0, 2.0], NAMES),
+        ([0.0, 1.0], np.zeros((2, 6)), 1.0, ("a", "b")),  # names
+        ([0.0, 1.0], np.zeros((2, 6)), 1.0, ("a", "b", 3)),
+    ],
+)
 def test_trajectory_validation(times, states, qc, names):
     with pytest.raises(InvalidInputError):
         Trajectory(times=times, states=states, qc=qc, joint_names=names)
@@ -186,13 +191,16 @@ def test_sampled_trajectory_manipulability_and_speed():
         s.with_manipulability([0.1, np.nan, 0.2])
 
 
-@pytest.mark.parametrize("args", [
-    (np.array([0.0, 0.1]), np.zeros((3, 2)), np.zeros((3, 2)), ("a", "b")),
-    (np.array([0.0, 0.1, 0.1]), np.zeros((3, 2)), np.zeros((3, 2)), ("a", "b")),
-    (np.array([0.0, 0.1, 0.2]), np.zeros((3, 2)), np.zeros((3, 3)), ("a", "b")),
-    (np.array([0.0, 0.1, 0.2]), np.zeros((3, 2)), np.zeros((3, 2)), ("a",)),
-    (np.array([]), np.zeros((0, 2)), np.zeros((0, 2)), ("a", "b")),
-])
+@pytest.mark.parametrize(
+    "args",
+    [
+        (np.array([0.0, 0.1]), np.zeros((3, 2)), np.zeros((3, 2)), ("a", "b")),
+        (np.array([0.0, 0.1, 0.1]), np.zeros((3, 2)), np.zeros((3, 2)), ("a", "b")),
+        (np.array([0.0, 0.1, 0.2]), np.zeros((3, 2)), np.zeros((3, 3)), ("a", "b")),
+        (np.array([0.0, 0.1, 0.2]), np.zeros((3, 2)), np.zeros((3, 2)), ("a",)),
+        (np.array([]), np.zeros((0, 2)), np.zeros((0, 2)), ("a", "b")),
+    ],
+)
 def test_sampled_trajectory_validation(args):
     with pytest.raises(InvalidInputError):
         SampledTrajectory(*args)

@@ -10,8 +10,10 @@ def test_check_vector_accepts_and_converts():
     assert out.dtype == float and out.tolist() == [1.0, 2.0, 3.0]
 
 
-@pytest.mark.parametrize("value, words", [([1, 2], "expected 3 values"), ([1, np.nan, 2], "NaN"),
-                                          (["a", "b", "c"], "numeric"), ([1, np.inf, 0], "inf")])
+@pytest.mark.parametrize(
+    "value, words",
+    [([1, 2], "expected 3 values"), ([1, np.nan, 2], "NaN"), (["a", "b", "c"], "numeric"), ([1, np.inf, 0], "inf")],
+)
 def test_check_vector_rejects(value, words):
     with pytest.raises(InvalidInputError, match=words) as err:
         check_vector("goal", value, 3)

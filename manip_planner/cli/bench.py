@@ -34,8 +34,12 @@ def run_bench(args) -> int:
     runs = max(1, int(args.runs))
     robot = RobotModel.ur10()
     lam_max = Planner(robot).lambda_max
-    lines: List[str] = [f"manip-plan bench: medians over {runs} runs (UR10, lambda_max {lam_max:.4f})", "",
-                        "| figure | value |", "|---|---|"]
+    lines: List[str] = [
+        f"manip-plan bench: medians over {runs} runs (UR10, lambda_max {lam_max:.4f})",
+        "",
+        "| figure | value |",
+        "|---|---|",
+    ]
 
     def planner_for(name, **changes):
         sc = SCENARIOS[name]
@@ -48,6 +52,7 @@ def run_bench(args) -> int:
             if not result.success:
                 raise RuntimeError(f"benchmark plan failed: {result.message}")
             return result.total_time_s if what == "total" else result.solve_time_s
+
         return run
 
     per_iter = {}
@@ -58,8 +63,9 @@ def run_bench(args) -> int:
             total = _median_ms(plan_timer(planner, req), runs)
             result = planner.plan(req)
             per_iter[(name, label)] = 1e3 * result.solve_time_s / max(result.iterations, 1)
-            lines.append(f"| {name}, {label}: full plan (init + solve) | {total:.1f} ms "
-                         f"({result.iterations} iterations) |")
+            lines.append(
+                f"| {name}, {label}: full plan (init + solve) | {total:.1f} ms ({result.iterations} iterations) |"
+            )
     for (name, label), ms in per_iter.items():
         lines.append(f"| {name}, {label}: time per iteration | {ms:.2f} ms |")
 

@@ -53,8 +53,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--interp", type=int, default=None, help="interpolated states per interval")
     p.add_argument("--duration", type=float, default=None, help="trajectory duration (s)")
     p.add_argument("--sample-dt", type=float, default=0.01, help="output sample period (s), default 0.01")
-    p.add_argument("--obstacle", action="append", default=[],
-                   help="box:CX,CY,CZ,SX,SY,SZ | sphere:CX,CY,CZ,R | cylinder:CX,CY,CZ,R,H (repeatable)")
+    p.add_argument(
+        "--obstacle",
+        action="append",
+        default=[],
+        help="box:CX,CY,CZ,SX,SY,SZ | sphere:CX,CY,CZ,R | cylinder:CX,CY,CZ,R,H (repeatable)",
+    )
     p.add_argument("--config", default=None, help="YAML file of planner settings")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
@@ -85,11 +89,14 @@ def main(argv: Optional[List[str]] = None) -> int:
     try:
         if args.command == "plan":
             from .plan_cmd import run_plan
+
             return run_plan(args)
         if args.command == "paper":
             from .paper import run_paper
+
             return run_paper(args)
         from .bench import run_bench
+
         return run_bench(args)
     except InvalidInputError as exc:
         return _report_invalid(str(exc), want_json, None, code=exc.code)

@@ -32,8 +32,7 @@ __all__ = ["run_paper", "plan_scenario", "ik_only", "random_problems", "REACTIVE
 REACTIVE_GAINS = (5.0, 20.0, 50.0, 200.0)
 
 
-def plan_scenario(robot: RobotModel, scenario: Scenario, use_singularity: bool, lambda_max: float,
-                  **config_changes):
+def plan_scenario(robot: RobotModel, scenario: Scenario, use_singularity: bool, lambda_max: float, **config_changes):
     """Plan ``scenario`` with or without singularity factors; returns (planner, result)."""
     config = PlannerConfig().with_changes(**{**scenario.config, **config_changes})
     planner = Planner(robot, config, scenario.obstacles, lambda_max=lambda_max)
@@ -44,12 +43,18 @@ def plan_scenario(robot: RobotModel, scenario: Scenario, use_singularity: bool, 
 def ik_only(planner: Planner, scenario: Scenario):
     """The IK-only baseline: the initialization itself (straight line in joint space to the
     damped least-squares IK solution of the goal found from the start), unoptimized."""
-    problem = planner.prepare(PlanRequest(start_q=scenario.start, goal_position=scenario.goal,
-                                          use_singularity=False))
+    problem = planner.prepare(PlanRequest(start_q=scenario.start, goal_position=scenario.goal, use_singularity=False))
     tg = planner.builder.build(problem.spec)
-    outcome = SolveOutcome(values=problem.initial, graph=tg, iterations=0, hit_iteration_limit=False,
-                           final_error=float(tg.graph.error(problem.initial)),
-                           error_by_factor=tg.error_by_type(problem.initial), finite=True, solve_time_s=0.0)
+    outcome = SolveOutcome(
+        values=problem.initial,
+        graph=tg,
+        iterations=0,
+        hit_iteration_limit=False,
+        final_error=float(tg.graph.error(problem.initial)),
+        error_by_factor=tg.error_by_type(problem.initial),
+        finite=True,
+        solve_time_s=0.0,
+    )
     return planner.make_result(problem.spec, outcome, problem.init_time_s, 0.01, method="ik-only")
 
 
@@ -65,7 +70,7 @@ def random_problems(robot: RobotModel, count: int, seed: int):
     problems = []
     while len(problems) < count:
         q = rng.uniform(np.maximum(lim.lower, -np.pi), np.minimum(lim.upper, np.pi))
-        q[2] = rng.uniform(-1e-3, 1e-3)          # elbow straight
+        q[2] = rng.uniform(-1e-3, 1e-3)  # elbow straight
         q[4] = rng.choice([-1, 1]) * rng.uniform(5e-4, 3e-3)  # wrist nearly singular
         q[1] = rng.uniform(-2.0, -0.6)
         p0 = robot.tool_position(data, q)
@@ -87,15 +92,19 @@ def _fmt(x, spec=".4f"):
 
 
 def _row(name: str, m: TrajectoryMetrics, lam_max: float) -> str:
-    return (f"| {name} | {m.mean_lambda:.4f} ({m.mean_lambda / lam_max:.2f}) | {m.final_lambda:.4f} | "
-            f"{m.min_lambda_after:.2e} | {m.singular_fraction:.2f} | {m.goal_error_m:.1e} | "
-            f"{m.max_speed:.2f} ({m.max_speed_ratio:.2f}) | {_fmt(m.min_clearance_m)} | "
-            f"{m.solve_time_s * 1e3:.0f} | {m.status} |")
+    return (
+        f"| {name} | {m.mean_lambda:.4f} ({m.mean_lambda / lam_max:.2f}) | {m.final_lambda:.4f} | "
+        f"{m.min_lambda_after:.2e} | {m.singular_fraction:.2f} | {m.goal_error_m:.1e} | "
+        f"{m.max_speed:.2f} ({m.max_speed_ratio:.2f}) | {_fmt(m.min_clearance_m)} | "
+        f"{m.solve_time_s * 1e3:.0f} | {m.status} |"
+    )
 
 
-HEADER = ("| run | mean lambda (/lambda_max) | final lambda | min lambda t>=0.2T | time nearly singular | "
-          "goal error m | max speed rad/s (/limit) | min clearance m | solve ms | status |\n"
-          "|---|---|---|---|---|---|---|---|---|---|")
+HEADER = (
+    "| run | mean lambda (/lambda_max) | final lambda | min lambda t>=0.2T | time nearly singular | "
+    "goal error m | max speed rad/s (/limit) | min clearance m | solve ms | status |\n"
+    "|---|---|---|---|---|---|---|---|---|---|"
+)
 
 
 def run_paper(args) -> int:
@@ -105,15 +114,21 @@ def run_paper(args) -> int:
     robot = RobotModel.ur10()
     lam_max = Planner(robot).lambda_max
     vlim = robot.limits.velocity
-    lines: List[str] = [f"UR10, lambda_max = {lam_max:.4f}; nearly singular = lambda < "
-                        f"{NEARLY_SINGULAR_FRACTION} lambda_max", "", "### Scenarios (N = 10, 4 interpolated, T = 2 s)",
-                        "", HEADER]
+    lines: List[str] = [
+        f"UR10, lambda_max = {lam_max:.4f}; nearly singular = lambda < {NEARLY_SINGULAR_FRACTION} lambda_max",
+        "",
+        "### Scenarios (N = 10, 4 interpolated, T = 2 s)",
+        "",
+        HEADER,
+    ]
     results: Dict[str, Dict[str, object]] = {}
     ok = True
     for name, scenario in SCENARIOS.items():
         results[name] = {}
-        ik = ik_only(Planner(robot, PlannerConfig().with_changes(**scenario.config), scenario.obstacles,
-                             lambda_max=lam_max), scenario)
+        ik = ik_only(
+            Planner(robot, PlannerConfig().with_changes(**scenario.config), scenario.obstacles, lambda_max=lam_max),
+            scenario,
+        )
         m_ik = metrics_of(ik, vlim, scenario.start)
         m_ik = replace(m_ik, status="not optimized" if ik.success else ik.status.value)
         lines.append(_row(f"{name}: IK-only (initialization)", m_ik, lam_max))
@@ -125,37 +140,54 @@ def run_paper(args) -> int:
             ok = ok and result.success
         g = results[name]["GPMP2"][2]
         s = results[name]["singularity-aware"][2]
-        lines.append(f"| {name}: ratio | {s.mean_lambda / g.mean_lambda:.1f}x | "
-                     f"{s.final_lambda / g.final_lambda:.1f}x | | | | | | | |")
+        lines.append(
+            f"| {name}: ratio | {s.mean_lambda / g.mean_lambda:.1f}x | "
+            f"{s.final_lambda / g.final_lambda:.1f}x | | | | | | | |"
+        )
     # Reactive baseline at the same arrival time and speed limits.
     sc = SCENARIOS["unconstrained"]
-    lines += ["", "### Reactive manipulability-gradient controller (unconstrained; same T = 2 s, same speed limits)",
-              "", "| null-space gain | mean lambda | final lambda | goal error m | arrival s | max speed / limit |",
-              "|---|---|---|---|---|---|"]
+    lines += [
+        "",
+        "### Reactive manipulability-gradient controller (unconstrained; same T = 2 s, same speed limits)",
+        "",
+        "| null-space gain | mean lambda | final lambda | goal error m | arrival s | max speed / limit |",
+        "|---|---|---|---|---|---|",
+    ]
     reactive: ReactiveResult = None
     for gain in REACTIVE_GAINS:
         run = run_reactive(robot, sc.start, sc.goal, duration=2.0, lambda_max=lam_max, null_gain=gain)
-        lines.append(f"| {gain:g} | {run.mean_manipulability:.4f} | {run.final_manipulability:.4f} | "
-                     f"{run.goal_error_m:.1e} | {_fmt(run.arrival_time_s, '.2f')} | {run.max_speed_ratio:.2f} |")
-        if run.arrival_time_s is not None and (reactive is None
-                                                or run.mean_manipulability > reactive.mean_manipulability):
+        lines.append(
+            f"| {gain:g} | {run.mean_manipulability:.4f} | {run.final_manipulability:.4f} | "
+            f"{run.goal_error_m:.1e} | {_fmt(run.arrival_time_s, '.2f')} | {run.max_speed_ratio:.2f} |"
+        )
+        if run.arrival_time_s is not None and (
+            reactive is None or run.mean_manipulability > reactive.mean_manipulability
+        ):
             reactive = run
     aware = results["unconstrained"]["singularity-aware"][2]
     if reactive is not None:
-        lines.append(f"| best reactive vs singularity-aware plan | {reactive.mean_manipulability:.4f} vs "
-                     f"{aware.mean_lambda:.4f} | | | | |")
+        lines.append(
+            f"| best reactive vs singularity-aware plan | {reactive.mean_manipulability:.4f} vs "
+            f"{aware.mean_lambda:.4f} | | | | |"
+        )
     # Interpolation sweep.
     sweep = [int(v) for v in args.interp_sweep.split(",") if v.strip()]
-    lines += ["", "### Interpolated states per interval (singularity-aware; mean lambda, solve ms)", "",
-              "| scenario | " + " | ".join(f"interp {k}" for k in sweep) + " |",
-              "|---|" + "---|" * len(sweep)]
+    lines += [
+        "",
+        "### Interpolated states per interval (singularity-aware; mean lambda, solve ms)",
+        "",
+        "| scenario | " + " | ".join(f"interp {k}" for k in sweep) + " |",
+        "|---|" + "---|" * len(sweep),
+    ]
     sweep_data: Dict[str, List[float]] = {}
     for name, scenario in SCENARIOS.items():
         cells, means = [], []
         for k in sweep:
             _, result = plan_scenario(robot, scenario, True, lam_max, n_interp=k)
             means.append(result.mean_manipulability)
-            cells.append(f"{result.mean_manipulability:.4f} ({result.solve_time_s * 1e3:.0f} ms, {result.status.value})")
+            cells.append(
+                f"{result.mean_manipulability:.4f} ({result.solve_time_s * 1e3:.0f} ms, {result.status.value})"
+            )
         sweep_data[name] = means
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
     # Random problems not tuned on.
@@ -163,26 +195,52 @@ def run_paper(args) -> int:
         t0 = time.perf_counter()
         rows = []
         for q0, goal in random_problems(robot, args.random, args.seed):
-            sc = Scenario(name="random", start_q=tuple(q0), goal_position=tuple(goal),
-                          config=dict(SCENARIOS["unconstrained"].config))
+            sc = Scenario(
+                name="random",
+                start_q=tuple(q0),
+                goal_position=tuple(goal),
+                config=dict(SCENARIOS["unconstrained"].config),
+            )
             _, rg = plan_scenario(robot, sc, False, lam_max)
             _, rs = plan_scenario(robot, sc, True, lam_max)
             mg, ms = metrics_of(rg, vlim, q0), metrics_of(rs, vlim, q0)
-            rows.append((ms.mean_lambda / max(mg.mean_lambda, 1e-12), ms.mean_lambda / lam_max,
-                         ms.final_lambda / lam_max, ms.min_lambda_after / lam_max, ms.goal_error_m,
-                         ms.max_speed_ratio, rs.success, rg.success, ms.solve_time_s))
+            rows.append(
+                (
+                    ms.mean_lambda / max(mg.mean_lambda, 1e-12),
+                    ms.mean_lambda / lam_max,
+                    ms.final_lambda / lam_max,
+                    ms.min_lambda_after / lam_max,
+                    ms.goal_error_m,
+                    ms.max_speed_ratio,
+                    rs.success,
+                    rg.success,
+                    ms.solve_time_s,
+                )
+            )
         a = np.array(rows, dtype=float)
         q = lambda col: np.percentile(a[:, col], [0, 50, 100])  # noqa: E731
-        lines += ["", f"### {len(rows)} random nearly singular problems (seed {args.seed}; min / median / max)", "",
-                  "| figure | min | median | max |", "|---|---|---|---|"]
-        for label, col, fmt in (("mean lambda ratio vs GPMP2", 0, ".1f"), ("mean lambda / lambda_max", 1, ".2f"),
-                                ("final lambda / lambda_max", 2, ".2f"), ("min lambda t>=0.2T / lambda_max", 3, ".2f"),
-                                ("goal error m", 4, ".1e"), ("max speed / limit", 5, ".2f"),
-                                ("solve time s", 8, ".3f")):
+        lines += [
+            "",
+            f"### {len(rows)} random nearly singular problems (seed {args.seed}; min / median / max)",
+            "",
+            "| figure | min | median | max |",
+            "|---|---|---|---|",
+        ]
+        for label, col, fmt in (
+            ("mean lambda ratio vs GPMP2", 0, ".1f"),
+            ("mean lambda / lambda_max", 1, ".2f"),
+            ("final lambda / lambda_max", 2, ".2f"),
+            ("min lambda t>=0.2T / lambda_max", 3, ".2f"),
+            ("goal error m", 4, ".1e"),
+            ("max speed / limit", 5, ".2f"),
+            ("solve time s", 8, ".3f"),
+        ):
             lo, med, hi = q(col)
             lines.append(f"| {label} | {lo:{fmt}} | {med:{fmt}} | {hi:{fmt}} |")
-        lines.append(f"| successes (singularity-aware / GPMP2) | {int(a[:, 6].sum())}/{len(rows)} | "
-                     f"{int(a[:, 7].sum())}/{len(rows)} | |")
+        lines.append(
+            f"| successes (singularity-aware / GPMP2) | {int(a[:, 6].sum())}/{len(rows)} | "
+            f"{int(a[:, 7].sum())}/{len(rows)} | |"
+        )
         lines.append(f"(random set took {time.perf_counter() - t0:.1f} s)")
     text = "\n".join(lines)
     print(text)

@@ -32,7 +32,8 @@ def load_config_file(path: str):
     """Read planner settings and obstacles from YAML.
 
     Accepts either a flat mapping of :class:`PlannerConfig` fields (plus optional
-    ``obstacles``, a list of dicts, and ``link_capsules``, a mapping) or the ROS form ``planner_node: ros__parameters: ...``
+    ``obstacles``, a list of dicts, and ``link_capsules``, a mapping) or the ROS form
+    ``planner_node: ros__parameters: ...``
     (keys that are not planner settings are ignored there).
 
     Returns
@@ -46,7 +47,7 @@ def load_config_file(path: str):
     import yaml
 
     try:
-        with open(path, "r", encoding="utf-8") as fh:
+        with open(path, encoding="utf-8") as fh:
             data = yaml.safe_load(fh) or {}
     except OSError as exc:
         raise InvalidInputError("--config", path, f"cannot be read: {exc.strerror}") from None
@@ -59,7 +60,7 @@ def load_config_file(path: str):
         data = dict((data.get("planner_node") or {}).get("ros__parameters") or {})
     obstacles_spec = data.pop("obstacles", []) or []
     capsules = data.pop("link_capsules", {}) or {}
-    if isinstance(capsules, str):                    # the ROS form holds it as YAML text
+    if isinstance(capsules, str):  # the ROS form holds it as YAML text
         capsules = yaml.safe_load(capsules) or {}
     if isinstance(obstacles_spec, str):
         obstacles_spec = yaml.safe_load(obstacles_spec) or []
@@ -73,7 +74,9 @@ def load_config_file(path: str):
     if not isinstance(obstacles_spec, list):
         raise InvalidInputError("obstacles", obstacles_spec, "must be a list of obstacle mappings")
     if not isinstance(capsules, dict) or not all(isinstance(v, dict) for v in capsules.values()):
-        raise InvalidInputError("link_capsules", capsules, "must be a mapping link -> {radius, p0, p1} or {disabled: true}")
+        raise InvalidInputError(
+            "link_capsules", capsules, "must be a mapping link -> {radius, p0, p1} or {disabled: true}"
+        )
     return data, [obstacle_from_dict(o) for o in obstacles_spec], capsules
 
 
@@ -104,8 +107,9 @@ def run_plan(args) -> int:
     goal = parse_floats("--goal", args.goal)
     request = PlanRequest(start_q=start, goal_position=goal, use_singularity=not args.no_singularity)
     if len(start) != robot.n_dof:
-        raise InvalidInputError("--start", args.start,
-                                f"expected {robot.n_dof} values for joints {list(robot.joint_names)}")
+        raise InvalidInputError(
+            "--start", args.start, f"expected {robot.n_dof} values for joints {list(robot.joint_names)}"
+        )
     planner = Planner(robot, config, obstacles, capsules=derive_link_capsules(robot, overrides=capsules or None))
     result = planner.plan(request, sample_dt=args.sample_dt)
     status = "ok" if result.success else result.status.value
@@ -132,10 +136,14 @@ def run_plan(args) -> int:
         _emit(payload, True)
     else:
         print(f"status: {status} ({result.message})")
-        print(f"samples: {len(s.times)} over {s.times[-1]:.3f} s; iterations {result.iterations}; "
-              f"solve {result.solve_time_s * 1e3:.1f} ms + init {result.init_time_s * 1e3:.1f} ms")
-        print(f"manipulability: mean {result.mean_manipulability:.4f}, final {result.final_manipulability:.4f}, "
-              f"lambda_max {result.lambda_max:.4f}; goal error {result.goal_error_m:.2e} m")
+        print(
+            f"samples: {len(s.times)} over {s.times[-1]:.3f} s; iterations {result.iterations}; "
+            f"solve {result.solve_time_s * 1e3:.1f} ms + init {result.init_time_s * 1e3:.1f} ms"
+        )
+        print(
+            f"manipulability: mean {result.mean_manipulability:.4f}, final {result.final_manipulability:.4f}, "
+            f"lambda_max {result.lambda_max:.4f}; goal error {result.goal_error_m:.2e} m"
+        )
         if result.min_clearance_m is not None:
             print(f"min clearance: {result.min_clearance_m:.4f} m")
     return EXIT_OK if result.success else EXIT_FAILURE

@@ -24,16 +24,23 @@ def tool_path(robot, positions: np.ndarray) -> np.ndarray:
 
 def _box_edges(ax, box):
     c, s = np.asarray(box.center), np.asarray(box.size) / 2
-    corners = np.array([[c[0] + sx * s[0], c[1] + sy * s[1], c[2] + sz * s[2]]
-                        for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)])
+    corners = np.array(
+        [[c[0] + sx * s[0], c[1] + sy * s[1], c[2] + sz * s[2]] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]
+    )
     for i in range(8):
         for j in range(i + 1, 8):
             if np.sum(np.abs(corners[i] - corners[j]) > 1e-12) == 1:
                 ax.plot(*zip(corners[i], corners[j]), color="0.4", lw=1)
 
 
-def paper_figures(robot, results: Dict[str, Dict[str, tuple]], sweep: List[int],
-                  sweep_data: Dict[str, List[float]], reactive, out: str) -> List[str]:
+def paper_figures(
+    robot,
+    results: Dict[str, Dict[str, tuple]],
+    sweep: List[int],
+    sweep_data: Dict[str, List[float]],
+    reactive,
+    out: str,
+) -> List[str]:
     """Write the paper-style figures; returns the written paths.
 
     ``results[scenario][method] = (planner, PlanResult, TrajectoryMetrics)``.

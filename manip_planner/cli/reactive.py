@@ -66,9 +66,18 @@ def _null_share(qd_task: np.ndarray, qd_null: np.ndarray, vlim: np.ndarray) -> f
     return max(a, 0.0)
 
 
-def run_reactive(robot: RobotModel, q0: np.ndarray, goal: np.ndarray, duration: float, lambda_max: float,
-                 dt: float = 0.01, position_gain: float = 5.0, null_gain: float = 20.0,
-                 damping: float = 1e-3, extra_time: float = 1.0) -> ReactiveResult:
+def run_reactive(
+    robot: RobotModel,
+    q0: np.ndarray,
+    goal: np.ndarray,
+    duration: float,
+    lambda_max: float,
+    dt: float = 0.01,
+    position_gain: float = 5.0,
+    null_gain: float = 20.0,
+    damping: float = 1e-3,
+    extra_time: float = 1.0,
+) -> ReactiveResult:
     """Simulate the controller from ``q0`` to ``goal`` (base frame, m) for ``duration`` + ``extra_time`` s.
 
     Parameters
@@ -88,8 +97,8 @@ def run_reactive(robot: RobotModel, q0: np.ndarray, goal: np.ndarray, duration: 
     for k in range(steps + 1):
         t = k * dt
         s = min(t / duration, 1.0)
-        blend = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5          # smooth 0 -> 1
-        dblend = (30 * s ** 2 - 60 * s ** 3 + 30 * s ** 4) / duration if t < duration else 0.0
+        blend = 10 * s**3 - 15 * s**4 + 6 * s**5  # smooth 0 -> 1
+        dblend = (30 * s**2 - 60 * s**3 + 30 * s**4) / duration if t < duration else 0.0
         p_des = p0 + blend * (goal - p0)
         v_des = dblend * (goal - p0)
         J = robot.tool_jacobian(data, q)
@@ -101,14 +110,14 @@ def run_reactive(robot: RobotModel, q0: np.ndarray, goal: np.ndarray, duration: 
         Jpinv = Jv.T @ np.linalg.inv(Jv @ Jv.T + damping * np.eye(3))
         h, dh = manip.cost_and_gradient(data, q)
         value = manip.value(data, q)
-        grad = -value * dh / lambda_max                           # d(lambda/lambda_max)/dq
+        grad = -value * dh / lambda_max  # d(lambda/lambda_max)/dq
         qd_task = Jpinv @ (v_des + position_gain * (p_des - p))
         Jexact = np.linalg.pinv(Jv, rcond=1e-6)
-        qd_null = (np.eye(n) - Jexact @ Jv) @ (null_gain * grad)     # exact null space of the task
+        qd_null = (np.eye(n) - Jexact @ Jv) @ (null_gain * grad)  # exact null space of the task
         ratio = np.max(np.abs(qd_task) / vlim)
-        if ratio > 1.0:                       # the task alone saturates: scale it, no null motion
+        if ratio > 1.0:  # the task alone saturates: scale it, no null motion
             qd = qd_task / ratio
-        else:                                 # largest share of the null motion within the limits
+        else:  # largest share of the null motion within the limits
             qd = qd_task + _null_share(qd_task, qd_null, vlim) * qd_null
         times.append(t)
         Q.append(q.copy())
@@ -119,6 +128,14 @@ def run_reactive(robot: RobotModel, q0: np.ndarray, goal: np.ndarray, duration: 
     within = times <= duration + 1e-9
     mean = float(np.trapezoid(lam[within], times[within]) / duration)
     final_err = float(np.linalg.norm(goal - robot.tool_position(data, Q[-1])))
-    return ReactiveResult(times=times, positions=Q, velocities=QD, manipulability=lam, mean_manipulability=mean,
-                          final_manipulability=float(lam[-1]), goal_error_m=final_err, arrival_time_s=arrival,
-                          max_speed_ratio=float(np.max(np.abs(QD) / vlim)))
+    return ReactiveResult(
+        times=times,
+        positions=Q,
+        velocities=QD,
+        manipulability=lam,
+        mean_manipulability=mean,
+        final_manipulability=float(lam[-1]),
+        goal_error_m=final_err,
+        arrival_time_s=arrival,
+        max_speed_ratio=float(np.max(np.abs(QD) / vlim)),
+    )

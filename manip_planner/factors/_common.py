@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-
 import gtsam
 import numpy as np
 
@@ -10,7 +9,7 @@ from ..exceptions import InvalidInputError
 from ..gp import GPInterpolator
 from ..validation import check_positive  # noqa: F401  (re-exported for the factor modules)
 
-_KEY_LIMIT = 2 ** 64
+_KEY_LIMIT = 2**64
 
 
 def check_key(field: str, key) -> int:

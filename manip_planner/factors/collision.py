@@ -32,8 +32,7 @@ import numpy as np
 
 from ..exceptions import InvalidInputError
 from ..gp import GPInterpolator
-from ._common import (check_callable, check_distinct_keys, check_interpolator, check_key, check_sigmas,
-                      noise_model)
+from ._common import check_callable, check_distinct_keys, check_interpolator, check_key, check_sigmas, noise_model
 
 __all__ = ["collision_factor", "interpolated_collision_factor"]
 
@@ -67,8 +66,11 @@ def _pair_count(distance_fn, epsilon, sigma, n_pairs: Optional[int]) -> int:
     if declared is not None:
         candidates["distance_fn.n_pairs"] = declared
     if not candidates:
-        raise InvalidInputError("n_pairs", n_pairs, "the number of distance pairs P is unknown: pass n_pairs, "
-                                                    "or sigma/epsilon with P entries")
+        raise InvalidInputError(
+            "n_pairs",
+            n_pairs,
+            "the number of distance pairs P is unknown: pass n_pairs, or sigma/epsilon with P entries",
+        )
     sizes = set(candidates.values())
     if len(sizes) != 1:
         raise InvalidInputError("n_pairs", candidates, "inconsistent numbers of distance pairs")
@@ -93,8 +95,9 @@ def _distances(distance_fn: DistanceFn, q: np.ndarray, P: int, n: int):
     d = np.asarray(d, dtype=float)
     D = np.asarray(D, dtype=float)
     if d.shape != (P,) or D.shape != (P, n):
-        raise InvalidInputError("distance_fn", (d.shape, D.shape),
-                                f"must return d of shape ({P},) and D of shape ({P}, {n})")
+        raise InvalidInputError(
+            "distance_fn", (d.shape, D.shape), f"must return d of shape ({P},) and D of shape ({P}, {n})"
+        )
     return d, D
 
 
@@ -107,8 +110,15 @@ def _distances_only(distance_fn: DistanceFn, distance_only_fn, q: np.ndarray, P:
     return d
 
 
-def _support_error(key: int, distance_fn: DistanceFn, distance_only_fn, eps: np.ndarray,
-                   this: gtsam.CustomFactor, values: gtsam.Values, H) -> np.ndarray:
+def _support_error(
+    key: int,
+    distance_fn: DistanceFn,
+    distance_only_fn,
+    eps: np.ndarray,
+    this: gtsam.CustomFactor,
+    values: gtsam.Values,
+    H,
+) -> np.ndarray:
     x = values.atVector(key)
     n = x.size // 2
     if H is None:
@@ -122,8 +132,14 @@ def _support_error(key: int, distance_fn: DistanceFn, distance_only_fn, eps: np.
     return e
 
 
-def collision_factor(key: int, distance_fn: DistanceFn, epsilon, sigma, n_pairs: Optional[int] = None,
-                     distance_only_fn: Optional[Callable[[np.ndarray], np.ndarray]] = None) -> gtsam.CustomFactor:
+def collision_factor(
+    key: int,
+    distance_fn: DistanceFn,
+    epsilon,
+    sigma,
+    n_pairs: Optional[int] = None,
+    distance_only_fn: Optional[Callable[[np.ndarray], np.ndarray]] = None,
+) -> gtsam.CustomFactor:
     r"""Collision hinge at one support state (METHOD.md section 5).
 
     Residual ``e_p = max(0, eps_p - d_p(q_i))``, shape (P,), m, noise with standard
@@ -158,9 +174,17 @@ def collision_factor(key: int, distance_fn: DistanceFn, epsilon, sigma, n_pairs:
     return gtsam.CustomFactor(noise, [key], partial(_support_error, key, distance_fn, distance_only_fn, eps))
 
 
-def _interpolated_error(key_i: int, key_j: int, interpolator: GPInterpolator, distance_fn: DistanceFn,
-                        distance_only_fn, eps: np.ndarray,
-                        this: gtsam.CustomFactor, values: gtsam.Values, H) -> np.ndarray:
+def _interpolated_error(
+    key_i: int,
+    key_j: int,
+    interpolator: GPInterpolator,
+    distance_fn: DistanceFn,
+    distance_only_fn,
+    eps: np.ndarray,
+    this: gtsam.CustomFactor,
+    values: gtsam.Values,
+    H,
+) -> np.ndarray:
     Q = interpolator.interpolate_positions(values.atVector(key_i), values.atVector(key_j))
     m, n = Q.shape
     P = eps.size
@@ -181,10 +205,16 @@ def _interpolated_error(key_i: int, key_j: int, interpolator: GPInterpolator, di
     return E.reshape(-1)
 
 
-def interpolated_collision_factor(key_i: int, key_j: int, interpolator: GPInterpolator,
-                                  distance_fn: DistanceFn, epsilon, sigma, n_pairs: Optional[int] = None,
-                                  distance_only_fn: Optional[Callable[[np.ndarray], np.ndarray]] = None
-                                  ) -> gtsam.CustomFactor:
+def interpolated_collision_factor(
+    key_i: int,
+    key_j: int,
+    interpolator: GPInterpolator,
+    distance_fn: DistanceFn,
+    epsilon,
+    sigma,
+    n_pairs: Optional[int] = None,
+    distance_only_fn: Optional[Callable[[np.ndarray], np.ndarray]] = None,
+) -> gtsam.CustomFactor:
     r"""Collision hinge at the GP-interpolated states of one interval (METHOD.md sections 4, 5).
 
     Residual: ``e[k P + p] = max(0, eps_p - d_p(q(tau_k)))`` for every ``tau_k`` of
@@ -215,6 +245,8 @@ def interpolated_collision_factor(key_i: int, key_j: int, interpolator: GPInterp
     P = _pair_count(distance_fn, epsilon, sigma, n_pairs)
     eps = _epsilons(epsilon, P)
     sigmas = np.tile(check_sigmas("sigma", sigma, P), interpolator.n_interp)
-    return gtsam.CustomFactor(noise_model(sigmas), [key_i, key_j],
-                              partial(_interpolated_error, key_i, key_j, interpolator, distance_fn,
-                                      distance_only_fn, eps))
+    return gtsam.CustomFactor(
+        noise_model(sigmas),
+        [key_i, key_j],
+        partial(_interpolated_error, key_i, key_j, interpolator, distance_fn, distance_only_fn, eps),
+    )

@@ -42,8 +42,9 @@ def _check_rotation(field: str, R) -> np.ndarray:
     return U @ Vt
 
 
-def _position_error(key: int, robot: RobotModel, data, p_goal: np.ndarray,
-                    this: gtsam.CustomFactor, values: gtsam.Values, H) -> np.ndarray:
+def _position_error(
+    key: int, robot: RobotModel, data, p_goal: np.ndarray, this: gtsam.CustomFactor, values: gtsam.Values, H
+) -> np.ndarray:
     x = values.atVector(key)
     n = robot.n_dof
     q = x[:n]
@@ -84,12 +85,21 @@ def goal_position_factor(key: int, robot: RobotModel, data, goal_position, sigma
     robot = _check_robot(robot)
     p_goal = check_vector("goal_position", goal_position, 3)
     sigma = check_positive("sigma", sigma)
-    return gtsam.CustomFactor(gtsam.noiseModel.Isotropic.Sigma(3, sigma), [key],
-                              partial(_position_error, key, robot, data, p_goal))
+    return gtsam.CustomFactor(
+        gtsam.noiseModel.Isotropic.Sigma(3, sigma), [key], partial(_position_error, key, robot, data, p_goal)
+    )
 
 
-def _pose_error(key: int, robot: RobotModel, data, p_goal: np.ndarray, R_goal_T: np.ndarray,
-                this: gtsam.CustomFactor, values: gtsam.Values, H) -> np.ndarray:
+def _pose_error(
+    key: int,
+    robot: RobotModel,
+    data,
+    p_goal: np.ndarray,
+    R_goal_T: np.ndarray,
+    this: gtsam.CustomFactor,
+    values: gtsam.Values,
+    H,
+) -> np.ndarray:
     x = values.atVector(key)
     n = robot.n_dof
     q = x[:n]
@@ -113,8 +123,9 @@ def _pose_error(key: int, robot: RobotModel, data, p_goal: np.ndarray, R_goal_T:
     return e
 
 
-def goal_pose_factor(key: int, robot: RobotModel, data, goal_position, goal_rotation,
-                     sigma_position: float, sigma_rotation: float) -> gtsam.CustomFactor:
+def goal_pose_factor(
+    key: int, robot: RobotModel, data, goal_position, goal_rotation, sigma_position: float, sigma_rotation: float
+) -> gtsam.CustomFactor:
     r"""Tool position and orientation at the final support equal a goal pose.
 
     Residual, shape (6,)::
@@ -157,5 +168,6 @@ def goal_pose_factor(key: int, robot: RobotModel, data, goal_position, goal_rota
     sp = check_positive("sigma_position", sigma_position)
     sr = check_positive("sigma_rotation", sigma_rotation)
     noise = noise_model(np.array([sp, sp, sp, sr, sr, sr]))
-    return gtsam.CustomFactor(noise, [key],
-                              partial(_pose_error, key, robot, data, p_goal, np.ascontiguousarray(R_goal.T)))
+    return gtsam.CustomFactor(
+        noise, [key], partial(_pose_error, key, robot, data, p_goal, np.ascontiguousarray(R_goal.T))
+    )

@@ -67,8 +67,9 @@ def _hinge(x: np.ndarray, lo: np.ndarray, hi: np.ndarray):
     return np.abs(excess), np.sign(excess)
 
 
-def _support_error(key: int, lo: np.ndarray, hi: np.ndarray,
-                   this: gtsam.CustomFactor, values: gtsam.Values, H) -> np.ndarray:
+def _support_error(
+    key: int, lo: np.ndarray, hi: np.ndarray, this: gtsam.CustomFactor, values: gtsam.Values, H
+) -> np.ndarray:
     e, g = _hinge(values.atVector(key), lo, hi)
     if H is not None:
         H[0] = np.diag(g)
@@ -104,8 +105,16 @@ def limit_factor(key: int, lower, upper, vmax, sigma) -> gtsam.CustomFactor:
     return gtsam.CustomFactor(noise, [key], partial(_support_error, key, lo, hi))
 
 
-def _interpolated_error(key_i: int, key_j: int, interpolator: GPInterpolator, lo: np.ndarray, hi: np.ndarray,
-                        this: gtsam.CustomFactor, values: gtsam.Values, H) -> np.ndarray:
+def _interpolated_error(
+    key_i: int,
+    key_j: int,
+    interpolator: GPInterpolator,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    this: gtsam.CustomFactor,
+    values: gtsam.Values,
+    H,
+) -> np.ndarray:
     X = interpolator.interpolate(values.atVector(key_i), values.atVector(key_j))
     E, G = _hinge(X, lo, hi)
     if H is not None:
@@ -116,8 +125,9 @@ def _interpolated_error(key_i: int, key_j: int, interpolator: GPInterpolator, lo
     return E.reshape(-1)
 
 
-def interpolated_limit_factor(key_i: int, key_j: int, interpolator: GPInterpolator,
-                              lower, upper, vmax, sigma) -> gtsam.CustomFactor:
+def interpolated_limit_factor(
+    key_i: int, key_j: int, interpolator: GPInterpolator, lower, upper, vmax, sigma
+) -> gtsam.CustomFactor:
     r"""Position and velocity limits at the GP-interpolated states of one interval.
 
     Residual: the hinge of :func:`limit_factor` at every ``x(tau_k) = Lambda_k x_i +
@@ -146,5 +156,6 @@ def interpolated_limit_factor(key_i: int, key_j: int, interpolator: GPInterpolat
     if lo.size != 2 * interpolator.n:
         raise InvalidInputError("lower", lower, f"expected {interpolator.n} values (the interpolator's n)")
     sigmas = np.tile(check_sigmas("sigma", sigma, lo.size), interpolator.n_interp)
-    return gtsam.CustomFactor(noise_model(sigmas), [key_i, key_j],
-                              partial(_interpolated_error, key_i, key_j, interpolator, lo, hi))
+    return gtsam.CustomFactor(
+        noise_model(sigmas), [key_i, key_j], partial(_interpolated_error, key_i, key_j, interpolator, lo, hi)
+    )

@@ -44,8 +44,9 @@ BatchCostFn = Callable[[np.ndarray], Tuple[np.ndarray, np.ndarray]]
 BatchCostOnlyFn = Callable[[np.ndarray], np.ndarray]
 
 
-def _support_error(key: int, cost_fn: CostFn, cost_only_fn: Optional[CostOnlyFn],
-                   this: gtsam.CustomFactor, values: gtsam.Values, H) -> np.ndarray:
+def _support_error(
+    key: int, cost_fn: CostFn, cost_only_fn: Optional[CostOnlyFn], this: gtsam.CustomFactor, values: gtsam.Values, H
+) -> np.ndarray:
     x = values.atVector(key)
     n = x.size // 2
     q = x[:n]
@@ -78,9 +79,9 @@ def singularity_noise(dim: int, sigma: float, huber_k: Optional[float] = None):
     return gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber.Create(k), base)
 
 
-def singularity_factor(key: int, cost_fn: CostFn, sigma: float,
-                       cost_only_fn: Optional[CostOnlyFn] = None,
-                       huber_k: Optional[float] = None) -> gtsam.CustomFactor:
+def singularity_factor(
+    key: int, cost_fn: CostFn, sigma: float, cost_only_fn: Optional[CostOnlyFn] = None, huber_k: Optional[float] = None
+) -> gtsam.CustomFactor:
     r"""Singularity cost at one support state (METHOD.md section 2).
 
     Residual ``e = h(q_i)``, shape (1,), noise ``Isotropic.Sigma(1, sigma)``.
@@ -110,14 +111,23 @@ def singularity_factor(key: int, cost_fn: CostFn, sigma: float,
     check_callable("cost_fn", cost_fn)
     check_callable("cost_only_fn", cost_only_fn, optional=True)
     sigma = check_positive("sigma", sigma)
-    return gtsam.CustomFactor(singularity_noise(1, sigma, huber_k), [key],
-                              partial(_support_error, key, cost_fn, cost_only_fn))
+    return gtsam.CustomFactor(
+        singularity_noise(1, sigma, huber_k), [key], partial(_support_error, key, cost_fn, cost_only_fn)
+    )
 
 
-def _interpolated_error(key_i: int, key_j: int, interpolator: GPInterpolator, cost_fn: Optional[CostFn],
-                        cost_only_fn: Optional[CostOnlyFn], batch_cost_fn: Optional[BatchCostFn],
-                        batch_cost_only_fn: Optional[BatchCostOnlyFn],
-                        this: gtsam.CustomFactor, values: gtsam.Values, H) -> np.ndarray:
+def _interpolated_error(
+    key_i: int,
+    key_j: int,
+    interpolator: GPInterpolator,
+    cost_fn: Optional[CostFn],
+    cost_only_fn: Optional[CostOnlyFn],
+    batch_cost_fn: Optional[BatchCostFn],
+    batch_cost_only_fn: Optional[BatchCostOnlyFn],
+    this: gtsam.CustomFactor,
+    values: gtsam.Values,
+    H,
+) -> np.ndarray:
     x_i = values.atVector(key_i)
     x_j = values.atVector(key_j)
     Q = interpolator.interpolate_positions(x_i, x_j)
@@ -149,12 +159,17 @@ def _interpolated_error(key_i: int, key_j: int, interpolator: GPInterpolator, co
     return e
 
 
-def interpolated_singularity_factor(key_i: int, key_j: int, interpolator: GPInterpolator,
-                                    cost_fn: Optional[CostFn], sigma: float,
-                                    cost_only_fn: Optional[CostOnlyFn] = None,
-                                    huber_k: Optional[float] = None,
-                                    batch_cost_fn: Optional[BatchCostFn] = None,
-                                    batch_cost_only_fn: Optional[BatchCostOnlyFn] = None) -> gtsam.CustomFactor:
+def interpolated_singularity_factor(
+    key_i: int,
+    key_j: int,
+    interpolator: GPInterpolator,
+    cost_fn: Optional[CostFn],
+    sigma: float,
+    cost_only_fn: Optional[CostOnlyFn] = None,
+    huber_k: Optional[float] = None,
+    batch_cost_fn: Optional[BatchCostFn] = None,
+    batch_cost_only_fn: Optional[BatchCostOnlyFn] = None,
+) -> gtsam.CustomFactor:
     r"""Singularity cost at the GP-interpolated states of one interval (METHOD.md sections 2, 4).
 
     Residual ``e_k = h(q(tau_k))`` for every ``tau_k`` of ``interpolator``, shape
@@ -194,6 +209,10 @@ def interpolated_singularity_factor(key_i: int, key_j: int, interpolator: GPInte
     check_callable("cost_only_fn", cost_only_fn, optional=True)
     sigma = check_positive("sigma", sigma)
     noise = singularity_noise(interpolator.n_interp, sigma, huber_k)
-    return gtsam.CustomFactor(noise, [key_i, key_j],
-                              partial(_interpolated_error, key_i, key_j, interpolator, cost_fn, cost_only_fn,
-                                      batch_cost_fn, batch_cost_only_fn))
+    return gtsam.CustomFactor(
+        noise,
+        [key_i, key_j],
+        partial(
+            _interpolated_error, key_i, key_j, interpolator, cost_fn, cost_only_fn, batch_cost_fn, batch_cost_only_fn
+        ),
+    )

@@ -96,8 +96,25 @@ METADATA_VERSION = 9
 #: rmw's "infinite" duration as rosbag2 writes it.
 _INFINITE = {"sec": 9223372036, "nsec": 854775807}
 _DELIMITER = "=" * 80 + "\n"
-_PRIMITIVES = frozenset({"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16",
-                         "int32", "uint32", "int64", "uint64", "string", "wstring"})
+_PRIMITIVES = frozenset(
+    {
+        "bool",
+        "byte",
+        "char",
+        "float32",
+        "float64",
+        "int8",
+        "uint8",
+        "int16",
+        "uint16",
+        "int32",
+        "uint32",
+        "int64",
+        "uint64",
+        "string",
+        "wstring",
+    }
+)
 _TYPE_RE = re.compile(r"^([A-Za-z][A-Za-z0-9_]*)/(?:(msg|srv|action)/)?([A-Za-z][A-Za-z0-9_]*)$")
 _FIELD_TYPE_RE = re.compile(r"\s*([A-Za-z0-9_/]+)(?:\[[^\]]*\])?\s")
 _IDL_INCLUDE_RE = re.compile(r'^#include\s+["<]([A-Za-z0-9_/]+)\.idl[">]', re.MULTILINE)
@@ -144,6 +161,7 @@ def _share_dir(pkg: str) -> Optional[Path]:
     without ``AMENT_PREFIX_PATH`` set.
     """
     from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
     try:
         return Path(get_package_share_directory(pkg))
     except (PackageNotFoundError, OSError, ValueError, LookupError):
@@ -179,7 +197,7 @@ def _msg_dependencies(text: str, package: str) -> List[str]:
     return sorted(deps)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def message_definition(type_name: str) -> Tuple[str, str]:
     """Full definition text of a message type, as rosbag2 stores it in an MCAP schema.
 
@@ -207,8 +225,9 @@ def message_definition(type_name: str) -> Tuple[str, str]:
 
         def expand(text: str, package: str, depth: int) -> str:
             if depth > 50:
-                raise BagLogError(type_name, "message definitions nest deeper than 50 levels",
-                                  code="unknown_message_type")
+                raise BagLogError(
+                    type_name, "message definitions nest deeper than 50 levels", code="unknown_message_type"
+                )
             out = text
             for dep in _msg_dependencies(text, package):
                 if dep in seen:
@@ -216,16 +235,16 @@ def message_definition(type_name: str) -> Tuple[str, str]:
                 seen.add(dep)
                 dep_text = _read_interface_file(dep, "msg")
                 if dep_text is None:
-                    raise BagLogError(type_name, f"definition of dependency {dep} is not installed",
-                                      code="unknown_message_type")
+                    raise BagLogError(
+                        type_name, f"definition of dependency {dep} is not installed", code="unknown_message_type"
+                    )
                 out += "\n" + _DELIMITER + f"MSG: {dep}\n" + expand(dep_text, dep.split("/")[0], depth + 1)
             return out
 
         return "ros2msg", expand(root, _split_type(type_name)[0], 0)
     idl = _read_interface_file(type_name, "idl")
     if idl is None:
-        raise BagLogError(type_name, "no .msg or .idl definition installed (ament index)",
-                          code="unknown_message_type")
+        raise BagLogError(type_name, "no .msg or .idl definition installed (ament index)", code="unknown_message_type")
     seen = set()
 
     def expand_idl(label: str, text: str) -> str:
@@ -242,7 +261,7 @@ def message_definition(type_name: str) -> Tuple[str, str]:
     return "ros2idl", expand_idl(type_name, idl)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def type_description_hash(type_name: str) -> str:
     """The ``RIHS01_...`` type hash of ``pkg/msg/Type`` from its installed ``.json``, or ``""``."""
     pkg, ns, name = _split_type(type_name)
@@ -263,13 +282,17 @@ def type_description_hash(type_name: str) -> str:
 def _message_type_name(msg) -> str:
     cls = type(msg)
     parts = cls.__module__.split(".")
-    if (len(parts) < 2 or parts[1] not in ("msg", "srv", "action")
-            or not hasattr(cls, "get_fields_and_field_types") or not hasattr(type(cls), "_TYPE_SUPPORT")):
+    if (
+        len(parts) < 2
+        or parts[1] not in ("msg", "srv", "action")
+        or not hasattr(cls, "get_fields_and_field_types")
+        or not hasattr(type(cls), "_TYPE_SUPPORT")
+    ):
         raise InvalidInputError("msg", cls.__name__, "not a ROS 2 message (rosidl generated class)")
     return f"{parts[0]}/{parts[1]}/{cls.__name__}"
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _message_class(type_name: str):
     """The rclpy message class of ``pkg/msg/Type``.
 
@@ -291,13 +314,27 @@ def _message_class(type_name: str):
         module = importlib.import_module(f"{pkg}.{ns}")
         return getattr(module, name)
     except (ImportError, AttributeError):
-        raise BagLogError(type_name, "message type is not installed (cannot import its Python module)",
-                          code="unknown_message_type") from None
+        raise BagLogError(
+            type_name, "message type is not installed (cannot import its Python module)", code="unknown_message_type"
+        ) from None
 
 
 # ---------------------------------------------------------------------- CDR
-_BASIC_SIZES = {"boolean": 1, "octet": 1, "char": 1, "int8": 1, "uint8": 1, "int16": 2, "uint16": 2,
-                "int32": 4, "uint32": 4, "float": 4, "int64": 8, "uint64": 8, "double": 8}
+_BASIC_SIZES = {
+    "boolean": 1,
+    "octet": 1,
+    "char": 1,
+    "int8": 1,
+    "uint8": 1,
+    "int16": 2,
+    "uint16": 2,
+    "int32": 4,
+    "uint32": 4,
+    "float": 4,
+    "int64": 8,
+    "uint64": 8,
+    "double": 8,
+}
 
 
 class _CdrLayoutUnknown(Exception):
@@ -382,7 +419,7 @@ def serialize_cdr(msg) -> bytes:
         return data
     out = bytearray(data[:length])
     for start, end in pads:
-        out[4 + start:4 + end] = bytes(end - start)
+        out[4 + start : 4 + end] = bytes(end - start)
     return bytes(out)
 
 
@@ -427,8 +464,7 @@ def qos_profiles_yaml(profiles: Sequence[QoSProfile]) -> str:
     str
         A YAML block sequence of mappings, no trailing newline.
     """
-    return yaml.safe_dump([_qos_dict(q) for q in profiles], default_flow_style=False,
-                          sort_keys=False).rstrip("\n")
+    return yaml.safe_dump([_qos_dict(q) for q in profiles], default_flow_style=False, sort_keys=False).rstrip("\n")
 
 
 # ---------------------------------------------------------------------- writer
@@ -506,8 +542,13 @@ class BagLogger:
     context manager, or call :meth:`close` (idempotent) to finalize the file.
     """
 
-    def __init__(self, directory, name_prefix: str = "run", chunk_size: int = DEFAULT_CHUNK_SIZE,
-                 flush_interval: Optional[float] = 1.0):
+    def __init__(
+        self,
+        directory,
+        name_prefix: str = "run",
+        chunk_size: int = DEFAULT_CHUNK_SIZE,
+        flush_interval: Optional[float] = 1.0,
+    ):
         if not isinstance(name_prefix, str) or not name_prefix or "/" in name_prefix or "\\" in name_prefix:
             raise InvalidInputError("name_prefix", name_prefix, "must be a non-empty name without path separators")
         if int(chunk_size) <= 0:
@@ -588,8 +629,11 @@ class BagLogger:
                 raise BagLogError(self.file_path, "the run log is closed", code="log_closed")
             channel_id = self._channel(topic, type_name, qos)
             seq = self._sequence[channel_id] = self._sequence[channel_id] + 1
-            self._guard(lambda: self._writer.add_message(channel_id=channel_id, log_time=stamp, data=data,
-                                                         publish_time=stamp, sequence=seq))
+            self._guard(
+                lambda: self._writer.add_message(
+                    channel_id=channel_id, log_time=stamp, data=data, publish_time=stamp, sequence=seq
+                )
+            )
             self.message_count += 1
             self._topics[(topic, type_name)]["message_count"] += 1
             self._first_ns = stamp if self._first_ns is None else min(self._first_ns, stamp)
@@ -619,8 +663,9 @@ class BagLogger:
             self._closed = True
             try:
                 info = self._bag_metadata()
-                self._writer.add_metadata("rosbag2", {
-                    "serialized_metadata": yaml.safe_dump(info, default_flow_style=False, sort_keys=False)})
+                self._writer.add_metadata(
+                    "rosbag2", {"serialized_metadata": yaml.safe_dump(info, default_flow_style=False, sort_keys=False)}
+                )
                 self._writer.finish()
             except OSError as exc:
                 raise BagLogError(self.file_path, f"cannot finalize the run log: {exc.strerror or exc}") from None
@@ -629,8 +674,10 @@ class BagLogger:
             meta = self.path / "metadata.yaml"
             tmp = self.path / "metadata.yaml.tmp"
             try:
-                tmp.write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}, default_flow_style=False,
-                                              sort_keys=False), encoding="utf-8")
+                tmp.write_text(
+                    yaml.safe_dump({"rosbag2_bagfile_information": info}, default_flow_style=False, sort_keys=False),
+                    encoding="utf-8",
+                )
                 tmp.replace(meta)
             except OSError as exc:
                 raise BagLogError(meta, f"cannot write metadata.yaml: {exc.strerror or exc}") from None
@@ -640,7 +687,7 @@ class BagLogger:
         """True after :meth:`close`."""
         return self._closed
 
-    def __enter__(self) -> "BagLogger":
+    def __enter__(self) -> BagLogger:
         return self
 
     def __exit__(self, *exc) -> None:
@@ -664,13 +711,19 @@ class BagLogger:
         if type_name not in self._schemas:
             encoding, text = message_definition(type_name)
             self._schemas[type_name] = self._guard(
-                lambda: self._writer.register_schema(name=type_name, encoding=encoding, data=text.encode("utf-8")))
+                lambda: self._writer.register_schema(name=type_name, encoding=encoding, data=text.encode("utf-8"))
+            )
         profile = qos if qos is not None else QoSProfile(depth=10)
         type_hash = type_description_hash(type_name)
         qos_yaml = qos_profiles_yaml([profile])
-        channel_id = self._guard(lambda: self._writer.register_channel(
-            topic=topic, message_encoding="cdr", schema_id=self._schemas[type_name],
-            metadata={"offered_qos_profiles": qos_yaml, "topic_type_hash": type_hash}))
+        channel_id = self._guard(
+            lambda: self._writer.register_channel(
+                topic=topic,
+                message_encoding="cdr",
+                schema_id=self._schemas[type_name],
+                metadata={"offered_qos_profiles": qos_yaml, "topic_type_hash": type_hash},
+            )
+        )
         self._channels[key] = channel_id
         self._sequence[channel_id] = 0
         self._topics[key] = {"qos": [_qos_dict(profile)], "hash": type_hash, "message_count": 0}
@@ -681,16 +734,18 @@ class BagLogger:
         duration = (self._last_ns - self._first_ns) if self._first_ns is not None else 0
         topics = []
         for (topic, type_name), info in self._topics.items():
-            topics.append({
-                "topic_metadata": {
-                    "name": topic,
-                    "type": type_name,
-                    "serialization_format": "cdr",
-                    "offered_qos_profiles": info["qos"],
-                    "type_description_hash": info["hash"],
-                },
-                "message_count": info["message_count"],
-            })
+            topics.append(
+                {
+                    "topic_metadata": {
+                        "name": topic,
+                        "type": type_name,
+                        "serialization_format": "cdr",
+                        "offered_qos_profiles": info["qos"],
+                        "type_description_hash": info["hash"],
+                    },
+                    "message_count": info["message_count"],
+                }
+            )
         return {
             "version": METADATA_VERSION,
             "storage_identifier": "mcap",
@@ -701,12 +756,14 @@ class BagLogger:
             "compression_format": "",
             "compression_mode": "",
             "relative_file_paths": [self.file_path.name],
-            "files": [{
-                "path": self.file_path.name,
-                "starting_time": {"nanoseconds_since_epoch": start},
-                "duration": {"nanoseconds": duration},
-                "message_count": self.message_count,
-            }],
+            "files": [
+                {
+                    "path": self.file_path.name,
+                    "starting_time": {"nanoseconds_since_epoch": start},
+                    "duration": {"nanoseconds": duration},
+                    "message_count": self.message_count,
+                }
+            ],
             "custom_data": None,
             "ros_distro": os.environ.get("ROS_DISTRO", "jazzy") or "jazzy",
         }
@@ -756,10 +813,12 @@ def _scan_records(fh, path: Path, recover: bool) -> Iterator[Tuple[Optional[Sche
                 yield schemas.get(channel.schema_id), channel, record
     except (McapError, struct.error, ValueError, EOFError) as exc:
         if not recover:
-            raise BagLogError(path, f"truncated or corrupt MCAP file ({type(exc).__name__}: {exc})",
-                              code="bag_unreadable") from None
-        _LOG.warning("%s: stopped at a truncated or corrupt record (%s); messages before it were read",
-                     path, type(exc).__name__)
+            raise BagLogError(
+                path, f"truncated or corrupt MCAP file ({type(exc).__name__}: {exc})", code="bag_unreadable"
+            ) from None
+        _LOG.warning(
+            "%s: stopped at a truncated or corrupt record (%s); messages before it were read", path, type(exc).__name__
+        )
 
 
 def _iter_file(path: Path, topics: Optional[set], recover: bool, log_time_order: bool):
@@ -775,8 +834,9 @@ def _iter_file(path: Path, topics: Optional[set], recover: bool, log_time_order:
                 yield from reader.iter_messages(topics=topics, log_time_order=log_time_order)
                 return
             except (McapError, struct.error, ValueError, EOFError) as exc:
-                raise BagLogError(path, f"corrupt MCAP file ({type(exc).__name__}: {exc})",
-                                  code="bag_unreadable") from None
+                raise BagLogError(
+                    path, f"corrupt MCAP file ({type(exc).__name__}: {exc})", code="bag_unreadable"
+                ) from None
         fh.seek(0)
         records = (r for r in _scan_records(fh, path, recover) if topics is None or r[1].topic in topics)
         if log_time_order:
@@ -785,8 +845,9 @@ def _iter_file(path: Path, topics: Optional[set], recover: bool, log_time_order:
             yield from records
 
 
-def read_bag(path, topics: Optional[Iterable[str]] = None, recover: bool = True,
-             log_time_order: bool = True) -> Iterator[Tuple[str, object, int]]:
+def read_bag(
+    path, topics: Optional[Iterable[str]] = None, recover: bool = True, log_time_order: bool = True
+) -> Iterator[Tuple[str, object, int]]:
     """Messages of a bag folder or ``.mcap`` file, deserialized.
 
     Parameters
@@ -823,11 +884,15 @@ def read_bag(path, topics: Optional[Iterable[str]] = None, recover: bool = True,
         try:
             for schema, channel, message in _iter_file(file_path, wanted, recover, log_time_order):
                 if schema is None or not schema.name:
-                    raise BagLogError(file_path, f"channel {channel.topic!r} has no schema",
-                                      code="unknown_message_type")
+                    raise BagLogError(
+                        file_path, f"channel {channel.topic!r} has no schema", code="unknown_message_type"
+                    )
                 if channel.message_encoding != "cdr":
-                    raise BagLogError(file_path, f"channel {channel.topic!r} is encoded as "
-                                      f"{channel.message_encoding!r}, not cdr", code="bag_unreadable")
+                    raise BagLogError(
+                        file_path,
+                        f"channel {channel.topic!r} is encoded as {channel.message_encoding!r}, not cdr",
+                        code="bag_unreadable",
+                    )
                 cls = _message_class(schema.name)
                 yield channel.topic, deserialize_message(message.data, cls), int(message.log_time)
         except OSError as exc:

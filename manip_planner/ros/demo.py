@@ -53,7 +53,7 @@ def find_package_prefix(package: str = PACKAGE, executable: str = "planner_node"
     candidates: List[Path] = []
     try:
         candidates.append(Path(get_package_prefix(package)))
-    except (PackageNotFoundError, ValueError, EnvironmentError):  # not indexed, or no AMENT_PREFIX_PATH
+    except (OSError, PackageNotFoundError, ValueError):  # not indexed, or no AMENT_PREFIX_PATH
         pass
     repo = Path(__file__).resolve().parents[2]
     candidates += [repo / "install" / package, Path.cwd() / "install" / package]
@@ -64,7 +64,8 @@ def find_package_prefix(package: str = PACKAGE, executable: str = "planner_node"
             return prefix
     raise FileNotFoundError(
         f"package {package!r} with executable {executable!r} is not installed (looked in the ament index "
-        f"and in {[str(c) for c in candidates[-2:]]}); build it first: bash scripts/setup_env.sh")
+        f"and in {[str(c) for c in candidates[-2:]]}); build it first: bash scripts/setup_env.sh"
+    )
 
 
 def child_environment(prefix: Path, domain_id: int) -> Dict[str, str]:
@@ -83,8 +84,7 @@ def child_environment(prefix: Path, domain_id: int) -> Dict[str, str]:
     env["AMENT_PREFIX_PATH"] = os.pathsep.join(paths)
     site = prefix / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
     if site.is_dir():
-        env["PYTHONPATH"] = os.pathsep.join([str(site)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep)
-                                                           if p])
+        env["PYTHONPATH"] = os.pathsep.join([str(site)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
     env["PATH"] = os.pathsep.join([str(Path(sys.prefix) / "bin"), env.get("PATH", "")])
     env["ROS_DOMAIN_ID"] = str(domain_id)
     env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
@@ -94,13 +94,15 @@ def child_environment(prefix: Path, domain_id: int) -> Dict[str, str]:
     return env
 
 
-def start_executable(prefix: Path, executable: str, ros_args: Sequence[str], env: Dict[str, str],
-                     log_path: Path) -> subprocess.Popen:
+def start_executable(
+    prefix: Path, executable: str, ros_args: Sequence[str], env: Dict[str, str], log_path: Path
+) -> subprocess.Popen:
     """Start ``<prefix>/lib/manip_planner/<executable> --ros-args ...`` with output to ``log_path``."""
     cmd = [str(prefix / "lib" / PACKAGE / executable)] + (["--ros-args"] + list(ros_args) if ros_args else [])
     out = open(log_path, "w", encoding="utf-8")
-    return subprocess.Popen(cmd, env=env, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                            start_new_session=True)
+    return subprocess.Popen(
+        cmd, env=env, stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True
+    )
 
 
 def _stop(proc: subprocess.Popen, timeout: float = 10.0) -> int:
@@ -124,10 +126,21 @@ def _parser() -> argparse.ArgumentParser:
 
     p = argparse.ArgumentParser(prog="demo", description=__doc__.split("\n\n")[0])
     p.add_argument("--output", default="output", help="output directory (default ./output)")
-    p.add_argument("--goal", nargs=3, type=float, default=list(UNCONSTRAINED.goal_position),
-                   metavar=("X", "Y", "Z"), help="goal of the tool in base_link, m")
-    p.add_argument("--start", nargs="+", type=float, default=list(UNCONSTRAINED.start_q),
-                   help="start configuration, rad (default: the nearly singular UR10 start)")
+    p.add_argument(
+        "--goal",
+        nargs=3,
+        type=float,
+        default=list(UNCONSTRAINED.goal_position),
+        metavar=("X", "Y", "Z"),
+        help="goal of the tool in base_link, m",
+    )
+    p.add_argument(
+        "--start",
+        nargs="+",
+        type=float,
+        default=list(UNCONSTRAINED.start_q),
+        help="start configuration, rad (default: the nearly singular UR10 start)",
+    )
     p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: random in 1..100)")
     p.add_argument("--timeout", type=float, default=60.0, help="overall time limit, s")
     return p
@@ -147,13 +160,19 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     env = child_environment(prefix, domain)
     params = prefix / "share" / PACKAGE / "config"
     print(f"demo: ROS_DOMAIN_ID={domain}, executables from {prefix / 'lib' / PACKAGE}")
-    sim_args = (["--params-file", str(params / "sim_arm.yaml")] if (params / "sim_arm.yaml").is_file() else []) \
-        + ["-p", f"initial_positions:={_float_list(args.start)}"]
-    planner_args = (["--params-file", str(params / "planner.yaml")] if (params / "planner.yaml").is_file()
-                    else []) + ["-p", f"log_directory:={out / 'logs'}"]
+    sim_args = (["--params-file", str(params / "sim_arm.yaml")] if (params / "sim_arm.yaml").is_file() else []) + [
+        "-p",
+        f"initial_positions:={_float_list(args.start)}",
+    ]
+    planner_args = (["--params-file", str(params / "planner.yaml")] if (params / "planner.yaml").is_file() else []) + [
+        "-p",
+        f"log_directory:={out / 'logs'}",
+    ]
     before = set((out / "logs").glob("planner_node_*"))
-    procs = [start_executable(prefix, "sim_arm", sim_args, env, out / "sim_arm.log"),
-             start_executable(prefix, "planner_node", planner_args, env, out / "planner_node.log")]
+    procs = [
+        start_executable(prefix, "sim_arm", sim_args, env, out / "sim_arm.log"),
+        start_executable(prefix, "planner_node", planner_args, env, out / "planner_node.log"),
+    ]
     code = 1
     try:
         code = _drive(args, domain, out)
@@ -168,8 +187,11 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         return 1
     from manip_planner.ros.run_plot import plot_run
 
-    png = plot_run(str(bags[-1]), str(out / "demo_run.png"),
-                   title="UR10 from a nearly singular start: singularity-aware vs plain GPMP2")
+    png = plot_run(
+        str(bags[-1]),
+        str(out / "demo_run.png"),
+        title="UR10 from a nearly singular start: singularity-aware vs plain GPMP2",
+    )
     print(f"run log (MCAP): {bags[-1]}")
     print(f"plot:           {png}")
     return code
@@ -199,12 +221,13 @@ def _drive(args, domain: int, out: Path) -> int:
     executor = rclpy.executors.SingleThreadedExecutor(context=context)
     executor.add_node(node)
     state: Dict[str, object] = {"js": None, "diag": [], "traj": None}
-    node.create_subscription(JointState, "/joint_states", lambda m: state.__setitem__("js", m),
-                             qos_profile_sensor_data)
-    node.create_subscription(DiagnosticArray, "/diagnostics",
-                             lambda m: state["diag"].extend(diagnostics_to_dicts(m)), 10)
-    node.create_subscription(JointTrajectory, "/joint_trajectory_controller/joint_trajectory",
-                             lambda m: state.__setitem__("traj", m), 10)
+    node.create_subscription(JointState, "/joint_states", lambda m: state.__setitem__("js", m), qos_profile_sensor_data)
+    node.create_subscription(
+        DiagnosticArray, "/diagnostics", lambda m: state["diag"].extend(diagnostics_to_dicts(m)), 10
+    )
+    node.create_subscription(
+        JointTrajectory, "/joint_trajectory_controller/joint_trajectory", lambda m: state.__setitem__("traj", m), 10
+    )
     goal_pub = node.create_publisher(PointStamped, "/goal_point", 10)
     client = node.create_client(PlanTrajectory, "/planner_node/plan")
     deadline = time.monotonic() + args.timeout
@@ -218,8 +241,10 @@ def _drive(args, domain: int, out: Path) -> int:
         return False
 
     try:
-        if not spin_until(lambda: client.service_is_ready() and state["js"] is not None
-                          and goal_pub.get_subscription_count() > 0, "sim_arm and planner_node"):
+        if not spin_until(
+            lambda: client.service_is_ready() and state["js"] is not None and goal_pub.get_subscription_count() > 0,
+            "sim_arm and planner_node",
+        ):
             return 1
         # until planner_node itself receives sim_arm's joint states (an unreachable goal is
         # refused right after the joint state is read, without planning)
@@ -255,8 +280,10 @@ def _drive(args, domain: int, out: Path) -> int:
             return 1
         q, _ = joint_state_to_arrays(state["js"], robot.joint_names)
         tool_error = float(np.linalg.norm(robot.tool_position(robot.create_data(), q) - goal))
-        print(f"demo: the arm arrived {time.monotonic() - t_sent:.1f} s after the plan; tool "
-              f"{1000 * tool_error:.2f} mm from the goal")
+        print(
+            f"demo: the arm arrived {time.monotonic() - t_sent:.1f} s after the plan; tool "
+            f"{1000 * tool_error:.2f} mm from the goal"
+        )
 
         request = PlanTrajectory.Request()
         request.start = arrays_to_joint_state(robot.joint_names, args.start)
@@ -268,17 +295,31 @@ def _drive(args, domain: int, out: Path) -> int:
         plain = future.result()
         lam_max = float(ours["lambda_max"])
         plain_min = min(plain.manipulability) if len(plain.manipulability) else float("nan")
-        rows = [("singularity-aware (this planner)", ours["mean_manipulability"], ours["final_manipulability"],
-                 ours["min_manipulability"], ours["planning_time_s"], ours["status"]),
-                ("plain GPMP2 (no singularity factor)", plain.mean_manipulability, plain.final_manipulability,
-                 plain_min, plain.planning_time, plain.error_code or "converged")]
+        rows = [
+            (
+                "singularity-aware (this planner)",
+                ours["mean_manipulability"],
+                ours["final_manipulability"],
+                ours["min_manipulability"],
+                ours["planning_time_s"],
+                ours["status"],
+            ),
+            (
+                "plain GPMP2 (no singularity factor)",
+                plain.mean_manipulability,
+                plain.final_manipulability,
+                plain_min,
+                plain.planning_time,
+                plain.error_code or "converged",
+            ),
+        ]
         print(f"\n{'plan':<38}{'mean':>8}{'final':>8}{'min':>10}{'time [s]':>10}  status")
-        print(f"{'':<38}{'(manipulability / lambda_max, lambda_max = %.3f)' % lam_max}")
+        print(f"{'':<38}{f'(manipulability / lambda_max, lambda_max = {lam_max:.3f})'}")
         for name, mean, final, low, t, status in rows:
-            print(f"{name:<38}{mean / lam_max:>8.3f}{final / lam_max:>8.3f}{low / lam_max:>10.2e}{t:>10.2f}  "
-                  f"{status}")
-        ratio = ours["mean_manipulability"] / plain.mean_manipulability if plain.mean_manipulability > 0 \
-            else float("inf")
+            print(f"{name:<38}{mean / lam_max:>8.3f}{final / lam_max:>8.3f}{low / lam_max:>10.2e}{t:>10.2f}  {status}")
+        ratio = (
+            ours["mean_manipulability"] / plain.mean_manipulability if plain.mean_manipulability > 0 else float("inf")
+        )
         print(f"\nmean manipulability: {ratio:.1f}x that of plain GPMP2\n")
         return 0
     finally:

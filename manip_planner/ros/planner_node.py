@@ -57,14 +57,13 @@ import traceback
 from dataclasses import dataclass
 from typing import Any, Dict, Optional, Tuple
 
-import yaml
 import rclpy
+import yaml
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PointStamped
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
@@ -79,10 +78,25 @@ from msg_adapters.diagnostics import plan_diagnostics
 from msg_adapters.goal import point_stamped_to_goal
 from msg_adapters.joint_state import joint_state_to_arrays
 from msg_adapters.markers import plan_markers, tool_path
-from msg_adapters.params import (NodeSettings, capsules_from_settings, declare_planner_parameters, parameter_values,
-                                 robot_from_settings, settings_from_values, validate_changes)
-from msg_adapters.plan_service import (PlanInputError, error_code_for, fill_error, fill_response, limit_violation,
-                                       no_joint_state_error, request_inputs, stale_joint_state_error)
+from msg_adapters.params import (
+    NodeSettings,
+    capsules_from_settings,
+    declare_planner_parameters,
+    parameter_values,
+    robot_from_settings,
+    settings_from_values,
+    validate_changes,
+)
+from msg_adapters.plan_service import (
+    PlanInputError,
+    error_code_for,
+    fill_error,
+    fill_response,
+    limit_violation,
+    no_joint_state_error,
+    request_inputs,
+    stale_joint_state_error,
+)
 from msg_adapters.trajectory import sampled_to_joint_trajectory
 
 __all__ = ["PlannerNode", "GoalMailbox", "main"]
@@ -91,10 +105,18 @@ NODE_NAME = "planner_node"
 JOINT_STATES_TOPIC = "/joint_states"
 GOAL_TOPIC = "/goal_point"
 
-_RELIABLE = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
-_LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+_RELIABLE = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+_LATCHED = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 
 
 class GoalMailbox:
@@ -160,7 +182,7 @@ class _Execution:
 class _RunLog:
     """The node's MCAP log: opened lazily, thread-safe, errors reported once per directory."""
 
-    def __init__(self, node: "PlannerNode"):
+    def __init__(self, node: PlannerNode):
         self._node = node
         self._lock = threading.Lock()
         self._logger = None
@@ -192,8 +214,10 @@ class _RunLog:
     def _report(self, directory: str, exc: Exception) -> None:
         self._failed_for = directory
         self._logger = None
-        self.error = f"log_directory={directory!r} cannot be written ({type(exc).__name__}: {exc}); " \
-                     f"planning continues without run logs"
+        self.error = (
+            f"log_directory={directory!r} cannot be written ({type(exc).__name__}: {exc}); "
+            f"planning continues without run logs"
+        )
         self._node.get_logger().error(f"[log_unwritable] {self.error}")
 
     def _write_settings_locked(self) -> None:
@@ -294,14 +318,16 @@ class PlannerNode(Node):
         self._traj_pub = self.create_publisher(JointTrajectory, self.settings.trajectory_topic, _RELIABLE)
         self._marker_pub = self.create_publisher(MarkerArray, "~/markers", _RELIABLE)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", _RELIABLE)
-        self._js_sub = self.create_subscription(JointState, JOINT_STATES_TOPIC, self._on_joint_state,
-                                                qos_profile_sensor_data)
+        self._js_sub = self.create_subscription(
+            JointState, JOINT_STATES_TOPIC, self._on_joint_state, qos_profile_sensor_data
+        )
         self._goal_sub = self.create_subscription(PointStamped, GOAL_TOPIC, self._on_goal, _RELIABLE)
         self._srv = self.create_service(PlanTrajectory, "~/plan", self._on_plan_request)
         self._description_sub = None
         if self.settings.robot_description_topic:
             self._description_sub = self.create_subscription(
-                String, self.settings.robot_description_topic, self._on_robot_description, _LATCHED)
+                String, self.settings.robot_description_topic, self._on_robot_description, _LATCHED
+            )
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
 
@@ -309,7 +335,7 @@ class PlannerNode(Node):
         self.run_log.settings_changed()
         self._mailbox = GoalMailbox()
         self._stop = threading.Event()
-        self._reports: "queue.Queue" = queue.Queue()
+        self._reports: queue.Queue = queue.Queue()
         self._reporter = threading.Thread(target=self._reporter_loop, name="planner_node_reports", daemon=True)
         self._reporter.start()
         self._worker = threading.Thread(target=self._worker_loop, name="planner_node_goals", daemon=True)
@@ -319,7 +345,8 @@ class PlannerNode(Node):
             f"ready: {robot.n_dof} joints {list(robot.joint_names)}, base {robot.base_frame!r}, tool "
             f"{robot.tool_frame!r}; goals on {self._goal_sub.topic_name}, trajectories on "
             f"{self._traj_pub.topic_name}, service {self.resolve_service_name('~/plan')}; run log: "
-            f"{self.run_log.path or self.run_log.error or 'disabled'}")
+            f"{self.run_log.path or self.run_log.error or 'disabled'}"
+        )
 
     # ------------------------------------------------------------------ parameters
     def _validate_parameters(self, params):
@@ -348,8 +375,10 @@ class PlannerNode(Node):
 
         result = self.set_parameters([Parameter("robot_description", Parameter.Type.STRING, msg.data)])[0]
         if not result.successful:
-            self.get_logger().error(f"[planner_unavailable] robot_description from "
-                                    f"{self.settings.robot_description_topic} rejected: {result.reason}")
+            self.get_logger().error(
+                f"[planner_unavailable] robot_description from "
+                f"{self.settings.robot_description_topic} rejected: {result.reason}"
+            )
 
     # ------------------------------------------------------------------ planners
     def _ensure_base(self, settings: NodeSettings) -> Planner:
@@ -357,8 +386,7 @@ class PlannerNode(Node):
         with self._planner_lock:
             if self._base is None or self._base[0] != key:
                 robot = robot_from_settings(settings)
-                self._base = (key, Planner(robot, settings.planner,
-                                           capsules=capsules_from_settings(robot, settings)))
+                self._base = (key, Planner(robot, settings.planner, capsules=capsules_from_settings(robot, settings)))
             return self._base[1]
 
     def _planner(self, role: str, settings: NodeSettings) -> Planner:
@@ -370,8 +398,9 @@ class PlannerNode(Node):
         try:
             base = self._ensure_base(settings)
         except ManipPlannerError as exc:
-            raise PlanInputError("planner_unavailable",
-                                 f"the robot model cannot be built from the parameters: {exc}") from None
+            raise PlanInputError(
+                "planner_unavailable", f"the robot model cannot be built from the parameters: {exc}"
+            ) from None
         planner = base.with_config(settings.planner).with_obstacles(settings.obstacles)
         self._role_planners[role] = (key, planner)
         return planner
@@ -419,18 +448,23 @@ class PlannerNode(Node):
             try:
                 self._plan_topic_goal(*item)
             except Exception as exc:  # noqa: BLE001 - the node keeps serving
-                self.get_logger().error(f"[internal_error] topic goal: {type(exc).__name__}: {exc}\n"
-                                        f"{traceback.format_exc()}")
+                self.get_logger().error(
+                    f"[internal_error] topic goal: {type(exc).__name__}: {exc}\n{traceback.format_exc()}"
+                )
 
     def _plan_topic_goal(self, goal_msg: PointStamped, received_ns: int, received_perf: float) -> None:
         taken_perf = time.perf_counter()
         plan_id = self._next_plan_id()
         settings = self.settings
         start_ns = self.get_clock().now().nanoseconds
-        context: Dict[str, Any] = {"plan_id": plan_id, "goal_stamp_ns": _stamp_ns(goal_msg.header.stamp),
-                                   "goal_received_ns": received_ns, "coalesced_goals": self._mailbox.coalesced,
-                                   "wait_s": taken_perf - received_perf,
-                                   "use_singularity_avoidance": True}
+        context: Dict[str, Any] = {
+            "plan_id": plan_id,
+            "goal_stamp_ns": _stamp_ns(goal_msg.header.stamp),
+            "goal_received_ns": received_ns,
+            "coalesced_goals": self._mailbox.coalesced,
+            "wait_s": taken_perf - received_perf,
+            "use_singularity_avoidance": True,
+        }
         js_msg, js_ns = None, 0
         try:
             planner = self._planner("topic", settings)
@@ -440,19 +474,25 @@ class PlannerNode(Node):
             self._check_fresh(settings, js_msg, js_ns)
             q, qd = joint_state_to_arrays(js_msg, planner.robot.joint_names, field="joint_state")
         except Exception as exc:  # noqa: BLE001
-            self._reject("topic", exc, context, self._inputs_logged(
-                self._js_sub.topic_name, js_msg, js_ns, self._goal_sub.topic_name, goal_msg, start_ns))
+            self._reject(
+                "topic",
+                exc,
+                context,
+                self._inputs_logged(
+                    self._js_sub.topic_name, js_msg, js_ns, self._goal_sub.topic_name, goal_msg, start_ns
+                ),
+            )
             return
-        inputs_logged = self._inputs_logged(self._js_sub.topic_name, js_msg, js_ns, self._goal_sub.topic_name,
-                                            goal_msg, start_ns)
+        inputs_logged = self._inputs_logged(
+            self._js_sub.topic_name, js_msg, js_ns, self._goal_sub.topic_name, goal_msg, start_ns
+        )
 
         while True:
             with self._exec_lock:
                 execution = self._execution
             t_plan = time.perf_counter()
             try:
-                result, sampled, t_k, replanner, info = self._replan_or_plan(
-                    planner, settings, execution, q, qd, goal)
+                result, sampled, t_k, replanner, info = self._replan_or_plan(planner, settings, execution, q, qd, goal)
             except Exception as exc:  # noqa: BLE001 - unreachable goal, start out of limits, ...
                 context["planning_time_s"] = time.perf_counter() - t_plan
                 self._reject("topic", exc, context, inputs_logged)
@@ -479,9 +519,13 @@ class PlannerNode(Node):
                     now_ns = publish_ns = self.get_clock().now().nanoseconds
                     context["published_ns"] = publish_ns
                     self._generation += 1
-                    self._execution = _Execution(replanner, now_ns - int(round(t_k * 1e9)),
-                                                 float(result.trajectory.times[-1]), settings.planner_key(),
-                                                 self._generation)
+                    self._execution = _Execution(
+                        replanner,
+                        now_ns - int(round(t_k * 1e9)),
+                        float(result.trajectory.times[-1]),
+                        settings.planner_key(),
+                        self._generation,
+                    )
                 published = True
                 context["latency_s"] = time.perf_counter() - received_perf
                 context["publish_s"] = time.perf_counter() - t_plan - planning_time
@@ -489,10 +533,20 @@ class PlannerNode(Node):
 
         context["executed"] = published
         if error:
-            self.get_logger().error(f"[{error}] topic goal {goal.tolist()}: "
-                                    f"{context.get('conversion_error') or result.message}")
-        self._finish("topic", settings, planner, result, sampled if published else None, goal, error, context,
-                     inputs_logged + ([(self._traj_pub.topic_name, traj_msg, publish_ns)] if published else []))
+            self.get_logger().error(
+                f"[{error}] topic goal {goal.tolist()}: {context.get('conversion_error') or result.message}"
+            )
+        self._finish(
+            "topic",
+            settings,
+            planner,
+            result,
+            sampled if published else None,
+            goal,
+            error,
+            context,
+            inputs_logged + ([(self._traj_pub.topic_name, traj_msg, publish_ns)] if published else []),
+        )
 
     def _replan_or_plan(self, planner, settings, execution, q, qd, goal):
         """Incremental replan on the executing trajectory when possible, else batch.
@@ -501,8 +555,12 @@ class PlannerNode(Node):
         """
         info: Dict[str, Any] = {}
         now_ns = self.get_clock().now().nanoseconds
-        if (execution is not None and execution.replanner is not None and settings.replan_during_execution
-                and execution.planner_key == settings.planner_key()):
+        if (
+            execution is not None
+            and execution.replanner is not None
+            and settings.replan_during_execution
+            and execution.planner_key == settings.planner_key()
+        ):
             rp = execution.replanner
             t_exec = execution.time_at(now_ns)
             k = rp.support_index_at(max(t_exec, 0.0))
@@ -557,9 +615,11 @@ class PlannerNode(Node):
         except Exception as exc:  # noqa: BLE001
             if not self._isam2_warned:
                 self._isam2_warned = True
-                self.get_logger().warn(f"iSAM2 replanner unavailable ({type(exc).__name__}: "
-                                       f"{str(exc).strip().splitlines()[0] if str(exc).strip() else ''}); "
-                                       f"planning in batch without live replanning (reported once)")
+                self.get_logger().warn(
+                    f"iSAM2 replanner unavailable ({type(exc).__name__}: "
+                    f"{str(exc).strip().splitlines()[0] if str(exc).strip() else ''}); "
+                    f"planning in batch without live replanning (reported once)"
+                )
             return None, planner.plan(request, sample_dt=sample_dt)
 
     # ------------------------------------------------------------------ service
@@ -568,9 +628,12 @@ class PlannerNode(Node):
         t_start = time.perf_counter()
         start_ns = self.get_clock().now().nanoseconds
         settings = self.settings
-        context: Dict[str, Any] = {"plan_id": plan_id, "goal_stamp_ns": _stamp_ns(request.goal.header.stamp),
-                                   "goal_received_ns": start_ns,
-                                   "use_singularity_avoidance": bool(request.use_singularity_avoidance)}
+        context: Dict[str, Any] = {
+            "plan_id": plan_id,
+            "goal_stamp_ns": _stamp_ns(request.goal.header.stamp),
+            "goal_received_ns": start_ns,
+            "use_singularity_avoidance": bool(request.use_singularity_avoidance),
+        }
         start_topic = self.resolve_topic_name("~/plan/start")
         goal_topic = self.resolve_topic_name("~/plan/goal")
         js_msg, js_ns = (request.start, start_ns) if len(request.start.name) else (None, 0)
@@ -586,31 +649,43 @@ class PlannerNode(Node):
             else:
                 context["start_source"] = "request"
                 q, qd = inputs.start
-            plan_request = PlanRequest(start_q=q, start_qd=qd, goal_position=inputs.goal,
-                                       duration=inputs.duration, use_singularity=inputs.use_singularity)
+            plan_request = PlanRequest(
+                start_q=q,
+                start_qd=qd,
+                goal_position=inputs.goal,
+                duration=inputs.duration,
+                use_singularity=inputs.use_singularity,
+            )
             t_plan = time.perf_counter()
             if inputs.execute:
-                replanner, result = self._batch_with_replanner(planner.with_obstacles(planner.obstacles),
-                                                               plan_request, settings.sample_dt)
+                replanner, result = self._batch_with_replanner(
+                    planner.with_obstacles(planner.obstacles), plan_request, settings.sample_dt
+                )
             else:
                 replanner = None
                 result = planner.plan(plan_request, sample_dt=settings.sample_dt)
             planning_time = time.perf_counter() - t_plan
         except Exception as exc:  # noqa: BLE001 - every failure is an answer, never a crash
-            code, message = self._reject("service", exc, context, self._inputs_logged(
-                start_topic, js_msg, js_ns, goal_topic, request.goal, start_ns))
+            code, message = self._reject(
+                "service",
+                exc,
+                context,
+                self._inputs_logged(start_topic, js_msg, js_ns, goal_topic, request.goal, start_ns),
+            )
             return fill_error(response, code, message, time.perf_counter() - t_start)
 
-        context.update(planning_time_s=planning_time, duration_s=float(result.trajectory.duration),
-                       n_support=result.trajectory.n_support)
+        context.update(
+            planning_time_s=planning_time,
+            duration_s=float(result.trajectory.duration),
+            n_support=result.trajectory.n_support,
+        )
         traj_msg, error = None, "" if result.success else result.status.value
         violation = limit_violation(result.sampled, planner.robot.limits) if result.success else None
         if violation is not None:
             error = "invalid_trajectory"
             context["conversion_error"] = f"the plan exceeds a joint limit: {violation}"
         try:
-            traj_msg = sampled_to_joint_trajectory(result.sampled, final_velocity_tol=(
-                None if error else 1e-2))
+            traj_msg = sampled_to_joint_trajectory(result.sampled, final_velocity_tol=(None if error else 1e-2))
         except ManipPlannerError as exc:
             error = "invalid_trajectory"
             context["conversion_error"] = str(exc)
@@ -624,8 +699,9 @@ class PlannerNode(Node):
                 self._traj_pub.publish(traj_msg)
                 publish_ns = self.get_clock().now().nanoseconds
                 self._generation += 1
-                self._execution = _Execution(replanner, publish_ns, float(result.trajectory.duration),
-                                             settings.planner_key(), self._generation)
+                self._execution = _Execution(
+                    replanner, publish_ns, float(result.trajectory.duration), settings.planner_key(), self._generation
+                )
             executed = True
         context["executed"] = executed
         if error:
@@ -633,9 +709,17 @@ class PlannerNode(Node):
         extra = [(self.resolve_topic_name("~/plan/trajectory"), traj_msg, publish_ns)] if traj_msg is not None else []
         if executed:
             extra.append((self._traj_pub.topic_name, traj_msg, publish_ns))
-        self._finish("service", settings, planner, result, result.sampled if traj_msg is not None else None,
-                     inputs.goal, error, context,
-                     self._inputs_logged(start_topic, js_msg, js_ns, goal_topic, request.goal, start_ns) + extra)
+        self._finish(
+            "service",
+            settings,
+            planner,
+            result,
+            result.sampled if traj_msg is not None else None,
+            inputs.goal,
+            error,
+            context,
+            self._inputs_logged(start_topic, js_msg, js_ns, goal_topic, request.goal, start_ns) + extra,
+        )
         return response
 
     # ------------------------------------------------------------------ outputs
@@ -665,11 +749,22 @@ class PlannerNode(Node):
         self._reports.put((self._report, (source, None, None, None, None, code, message, context, logged)))
         return code, message
 
-    def _finish(self, source: str, settings: NodeSettings, planner: Planner, result, sampled, goal, error: str,
-                context: Dict[str, Any], logged) -> None:
+    def _finish(
+        self,
+        source: str,
+        settings: NodeSettings,
+        planner: Planner,
+        result,
+        sampled,
+        goal,
+        error: str,
+        context: Dict[str, Any],
+        logged,
+    ) -> None:
         """Queue the markers, diagnostics and run log of a plan (the trajectory is out already)."""
-        self._reports.put((self._report, (source, settings, planner, result, sampled, error, "", context, logged,
-                                          goal)))
+        self._reports.put(
+            (self._report, (source, settings, planner, result, sampled, error, "", context, logged, goal))
+        )
 
     def _reporter_loop(self) -> None:
         """Run queued reports in order until the ``None`` sentinel (so planning never waits on I/O)."""
@@ -681,11 +776,23 @@ class PlannerNode(Node):
             try:
                 function(*args)
             except Exception as exc:  # noqa: BLE001 - reporting must not stop the node
-                self.get_logger().error(f"[internal_error] report: {type(exc).__name__}: {exc}\n"
-                                        f"{traceback.format_exc()}")
+                self.get_logger().error(
+                    f"[internal_error] report: {type(exc).__name__}: {exc}\n{traceback.format_exc()}"
+                )
 
-    def _report(self, source: str, settings: Optional[NodeSettings], planner: Optional[Planner], result, sampled,
-                error: str, message: str, context: Dict[str, Any], logged, goal=None) -> None:
+    def _report(
+        self,
+        source: str,
+        settings: Optional[NodeSettings],
+        planner: Optional[Planner],
+        result,
+        sampled,
+        error: str,
+        message: str,
+        context: Dict[str, Any],
+        logged,
+        goal=None,
+    ) -> None:
         """Markers (when there is a trajectory), the run log, then the diagnostics record of a plan."""
         stamp = self.get_clock().now()
         if sampled is not None:
@@ -693,17 +800,31 @@ class PlannerNode(Node):
                 points = tool_path(planner.robot, sampled.positions)
                 lam = sampled.manipulability
                 markers = plan_markers(
-                    points, lam, settings.base_frame, stamp.to_msg(), full_scale=planner.lambda_max, goal=goal,
+                    points,
+                    lam,
+                    settings.base_frame,
+                    stamp.to_msg(),
+                    full_scale=planner.lambda_max,
+                    goal=goal,
                     obstacles=settings.obstacles,
                     text=f"lambda/lambda_max: mean {result.mean_manipulability / planner.lambda_max:.2f}, "
-                         f"final {result.final_manipulability / planner.lambda_max:.2f}")
+                    f"final {result.final_manipulability / planner.lambda_max:.2f}",
+                )
                 self._marker_pub.publish(markers)
             except Exception as exc:  # noqa: BLE001 - markers are cosmetic
                 self.get_logger().warn(f"markers not published: {exc}")
-        diag = plan_diagnostics(stamp.to_msg(), self.get_name(), source=source, error_code=error, message=message,
-                                result=result, values=dict(context, **self._log_state()))
-        self.run_log.write_many([item for item in logged if item[1] is not None]
-                                + [("/diagnostics", diag, stamp.nanoseconds)])
+        diag = plan_diagnostics(
+            stamp.to_msg(),
+            self.get_name(),
+            source=source,
+            error_code=error,
+            message=message,
+            result=result,
+            values=dict(context, **self._log_state()),
+        )
+        self.run_log.write_many(
+            [item for item in logged if item[1] is not None] + [("/diagnostics", diag, stamp.nanoseconds)]
+        )
         self._diag_pub.publish(diag)
 
     def _log_state(self) -> Dict[str, Any]:

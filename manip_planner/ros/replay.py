@@ -45,8 +45,13 @@ from manip_planner.problem import PlanRequest
 from msg_adapters.diagnostics import diagnostics_to_dicts
 from msg_adapters.goal import point_stamped_to_goal
 from msg_adapters.joint_state import joint_state_to_arrays
-from msg_adapters.params import (PARAMETERS, capsules_from_settings, load_parameter_file, robot_from_settings,
-                                 settings_from_values)
+from msg_adapters.params import (
+    PARAMETERS,
+    capsules_from_settings,
+    load_parameter_file,
+    robot_from_settings,
+    settings_from_values,
+)
 from msg_adapters.plan_service import error_code_for
 from msg_adapters.trajectory import joint_trajectory_to_arrays
 
@@ -152,26 +157,35 @@ class ReplayReport:
 
     def to_dict(self) -> Dict[str, Any]:
         """Plain-data form (for ``--json``)."""
-        return {"bag": self.bag, "settings_source": self.settings_source, "ok": self.ok,
-                "compared": self.compared, "max_joint_deviation_threshold": self.max_joint_deviation_threshold,
-                "max_manipulability_drop_threshold": self.max_manipulability_drop_threshold,
-                "episodes": [asdict(e) for e in self.episodes]}
+        return {
+            "bag": self.bag,
+            "settings_source": self.settings_source,
+            "ok": self.ok,
+            "compared": self.compared,
+            "max_joint_deviation_threshold": self.max_joint_deviation_threshold,
+            "max_manipulability_drop_threshold": self.max_manipulability_drop_threshold,
+            "episodes": [asdict(e) for e in self.episodes],
+        }
 
     def format(self) -> str:
         """The printed regression report."""
-        lines = [f"replay of {self.bag}", f"settings: {self.settings_source}",
-                 f"{'#':>3} {'t [s]':>7} {'source':<8} {'recorded':<22} {'new':<26} {'max dev [rad]':>13} "
-                 f"{'mean lam rec':>12} {'mean lam new':>12} {'drop':>7}  verdict"]
+        lines = [
+            f"replay of {self.bag}",
+            f"settings: {self.settings_source}",
+            f"{'#':>3} {'t [s]':>7} {'source':<8} {'recorded':<22} {'new':<26} {'max dev [rad]':>13} "
+            f"{'mean lam rec':>12} {'mean lam new':>12} {'drop':>7}  verdict",
+        ]
         for e in self.episodes:
             recorded = "/".join(v for v in (e.recorded_method, e.recorded_status) if v) or "-"
             dev = f"{e.max_joint_deviation:.2e}" if e.max_joint_deviation is not None else "-"
             rec = f"{e.recorded_mean_manipulability:.4f}" if e.recorded_mean_manipulability is not None else "-"
             new = f"{e.new_mean_manipulability:.4f}" if e.new_mean_manipulability is not None else "-"
             drop = f"{100 * e.manipulability_drop:+.1f}%" if e.manipulability_drop is not None else "-"
-            verdict = ("EXCEEDED " + ",".join(e.exceeded)) if e.exceeded else ("ok" if e.compared else
-                                                                              "not compared")
-            lines.append(f"{e.index:>3} {e.time_s:>7.2f} {e.source:<8} {recorded[:22]:<22} {e.status[:26]:<26} "
-                         f"{dev:>13} {rec:>12} {new:>12} {drop:>7}  {verdict}")
+            verdict = ("EXCEEDED " + ",".join(e.exceeded)) if e.exceeded else ("ok" if e.compared else "not compared")
+            lines.append(
+                f"{e.index:>3} {e.time_s:>7.2f} {e.source:<8} {recorded[:22]:<22} {e.status[:26]:<26} "
+                f"{dev:>13} {rec:>12} {new:>12} {drop:>7}  {verdict}"
+            )
         devs = [e.max_joint_deviation for e in self.episodes if e.max_joint_deviation is not None]
         drops = [e.manipulability_drop for e in self.episodes if e.manipulability_drop is not None]
         lines.append(
@@ -179,7 +193,8 @@ class ReplayReport:
             f"max joint deviation {max(devs) if devs else float('nan'):.2e} rad "
             f"(threshold {self.max_joint_deviation_threshold}), largest manipulability drop "
             f"{100 * max(drops) if drops else float('nan'):+.2f}% "
-            f"(threshold {100 * self.max_manipulability_drop_threshold:.1f}%)")
+            f"(threshold {100 * self.max_manipulability_drop_threshold:.1f}%)"
+        )
         lines.append("RESULT: " + ("PASS" if self.ok else "FAIL"))
         return "\n".join(lines)
 
@@ -189,9 +204,12 @@ def _read(path: str, topics: Sequence[str]):
 
     available = bag_topics(path)
     wanted = [t for t in topics if t in available]
-    extra = [t for t, (type_name, _) in available.items()
-             if type_name in ("diagnostic_msgs/msg/DiagnosticArray", "std_msgs/msg/String")
-             and (t == "/diagnostics" or t.endswith("/settings"))]
+    extra = [
+        t
+        for t, (type_name, _) in available.items()
+        if type_name in ("diagnostic_msgs/msg/DiagnosticArray", "std_msgs/msg/String")
+        and (t == "/diagnostics" or t.endswith("/settings"))
+    ]
     return available, list(read_bag(path, topics=wanted + extra))
 
 
@@ -214,11 +232,16 @@ def _mean(values: np.ndarray, times: np.ndarray) -> float:
     return float(np.trapezoid(values, times) / (times[-1] - times[0]))
 
 
-def replay_bag(bag: str, joint_states_topic: str = DEFAULT_JOINT_STATES_TOPIC,
-               goal_topic: str = DEFAULT_GOAL_TOPIC, trajectory_topic: str = DEFAULT_TRAJECTORY_TOPIC,
-               max_joint_deviation: float = DEFAULT_MAX_JOINT_DEVIATION,
-               max_manipulability_drop: float = DEFAULT_MAX_MANIPULABILITY_DROP,
-               config: Optional[str] = None, include_service: bool = True) -> ReplayReport:
+def replay_bag(
+    bag: str,
+    joint_states_topic: str = DEFAULT_JOINT_STATES_TOPIC,
+    goal_topic: str = DEFAULT_GOAL_TOPIC,
+    trajectory_topic: str = DEFAULT_TRAJECTORY_TOPIC,
+    max_joint_deviation: float = DEFAULT_MAX_JOINT_DEVIATION,
+    max_manipulability_drop: float = DEFAULT_MAX_MANIPULABILITY_DROP,
+    config: Optional[str] = None,
+    include_service: bool = True,
+) -> ReplayReport:
     """Replay ``bag`` (see the module docstring).
 
     Parameters
@@ -249,16 +272,30 @@ def replay_bag(bag: str, joint_states_topic: str = DEFAULT_JOINT_STATES_TOPIC,
     """
     from manip_planner.ros.bag_log import BagLogError
 
-    available, messages = _read(bag, [joint_states_topic, goal_topic, trajectory_topic, SERVICE_START_TOPIC,
-                                      SERVICE_GOAL_TOPIC, SERVICE_TRAJECTORY_TOPIC])
+    available, messages = _read(
+        bag,
+        [
+            joint_states_topic,
+            goal_topic,
+            trajectory_topic,
+            SERVICE_START_TOPIC,
+            SERVICE_GOAL_TOPIC,
+            SERVICE_TRAJECTORY_TOPIC,
+        ],
+    )
     if goal_topic not in available:
-        raise BagLogError(bag, f"no goal topic {goal_topic!r} in the bag; topics: {sorted(available)}",
-                          code="bag_unreadable")
-    for topic, expected in ((goal_topic, _POINT_STAMPED), (joint_states_topic, _JOINT_STATE),
-                            (trajectory_topic, _TRAJECTORY)):
+        raise BagLogError(
+            bag, f"no goal topic {goal_topic!r} in the bag; topics: {sorted(available)}", code="bag_unreadable"
+        )
+    for topic, expected in (
+        (goal_topic, _POINT_STAMPED),
+        (joint_states_topic, _JOINT_STATE),
+        (trajectory_topic, _TRAJECTORY),
+    ):
         if topic in available and available[topic][0] != expected:
-            raise BagLogError(bag, f"topic {topic!r} has type {available[topic][0]}, expected {expected}",
-                              code="bag_unreadable")
+            raise BagLogError(
+                bag, f"topic {topic!r} has type {available[topic][0]}, expected {expected}", code="bag_unreadable"
+            )
     recorded = _recorded_settings(messages)
     values = dict(recorded or {})
     source = "recorded in the bag" if recorded else "defaults"
@@ -267,17 +304,18 @@ def replay_bag(bag: str, joint_states_topic: str = DEFAULT_JOINT_STATES_TOPIC,
         source += f" + {config}"
     settings = settings_from_values(values)
     robot = robot_from_settings(settings)
-    planner = Planner(robot, settings.planner, settings.obstacles,
-                      capsules=capsules_from_settings(robot, settings))
+    planner = Planner(robot, settings.planner, settings.obstacles, capsules=capsules_from_settings(robot, settings))
     data = robot.create_data()
     t0 = messages[0][2] if messages else 0
 
-    streams = [(joint_states_topic, goal_topic, trajectory_topic,
-                "service" if goal_topic == SERVICE_GOAL_TOPIC else "topic")]
+    streams = [
+        (joint_states_topic, goal_topic, trajectory_topic, "service" if goal_topic == SERVICE_GOAL_TOPIC else "topic")
+    ]
     if include_service and goal_topic != SERVICE_GOAL_TOPIC and SERVICE_GOAL_TOPIC in available:
         streams.append((SERVICE_START_TOPIC, SERVICE_GOAL_TOPIC, SERVICE_TRAJECTORY_TOPIC, "service"))
-    episodes_raw = sorted((raw for stream in streams for raw in _split(messages, *stream)),
-                          key=lambda raw: raw["stamp"])
+    episodes_raw = sorted(
+        (raw for stream in streams for raw in _split(messages, *stream)), key=lambda raw: raw["stamp"]
+    )
     if not episodes_raw:
         raise BagLogError(bag, f"no messages on the goal topic {goal_topic!r}", code="bag_unreadable")
 
@@ -309,17 +347,23 @@ def replay_bag(bag: str, joint_states_topic: str = DEFAULT_JOINT_STATES_TOPIC,
             if episode.manipulability_drop is not None and episode.manipulability_drop > max_manipulability_drop:
                 episode.exceeded.append("manipulability")
         episodes.append(episode)
-    return ReplayReport(bag=str(bag), settings_source=source, episodes=episodes,
-                        max_joint_deviation_threshold=float(max_joint_deviation),
-                        max_manipulability_drop_threshold=float(max_manipulability_drop))
+    return ReplayReport(
+        bag=str(bag),
+        settings_source=source,
+        episodes=episodes,
+        max_joint_deviation_threshold=float(max_joint_deviation),
+        max_manipulability_drop_threshold=float(max_manipulability_drop),
+    )
 
 
 def _same_goal(status: Dict[str, Any], point) -> bool:
     if "goal_x" not in status:  # rejected before the goal was read (e.g. NaN)
         return True
-    return all(status.get(key) == value or (isinstance(status.get(key), float) and math.isnan(status[key])
-                                            and math.isnan(value))
-               for key, value in (("goal_x", point.x), ("goal_y", point.y), ("goal_z", point.z)))
+    return all(
+        status.get(key) == value
+        or (isinstance(status.get(key), float) and math.isnan(status[key]) and math.isnan(value))
+        for key, value in (("goal_x", point.x), ("goal_y", point.y), ("goal_z", point.z))
+    )
 
 
 def _split(messages, js_topic: str, goal_topic: str, traj_topic: str, source: str) -> List[Dict[str, Any]]:
@@ -332,8 +376,7 @@ def _split(messages, js_topic: str, goal_topic: str, traj_topic: str, source: st
         if topic == js_topic:
             latest_js = msg
         elif topic == goal_topic:
-            out.append({"goal": msg, "js": latest_js, "stamp": stamp, "traj": None, "diag": None,
-                        "source": source})
+            out.append({"goal": msg, "js": latest_js, "stamp": stamp, "traj": None, "diag": None, "source": source})
         elif not out or out[-1]["diag"] is not None:
             continue
         elif topic == traj_topic and out[-1]["traj"] is None:
@@ -385,15 +428,24 @@ class _Replayer:
             if isinstance(recorded_duration, float) and isinstance(diag.get("n_support"), int):
                 n_left = max(diag["n_support"] - k, 1)
                 equivalent = planner.with_config(planner.config.with_changes(n_support=n_left))
-                request = PlanRequest(start_q=q, start_qd=qd, goal_position=goal,
-                                      duration=recorded_duration - float(diag["t_fixed_s"]))
+                request = PlanRequest(
+                    start_q=q, start_qd=qd, goal_position=goal, duration=recorded_duration - float(diag["t_fixed_s"])
+                )
                 return equivalent.plan(request, sample_dt=settings.sample_dt), 0.0
         duration = None
-        if isinstance(recorded_duration, float) and self.recorded_default_duration is not None \
-                and not math.isclose(recorded_duration, float(self.recorded_default_duration)):
+        if (
+            isinstance(recorded_duration, float)
+            and self.recorded_default_duration is not None
+            and not math.isclose(recorded_duration, float(self.recorded_default_duration))
+        ):
             duration = recorded_duration  # the request asked for its own duration
-        request = PlanRequest(start_q=q, start_qd=qd, goal_position=goal, duration=duration,
-                              use_singularity=True if use_singularity is None else bool(use_singularity))
+        request = PlanRequest(
+            start_q=q,
+            start_qd=qd,
+            goal_position=goal,
+            duration=duration,
+            use_singularity=True if use_singularity is None else bool(use_singularity),
+        )
         executed = diag.get("executed") if diag else raw["traj"] is not None
         if executed:
             try:
@@ -424,20 +476,34 @@ def _compare(episode: Episode, planner: Planner, data, result, traj_msg, joint_n
 
 
 def _parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="replay", description=__doc__.split("\n\n")[1].strip(),
-                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p = argparse.ArgumentParser(
+        prog="replay",
+        description=__doc__.split("\n\n")[1].strip(),
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+    )
     p.add_argument("bag", help="rosbag2 folder or .mcap file")
     p.add_argument("--joint-states-topic", default=DEFAULT_JOINT_STATES_TOPIC)
     p.add_argument("--goal-topic", default=DEFAULT_GOAL_TOPIC)
     p.add_argument("--trajectory-topic", default=DEFAULT_TRAJECTORY_TOPIC)
-    p.add_argument("--max-joint-deviation", type=float, default=DEFAULT_MAX_JOINT_DEVIATION, metavar="RAD",
-                   help=f"threshold of the max joint deviation, rad (default {DEFAULT_MAX_JOINT_DEVIATION})")
-    p.add_argument("--max-manipulability-drop", type=float, default=DEFAULT_MAX_MANIPULABILITY_DROP, metavar="X",
-                   help="threshold of the relative drop of the time-mean manipulability "
-                        f"(default {DEFAULT_MAX_MANIPULABILITY_DROP} = {100 * DEFAULT_MAX_MANIPULABILITY_DROP:.0f}%%)")
+    p.add_argument(
+        "--max-joint-deviation",
+        type=float,
+        default=DEFAULT_MAX_JOINT_DEVIATION,
+        metavar="RAD",
+        help=f"threshold of the max joint deviation, rad (default {DEFAULT_MAX_JOINT_DEVIATION})",
+    )
+    p.add_argument(
+        "--max-manipulability-drop",
+        type=float,
+        default=DEFAULT_MAX_MANIPULABILITY_DROP,
+        metavar="X",
+        help="threshold of the relative drop of the time-mean manipulability "
+        f"(default {DEFAULT_MAX_MANIPULABILITY_DROP} = {100 * DEFAULT_MAX_MANIPULABILITY_DROP:.0f}%%)",
+    )
     p.add_argument("--config", metavar="FILE", help="planner_node parameter YAML overriding the recorded settings")
-    p.add_argument("--no-service", action="store_true",
-                   help="do not replay the planner_node service plans logged in the bag")
+    p.add_argument(
+        "--no-service", action="store_true", help="do not replay the planner_node service plans logged in the bag"
+    )
     p.add_argument("--json", metavar="FILE", help="also write the report as JSON to FILE")
     return p
 
@@ -448,6 +514,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         argv = sys.argv[1:]
     try:  # drop ROS arguments that ros2 run may append
         from rclpy.utilities import remove_ros_args
+
         argv = remove_ros_args(["replay"] + list(argv))[1:]
     except ImportError:
         pass
@@ -458,9 +525,16 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(f"replay: --{name.replace('_', '-')}={value} must be finite and >= 0", file=sys.stderr)
             return 2
     try:
-        report = replay_bag(args.bag, args.joint_states_topic, args.goal_topic, args.trajectory_topic,
-                            args.max_joint_deviation, args.max_manipulability_drop, args.config,
-                            include_service=not args.no_service)
+        report = replay_bag(
+            args.bag,
+            args.joint_states_topic,
+            args.goal_topic,
+            args.trajectory_topic,
+            args.max_joint_deviation,
+            args.max_manipulability_drop,
+            args.config,
+            include_service=not args.no_service,
+        )
     except ManipPlannerError as exc:
         print(f"replay: [{getattr(exc, 'code', 'error')}] {exc}", file=sys.stderr)
         return 2

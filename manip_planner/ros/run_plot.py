@@ -15,8 +15,6 @@ import argparse
 import sys
 from typing import List, Optional, Sequence
 
-import numpy as np
-
 from msg_adapters.diagnostics import diagnostics_to_dicts
 from msg_adapters.trajectory import joint_trajectory_to_arrays
 
@@ -107,10 +105,9 @@ def plot_run(bag: str, out_png: str, robot=None, title: Optional[str] = None) ->
     for plan in plans:
         lam = model.values(data, plan.positions) / model.lambda_max
         style = "-" if plan.use_singularity or plan.use_singularity is None else "--"
-        line, = ax_m.plot(plan.times, lam, style, label=plan.label)
+        (line,) = ax_m.plot(plan.times, lam, style, label=plan.label)
         for j in range(plan.positions.shape[1]):
-            ax_q.plot(plan.times, plan.positions[:, j], style, color=line.get_color(), linewidth=1.0,
-                      alpha=0.8)
+            ax_q.plot(plan.times, plan.positions[:, j], style, color=line.get_color(), linewidth=1.0, alpha=0.8)
     ax_m.set_ylabel("manipulability / lambda_max")
     ax_m.set_ylim(bottom=0.0)
     ax_m.grid(True, alpha=0.3)

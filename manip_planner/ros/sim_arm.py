@@ -62,8 +62,14 @@ from msg_adapters.trajectory import joint_trajectory_to_arrays
 
 __all__ = ["SimArm", "main", "UR10_JOINTS", "SPEED_TOLERANCE"]
 
-UR10_JOINTS = ("shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
-               "wrist_3_joint")
+UR10_JOINTS = (
+    "shoulder_pan_joint",
+    "shoulder_lift_joint",
+    "elbow_joint",
+    "wrist_1_joint",
+    "wrist_2_joint",
+    "wrist_3_joint",
+)
 #: Relative excess over a velocity limit tolerated in a trajectory (numerical slack).
 SPEED_TOLERANCE = 0.01
 #: Absolute excess over a position limit tolerated at a trajectory point, rad.
@@ -84,21 +90,39 @@ class SimArm(Node):
     def __init__(self, **kwargs):
         super().__init__("sim_arm", **kwargs)
         ro = dict(read_only=True)
-        names = self.declare_parameter("joint_names", list(UR10_JOINTS), ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING_ARRAY, description="simulated joints", **ro)).value
-        initial = self.declare_parameter("initial_positions", Parameter.Type.DOUBLE_ARRAY, ParameterDescriptor(
-            type=ParameterType.PARAMETER_DOUBLE_ARRAY,
-            description="start positions, rad, one per joint (default zeros)", **ro)).value
-        rate = self.declare_parameter("publish_rate", 100.0, ParameterDescriptor(
-            dynamic_typing=True, description="joint_states rate, Hz, in [1, 1000]", **ro)).value
-        topic = self.declare_parameter("trajectory_topic", DEFAULT_TRAJECTORY_TOPIC, ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING, description="JointTrajectory command topic", **ro)).value
+        names = self.declare_parameter(
+            "joint_names",
+            list(UR10_JOINTS),
+            ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY, description="simulated joints", **ro),
+        ).value
+        initial = self.declare_parameter(
+            "initial_positions",
+            Parameter.Type.DOUBLE_ARRAY,
+            ParameterDescriptor(
+                type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                description="start positions, rad, one per joint (default zeros)",
+                **ro,
+            ),
+        ).value
+        rate = self.declare_parameter(
+            "publish_rate",
+            100.0,
+            ParameterDescriptor(dynamic_typing=True, description="joint_states rate, Hz, in [1, 1000]", **ro),
+        ).value
+        topic = self.declare_parameter(
+            "trajectory_topic",
+            DEFAULT_TRAJECTORY_TOPIC,
+            ParameterDescriptor(type=ParameterType.PARAMETER_STRING, description="JointTrajectory command topic", **ro),
+        ).value
         try:
             default_urdf = default_ur10_urdf_path()
         except ManipPlannerError:
             default_urdf = ""
-        urdf = self.declare_parameter("robot_urdf", default_urdf, ParameterDescriptor(
-            type=ParameterType.PARAMETER_STRING, description="URDF with the joints' limits", **ro)).value
+        urdf = self.declare_parameter(
+            "robot_urdf",
+            default_urdf,
+            ParameterDescriptor(type=ParameterType.PARAMETER_STRING, description="URDF with the joints' limits", **ro),
+        ).value
 
         self.joint_names: Tuple[str, ...] = tuple(str(n) for n in names)
         if not self.joint_names or len(set(self.joint_names)) != len(self.joint_names):
@@ -120,16 +144,32 @@ class SimArm(Node):
         self._spline: Optional[HermiteSpline] = None
         self._start_ns = 0
 
-        self._pub = self.create_publisher(JointState, "joint_states", QoSProfile(
-            depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.VOLATILE))
-        self._sub = self.create_subscription(JointTrajectory, topic, self._on_trajectory, QoSProfile(
-            depth=10, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.VOLATILE))
+        self._pub = self.create_publisher(
+            JointState,
+            "joint_states",
+            QoSProfile(
+                depth=10,
+                history=HistoryPolicy.KEEP_LAST,
+                reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.VOLATILE,
+            ),
+        )
+        self._sub = self.create_subscription(
+            JointTrajectory,
+            topic,
+            self._on_trajectory,
+            QoSProfile(
+                depth=10,
+                history=HistoryPolicy.KEEP_LAST,
+                reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.VOLATILE,
+            ),
+        )
         self._timer = self.create_timer(1.0 / float(rate), self._on_timer)
         self.get_logger().info(
             f"sim_arm ready: joints {list(self.joint_names)}, joint_states at {float(rate):g} Hz, "
-            f"following {self._sub.topic_name}")
+            f"following {self._sub.topic_name}"
+        )
 
     # ------------------------------------------------------------------ state
     def state_at(self, now_ns: int) -> Tuple[np.ndarray, np.ndarray]:
@@ -165,7 +205,8 @@ class SimArm(Node):
         self._spline, self._start_ns = spline, start_ns
         self.get_logger().info(
             f"accepted trajectory: {len(msg.points)} points over {spline.end_time:.3f} s"
-            + (" (replaces the current one)" if replaced else ""))
+            + (" (replaces the current one)" if replaced else "")
+        )
 
     def _accept(self, msg: JointTrajectory, now_ns: int) -> Tuple[HermiteSpline, int]:
         """Validate ``msg`` and build the curve to follow (time 0 = trajectory start)."""
@@ -173,23 +214,32 @@ class SimArm(Node):
         stamp_ns = Time.from_msg(msg.header.stamp).nanoseconds
         start_ns = now_ns if stamp_ns == 0 else stamp_ns
         if start_ns + times[-1] * 1e9 < now_ns:
-            raise InvalidInputError("trajectory.header.stamp", stamp_ns,
-                                    f"the trajectory ended {(now_ns - start_ns) * 1e-9 - times[-1]:.3f} s ago")
+            raise InvalidInputError(
+                "trajectory.header.stamp",
+                stamp_ns,
+                f"the trajectory ended {(now_ns - start_ns) * 1e-9 - times[-1]:.3f} s ago",
+            )
         for k in range(times.size):
             low = positions[k] < self.lower - POSITION_TOLERANCE
             high = positions[k] > self.upper + POSITION_TOLERANCE
             if np.any(low | high):
                 j = int(np.argmax(low | high))
-                raise InvalidInputError(f"trajectory.points[{k}].positions", positions[k].tolist(),
-                                        f"joint {self.joint_names[j]!r} at {positions[k, j]:.6g} rad is outside "
-                                        f"its limits [{self.lower[j]:.6g}, {self.upper[j]:.6g}]")
+                raise InvalidInputError(
+                    f"trajectory.points[{k}].positions",
+                    positions[k].tolist(),
+                    f"joint {self.joint_names[j]!r} at {positions[k, j]:.6g} rad is outside "
+                    f"its limits [{self.lower[j]:.6g}, {self.upper[j]:.6g}]",
+                )
             if velocities is not None:
                 fast = np.abs(velocities[k]) > self.vmax * (1.0 + SPEED_TOLERANCE)
                 if np.any(fast):
                     j = int(np.argmax(fast))
-                    raise InvalidInputError(f"trajectory.points[{k}].velocities", velocities[k].tolist(),
-                                            f"joint {self.joint_names[j]!r} at {velocities[k, j]:.6g} rad/s "
-                                            f"exceeds its limit {self.vmax[j]:.6g} rad/s")
+                    raise InvalidInputError(
+                        f"trajectory.points[{k}].velocities",
+                        velocities[k].tolist(),
+                        f"joint {self.joint_names[j]!r} at {velocities[k, j]:.6g} rad/s "
+                        f"exceeds its limit {self.vmax[j]:.6g} rad/s",
+                    )
         if times[0] > 0.0:
             q_now, qd_now = self.state_at(now_ns)
             times = np.concatenate([[0.0], times])
@@ -201,8 +251,11 @@ class SimArm(Node):
         fast = peak > self.vmax * (1.0 + SPEED_TOLERANCE)
         if np.any(fast):
             j = int(np.argmax(fast))
-            raise InvalidInputError("trajectory.points", f"peak speed {peak[j]:.6g} rad/s of {self.joint_names[j]!r}",
-                                    f"the interpolated motion exceeds the velocity limit {self.vmax[j]:.6g} rad/s")
+            raise InvalidInputError(
+                "trajectory.points",
+                f"peak speed {peak[j]:.6g} rad/s of {self.joint_names[j]!r}",
+                f"the interpolated motion exceeds the velocity limit {self.vmax[j]:.6g} rad/s",
+            )
         return spline, start_ns
 
 
@@ -216,8 +269,7 @@ def _limits(urdf: str, joint_names) -> Tuple[np.ndarray, np.ndarray, np.ndarray]
     if unknown:
         raise UnknownJointError("joint_names", unknown, f"not joints of {urdf}; its joints: {known}")
     idx = [known.index(n) for n in joint_names]
-    return (np.array(model.limits.lower)[idx], np.array(model.limits.upper)[idx],
-            np.array(model.limits.velocity)[idx])
+    return (np.array(model.limits.lower)[idx], np.array(model.limits.upper)[idx], np.array(model.limits.velocity)[idx])
 
 
 def main(args: Optional[List[str]] = None) -> int:

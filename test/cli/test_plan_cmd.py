@@ -11,8 +11,20 @@ from manip_planner.scenarios import TABLE, UNCONSTRAINED
 
 START = ",".join(str(v) for v in UNCONSTRAINED.start)
 GOAL = ",".join(str(v) for v in UNCONSTRAINED.goal)
-KEYS = {"status", "message", "joint_names", "times", "positions", "velocities", "manipulability",
-        "lambda_max", "goal_error_m", "min_clearance_m", "iterations", "solve_time_s"}
+KEYS = {
+    "status",
+    "message",
+    "joint_names",
+    "times",
+    "positions",
+    "velocities",
+    "manipulability",
+    "lambda_max",
+    "goal_error_m",
+    "min_clearance_m",
+    "iterations",
+    "solve_time_s",
+}
 
 
 def run(capsys, *args):
@@ -34,8 +46,23 @@ def test_plain_plan_json(capsys):
 
 
 def test_obstacle_and_settings(capsys):
-    code, obj = run(capsys, "--start", START, "--goal", GOAL, "--obstacle", "box:0,-1.0,0.5,0.2,0.2,0.2",
-                    "--obstacle", "sphere:-0.8,0,0.5,0.1", "--support", "10", "--interp", "2", "--duration", "2.0")
+    code, obj = run(
+        capsys,
+        "--start",
+        START,
+        "--goal",
+        GOAL,
+        "--obstacle",
+        "box:0,-1.0,0.5,0.2,0.2,0.2",
+        "--obstacle",
+        "sphere:-0.8,0,0.5,0.1",
+        "--support",
+        "10",
+        "--interp",
+        "2",
+        "--duration",
+        "2.0",
+    )
     assert code == 0, obj["message"]
     assert obj["min_clearance_m"] > 0.05
 
@@ -51,23 +78,28 @@ def test_table_through_cli(capsys, tmp_path):
 
 def test_config_file(capsys, tmp_path):
     cfg = tmp_path / "planner.yaml"
-    cfg.write_text("planner_node:\n  ros__parameters:\n    n_support: 8\n    duration: 2.5\n    base_frame: base_link\n")
+    cfg.write_text(
+        "planner_node:\n  ros__parameters:\n    n_support: 8\n    duration: 2.5\n    base_frame: base_link\n"
+    )
     code, obj = run(capsys, "--start", START, "--goal", GOAL, "--config", str(cfg), "--no-singularity")
     assert code == 0 and obj["times"][-1] == pytest.approx(2.5)
 
 
-@pytest.mark.parametrize("args, field", [
-    (["--start", "a,b,c,d,e,f", "--goal", GOAL], "--start"),
-    (["--start", "0,0,0", "--goal", GOAL], "--start"),
-    (["--start", START, "--goal", "1,2"], "goal_position"),
-    (["--start", START, "--goal", "nan,0,0.5"], "goal_position"),
-    (["--start", START, "--goal", GOAL, "--obstacle", "box:1,2,3"], "box"),
-    (["--start", START, "--goal", GOAL, "--obstacle", "cone:1,2,3,4"], "obstacle"),
-    (["--start", START, "--goal", GOAL, "--robot", "/nonexistent.urdf"], "--robot"),
-    (["--start", START, "--goal", GOAL, "--tool", "no_such_frame"], "tool_frame"),
-    (["--start", START, "--goal", GOAL, "--support", "0"], "n_support"),
-    (["--start", START], "--goal"),
-])
+@pytest.mark.parametrize(
+    "args, field",
+    [
+        (["--start", "a,b,c,d,e,f", "--goal", GOAL], "--start"),
+        (["--start", "0,0,0", "--goal", GOAL], "--start"),
+        (["--start", START, "--goal", "1,2"], "goal_position"),
+        (["--start", START, "--goal", "nan,0,0.5"], "goal_position"),
+        (["--start", START, "--goal", GOAL, "--obstacle", "box:1,2,3"], "box"),
+        (["--start", START, "--goal", GOAL, "--obstacle", "cone:1,2,3,4"], "obstacle"),
+        (["--start", START, "--goal", GOAL, "--robot", "/nonexistent.urdf"], "--robot"),
+        (["--start", START, "--goal", GOAL, "--tool", "no_such_frame"], "tool_frame"),
+        (["--start", START, "--goal", GOAL, "--support", "0"], "n_support"),
+        (["--start", START], "--goal"),
+    ],
+)
 def test_invalid_input_exit_2(capsys, args, field):
     code, obj = run(capsys, *args)
     assert code == 2 and obj["status"] == "invalid_input"
@@ -80,8 +112,23 @@ def test_unreachable_goal_exit_1(capsys):
 
 
 def test_console_script_runs():
-    proc = subprocess.run([sys.executable, "-m", "manip_planner.cli.main", "plan", "--start", START, "--goal", GOAL,
-                           "--no-singularity", "--json"], capture_output=True, text=True, timeout=120)
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "manip_planner.cli.main",
+            "plan",
+            "--start",
+            START,
+            "--goal",
+            GOAL,
+            "--no-singularity",
+            "--json",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["status"] == "ok"
     assert "Traceback" not in proc.stderr
@@ -92,16 +139,23 @@ def test_link_capsule_overrides_from_the_config_file(capsys, tmp_path):
     base = ["--start", START, "--goal", GOAL, "--obstacle", box, "--no-singularity"]
     code, plain = run(capsys, *base)
     cfg = tmp_path / "capsules.yaml"
-    cfg.write_text("link_capsules:\n  shoulder_link: {radius: 0.2}\n  upper_arm_link: {radius: 0.2}\n"
-                   "  forearm_link: {radius: 0.2}\n")
+    cfg.write_text(
+        "link_capsules:\n  shoulder_link: {radius: 0.2}\n  upper_arm_link: {radius: 0.2}\n"
+        "  forearm_link: {radius: 0.2}\n"
+    )
     code2, fat = run(capsys, *base, "--config", str(cfg))
     assert code == code2 == 0
-    assert fat["min_clearance_m"] < plain["min_clearance_m"] - 0.09   # radii grew by >= 0.12 m
+    assert fat["min_clearance_m"] < plain["min_clearance_m"] - 0.09  # radii grew by >= 0.12 m
 
 
-@pytest.mark.parametrize("text, field", [("link_capsules:\n  no_such_link: {radius: 0.1}\n", "no_such_link"),
-                                         ("link_capsules: [1, 2]\n", "link_capsules"),
-                                         ("link_capsules:\n  forearm_link: {radius: -1}\n", "radius")])
+@pytest.mark.parametrize(
+    "text, field",
+    [
+        ("link_capsules:\n  no_such_link: {radius: 0.1}\n", "no_such_link"),
+        ("link_capsules: [1, 2]\n", "link_capsules"),
+        ("link_capsules:\n  forearm_link: {radius: -1}\n", "radius"),
+    ],
+)
 def test_bad_link_capsules_are_invalid_input(capsys, tmp_path, text, field):
     cfg = tmp_path / "bad.yaml"
     cfg.write_text(text)

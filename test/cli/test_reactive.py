@@ -7,8 +7,7 @@ from manip_planner.scenarios import UNCONSTRAINED
 
 
 def test_reactive_reaches_the_goal_within_speed_limits(ur10):
-    run = run_reactive(ur10, UNCONSTRAINED.start, UNCONSTRAINED.goal, duration=2.0, lambda_max=0.3578,
-                       null_gain=20.0)
+    run = run_reactive(ur10, UNCONSTRAINED.start, UNCONSTRAINED.goal, duration=2.0, lambda_max=0.3578, null_gain=20.0)
     assert run.goal_error_m < 1e-3 and run.arrival_time_s is not None and run.arrival_time_s <= 2.5
     assert run.max_speed_ratio <= 1.0 + 1e-9
     assert run.final_manipulability > run.manipulability[0]
@@ -24,5 +23,5 @@ def test_null_share_keeps_every_joint_within_its_limit():
         a = _null_share(task, null, vlim)
         assert 0.0 <= a <= 1.0
         assert np.all(np.abs(task + a * null) <= vlim + 1e-9)
-        if a < 1.0:   # a is the largest share: a bit more breaks a limit
+        if a < 1.0:  # a is the largest share: a bit more breaks a limit
             assert np.any(np.abs(task + (a + 1e-6) * null) > vlim)

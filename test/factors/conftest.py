@@ -49,7 +49,7 @@ def linearized_jacobians(factor, values):
     blocks, col = [], 0
     for key in factor.keys():
         d = values.atVector(key).size
-        blocks.append(H[:, col:col + d])
+        blocks.append(H[:, col : col + d])
         col += d
     assert col == A.shape[1]
     return blocks, e
@@ -75,9 +75,14 @@ def check_factor_jacobians(factor, values, atol=1e-6, rtol=1e-6, eps=FD_EPS):
 @pytest.fixture
 def fd():
     """Finite-difference helpers (namespace of functions)."""
-    return SimpleNamespace(X=X, make_values=make_values, numeric_jacobians=numeric_jacobians,
-                           linearized_jacobians=linearized_jacobians, check=check_factor_jacobians,
-                           eps=FD_EPS)
+    return SimpleNamespace(
+        X=X,
+        make_values=make_values,
+        numeric_jacobians=numeric_jacobians,
+        linearized_jacobians=linearized_jacobians,
+        check=check_factor_jacobians,
+        eps=FD_EPS,
+    )
 
 
 @pytest.fixture(scope="session")

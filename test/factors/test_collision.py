@@ -42,8 +42,7 @@ def test_distance_field_gradient():
     q = np.array([0.3, 0.8, -0.4])
     d, D = distances(q)
     eps = 1e-6
-    D_fd = np.column_stack([(distances(q + eps * e)[0] - distances(q - eps * e)[0]) / (2 * eps)
-                            for e in np.eye(N_DOF)])
+    D_fd = np.column_stack([(distances(q + eps * e)[0] - distances(q - eps * e)[0]) / (2 * eps) for e in np.eye(N_DOF)])
     np.testing.assert_allclose(D, D_fd, atol=1e-8)
 
 
@@ -153,16 +152,16 @@ def test_distance_only_fn_is_used_without_jacobians(fd, rng):
     interp = GPInterpolator(0.25, 1e3, N_DOF, 3)
     values = fd.make_values({fd.X(0): rng.normal(size=2 * N_DOF), fd.X(1): rng.normal(size=2 * N_DOF)})
     fs = collision_factor(fd.X(0), full, EPS, 0.03, n_pairs=4, distance_only_fn=only)
-    fi = interpolated_collision_factor(fd.X(0), fd.X(1), interp, full, EPS, 0.03, n_pairs=4,
-                                       distance_only_fn=only)
+    fi = interpolated_collision_factor(fd.X(0), fd.X(1), interp, full, EPS, 0.03, n_pairs=4, distance_only_fn=only)
     e_s, e_i = fs.error(values), fi.error(values)
     assert calls == {"full": 0, "only": 4}
     fs.linearize(values)
     fi.linearize(values)
     assert calls == {"full": 4, "only": 4}
     assert collision_factor(fd.X(0), distances, EPS, 0.03, n_pairs=4).error(values) == pytest.approx(e_s)
-    assert interpolated_collision_factor(fd.X(0), fd.X(1), interp, distances, EPS, 0.03,
-                                         n_pairs=4).error(values) == pytest.approx(e_i)
+    assert interpolated_collision_factor(fd.X(0), fd.X(1), interp, distances, EPS, 0.03, n_pairs=4).error(
+        values
+    ) == pytest.approx(e_i)
 
 
 def test_wrong_distance_shape_is_reported(fd):
@@ -185,21 +184,25 @@ def test_lm_pushes_tip_out_of_the_margin(fd):
     graph = gtsam.NonlinearFactorGraph()
     graph.add(collision_factor(fd.X(0), distances, EPS, 1e-3, n_pairs=4))
     graph.add(state_prior_factor(fd.X(0), x0, 1.0))
-    result = gtsam.LevenbergMarquardtOptimizer(graph, fd.make_values({fd.X(0): x0}),
-                                               gtsam.LevenbergMarquardtParams()).optimize()
+    result = gtsam.LevenbergMarquardtOptimizer(
+        graph, fd.make_values({fd.X(0): x0}), gtsam.LevenbergMarquardtParams()
+    ).optimize()
     d = distances(result.atVector(fd.X(0))[:N_DOF])[0]
     assert np.all(d > EPS - 1e-3)
 
 
-@pytest.mark.parametrize("kwargs", [
-    dict(epsilon=-0.1),
-    dict(epsilon=[0.1, 0.2]),
-    dict(sigma=0.0),
-    dict(distance_fn=None),
-    dict(n_pairs=0),
-    dict(n_pairs=2.5),
-    dict(distance_only_fn="d"),
-])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(epsilon=-0.1),
+        dict(epsilon=[0.1, 0.2]),
+        dict(sigma=0.0),
+        dict(distance_fn=None),
+        dict(n_pairs=0),
+        dict(n_pairs=2.5),
+        dict(distance_only_fn="d"),
+    ],
+)
 def test_invalid_inputs(fd, kwargs):
     args = dict(key=fd.X(0), distance_fn=distances, epsilon=EPS, sigma=0.03, n_pairs=4)
     args.update(kwargs)

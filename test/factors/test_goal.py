@@ -25,8 +25,9 @@ def test_position_factor_value_and_jacobian(fd, ur10_robot, rng):
     for _ in range(5):
         x = _random_state(robot, rng)
         values = fd.make_values({fd.X(10): x})
-        np.testing.assert_allclose(f.unwhitenedError(values),
-                                   robot.tool_position(robot.create_data(), x[:n]) - goal, atol=1e-14)
+        np.testing.assert_allclose(
+            f.unwhitenedError(values), robot.tool_position(robot.create_data(), x[:n]) - goal, atol=1e-14
+        )
         (H,) = fd.check(f, values, atol=1e-7, rtol=1e-6)
         assert H.shape == (3, 2 * n)
         np.testing.assert_array_equal(H[:, n:], 0.0)
@@ -96,7 +97,8 @@ def test_end_to_end_ur10_reaches_goal_position(ur10_robot):
     q_goal_cfg = np.array([0.9, -0.9, 1.1, -1.2, -1.3, 0.0])
     goal = robot.tool_position(robot.create_data(), q_goal_cfg)
     result, X, x_start = _solve_reach(
-        robot, lambda key: goal_position_factor(key, robot, data, goal, 1e-4), q_start, N=N)
+        robot, lambda key: goal_position_factor(key, robot, data, goal, 1e-4), q_start, N=N
+    )
     q_N = result.atVector(X(N))[:n]
     assert np.linalg.norm(robot.tool_position(robot.create_data(), q_N) - goal) < 1e-4
     np.testing.assert_allclose(result.atVector(X(0)), x_start, atol=1e-5)
@@ -110,38 +112,53 @@ def test_end_to_end_ur10_reaches_goal_pose(ur10_robot):
     q_start = np.array([0.0, -1.2, 1.5, -0.8, -1.57, 0.3])
     bMgoal = robot.tool_placement(robot.create_data(), np.array([0.7, -1.0, 1.2, -1.0, -1.4, 0.5]))
     result, X, x_start = _solve_reach(
-        robot, lambda key: goal_pose_factor(key, robot, data, bMgoal.translation, bMgoal.rotation, 1e-4, 1e-3),
-        q_start, N=N)
+        robot,
+        lambda key: goal_pose_factor(key, robot, data, bMgoal.translation, bMgoal.rotation, 1e-4, 1e-3),
+        q_start,
+        N=N,
+    )
     bMtool = robot.tool_placement(robot.create_data(), result.atVector(X(N))[:n])
     assert np.linalg.norm(bMtool.translation - bMgoal.translation) < 1e-4
     assert np.linalg.norm(pin.log3(bMgoal.rotation.T @ bMtool.rotation)) < 1e-3
     np.testing.assert_allclose(result.atVector(X(0)), x_start, atol=1e-5)
 
 
-@pytest.mark.parametrize("kwargs", [
-    dict(goal_position=[0.1, 0.2]),
-    dict(goal_position=[0.1, np.nan, 0.2]),
-    dict(sigma=0.0),
-    dict(robot="ur10"),
-])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(goal_position=[0.1, 0.2]),
+        dict(goal_position=[0.1, np.nan, 0.2]),
+        dict(sigma=0.0),
+        dict(robot="ur10"),
+    ],
+)
 def test_position_factor_invalid(fd, ur10_robot, kwargs):
-    args = dict(key=fd.X(0), robot=ur10_robot, data=ur10_robot.create_data(), goal_position=[0.1, 0.2, 0.3],
-                sigma=1e-4)
+    args = dict(key=fd.X(0), robot=ur10_robot, data=ur10_robot.create_data(), goal_position=[0.1, 0.2, 0.3], sigma=1e-4)
     args.update(kwargs)
     with pytest.raises(InvalidInputError):
         goal_position_factor(**args)
 
 
-@pytest.mark.parametrize("kwargs", [
-    dict(goal_rotation=np.eye(3) * 2.0),
-    dict(goal_rotation=np.diag([1.0, 1.0, -1.0])),
-    dict(goal_rotation=np.eye(2)),
-    dict(sigma_rotation=-1.0),
-    dict(sigma_position=np.inf),
-])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(goal_rotation=np.eye(3) * 2.0),
+        dict(goal_rotation=np.diag([1.0, 1.0, -1.0])),
+        dict(goal_rotation=np.eye(2)),
+        dict(sigma_rotation=-1.0),
+        dict(sigma_position=np.inf),
+    ],
+)
 def test_pose_factor_invalid(fd, ur10_robot, kwargs):
-    args = dict(key=fd.X(0), robot=ur10_robot, data=ur10_robot.create_data(), goal_position=[0.1, 0.2, 0.3],
-                goal_rotation=np.eye(3), sigma_position=1e-4, sigma_rotation=1e-3)
+    args = dict(
+        key=fd.X(0),
+        robot=ur10_robot,
+        data=ur10_robot.create_data(),
+        goal_position=[0.1, 0.2, 0.3],
+        goal_rotation=np.eye(3),
+        sigma_position=1e-4,
+        sigma_rotation=1e-3,
+    )
     args.update(kwargs)
     with pytest.raises(InvalidInputError):
         goal_pose_factor(**args)

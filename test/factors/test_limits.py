@@ -38,8 +38,9 @@ def test_hinge_values(fd):
     inside = np.array([0.0, -1.0, 2.0, 1.9, -0.9, 0.0])
     np.testing.assert_array_equal(f.unwhitenedError(fd.make_values({fd.X(0): inside})), 0.0)
     outside = np.array([1.5, -2.25, -0.6, -2.5, 1.0, 3.5])
-    np.testing.assert_allclose(f.unwhitenedError(fd.make_values({fd.X(0): outside})),
-                               [0.5, 0.25, 0.1, 0.5, 0.0, 0.5], atol=1e-15)
+    np.testing.assert_allclose(
+        f.unwhitenedError(fd.make_values({fd.X(0): outside})), [0.5, 0.25, 0.1, 0.5, 0.0, 0.5], atol=1e-15
+    )
     # Continuous at the bounds, positive outside.
     for delta in (-1e-9, 0.0, 1e-9):
         x = np.concatenate([UPPER + delta, VMAX + delta])
@@ -86,16 +87,19 @@ def test_infinite_bounds_disable_a_side(fd):
     assert np.all(np.isfinite(H))
 
 
-@pytest.mark.parametrize("kwargs", [
-    dict(lower=UPPER, upper=LOWER),
-    dict(lower=LOWER[:2]),
-    dict(upper=[1.0, np.nan, 2.0]),
-    dict(vmax=0.0),
-    dict(vmax=[1.0, 2.0]),
-    dict(sigma=0.0),
-    dict(sigma=[1e-3] * 5),
-    dict(key=-1),
-])
+@pytest.mark.parametrize(
+    "kwargs",
+    [
+        dict(lower=UPPER, upper=LOWER),
+        dict(lower=LOWER[:2]),
+        dict(upper=[1.0, np.nan, 2.0]),
+        dict(vmax=0.0),
+        dict(vmax=[1.0, 2.0]),
+        dict(sigma=0.0),
+        dict(sigma=[1e-3] * 5),
+        dict(key=-1),
+    ],
+)
 def test_invalid_inputs(fd, kwargs):
     args = dict(key=fd.X(0), lower=LOWER, upper=UPPER, vmax=VMAX, sigma=1e-3)
     args.update(kwargs)

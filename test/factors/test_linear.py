@@ -4,12 +4,15 @@ import gtsam
 import numpy as np
 import pytest
 
-from manip_planner.graph import X
 from manip_planner import gp
 from manip_planner.exceptions import InvalidInputError
-from manip_planner.factors.linear import (end_velocity_factor, gp_prior_factor, linear_container_factor,
-                                          state_prior_factor)
-
+from manip_planner.factors.linear import (
+    end_velocity_factor,
+    gp_prior_factor,
+    linear_container_factor,
+    state_prior_factor,
+)
+from manip_planner.graph import X
 
 
 def make_values(states):
@@ -25,7 +28,7 @@ def _blocks(factor, values):
     blocks, col = [], 0
     for key in factor.keys():
         d = values.atVector(key).size
-        blocks.append(A[:, col:col + d])
+        blocks.append(A[:, col : col + d])
         col += d
     return blocks, b
 
@@ -118,7 +121,7 @@ def _chain(n, N, dt, qc, start, middle=None):
     def add_dense(blocks, b):
         A = np.zeros((b.size, dim))
         for i, Ai in blocks:
-            A[:, 2 * n * i:2 * n * (i + 1)] = Ai
+            A[:, 2 * n * i : 2 * n * (i + 1)] = Ai
         rows.append(A)
         rhs.append(b)
 
@@ -201,21 +204,24 @@ def test_linearized_model_predicts_error_exactly(rng):
     assert lin.error(delta) == pytest.approx(f.error(moved), rel=1e-10)
 
 
-@pytest.mark.parametrize("call", [
-    lambda: gp_prior_factor(X(0), X(0), 0.1, 1.0, 2),
-    lambda: gp_prior_factor(X(0), X(1), 0.0, 1.0, 2),
-    lambda: gp_prior_factor(X(0), X(1), 0.1, -1.0, 2),
-    lambda: gp_prior_factor(-1, X(1), 0.1, 1.0, 2),
-    lambda: gp_prior_factor("x0", X(1), 0.1, 1.0, 2),
-    lambda: state_prior_factor(X(0), [1.0, 2.0, 3.0], 1e-3),
-    lambda: state_prior_factor(X(0), [1.0, np.nan], 1e-3),
-    lambda: state_prior_factor(X(0), [1.0, 2.0], 0.0),
-    lambda: state_prior_factor(X(0), [1.0, 2.0], [1e-3, 1e-3, 1e-3]),
-    lambda: end_velocity_factor(X(0), 0, 1e-3),
-    lambda: end_velocity_factor(X(0), 2, -1.0),
-    lambda: linear_container_factor([], np.zeros(2)),
-    lambda: linear_container_factor([(X(0), np.eye(3))], np.zeros(2)),
-])
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda: gp_prior_factor(X(0), X(0), 0.1, 1.0, 2),
+        lambda: gp_prior_factor(X(0), X(1), 0.0, 1.0, 2),
+        lambda: gp_prior_factor(X(0), X(1), 0.1, -1.0, 2),
+        lambda: gp_prior_factor(-1, X(1), 0.1, 1.0, 2),
+        lambda: gp_prior_factor("x0", X(1), 0.1, 1.0, 2),
+        lambda: state_prior_factor(X(0), [1.0, 2.0, 3.0], 1e-3),
+        lambda: state_prior_factor(X(0), [1.0, np.nan], 1e-3),
+        lambda: state_prior_factor(X(0), [1.0, 2.0], 0.0),
+        lambda: state_prior_factor(X(0), [1.0, 2.0], [1e-3, 1e-3, 1e-3]),
+        lambda: end_velocity_factor(X(0), 0, 1e-3),
+        lambda: end_velocity_factor(X(0), 2, -1.0),
+        lambda: linear_container_factor([], np.zeros(2)),
+        lambda: linear_container_factor([(X(0), np.eye(3))], np.zeros(2)),
+    ],
+)
 def test_invalid_inputs(call):
     with pytest.raises(InvalidInputError):
         call()

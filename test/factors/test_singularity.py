@@ -32,8 +32,8 @@ def ur10_log_manipulability(robot, data, floor, q):
     Minv = np.linalg.inv(M)
     # d det / dq_k = det tr(M^-1 (H_k J^T + J H_k^T)) = 2 det tr(M^-1 H_k J^T).
     ddet = 2.0 * det * np.einsum("ab,kbc,ac->k", Minv, Hk, J)
-    h = -0.5 * np.log(det + floor ** 2)
-    return float(h), -0.5 * ddet / (det + floor ** 2)
+    h = -0.5 * np.log(det + floor**2)
+    return float(h), -0.5 * ddet / (det + floor**2)
 
 
 def test_support_factor_value_and_jacobian(fd, rng):
@@ -88,8 +88,9 @@ def test_cost_only_fn_is_used_without_jacobians(fd, rng):
     assert calls == {"full": 4, "only": 4}
     # Without cost_only_fn the same errors come from cost_fn.
     assert singularity_factor(fd.X(0), smooth_cost, 0.1).error(values) == pytest.approx(e_s, rel=1e-15)
-    assert interpolated_singularity_factor(fd.X(0), fd.X(1), interp, smooth_cost, 0.1).error(values) == \
-        pytest.approx(e_i, rel=1e-15)
+    assert interpolated_singularity_factor(fd.X(0), fd.X(1), interp, smooth_cost, 0.1).error(values) == pytest.approx(
+        e_i, rel=1e-15
+    )
 
 
 def test_ur10_log_manipulability_cost(fd, ur10_robot, rng):
@@ -127,16 +128,19 @@ def test_gradient_factor_descent_direction_makes_sense(fd, rng):
     assert graph.error(result) < graph.error(values)
 
 
-@pytest.mark.parametrize("call", [
-    lambda X, interp: singularity_factor(X(0), smooth_cost, 0.0),
-    lambda X, interp: singularity_factor(X(0), smooth_cost, np.nan),
-    lambda X, interp: singularity_factor(X(0), "not callable", 0.1),
-    lambda X, interp: singularity_factor(X(0), smooth_cost, 0.1, cost_only_fn=3),
-    lambda X, interp: singularity_factor(-3, smooth_cost, 0.1),
-    lambda X, interp: interpolated_singularity_factor(X(0), X(0), interp, smooth_cost, 0.1),
-    lambda X, interp: interpolated_singularity_factor(X(0), X(1), "interp", smooth_cost, 0.1),
-    lambda X, interp: interpolated_singularity_factor(X(0), X(1), interp, smooth_cost, -1.0),
-])
+@pytest.mark.parametrize(
+    "call",
+    [
+        lambda X, interp: singularity_factor(X(0), smooth_cost, 0.0),
+        lambda X, interp: singularity_factor(X(0), smooth_cost, np.nan),
+        lambda X, interp: singularity_factor(X(0), "not callable", 0.1),
+        lambda X, interp: singularity_factor(X(0), smooth_cost, 0.1, cost_only_fn=3),
+        lambda X, interp: singularity_factor(-3, smooth_cost, 0.1),
+        lambda X, interp: interpolated_singularity_factor(X(0), X(0), interp, smooth_cost, 0.1),
+        lambda X, interp: interpolated_singularity_factor(X(0), X(1), "interp", smooth_cost, 0.1),
+        lambda X, interp: interpolated_singularity_factor(X(0), X(1), interp, smooth_cost, -1.0),
+    ],
+)
 def test_invalid_inputs(fd, call):
     with pytest.raises(InvalidInputError):
         call(fd.X, GPInterpolator(0.2, 1e3, N_DOF, 2))

@@ -12,11 +12,24 @@ from manip_planner.manipulability import ManipulabilityModel
 
 def _pair(model, data, interp, X, huber_k):
     per_state = interpolated_singularity_factor(
-        X(0), X(1), interp, partial(model.cost_and_gradient, data), 0.01,
-        cost_only_fn=partial(model.cost, data), huber_k=huber_k)
+        X(0),
+        X(1),
+        interp,
+        partial(model.cost_and_gradient, data),
+        0.01,
+        cost_only_fn=partial(model.cost, data),
+        huber_k=huber_k,
+    )
     batched = interpolated_singularity_factor(
-        X(0), X(1), interp, None, 0.01, huber_k=huber_k,
-        batch_cost_fn=partial(model.costs_and_gradients, data), batch_cost_only_fn=partial(model.costs, data))
+        X(0),
+        X(1),
+        interp,
+        None,
+        0.01,
+        huber_k=huber_k,
+        batch_cost_fn=partial(model.costs_and_gradients, data),
+        batch_cost_only_fn=partial(model.costs, data),
+    )
     return per_state, batched
 
 

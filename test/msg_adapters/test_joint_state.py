@@ -9,8 +9,7 @@ from sensor_msgs.msg import JointState
 from manip_planner.exceptions import InvalidInputError
 from msg_adapters.joint_state import arrays_to_joint_state, joint_state_to_arrays, stamp_to_time_msg
 
-UR10 = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
-        "wrist_3_joint"]
+UR10 = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
 
 
 def _msg(names, position, velocity=()):
@@ -61,10 +60,13 @@ def test_empty_message():
     assert err.value.field == "joint_state.name"
 
 
-@pytest.mark.parametrize("position, velocity, field", [
-    (range(5), (), "joint_state.position"),
-    (range(6), range(3), "joint_state.velocity"),
-])
+@pytest.mark.parametrize(
+    "position, velocity, field",
+    [
+        (range(5), (), "joint_state.position"),
+        (range(6), range(3), "joint_state.velocity"),
+    ],
+)
 def test_length_mismatch(position, velocity, field):
     with pytest.raises(InvalidInputError) as err:
         joint_state_to_arrays(_msg(UR10, position, velocity), UR10)
@@ -102,8 +104,7 @@ def test_round_trip():
     assert len(arrays_to_joint_state(UR10, q).velocity) == 0
 
 
-@pytest.mark.parametrize("q, qd", [(np.zeros(5), None), (np.zeros(6), np.zeros(7)),
-                                   (np.full(6, np.nan), None)])
+@pytest.mark.parametrize("q, qd", [(np.zeros(5), None), (np.zeros(6), np.zeros(7)), (np.full(6, np.nan), None)])
 def test_reverse_validates(q, qd):
     with pytest.raises(InvalidInputError):
         arrays_to_joint_state(UR10, q, qd)

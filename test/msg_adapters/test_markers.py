@@ -31,10 +31,12 @@ def test_tool_path_matches_forward_kinematics():
 def test_plan_markers_layout():
     points = np.column_stack([np.linspace(0, 1, 5), np.zeros(5), np.ones(5)])
     lam = np.linspace(0.0, 0.4, 5)
-    obstacles = (Box(center=(1, 0, 0), size=(0.2, 0.4, 0.6), name="b"), Sphere(center=(0, 1, 0), radius=0.1),
-                 Cylinder(center=(0, 0, 1), radius=0.05, length=0.3))
-    msg = plan_markers(points, lam, "base_link", Time(sec=3), full_scale=0.4, goal=(1.0, 0.0, 1.0),
-                       obstacles=obstacles)
+    obstacles = (
+        Box(center=(1, 0, 0), size=(0.2, 0.4, 0.6), name="b"),
+        Sphere(center=(0, 1, 0), radius=0.1),
+        Cylinder(center=(0, 0, 1), radius=0.05, length=0.3),
+    )
+    msg = plan_markers(points, lam, "base_link", Time(sec=3), full_scale=0.4, goal=(1.0, 0.0, 1.0), obstacles=obstacles)
     kinds = [(m.ns, m.type, m.action) for m in msg.markers]
     assert kinds[0][2] == Marker.DELETEALL
     assert ("tool_path", Marker.LINE_STRIP, Marker.ADD) in kinds

@@ -12,10 +12,18 @@ from rclpy.parameter import Parameter
 from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import InvalidInputError, ObstacleSpecError
 from manip_planner.obstacles import Box, Cylinder, Sphere
-from msg_adapters.params import (PARAMETERS, PLANNER_FIELDS, UNDESCRIBED_FIELDS, declare_planner_parameters,
-                                 load_parameter_file,
-                                 parameter_values, parse_obstacles, robot_from_settings, settings_from_values,
-                                 validate_changes)
+from msg_adapters.params import (
+    PARAMETERS,
+    PLANNER_FIELDS,
+    UNDESCRIBED_FIELDS,
+    declare_planner_parameters,
+    load_parameter_file,
+    parameter_values,
+    parse_obstacles,
+    robot_from_settings,
+    settings_from_values,
+    validate_changes,
+)
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 CONFIG = os.path.join(ROOT, "config", "planner.yaml")
@@ -25,8 +33,18 @@ def test_every_planner_setting_is_a_parameter_with_a_description():
     names = {s.name for s in PARAMETERS}
     assert {f.name for f in fields(PlannerConfig)} == set(PLANNER_FIELDS) <= names
     assert UNDESCRIBED_FIELDS == (), "give these PlannerConfig fields a row in msg_adapters.params"
-    for required in ("robot_urdf", "robot_description", "base_frame", "tool_frame", "joint_names", "obstacles",
-                     "sample_rate", "log_directory", "joint_state_timeout", "trajectory_topic"):
+    for required in (
+        "robot_urdf",
+        "robot_description",
+        "base_frame",
+        "tool_frame",
+        "joint_names",
+        "obstacles",
+        "sample_rate",
+        "log_directory",
+        "joint_state_timeout",
+        "trajectory_topic",
+    ):
         assert required in names
     for spec in PARAMETERS:
         d = spec.descriptor()
@@ -46,21 +64,40 @@ def test_defaults_give_the_default_planner_config():
 
 
 def test_values_reach_the_planner_config():
-    settings = settings_from_values({"qc": 50.0, "n_support": 12, "solver": "dogleg", "duration": 3.0,
-                                     "sigma_singularity": 0.1, "epsilon": 0.02, "max_iterations": 7,
-                                     "singularity_continuation": [2.0]})
+    settings = settings_from_values(
+        {
+            "qc": 50.0,
+            "n_support": 12,
+            "solver": "dogleg",
+            "duration": 3.0,
+            "sigma_singularity": 0.1,
+            "epsilon": 0.02,
+            "max_iterations": 7,
+            "singularity_continuation": [2.0],
+        }
+    )
     cfg = settings.planner
     assert (cfg.qc, cfg.n_support, cfg.solver, cfg.duration) == (50.0, 12, "dogleg", 3.0)
     assert (cfg.sigma_singularity, cfg.epsilon, cfg.max_iterations) == (0.1, 0.02, 7)
     assert cfg.singularity_continuation == (2.0,)
 
 
-@pytest.mark.parametrize("name, value, words", [
-    ("qc", -1.0, "qc"), ("qc", math.nan, "qc"), ("n_support", 0, "n_support"), ("solver", "adam", "solver"),
-    ("sample_rate", 0.0, "sample_rate"), ("joint_state_timeout", -1.0, "joint_state_timeout"),
-    ("duration", "2", "duration"), ("base_frame", " ", "base_frame"), ("joint_names", ["a", "a"], "twice"),
-    ("velocity_limit_margin", 1.0, "velocity_limit_margin"), ("n_interp", 2.5, "n_interp"),
-])
+@pytest.mark.parametrize(
+    "name, value, words",
+    [
+        ("qc", -1.0, "qc"),
+        ("qc", math.nan, "qc"),
+        ("n_support", 0, "n_support"),
+        ("solver", "adam", "solver"),
+        ("sample_rate", 0.0, "sample_rate"),
+        ("joint_state_timeout", -1.0, "joint_state_timeout"),
+        ("duration", "2", "duration"),
+        ("base_frame", " ", "base_frame"),
+        ("joint_names", ["a", "a"], "twice"),
+        ("velocity_limit_margin", 1.0, "velocity_limit_margin"),
+        ("n_interp", 2.5, "n_interp"),
+    ],
+)
 def test_invalid_values_are_rejected_naming_the_parameter(name, value, words):
     with pytest.raises(InvalidInputError) as info:
         settings_from_values({name: value})
@@ -68,25 +105,30 @@ def test_invalid_values_are_rejected_naming_the_parameter(name, value, words):
 
 
 def test_obstacles_yaml_and_cli_syntax():
-    obstacles = parse_obstacles([
-        "{type: box, name: table, center: [0.75, -0.15, 0.85], size: [0.6, 1.0, 0.05]}",
-        '{"type": "sphere", "center": [0.5, 0.2, 0.6], "radius": 0.1}',
-        "cylinder:0.4,-0.4,0.3,0.05,0.6",
-        "  ",
-    ])
+    obstacles = parse_obstacles(
+        [
+            "{type: box, name: table, center: [0.75, -0.15, 0.85], size: [0.6, 1.0, 0.05]}",
+            '{"type": "sphere", "center": [0.5, 0.2, 0.6], "radius": 0.1}',
+            "cylinder:0.4,-0.4,0.3,0.05,0.6",
+            "  ",
+        ]
+    )
     assert [type(o) for o in obstacles] == [Box, Sphere, Cylinder]
     assert [o.name for o in obstacles] == ["table", "obstacle_1", "obstacle_2"]
     assert obstacles[0].size.tolist() == [0.6, 1.0, 0.05]
     assert obstacles[2].length == 0.6
 
 
-@pytest.mark.parametrize("entry, words", [
-    ("{type: cone, center: [0, 0, 0]}", "obstacles[0]"),
-    ("{type: sphere, center: [0, 0], radius: 0.1}", "center"),
-    ("{type: sphere, center: [0, 0, 0], radius: -1}", "radius"),
-    ("[1, 2, 3]", "mapping"),
-    ("{type: box, center: [0, 0, 0", "YAML"),
-])
+@pytest.mark.parametrize(
+    "entry, words",
+    [
+        ("{type: cone, center: [0, 0, 0]}", "obstacles[0]"),
+        ("{type: sphere, center: [0, 0], radius: 0.1}", "center"),
+        ("{type: sphere, center: [0, 0, 0], radius: -1}", "radius"),
+        ("[1, 2, 3]", "mapping"),
+        ("{type: box, center: [0, 0, 0", "YAML"),
+    ],
+)
 def test_bad_obstacles_are_rejected(entry, words):
     with pytest.raises(ObstacleSpecError) as info:
         settings_from_values({"obstacles": [entry]})
@@ -95,8 +137,12 @@ def test_bad_obstacles_are_rejected(entry, words):
 
 def test_duplicate_obstacle_names_rejected():
     with pytest.raises(ObstacleSpecError, match="duplicate"):
-        parse_obstacles(["{type: sphere, name: a, center: [0, 0, 1], radius: 0.1}",
-                         "{type: sphere, name: a, center: [0, 1, 1], radius: 0.1}"])
+        parse_obstacles(
+            [
+                "{type: sphere, name: a, center: [0, 0, 1], radius: 0.1}",
+                "{type: sphere, name: a, center: [0, 1, 1], radius: 0.1}",
+            ]
+        )
 
 
 def test_robot_from_settings_default_and_bad_frames():
@@ -119,8 +165,9 @@ def test_validate_changes_accepts_and_rejects_with_reason():
     bad, none = validate_changes(current, [Parameter("sigma_singularity", Parameter.Type.DOUBLE, 0.0)])
     assert not bad.successful and none is None
     assert "sigma_singularity" in bad.reason and "0.0" in bad.reason
-    robot_bad, _ = validate_changes(current, [Parameter("tool_frame", Parameter.Type.STRING, "nowhere")],
-                                    check_robot=robot_from_settings)
+    robot_bad, _ = validate_changes(
+        current, [Parameter("tool_frame", Parameter.Type.STRING, "nowhere")], check_robot=robot_from_settings
+    )
     assert not robot_bad.successful and "nowhere" in robot_bad.reason
 
 
@@ -138,8 +185,15 @@ def test_config_file_is_complete_valid_and_at_the_core_defaults():
 
 @pytest.fixture
 def node():
-    rclpy.init(args=["--ros-args", "-p", "qc:=20.0", "-p",
-                     "obstacles:=['{type: sphere, center: [0.5, 0.2, 0.6], radius: 0.1}']"])
+    rclpy.init(
+        args=[
+            "--ros-args",
+            "-p",
+            "qc:=20.0",
+            "-p",
+            "obstacles:=['{type: sphere, center: [0.5, 0.2, 0.6], radius: 0.1}']",
+        ]
+    )
     n = rclpy.create_node("planner_node")
     yield n
     n.destroy_node()
@@ -164,7 +218,7 @@ def test_link_capsules_parameter():
 
     settings = settings_from_values({"link_capsules": "{forearm_link: {radius: 0.09}, wrist_3_link: {disabled: true}}"})
     assert settings.capsule_overrides == {"forearm_link": {"radius": 0.09}, "wrist_3_link": {"disabled": True}}
-    assert settings.robot_key[-1] == settings.link_capsules   # a change rebuilds the model
+    assert settings.robot_key[-1] == settings.link_capsules  # a change rebuilds the model
     capsules = capsules_from_settings(robot_from_settings(settings), settings)
     by_link = {c.link: c for c in capsules}
     assert by_link["forearm_link"].radius == 0.09 and "wrist_3_link" not in by_link

@@ -4,18 +4,25 @@ import math
 
 import numpy as np
 import pytest
-from manip_planner_msgs.srv import PlanTrajectory
 
 from manip_planner.exceptions import InvalidInputError, StartInCollisionError, UnreachableGoalError
 from manip_planner.results import PlanResult, PlanStatus
 from manip_planner.trajectory import Trajectory
-from msg_adapters.plan_service import (ERROR_CODES, PlanInputError, error_code_for, fill_error, fill_response,
-                                       limit_violation,
-                                       no_joint_state_error, request_inputs, stale_joint_state_error)
+from manip_planner_msgs.srv import PlanTrajectory
+from msg_adapters.plan_service import (
+    ERROR_CODES,
+    PlanInputError,
+    error_code_for,
+    fill_error,
+    fill_response,
+    limit_violation,
+    no_joint_state_error,
+    request_inputs,
+    stale_joint_state_error,
+)
 from msg_adapters.trajectory import sampled_to_joint_trajectory
 
-JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
-          "wrist_3_joint"]
+JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
 
 
 def _request(goal=(0.6, -0.6, 0.5), frame="base_link", start=None, names=JOINTS, duration=0.0, **kw):
@@ -47,8 +54,9 @@ def test_empty_start_means_latest_joint_states_and_defaults():
 def test_start_in_any_order_duration_and_flags():
     q = np.arange(6) * 0.1
     perm = [5, 3, 1, 0, 2, 4]
-    req = _request(start=q[perm], names=[JOINTS[i] for i in perm], duration=3.5,
-                   use_singularity_avoidance=False, execute=True)
+    req = _request(
+        start=q[perm], names=[JOINTS[i] for i in perm], duration=3.5, use_singularity_avoidance=False, execute=True
+    )
     inputs = request_inputs(req, JOINTS, "base_link")
     np.testing.assert_allclose(inputs.start[0], q)
     np.testing.assert_array_equal(inputs.start[1], np.zeros(6))
@@ -56,16 +64,19 @@ def test_start_in_any_order_duration_and_flags():
     assert request_inputs(_request(frame=""), JOINTS, "base_link").goal.shape == (3,)
 
 
-@pytest.mark.parametrize("req, expected, words", [
-    (_request(goal=(math.nan, 0, 0.5)), "invalid_goal", "nan"),
-    (_request(goal=(0.5, math.inf, 0.5)), "invalid_goal", "inf"),
-    (_request(frame="world"), "unknown_frame", "world"),
-    (_request(start=[0, 0, math.nan, 0, 0, 0]), "invalid_joint_state", "elbow_joint"),
-    (_request(start=[0, 0, 0, 0, 0]), "joint_state_size_mismatch", "5 entries"),
-    (_request(start=[0, 0, 0, 0, 0], names=JOINTS[:5]), "missing_joints", "wrist_3_joint"),
-    (_request(duration=-1.0), "invalid_duration", "-1.0"),
-    (_request(duration=math.nan), "invalid_duration", "nan"),
-])
+@pytest.mark.parametrize(
+    "req, expected, words",
+    [
+        (_request(goal=(math.nan, 0, 0.5)), "invalid_goal", "nan"),
+        (_request(goal=(0.5, math.inf, 0.5)), "invalid_goal", "inf"),
+        (_request(frame="world"), "unknown_frame", "world"),
+        (_request(start=[0, 0, math.nan, 0, 0, 0]), "invalid_joint_state", "elbow_joint"),
+        (_request(start=[0, 0, 0, 0, 0]), "joint_state_size_mismatch", "5 entries"),
+        (_request(start=[0, 0, 0, 0, 0], names=JOINTS[:5]), "missing_joints", "wrist_3_joint"),
+        (_request(duration=-1.0), "invalid_duration", "-1.0"),
+        (_request(duration=math.nan), "invalid_duration", "nan"),
+    ],
+)
 def test_bad_requests_get_specific_codes(req, expected, words):
     code, message = _code(req)
     assert code == expected
@@ -75,8 +86,10 @@ def test_bad_requests_get_specific_codes(req, expected, words):
 def test_planner_and_node_errors_map_to_codes():
     assert error_code_for(UnreachableGoalError([3, 0, 0], 3.0, 1.3)) == "goal_unreachable"
     assert error_code_for(StartInCollisionError(-0.01, "forearm", "table")) == "start_in_collision"
-    assert error_code_for(InvalidInputError("start_q", [9] * 6, "joint 'a' = 9 rad is outside its limits")) \
+    assert (
+        error_code_for(InvalidInputError("start_q", [9] * 6, "joint 'a' = 9 rad is outside its limits"))
         == "start_out_of_limits"
+    )
     assert error_code_for(no_joint_state_error("/joint_states")) == "no_joint_state"
     stale = stale_joint_state_error("/joint_states", 5.2, 1.0)
     assert error_code_for(stale) == "stale_joint_state" and "5.200 s" in str(stale)
@@ -95,10 +108,23 @@ def _result(status=PlanStatus.CONVERGED):
     traj = Trajectory(times=times, states=states, qc=1.0, joint_names=JOINTS)
     sampled = traj.sample(0.25)
     sampled = sampled.with_manipulability(np.linspace(0.1, 0.2, len(sampled)))
-    return PlanResult(status=status, message=f"{status.value} message", trajectory=traj, sampled=sampled,
-                      iterations=4, final_error=0.1, error_by_factor={}, solve_time_s=0.05, init_time_s=0.01,
-                      goal_error_m=2e-4, min_clearance_m=None, lambda_max=0.3, mean_manipulability=0.15,
-                      final_manipulability=0.2, min_manipulability=0.1)
+    return PlanResult(
+        status=status,
+        message=f"{status.value} message",
+        trajectory=traj,
+        sampled=sampled,
+        iterations=4,
+        final_error=0.1,
+        error_by_factor={},
+        solve_time_s=0.05,
+        init_time_s=0.01,
+        goal_error_m=2e-4,
+        min_clearance_m=None,
+        lambda_max=0.3,
+        mean_manipulability=0.15,
+        final_manipulability=0.2,
+        min_manipulability=0.1,
+    )
 
 
 def test_fill_response_success():
@@ -108,8 +134,9 @@ def test_fill_response_success():
     assert resp.success and resp.error_code == ""
     assert len(resp.trajectory.points) == len(resp.manipulability) == len(result.sampled)
     assert list(resp.manipulability) == pytest.approx(result.sampled.manipulability.tolist())
-    assert (resp.mean_manipulability, resp.final_manipulability, resp.goal_error, resp.planning_time) == \
-        pytest.approx((0.15, 0.2, 2e-4, 0.07))
+    assert (resp.mean_manipulability, resp.final_manipulability, resp.goal_error, resp.planning_time) == pytest.approx(
+        (0.15, 0.2, 2e-4, 0.07)
+    )
     assert resp.trajectory.joint_names == JOINTS
 
 

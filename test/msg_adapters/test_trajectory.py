@@ -9,8 +9,12 @@ from builtin_interfaces.msg import Duration
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from manip_planner.exceptions import InvalidInputError
-from msg_adapters.trajectory import (duration_to_seconds, joint_trajectory_to_arrays,
-                                     sampled_to_joint_trajectory, seconds_to_duration)
+from msg_adapters.trajectory import (
+    duration_to_seconds,
+    joint_trajectory_to_arrays,
+    sampled_to_joint_trajectory,
+    seconds_to_duration,
+)
 
 NAMES = ("j1", "j2", "j3")
 
@@ -23,8 +27,9 @@ def _sampled(K=11, t0=0.0, T=2.0, final_speed=0.0):
     positions = a * (1.0 - np.cos(np.pi * s / T))
     velocities = a * np.pi / T * np.sin(np.pi * s / T)
     velocities[-1] += final_speed
-    return SimpleNamespace(times=times, positions=positions, velocities=velocities, joint_names=NAMES,
-                           manipulability=None)
+    return SimpleNamespace(
+        times=times, positions=positions, velocities=velocities, joint_names=NAMES, manipulability=None
+    )
 
 
 def _seconds(point):
@@ -52,8 +57,9 @@ def test_controller_format():
 def test_real_sampled_trajectory_if_available():
     trajectory = pytest.importorskip("manip_planner.trajectory")
     base = _sampled()
-    real = trajectory.SampledTrajectory(times=base.times, positions=base.positions,
-                                        velocities=base.velocities, joint_names=NAMES)
+    real = trajectory.SampledTrajectory(
+        times=base.times, positions=base.positions, velocities=base.velocities, joint_names=NAMES
+    )
     msg = sampled_to_joint_trajectory(real)
     assert len(msg.points) == len(base.times)
 
@@ -122,21 +128,32 @@ def test_positions_only_gives_no_velocities():
     np.testing.assert_array_equal(times, [0.5, 1.0])
 
 
-@pytest.mark.parametrize("names, points, field, match", [
-    (("j1", "j2", "jX"), [(1.0, [0, 0, 0], [])], "trajectory.joint_names", "unknown joints"),
-    (("j1", "j2"), [(1.0, [0, 0], [])], "trajectory.joint_names", "missing joints"),
-    ((), [], "trajectory.joint_names", "no joints"),
-    (NAMES, [], "trajectory.points", "no points"),
-    (NAMES, [(1.0, [0, 0], [])], "trajectory.points[0].positions", "2 entries"),
-    (NAMES, [(1.0, [0, 0, 0], [0, 0])], "trajectory.points[0].velocities", "2 entries"),
-    (NAMES, [(1.0, [0, math.nan, 0], [])], "trajectory.points[0].positions", "NaN"),
-    (NAMES, [(1.0, [0, 0, 0], [0, math.inf, 0])], "trajectory.points[0].velocities", "NaN"),
-    (NAMES, [(1.0, [0, 0, 0], []), (1.0, [1, 1, 1], [])], "trajectory.points[1].time_from_start",
-     "strictly greater"),
-    (NAMES, [(1.0, [0, 0, 0], []), (0.5, [1, 1, 1], [])], "trajectory.points[1].time_from_start",
-     "strictly greater"),
-    (NAMES, [(1.0, [0, 0, 0], [0, 0, 0]), (2.0, [1, 1, 1], [])], "trajectory.points", "every point"),
-])
+@pytest.mark.parametrize(
+    "names, points, field, match",
+    [
+        (("j1", "j2", "jX"), [(1.0, [0, 0, 0], [])], "trajectory.joint_names", "unknown joints"),
+        (("j1", "j2"), [(1.0, [0, 0], [])], "trajectory.joint_names", "missing joints"),
+        ((), [], "trajectory.joint_names", "no joints"),
+        (NAMES, [], "trajectory.points", "no points"),
+        (NAMES, [(1.0, [0, 0], [])], "trajectory.points[0].positions", "2 entries"),
+        (NAMES, [(1.0, [0, 0, 0], [0, 0])], "trajectory.points[0].velocities", "2 entries"),
+        (NAMES, [(1.0, [0, math.nan, 0], [])], "trajectory.points[0].positions", "NaN"),
+        (NAMES, [(1.0, [0, 0, 0], [0, math.inf, 0])], "trajectory.points[0].velocities", "NaN"),
+        (
+            NAMES,
+            [(1.0, [0, 0, 0], []), (1.0, [1, 1, 1], [])],
+            "trajectory.points[1].time_from_start",
+            "strictly greater",
+        ),
+        (
+            NAMES,
+            [(1.0, [0, 0, 0], []), (0.5, [1, 1, 1], [])],
+            "trajectory.points[1].time_from_start",
+            "strictly greater",
+        ),
+        (NAMES, [(1.0, [0, 0, 0], [0, 0, 0]), (2.0, [1, 1, 1], [])], "trajectory.points", "every point"),
+    ],
+)
 def test_reverse_validation(names, points, field, match):
     with pytest.raises(InvalidInputError, match=match) as err:
         joint_trajectory_to_arrays(_traj(names, points), NAMES)

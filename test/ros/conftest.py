@@ -79,8 +79,9 @@ def ros_run_env(base: Optional[Dict[str, str]] = None) -> Dict[str, str]:
     """
     env = dict(os.environ if base is None else base)
     env["AMENT_PREFIX_PATH"] = ament_prefix_path()
-    site = INSTALL / "manip_planner" / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / \
-        "site-packages"
+    site = (
+        INSTALL / "manip_planner" / "lib" / f"python{sys.version_info.major}.{sys.version_info.minor}" / "site-packages"
+    )
     env["PYTHONPATH"] = os.pathsep.join([str(site)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
     env["PATH"] = os.pathsep.join([str(VENV / "bin"), env.get("PATH", "")])
     env["PYTHONUNBUFFERED"] = "1"
@@ -160,8 +161,16 @@ class RosProcess:
         self.cmd = list(cmd)
         self._lines: List[str] = []
         self._cond = threading.Condition()
-        self.proc = subprocess.Popen(self.cmd, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                                     stdin=subprocess.DEVNULL, text=True, bufsize=1, start_new_session=True)
+        self.proc = subprocess.Popen(
+            self.cmd,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT,
+            stdin=subprocess.DEVNULL,
+            text=True,
+            bufsize=1,
+            start_new_session=True,
+        )
         self._reader = threading.Thread(target=self._read, name=f"{name}-output", daemon=True)
         self._reader.start()
 
@@ -210,8 +219,10 @@ class RosProcess:
                 if remaining <= 0 or (self.proc.poll() is not None and not self._reader.is_alive()):
                     break
                 self._cond.wait(min(remaining, 0.1))
-        raise AssertionError(f"{self.name}: no line matching {pattern!r} within {timeout} s "
-                             f"(exit code {self.proc.poll()}); output:\n{self.output}")
+        raise AssertionError(
+            f"{self.name}: no line matching {pattern!r} within {timeout} s "
+            f"(exit code {self.proc.poll()}); output:\n{self.output}"
+        )
 
     def stop(self, timeout: float = 5.0) -> int:
         """SIGINT, wait up to ``timeout`` s, then SIGKILL; returns the exit code."""
@@ -282,16 +293,25 @@ def colcon_install() -> Path:
     env = dict(os.environ, MANIP_PLANNER_VENV=str(VENV))
     with open(REPO / "build" / ".colcon.lock", "w") as lock:
         fcntl.flock(lock, fcntl.LOCK_EX)
-        result = subprocess.run(["bash", str(REPO / "scripts" / "setup_env.sh"), "--colcon-only"], env=env,
-                                cwd=REPO, capture_output=True, text=True, timeout=300)
+        result = subprocess.run(
+            ["bash", str(REPO / "scripts" / "setup_env.sh"), "--colcon-only"],
+            env=env,
+            cwd=REPO,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
     if result.returncode != 0:
-        pytest.fail("the colcon install of manip_planner could not be built (bash scripts/setup_env.sh "
-                    f"--colcon-only, exit {result.returncode}):\n{result.stdout}\n{result.stderr}",
-                    pytrace=False)
+        pytest.fail(
+            "the colcon install of manip_planner could not be built (bash scripts/setup_env.sh "
+            f"--colcon-only, exit {result.returncode}):\n{result.stdout}\n{result.stderr}",
+            pytrace=False,
+        )
     marker = INSTALL / "manip_planner" / "share" / "ament_index" / "resource_index" / "packages" / "manip_planner"
     if not marker.is_file():
-        pytest.fail(f"colcon ran but the ament index marker {marker} is missing; run bash scripts/setup_env.sh",
-                    pytrace=False)
+        pytest.fail(
+            f"colcon ran but the ament index marker {marker} is missing; run bash scripts/setup_env.sh", pytrace=False
+        )
     return INSTALL
 
 
@@ -313,9 +333,17 @@ def ros_harness():
     """The harness helpers as one namespace (import-mode independent)."""
     import types
 
-    return types.SimpleNamespace(resolve_executable=resolve_executable, ros_run_env=ros_run_env,
-                                 ament_prefix_path=ament_prefix_path, ros_args=ros_args, RosProcess=RosProcess,
-                                 spin_until=spin_until, REPO=REPO, VENV=VENV, INSTALL=INSTALL)
+    return types.SimpleNamespace(
+        resolve_executable=resolve_executable,
+        ros_run_env=ros_run_env,
+        ament_prefix_path=ament_prefix_path,
+        ros_args=ros_args,
+        RosProcess=RosProcess,
+        spin_until=spin_until,
+        REPO=REPO,
+        VENV=VENV,
+        INSTALL=INSTALL,
+    )
 
 
 @pytest.fixture
@@ -323,8 +351,13 @@ def ros_process(colcon_install, ros_domain):
     """Factory starting executables as ``ros2 run`` would; stops them all at teardown."""
     started: List[RosProcess] = []
 
-    def start(pkg: str, exe: str, params: Optional[Dict[str, object]] = None, args: Iterable[str] = (),
-              remaps: Optional[Dict[str, str]] = None) -> RosProcess:
+    def start(
+        pkg: str,
+        exe: str,
+        params: Optional[Dict[str, object]] = None,
+        args: Iterable[str] = (),
+        remaps: Optional[Dict[str, str]] = None,
+    ) -> RosProcess:
         path = resolve_executable(pkg, exe)
         cmd = [str(path)] + list(args) + ros_args(params, remaps)
         proc = RosProcess(cmd, ros_run_env(), name=f"{pkg}/{exe}")

@@ -15,15 +15,23 @@ from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PointStamped
 from mcap.reader import make_reader
-from mcap.stream_reader import StreamReader
 from mcap.records import Message
+from mcap.stream_reader import StreamReader
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from manip_planner.exceptions import InvalidInputError, ManipPlannerError
-from manip_planner.ros.bag_log import (BagLogError, BagLogger, bag_topics, message_definition, qos_profiles_yaml,
-                                       read_bag, serialize_cdr, type_description_hash)
+from manip_planner.ros.bag_log import (
+    BagLogError,
+    BagLogger,
+    bag_topics,
+    message_definition,
+    qos_profiles_yaml,
+    read_bag,
+    serialize_cdr,
+    type_description_hash,
+)
 
 ROOT = Path(__file__).resolve().parents[2]
 T0 = 1_700_000_000_000_000_000
@@ -53,8 +61,14 @@ def _trajectory():
 
 def _diagnostics():
     msg = DiagnosticArray()
-    msg.status = [DiagnosticStatus(level=DiagnosticStatus.WARN, name="planner", message="slow",
-                                   values=[KeyValue(key="planning_time", value="0.8")])]
+    msg.status = [
+        DiagnosticStatus(
+            level=DiagnosticStatus.WARN,
+            name="planner",
+            message="slow",
+            values=[KeyValue(key="planning_time", value="0.8")],
+        )
+    ]
     return msg
 
 
@@ -116,7 +130,11 @@ def test_rosbags_reads_contents_types_and_qos(bag):
         assert conns["/joint_states"].digest.startswith("RIHS01_")
         qos = conns["/joint_states"].ext.offered_qos_profiles[0]
         assert (qos.history.name, qos.depth, qos.reliability.name, qos.durability.name) == (
-            "KEEP_LAST", 10, "RELIABLE", "VOLATILE")
+            "KEEP_LAST",
+            10,
+            "RELIABLE",
+            "VOLATILE",
+        )
         assert conns["/diagnostics"].ext.offered_qos_profiles[0].durability.name == "TRANSIENT_LOCAL"
         assert conns["/diagnostics"].ext.offered_qos_profiles[0].depth == 1
         got = [(c.topic, ts, reader.deserialize(raw, c.msgtype)) for c, ts, raw in reader.messages()]
@@ -145,8 +163,9 @@ def test_mcap_records_follow_rosbag2(bag):
         assert summary.statistics.chunk_count >= 1 and summary.chunk_indexes
         schemas = {s.name: s for s in summary.schemas.values()}
         assert all(s.encoding == "ros2msg" for s in schemas.values())
-        assert schemas["sensor_msgs/msg/JointState"].data.decode() == message_definition(
-            "sensor_msgs/msg/JointState")[1]
+        assert (
+            schemas["sensor_msgs/msg/JointState"].data.decode() == message_definition("sensor_msgs/msg/JointState")[1]
+        )
         for channel in summary.channels.values():
             assert channel.message_encoding == "cdr"
             assert set(channel.metadata) == {"offered_qos_profiles", "topic_type_hash"}
@@ -171,16 +190,21 @@ def test_message_definition_text():
     _, diag = message_definition("diagnostic_msgs/msg/DiagnosticArray")
     # an unqualified field type resolves in its own package; dependencies sorted by name
     names = [line[5:] for line in diag.splitlines() if line.startswith("MSG: ")]
-    assert names == ["diagnostic_msgs/DiagnosticStatus", "diagnostic_msgs/KeyValue", "std_msgs/Header",
-                     "builtin_interfaces/Time"]
+    assert names == [
+        "diagnostic_msgs/DiagnosticStatus",
+        "diagnostic_msgs/KeyValue",
+        "std_msgs/Header",
+        "builtin_interfaces/Time",
+    ]
     with pytest.raises(BagLogError) as err:
         message_definition("no_such_pkg/msg/Nothing")
     assert err.value.code == "unknown_message_type"
 
 
 def test_qos_yaml():
-    text = qos_profiles_yaml([QoSProfile(depth=5, history=HistoryPolicy.KEEP_LAST,
-                                         reliability=ReliabilityPolicy.BEST_EFFORT)])
+    text = qos_profiles_yaml(
+        [QoSProfile(depth=5, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.BEST_EFFORT)]
+    )
     assert not text.endswith("\n")
     (profile,) = yaml.safe_load(text)
     assert profile["history"] == "keep_last" and profile["depth"] == 5
@@ -222,9 +246,11 @@ def test_serialized_bytes_are_exact_cdr():
     from rosbags.typesys import Stores, get_typestore
 
     store = get_typestore(Stores.ROS2_JAZZY)
-    for msg, name in [(_joint_state(2), "sensor_msgs/msg/JointState"),
-                      (_trajectory(), "trajectory_msgs/msg/JointTrajectory"),
-                      (_diagnostics(), "diagnostic_msgs/msg/DiagnosticArray")]:
+    for msg, name in [
+        (_joint_state(2), "sensor_msgs/msg/JointState"),
+        (_trajectory(), "trajectory_msgs/msg/JointTrajectory"),
+        (_diagnostics(), "diagnostic_msgs/msg/DiagnosticArray"),
+    ]:
         data = serialize_cdr(msg)
         assert bytes(store.serialize_cdr(store.deserialize_cdr(data, name), name)) == data
         assert serialize_cdr(msg) == data  # padding zeroed: deterministic
@@ -309,8 +335,13 @@ CRASHING_WRITER = textwrap.dedent("""
 
 def test_kill_9_keeps_completed_chunks(tmp_path):
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    proc = subprocess.Popen([sys.executable, "-c", CRASHING_WRITER, str(tmp_path)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen(
+        [sys.executable, "-c", CRASHING_WRITER, str(tmp_path)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     try:
         size_complete = None
         file_path = None

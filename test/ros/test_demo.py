@@ -14,8 +14,13 @@ REPO = Path(__file__).resolve().parents[2]
 def test_demo_reaches_the_goal_and_leaves_a_log_and_a_plot(colcon_install, ros_harness, ros_domain, tmp_path):
     exe = ros_harness.resolve_executable("manip_planner", "demo")
     out = tmp_path / "output"
-    run = subprocess.run([str(exe), "--output", str(out), "--domain-id", str(ros_domain), "--timeout", "90"],
-                         env=ros_harness.ros_run_env(), capture_output=True, text=True, timeout=150)
+    run = subprocess.run(
+        [str(exe), "--output", str(out), "--domain-id", str(ros_domain), "--timeout", "90"],
+        env=ros_harness.ros_run_env(),
+        capture_output=True,
+        text=True,
+        timeout=150,
+    )
     assert run.returncode == 0, run.stdout + run.stderr
     assert "the arm arrived" in run.stdout and "plain GPMP2" in run.stdout
     assert "x that of plain GPMP2" in run.stdout

@@ -7,10 +7,9 @@ import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
+from manip_planner_msgs.srv import PlanTrajectory  # built into the venv by scripts/build_interfaces.sh
 from msg_adapters.goal import goal_to_point_stamped
 from msg_adapters.joint_state import arrays_to_joint_state
-
-from manip_planner_msgs.srv import PlanTrajectory  # built into the venv by scripts/build_interfaces.sh
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -22,8 +21,16 @@ def test_request_defaults_and_fields():
     assert req.execute is False
     assert len(req.start.name) == 0
     assert set(PlanTrajectory.Response.get_fields_and_field_types()) == {
-        "success", "error_code", "message", "trajectory", "manipulability", "mean_manipulability",
-        "final_manipulability", "goal_error", "planning_time"}
+        "success",
+        "error_code",
+        "message",
+        "trajectory",
+        "manipulability",
+        "mean_manipulability",
+        "final_manipulability",
+        "goal_error",
+        "planning_time",
+    }
     assert PlanTrajectory.Response.get_fields_and_field_types()["manipulability"] == "sequence<double>"
 
 

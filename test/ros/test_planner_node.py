@@ -40,8 +40,7 @@ from manip_planner_msgs.srv import PlanTrajectory
 from msg_adapters.diagnostics import diagnostics_to_dicts
 from msg_adapters.trajectory import duration_to_seconds
 
-JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
-          "wrist_3_joint"]
+JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
 TRAJECTORY_TOPIC = "/joint_trajectory_controller/joint_trajectory"
 START = list(UNCONSTRAINED.start_q)
 GOAL = tuple(UNCONSTRAINED.goal_position)
@@ -89,8 +88,9 @@ class Probe:
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node("probe", context=self.context)
         self.diagnostics, self.trajectories, self.markers, self.states = [], [], [], []
-        self.node.create_subscription(DiagnosticArray, "/diagnostics",
-                                      lambda m: self.diagnostics.extend(diagnostics_to_dicts(m)), 100)
+        self.node.create_subscription(
+            DiagnosticArray, "/diagnostics", lambda m: self.diagnostics.extend(diagnostics_to_dicts(m)), 100
+        )
         self.node.create_subscription(JointTrajectory, TRAJECTORY_TOPIC, self.trajectories.append, 10)
         self.node.create_subscription(MarkerArray, "/planner_node/markers", self.markers.append, 10)
         self.node.create_subscription(JointState, "/joint_states", self.states.append, qos_profile_sensor_data)
@@ -138,8 +138,9 @@ class Probe:
     def topic_record(self, goal, since=0):
         """The diagnostics record of a topic goal (matched by its coordinates)."""
         for d in self.diagnostics[since:]:
-            if d.get("source") == "topic" and (d.get("goal_x"), d.get("goal_y"), d.get("goal_z")) == \
-                    tuple(float(v) for v in goal):
+            if d.get("source") == "topic" and (d.get("goal_x"), d.get("goal_y"), d.get("goal_z")) == tuple(
+                float(v) for v in goal
+            ):
                 return d
         return None
 
@@ -170,8 +171,14 @@ def system(colcon_install, tmp_path_factory):
     probe = Probe(domain)
     try:
         planner.wait_for_line("planner_node.*ready", timeout=60.0)
-        assert probe.spin_until(lambda: probe.client.service_is_ready() and len(probe.states) > 2
-                                and probe.goal_pub.get_subscription_count() > 0, 30.0), planner.output
+        assert probe.spin_until(
+            lambda: (
+                probe.client.service_is_ready()
+                and len(probe.states) > 2
+                and probe.goal_pub.get_subscription_count() > 0
+            ),
+            30.0,
+        ), planner.output
         # until the node itself has discovered sim_arm and received its joint states
         # (an unreachable goal is rejected right after the joint state is read: no plan is made)
         deadline = time.monotonic() + 20.0
@@ -196,8 +203,9 @@ def lonely(colcon_install, tmp_path_factory):
     probe = Probe(domain)
     try:
         planner.wait_for_line("planner_node.*ready", timeout=60.0)
-        assert probe.spin_until(lambda: probe.client.service_is_ready()
-                                and probe.js_pub.get_subscription_count() > 0, 30.0), planner.output
+        assert probe.spin_until(
+            lambda: probe.client.service_is_ready() and probe.js_pub.get_subscription_count() > 0, 30.0
+        ), planner.output
         yield types.SimpleNamespace(probe=probe, planner=planner, logs=logs, domain=domain)
     finally:
         probe.close()
@@ -239,11 +247,13 @@ def test_service_plan_succeeds_and_beats_plain_gpmp2(system):
     assert ours.mean_manipulability > 1.3 * plain.mean_manipulability
     assert min(ours.manipulability) > min(plain.manipulability)
     assert not probe.trajectories  # execute=false: nothing was sent to the controller
-    assert probe.spin_until(lambda: sum(d.get("source") == "service" and d.get("status") != "rejected"
-                                        for d in probe.diagnostics) >= 2, 5.0)
+    assert probe.spin_until(
+        lambda: sum(d.get("source") == "service" and d.get("status") != "rejected" for d in probe.diagnostics) >= 2, 5.0
+    )
     record = [d for d in probe.diagnostics if d.get("source") == "service" and d.get("status") != "rejected"][0]
     assert record["status"] in ("converged", "iteration_limit") and record["mean_manipulability"] == pytest.approx(
-        ours.mean_manipulability)
+        ours.mean_manipulability
+    )
     assert ours.elapsed - ours.planning_time < 0.2
 
 
@@ -303,26 +313,40 @@ def test_goal_flood_is_coalesced_and_the_service_stays_responsive(system):
         probe.spin_for(0.004)
     assert during.success, during.message
     assert during.elapsed - during.planning_time < 0.5
-    assert probe.spin_until(lambda: probe.topic_record(goals[-1], since) is not None, 20.0), \
+    assert probe.spin_until(lambda: probe.topic_record(goals[-1], since) is not None, 20.0), (
         "the last goal of the flood was not planned"
+    )
     planned = [d for d in probe.diagnostics[since:] if d.get("source") == "topic"]
     assert len(planned) < len(goals)
     assert probe.topic_record(goals[-1], since)["coalesced_goals"] > 0
 
 
 # ---------------------------------------------------------------------- bad input
-@pytest.mark.parametrize("fields, code, words", [
-    (dict(goal=(math.nan, 0.0, 0.5)), "invalid_goal", "nan"),
-    (dict(goal=(0.5, math.inf, 0.5)), "invalid_goal", "inf"),
-    (dict(frame="world"), "unknown_frame", "'world'"),
-    (dict(goal=(3.0, 0.0, 0.5)), "goal_unreachable", "reach"),
-    (dict(start=[0.0, -1.2, math.nan, -1.2, 0.0, 0.0]), "invalid_joint_state", "elbow_joint"),
-    (dict(start=[0.0, -1.2, 0.1, -1.2, 0.0]), "joint_state_size_mismatch", "5 entries"),
-    (dict(start=[0.0, -1.2, 0.1, -1.2, 0.0], names=JOINTS[:5]), "missing_joints", "wrist_3_joint"),
-    (dict(start=[0.0, -1.2, 0.1, -1.2, 0.0, 9.0]), "start_out_of_limits", "wrist_3_joint"),
-    (dict(duration=-1.0), "invalid_duration", "-1.0"),
-], ids=["nan_goal", "inf_goal", "unknown_frame", "unreachable", "nan_start", "length_mismatch",
-        "missing_joints", "start_out_of_limits", "negative_duration"])
+@pytest.mark.parametrize(
+    "fields, code, words",
+    [
+        (dict(goal=(math.nan, 0.0, 0.5)), "invalid_goal", "nan"),
+        (dict(goal=(0.5, math.inf, 0.5)), "invalid_goal", "inf"),
+        (dict(frame="world"), "unknown_frame", "'world'"),
+        (dict(goal=(3.0, 0.0, 0.5)), "goal_unreachable", "reach"),
+        (dict(start=[0.0, -1.2, math.nan, -1.2, 0.0, 0.0]), "invalid_joint_state", "elbow_joint"),
+        (dict(start=[0.0, -1.2, 0.1, -1.2, 0.0]), "joint_state_size_mismatch", "5 entries"),
+        (dict(start=[0.0, -1.2, 0.1, -1.2, 0.0], names=JOINTS[:5]), "missing_joints", "wrist_3_joint"),
+        (dict(start=[0.0, -1.2, 0.1, -1.2, 0.0, 9.0]), "start_out_of_limits", "wrist_3_joint"),
+        (dict(duration=-1.0), "invalid_duration", "-1.0"),
+    ],
+    ids=[
+        "nan_goal",
+        "inf_goal",
+        "unknown_frame",
+        "unreachable",
+        "nan_start",
+        "length_mismatch",
+        "missing_joints",
+        "start_out_of_limits",
+        "negative_duration",
+    ],
+)
 def test_bad_service_requests_get_specific_errors(system, fields, code, words):
     response = system.probe.call(**fields)
     assert not response.success
@@ -340,8 +364,9 @@ def test_bad_goals_on_the_topic_are_reported_and_skipped(system):
     system.planner.wait_for_line(r"\[invalid_goal\] topic", timeout=5.0, start=start)
     probe.publish_goal((0.6, -0.6, 0.5), frame="map")
     system.planner.wait_for_line(r"\[unknown_frame\] topic.*'map'", timeout=5.0, start=start)
-    assert probe.spin_until(lambda: len([d for d in probe.diagnostics[since:] if d.get("status") == "rejected"])
-                            >= 2, 5.0)
+    assert probe.spin_until(
+        lambda: len([d for d in probe.diagnostics[since:] if d.get("status") == "rejected"]) >= 2, 5.0
+    )
     codes = [d["error_code"] for d in probe.diagnostics[since:] if d.get("status") == "rejected"]
     assert codes[:2] == ["invalid_goal", "unknown_frame"]
     _assert_still_serving(probe)
@@ -361,16 +386,19 @@ def test_a_plan_that_does_not_converge_is_an_error(system):
     _assert_still_serving(probe)
 
 
-@pytest.mark.parametrize("values, words", [
-    (dict(qc=-1.0), "qc"),
-    (dict(solver="adam"), "solver='adam'"),
-    (dict(obstacles=["{type: cone, center: [0, 0, 1]}"]), "obstacles[0]"),
-    (dict(tool_frame="no_such_frame"), "no_such_frame"),
-    (dict(sample_rate=0.0), "sample_rate"),
-    (dict(n_support=2.5), "INTEGER"),
-    (dict(trajectory_topic="/other"), "read-only"),
-], ids=["negative_qc", "unknown_solver", "bad_obstacle", "unknown_tool_frame", "zero_rate", "wrong_type",
-        "read_only"])
+@pytest.mark.parametrize(
+    "values, words",
+    [
+        (dict(qc=-1.0), "qc"),
+        (dict(solver="adam"), "solver='adam'"),
+        (dict(obstacles=["{type: cone, center: [0, 0, 1]}"]), "obstacles[0]"),
+        (dict(tool_frame="no_such_frame"), "no_such_frame"),
+        (dict(sample_rate=0.0), "sample_rate"),
+        (dict(n_support=2.5), "INTEGER"),
+        (dict(trajectory_topic="/other"), "read-only"),
+    ],
+    ids=["negative_qc", "unknown_solver", "bad_obstacle", "unknown_tool_frame", "zero_rate", "wrong_type", "read_only"],
+)
 def test_invalid_parameters_are_rejected_with_a_reason(system, values, words):
     results = system.probe.set_params(**values)
     assert not results[0].successful
@@ -437,13 +465,17 @@ def _publish_state(probe, names, position, velocity=(), age=0.0):
     probe.spin_for(0.2)
 
 
-@pytest.mark.parametrize("names, position, velocity, age, code, words", [
-    (JOINTS, [0.0, -1.2, math.nan, -1.2, 0.0, 0.0], (), 0.0, "invalid_joint_state", "elbow_joint"),
-    (JOINTS, [0.0, -1.2, 0.1, -1.2, 0.0, 0.0], [0.0] * 6, 5.0, "stale_joint_state", "5."),
-    (JOINTS, [0.0, -1.2, 0.1, -1.2, 0.0], (), 0.0, "joint_state_size_mismatch", "5 entries"),
-    (JOINTS, START, [0.0, 0.0, math.inf, 0.0, 0.0, 0.0], 0.0, "invalid_joint_state", "velocity"),
-    (JOINTS[1:], START[1:], (), 0.0, "missing_joints", "shoulder_pan_joint"),
-], ids=["nan_position", "stale", "length_mismatch", "inf_velocity", "missing_joints"])
+@pytest.mark.parametrize(
+    "names, position, velocity, age, code, words",
+    [
+        (JOINTS, [0.0, -1.2, math.nan, -1.2, 0.0, 0.0], (), 0.0, "invalid_joint_state", "elbow_joint"),
+        (JOINTS, [0.0, -1.2, 0.1, -1.2, 0.0, 0.0], [0.0] * 6, 5.0, "stale_joint_state", "5."),
+        (JOINTS, [0.0, -1.2, 0.1, -1.2, 0.0], (), 0.0, "joint_state_size_mismatch", "5 entries"),
+        (JOINTS, START, [0.0, 0.0, math.inf, 0.0, 0.0, 0.0], 0.0, "invalid_joint_state", "velocity"),
+        (JOINTS[1:], START[1:], (), 0.0, "missing_joints", "shoulder_pan_joint"),
+    ],
+    ids=["nan_position", "stale", "length_mismatch", "inf_velocity", "missing_joints"],
+)
 def test_bad_joint_states_get_specific_errors(lonely, names, position, velocity, age, code, words):
     probe = lonely.probe
     _publish_state(probe, names, position, velocity, age)
@@ -477,7 +509,7 @@ def _read_with_rosbags(folder):
     with AnyReader([Path(folder)], default_typestore=store) as reader:
         for connection in reader.connections:
             assert connection.ext.offered_qos_profiles, connection.topic  # channel QoS metadata
-        for connection, stamp, raw in reader.messages():
+        for connection, _stamp, raw in reader.messages():
             messages.append((connection.topic, connection.msgtype, reader.deserialize(raw, connection.msgtype)))
     return messages
 
@@ -494,13 +526,16 @@ def test_run_logs_read_back_with_rosbags_after_sigint_and_sigterm(system, lonely
     assert bags, "no run log"
     messages = [m for bag in bags for m in _read_with_rosbags(bag)]
     topics = {(t, ty) for t, ty, _ in messages}
-    for expected in [("/joint_states", "sensor_msgs/msg/JointState"), ("/goal_point", "geometry_msgs/msg/PointStamped"),
-                     (TRAJECTORY_TOPIC, "trajectory_msgs/msg/JointTrajectory"),
-                     ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
-                     ("/planner_node/settings", "std_msgs/msg/String"),
-                     ("/planner_node/plan/goal", "geometry_msgs/msg/PointStamped"),
-                     ("/planner_node/plan/start", "sensor_msgs/msg/JointState"),
-                     ("/planner_node/plan/trajectory", "trajectory_msgs/msg/JointTrajectory")]:
+    for expected in [
+        ("/joint_states", "sensor_msgs/msg/JointState"),
+        ("/goal_point", "geometry_msgs/msg/PointStamped"),
+        (TRAJECTORY_TOPIC, "trajectory_msgs/msg/JointTrajectory"),
+        ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
+        ("/planner_node/settings", "std_msgs/msg/String"),
+        ("/planner_node/plan/goal", "geometry_msgs/msg/PointStamped"),
+        ("/planner_node/plan/start", "sensor_msgs/msg/JointState"),
+        ("/planner_node/plan/trajectory", "trajectory_msgs/msg/JointTrajectory"),
+    ]:
         assert expected in topics
     records = [{kv.key: kv.value for kv in m.status[0].values} for t, _, m in messages if t == "/diagnostics"]
     # every plan made while logging was possible is in the log (plan ids run 1, 2, ...)
@@ -518,8 +553,7 @@ def test_run_logs_read_back_with_rosbags_after_sigint_and_sigterm(system, lonely
     assert lonely_ids == set(range(1, len(lonely_records) + 1)) and len(lonely_ids) > 5
 
 
-def test_robot_description_topic_and_a_log_that_survives_kill_9(colcon_install, ros_process, rclpy_context,
-                                                                 tmp_path):
+def test_robot_description_topic_and_a_log_that_survives_kill_9(colcon_install, ros_process, rclpy_context, tmp_path):
     import signal
 
     from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -527,8 +561,11 @@ def test_robot_description_topic_and_a_log_that_survives_kill_9(colcon_install, 
 
     from manip_planner.ros.bag_log import read_bag
 
-    planner = ros_process("manip_planner", "planner_node",
-                          params={"log_directory": str(tmp_path), "robot_description_topic": "/robot_description"})
+    planner = ros_process(
+        "manip_planner",
+        "planner_node",
+        params={"log_directory": str(tmp_path), "robot_description_topic": "/robot_description"},
+    )
     node = rclpy.create_node("description_publisher", context=rclpy_context)
     latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     pub = node.create_publisher(String, "/robot_description", latched)
@@ -552,7 +589,11 @@ def test_robot_description_topic_and_a_log_that_survives_kill_9(colcon_install, 
     bag = next(p for p in tmp_path.iterdir() if p.is_dir())
     assert not (bag / "metadata.yaml").exists()  # never closed
     topics = [topic for topic, _, _ in read_bag(bag)]
-    assert {"/planner_node/plan/start", "/planner_node/plan/goal", "/planner_node/plan/trajectory",
-            "/diagnostics"} <= set(topics)
+    assert {
+        "/planner_node/plan/start",
+        "/planner_node/plan/goal",
+        "/planner_node/plan/trajectory",
+        "/diagnostics",
+    } <= set(topics)
     settings = [msg.data for topic, msg, _ in read_bag(bag, topics=["/planner_node/settings"])]
     assert len(settings) >= 2 and "<robot" in settings[-1]  # the URDF from the topic became the setting

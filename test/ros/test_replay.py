@@ -27,8 +27,13 @@ def test_committed_bags_exist_and_are_small():
 def test_committed_bag_replays_clean_through_ros2_run(bag, colcon_install, ros_harness, tmp_path):
     exe = ros_harness.resolve_executable("manip_planner", "replay")
     report_file = tmp_path / "report.json"
-    run = subprocess.run([str(exe), str(bag), "--json", str(report_file)], env=ros_harness.ros_run_env(),
-                         capture_output=True, text=True, timeout=120)
+    run = subprocess.run(
+        [str(exe), str(bag), "--json", str(report_file)],
+        env=ros_harness.ros_run_env(),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert run.returncode == 0, run.stdout + run.stderr
     assert "RESULT: PASS" in run.stdout and "settings: recorded in the bag" in run.stdout
     report = json.loads(report_file.read_text())
@@ -52,8 +57,9 @@ def test_isam2_replans_are_repeated_on_the_plan_they_updated():
 def test_a_planner_change_that_loses_manipulability_fails(tmp_path, capsys):
     config = tmp_path / "plain.yaml"
     # a singularity cost this weak is plain GPMP2: the paths run through the singular region
-    config.write_text("planner_node:\n  ros__parameters:\n    sigma_singularity: 1000.0\n"
-                      "    singularity_continuation: [1000.0]\n")
+    config.write_text(
+        "planner_node:\n  ros__parameters:\n    sigma_singularity: 1000.0\n    singularity_continuation: [1000.0]\n"
+    )
     code = replay_main([str(REPO / "bags" / "ur10_singular_start"), "--config", str(config), "--no-service"])
     out = capsys.readouterr().out
     assert code == 1, out
@@ -67,8 +73,10 @@ def test_thresholds_are_options(tmp_path, capsys):
     bag = str(REPO / "bags" / "ur10_goal_sequence")
     assert replay_main([bag, "--config", str(config), "--max-joint-deviation", "0.0"]) == 1
     assert "joint_deviation" in capsys.readouterr().out
-    assert replay_main([bag, "--config", str(config), "--max-joint-deviation", "100", "--max-manipulability-drop",
-                        "100"]) == 0
+    assert (
+        replay_main([bag, "--config", str(config), "--max-joint-deviation", "100", "--max-manipulability-drop", "100"])
+        == 0
+    )
     assert replay_main([bag, "--max-joint-deviation", "-1"]) == 2
 
 
@@ -94,14 +102,19 @@ def _write_foreign_bag(source: Path, target: Path) -> int:
     from sensor_msgs.msg import JointState
 
     store = get_typestore(Stores.ROS2_JAZZY)
-    names = {"/joint_states": ("/arm/joint_states", "sensor_msgs/msg/JointState"),
-             "/goal_point": ("/clicked_point", "geometry_msgs/msg/PointStamped"),
-             "/joint_trajectory_controller/joint_trajectory": ("/arm_controller/joint_trajectory",
-                                                               "trajectory_msgs/msg/JointTrajectory")}
+    names = {
+        "/joint_states": ("/arm/joint_states", "sensor_msgs/msg/JointState"),
+        "/goal_point": ("/clicked_point", "geometry_msgs/msg/PointStamped"),
+        "/joint_trajectory_controller/joint_trajectory": (
+            "/arm_controller/joint_trajectory",
+            "trajectory_msgs/msg/JointTrajectory",
+        ),
+    }
     goals = 0
     with Writer(target, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
-        connections = {topic: writer.add_connection(new, msgtype, typestore=store)
-                       for topic, (new, msgtype) in names.items()}
+        connections = {
+            topic: writer.add_connection(new, msgtype, typestore=store) for topic, (new, msgtype) in names.items()
+        }
         for topic, msg, stamp in read_bag(source, topics=list(names)):
             if topic == "/joint_states":
                 decoy = JointState(name=list(msg.name), position=[0.0] * len(msg.name))
@@ -116,8 +129,12 @@ def _write_foreign_bag(source: Path, target: Path) -> int:
 def test_any_rosbag2_mcap_with_the_topics_named(tmp_path):
     bag = tmp_path / "foreign"
     goals = _write_foreign_bag(REPO / "bags" / "ur10_goal_sequence", bag)
-    report = replay_bag(str(bag), joint_states_topic="/arm/joint_states", goal_topic="/clicked_point",
-                        trajectory_topic="/arm_controller/joint_trajectory")
+    report = replay_bag(
+        str(bag),
+        joint_states_topic="/arm/joint_states",
+        goal_topic="/clicked_point",
+        trajectory_topic="/arm_controller/joint_trajectory",
+    )
     assert report.settings_source == "defaults"
     assert len(report.episodes) == goals == report.compared >= 3
     assert report.ok, report.format()
@@ -125,6 +142,7 @@ def test_any_rosbag2_mcap_with_the_topics_named(tmp_path):
 
 
 def test_module_runs_as_a_script():
-    run = subprocess.run([sys.executable, "-m", "manip_planner.ros.replay", "--help"], capture_output=True,
-                         text=True, timeout=60)
+    run = subprocess.run(
+        [sys.executable, "-m", "manip_planner.ros.replay", "--help"], capture_output=True, text=True, timeout=60
+    )
     assert run.returncode == 0 and "--max-manipulability-drop" in run.stdout

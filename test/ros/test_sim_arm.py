@@ -15,8 +15,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from manip_planner.robot_model import RobotModel
 from msg_adapters.trajectory import seconds_to_duration
 
-JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint",
-          "wrist_3_joint"]
+JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
 HOME = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0]
 GOAL = [0.4, -1.2, 1.2, -1.9, -1.3, 0.5]
 TOPIC = "/joint_trajectory_controller/joint_trajectory"
@@ -76,8 +75,8 @@ def smooth_trajectory(q0, q1, duration, n_points=11, order=None, t_first=0.0):
     perm = [JOINTS.index(n) for n in order]
     for t in np.linspace(t_first, duration, n_points):
         s = (t - t_first) / (duration - t_first)
-        pos = q0 + (q1 - q0) * (3 * s ** 2 - 2 * s ** 3)
-        vel = (q1 - q0) * (6 * s - 6 * s ** 2) / (duration - t_first)
+        pos = q0 + (q1 - q0) * (3 * s**2 - 2 * s**3)
+        vel = (q1 - q0) * (6 * s - 6 * s**2) / (duration - t_first)
         point = JointTrajectoryPoint()
         point.positions = pos[perm].tolist()
         point.velocities = vel[perm].tolist()
@@ -113,16 +112,23 @@ def test_publishes_initial_state(ros_process, probe):
 def test_follows_a_valid_trajectory(ros_process, probe):
     arm = ros_process("manip_planner", "sim_arm", params={"initial_positions": HOME})
     probe.wait_ready()
-    order = ["wrist_3_joint", "elbow_joint", "shoulder_pan_joint", "wrist_1_joint", "shoulder_lift_joint",
-             "wrist_2_joint"]  # any joint order is accepted
+    order = [
+        "wrist_3_joint",
+        "elbow_joint",
+        "shoulder_pan_joint",
+        "wrist_1_joint",
+        "shoulder_lift_joint",
+        "wrist_2_joint",
+    ]  # any joint order is accepted
     duration = 1.0
     start = len(arm.lines())
     probe.pub.publish(smooth_trajectory(HOME, GOAL, duration, order=order))
     t_sent = time.monotonic()
     arm.wait_for_line("accepted trajectory: 11 points", start=start)
     n_before = len(probe.states)
-    arrived = probe.spin_until(lambda: np.allclose(probe.position(), GOAL, atol=1e-9)
-                               and not np.any(probe.velocity()), timeout=5.0)
+    arrived = probe.spin_until(
+        lambda: np.allclose(probe.position(), GOAL, atol=1e-9) and not np.any(probe.velocity()), timeout=5.0
+    )
     elapsed = time.monotonic() - t_sent
     assert arrived, f"not at the goal: {probe.position()} (log:\n{arm.output})"
     assert 0.8 * duration < elapsed < duration + 2.0
@@ -180,14 +186,19 @@ def _bad_trajectories():
         ("NaN", traj(JOINTS, [_point(nan, 1.0)]), r"trajectory\.points\[0\]\.positions.*NaN"),
         ("unknown joint", traj(JOINTS[:5] + ["gripper_joint"], [_point(GOAL, 1.0)]), r"unknown joints"),
         ("missing joint", traj(JOINTS[:5], [_point(GOAL[:5], 1.0)]), r"missing joints"),
-        ("non-increasing time", traj(JOINTS, [_point(HOME, 0.5), _point(GOAL, 0.5)]),
-         r"points\[1\]\.time_from_start.*strictly greater"),
+        (
+            "non-increasing time",
+            traj(JOINTS, [_point(HOME, 0.5), _point(GOAL, 0.5)]),
+            r"points\[1\]\.time_from_start.*strictly greater",
+        ),
         ("length mismatch", traj(JOINTS, [_point(GOAL[:4], 1.0)]), r"points\[0\]\.positions.*4 entries"),
         ("outside limits", traj(JOINTS, [_point(out_of_limits, 2.0)]), r"elbow_joint.*outside its limits"),
         ("too fast", traj(JOINTS, [_point(too_fast, 0.2, [0.0] * 6)]), r"exceeds the velocity limit"),
-        ("waypoint velocity above limit", traj(JOINTS, [_point(HOME, 1.0, [3.0, 0, 0, 0, 0, 0]),
-                                                        _point(GOAL, 2.0, [0.0] * 6)]),
-         r"shoulder_pan_joint.*exceeds its limit"),
+        (
+            "waypoint velocity above limit",
+            traj(JOINTS, [_point(HOME, 1.0, [3.0, 0, 0, 0, 0, 0]), _point(GOAL, 2.0, [0.0] * 6)]),
+            r"shoulder_pan_joint.*exceeds its limit",
+        ),
     ]
 
 
