@@ -99,3 +99,45 @@ class UnreachableGoalError(ManipPlannerError):
             f"goal={list(map(float, goal))} is {distance_m:.3f} m from the first joint's origin, "
             f"beyond the arm's reach of {reach_m:.3f} m"
         )
+
+
+class UnknownGoalFrameError(UnknownFrameError):
+    """A goal or obstacle is given in a frame the planner cannot place in the base frame.
+
+    Parameters
+    ----------
+    field : str
+        Where the frame name came from (e.g. ``goal.header.frame_id``).
+    frame : str
+        The unknown frame name.
+    known_frames : sequence of str
+        The frames that are accepted (base frame, URDF links, configured world frame).
+    external : bool
+        True when an external lookup (tf2) was also asked and did not know the frame.
+    """
+
+    code = "unknown_frame"
+
+    def __init__(self, field: str, frame: str, known_frames, external: bool = False):
+        self.frame = frame
+        self.known_frames = tuple(known_frames)
+        where = "the base frame, a link of the robot's URDF or the configured world frame"
+        if external:
+            where += ", nor known to tf2"
+        super().__init__(field, frame, f"unknown frame: not {where}; known frames: {list(self.known_frames)}")
+
+
+class PlanningCanceledError(ManipPlannerError):
+    """Planning was stopped on request (an action cancel, a preempting goal) before it finished.
+
+    Parameters
+    ----------
+    stage : str
+        Where the stop was noticed (e.g. ``"optimizer iteration 3"``).
+    """
+
+    code = "canceled"
+
+    def __init__(self, stage: str = ""):
+        self.stage = stage
+        super().__init__("planning was canceled" + (f" ({stage})" if stage else ""))

@@ -3,7 +3,7 @@
 <package format="3">
   <name>manip_planner_msgs</name>
   <version>0.1.0</version>
-  <description>Service definitions of manip_planner: PlanTrajectory (plan, and optionally execute, a singularity-avoiding trajectory to a goal point).</description>
+  <description>Interfaces of manip_planner: the PlanTrajectory service and action (plan, and optionally execute, a singularity-avoiding trajectory to a goal point or pose) and the Obstacle/ObstacleArray messages (obstacles at runtime).</description>
   <maintainer email="maintainers@manip-planner.dev">manip_planner maintainers</maintainer>
   <license>BSD-3-Clause</license>
 
@@ -13,6 +13,9 @@
   <depend>sensor_msgs</depend>
   <depend>geometry_msgs</depend>
   <depend>trajectory_msgs</depend>
+  <depend>shape_msgs</depend>
+  <depend>std_msgs</depend>
+  <depend>action_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 
