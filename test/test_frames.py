@@ -8,14 +8,8 @@ import pytest
 
 from manip_planner.exceptions import InvalidInputError, UnknownFrameError, UnknownGoalFrameError
 from manip_planner.frames import GoalFrames, quaternion_from_rotation, rotation_from_quaternion
-from manip_planner.robot_model import RobotModel
 
 Q = np.array([0.3, -1.1, 0.9, -1.4, 0.6, 0.2])
-
-
-@pytest.fixture(scope="module")
-def ur10():
-    return RobotModel.ur10()
 
 
 def _rz(angle):
