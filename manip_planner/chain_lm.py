@@ -41,6 +41,7 @@ from typing import List, Optional, Sequence
 import gtsam
 import numpy as np
 
+from . import progress
 from .exceptions import InvalidInputError
 
 __all__ = ["LinearHinge", "HingeRows", "LMSettings", "LMResult", "optimize_chain", "hinge_cost"]
@@ -453,6 +454,7 @@ def optimize_chain(
     finite = True
     small_steps = 0
     while iterations < settings.max_iterations and not converged:
+        progress.check_stop("optimizer")
         try:
             lin = smooth.linearize(_to_values(X, keys))
             Dg, U, Atb, (R, rhs, kmin) = _normal_blocks(lin, n_blocks, D)
@@ -466,6 +468,7 @@ def optimize_chain(
             c.prepare(R, rhs, kmin, D)
         z0 = None if rows.empty else rows.z(X)
         while True:
+            progress.check_stop("optimizer")
             try:
                 d, predicted = _damped_step(Dg, U, Atb, rows, z0, mu)
             except np.linalg.LinAlgError:
@@ -492,5 +495,6 @@ def optimize_chain(
         small_steps = small_steps + 1 if small else 0
         converged = small_steps >= STOP_AFTER
         X, err = trial, trial_err
+        progress.iteration_done(err, X)
     hit = iterations >= settings.max_iterations and not converged
     return LMResult(X, iterations, hit and finite, mu, err if finite else math.inf, finite)

@@ -19,6 +19,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from . import progress
 from .collision import ArmCollisionChecker
 from .collision_model import LinkCapsule, derive_link_capsules
 from .config import PlannerConfig
@@ -133,6 +134,7 @@ class Planner:
             The start configuration penetrates an obstacle.
         """
         t0 = time.perf_counter()
+        progress.check_stop("validation")
         if not isinstance(request, PlanRequest):
             raise InvalidInputError("request", request, "must be a PlanRequest")
         robot = self.robot
@@ -158,6 +160,7 @@ class Planner:
                 raise StartInCollisionError(clearance, link, obstacle)
         duration = request.duration if request.duration is not None else self.config.duration
         ik = solve_position_ik(robot, self._data, request.goal_position, q0, goal_rotation=request.goal_rotation)
+        progress.check_stop("initialization")
         q_end = ik.q
         if request.use_singularity and request.goal_rotation is None and ik.converged:
             # the most manipulable IK solution nearby (fewer optimizer iterations)

@@ -33,6 +33,7 @@ from typing import Dict, Optional, Sequence, Tuple
 import gtsam
 import numpy as np
 
+from . import progress
 from .chain_lm import LinearHinge, LMSettings, optimize_chain
 from .config import PlannerConfig
 from .graph import FactorBuilder, GraphSpec, TrajectoryGraph, X, states_to_values, values_to_states
@@ -189,6 +190,8 @@ def optimize_stage(
             return StageResult(initial, 0, False, None, False, _first_line(exc))
         iterations = int(opt.iterations())
         finite = _values_finite(values) and math.isfinite(float(graph.error(values)))
+        if finite and progress.current() is not None:  # gtsam's loop is native: one report per stage
+            progress.iteration_done(float(graph.error(values)), values_to_states(values, values.size() - 1), iterations)
         return StageResult(
             values if finite else initial,
             iterations,
@@ -265,6 +268,7 @@ def solve_batch(builder: FactorBuilder, spec: GraphSpec, initial: gtsam.Values) 
     lam = None if spec.use_singularity else LAMBDA_INITIAL_PLAIN
     tg = None
     for si, sigma in enumerate(stages):
+        progress.begin_stage(f"sigma_S={sigma:g}")
         stage_spec = replace(spec, sigma_singularity=sigma)
         tg = builder.build(stage_spec) if tg is None else builder.with_sigma_singularity(tg, stage_spec)
         cfg = (
