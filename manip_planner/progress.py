@@ -37,7 +37,17 @@ import numpy as np
 
 from .exceptions import PlanningCanceledError
 
-__all__ = ["IterationInfo", "PlanMonitor", "monitoring", "check_stop", "iteration_done", "begin_stage", "current"]
+__all__ = [
+    "IterationInfo",
+    "ProgressSummary",
+    "PlanMonitor",
+    "summary_monitor",
+    "monitoring",
+    "check_stop",
+    "iteration_done",
+    "begin_stage",
+    "current",
+]
 
 
 @dataclass(frozen=True)
@@ -113,6 +123,54 @@ class PlanMonitor:
         except Exception as exc:  # noqa: BLE001 - progress reporting never stops a plan
             if self.callback_error is None:
                 self.callback_error = exc
+
+
+@dataclass(frozen=True)
+class ProgressSummary:
+    """What a progress report (e.g. action feedback) carries about one iteration (picklable, small).
+
+    Attributes
+    ----------
+    stage : str
+    iteration : int
+        Iterations so far (0 = before the first).
+    cost : float
+        Graph error of the iterate (nan before the first iteration).
+    mean_manipulability, min_manipulability : float
+        Over the iterate's support configurations q_0 .. q_N (nan before the first iteration).
+    elapsed_s : float
+        s since the monitor was installed.
+    """
+
+    stage: str
+    iteration: int
+    cost: float
+    mean_manipulability: float
+    min_manipulability: float
+    elapsed_s: float
+
+
+def summary_monitor(
+    planner, emit: Callable[[ProgressSummary], None], should_stop: Optional[Callable[[], bool]] = None
+) -> PlanMonitor:
+    """A monitor that turns each iteration of ``planner``'s plans into a :class:`ProgressSummary` for ``emit``.
+
+    The manipulability of the support configurations is computed with the planner's
+    :class:`~manip_planner.manipulability.ManipulabilityModel` on a work buffer of the
+    monitor's own (N+1 evaluations per iteration, well under a millisecond for a 6-DOF arm).
+    """
+    data = planner.robot.create_data()
+    n = planner.robot.n_dof
+
+    def on_iteration(info: IterationInfo) -> None:
+        lam = planner.manipulability.values(data, info.states[:, :n])
+        emit(
+            ProgressSummary(
+                info.stage, info.iteration, info.cost, float(np.mean(lam)), float(np.min(lam)), info.elapsed_s
+            )
+        )
+
+    return PlanMonitor(should_stop=should_stop, on_iteration=on_iteration)
 
 
 _CURRENT: contextvars.ContextVar[Optional[PlanMonitor]] = contextvars.ContextVar("manip_planner_monitor", default=None)

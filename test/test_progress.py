@@ -9,7 +9,7 @@ from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import PlanningCanceledError
 from manip_planner.planner import Planner
 from manip_planner.problem import PlanRequest
-from manip_planner.progress import PlanMonitor, monitoring
+from manip_planner.progress import PlanMonitor, monitoring, summary_monitor
 
 REQUEST = PlanRequest(start_q=[0, -1.2, 0.001, -1.2, 0.001, 0], goal_position=[1.035, 0.595, 0.212])
 
@@ -89,3 +89,15 @@ def test_monitor_is_per_thread(planner):
         thread.join()
     assert other["result"].success
     assert planner.plan(REQUEST).success  # no monitor left installed
+
+
+def test_summary_monitor_reports_the_manipulability_of_the_supports(planner):
+    summaries = []
+    with monitoring(summary_monitor(planner, summaries.append)):
+        result = planner.plan(REQUEST)
+    assert [s.iteration for s in summaries] == list(range(1, result.iterations + 1))
+    lam = planner.manipulability.values(planner.robot.create_data(), result.trajectory.positions)
+    assert summaries[-1].mean_manipulability == pytest.approx(float(np.mean(lam)), rel=1e-9)
+    assert summaries[-1].min_manipulability == pytest.approx(float(np.min(lam)), rel=1e-9)
+    # the optimizer raises the manipulability from the nearly singular straight line
+    assert summaries[-1].mean_manipulability > summaries[0].mean_manipulability
