@@ -44,6 +44,7 @@ planner_node:
     # lambda_floor: 0.000001
     # relative_error_tol: 0.01
     # goal_tolerance: 0.001          # m
+    # allowed_planning_time: 5.0    # s, planning deadline (status timeout past it)
     # --- node ----------------------------------------------------------------------------------
     sample_rate: 100.0             # Hz, points of the published trajectory
     log_directory: ~/.ros/manip_planner/logs   # MCAP run logs; "" = none

@@ -94,6 +94,11 @@ class PlannerConfig:
         Relative decrease of the graph error below which a stage has converged. Default 1e-2.
     goal_tolerance : float
         Goal position error above which a plan fails with ``goal_not_reached``, m. Default 1e-3.
+    allowed_planning_time : float
+        Planning deadline of one plan, s (MoveIt's ``allowed_planning_time``), checked
+        between optimizer iterations and between attempts; when it passes the plan ends
+        with ``PlanStatus.TIMEOUT`` and the best trajectory so far (METHOD.md section 14).
+        Default 5.0.
     """
 
     n_support: int = 10
@@ -120,6 +125,7 @@ class PlannerConfig:
     max_iterations: int = 30
     relative_error_tol: float = 1e-2
     goal_tolerance: float = 1e-3
+    allowed_planning_time: float = 5.0
 
     def __post_init__(self):
         for name in ("n_support", "n_interp", "max_iterations", "singularity_skip_intervals"):
@@ -155,6 +161,7 @@ class PlannerConfig:
             "relative_error_tol",
             "goal_tolerance",
             "velocity_limit_scale",
+            "allowed_planning_time",
         ):
             object.__setattr__(self, name, check_positive(name, getattr(self, name)))
         for name in ("epsilon", "joint_limit_margin", "singularity_huber"):

@@ -99,3 +99,32 @@ class UnreachableGoalError(ManipPlannerError):
             f"goal={list(map(float, goal))} is {distance_m:.3f} m from the first joint's origin, "
             f"beyond the arm's reach of {reach_m:.3f} m"
         )
+
+
+class InfeasibleDurationError(ManipPlannerError):
+    """The requested duration is too short for the joint velocity or acceleration limits.
+
+    Attributes
+    ----------
+    duration_s : float
+        The requested duration, s.
+    minimum_s : float
+        A lower bound of the feasible durations (the straight joint-space motion
+        from start to goal at the limits), s.
+    joint : str
+        The joint that sets the bound.
+    """
+
+    code = "duration_infeasible"
+
+    def __init__(self, duration_s: float, minimum_s: float, joint: str, detail: str = ""):
+        self.duration_s = float(duration_s)
+        self.minimum_s = float(minimum_s)
+        self.joint = joint
+        self.field = "duration"
+        self.value = self.duration_s
+        super().__init__(
+            f"duration={self.duration_s:.6g} s is too short for the joint limits: joint {joint!r} needs at least "
+            f"{self.minimum_s:.4g} s{(' (' + detail + ')') if detail else ''}; "
+            f"use a duration >= {self.minimum_s:.4g} s or duration 0 (the shortest feasible one)"
+        )

@@ -22,21 +22,20 @@ import numpy as np
 from .collision import ArmCollisionChecker
 from .collision_model import LinkCapsule, derive_link_capsules
 from .config import PlannerConfig
-from .exceptions import InvalidInputError, StartInCollisionError
+from .duration import minimum_duration
+from .exceptions import InfeasibleDurationError, InvalidInputError, StartInCollisionError
 from .graph import FactorBuilder, GraphSpec, straight_line_values, values_to_states
 from .ik import check_goal_reachable, solve_position_ik
 from .initialization import manipulability_ascent
+from .limit_check import LIMIT_TOLERANCE, check_limits, check_trajectory_limits
 from .manipulability import ManipulabilityModel
 from .problem import PlanRequest
-from .results import PlanResult, PlanStatus
-from .robot_model import RobotModel
+from .results import Attempt, PlanResult, PlanStatus
+from .robot_model import JointLimits, RobotModel
 from .solver import SolveOutcome, solve_batch
 from .trajectory import SampledTrajectory, Trajectory
 
 __all__ = ["Planner", "PreparedProblem", "LIMIT_TOLERANCE"]
-
-#: Relative (speed) and absolute (rad) slack of the URDF limit check of the samples.
-LIMIT_TOLERANCE = 1e-6
 
 
 class PreparedProblem:
@@ -54,14 +53,20 @@ class PreparedProblem:
         manipulability by :func:`~manip_planner.initialization.manipulability_ascent`).
     init_time_s : float
         Wall time of validation and IK, s.
+    limits : JointLimits
+        The limits of this request (the robot's, with the request's scaling factors).
+    minimum_duration : float
+        Lower bound of the feasible durations (:func:`~manip_planner.duration.minimum_duration`), s.
     """
 
-    def __init__(self, request, spec, initial, q_ik, init_time_s):
+    def __init__(self, request, spec, initial, q_ik, init_time_s, limits=None, minimum_duration=0.0):
         self.request = request
         self.spec = spec
         self.initial = initial
         self.q_ik = q_ik
         self.init_time_s = init_time_s
+        self.limits = limits
+        self.minimum_duration = minimum_duration
 
 
 class Planner:
@@ -127,6 +132,8 @@ class Planner:
         ------
         InvalidInputError
             Wrong start length, start outside the joint limits.
+        InfeasibleDurationError
+            A requested duration shorter than the joint limits allow.
         UnreachableGoalError
             Goal beyond the arm's reach.
         StartInCollisionError
@@ -156,8 +163,16 @@ class Planner:
             clearance, link, obstacle = self.checker.min_clearance(self._data, q0)
             if clearance < 0.0:
                 raise StartInCollisionError(clearance, link, obstacle)
+        limits = self.request_limits(request)
         duration = request.duration if request.duration is not None else self.config.duration
         ik = solve_position_ik(robot, self._data, request.goal_position, q0, goal_rotation=request.goal_rotation)
+        t_min, j_min = minimum_duration(q0, request.start_qd, ik.q, limits.max_velocity, limits.max_acceleration)
+        if duration == 0.0:
+            duration = max(t_min, 1e-3)
+        elif duration < t_min:
+            raise InfeasibleDurationError(
+                duration, t_min, robot.joint_names[j_min], "rest-to-rest motion to the IK solution of the goal"
+            )
         q_end = ik.q
         if request.use_singularity and request.goal_rotation is None and ik.converged:
             # the most manipulable IK solution nearby (fewer optimizer iterations)
@@ -171,7 +186,19 @@ class Planner:
             use_singularity=request.use_singularity,
             sigma_singularity=self.config.sigma_singularity,
         )
-        return PreparedProblem(request, spec, initial, q_end, time.perf_counter() - t0)
+        return PreparedProblem(request, spec, initial, q_end, time.perf_counter() - t0, limits, t_min)
+
+    def request_limits(self, request: Optional[PlanRequest] = None) -> JointLimits:
+        """The robot's limits with the request's velocity and acceleration scaling factors (if set)."""
+        lim = self.robot.limits
+        if request is None:
+            return lim
+        changes = {}
+        if request.velocity_scaling is not None:
+            changes["velocity_scaling"] = request.velocity_scaling
+        if request.acceleration_scaling is not None:
+            changes["acceleration_scaling"] = request.acceleration_scaling
+        return lim.replace(**changes) if changes else lim
 
     def plan(self, request: PlanRequest, sample_dt: float = 0.01) -> PlanResult:
         """Plan a trajectory for ``request``.
@@ -197,10 +224,22 @@ class Planner:
             )
 
     def make_result(
-        self, spec: GraphSpec, outcome: SolveOutcome, init_time_s: float, sample_dt: float, method: str
+        self,
+        spec: GraphSpec,
+        outcome: SolveOutcome,
+        init_time_s: float,
+        sample_dt: float,
+        method: str,
+        limits: Optional[JointLimits] = None,
+        attempts: Sequence[Attempt] = (),
     ) -> PlanResult:
-        """Turn a solver outcome into a :class:`PlanResult` (status, metrics, samples)."""
+        """Turn a solver outcome into a :class:`PlanResult` (status, metrics, samples).
+
+        ``limits`` (default the robot's) are checked on the continuous trajectory and on
+        the samples with :func:`~manip_planner.limit_check.check_limits`.
+        """
         cfg = self.config
+        limits = self.robot.limits if limits is None else limits
         states = values_to_states(outcome.values, cfg.n_support)
         times = np.linspace(0.0, spec.duration, cfg.n_support + 1)
         if not outcome.finite:
@@ -215,7 +254,7 @@ class Planner:
         mean_lam = (
             float(np.trapezoid(lam, sampled.times) / max(spec.duration, 1e-12)) if lam.size > 1 else float(lam[0])
         )
-        violation = self._limit_violation(sampled)
+        violation = self.limit_violation(trajectory, sampled, limits)
         if not outcome.finite:
             status = PlanStatus.DIVERGED
             message = f"the optimizer diverged: {getattr(outcome, 'failure', '') or 'non-finite states'}"
@@ -250,6 +289,8 @@ class Planner:
             final_manipulability=float(lam[-1]),
             min_manipulability=float(lam.min()),
             method=method,
+            attempts=tuple(attempts),
+            duration=float(spec.duration),
         )
 
     def sample(self, trajectory: Trajectory, dt: float, t_start: Optional[float] = None) -> SampledTrajectory:
@@ -259,24 +300,17 @@ class Planner:
             lam = self.manipulability.values(self._data, sampled.positions)
         return sampled.with_manipulability(lam)
 
-    def _limit_violation(self, sampled: SampledTrajectory) -> str:
-        """A description of the worst URDF limit violation of the samples, or ""."""
-        lim = self.robot.limits
-        speed = np.abs(sampled.velocities) / lim.velocity[None, :]
-        k, j = np.unravel_index(int(np.argmax(speed)), speed.shape)
-        if speed[k, j] > 1.0 + LIMIT_TOLERANCE:
-            return (
-                f"joint {self.robot.joint_names[j]!r} moves at {abs(sampled.velocities[k, j]):.3f} rad/s at "
-                f"t = {sampled.times[k]:.3f} s, above its limit {lim.velocity[j]:.3f} rad/s"
-            )
-        worst = np.maximum(lim.lower[None, :] - sampled.positions, sampled.positions - lim.upper[None, :])
-        k, j = np.unravel_index(int(np.argmax(worst)), worst.shape)
-        if worst[k, j] > LIMIT_TOLERANCE:
-            return (
-                f"joint {self.robot.joint_names[j]!r} = {sampled.positions[k, j]:.4f} rad at "
-                f"t = {sampled.times[k]:.3f} s is outside [{lim.lower[j]:.4f}, {lim.upper[j]:.4f}]"
-            )
-        return ""
+    def limit_violation(self, trajectory: Trajectory, sampled: SampledTrajectory, limits: JointLimits) -> str:
+        """The message of the worst limit violation of the continuous trajectory or its samples, or "".
+
+        Both go through the one check, :func:`~manip_planner.limit_check.check_limits`
+        (METHOD.md section 11): the GP trajectory exactly, and the cubic Hermite curve a
+        controller follows through the samples.
+        """
+        found = check_trajectory_limits(trajectory, limits)
+        if found is None:
+            found = check_limits(limits, sampled.joint_names, sampled.times, sampled.positions, sampled.velocities)
+        return "" if found is None else found.message
 
     def _min_clearance(self, positions: np.ndarray) -> Optional[float]:
         if self.checker is None or self.checker.n_pairs == 0:

@@ -8,7 +8,7 @@ from typing import Optional
 import numpy as np
 
 from .exceptions import InvalidInputError
-from .validation import check_vector
+from .validation import check_positive, check_vector
 
 __all__ = ["PlanRequest"]
 
@@ -28,9 +28,17 @@ class PlanRequest:
     goal_rotation : np.ndarray, optional
         Shape (3, 3). Optional goal orientation of the tool in the base frame.
     duration : float, optional
-        Trajectory duration, s; None uses the planner configuration's.
+        Trajectory duration, s; None uses the planner configuration's; ``0.0`` asks for
+        the shortest duration at which the plan meets every limit (METHOD.md section 13).
     use_singularity : bool
         Add the singularity-avoidance factors (False gives plain GPMP2).
+    allowed_planning_time : float, optional
+        Planning deadline, s (> 0); None uses ``PlannerConfig.allowed_planning_time``
+        (METHOD.md section 14).
+    velocity_scaling, acceleration_scaling : float, optional
+        Scaling of the joint velocity and acceleration limits for this request, in
+        (0, 1] (MoveIt's ``max_velocity_scaling_factor``); None keeps the limits'
+        defaults (``JointLimits.velocity_scaling``, ``acceleration_scaling``).
     """
 
     start_q: np.ndarray
@@ -39,6 +47,9 @@ class PlanRequest:
     goal_rotation: Optional[np.ndarray] = None
     duration: Optional[float] = None
     use_singularity: bool = True
+    allowed_planning_time: Optional[float] = None
+    velocity_scaling: Optional[float] = None
+    acceleration_scaling: Optional[float] = None
 
     def __post_init__(self):
         try:
@@ -64,10 +75,27 @@ class PlanRequest:
                 d = float(self.duration)
             except (TypeError, ValueError):
                 raise InvalidInputError("duration", self.duration, "must be a number of seconds") from None
-            if not np.isfinite(d) or d <= 0:
-                raise InvalidInputError("duration", self.duration, "must be finite and > 0 s")
+            if not np.isfinite(d) or d < 0:
+                raise InvalidInputError("duration", self.duration, "must be finite and >= 0 s (0 = shortest feasible)")
             object.__setattr__(self, "duration", d)
         object.__setattr__(self, "use_singularity", bool(self.use_singularity))
+        if self.allowed_planning_time is not None:
+            object.__setattr__(
+                self, "allowed_planning_time", check_positive("allowed_planning_time", self.allowed_planning_time)
+            )
+        for name in ("velocity_scaling", "acceleration_scaling"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            v = check_positive(name, value)
+            if v > 1.0:
+                raise InvalidInputError(name, value, "must be in (0, 1]")
+            object.__setattr__(self, name, v)
+
+    @property
+    def auto_duration(self) -> bool:
+        """True when the request asks for the shortest feasible duration (``duration == 0``)."""
+        return self.duration == 0.0
 
     @property
     def start_state(self) -> np.ndarray:

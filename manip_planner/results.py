@@ -4,18 +4,20 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
-from typing import Dict, Optional
+from typing import Dict, Optional, Tuple
 
 from .trajectory import SampledTrajectory, Trajectory
 
-__all__ = ["PlanStatus", "PlanResult"]
+__all__ = ["PlanStatus", "PlanResult", "Attempt"]
 
 
 class PlanStatus(str, enum.Enum):
     """Outcome of a solve. ``CONVERGED`` and ``ITERATION_LIMIT`` (goal reached, no
     collision, within the URDF limits, but the error still decreasing) are successes;
     the rest are failures. ``LIMIT_VIOLATION``: a sample exceeds a URDF joint position or
-    velocity limit, so the trajectory is not executable."""
+    velocity limit, so the trajectory is not executable. ``TIMEOUT``: the planning deadline
+    (``allowed_planning_time``) passed; the result holds the best trajectory so far, not
+    a usable plan."""
 
     CONVERGED = "converged"
     ITERATION_LIMIT = "iteration_limit"
@@ -23,11 +25,41 @@ class PlanStatus(str, enum.Enum):
     GOAL_NOT_REACHED = "goal_not_reached"
     IN_COLLISION = "in_collision"
     LIMIT_VIOLATION = "limit_violation"
+    TIMEOUT = "timeout"
 
     @property
     def success(self) -> bool:
         """True for a usable trajectory."""
         return self in (PlanStatus.CONVERGED, PlanStatus.ITERATION_LIMIT)
+
+
+@dataclass(frozen=True)
+class Attempt:
+    """One solve of a plan (METHOD.md section 12): a fallback, a duration try, a feasibility round.
+
+    Attributes
+    ----------
+    name : str
+        What was tried, e.g. ``"singularity-aware"``, ``"warm start from GPMP2"``,
+        ``"duration 1.234 s"``.
+    status : PlanStatus
+        Outcome of that attempt alone.
+    mean_manipulability : float
+        Time-mean manipulability of its trajectory (dimensionless).
+    iterations : int
+        Optimizer iterations it took.
+    solve_time_s : float
+        Its wall time, s.
+    duration : float
+        Its trajectory duration, s.
+    """
+
+    name: str
+    status: PlanStatus
+    mean_manipulability: float
+    iterations: int
+    solve_time_s: float
+    duration: float = float("nan")
 
 
 @dataclass(frozen=True)
@@ -65,6 +97,10 @@ class PlanResult:
         Time-mean, last and minimum manipulability of the sampled trajectory.
     method : str
         "batch-<solver>" or "isam2".
+    attempts : tuple of Attempt
+        Every solve that led to this result, in order (the chosen one included).
+    duration : float
+        Duration of the returned trajectory, s (the chosen one for ``duration = 0``).
     """
 
     status: PlanStatus
@@ -84,6 +120,8 @@ class PlanResult:
     min_manipulability: float
     method: str = "batch-lm"
     extras: Dict[str, float] = field(default_factory=dict)
+    attempts: Tuple[Attempt, ...] = ()
+    duration: float = float("nan")
 
     @property
     def success(self) -> bool:

@@ -17,6 +17,8 @@ Frames and conventions
 
 from __future__ import annotations
 
+import copy
+import math
 import os
 from dataclasses import dataclass
 from typing import Optional, Sequence
@@ -24,49 +26,154 @@ from typing import Optional, Sequence
 import numpy as np
 import pinocchio as pin
 
-from .exceptions import RobotModelError, UnknownFrameError, UnknownJointError
+from .exceptions import InvalidInputError, RobotModelError, UnknownFrameError, UnknownJointError
 from .validation import check_vector
 
-__all__ = ["JointLimits", "RobotModel", "default_ur10_urdf_path"]
+__all__ = ["JointLimits", "RobotModel", "default_ur10_urdf_path", "default_panda_urdf_path"]
 
 
-def default_ur10_urdf_path() -> str:
-    """Path of the UR10 URDF shipped by the ``example-robot-data`` wheel.
-
-    Raises
-    ------
-    RobotModelError
-        When the wheel is not installed.
-    """
+def _example_robot_data_path(robot: str, *parts: str) -> str:
     import site
     import sys
 
-    rel = os.path.join(
-        "cmeel.prefix", "share", "example-robot-data", "robots", "ur_description", "urdf", "ur10_robot.urdf"
-    )
+    rel = os.path.join("cmeel.prefix", "share", "example-robot-data", "robots", *parts)
     candidates = list(site.getsitepackages()) + [p for p in sys.path if p]
     for base in candidates:
         path = os.path.join(base, rel)
         if os.path.isfile(path):
             return path
-    raise RobotModelError("robot", "ur10", "the example-robot-data package (UR10 URDF) is not installed")
+    raise RobotModelError("robot", robot, f"the example-robot-data package ({robot} URDF) is not installed")
+
+
+def default_ur10_urdf_path() -> str:
+    """Path of the UR10 URDF of the ``example-robot-data`` wheel; RobotModelError when not installed."""
+    return _example_robot_data_path("ur10", "ur_description", "urdf", "ur10_robot.urdf")
+
+
+def default_panda_urdf_path() -> str:
+    """Path of the Panda URDF of the ``example-robot-data`` wheel; RobotModelError when not installed."""
+    return _example_robot_data_path("panda", "panda_description", "urdf", "panda.urdf")
+
+
+def _limit_vector(field: str, value, n: int, allow_inf: bool) -> np.ndarray:
+    try:
+        arr = np.array(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise InvalidInputError(field, value, "must be a numeric vector") from None
+    if arr.size == 1 and n != 1:
+        arr = np.full(n, arr[0])
+    if arr.size != n:
+        raise InvalidInputError(field, value, f"expected {n} values, got {arr.size}")
+    if np.any(np.isnan(arr)) or (not allow_inf and not np.all(np.isfinite(arr))):
+        raise InvalidInputError(field, value, "contains NaN" + ("" if allow_inf else " or inf"))
+    return arr
+
+
+def _scaling(field: str, value) -> float:
+    if isinstance(value, bool):
+        raise InvalidInputError(field, value, "must be a number in (0, 1]")
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise InvalidInputError(field, value, "must be a number in (0, 1]") from None
+    if not (math.isfinite(v) and 0.0 < v <= 1.0):
+        raise InvalidInputError(field, value, "must be in (0, 1]")
+    return v
 
 
 @dataclass(frozen=True)
 class JointLimits:
-    """Joint position and velocity limits of the planned joints.
+    """Joint position, velocity and acceleration limits of the planned joints.
 
     Attributes
     ----------
     lower, upper : np.ndarray
-        Shape (n,). Position limits in rad (revolute) or m (prismatic).
+        Shape (n,). Position limits in rad (revolute) or m (prismatic), lower < upper.
     velocity : np.ndarray
         Shape (n,). Symmetric speed limit in rad/s or m/s (strictly positive).
+    acceleration : np.ndarray, optional
+        Shape (n,). Symmetric acceleration limit in rad/s^2 or m/s^2 (strictly
+        positive; ``np.inf`` = no limit, the URDF default). Default: all ``np.inf``.
+    velocity_scaling, acceleration_scaling : float
+        MoveIt's default scaling factors in (0, 1]: the planner keeps to
+        ``velocity_scaling * velocity`` and ``acceleration_scaling * acceleration``.
+        Default 1.0.
+
+    Raises
+    ------
+    InvalidInputError
+        On construction, for wrong sizes, NaN, non-positive limits, lower >= upper or a
+        scaling outside (0, 1].
+
+    Notes
+    -----
+    The arrays are read-only copies; use :meth:`replace` for a modified copy.
     """
 
     lower: np.ndarray
     upper: np.ndarray
     velocity: np.ndarray
+    acceleration: Optional[np.ndarray] = None
+    velocity_scaling: float = 1.0
+    acceleration_scaling: float = 1.0
+
+    def __post_init__(self):
+        lower = _limit_vector("lower", self.lower, np.size(self.lower), allow_inf=True)
+        n = lower.size
+        upper = _limit_vector("upper", self.upper, n, allow_inf=True)
+        vel = _limit_vector("velocity", self.velocity, n, allow_inf=True)
+        acc = (
+            np.full(n, np.inf)
+            if self.acceleration is None
+            else _limit_vector("acceleration", self.acceleration, n, True)
+        )
+        if not np.all(lower < upper):
+            j = int(np.flatnonzero(~(lower < upper))[0])
+            raise InvalidInputError("upper", upper.tolist(), f"entry {j} must exceed lower = {lower[j]}")
+        for field, arr in (("velocity", vel), ("acceleration", acc)):
+            if not np.all(arr > 0.0):
+                raise InvalidInputError(field, arr.tolist(), "every limit must be > 0 (inf = no limit)")
+        for field, arr in (("lower", lower), ("upper", upper), ("velocity", vel), ("acceleration", acc)):
+            arr.setflags(write=False)
+            object.__setattr__(self, field, arr)
+        object.__setattr__(self, "velocity_scaling", _scaling("velocity_scaling", self.velocity_scaling))
+        object.__setattr__(self, "acceleration_scaling", _scaling("acceleration_scaling", self.acceleration_scaling))
+
+    @property
+    def n_dof(self) -> int:
+        """Number of joints n."""
+        return self.lower.size
+
+    @property
+    def max_velocity(self) -> np.ndarray:
+        """Speed limit the planner keeps to, ``velocity_scaling * velocity``, shape (n,), rad/s."""
+        return self.velocity * self.velocity_scaling
+
+    @property
+    def max_acceleration(self) -> np.ndarray:
+        """Acceleration limit the planner keeps to, ``acceleration_scaling * acceleration``, shape (n,), rad/s^2."""
+        return self.acceleration * self.acceleration_scaling
+
+    @property
+    def has_acceleration_limits(self) -> bool:
+        """True when at least one joint has a finite acceleration limit."""
+        return bool(np.any(np.isfinite(self.acceleration)))
+
+    def replace(self, **changes) -> JointLimits:
+        """A validated copy with some attributes changed."""
+        values = {
+            "lower": self.lower,
+            "upper": self.upper,
+            "velocity": self.velocity,
+            "acceleration": self.acceleration,
+            "velocity_scaling": self.velocity_scaling,
+            "acceleration_scaling": self.acceleration_scaling,
+        }
+        unknown = sorted(set(changes) - set(values))
+        if unknown:
+            raise InvalidInputError("limits", unknown, f"unknown JointLimits attributes; known: {sorted(values)}")
+        values.update(changes)
+        return JointLimits(**values)
 
     def contains(self, q: np.ndarray, tol: float = 1e-9) -> bool:
         """True when every entry of ``q`` lies within [lower - tol, upper + tol]."""
@@ -88,11 +195,23 @@ class RobotModel:
         Source URDF text (kept for collision-geometry derivation and caching keys).
     urdf_path : str, optional
         Source URDF path, when loaded from a file (used to resolve mesh paths).
+    velocity_limits : sequence of float, optional
+        Override of the model's velocity limits, rad/s, shape (n,).
+    name : str, optional
+        Robot name (default: the URDF's ``<robot name>``); ``"ur10"`` and ``"panda"``
+        select the shipped default joint limits (``config/joint_limits_<name>.yaml``).
+
+    Attributes
+    ----------
+    name : str
+    limits : JointLimits
+        URDF position and velocity limits (no acceleration limits) unless replaced by
+        :meth:`with_limits`.
 
     Notes
     -----
-    Use the constructors :meth:`from_urdf_file`, :meth:`from_urdf_string` and
-    :meth:`ur10`. The model is never mutated after construction; all scratch
+    Use the constructors :meth:`from_urdf_file`, :meth:`from_urdf_string`,
+    :meth:`ur10` and :meth:`panda`. The model is never mutated after construction; all scratch
     space lives in the ``data`` buffer from :meth:`create_data`.
     """
 
@@ -104,10 +223,12 @@ class RobotModel:
         urdf_xml: Optional[str] = None,
         urdf_path: Optional[str] = None,
         velocity_limits: Optional[Sequence[float]] = None,
+        name: Optional[str] = None,
     ):
         self._model = pin_model
         self.urdf_xml = urdf_xml
         self.urdf_path = urdf_path
+        self.name = name if name is not None else (pin_model.name or "robot")
         names = tuple(pin_model.names[j] for j in range(1, pin_model.njoints))
         for j in range(1, pin_model.njoints):
             if pin_model.joints[j].nq != 1 or pin_model.joints[j].nv != 1:
@@ -163,8 +284,6 @@ class RobotModel:
                 "velocity limits", vel.tolist(), "every planned joint needs a finite positive velocity limit"
             )
         self.limits = JointLimits(lower=lower, upper=upper, velocity=vel)
-        for arr in (self.limits.lower, self.limits.upper, self.limits.velocity):
-            arr.setflags(write=False)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -177,6 +296,7 @@ class RobotModel:
         locked_positions: Optional[dict] = None,
         velocity_limits: Optional[Sequence[float]] = None,
         urdf_path: Optional[str] = None,
+        name: Optional[str] = None,
     ) -> RobotModel:
         """Build a model from URDF XML text.
 
@@ -195,6 +315,10 @@ class RobotModel:
             Positions (rad or m) of locked joints; default 0 (clamped to limits).
         velocity_limits : sequence of float, optional
             Override of the URDF's velocity limits (rad/s), shape (n,).
+        urdf_path : str, optional
+            Where the text was read from (mesh paths).
+        name : str, optional
+            Robot name; default the URDF's ``<robot name>``.
 
         Raises
         ------
@@ -222,22 +346,22 @@ class RobotModel:
         if joint_names is None:
             joint_names = [full.names[j] for j in chain if full.joints[j].nq == 1]
         joint_names = list(joint_names)
-        for name in joint_names:
-            if name not in all_names:
-                raise UnknownJointError("joint_names", name, f"not a joint of the model; joints: {all_names}")
+        for jname in joint_names:
+            if jname not in all_names:
+                raise UnknownJointError("joint_names", jname, f"not a joint of the model; joints: {all_names}")
         locked_positions = dict(locked_positions or {})
         lock_ids, q_ref = [], pin.neutral(full)
         for j in range(1, full.njoints):
-            name = full.names[j]
-            if name in joint_names:
+            jname = full.names[j]
+            if jname in joint_names:
                 continue
             lock_ids.append(j)
-            if name in locked_positions and full.joints[j].nq == 1:
+            if jname in locked_positions and full.joints[j].nq == 1:
                 idx = full.joints[j].idx_q
-                q_ref[idx] = float(locked_positions[name])
-        for name in locked_positions:
-            if name not in all_names:
-                raise UnknownJointError("locked_positions", name, f"not a joint of the model; joints: {all_names}")
+                q_ref[idx] = float(locked_positions[jname])
+        for jname in locked_positions:
+            if jname not in all_names:
+                raise UnknownJointError("locked_positions", jname, f"not a joint of the model; joints: {all_names}")
         q_ref = np.clip(q_ref, full.lowerPositionLimit, full.upperPositionLimit) if lock_ids else q_ref
         model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
         # Keep the requested joint order: pinocchio orders joints by tree depth; for a
@@ -248,7 +372,13 @@ class RobotModel:
                 "joint_names", joint_names, f"must list the chain's joints from base to tool, i.e. {reduced_names}"
             )
         return cls(
-            model, base_frame, tool_frame, urdf_xml=urdf_xml, urdf_path=urdf_path, velocity_limits=velocity_limits
+            model,
+            base_frame,
+            tool_frame,
+            urdf_xml=urdf_xml,
+            urdf_path=urdf_path,
+            velocity_limits=velocity_limits,
+            name=name if name is not None else (full.name or None),
         )
 
     @classmethod
@@ -265,7 +395,51 @@ class RobotModel:
     def ur10(cls, **kwargs) -> RobotModel:
         """The default robot: the UR10 of ``example-robot-data`` (base ``base_link``, tool ``tool0``)."""
         kwargs.setdefault("base_frame", "base_link")
+        kwargs.setdefault("name", "ur10")
         return cls.from_urdf_file(default_ur10_urdf_path(), **kwargs)
+
+    @classmethod
+    def panda(cls, **kwargs) -> RobotModel:
+        """The Franka Emika Panda of ``example-robot-data``: the 7 arm joints ``panda_joint1..7``.
+
+        Base ``panda_link0``; tool ``panda_hand_tcp`` by default (the point between the
+        fingertips, 0.1034 m beyond the flange ``panda_link8``; pass ``tool_frame="panda_link8"``
+        for the flange). The finger joints are not on that chain and stay locked at 0.
+        Keyword arguments as :meth:`from_urdf_string`.
+        """
+        kwargs.setdefault("base_frame", "panda_link0")
+        kwargs.setdefault("tool_frame", "panda_hand_tcp")
+        kwargs.setdefault("name", "panda")
+        return cls.from_urdf_file(default_panda_urdf_path(), **kwargs)
+
+    def with_limits(self, limits: JointLimits) -> RobotModel:
+        """A copy of this model that plans with other joint limits (same kinematics).
+
+        Parameters
+        ----------
+        limits : JointLimits
+            Limits of the n planned joints (validated by :class:`JointLimits`).
+
+        Raises
+        ------
+        InvalidInputError
+            When ``limits`` is not a JointLimits of n joints or has infinite position or
+            velocity limits (the planner needs finite ones).
+        """
+        if not isinstance(limits, JointLimits):
+            raise InvalidInputError("limits", limits, "must be a JointLimits")
+        if limits.n_dof != self.n_dof:
+            raise InvalidInputError("limits", limits.n_dof, f"expected limits of {self.n_dof} joints")
+        for field in ("lower", "upper", "velocity"):
+            arr = getattr(limits, field)
+            if not np.all(np.isfinite(arr)):
+                j = int(np.flatnonzero(~np.isfinite(arr))[0])
+                raise InvalidInputError(
+                    f"limits.{field}", arr.tolist(), f"joint {self.joint_names[j]!r} needs a finite {field} limit"
+                )
+        out = copy.copy(self)
+        out.limits = limits
+        return out
 
     # ------------------------------------------------------------------ accessors
     @property

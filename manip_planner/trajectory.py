@@ -171,7 +171,20 @@ class Trajectory:
             raise InvalidInputError("ts", ts, "must be a vector of times (s)") from None
         return self._evaluate("ts", t)
 
-    def _evaluate(self, field: str, t: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+    def accelerations_at(self, ts) -> np.ndarray:
+        """Accelerations of the GP mean at many times, shape (K, n), rad/s^2 (METHOD.md section 9).
+
+        Within an interval the GP mean is a cubic, so its acceleration is linear in time;
+        at a support time it is the acceleration of the interval that starts there (of
+        the last interval at ``tN``).
+        """
+        try:
+            t = np.asarray(ts, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            raise InvalidInputError("ts", ts, "must be a vector of times (s)") from None
+        return self._evaluate("ts", t, accelerations=True)[2]
+
+    def _evaluate(self, field: str, t: np.ndarray, accelerations: bool = False):
         t0, tN = self.times[0], self.times[-1]
         if not np.all(np.isfinite(t)):
             raise InvalidInputError(field, t, "contains NaN or inf")
@@ -189,7 +202,12 @@ class Trajectory:
         q_j, qd_j = x_j[:, :n], x_j[:, n:]
         Q = lam[:, 0, 0, None] * q_i + lam[:, 0, 1, None] * qd_i + psi[:, 0, 0, None] * q_j + psi[:, 0, 1, None] * qd_j
         QD = lam[:, 1, 0, None] * q_i + lam[:, 1, 1, None] * qd_i + psi[:, 1, 0, None] * q_j + psi[:, 1, 1, None] * qd_j
-        return Q, QD
+        if not accelerations:
+            return Q, QD
+        s = ((t - t_i) / dt)[:, None]
+        h = dt[:, None]
+        QDD = ((12 * s - 6) * (q_i - q_j) + (6 * s - 4) * h * qd_i + (6 * s - 2) * h * qd_j) / (h * h)
+        return Q, QD, QDD
 
     def sample(self, dt: float, t_start: Optional[float] = None) -> SampledTrajectory:
         """Sample uniformly every ``dt`` from ``t_start`` and at the final time.
@@ -237,8 +255,10 @@ class Trajectory:
         grid = start + dt_f * np.arange(count)
         grid = grid[grid < tN - min(1e-9, 1e-6 * dt_f)]
         times = np.append(grid, tN)
-        Q, QD = self.states_at(times)
-        return SampledTrajectory(times=times, positions=Q, velocities=QD, joint_names=self.joint_names)
+        Q, QD, QDD = self._evaluate("ts", times, accelerations=True)
+        return SampledTrajectory(
+            times=times, positions=Q, velocities=QD, joint_names=self.joint_names, accelerations=QDD
+        )
 
 
 @dataclass(frozen=True, eq=False)
@@ -257,6 +277,9 @@ class SampledTrajectory:
         Length n.
     manipulability : np.ndarray or None
         Shape (K,): manipulability at each sample (dimensionless), if computed.
+    accelerations : np.ndarray or None
+        Shape (K, n): accelerations of the sampled curve, rad/s^2, if known
+        (:meth:`Trajectory.sample` fills them from the GP mean).
 
     Raises
     ------
@@ -274,6 +297,7 @@ class SampledTrajectory:
     velocities: np.ndarray
     joint_names: tuple
     manipulability: Optional[np.ndarray] = None
+    accelerations: Optional[np.ndarray] = None
 
     def __post_init__(self):
         times = check_array("times", self.times, 1, read_only=True)
@@ -296,6 +320,11 @@ class SampledTrajectory:
             if m.size != times.size:
                 raise InvalidInputError("manipulability", m.shape, f"expected {times.size} values")
             object.__setattr__(self, "manipulability", m)
+        if self.accelerations is not None:
+            a = check_array("accelerations", self.accelerations, 2, read_only=True)
+            if a.shape != positions.shape:
+                raise InvalidInputError("accelerations", a.shape, f"expected shape {positions.shape}")
+            object.__setattr__(self, "accelerations", a)
 
     @property
     def n_dof(self) -> int:

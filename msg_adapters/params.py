@@ -222,6 +222,12 @@ _PLANNER_TABLE = (
         "Goal position error above which a plan fails (goal_not_reached), m.",
         (1e-9, 1.0),
     ),
+    (
+        "allowed_planning_time",
+        _T.PARAMETER_DOUBLE,
+        "Planning deadline of one plan, s; past it the plan ends with status timeout.",
+        (1e-3, 3600.0),
+    ),
 )
 
 

@@ -204,3 +204,17 @@ def test_sampled_trajectory_manipulability_and_speed():
 def test_sampled_trajectory_validation(args):
     with pytest.raises(InvalidInputError):
         SampledTrajectory(*args)
+
+
+def test_accelerations_match_finite_differences_of_velocities():
+    rng = np.random.default_rng(7)
+    times = np.array([0.0, 0.3, 0.7, 1.0])
+    states = rng.uniform(-1, 1, (4, 4))
+    traj = Trajectory(times=times, states=states, qc=1.0, joint_names=("a", "b"))
+    ts = np.array([0.05, 0.2, 0.31, 0.5, 0.69, 0.9])
+    eps = 1e-6
+    fd = (traj.states_at(ts + eps)[1] - traj.states_at(ts - eps)[1]) / (2 * eps)
+    np.testing.assert_allclose(traj.accelerations_at(ts), fd, atol=1e-6)
+    s = traj.sample(0.01)
+    assert s.accelerations.shape == s.positions.shape
+    np.testing.assert_allclose(s.accelerations[5], traj.accelerations_at([s.times[5]])[0])

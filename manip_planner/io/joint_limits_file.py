@@ -1,0 +1,103 @@
+"""Read a MoveIt-style ``joint_limits.yaml`` and merge it over a robot's limits (METHOD.md section 9).
+
+``load_joint_limits(path, robot)`` reads the file and hands the parsed mapping to
+:func:`manip_planner.joint_limits.merge_joint_limits`. ``path = ""`` selects the
+default shipped for the robot (``config/joint_limits_<robot.name>.yaml``: ``ur10`` and
+``panda``), found in the source tree, in the ament share directory
+``share/manip_planner/config`` of an installed package, or under ``sys.prefix``.
+A robot without a shipped default keeps its URDF limits (no acceleration limits).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from typing import List, Optional
+
+import yaml
+
+from ..exceptions import InvalidInputError
+from ..joint_limits import merge_joint_limits
+from ..robot_model import RobotModel
+
+__all__ = ["load_joint_limits", "default_joint_limits_path", "read_joint_limits_yaml"]
+
+PACKAGE = "manip_planner"
+
+
+def _candidate_dirs() -> List[str]:
+    here = os.path.dirname(os.path.abspath(__file__))
+    dirs = [os.path.normpath(os.path.join(here, "..", "..", "config"))]
+    try:  # an installed ROS package
+        from ament_index_python.packages import get_package_share_directory
+
+        dirs.append(os.path.join(get_package_share_directory(PACKAGE), "config"))
+    except Exception:  # not installed as a ROS package, or no ament_index: other places
+        pass
+    dirs.append(os.path.join(sys.prefix, "share", PACKAGE, "config"))
+    return dirs
+
+
+def default_joint_limits_path(robot_name: str) -> Optional[str]:
+    """Path of the shipped ``joint_limits_<robot_name>.yaml``, or None when there is none."""
+    name = f"joint_limits_{robot_name}.yaml"
+    for d in _candidate_dirs():
+        path = os.path.join(d, name)
+        if os.path.isfile(path):
+            return path
+    return None
+
+
+def read_joint_limits_yaml(path: str, field: str = "joint_limits") -> dict:
+    """Parse a joint-limits YAML file into a mapping.
+
+    Raises
+    ------
+    InvalidInputError
+        ``field`` names the option; unreadable file, not YAML, or not a mapping.
+    """
+    try:
+        with open(path, encoding="utf-8") as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise InvalidInputError(field, path, f"cannot be read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise InvalidInputError(field, path, "is not a text (YAML) file") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise InvalidInputError(field, path, f"is not valid YAML: {str(exc).splitlines()[0]}") from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise InvalidInputError(field, path, "must hold a mapping with a 'joint_limits' key (MoveIt format)")
+    return data
+
+
+def load_joint_limits(path: str, robot: RobotModel) -> RobotModel:
+    """``robot`` with the limits of a joint-limits file merged over its own.
+
+    Parameters
+    ----------
+    path : str
+        A MoveIt-style ``joint_limits.yaml``; ``""`` (or None) = the shipped default of
+        ``robot.name`` if there is one, else ``robot`` unchanged.
+    robot : RobotModel
+
+    Returns
+    -------
+    RobotModel
+
+    Raises
+    ------
+    InvalidInputError
+        Unreadable or non-YAML file (field ``joint_limits``), and every error of
+        :func:`~manip_planner.joint_limits.merge_joint_limits` (field
+        ``joint_limits.<joint>.<key>``).
+    """
+    if not path:
+        path = default_joint_limits_path(robot.name)
+        if path is None:
+            return robot
+    spec = read_joint_limits_yaml(str(path))
+    return merge_joint_limits(robot, spec)
