@@ -45,6 +45,10 @@ planner_node:
     # relative_error_tol: 0.01
     # goal_tolerance: 0.001          # m
     # allowed_planning_time: 5.0    # s, planning deadline (status timeout past it)
+    # sigma_acceleration_limits: 0.1   # rad/s^2
+    # acceleration_limit_margin: 0.05
+    # feasibility_rounds: 3
+    # feasibility_penalty_growth: 10.0
     # --- node ----------------------------------------------------------------------------------
     sample_rate: 100.0             # Hz, points of the published trajectory
     log_directory: ~/.ros/manip_planner/logs   # MCAP run logs; "" = none

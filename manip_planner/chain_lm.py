@@ -35,6 +35,7 @@ few block-tridiagonal solves (0.1 ms each), so the time grows linearly with N.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 from typing import List, Optional, Sequence
 
@@ -100,6 +101,9 @@ class LMSettings:
         Initial damping (whitened units, like gtsam's ``lambdaInitial``).
     lambda_max : float
         Give up when the damping exceeds this.
+    deadline : float, optional
+        ``time.perf_counter()`` value after which no further iteration starts
+        (METHOD.md section 14); None = no deadline.
     """
 
     max_iterations: int = 30
@@ -107,6 +111,7 @@ class LMSettings:
     absolute_error_tol: float = 1e-3
     lambda_initial: float = 1e2
     lambda_max: float = 1e12
+    deadline: Optional[float] = None
 
 
 @dataclass(frozen=True)
@@ -127,6 +132,8 @@ class LMResult:
         Graph error at ``states`` (inf when it is not finite).
     finite : bool
         False when the linearization or the error stopped being finite.
+    timed_out : bool
+        True when the deadline stopped the run (``states`` is the best so far).
     """
 
     states: np.ndarray
@@ -135,6 +142,7 @@ class LMResult:
     lambda_final: float
     error: float
     finite: bool
+    timed_out: bool = False
 
 
 class HingeRows:
@@ -452,7 +460,11 @@ def optimize_chain(
     converged = False
     finite = True
     small_steps = 0
+    timed_out = False
     while iterations < settings.max_iterations and not converged:
+        if settings.deadline is not None and time.perf_counter() >= settings.deadline:
+            timed_out = True
+            break
         try:
             lin = smooth.linearize(_to_values(X, keys))
             Dg, U, Atb, (R, rhs, kmin) = _normal_blocks(lin, n_blocks, D)
@@ -486,11 +498,13 @@ def optimize_chain(
             if mu > settings.lambda_max:
                 # No step lowers the error: a (local) minimum within rounding.
                 return LMResult(X, iterations, False, mu, err, finite)
+            if settings.deadline is not None and time.perf_counter() >= settings.deadline:
+                return LMResult(X, iterations, False, mu, err, finite, timed_out=True)
         iterations += 1
         decrease = err - trial_err
         small = decrease < settings.absolute_error_tol or decrease < settings.relative_error_tol * err
         small_steps = small_steps + 1 if small else 0
         converged = small_steps >= STOP_AFTER
         X, err = trial, trial_err
-    hit = iterations >= settings.max_iterations and not converged
-    return LMResult(X, iterations, hit and finite, mu, err if finite else math.inf, finite)
+    hit = iterations >= settings.max_iterations and not converged and not timed_out
+    return LMResult(X, iterations, hit and finite, mu, err if finite else math.inf, finite, timed_out)

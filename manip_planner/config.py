@@ -71,6 +71,20 @@ class PlannerConfig:
     sigma_limits : float
         Standard deviation of the joint position and velocity limit hinges (rad, rad/s).
         Default 1e-2.
+    sigma_acceleration_limits : float
+        Standard deviation of the acceleration limit hinges, rad/s^2 (METHOD.md section 9).
+        Default 0.1.
+    acceleration_limit_margin : float
+        Fraction of the acceleration limit kept free, in [0, 1): the hinge starts at
+        (1 - margin) * limit. Covers the difference between the continuous trajectory
+        and the cubic a controller interpolates through its samples across a support
+        time. Default 0.05.
+    feasibility_rounds : int
+        Extra solves with the limit-hinge weights (and, when the goal is missed, the goal
+        weight) multiplied by ``feasibility_penalty_growth`` each, warm-started, while the
+        trajectory leaves a limit (METHOD.md section 10). Default 3.
+    feasibility_penalty_growth : float
+        Factor on the weights of each feasibility round (> 1). Default 10.
     joint_limit_margin : float
         Margin kept inside the URDF position limits, rad. Default 0.05.
     velocity_limit_margin : float
@@ -116,6 +130,10 @@ class PlannerConfig:
     sigma_start: float = 1e-6
     sigma_end_velocity: float = 1e-4
     sigma_limits: float = 1e-2
+    sigma_acceleration_limits: float = 0.1
+    acceleration_limit_margin: float = 0.05
+    feasibility_rounds: int = 3
+    feasibility_penalty_growth: float = 10.0
     joint_limit_margin: float = 0.05
     velocity_limit_margin: float = 0.15
     velocity_limit_scale: float = 1.0
@@ -128,7 +146,7 @@ class PlannerConfig:
     allowed_planning_time: float = 5.0
 
     def __post_init__(self):
-        for name in ("n_support", "n_interp", "max_iterations", "singularity_skip_intervals"):
+        for name in ("n_support", "n_interp", "max_iterations", "singularity_skip_intervals", "feasibility_rounds"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
                 if isinstance(value, float) and value.is_integer():
@@ -147,6 +165,8 @@ class PlannerConfig:
             raise InvalidInputError("n_interp", self.n_interp, "must be >= 0")
         if self.max_iterations < 1:
             raise InvalidInputError("max_iterations", self.max_iterations, "must be >= 1")
+        if self.feasibility_rounds < 0:
+            raise InvalidInputError("feasibility_rounds", self.feasibility_rounds, "must be >= 0")
         for name in (
             "duration",
             "qc",
@@ -157,6 +177,7 @@ class PlannerConfig:
             "sigma_start",
             "sigma_end_velocity",
             "sigma_limits",
+            "sigma_acceleration_limits",
             "lambda_floor",
             "relative_error_tol",
             "goal_tolerance",
@@ -166,10 +187,15 @@ class PlannerConfig:
             object.__setattr__(self, name, check_positive(name, getattr(self, name)))
         for name in ("epsilon", "joint_limit_margin", "singularity_huber"):
             object.__setattr__(self, name, check_positive(name, getattr(self, name), allow_zero=True))
-        m = check_positive("velocity_limit_margin", self.velocity_limit_margin, allow_zero=True)
-        if m >= 1.0:
-            raise InvalidInputError("velocity_limit_margin", m, "must be in [0, 1)")
-        object.__setattr__(self, "velocity_limit_margin", m)
+        for name in ("velocity_limit_margin", "acceleration_limit_margin"):
+            m = check_positive(name, getattr(self, name), allow_zero=True)
+            if m >= 1.0:
+                raise InvalidInputError(name, m, "must be in [0, 1)")
+            object.__setattr__(self, name, m)
+        growth = check_positive("feasibility_penalty_growth", self.feasibility_penalty_growth)
+        if growth <= 1.0:
+            raise InvalidInputError("feasibility_penalty_growth", growth, "must be > 1")
+        object.__setattr__(self, "feasibility_penalty_growth", growth)
         try:
             cont = tuple(float(v) for v in self.singularity_continuation)
         except (TypeError, ValueError):

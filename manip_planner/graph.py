@@ -10,7 +10,8 @@ Factor placement (the remedies of METHOD.md section 8 are applied here):
 * start prior on X(0); GP prior between consecutive supports; goal and end-at-rest
   on X(N);
 * joint position and velocity limit hinges on X(1..N) and on the interpolated states
-  of every interval;
+  of every interval; acceleration limit hinges on both ends of every interval (exact
+  for the continuous trajectory, METHOD.md section 9), when the limits have any;
 * singularity factors on X(1..N) (never on the pinned start) and on the interpolated
   states of intervals 1..N-1 (none in the first interval, whose interpolated states
   sit next to the pinned, possibly singular start);
@@ -36,12 +37,22 @@ from .factors import linear
 from .factors import singularity as singularity_factors
 from .gp import GPInterpolator
 from .manipulability import ManipulabilityModel
-from .robot_model import RobotModel
+from .robot_model import JointLimits, RobotModel
 
 __all__ = ["X", "FactorType", "TrajectoryGraph", "GraphSpec"]
 
 FactorType = str  # one of FACTOR_TYPES
-FACTOR_TYPES = ("start", "gp_prior", "goal", "end_velocity", "limits", "singularity", "collision", "fixed_state")
+FACTOR_TYPES = (
+    "start",
+    "gp_prior",
+    "goal",
+    "end_velocity",
+    "limits",
+    "acceleration_limits",
+    "singularity",
+    "collision",
+    "fixed_state",
+)
 
 
 def X(i: int) -> int:
@@ -67,6 +78,13 @@ class GraphSpec:
         Whether singularity factors are added.
     sigma_singularity : float
         sigma_S of this stage (dimensionless).
+    limits : JointLimits, optional
+        Limits of this problem (scaled ones are used); default the robot's.
+    limit_weight : float
+        Multiplier of the weights (1/sigma) of every limit hinge: the penalty of the
+        feasibility rounds (METHOD.md section 10). Default 1.
+    goal_weight : float
+        Multiplier of the goal factor's weight (1/sigma). Default 1.
     """
 
     start_state: np.ndarray
@@ -75,6 +93,9 @@ class GraphSpec:
     duration: float
     use_singularity: bool
     sigma_singularity: float
+    limits: Optional[JointLimits] = None
+    limit_weight: float = 1.0
+    goal_weight: float = 1.0
 
 
 @dataclass
@@ -151,11 +172,28 @@ class FactorBuilder:
         self.manipulability = manipulability
         self.checker = checker
         n = robot.n_dof
-        margin = config.joint_limit_margin
-        self.q_lower = robot.limits.lower + margin
-        self.q_upper = robot.limits.upper - margin
-        self.v_max = robot.limits.velocity * config.velocity_limit_scale * (1.0 - config.velocity_limit_margin)
+        self.q_lower, self.q_upper, self.v_max, self.a_max = self.bounds(robot.limits)
         self.n = n
+
+    def bounds(self, limits: Optional[JointLimits]):
+        """Hinge bounds of ``limits`` (default the robot's), shrunk by the configured margins.
+
+        Returns
+        -------
+        q_lower, q_upper : np.ndarray
+            Shape (n,): position limits moved inwards by ``joint_limit_margin`` (at most
+            a quarter of the range), rad.
+        v_max : np.ndarray
+            ``velocity_limit_scale * max_velocity * (1 - velocity_limit_margin)``, rad/s.
+        a_max : np.ndarray
+            ``max_acceleration * (1 - acceleration_limit_margin)``, rad/s^2 (inf = none).
+        """
+        cfg = self.config
+        lim = self.robot.limits if limits is None else limits
+        margin = np.minimum(cfg.joint_limit_margin, 0.25 * (lim.upper - lim.lower))
+        v_max = lim.max_velocity * cfg.velocity_limit_scale * (1.0 - cfg.velocity_limit_margin)
+        a_max = lim.max_acceleration * (1.0 - cfg.acceleration_limit_margin)
+        return lim.lower + margin, lim.upper - margin, v_max, a_max
 
     # ---------------------------------------------------------------- factors
     def singularity_costs(self) -> dict:
@@ -211,7 +249,9 @@ class FactorBuilder:
             cfg.sigma_goal_orientation * sigma_scale,
         )
 
-    def limit_hinge(self, first: int, interp: Optional[GPInterpolator], second: bool = False) -> LinearHinge:
+    def limit_hinge(
+        self, first: int, interp: Optional[GPInterpolator], second: bool = False, bounds=None, weight: float = 1.0
+    ) -> LinearHinge:
         """The hinge rows of a limit factor (see :class:`~manip_planner.chain_lm.LinearHinge`).
 
         Parameters
@@ -221,10 +261,15 @@ class FactorBuilder:
         interp : GPInterpolator or None
             Interpolated states of the interval; None for the support state itself,
             ``x_{t+1}`` when ``second`` else ``x_t``.
+        bounds : tuple, optional
+            ``(q_lower, q_upper, v_max, a_max)`` of :meth:`bounds`; default the robot's.
+        weight : float
+            Multiplier of ``1 / sigma_limits``.
         """
         D = 2 * self.n
-        lo = np.concatenate([self.q_lower, -self.v_max])
-        hi = np.concatenate([self.q_upper, self.v_max])
+        q_lower, q_upper, v_max, _ = self.bounds(None) if bounds is None else bounds
+        lo = np.concatenate([q_lower, -v_max])
+        hi = np.concatenate([q_upper, v_max])
         if interp is None:
             eye, zero = np.eye(D), np.zeros((D, D))
             A_first, A_second = (zero, eye) if second else (eye, zero)
@@ -233,7 +278,7 @@ class FactorBuilder:
             A_first = interp.Lambdas.reshape(-1, D)
             A_second = interp.Psis.reshape(-1, D)
             reps = interp.n_interp
-        inv_sigma = np.full(D * reps, 1.0 / self.config.sigma_limits)
+        inv_sigma = np.full(D * reps, weight / self.config.sigma_limits)
         return LinearHinge(
             index=-1,
             first=int(first),
@@ -242,6 +287,20 @@ class FactorBuilder:
             lower=np.tile(lo, reps),
             upper=np.tile(hi, reps),
             inv_sigma=inv_sigma,
+        )
+
+    def acceleration_hinge(self, first: int, dt: float, a_max: np.ndarray, weight: float = 1.0) -> LinearHinge:
+        """Hinge rows of the acceleration limits of interval (first, first+1) (METHOD.md section 9)."""
+        A_first, A_second = limit_factors.acceleration_rows(dt, self.n)
+        hi = np.concatenate([a_max, a_max])
+        return LinearHinge(
+            index=-1,
+            first=int(first),
+            A_first=A_first,
+            A_second=A_second,
+            lower=-hi,
+            upper=hi,
+            inv_sigma=np.full(2 * self.n, weight / self.config.sigma_acceleration_limits),
         )
 
     def state_prior(self, key: int, state: np.ndarray):
@@ -257,22 +316,33 @@ class FactorBuilder:
         tg.add(linear.state_prior_factor(X(0), spec.start_state, cfg.sigma_start), "start")
         for i in range(N):
             tg.add(linear.gp_prior_factor(X(i), X(i + 1), dt, cfg.qc, n), "gp_prior")
-        tg.goal_indices.append(tg.add(self.goal_factor(spec.goal_position, spec.goal_rotation, X(N)), "goal"))
+        goal = self.goal_factor(spec.goal_position, spec.goal_rotation, X(N), sigma_scale=1.0 / spec.goal_weight)
+        tg.goal_indices.append(tg.add(goal, "goal"))
         tg.add(linear.end_velocity_factor(X(N), n, cfg.sigma_end_velocity), "end_velocity")
+        bounds = self.bounds(spec.limits)
+        q_lower, q_upper, v_max, a_max = bounds
+        w = float(spec.limit_weight)
+        sigma = cfg.sigma_limits / w
         for i in range(1, N + 1):
             tg.add(
-                limit_factors.limit_factor(X(i), self.q_lower, self.q_upper, self.v_max, cfg.sigma_limits),
+                limit_factors.limit_factor(X(i), q_lower, q_upper, v_max, sigma),
                 "limits",
-                self.limit_hinge(i - 1, None, second=True),
+                self.limit_hinge(i - 1, None, second=True, bounds=bounds, weight=w),
             )
         if interp is not None:
             for i in range(N):
                 tg.add(
-                    limit_factors.interpolated_limit_factor(
-                        X(i), X(i + 1), interp, self.q_lower, self.q_upper, self.v_max, cfg.sigma_limits
-                    ),
+                    limit_factors.interpolated_limit_factor(X(i), X(i + 1), interp, q_lower, q_upper, v_max, sigma),
                     "limits",
-                    self.limit_hinge(i, interp),
+                    self.limit_hinge(i, interp, bounds=bounds, weight=w),
+                )
+        if np.any(np.isfinite(a_max)):
+            sigma_a = cfg.sigma_acceleration_limits / w
+            for i in range(N):
+                tg.add(
+                    limit_factors.acceleration_limit_factor(X(i), X(i + 1), dt, a_max, sigma_a),
+                    "acceleration_limits",
+                    self.acceleration_hinge(i, dt, a_max, weight=w),
                 )
         if spec.use_singularity:
             self._add_singularity(tg, spec.sigma_singularity, interp)

@@ -19,6 +19,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
+from .attempts import plan_problem
 from .collision import ArmCollisionChecker
 from .collision_model import LinkCapsule, derive_link_capsules
 from .config import PlannerConfig
@@ -32,7 +33,7 @@ from .manipulability import ManipulabilityModel
 from .problem import PlanRequest
 from .results import Attempt, PlanResult, PlanStatus
 from .robot_model import JointLimits, RobotModel
-from .solver import SolveOutcome, solve_batch
+from .solver import SolveOutcome
 from .trajectory import SampledTrajectory, Trajectory
 
 __all__ = ["Planner", "PreparedProblem", "LIMIT_TOLERANCE"]
@@ -57,10 +58,14 @@ class PreparedProblem:
         The limits of this request (the robot's, with the request's scaling factors).
     minimum_duration : float
         Lower bound of the feasible durations (:func:`~manip_planner.duration.minimum_duration`), s.
+    q_ik_plain : np.ndarray
+        Shape (n,): the IK solution itself (before the manipulability ascent), rad: the
+        end of the plain GPMP2 initialization.
     """
 
-    def __init__(self, request, spec, initial, q_ik, init_time_s, limits=None, minimum_duration=0.0):
+    def __init__(self, request, spec, initial, q_ik, init_time_s, limits=None, minimum_duration=0.0, q_ik_plain=None):
         self.request = request
+        self.q_ik_plain = q_ik if q_ik_plain is None else q_ik_plain
         self.spec = spec
         self.initial = initial
         self.q_ik = q_ik
@@ -185,8 +190,9 @@ class Planner:
             duration=duration,
             use_singularity=request.use_singularity,
             sigma_singularity=self.config.sigma_singularity,
+            limits=limits,
         )
-        return PreparedProblem(request, spec, initial, q_end, time.perf_counter() - t0, limits, t_min)
+        return PreparedProblem(request, spec, initial, q_end, time.perf_counter() - t0, limits, t_min, ik.q)
 
     def request_limits(self, request: Optional[PlanRequest] = None) -> JointLimits:
         """The robot's limits with the request's velocity and acceleration scaling factors (if set)."""
@@ -217,11 +223,11 @@ class Planner:
         """
         sample_dt = _check_dt(sample_dt)
         with self._lock:
+            t0 = time.perf_counter()
+            budget = request.allowed_planning_time if isinstance(request, PlanRequest) else None
+            deadline = t0 + (budget if budget is not None else self.config.allowed_planning_time)
             problem = self.prepare(request)
-            outcome = solve_batch(self.builder, problem.spec, problem.initial)
-            return self.make_result(
-                problem.spec, outcome, problem.init_time_s, sample_dt, method=f"batch-{self.config.solver}"
-            )
+            return plan_problem(self, problem, sample_dt, deadline)
 
     def make_result(
         self,
@@ -255,7 +261,12 @@ class Planner:
             float(np.trapezoid(lam, sampled.times) / max(spec.duration, 1e-12)) if lam.size > 1 else float(lam[0])
         )
         violation = self.limit_violation(trajectory, sampled, limits)
-        if not outcome.finite:
+        if getattr(outcome, "timed_out", False):
+            status = PlanStatus.TIMEOUT
+            message = f"planning deadline reached after {outcome.iterations} iterations; best trajectory so far: " + (
+                violation or f"goal error {goal_error:.2e} m"
+            )
+        elif not outcome.finite:
             status = PlanStatus.DIVERGED
             message = f"the optimizer diverged: {getattr(outcome, 'failure', '') or 'non-finite states'}"
         elif min_clearance is not None and min_clearance < 0.0:
@@ -293,9 +304,12 @@ class Planner:
             duration=float(spec.duration),
         )
 
-    def sample(self, trajectory: Trajectory, dt: float, t_start: Optional[float] = None) -> SampledTrajectory:
-        """Sample ``trajectory`` every ``dt`` s and attach the manipulability of each sample."""
-        sampled = trajectory.sample(_check_dt(dt), t_start=t_start)
+    def sample(
+        self, trajectory: Trajectory, dt: float, t_start: Optional[float] = None, knots: bool = True
+    ) -> SampledTrajectory:
+        """Sample ``trajectory`` every ``dt`` s (plus its support times, see :meth:`Trajectory.sample`)
+        and attach the manipulability of each sample."""
+        sampled = trajectory.sample(_check_dt(dt), t_start=t_start, knots=knots)
         with self._lock:
             lam = self.manipulability.values(self._data, sampled.positions)
         return sampled.with_manipulability(lam)

@@ -86,6 +86,10 @@ class SolveOutcome:
         Wall time, s.
     failure : str
         Why the solve diverged ("" when it did not).
+    timed_out : bool
+        The deadline stopped the solve; ``values`` are the best so far.
+    lambda_final : float or None
+        Final Levenberg-Marquardt damping (a warm start for a following solve).
     """
 
     values: gtsam.Values
@@ -97,6 +101,8 @@ class SolveOutcome:
     finite: bool
     solve_time_s: float
     failure: str = ""
+    timed_out: bool = False
+    lambda_final: Optional[float] = None
 
 
 @dataclass(frozen=True)
@@ -124,6 +130,7 @@ class StageResult:
     lambda_final: Optional[float]
     finite: bool
     failure: str = ""
+    timed_out: bool = False
 
 
 def _gtsam_optimizer(graph: gtsam.NonlinearFactorGraph, initial: gtsam.Values, config: PlannerConfig):
@@ -158,6 +165,7 @@ def optimize_stage(
     hinges: Sequence[LinearHinge] = (),
     goal_indices: Sequence[int] = (),
     lambda_initial: Optional[float] = None,
+    deadline: Optional[float] = None,
 ) -> StageResult:
     """Run the configured optimizer once on ``graph`` from ``initial``.
 
@@ -175,6 +183,9 @@ def optimize_stage(
         Unary factors of ``graph`` that ``"lm"`` corrects to second order.
     lambda_initial : float, optional
         Initial damping of ``"lm"`` (default :data:`LAMBDA_INITIAL`).
+    deadline : float, optional
+        ``time.perf_counter()`` value past which ``"lm"`` starts no further iteration
+        (gtsam's optimizers run to their own end and are only checked after).
 
     Returns
     -------
@@ -196,6 +207,7 @@ def optimize_stage(
             None,
             finite,
             "" if finite else "the optimizer produced non-finite states",
+            timed_out=deadline is not None and time.perf_counter() >= deadline,
         )
     n_support = initial.size() - 1
     keys = [X(i) for i in range(n_support + 1)]
@@ -205,11 +217,18 @@ def optimize_stage(
         relative_error_tol=config.relative_error_tol,
         absolute_error_tol=ABSOLUTE_ERROR_TOL,
         lambda_initial=LAMBDA_INITIAL if lambda_initial is None else float(lambda_initial),
+        deadline=deadline,
     )
     res = optimize_chain(graph, hinges, states, settings, goal_indices=goal_indices, keys=keys)
     failure = "" if res.finite else "the linearization or the graph error became non-finite"
     return StageResult(
-        states_to_values(res.states), res.iterations, res.hit_limit, res.lambda_final, res.finite, failure
+        states_to_values(res.states),
+        res.iterations,
+        res.hit_limit,
+        res.lambda_final,
+        res.finite,
+        failure,
+        timed_out=res.timed_out,
     )
 
 
@@ -233,10 +252,14 @@ def optimize(
 
 
 def optimize_graph(
-    tg: TrajectoryGraph, initial: gtsam.Values, config: PlannerConfig, lambda_initial: Optional[float] = None
+    tg: TrajectoryGraph,
+    initial: gtsam.Values,
+    config: PlannerConfig,
+    lambda_initial: Optional[float] = None,
+    deadline: Optional[float] = None,
 ) -> StageResult:
     """:func:`optimize_stage` on a :class:`TrajectoryGraph` (its hinges and goal)."""
-    return optimize_stage(tg.graph, initial, config, tg.hinges, tg.goal_indices, lambda_initial)
+    return optimize_stage(tg.graph, initial, config, tg.hinges, tg.goal_indices, lambda_initial, deadline)
 
 
 def _first_line(exc: Exception) -> str:
@@ -244,7 +267,14 @@ def _first_line(exc: Exception) -> str:
     return f"{type(exc).__name__}: {text.splitlines()[0] if text else ''}"
 
 
-def solve_batch(builder: FactorBuilder, spec: GraphSpec, initial: gtsam.Values) -> SolveOutcome:
+def solve_batch(
+    builder: FactorBuilder,
+    spec: GraphSpec,
+    initial: gtsam.Values,
+    deadline: Optional[float] = None,
+    continuation: bool = True,
+    lambda_initial: Optional[float] = None,
+) -> SolveOutcome:
     """Solve ``spec`` from ``initial``, with the sigma_S continuation when singularity factors are on.
 
     Parameters
@@ -254,15 +284,24 @@ def solve_batch(builder: FactorBuilder, spec: GraphSpec, initial: gtsam.Values) 
         Its ``sigma_singularity`` is ignored: the stages come from the configuration.
     initial : gtsam.Values
         Initial support states.
+    deadline : float, optional
+        ``time.perf_counter()`` value past which no iteration or stage starts.
+    continuation : bool
+        False solves the final stage only (a warm start that needs no warm-up).
+    lambda_initial : float, optional
+        Initial damping (default: by problem kind, see :data:`LAMBDA_INITIAL`).
     """
     config = builder.config
     stages = config.singularity_stages() if spec.use_singularity else (config.sigma_singularity,)
+    if not continuation:
+        stages = stages[-1:]
     t0 = time.perf_counter()
     values = initial
     total = 0
     hit = False
     finite, failure = True, ""
-    lam = None if spec.use_singularity else LAMBDA_INITIAL_PLAIN
+    timed_out = False
+    lam = lambda_initial if lambda_initial is not None else (None if spec.use_singularity else LAMBDA_INITIAL_PLAIN)
     tg = None
     for si, sigma in enumerate(stages):
         stage_spec = replace(spec, sigma_singularity=sigma)
@@ -275,12 +314,15 @@ def solve_batch(builder: FactorBuilder, spec: GraphSpec, initial: gtsam.Values) 
                 max_iterations=min(config.max_iterations, INTERMEDIATE_STAGE_ITERATIONS),
             )
         )
-        stage = optimize_graph(tg, values, cfg, lambda_initial=lam)
+        stage = optimize_graph(tg, values, cfg, lambda_initial=lam, deadline=deadline)
         values, hit = stage.values, stage.hit_limit
         lam = None if stage.lambda_final is None else min(max(stage.lambda_final, 1e-3), 1e6)
         total += stage.iterations
         if not stage.finite:
             finite, failure = False, stage.failure
+            break
+        if stage.timed_out or (deadline is not None and time.perf_counter() >= deadline and si < len(stages) - 1):
+            timed_out = True
             break
     elapsed = time.perf_counter() - t0
     if finite:
@@ -298,4 +340,6 @@ def solve_batch(builder: FactorBuilder, spec: GraphSpec, initial: gtsam.Values) 
         finite=finite,
         solve_time_s=elapsed,
         failure=failure,
+        timed_out=timed_out,
+        lambda_final=lam,
     )

@@ -209,7 +209,7 @@ class Trajectory:
         QDD = ((12 * s - 6) * (q_i - q_j) + (6 * s - 4) * h * qd_i + (6 * s - 2) * h * qd_j) / (h * h)
         return Q, QD, QDD
 
-    def sample(self, dt: float, t_start: Optional[float] = None) -> SampledTrajectory:
+    def sample(self, dt: float, t_start: Optional[float] = None, knots: bool = False) -> SampledTrajectory:
         """Sample uniformly every ``dt`` from ``t_start`` and at the final time.
 
         Parameters
@@ -218,6 +218,13 @@ class Trajectory:
             Sampling period, s (> 0).
         t_start : float, optional
             First sample time, s, in ``[t0, tN]``; default ``t0``.
+        knots : bool
+            Also sample the support times between the grid times (those farther than
+            ``min(1e-9 s, 1e-6 dt)`` from every grid time). The GP mean is a cubic on
+            each support interval, so with the knots the cubic Hermite curve a
+            controller draws through the samples *is* the GP mean, its acceleration
+            jumps included (METHOD.md section 11). When the support interval is a
+            multiple of ``dt`` (e.g. T = 2 s, N = 10, dt = 0.01 s) no time is added.
 
         Returns
         -------
@@ -253,8 +260,13 @@ class Trajectory:
         if count > MAX_SAMPLES:
             raise InvalidInputError("dt", dt, f"would produce {count} samples (limit {MAX_SAMPLES})")
         grid = start + dt_f * np.arange(count)
-        grid = grid[grid < tN - min(1e-9, 1e-6 * dt_f)]
+        tol = min(1e-9, 1e-6 * dt_f)
+        grid = grid[grid < tN - tol]
         times = np.append(grid, tN)
+        if knots:
+            inner = self.times[(self.times > start + tol) & (self.times < tN - tol)]
+            near = np.abs(inner[:, None] - times[None, :]).min(axis=1) <= tol if inner.size else np.zeros(0, bool)
+            times = np.sort(np.concatenate([times, inner[~near]]))
         Q, QD, QDD = self._evaluate("ts", times, accelerations=True)
         return SampledTrajectory(
             times=times, positions=Q, velocities=QD, joint_names=self.joint_names, accelerations=QDD

@@ -228,6 +228,30 @@ _PLANNER_TABLE = (
         "Planning deadline of one plan, s; past it the plan ends with status timeout.",
         (1e-3, 3600.0),
     ),
+    (
+        "sigma_acceleration_limits",
+        _T.PARAMETER_DOUBLE,
+        "Standard deviation of the acceleration limit hinges, rad/s^2.",
+        (1e-9, 1e6),
+    ),
+    (
+        "acceleration_limit_margin",
+        _T.PARAMETER_DOUBLE,
+        "Fraction of the acceleration limit kept free by the hinges, in [0, 1).",
+        (0.0, 0.99),
+    ),
+    (
+        "feasibility_rounds",
+        _T.PARAMETER_INTEGER,
+        "Re-solves with escalated limit/goal weights while a limit is violated.",
+        (0, 20),
+    ),
+    (
+        "feasibility_penalty_growth",
+        _T.PARAMETER_DOUBLE,
+        "Factor on the limit/goal weights per feasibility round (> 1).",
+        (1.01, 1e6),
+    ),
 )
 
 

@@ -156,8 +156,21 @@ def test_goal_not_reached_is_a_status_not_an_exception(planner):
 
 
 def test_speeds_above_the_urdf_limits_are_a_failure(planner, ur10):
-    loose = planner.with_config(PlannerConfig(velocity_limit_scale=10.0, duration=0.5))
+    # hinges at 10x the URDF speeds and no feasibility rounds: the singularity-aware solve
+    # leaves the limits, the one check must catch it, and the GPMP2 fallback (METHOD.md
+    # section 12) must be what comes back, within the limits
+    loose = planner.with_config(PlannerConfig(velocity_limit_scale=10.0, duration=0.5, feasibility_rounds=0))
     result = loose.plan(PlanRequest(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal))
-    assert np.max(np.abs(result.sampled.velocities) / ur10.limits.velocity) > 1.0
-    assert result.status == PlanStatus.LIMIT_VIOLATION and not result.success
-    assert "rad/s" in result.message and "above its limit" in result.message
+    first = result.attempts[0]
+    assert first.name == "singularity-aware" and first.status == PlanStatus.LIMIT_VIOLATION
+    assert result.success and result.method == "gpmp2-fallback"
+    assert np.max(np.abs(result.sampled.velocities) / ur10.limits.velocity) <= 1.0 + 1e-6
+    # the primary solve alone, reported through the same check
+    problem = loose.prepare(PlanRequest(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal))
+    from manip_planner.solver import solve_batch
+
+    outcome = solve_batch(loose.builder, problem.spec, problem.initial)
+    bad = loose.make_result(problem.spec, outcome, 0.0, 0.01, "batch-lm")
+    assert np.max(np.abs(bad.sampled.velocities) / ur10.limits.velocity) > 1.0
+    assert bad.status == PlanStatus.LIMIT_VIOLATION and not bad.success
+    assert "rad/s" in bad.message and "above its limit" in bad.message

@@ -136,9 +136,11 @@ def test_non_chain_graph_is_rejected(rng):
 
 # ---------------------------------------------------------------------------- status and failures
 def test_iteration_limit_is_reported(planner):
-    tight = planner.with_config(PlannerConfig(max_iterations=2, singularity_continuation=()))
+    tight = planner.with_config(PlannerConfig(max_iterations=2, singularity_continuation=(), feasibility_rounds=0))
     result = tight.plan(PlanRequest(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal))
-    assert result.iterations == 2
+    # the first attempt stops at the limit; fallbacks (if it fails) add their own iterations
+    assert result.attempts[0].iterations == 2
+    assert result.iterations == sum(a.iterations for a in result.attempts)
     assert result.status in (PlanStatus.ITERATION_LIMIT, PlanStatus.GOAL_NOT_REACHED, PlanStatus.LIMIT_VIOLATION)
     outcome = solve_batch(
         tight.builder,

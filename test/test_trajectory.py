@@ -218,3 +218,22 @@ def test_accelerations_match_finite_differences_of_velocities():
     s = traj.sample(0.01)
     assert s.accelerations.shape == s.positions.shape
     np.testing.assert_allclose(s.accelerations[5], traj.accelerations_at([s.times[5]])[0])
+
+
+def test_sample_with_knots_makes_the_hermite_curve_exact():
+    from manip_planner.hermite import HermiteSpline
+
+    rng = np.random.default_rng(3)
+    times = np.linspace(0.0, 1.37, 6)  # support interval 0.274 s, not a multiple of 0.01 s
+    traj = Trajectory(times=times, states=rng.uniform(-1, 1, (6, 4)), qc=1.0, joint_names=("a", "b"))
+    plain = traj.sample(0.01)
+    s = traj.sample(0.01, knots=True)
+    assert len(s) == len(plain) + 4  # the four inner supports
+    assert np.all(np.diff(s.times) > 0) and set(times[1:-1]) <= set(s.times)
+    ts = np.linspace(0, 1.37, 5001)
+    q_ref, qd_ref = traj.states_at(ts)
+    q, qd = HermiteSpline(s.times, s.positions, s.velocities).evaluate_many(ts[:-1])
+    np.testing.assert_allclose(q, q_ref[:-1], atol=1e-12)
+    np.testing.assert_allclose(qd, qd_ref[:-1], atol=1e-10)
+    aligned = Trajectory(times=np.linspace(0, 2.0, 11), states=np.zeros((11, 4)), qc=1.0, joint_names=("a", "b"))
+    assert len(aligned.sample(0.01, knots=True)) == len(aligned.sample(0.01)) == 201

@@ -44,14 +44,22 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plan", help="plan one trajectory")
     p.add_argument("--start", required=True, help="start configuration Q1,..,Qn (rad)")
     p.add_argument("--goal", required=True, help="goal position X,Y,Z of the tool in the base frame (m)")
-    p.add_argument("--robot", default="ur10", help="'ur10' (default) or a URDF file")
+    p.add_argument("--robot", default="ur10", help="'ur10' (default), 'panda' or a URDF file")
     p.add_argument("--base", default=None, help="base frame (default: URDF root link; base_link for ur10)")
-    p.add_argument("--tool", default="tool0", help="tool frame (default tool0)")
+    p.add_argument("--tool", default=None, help="tool frame (default tool0; panda_hand_tcp for panda)")
     p.add_argument("--joints", default=None, help="planned joints J1,..,Jn (default: the chain to the tool)")
     p.add_argument("--no-singularity", action="store_true", help="plain GPMP2: no singularity factors")
     p.add_argument("--support", type=int, default=None, help="number of support intervals N")
     p.add_argument("--interp", type=int, default=None, help="interpolated states per interval")
-    p.add_argument("--duration", type=float, default=None, help="trajectory duration (s)")
+    p.add_argument("--duration", default=None, help="trajectory duration (s), or 'auto': the shortest feasible")
+    p.add_argument(
+        "--joint-limits",
+        default=None,
+        help="MoveIt joint_limits.yaml merged over the URDF limits (default: the shipped one of ur10/panda)",
+    )
+    p.add_argument("--velocity-scaling", type=float, default=None, help="velocity limit scaling in (0, 1]")
+    p.add_argument("--acceleration-scaling", type=float, default=None, help="acceleration limit scaling in (0, 1]")
+    p.add_argument("--allowed-planning-time", type=float, default=None, help="planning deadline (s)")
     p.add_argument("--sample-dt", type=float, default=0.01, help="output sample period (s), default 0.01")
     p.add_argument(
         "--obstacle",

@@ -8,13 +8,14 @@ from typing import List
 from ..collision_model import derive_link_capsules
 from ..config import PlannerConfig
 from ..exceptions import InvalidInputError
+from ..io.joint_limits_file import load_joint_limits
 from ..obstacles import obstacle_from_dict, parse_obstacle_spec
 from ..planner import Planner
 from ..problem import PlanRequest
 from ..robot_model import RobotModel
 from .main import EXIT_FAILURE, EXIT_OK, _emit
 
-__all__ = ["run_plan", "parse_floats", "load_config_file", "load_robot"]
+__all__ = ["run_plan", "parse_floats", "load_config_file", "load_robot", "parse_duration"]
 
 
 def parse_floats(field: str, text: str) -> List[float]:
@@ -80,38 +81,76 @@ def load_config_file(path: str):
     return data, [obstacle_from_dict(o) for o in obstacles_spec], capsules
 
 
-def load_robot(name: str, base, tool, joints) -> RobotModel:
-    """The robot of ``--robot`` (``ur10`` or a URDF file)."""
+def load_robot(name: str, base, tool, joints, joint_limits: str = "") -> RobotModel:
+    """The robot of ``--robot`` (``ur10``, ``panda`` or a URDF file) with its joint limits.
+
+    ``joint_limits`` is a MoveIt ``joint_limits.yaml`` merged over the URDF's limits;
+    ``""`` uses the shipped default of ``ur10`` / ``panda`` (METHOD.md section 9).
+    """
     joint_names = None if joints is None else [j.strip() for j in joints.split(",") if j.strip()]
-    kwargs = {"tool_frame": tool, "joint_names": joint_names}
+    kwargs = {"joint_names": joint_names}
+    if tool is not None:
+        kwargs["tool_frame"] = tool
     if base is not None:
         kwargs["base_frame"] = base
     if name == "ur10":
-        return RobotModel.ur10(**kwargs)
-    if not os.path.isfile(name):
-        raise InvalidInputError("--robot", name, "must be 'ur10' or an existing URDF file")
-    return RobotModel.from_urdf_file(name, **kwargs)
+        robot = RobotModel.ur10(**kwargs)
+    elif name == "panda":
+        robot = RobotModel.panda(**kwargs)
+    elif not os.path.isfile(name):
+        raise InvalidInputError("--robot", name, "must be 'ur10', 'panda' or an existing URDF file")
+    else:
+        kwargs.setdefault("tool_frame", "tool0")
+        robot = RobotModel.from_urdf_file(name, **kwargs)
+    return load_joint_limits(joint_limits or "", robot)
+
+
+def parse_duration(text):
+    """``--duration``: seconds > 0, or ``auto`` (0.0: the shortest feasible duration); None when absent."""
+    if text is None:
+        return None
+    if str(text).strip().lower() == "auto":
+        return 0.0
+    try:
+        value = float(text)
+    except ValueError:
+        raise InvalidInputError("--duration", text, "expected seconds (> 0) or 'auto'") from None
+    if not value > 0.0 or value != value or value == float("inf"):
+        raise InvalidInputError("--duration", text, "expected seconds (> 0, finite) or 'auto'")
+    return value
 
 
 def run_plan(args) -> int:
     """Run ``manip-plan plan`` with parsed arguments; returns the exit code."""
     overrides, obstacles, capsules = ({}, [], {}) if args.config is None else load_config_file(args.config)
-    for attr, key in (("support", "n_support"), ("interp", "n_interp"), ("duration", "duration")):
+    duration = parse_duration(getattr(args, "duration", None))
+    for attr, key in (("support", "n_support"), ("interp", "n_interp")):
         value = getattr(args, attr)
         if value is not None:
             overrides[key] = value
+    if duration:
+        overrides["duration"] = duration
     config = PlannerConfig.from_dict(overrides)
     obstacles += [parse_obstacle_spec(spec, name=f"obstacle_{i}") for i, spec in enumerate(args.obstacle)]
-    robot = load_robot(args.robot, args.base, args.tool, args.joints)
+    robot = load_robot(args.robot, args.base, args.tool, args.joints, getattr(args, "joint_limits", None) or "")
     start = parse_floats("--start", args.start)
     goal = parse_floats("--goal", args.goal)
-    request = PlanRequest(start_q=start, goal_position=goal, use_singularity=not args.no_singularity)
+    request = PlanRequest(
+        start_q=start,
+        goal_position=goal,
+        use_singularity=not args.no_singularity,
+        duration=0.0 if duration == 0.0 else None,
+        velocity_scaling=getattr(args, "velocity_scaling", None),
+        acceleration_scaling=getattr(args, "acceleration_scaling", None),
+        allowed_planning_time=getattr(args, "allowed_planning_time", None),
+    )
     if len(start) != robot.n_dof:
         raise InvalidInputError(
             "--start", args.start, f"expected {robot.n_dof} values for joints {list(robot.joint_names)}"
         )
     planner = Planner(robot, config, obstacles, capsules=derive_link_capsules(robot, overrides=capsules or None))
     result = planner.plan(request, sample_dt=args.sample_dt)
+    request_limits = planner.request_limits(request)
     status = "ok" if result.success else result.status.value
     s = result.sampled
     payload = {
@@ -131,13 +170,32 @@ def run_plan(args) -> int:
         "final_manipulability": result.final_manipulability,
         "init_time_s": result.init_time_s,
         "planner_status": result.status.value,
+        "duration": result.duration,
+        "accelerations": None if s.accelerations is None else s.accelerations.tolist(),
+        "joint_limits": {
+            "lower": robot.limits.lower.tolist(),
+            "upper": robot.limits.upper.tolist(),
+            "max_velocity": request_limits.max_velocity.tolist(),
+            "max_acceleration": request_limits.max_acceleration.tolist(),
+        },
+        "attempts": [
+            {
+                "name": a.name,
+                "status": a.status.value,
+                "mean_manipulability": a.mean_manipulability,
+                "iterations": a.iterations,
+                "solve_time_s": a.solve_time_s,
+                "duration": a.duration,
+            }
+            for a in result.attempts
+        ],
     }
     if args.json:
         _emit(payload, True)
     else:
         print(f"status: {status} ({result.message})")
         print(
-            f"samples: {len(s.times)} over {s.times[-1]:.3f} s; iterations {result.iterations}; "
+            f"samples: {len(s.times)} over {result.duration:.3f} s; iterations {result.iterations}; "
             f"solve {result.solve_time_s * 1e3:.1f} ms + init {result.init_time_s * 1e3:.1f} ms"
         )
         print(
@@ -146,4 +204,7 @@ def run_plan(args) -> int:
         )
         if result.min_clearance_m is not None:
             print(f"min clearance: {result.min_clearance_m:.4f} m")
+        if len(result.attempts) > 1:
+            tried = "; ".join(f"{a.name}: {a.status.value}" for a in result.attempts)
+            print(f"attempts: {tried}")
     return EXIT_OK if result.success else EXIT_FAILURE

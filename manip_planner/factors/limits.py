@@ -12,6 +12,17 @@ below ``lo`` and 0 inside (0 on the bound itself).
 
 The caller passes bounds already shrunk by its safety margin. An infinite bound
 (``np.inf`` in ``upper`` or ``vmax``, ``-np.inf`` in ``lower``) disables that side.
+
+Acceleration limits (METHOD.md section 9): within an interval of the constant-velocity
+GP the mean is a cubic, so its acceleration is *linear* in time and in the two support
+states; its extreme values over the interval are at the two ends, ``s = 0`` and ``s = 1``::
+
+    a_start = (6 (q_j - q_i) - 4 dt qd_i - 2 dt qd_j) / dt^2
+    a_end   = (6 (q_i - q_j) + 2 dt qd_i + 4 dt qd_j) / dt^2
+
+:func:`acceleration_limit_factor` is the hinge of ``[a_start; a_end]`` against
+``+-amax``: zero exactly when the acceleration of the whole continuous interval is within
+the limits.
 """
 
 from __future__ import annotations
@@ -26,7 +37,7 @@ from ..exceptions import InvalidInputError
 from ..gp import GPInterpolator
 from ._common import check_distinct_keys, check_interpolator, check_key, check_sigmas, noise_model
 
-__all__ = ["limit_factor", "interpolated_limit_factor"]
+__all__ = ["limit_factor", "interpolated_limit_factor", "acceleration_rows", "acceleration_limit_factor"]
 
 
 def _bounds(lower, upper, vmax) -> Tuple[np.ndarray, np.ndarray]:
@@ -159,3 +170,80 @@ def interpolated_limit_factor(
     return gtsam.CustomFactor(
         noise_model(sigmas), [key_i, key_j], partial(_interpolated_error, key_i, key_j, interpolator, lo, hi)
     )
+
+
+def acceleration_rows(dt: float, n: int) -> Tuple[np.ndarray, np.ndarray]:
+    r"""Rows of the interval-end accelerations on the two support states.
+
+    ``[a_start; a_end] = A_first x_i + A_second x_j`` with, in blocks of ``I_n``::
+
+        A_first  = [[-6/dt^2, -4/dt], [ 6/dt^2, 2/dt]]
+        A_second = [[ 6/dt^2, -2/dt], [-6/dt^2, 4/dt]]
+
+    Parameters
+    ----------
+    dt : float
+        Support interval, s (> 0).
+    n : int
+        Number of joints.
+
+    Returns
+    -------
+    A_first, A_second : np.ndarray
+        Shape (2n, 2n) each, rad/s^2 per rad and per rad/s.
+    """
+    dt = float(dt)
+    if not np.isfinite(dt) or dt <= 0.0:
+        raise InvalidInputError("dt", dt, "must be finite and > 0 (s)")
+    eye = np.eye(int(n))
+    a_first = np.block([[-6.0 / dt**2 * eye, -4.0 / dt * eye], [6.0 / dt**2 * eye, 2.0 / dt * eye]])
+    a_second = np.block([[6.0 / dt**2 * eye, -2.0 / dt * eye], [-6.0 / dt**2 * eye, 4.0 / dt * eye]])
+    return a_first, a_second
+
+
+def _acceleration_error(key_i, key_j, A_i, A_j, lo, hi, this, values, H) -> np.ndarray:
+    z = A_i @ values.atVector(key_i) + A_j @ values.atVector(key_j)
+    e, g = _hinge(z, lo, hi)
+    if H is not None:
+        H[0] = g[:, None] * A_i
+        H[1] = g[:, None] * A_j
+    return e
+
+
+def acceleration_limit_factor(key_i: int, key_j: int, dt: float, amax, sigma) -> gtsam.CustomFactor:
+    r"""Acceleration limits of the continuous GP mean over one interval (METHOD.md section 9).
+
+    Residual ``e = max(0, z - amax) + max(0, -amax - z)``, ``z = [a_start; a_end]`` of
+    :func:`acceleration_rows`, shape (2n,), rad/s^2.
+
+    Parameters
+    ----------
+    key_i, key_j : int
+        Keys of the interval's support states ``x_i``, ``x_j``, shape (2n,) each.
+    dt : float
+        Support interval, s.
+    amax : array_like
+        Shape (n,) (or scalar): acceleration bound, rad/s^2, > 0 (already shrunk by the
+        margin); ``np.inf`` disables a joint.
+    sigma : float or array_like
+        Standard deviation, scalar or shape (2n,), rad/s^2.
+
+    Returns
+    -------
+    gtsam.CustomFactor
+        Jacobians ``diag(g) A_first`` and ``diag(g) A_second``, shape (2n, 2n) each.
+    """
+    key_i, key_j = check_key("key_i", key_i), check_key("key_j", key_j)
+    check_distinct_keys(key_i, key_j)
+    try:
+        a = np.asarray(amax, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise InvalidInputError("amax", amax, "must be a positive number or vector (rad/s^2)") from None
+    if a.size < 1 or np.any(np.isnan(a)) or not np.all(a > 0.0):
+        raise InvalidInputError("amax", amax, "must be positive (rad/s^2; inf = no limit)")
+    n = a.size
+    A_i, A_j = acceleration_rows(dt, n)
+    hi = np.concatenate([a, a])
+    lo = -hi
+    noise = noise_model(check_sigmas("sigma", sigma, 2 * n))
+    return gtsam.CustomFactor(noise, [key_i, key_j], partial(_acceleration_error, key_i, key_j, A_i, A_j, lo, hi))

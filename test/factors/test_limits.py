@@ -115,3 +115,45 @@ def test_interpolated_invalid_inputs(fd):
         interpolated_limit_factor(fd.X(0), fd.X(1), None, LOWER, UPPER, VMAX, 1e-3)
     with pytest.raises(InvalidInputError):
         interpolated_limit_factor(fd.X(1), fd.X(1), GPInterpolator(0.3, 1e3, N_DOF, 2), LOWER, UPPER, VMAX, 1e-3)
+
+
+def test_acceleration_rows_are_the_gp_acceleration(rng):
+    from manip_planner.factors.limits import acceleration_rows
+    from manip_planner.trajectory import Trajectory
+
+    dt = 0.37
+    A_i, A_j = acceleration_rows(dt, N_DOF)
+    for _ in range(4):
+        x_i, x_j = rng.uniform(-2, 2, 2 * N_DOF), rng.uniform(-2, 2, 2 * N_DOF)
+        traj = Trajectory(times=[0.0, dt], states=[x_i, x_j], qc=1.0, joint_names=("a", "b", "c"))
+        eps = 1e-6
+        fd_start = (traj.states_at([2 * eps])[1][0] - traj.states_at([0.0])[1][0]) / (2 * eps)
+        fd_end = (traj.states_at([dt])[1][0] - traj.states_at([dt - 2 * eps])[1][0]) / (2 * eps)
+        z = A_i @ x_i + A_j @ x_j
+        np.testing.assert_allclose(z[:N_DOF], fd_start, rtol=1e-4, atol=1e-4)
+        np.testing.assert_allclose(z[N_DOF:], fd_end, rtol=1e-4, atol=1e-4)
+
+
+def test_acceleration_factor_jacobian(fd, rng):
+    from manip_planner.factors.limits import acceleration_limit_factor, acceleration_rows
+
+    dt = 0.2
+    amax = np.array([5.0, 10.0, np.inf])
+    f = acceleration_limit_factor(fd.X(2), fd.X(3), dt, amax, 0.1)
+    A_i, A_j = acceleration_rows(dt, N_DOF)
+    hi = np.concatenate([amax, amax])
+    checked = 0
+    while checked < 8:
+        x_i, x_j = rng.uniform(-1, 1, 2 * N_DOF), rng.uniform(-1, 1, 2 * N_DOF)
+        z = A_i @ x_i + A_j @ x_j
+        if np.min(np.abs(np.abs(z) - hi)) < 1e-2:  # away from the kinks
+            continue
+        values = fd.make_values({fd.X(2): x_i, fd.X(3): x_j})
+        expected = np.maximum(np.abs(z) - hi, 0.0)
+        np.testing.assert_allclose(f.unwhitenedError(values), expected, atol=1e-12)
+        fd.check(f, values, atol=1e-6)
+        checked += 1
+    with pytest.raises(InvalidInputError):
+        acceleration_limit_factor(fd.X(0), fd.X(1), dt, [1.0, -1.0, 1.0], 0.1)
+    with pytest.raises(InvalidInputError):
+        acceleration_limit_factor(fd.X(0), fd.X(1), 0.0, amax, 0.1)
