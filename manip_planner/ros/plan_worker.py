@@ -1,0 +1,547 @@
+"""Planning in a worker process that can be abandoned, killed and restarted.
+
+The planner node never plans in its own process: a native library that loops forever
+holding the GIL (python-fcl's degenerate distance cases, a gtsam or pinocchio fault)
+would otherwise freeze its executor, its parameter services and its shutdown. A
+:class:`PlanWorker` owns one child process holding the
+:class:`~manip_planner.planner.Planner` objects and the iSAM2
+:class:`~manip_planner.replanner.Replanner` of the executing trajectory; every call has a
+hard deadline, and a worker that misses it is killed (SIGKILL) and replaced at once.
+
+Processes come from a ``forkserver`` that has imported numpy, gtsam, pinocchio and the
+planner modules once, so a replacement worker is a fork (a few tens of ms, measured by
+``scripts/bench_node.py --worker``), not a fresh interpreter. The worker imports no rclpy;
+it dies with the node (its pipe closes, and the kernel kills it when the forkserver goes).
+
+Protocol (pickled tuples over a ``multiprocessing`` pipe): the worker first sends
+``("ready", pid)``, then answers each request ``(op, seq, ...)`` with
+``("ok", seq, payload, worker_time_s)`` or ``("error", seq, PortableError, worker_time_s)``.
+
+Fault injection (a test hook): when the environment variable
+``MANIP_PLANNER_WORKER_FAULT`` is ``<kind>@<x>,<y>,<z>``, a plan whose goal is that point
+misbehaves in the worker: ``hold_gil`` (sleeps in native code holding the GIL, as the
+python-fcl freeze does), ``busy`` (a pure-Python endless loop), ``crash`` (SIGSEGV) or
+``exit`` (the worker exits). Nothing happens without the variable.
+"""
+
+from __future__ import annotations
+
+import itertools
+import multiprocessing
+import os
+import signal
+import threading
+import time
+import traceback
+from dataclasses import dataclass
+from typing import Any, Callable, Dict, Optional, Sequence, Tuple
+
+import numpy as np
+
+from manip_planner.exceptions import ManipPlannerError
+
+__all__ = [
+    "PlannerSpec",
+    "PlanWorker",
+    "PlanningTimeoutError",
+    "WorkerCrashedError",
+    "StaleReplannerError",
+    "PortableError",
+    "FAULT_ENV",
+]
+
+#: Environment variable of the fault-injection test hook (see the module docstring).
+FAULT_ENV = "MANIP_PLANNER_WORKER_FAULT"
+_PRELOAD = ("numpy", "gtsam", "pinocchio", "manip_planner.planner", "manip_planner.replanner")
+_context_lock = threading.Lock()
+_context = None
+
+
+class PlanningTimeoutError(ManipPlannerError):
+    """A plan did not finish within its deadline (the worker was stopped and replaced)."""
+
+    code = "timeout"
+
+
+class WorkerCrashedError(ManipPlannerError):
+    """The worker process died while planning (a native crash); it was replaced."""
+
+    code = "planner_crashed"
+
+
+class StaleReplannerError(ManipPlannerError):
+    """The iSAM2 replanner asked for is gone (its worker was replaced or it was dropped)."""
+
+    code = "replanner_unavailable"
+
+
+@dataclass(frozen=True)
+class PlannerSpec:
+    """Everything a worker needs to build a Planner (picklable).
+
+    Attributes
+    ----------
+    robot : RobotModel
+        The robot, with the limits to plan within.
+    config : PlannerConfig
+    obstacles : tuple
+        Box, Sphere, Cylinder objects, base frame, m.
+    capsules : tuple
+        The arm's collision shapes (LinkCapsule).
+    """
+
+    robot: Any
+    config: Any
+    obstacles: tuple
+    capsules: tuple
+
+
+class PortableError(Exception):
+    """An exception raised in the worker, carried to the node with its class and fields.
+
+    :meth:`rebuild` turns it back into an instance of the original
+    :mod:`manip_planner.exceptions` class (same ``code``, ``field``, ``reason`` and
+    message), or into a :class:`WorkerInternalError` for anything else.
+    """
+
+    def __init__(self, module: str, name: str, message: str, attrs: Dict[str, Any], trace: str = ""):
+        super().__init__(module, name, message, attrs, trace)
+        self.module, self.name, self.message, self.attrs, self.trace = module, name, message, attrs, trace
+
+    @classmethod
+    def capture(cls, exc: BaseException) -> PortableError:
+        attrs = {}
+        for key in ("code", "field", "value", "reason"):
+            if key in vars(exc) or (key == "code" and hasattr(exc, "code")):
+                value = getattr(exc, key)
+                attrs[key] = value if isinstance(value, (str, int, float, bool, type(None))) else repr(value)
+        trace = "" if isinstance(exc, ManipPlannerError) else traceback.format_exc()
+        return cls(type(exc).__module__, type(exc).__qualname__, str(exc), attrs, trace)
+
+    def rebuild(self) -> BaseException:
+        if self.module == "manip_planner.exceptions":
+            import manip_planner.exceptions as exceptions
+
+            klass = getattr(exceptions, self.name, None)
+            if isinstance(klass, type) and issubclass(klass, ManipPlannerError):
+                exc = klass.__new__(klass)
+                Exception.__init__(exc, self.message)
+                for key, value in self.attrs.items():
+                    setattr(exc, key, value)
+                return exc
+        if self.module == __name__ and self.name in ("StaleReplannerError",):
+            return StaleReplannerError(self.message)
+        return WorkerInternalError(f"{self.name}: {self.message}", self.trace)
+
+
+class WorkerInternalError(Exception):
+    """A non-manip_planner exception in the worker (a bug or a library failure)."""
+
+    def __init__(self, message: str, trace: str = ""):
+        super().__init__(message)
+        self.trace = trace
+
+
+# ---------------------------------------------------------------------- the worker process
+def _fault_for(spec: str, goal) -> str:
+    if "@" not in spec:
+        return ""
+    kind, _, point = spec.partition("@")
+    try:
+        target = np.array([float(v) for v in point.split(",")])
+    except ValueError:
+        return ""
+    if target.shape == (3,) and np.allclose(np.asarray(goal, dtype=float), target, atol=1e-9, rtol=0.0):
+        return kind
+    return ""
+
+
+def _inject(kind: str) -> None:
+    if kind == "hold_gil":
+        import ctypes
+
+        ctypes.PyDLL(None).sleep(1_000_000)  # PyDLL keeps the GIL across the native call
+    elif kind == "busy":
+        while True:
+            pass
+    elif kind == "crash":
+        os.kill(os.getpid(), signal.SIGSEGV)
+    elif kind == "exit":
+        os._exit(3)
+
+
+def _die_with_parent() -> None:
+    """Ask the kernel to SIGKILL this process when its parent (the forkserver) exits."""
+    try:
+        import ctypes
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGKILL))  # PR_SET_PDEATHSIG
+    except Exception:  # noqa: BLE001 - not Linux: the closed pipe still ends the loop
+        pass
+
+
+class _WorkerState:
+    """The worker's planners (by spec id) and replanners (by handle)."""
+
+    def __init__(self, fault: str = ""):
+        self.fault = fault
+        self.specs: Dict[int, PlannerSpec] = {}
+        self.planners: Dict[int, Any] = {}
+        self.bases: Dict[Any, Any] = {}
+        self.replanners: Dict[int, Any] = {}
+        self.handles = itertools.count(1)
+
+    def planner(self, spec_id: int, spec: Optional[PlannerSpec]):
+        from manip_planner.planner import Planner
+
+        if spec is not None:
+            self.specs[spec_id] = spec
+            self.planners.pop(spec_id, None)
+        planner = self.planners.get(spec_id)
+        if planner is None:
+            spec = self.specs[spec_id]
+            robot = spec.robot
+            base_key = (
+                hash(getattr(robot, "urdf_xml", "")),
+                tuple(robot.joint_names),
+                robot.base_frame,
+                robot.tool_frame,
+                spec.config.manipulability,
+                spec.config.lambda_floor,
+            )
+            base = self.bases.get(base_key)
+            lam = None if base is None else base.lambda_max
+            planner = Planner(spec.robot, spec.config, spec.obstacles, spec.capsules, lambda_max=lam)
+            self.bases.setdefault(base_key, planner)
+            self.planners[spec_id] = planner
+            if len(self.planners) > 8:  # keep the cache small: drop the oldest
+                oldest = next(iter(self.planners))
+                if oldest != spec_id:
+                    self.planners.pop(oldest)
+        return planner
+
+    def plan(self, spec_id, spec, request, sample_dt, keep):
+        from manip_planner.replanner import Replanner
+
+        _inject(_fault_for(self.fault, request.goal_position))
+        planner = self.planner(spec_id, spec)
+        if not keep:
+            return planner.plan(request, sample_dt=sample_dt), None
+        try:
+            rp = Replanner(planner, request, sample_dt=sample_dt)
+        except ManipPlannerError:
+            raise
+        except Exception as exc:  # noqa: BLE001 - iSAM2 unavailable: a batch plan without live replanning
+            result = planner.plan(request, sample_dt=sample_dt)
+            return result, ("unavailable", f"{type(exc).__name__}: {_first_line(exc)}")
+        self.replanners.clear()  # only the executing trajectory's replanner is kept
+        handle = next(self.handles)
+        self.replanners[handle] = rp
+        return rp.result, handle
+
+    def replan(self, handle, t, q, qd, goal, sample_dt):
+        """iSAM2 update pinning the support at execution time ``t`` to ``(q, qd)``.
+
+        Returns None when ``t`` is past the last interval (nothing left to replan), else
+        ``(result, sampled from t_k, k, t_k, duration)``.
+        """
+        _inject(_fault_for(self.fault, goal))
+        rp = self.replanners.get(handle)
+        if rp is None:
+            raise StaleReplannerError(f"replanner {handle} is gone")
+        k = rp.support_index_at(max(float(t), 0.0))
+        if float(t) >= float(rp.times[-1]) or k >= rp.config.n_support:
+            return None
+        try:
+            rp.fix_state(k, q, qd)
+            rp.move_goal(goal)
+            result = rp.update()
+        except Exception:
+            self.replanners.pop(handle, None)  # no longer the executing trajectory
+            raise
+        t_k = float(rp.times[k])
+        if not result.success:
+            self.replanners.pop(handle, None)
+            return result, None, k, t_k, float(rp.times[-1])
+        sampled = rp.planner.sample(result.trajectory, sample_dt, t_start=t_k)
+        return result, sampled, k, t_k, float(rp.times[-1])
+
+
+def _serve(conn, fault: str = "") -> None:
+    """The worker's loop: answer requests until the pipe closes or ``("stop",)`` arrives."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops the node, which stops us
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    _die_with_parent()
+    state = _WorkerState(fault)
+    conn.send(("ready", os.getpid()))
+    while True:
+        try:
+            message = conn.recv()
+        except (EOFError, OSError):
+            return
+        op = message[0]
+        if op == "stop":
+            return
+        seq = message[1]
+        t0 = time.perf_counter()
+        try:
+            if op == "plan":
+                payload = state.plan(*message[2:])
+            elif op == "replan":
+                payload = state.replan(*message[2:])
+            elif op == "drop":
+                state.replanners.pop(message[2], None)
+                payload = None
+            elif op == "ping":
+                payload = os.getpid()
+            else:
+                raise ValueError(f"unknown worker request {op!r}")
+            reply = ("ok", seq, payload, time.perf_counter() - t0)
+        except BaseException as exc:  # noqa: BLE001 - every failure is an answer
+            reply = ("error", seq, PortableError.capture(exc), time.perf_counter() - t0)
+        try:
+            conn.send(reply)
+        except (EOFError, OSError):
+            return
+
+
+def _mp_context():
+    global _context
+    with _context_lock:
+        if _context is None:
+            ctx = multiprocessing.get_context("forkserver")
+            ctx.set_forkserver_preload(list(_PRELOAD))
+            _context = ctx
+        return _context
+
+
+# ---------------------------------------------------------------------- the node's side
+class PlanWorker:
+    """A planning worker process, used by one thread at a time (calls serialize on a lock).
+
+    Parameters
+    ----------
+    name : str
+        For log lines (``topic``, ``service``).
+    log : callable, optional
+        ``log(level, text)``, level "info" / "warn" / "error".
+    fault : str, optional
+        The fault-injection hook (see the module docstring); default the value of
+        :data:`FAULT_ENV` in the environment ("" = none).
+
+    Attributes
+    ----------
+    generation : int
+        Incremented each time the process is replaced.
+    restarts : int
+        Replacements so far (timeouts and crashes).
+    last_restart_s : float
+        Wall time of the last replacement until the new worker was ready, s (nan before).
+    """
+
+    def __init__(self, name: str, log: Optional[Callable[[str, str], None]] = None, fault: Optional[str] = None):
+        self.name = name
+        self._fault = os.environ.get(FAULT_ENV, "") if fault is None else str(fault)
+        self._log = log or (lambda level, text: None)
+        self._lock = threading.Lock()
+        self._proc = None
+        self._conn = None
+        self._ready = False
+        self._started_perf = 0.0
+        self._spec_ids: Dict[Any, int] = {}
+        self._known_specs: set = set()
+        self._seq = itertools.count(1)
+        self._closed = False
+        self.generation = 0
+        self.restarts = 0
+        self.last_restart_s = float("nan")
+        self.startup_s = float("nan")
+
+    # ------------------------------------------------------------------ process
+    def start(self, wait: float = 0.0) -> None:
+        """Start the process (idempotent); optionally wait up to ``wait`` s for it to be ready."""
+        with self._lock:
+            if self._proc is None:
+                self._spawn()
+            if wait > 0:
+                self._wait_ready(time.monotonic() + wait)
+
+    def _spawn(self) -> None:
+        ctx = _mp_context()
+        parent, child = ctx.Pipe(duplex=True)
+        proc = ctx.Process(
+            target=_serve, args=(child, self._fault), name=f"manip_planner_{self.name}_worker", daemon=True
+        )
+        self._started_perf = time.perf_counter()
+        proc.start()
+        child.close()
+        self._proc, self._conn, self._ready = proc, parent, False
+        self._known_specs = set()
+
+    def _wait_ready(self, deadline: float) -> bool:
+        while not self._ready:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0 or not self._conn.poll(remaining):
+                return False
+            message = self._conn.recv()
+            if message[0] == "ready":
+                self._ready = True
+                elapsed = time.perf_counter() - self._started_perf
+                if self.generation == 0:
+                    self.startup_s = elapsed
+                else:
+                    self.last_restart_s = elapsed
+        return True
+
+    def _replace(self, why: str) -> None:
+        """Kill the process and start another (the caller holds the lock)."""
+        proc, conn = self._proc, self._conn
+        if proc is not None:
+            try:
+                os.kill(proc.pid, signal.SIGKILL)
+            except (ProcessLookupError, TypeError):
+                pass
+            proc.join(timeout=2.0)
+            conn.close()
+        self._proc = None
+        self.generation += 1
+        self.restarts += 1
+        self._log("warn", f"{self.name} planning worker replaced ({why}); restart #{self.restarts}")
+        if not self._closed:
+            self._spawn()
+
+    @property
+    def pid(self) -> Optional[int]:
+        proc = self._proc
+        return None if proc is None else proc.pid
+
+    def close(self) -> None:
+        """Stop the process (SIGKILL: it holds nothing that needs a clean exit)."""
+        self._closed = True
+        acquired = self._lock.acquire(timeout=0.5)
+        try:
+            proc, conn = self._proc, self._conn
+            self._proc = None
+            if proc is not None:
+                try:
+                    os.kill(proc.pid, signal.SIGKILL)
+                except (ProcessLookupError, TypeError):
+                    pass
+                proc.join(timeout=2.0)
+                conn.close()
+        finally:
+            if acquired:
+                self._lock.release()
+
+    # ------------------------------------------------------------------ calls
+    def _call(self, op: str, args, deadline: float, what: str) -> Tuple[Any, float]:
+        """Send a request and wait for its answer until ``deadline`` (time.monotonic()).
+
+        Returns ``(payload, worker_time_s)``; raises the worker's exception, or
+        :class:`PlanningTimeoutError` / :class:`WorkerCrashedError` after replacing it.
+        """
+        if not self._lock.acquire(timeout=max(0.0, deadline - time.monotonic())):
+            raise PlanningTimeoutError(f"{what}: the {self.name} planning worker stayed busy past the deadline")
+        try:
+            if self._closed:
+                raise WorkerCrashedError(f"{what}: the node is shutting down")
+            if self._proc is None:
+                self._spawn()
+            seq = next(self._seq)
+            t_send = time.monotonic()
+            if callable(args):
+                args = args()
+            try:
+                self._conn.send((op, seq) + args)
+                while True:
+                    remaining = deadline - time.monotonic()
+                    if remaining <= 0 or not self._conn.poll(remaining):
+                        waited = time.monotonic() - t_send
+                        self._replace(f"{what} still running after {waited:.3f} s")
+                        raise PlanningTimeoutError(
+                            f"{what} did not finish within its deadline ({waited:.3f} s); "
+                            f"the planning worker was stopped and restarted"
+                        )
+                    message = self._conn.recv()
+                    if message[0] == "ready":
+                        self._ready = True
+                        self.last_restart_s = time.perf_counter() - self._started_perf
+                        if self.generation == 0:
+                            self.startup_s = self.last_restart_s
+                        continue
+                    if message[1] != seq:
+                        continue
+                    break
+            except (EOFError, OSError, BrokenPipeError) as exc:
+                code = self._proc.exitcode if self._proc is not None else None
+                if self._proc is not None:
+                    self._proc.join(timeout=1.0)
+                    code = self._proc.exitcode
+                how = f"signal {signal.Signals(-code).name}" if code is not None and code < 0 else f"exit code {code}"
+                self._replace(f"died during {what}: {how}")
+                raise WorkerCrashedError(
+                    f"{what}: the planning worker died ({how}; {type(exc).__name__}); it was restarted"
+                ) from None
+            kind, _, payload, worker_time = message
+            if kind == "error":
+                raise payload.rebuild()
+            return payload, float(worker_time)
+        finally:
+            self._lock.release()
+
+    def _spec_args(self, key, spec: PlannerSpec) -> Tuple[int, Optional[PlannerSpec]]:
+        spec_id = self._spec_ids.get(key)
+        if spec_id is None:
+            spec_id = self._spec_ids[key] = len(self._spec_ids) + 1
+        return spec_id, (None if (self.generation, spec_id) in self._known_specs else spec)
+
+    def plan(self, key, spec: PlannerSpec, request, sample_dt: float, keep_replanner: bool, deadline: float):
+        """A batch plan: ``(result, handle, worker_time_s)``.
+
+        ``handle`` (with ``keep_replanner``) names the iSAM2 replanner kept in the worker:
+        ``(generation, id)``, or ``("unavailable", reason)`` when iSAM2 could not be built.
+        """
+        sent_as = {}
+
+        def args():
+            spec_id, sent = self._spec_args(key, spec)
+            sent_as.update(spec_id=spec_id, generation=self.generation)
+            return (spec_id, sent, request, float(sample_dt), bool(keep_replanner))
+
+        (result, handle), worker_time = self._call("plan", args, deadline, "the plan")
+        self._known_specs.add((sent_as["generation"], sent_as["spec_id"]))
+        if isinstance(handle, int):
+            handle = (sent_as["generation"], handle)
+        return result, handle, worker_time
+
+    def replan(self, handle, t: float, q, qd, goal, sample_dt: float, deadline: float):
+        """An iSAM2 update at execution time ``t`` (s on the replanner's timeline).
+
+        Returns ``(payload, worker_time_s)``; payload None when ``t`` is past the last
+        interval, else ``(result, sampled or None, k, t_k, duration)``.
+        """
+        self._check_handle(handle)
+        q = np.asarray(q, dtype=float)
+        qd = None if qd is None else np.asarray(qd, dtype=float)
+        args = (handle[1], float(t), q, qd, np.asarray(goal, dtype=float), float(sample_dt))
+        return self._call("replan", args, deadline, "the iSAM2 replan")
+
+    def ping(self, deadline: float) -> float:
+        """Round-trip time of an empty request, s (waits for a starting worker)."""
+        t0 = time.perf_counter()
+        self._call("ping", (), deadline, "ping")
+        return time.perf_counter() - t0
+
+    def _check_handle(self, handle) -> None:
+        if not (isinstance(handle, tuple) and len(handle) == 2 and handle[0] == self.generation):
+            raise StaleReplannerError(f"the iSAM2 replanner {handle} belongs to a replaced {self.name} worker")
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def spec_of(robot, config, obstacles: Sequence, capsules: Sequence) -> PlannerSpec:
+    """A :class:`PlannerSpec` (tuples for the sequences)."""
+    return PlannerSpec(robot, config, tuple(obstacles), tuple(capsules))

@@ -1,0 +1,100 @@
+"""The planning worker process: answers, typed errors, deadlines, crashes and restarts."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from manip_planner.collision_model import derive_link_capsules
+from manip_planner.config import PlannerConfig
+from manip_planner.exceptions import InvalidInputError, UnreachableGoalError
+from manip_planner.problem import PlanRequest
+from manip_planner.robot_model import RobotModel
+from manip_planner.ros.plan_worker import (
+    FAULT_ENV,
+    PlanningTimeoutError,
+    PlanWorker,
+    StaleReplannerError,
+    WorkerCrashedError,
+    spec_of,
+)
+from manip_planner.scenarios import UNCONSTRAINED
+
+ROBOT = RobotModel.ur10()
+SPEC = spec_of(ROBOT, PlannerConfig(), (), derive_link_capsules(ROBOT))
+START = np.asarray(UNCONSTRAINED.start_q)
+GOAL = np.asarray(UNCONSTRAINED.goal_position)
+
+
+@pytest.fixture(scope="module")
+def worker():
+    w = PlanWorker("test")
+    w.start(wait=60.0)
+    yield w
+    w.close()
+
+
+def _request(goal=GOAL):
+    return PlanRequest(start_q=START, goal_position=np.asarray(goal, dtype=float))
+
+
+def _deadline(seconds=30.0):
+    return time.monotonic() + seconds
+
+
+def test_plans_and_keeps_a_replanner(worker):
+    result, handle, worker_time = worker.plan("k", SPEC, _request(), 0.01, True, _deadline())
+    assert result.success and worker_time > 0
+    assert handle[0] == worker.generation
+    q, qd = result.trajectory.state_at(0.5)
+    (res, sampled, k, t_k, duration), _ = worker.replan(handle, 0.5, q, qd, GOAL + [0.0, 0.02, 0.0], 0.01, _deadline())
+    times = result.trajectory.times
+    assert res.method == "isam2" and 0 < k < times.size - 1 and t_k == pytest.approx(times[k]) and t_k >= 0.5
+    assert res.success and sampled.times[0] == pytest.approx(t_k) and duration == pytest.approx(times[-1])
+    assert worker.replan(handle, duration + 0.1, q, qd, GOAL, 0.01, _deadline())[0] is None
+
+
+def test_errors_come_back_as_their_own_classes(worker):
+    with pytest.raises(UnreachableGoalError) as info:
+        worker.plan("k", SPEC, _request(goal=(3.0, 0.0, 0.0)), 0.01, False, _deadline())
+    assert info.value.code == "goal_unreachable" and "reach" in str(info.value)
+    bad = PlanRequest(start_q=START + [0, 0, 0, 0, 0, 9.0], goal_position=GOAL)
+    with pytest.raises(InvalidInputError) as info:
+        worker.plan("k", SPEC, bad, 0.01, False, _deadline())
+    assert info.value.field == "start_q" and "wrist_3_joint" in str(info.value)
+
+
+@pytest.mark.parametrize(
+    "kind, error",
+    [
+        ("hold_gil", PlanningTimeoutError),
+        ("busy", PlanningTimeoutError),
+        ("crash", WorkerCrashedError),
+        ("exit", WorkerCrashedError),
+    ],
+)
+def test_a_faulty_worker_is_replaced_and_the_next_plan_succeeds(monkeypatch, kind, error):
+    fault_goal = (0.81, 0.41, 0.31)
+    monkeypatch.setenv(FAULT_ENV, f"{kind}@{','.join(map(str, fault_goal))}")
+    worker = PlanWorker("faulty")  # reads the hook from the environment
+    try:
+        _faulty_worker_recovers(worker, fault_goal, error)
+    finally:
+        worker.close()
+
+
+def _faulty_worker_recovers(worker, fault_goal, error):
+    result, handle, _ = worker.plan("k", SPEC, _request(), 0.01, True, _deadline())
+    generation = worker.generation
+    t0 = time.monotonic()
+    with pytest.raises(error):
+        worker.plan("k", SPEC, _request(goal=fault_goal), 0.01, False, time.monotonic() + 1.0)
+    assert time.monotonic() - t0 < 3.0
+    assert worker.generation == generation + 1
+    with pytest.raises(StaleReplannerError):
+        worker.replan(handle, 0.5, START, np.zeros(6), GOAL, 0.01, _deadline())
+    result, _, _ = worker.plan("k", SPEC, _request(), 0.01, False, _deadline())
+    assert result.success
+    assert worker.last_restart_s < 5.0
