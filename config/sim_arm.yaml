@@ -8,5 +8,5 @@ sim_arm:
     # nearly singular; manip_planner.scenarios.UR10_SINGULAR_START).
     initial_positions: [0.0, -1.2, 0.001, -1.2, 0.001, 0.0]
     publish_rate: 100.0            # Hz, /joint_states
-    trajectory_topic: /joint_trajectory_controller/joint_trajectory
+    trajectory_topic: joint_trajectory_controller/joint_trajectory   # relative: in the node's namespace
     # robot_urdf: /path/to/robot.urdf   # default: the UR10 of example-robot-data (joint limits)

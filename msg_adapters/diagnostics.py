@@ -36,7 +36,15 @@ from typing import Any, Dict, List, Mapping, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-__all__ = ["plan_diagnostics", "status_to_dict", "diagnostics_to_dicts", "format_value", "parse_value"]
+__all__ = [
+    "plan_diagnostics",
+    "duplicate_findings",
+    "duplicate_diagnostics",
+    "status_to_dict",
+    "diagnostics_to_dicts",
+    "format_value",
+    "parse_value",
+]
 
 
 def format_value(value: Any) -> str:
@@ -137,6 +145,54 @@ def plan_diagnostics(
         message=message,
         hardware_id=hardware_id,
         values=[KeyValue(key=str(k), value=format_value(v)) for k, v in kv.items()],
+    )
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp
+    msg.status = [status]
+    return msg
+
+
+def duplicate_findings(
+    own: str, trajectory_topic: str, publishers: List[str], service: str, servers: List[str]
+) -> tuple:
+    """Sentences naming the other nodes on this planner's trajectory topic and service.
+
+    Parameters
+    ----------
+    own : str
+        This node's fully qualified name.
+    trajectory_topic, service : str
+        Resolved names.
+    publishers, servers : list of str
+        Other nodes publishing on ``trajectory_topic`` / serving ``service``.
+
+    Returns
+    -------
+    tuple of str
+        Empty when this node is alone on both names.
+    """
+    out = []
+    if publishers:
+        out.append(
+            f"{', '.join(publishers)} also publish(es) on {trajectory_topic}: two planners commanding one "
+            f"controller fight over the arm; run each planner in its own namespace (e.g. __ns:=/arm1)"
+        )
+    if servers:
+        out.append(
+            f"{', '.join(servers)} also serve(s) {service}: clients reach either planner at random; "
+            f"run each planner in its own namespace or under its own name"
+        )
+    return tuple(out)
+
+
+def duplicate_diagnostics(stamp, node_name: str, findings, hardware_id: str = "manip_planner") -> DiagnosticArray:
+    """The ``<node>: duplicates`` entry: WARN with the findings, OK (empty) when alone again."""
+    status = DiagnosticStatus(
+        level=DiagnosticStatus.WARN if findings else DiagnosticStatus.OK,
+        name=f"{node_name}: duplicates",
+        message="; ".join(findings) if findings else "no other planner on this node's topic and service",
+        hardware_id=hardware_id,
+        values=[KeyValue(key=f"finding_{i}", value=text) for i, text in enumerate(findings)],
     )
     msg = DiagnosticArray()
     msg.header.stamp = stamp

@@ -26,9 +26,11 @@ flow mapping in the base frame (m), e.g.
 ``"{type: cylinder, center: [...], radius: 0.05, length: 0.4}"``. Empty entries are
 ignored (``['']`` clears the list: ROS cannot send a typed empty array).
 
-Node: ``sample_rate`` (Hz), ``log_directory`` ("" = no run logs),
-``joint_state_timeout`` (s; 0 = never stale), ``trajectory_topic`` (read-only),
-``replan_during_execution``.
+Node: ``sample_rate`` (Hz), ``log_directory`` ("" = no run logs; default
+``$ROS_HOME/manip_planner/logs``, ``ROS_HOME`` defaulting to ``~/.ros``),
+``joint_state_timeout`` (s; 0 = never stale), ``trajectory_topic`` (read-only, relative),
+``replan_during_execution``, ``replan_max_state_age`` (s), ``future_stamp_tolerance`` (s),
+``allowed_planning_time`` (s).
 """
 
 from __future__ import annotations
@@ -49,6 +51,7 @@ __all__ = [
     "PARAMETERS",
     "PLANNER_FIELDS",
     "ROBOT_PARAMETERS",
+    "PLANNER_PARAMETERS",
     "NodeSettings",
     "declare_planner_parameters",
     "parameter_values",
@@ -60,10 +63,20 @@ __all__ = [
     "parse_obstacles",
     "load_parameter_file",
     "DEFAULT_LOG_DIRECTORY",
+    "default_log_directory",
+    "MAX_TRAJECTORY_POINTS",
 ]
 
-#: Where run logs go by default (``~`` expanded when the node starts).
-DEFAULT_LOG_DIRECTORY = "~/.ros/manip_planner/logs"
+
+def default_log_directory() -> str:
+    """``$ROS_HOME/manip_planner/logs`` (``ROS_HOME`` defaults to ``~/.ros``, as ROS 2's own logs)."""
+    return os.path.join(os.environ.get("ROS_HOME") or "~/.ros", "manip_planner", "logs")
+
+
+#: Where run logs go by default (``~`` expanded when the node starts); read at import.
+DEFAULT_LOG_DIRECTORY = default_log_directory()
+#: Most points a published trajectory may have (duration x sample_rate + 1).
+MAX_TRAJECTORY_POINTS = 100_000
 
 _T = ParameterType
 
@@ -127,8 +140,8 @@ _PLANNER_TABLE = (
     (
         "duration",
         _T.PARAMETER_DOUBLE,
-        "Default trajectory duration T, s (a service request may override it).",
-        (1e-3, 3600.0),
+        "Default trajectory duration T, s (a service request may override it within this range).",
+        (1e-3, 600.0),
     ),
     (
         "qc",
@@ -317,7 +330,8 @@ _NODE_SPECS = (
         "log_directory",
         DEFAULT_LOG_DIRECTORY,
         _T.PARAMETER_STRING,
-        "Directory of the MCAP run logs (one bag per node run); empty = no logs.",
+        "Directory of the MCAP run logs (one bag per node run); empty = no logs; default "
+        "$ROS_HOME/manip_planner/logs (ROS_HOME defaults to ~/.ros).",
     ),
     ParamSpec(
         "joint_state_timeout",
@@ -328,10 +342,34 @@ _NODE_SPECS = (
     ),
     ParamSpec(
         "trajectory_topic",
-        "/joint_trajectory_controller/joint_trajectory",
+        "joint_trajectory_controller/joint_trajectory",
         _T.PARAMETER_STRING,
-        "Topic of the published trajectory_msgs/JointTrajectory (the controller's command topic).",
+        "Topic of the published trajectory_msgs/JointTrajectory (the controller's command topic; "
+        "relative names resolve in the node's namespace).",
         read_only=True,
+    ),
+    ParamSpec(
+        "replan_max_state_age",
+        0.05,
+        _T.PARAMETER_DOUBLE,
+        "A joint state older than this is not pinned into a live iSAM2 replan (the goal is planned in "
+        "batch from it instead), s.",
+        range=(0.0, 10.0),
+    ),
+    ParamSpec(
+        "future_stamp_tolerance",
+        0.1,
+        _T.PARAMETER_DOUBLE,
+        "A joint state stamped more than this ahead of the node's clock is refused, s.",
+        range=(0.0, 60.0),
+    ),
+    ParamSpec(
+        "allowed_planning_time",
+        5.0,
+        _T.PARAMETER_DOUBLE,
+        "Wall time a plan may take, s (a service request may ask for another value in this range); "
+        "a plan still running 0.2 s after it is stopped and answered with 'timeout'.",
+        range=(1e-3, 600.0),
     ),
     ParamSpec(
         "link_capsules",
@@ -363,6 +401,8 @@ ROBOT_PARAMETERS: Tuple[str, ...] = (
     "joint_names",
     "link_capsules",
 )
+#: Parameters a Planner depends on (a change is checked by building the planner).
+PLANNER_PARAMETERS: Tuple[str, ...] = ROBOT_PARAMETERS + ("obstacles",) + PLANNER_FIELDS
 #: All declared parameters, node settings first.
 PARAMETERS: Tuple[ParamSpec, ...] = _NODE_SPECS + _planner_specs()
 _SPECS: Dict[str, ParamSpec] = {s.name: s for s in PARAMETERS}
@@ -394,6 +434,12 @@ class NodeSettings:
         The ``link_capsules`` parameter (YAML text); :attr:`capsule_overrides` is its
         parsed mapping.
     replan_during_execution : bool
+    replan_max_state_age : float
+        s; older joint states are not pinned into iSAM2 replans.
+    future_stamp_tolerance : float
+        s; joint states stamped further ahead are refused.
+    allowed_planning_time : float
+        s; deadline of a plan (plus the node's grace).
     """
 
     planner: PlannerConfig
@@ -408,10 +454,25 @@ class NodeSettings:
     sample_rate: float = 100.0
     log_directory: str = ""
     joint_state_timeout: float = 1.0
-    trajectory_topic: str = "/joint_trajectory_controller/joint_trajectory"
+    trajectory_topic: str = "joint_trajectory_controller/joint_trajectory"
     replan_during_execution: bool = True
     link_capsules: str = ""
+    replan_max_state_age: float = 0.05
+    future_stamp_tolerance: float = 0.1
+    allowed_planning_time: float = 5.0
     values: Dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def request_limits(self):
+        """The bounds a service request is checked against (:class:`~msg_adapters.plan_service.RequestLimits`)."""
+        from .plan_service import RequestLimits
+
+        return RequestLimits(
+            duration_range=_SPECS["duration"].range,
+            allowed_planning_time_range=_SPECS["allowed_planning_time"].range,
+            sample_rate=self.sample_rate,
+            max_points=MAX_TRAJECTORY_POINTS,
+        )
 
     @property
     def sample_dt(self) -> float:
@@ -537,6 +598,13 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
         raise InvalidInputError("trajectory_topic", merged["trajectory_topic"], "must be a topic name")
     specs = tuple(str(s) for s in merged["obstacles"])
     obstacles = parse_obstacles(specs)
+    points = planner.duration * rate + 1
+    if points > MAX_TRAJECTORY_POINTS:
+        raise InvalidInputError(
+            "duration",
+            merged["duration"],
+            f"at sample_rate={rate:g} Hz gives {points:.0f} trajectory points, more than {MAX_TRAJECTORY_POINTS}",
+        )
     log_dir = merged["log_directory"].strip()
     capsules = str(merged["link_capsules"])
     parse_link_capsules(capsules)
@@ -556,6 +624,9 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
         trajectory_topic=topic,
         replan_during_execution=bool(merged["replan_during_execution"]),
         link_capsules=capsules,
+        replan_max_state_age=float(merged["replan_max_state_age"]),
+        future_stamp_tolerance=float(merged["future_stamp_tolerance"]),
+        allowed_planning_time=float(merged["allowed_planning_time"]),
         values={k: _plain(v) for k, v in merged.items()},
     )
 

@@ -17,8 +17,14 @@ error_code                 cause
 ``missing_joints``         the joint state lacks some of the planned joints
 ``no_joint_state``         no ``/joint_states`` message received yet
 ``stale_joint_state``      the latest ``/joint_states`` is older than ``joint_state_timeout``
-``invalid_duration``       duration NaN, inf or negative
-``start_out_of_limits``    a start joint outside its position limits
+``invalid_duration``       duration NaN, inf, negative, outside the ``duration`` parameter's
+                           range or giving more than ``MAX_TRAJECTORY_POINTS`` points
+``invalid_request``        (also) ``allowed_planning_time`` NaN, negative or out of range
+``timeout``                the plan did not finish within its ``allowed_planning_time``
+``planner_crashed``        the planning worker died (a native crash); it was restarted
+``start_out_of_limits``    a start joint outside its position limits, or moving faster than
+                           its velocity limit
+``invalid_joint_state``    (also) a stamp further in the future than ``future_stamp_tolerance``
 ``goal_unreachable``       the goal is beyond the arm's reach
 ``start_in_collision``     the start configuration penetrates an obstacle
 ``diverged``, ``goal_not_reached``, ``in_collision``, ``limit_violation``
@@ -54,6 +60,12 @@ __all__ = [
     "error_code_for",
     "no_joint_state_error",
     "stale_joint_state_error",
+    "future_stamp_error",
+    "check_state_age",
+    "check_start_state",
+    "has_start",
+    "make_plan_request",
+    "RequestLimits",
     "ERROR_CODES",
 ]
 
@@ -77,6 +89,8 @@ ERROR_CODES = (
     "planner_unavailable",
     "invalid_request",
     "internal_error",
+    "timeout",
+    "planner_crashed",
 )
 
 
@@ -114,6 +128,99 @@ def stale_joint_state_error(topic: str, age_s: float, timeout_s: float) -> PlanI
     )
 
 
+def future_stamp_error(topic: str, field: str, ahead_s: float, tolerance_s: float) -> InvalidInputError:
+    """A joint state stamped ``ahead_s`` in the future (``invalid_joint_state``)."""
+    return InvalidInputError(
+        f"{field}.header.stamp",
+        f"{ahead_s:.3f} s ahead",
+        f"the joint state from {topic} is stamped {ahead_s:.3f} s in the future, more than "
+        f"future_stamp_tolerance={tolerance_s} s (clocks out of sync?); not planning from it",
+    )
+
+
+def check_state_age(age_s: float, timeout_s: float, future_tolerance_s: float, topic: str, field: str) -> None:
+    """Refuse a joint state older than ``timeout_s`` (0 = never stale) or stamped further
+    than ``future_tolerance_s`` ahead (``age_s`` < 0).
+
+    Raises
+    ------
+    PlanInputError
+        ``stale_joint_state``.
+    InvalidInputError
+        Field ``<field>.header.stamp`` (code ``invalid_joint_state``) for a future stamp.
+    """
+    if -age_s > future_tolerance_s:
+        raise future_stamp_error(topic, field, -age_s, future_tolerance_s)
+    if timeout_s > 0 and age_s > timeout_s:
+        raise stale_joint_state_error(topic, age_s, timeout_s)
+
+
+def check_start_state(robot, q, qd, field: str = "start") -> None:
+    """Refuse a start moving faster than its joints' velocity limits.
+
+    Positions are checked by the planner (``start_out_of_limits``); a start velocity
+    over the limit (more than :data:`START_SPEED_TOLERANCE` relative) cannot begin a
+    trajectory within the limits.
+
+    Raises
+    ------
+    InvalidInputError
+        Field ``<field>.velocity`` naming the joint, value and limit (code
+        ``start_out_of_limits``).
+    """
+    qd = np.asarray(qd, dtype=float)
+    vmax = np.asarray(robot.limits.velocity, dtype=float)
+    fast = np.abs(qd) > vmax * (1.0 + START_SPEED_TOLERANCE)
+    if np.any(fast):
+        j = int(np.argmax(fast))
+        raise InvalidInputError(
+            f"{field}.velocity",
+            [float(v) for v in qd],
+            f"joint {robot.joint_names[j]!r} moves at {qd[j]:.4g} rad/s, over its velocity limit {vmax[j]:.4g} rad/s",
+        )
+
+
+#: Relative excess over a velocity limit accepted in a start state.
+START_SPEED_TOLERANCE = 0.01
+
+
+def has_start(msg) -> bool:
+    """True when a service request's ``start`` carries anything (names, positions, velocities or efforts)."""
+    return bool(len(msg.name) or len(msg.position) or len(msg.velocity) or len(msg.effort))
+
+
+def make_plan_request(**fields):
+    """A :class:`~manip_planner.problem.PlanRequest` from the fields it has (others dropped)."""
+    import dataclasses
+
+    from manip_planner.problem import PlanRequest
+
+    known = {f.name for f in dataclasses.fields(PlanRequest)}
+    return PlanRequest(**{k: v for k, v in fields.items() if k in known})
+
+
+@dataclass(frozen=True)
+class RequestLimits:
+    """Bounds of a service request's numbers (from the node's parameters).
+
+    Attributes
+    ----------
+    duration_range : tuple of float
+        ``(low, high)`` s, the ``duration`` parameter's range.
+    allowed_planning_time_range : tuple of float
+        ``(low, high)`` s.
+    sample_rate : float
+        Hz, of the published trajectory.
+    max_points : int
+        Most trajectory points (duration x sample_rate + 1).
+    """
+
+    duration_range: Tuple[float, float] = (1e-3, 600.0)
+    allowed_planning_time_range: Tuple[float, float] = (1e-3, 600.0)
+    sample_rate: float = 100.0
+    max_points: int = 100_000
+
+
 @dataclass(frozen=True)
 class ServiceInputs:
     """A converted service request.
@@ -129,6 +236,10 @@ class ServiceInputs:
         s; None = the configured default.
     use_singularity : bool
     execute : bool
+    allowed_planning_time : float or None
+        s; None = the node's parameter.
+    core_options : dict
+        Further :class:`~manip_planner.problem.PlanRequest` fields of the request.
     """
 
     start: Optional[Tuple[np.ndarray, np.ndarray]]
@@ -136,9 +247,13 @@ class ServiceInputs:
     duration: Optional[float]
     use_singularity: bool
     execute: bool
+    allowed_planning_time: Optional[float] = None
+    core_options: dict = None
 
 
-def request_inputs(request, joint_names: Sequence[str], base_frame: str) -> ServiceInputs:
+def request_inputs(
+    request, joint_names: Sequence[str], base_frame: str, limits: Optional[RequestLimits] = None
+) -> ServiceInputs:
     """Convert a ``PlanTrajectory.Request``.
 
     Parameters
@@ -148,27 +263,68 @@ def request_inputs(request, joint_names: Sequence[str], base_frame: str) -> Serv
         The planner's joints (order of the returned vectors).
     base_frame : str
         Accepted goal frame (besides an empty frame_id).
+    limits : RequestLimits, optional
+        Bounds of duration and allowed_planning_time (default :class:`RequestLimits`).
 
     Raises
     ------
     InvalidInputError
-        Field ``goal.*``, ``start.*`` or ``duration``, with the value (see
-        :func:`error_code_for` for the codes).
+        Field ``goal.*``, ``start.*``, ``duration`` or ``allowed_planning_time``, with the
+        value (see :func:`error_code_for` for the codes).
     """
+    limits = limits or RequestLimits()
     goal = point_stamped_to_goal(request.goal, base_frame, field="goal")
     start = None
-    if len(request.start.name) or len(request.start.position):
+    if has_start(request.start):
+        if not len(request.start.name) and not len(request.start.position):
+            raise InvalidInputError(
+                "start.name",
+                [],
+                "a start with velocities but no joint names and positions; leave start empty to plan "
+                "from the latest joint state",
+            )
         start = joint_state_to_arrays(request.start, joint_names, field="start")
-    duration = float(request.duration)
-    if not math.isfinite(duration) or duration < 0.0:
-        raise InvalidInputError("duration", duration, "must be finite and >= 0 s (0 = the configured default)")
+    duration = _bounded("duration", request.duration, limits.duration_range, "the configured default")
+    if duration is not None and duration * limits.sample_rate + 1 > limits.max_points:
+        raise InvalidInputError(
+            "duration",
+            duration,
+            f"at sample_rate={limits.sample_rate:g} Hz gives {duration * limits.sample_rate + 1:.0f} "
+            f"trajectory points, more than {limits.max_points}",
+        )
+    allowed = _bounded(
+        "allowed_planning_time",
+        getattr(request, "allowed_planning_time", 0.0),
+        limits.allowed_planning_time_range,
+        "the allowed_planning_time parameter",
+    )
     return ServiceInputs(
         start=start,
         goal=goal,
-        duration=duration if duration > 0.0 else None,
+        duration=duration,
         use_singularity=bool(request.use_singularity_avoidance),
         execute=bool(request.execute),
+        allowed_planning_time=allowed,
+        core_options={},
     )
+
+
+def _bounded(name: str, value, bounds: Tuple[float, float], zero_means: str) -> Optional[float]:
+    """A request number: 0 = None (the default), else finite within ``bounds``."""
+    v = float(value)
+    low, high = bounds
+    if not math.isfinite(v) or v < 0.0:
+        raise InvalidInputError(name, _short(v), f"must be finite and >= 0 s (0 = {zero_means})")
+    if v == 0.0:
+        return None
+    if not low <= v <= high:
+        raise InvalidInputError(name, _short(v), f"must be 0 ({zero_means}) or in [{low:g}, {high:g}] s")
+    return v
+
+
+def _short(v: float):
+    """A float for messages: ``%.6g`` (no 300-digit numbers)."""
+    return float(f"{v:.6g}") if math.isfinite(v) else v
 
 
 def error_code_for(exc: BaseException) -> str:
@@ -176,6 +332,8 @@ def error_code_for(exc: BaseException) -> str:
     code = getattr(exc, "code", None)
     if isinstance(exc, PlanInputError):
         return exc.code
+    if code in ("timeout", "planner_crashed", "duration_infeasible", "self_collision"):
+        return code
     if code in ("goal_unreachable", "start_in_collision", "unknown_frame"):
         return code
     if code in ("invalid_robot_model", "unknown_joint"):
@@ -189,6 +347,10 @@ def error_code_for(exc: BaseException) -> str:
             return "invalid_goal"
         if field == "duration":
             return "invalid_duration"
+        if field.endswith(".header.stamp"):
+            return "invalid_joint_state"
+        if field.endswith(".velocity") and "velocity limit" in reason:
+            return "start_out_of_limits"
         if field.startswith("trajectory"):
             return "invalid_trajectory"
         if field == "start_q" and "limits" in reason:

@@ -289,6 +289,8 @@ def _serve(conn, fault: str = "") -> None:
                 payload = state.plan(*message[2:])
             elif op == "replan":
                 payload = state.replan(*message[2:])
+            elif op == "check":
+                payload = float(state.planner(*message[2:]).lambda_max)
             elif op == "drop":
                 state.replanners.pop(message[2], None)
                 payload = None
@@ -525,6 +527,16 @@ class PlanWorker:
         qd = None if qd is None else np.asarray(qd, dtype=float)
         args = (handle[1], float(t), q, qd, np.asarray(goal, dtype=float), float(sample_dt))
         return self._call("replan", args, deadline, "the iSAM2 replan")
+
+    def check(self, key, spec: PlannerSpec, deadline: float) -> float:
+        """Build the Planner of ``spec`` in the worker (validation); returns its lambda_max."""
+
+        def args():
+            spec_id, sent = self._spec_args(key, spec)
+            return (spec_id, spec)
+
+        payload, _ = self._call("check", args, deadline, "building the planner")
+        return payload
 
     def ping(self, deadline: float) -> float:
         """Round-trip time of an empty request, s (waits for a starting worker)."""

@@ -2,42 +2,56 @@
 
 ``ros2 run manip_planner planner_node --ros-args --params-file config/planner.yaml``
 
-Interfaces
-----------
-* subscribes ``/joint_states`` (sensor_msgs/JointState; joints matched by name) and
-  ``/goal_point`` (geometry_msgs/PointStamped in the base frame; remap it to RViz's
-  ``/clicked_point`` with ``-r /goal_point:=/clicked_point``);
+Interfaces (every name relative or private, so ``__ns:=/arm1`` moves them all)
+------------------------------------------------------------------------------
+* subscribes ``joint_states`` (sensor_msgs/JointState; joints matched by name) and
+  ``goal_point`` (geometry_msgs/PointStamped in the base frame; remap it to RViz's
+  ``/clicked_point`` with ``-r goal_point:=/clicked_point``);
 * publishes the plan on ``trajectory_topic`` (trajectory_msgs/JointTrajectory, default
-  ``/joint_trajectory_controller/joint_trajectory``), the tool path colored by
+  ``joint_trajectory_controller/joint_trajectory``), the tool path colored by
   manipulability on ``~/markers`` (visualization_msgs/MarkerArray) and one record per
-  plan on ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, see
+  plan on ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, the ecosystem's aggregated
+  topic; records are named after the node's full name, see
   :mod:`msg_adapters.diagnostics`);
 * serves ``~/plan`` (manip_planner_msgs/srv/PlanTrajectory); error codes in
   :mod:`msg_adapters.plan_service`;
-* parameters in :mod:`msg_adapters.params` (validated on set; applied to the next plan).
+* parameters in :mod:`msg_adapters.params` (validated on set exactly as at start-up;
+  applied to the next plan).
 
-Threads
--------
-Callbacks run in a SingleThreadedExecutor and only store what arrives. Topic goals go
-to a one-slot mailbox (latest wins; superseded goals are counted, never queued) served
-by a worker thread, so a goal flood costs one plan at a time and the last goal is
-always planned. The service plans in the executor thread with its own Planner
-instance, so it answers while the worker plans topic goals (messages arriving during
-a service plan wait in their DDS queues and are taken right after); a reporter thread
-publishes markers and diagnostics and writes the run log after each plan, so neither
-waits on I/O. (rclpy's MultiThreadedExecutor is not used: with a 100 Hz /joint_states
-stream it delayed other callbacks by hundreds of ms in measurements on Jazzy.)
-Planning itself is done by :class:`~manip_planner.planner.Planner` and
-:class:`~manip_planner.replanner.Replanner`; conversions by :mod:`msg_adapters`.
+Liveness
+--------
+The node never plans in its own process: two planning workers
+(:class:`~manip_planner.ros.plan_worker.PlanWorker`, one for the service, one for topic
+goals, so the service never waits behind a topic goal and no two plans share a GIL)
+hold the Planner and the iSAM2 replanner. Every plan has a deadline,
+``allowed_planning_time`` (parameter, or per request) plus
+:data:`PLANNING_GRACE_S`; a worker that misses it (e.g. a native library looping
+with the GIL held) is killed and replaced, and the plan is answered with ``timeout``.
+A worker that crashes is replaced too (``planner_crashed``). The executor only stores
+what arrives: the service callback is a coroutine awaiting a pool thread, so
+parameters, topics and SIGINT are served while any plan runs.
+
+Topic goals go to a one-slot mailbox (latest wins; superseded goals are counted, never
+queued), so a goal flood costs one plan at a time and the last goal is always planned.
+A reporter thread publishes markers and diagnostics and writes the run log after each
+plan, so planning never waits on I/O.
 
 Live replanning
 ---------------
 A topic goal that arrives while a trajectory executes (its time span has not elapsed
-since it was published) is planned incrementally: the support index k at the current
-execution time is pinned to the measured joint state, the goal factor is replaced and
-iSAM2 re-solves; the trajectory from t_k on is published (starting "now"). When the
-incremental solve fails, or nothing executes, the goal is planned in batch from the
-measured state.
+since it was published) is planned incrementally when the joint state is fresh (age at
+most ``replan_max_state_age``): the support index k at the current execution time is
+pinned to the measured joint state, the goal factor is replaced and iSAM2 re-solves;
+the trajectory from t_k on is published (starting "now"). When the state is older, the
+incremental solve fails or nothing executes, the goal is planned in batch from the
+measured state (which must be younger than ``joint_state_timeout``).
+
+Duplicates
+----------
+Every :data:`DUPLICATE_CHECK_PERIOD_S` the node looks for other nodes serving its
+service or publishing on its trajectory topic; each finding is logged as a
+``[duplicate_planner]`` warning and published as a diagnostics entry
+``<node>: duplicates`` (level WARN), and listed in every plan record.
 
 Run logs
 --------
@@ -49,6 +63,8 @@ that cannot be written is reported once; planning continues without a log.
 
 from __future__ import annotations
 
+import concurrent.futures
+import dataclasses
 import gc
 import queue
 import threading
@@ -61,24 +77,25 @@ import rclpy
 import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
+from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from manip_planner.exceptions import ManipPlannerError
-from manip_planner.planner import Planner
-from manip_planner.problem import PlanRequest
-from manip_planner.replanner import Replanner
+from manip_planner.ros.plan_worker import PlannerSpec, PlanningTimeoutError, PlanWorker, spec_of
 from manip_planner_msgs.srv import PlanTrajectory
-from msg_adapters.diagnostics import plan_diagnostics
+from msg_adapters.diagnostics import duplicate_diagnostics, duplicate_findings, plan_diagnostics
 from msg_adapters.goal import point_stamped_to_goal
 from msg_adapters.joint_state import joint_state_to_arrays
 from msg_adapters.markers import plan_markers, tool_path
 from msg_adapters.params import (
+    PLANNER_PARAMETERS,
     NodeSettings,
     capsules_from_settings,
     declare_planner_parameters,
@@ -89,21 +106,33 @@ from msg_adapters.params import (
 )
 from msg_adapters.plan_service import (
     PlanInputError,
+    check_start_state,
+    check_state_age,
     error_code_for,
     fill_error,
     fill_response,
     limit_violation,
+    make_plan_request,
     no_joint_state_error,
     request_inputs,
-    stale_joint_state_error,
 )
+from msg_adapters.plan_service import has_start as _has_start
 from msg_adapters.trajectory import sampled_to_joint_trajectory
 
 __all__ = ["PlannerNode", "GoalMailbox", "main"]
 
 NODE_NAME = "planner_node"
-JOINT_STATES_TOPIC = "/joint_states"
-GOAL_TOPIC = "/goal_point"
+JOINT_STATES_TOPIC = "joint_states"
+GOAL_TOPIC = "goal_point"
+DIAGNOSTICS_TOPIC = "/diagnostics"
+#: Time a plan may overrun its allowed_planning_time before its worker is killed, s.
+PLANNING_GRACE_S = 0.2
+#: Period of the duplicate-node check, s.
+DUPLICATE_CHECK_PERIOD_S = 2.0
+#: How long a parameter change may take to build its planner before it is refused, s.
+PARAMETER_CHECK_TIMEOUT_S = 5.0
+#: How long start-up waits for the planning workers, s.
+WORKER_START_TIMEOUT_S = 60.0
 
 _RELIABLE = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
@@ -165,11 +194,14 @@ class GoalMailbox:
 class _Execution:
     """The trajectory the controller executes (as far as the node knows).
 
-    ``t0_ns`` is the node-clock time of t = 0 of the replanner's timeline: execution
-    time t = (now - t0_ns) / 1e9; it runs until t = ``duration``.
+    ``worker`` holds its iSAM2 replanner under ``handle`` (None or ``("unavailable",
+    reason)`` when there is none). ``t0_ns`` is the node-clock time of t = 0 of the
+    replanner's timeline: execution time t = (now - t0_ns) / 1e9; it runs until
+    t = ``duration``.
     """
 
-    replanner: Optional[Replanner]
+    worker: Any
+    handle: Any
     t0_ns: int
     duration: float
     planner_key: tuple
@@ -301,10 +333,10 @@ class PlannerNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         self.settings: NodeSettings = declare_planner_parameters(self)
         self._settings_lock = threading.Lock()
-        self._planner_lock = threading.Lock()
-        self._base: Optional[Tuple[tuple, Planner]] = None
-        self._role_planners: Dict[str, Tuple[tuple, Planner]] = {}
-        self._ensure_base(self.settings)  # fail at start-up on a bad robot model
+        self._robot_lock = threading.Lock()
+        self._robots: Dict[tuple, Tuple[Any, tuple]] = {}
+        self._specs: Dict[tuple, PlannerSpec] = {}
+        self._build_robot(self.settings)  # fail at start-up on a bad robot model, as on set
         self._js_lock = threading.Lock()
         self._latest_js: Optional[Tuple[JointState, int]] = None
         self._exec_lock = threading.Lock()
@@ -312,12 +344,22 @@ class PlannerNode(Node):
         self._generation = 0
         self._plan_id_lock = threading.Lock()
         self._plan_id = 0
-        self._isam2_warned = False
+        self._warned_once: set = set()
+        self._duplicates: Tuple[str, ...] = ()
         self.settings_topic = self.resolve_topic_name("~/settings")
+
+        self._workers = {
+            role: PlanWorker(role, log=self._worker_log) for role in ("service", "topic")
+        }  # the service never waits behind topic goals
+        for worker in self._workers.values():
+            worker.start()
+        self._service_pool = concurrent.futures.ThreadPoolExecutor(
+            max_workers=4, thread_name_prefix="planner_node_service"
+        )
 
         self._traj_pub = self.create_publisher(JointTrajectory, self.settings.trajectory_topic, _RELIABLE)
         self._marker_pub = self.create_publisher(MarkerArray, "~/markers", _RELIABLE)
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", _RELIABLE)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, _RELIABLE)
         self._js_sub = self.create_subscription(
             JointState, JOINT_STATES_TOPIC, self._on_joint_state, qos_profile_sensor_data
         )
@@ -330,6 +372,7 @@ class PlannerNode(Node):
             )
         self.add_on_set_parameters_callback(self._validate_parameters)
         self.add_post_set_parameters_callback(self._apply_parameters)
+        self._duplicate_timer = self.create_timer(DUPLICATE_CHECK_PERIOD_S, self._check_duplicates)
 
         self.run_log = _RunLog(self)
         self.run_log.settings_changed()
@@ -340,18 +383,25 @@ class PlannerNode(Node):
         self._reporter.start()
         self._worker = threading.Thread(target=self._worker_loop, name="planner_node_goals", daemon=True)
         self._worker.start()
-        robot = self._base[1].robot
+        for worker in self._workers.values():
+            worker.start(wait=WORKER_START_TIMEOUT_S)
+        robot = self._build_robot(self.settings)[0]
         self.get_logger().info(
             f"ready: {robot.n_dof} joints {list(robot.joint_names)}, base {robot.base_frame!r}, tool "
-            f"{robot.tool_frame!r}; goals on {self._goal_sub.topic_name}, trajectories on "
-            f"{self._traj_pub.topic_name}, service {self.resolve_service_name('~/plan')}; run log: "
+            f"{robot.tool_frame!r}; joint states on {self._js_sub.topic_name}, goals on "
+            f"{self._goal_sub.topic_name}, trajectories on {self._traj_pub.topic_name}, service "
+            f"{self._srv.srv_name}; planning workers {[w.pid for w in self._workers.values()]}; run log: "
             f"{self.run_log.path or self.run_log.error or 'disabled'}"
         )
 
     # ------------------------------------------------------------------ parameters
     def _validate_parameters(self, params):
         current = parameter_values(self)
-        result, _ = validate_changes(current, params, check_robot=robot_from_settings)
+        result, settings = validate_changes(current, params, check_robot=self._build_robot)
+        if result.successful and any(p.name in PLANNER_PARAMETERS for p in params):
+            reason = self._check_planner(settings)
+            if reason:
+                result = SetParametersResult(successful=False, reason=f"rejected: {reason}")
         if not result.successful:
             self.get_logger().warn(f"[invalid_parameter] {result.reason}")
         return result
@@ -368,6 +418,29 @@ class PlannerNode(Node):
         self.get_logger().info(f"parameters changed ({names}); applied to the next plan")
         self.run_log.settings_changed()
 
+    def _check_planner(self, settings: NodeSettings) -> str:
+        """Build the Planner of ``settings`` in a throw-away worker process: "" or why it fails.
+
+        This is what start-up does before the first plan; a value that makes the planner
+        crash or hang (a native fault) is refused here instead of failing every plan.
+        """
+        try:
+            key, _robot, spec = self._spec(settings)
+        except ManipPlannerError as exc:
+            return str(exc)
+        checker = PlanWorker("check")
+        try:
+            checker.check(key, spec, time.monotonic() + PARAMETER_CHECK_TIMEOUT_S)
+        except PlanningTimeoutError:
+            return f"building the planner took longer than {PARAMETER_CHECK_TIMEOUT_S} s"
+        except ManipPlannerError as exc:
+            return f"the planner cannot be built: {exc}"
+        except Exception as exc:  # noqa: BLE001
+            return f"the planner cannot be built: {type(exc).__name__}: {exc}"
+        finally:
+            checker.close()
+        return ""
+
     def _on_robot_description(self, msg: String) -> None:
         if msg.data == self.settings.robot_description:
             return
@@ -381,29 +454,52 @@ class PlannerNode(Node):
             )
 
     # ------------------------------------------------------------------ planners
-    def _ensure_base(self, settings: NodeSettings) -> Planner:
-        key = settings.robot_key + (settings.planner.manipulability,)
-        with self._planner_lock:
-            if self._base is None or self._base[0] != key:
-                robot = robot_from_settings(settings)
-                self._base = (key, Planner(robot, settings.planner, capsules=capsules_from_settings(robot, settings)))
-            return self._base[1]
+    def _build_robot(self, settings: NodeSettings) -> Tuple[Any, tuple]:
+        """The robot model and collision capsules of ``settings`` (cached; validates them).
 
-    def _planner(self, role: str, settings: NodeSettings) -> Planner:
-        """The Planner of ``role`` ("topic" or "service") for ``settings`` (cached)."""
+        The one check of the robot parameters, used at start-up and on every set.
+
+        Raises
+        ------
+        ManipPlannerError
+            Naming the parameter and value (unknown frame or link, bad capsule, ...).
+        """
+        key = settings.robot_key
+        with self._robot_lock:
+            entry = self._robots.get(key)
+            if entry is None:
+                robot = robot_from_settings(settings)
+                entry = (robot, tuple(capsules_from_settings(robot, settings)))
+                if len(self._robots) >= 4:
+                    self._robots.pop(next(iter(self._robots)))
+                self._robots[key] = entry
+            return entry
+
+    def _spec(self, settings: NodeSettings) -> Tuple[tuple, Any, PlannerSpec]:
+        """``(planner key, robot, PlannerSpec)`` of ``settings`` for the planning workers."""
         key = settings.planner_key()
-        cached = self._role_planners.get(role)
-        if cached is not None and cached[0] == key:
-            return cached[1]
         try:
-            base = self._ensure_base(settings)
+            robot, capsules = self._build_robot(settings)
         except ManipPlannerError as exc:
             raise PlanInputError(
                 "planner_unavailable", f"the robot model cannot be built from the parameters: {exc}"
             ) from None
-        planner = base.with_config(settings.planner).with_obstacles(settings.obstacles)
-        self._role_planners[role] = (key, planner)
-        return planner
+        with self._robot_lock:
+            spec = self._specs.get(key)
+            if spec is None:
+                spec = spec_of(robot, settings.planner, settings.obstacles, capsules)
+                if len(self._specs) >= 8:
+                    self._specs.pop(next(iter(self._specs)))
+                self._specs[key] = spec
+        return key, robot, spec
+
+    def _worker_log(self, level: str, text: str) -> None:
+        getattr(self.get_logger(), {"warn": "warn", "error": "error"}.get(level, "info"))(f"[worker] {text}")
+
+    def _warn_once(self, key: str, text: str) -> None:
+        if key not in self._warned_once:
+            self._warned_once.add(key)
+            self.get_logger().warn(text + " (reported once)")
 
     # ------------------------------------------------------------------ inputs
     def _on_joint_state(self, msg: JointState) -> None:
@@ -415,29 +511,74 @@ class PlannerNode(Node):
         self._mailbox.put((msg, self.get_clock().now().nanoseconds, time.perf_counter()))
 
     def _latest_joint_state(self) -> Tuple[JointState, int]:
-        """The latest /joint_states message and its receive time (ns), or ``no_joint_state``."""
+        """The latest joint state and its receive time (ns), or ``no_joint_state``."""
         with self._js_lock:
             item = self._latest_js
         if item is None:
             raise no_joint_state_error(self._js_sub.topic_name)
         return item
 
-    def _check_fresh(self, settings: NodeSettings, msg: JointState, received_ns: int) -> None:
-        """Raise ``stale_joint_state`` when ``msg`` is older than ``joint_state_timeout``.
+    def _state_age(self, settings: NodeSettings, msg: JointState, received_ns: int, field: str) -> float:
+        """Age of a joint state, s; raises ``stale_joint_state`` or refuses a future stamp.
 
-        The age is taken from the header stamp, or from the receive time when the
-        stamp is zero.
+        The age is taken from the header stamp, or from the receive time when the stamp
+        is zero. A stamp more than ``future_stamp_tolerance`` ahead of the node's clock is
+        refused (clocks out of sync, or a forged stamp).
         """
         stamp_ns = _stamp_ns(msg.header.stamp)
         reference = stamp_ns if stamp_ns > 0 else received_ns
         age = (self.get_clock().now().nanoseconds - reference) * 1e-9
-        if settings.joint_state_timeout > 0 and age > settings.joint_state_timeout:
-            raise stale_joint_state_error(self._js_sub.topic_name, age, settings.joint_state_timeout)
+        check_state_age(
+            age, settings.joint_state_timeout, settings.future_stamp_tolerance, self._js_sub.topic_name, field
+        )
+        return age
 
     def _next_plan_id(self) -> int:
         with self._plan_id_lock:
             self._plan_id += 1
             return self._plan_id
+
+    # ------------------------------------------------------------------ duplicates
+    def _check_duplicates(self) -> None:
+        """Warn (once per change) and publish a diagnostics entry when another node serves
+        this node's service or publishes on its trajectory topic."""
+        try:
+            own = self.get_fully_qualified_name()
+            publishers = {
+                _node_path(info.node_namespace, info.node_name)
+                for info in self.get_publishers_info_by_topic(self._traj_pub.topic_name)
+            }
+            servers = set()
+            if self.count_services(self._srv.srv_name) > 1:
+                for name, namespace in self.get_node_names_and_namespaces():
+                    path = _node_path(namespace, name)
+                    if path == own:
+                        continue
+                    try:
+                        served = self.get_service_names_and_types_by_node(name, namespace)
+                    except Exception:  # noqa: BLE001 - the node left meanwhile
+                        continue
+                    if any(s == self._srv.srv_name for s, _ in served):
+                        servers.add(path)
+                if not servers:
+                    servers.add("(unnamed node)")
+        except Exception as exc:  # noqa: BLE001 - a graph query failing must not stop the node
+            self._warn_once("graph_query", f"duplicate-node check failed: {type(exc).__name__}: {exc}")
+            return
+        findings = duplicate_findings(
+            own, self._traj_pub.topic_name, sorted(publishers - {own}), self._srv.srv_name, sorted(servers)
+        )
+        if findings != self._duplicates:
+            self._duplicates = findings
+            for text in findings:
+                self.get_logger().warn(f"[duplicate_planner] {text}")
+            if not findings:
+                self.get_logger().info("duplicate-node check: this node is again the only planner on its names")
+        if findings or self._duplicates_reported:
+            self._diag_pub.publish(duplicate_diagnostics(self.get_clock().now().to_msg(), own, findings))
+            self._duplicates_reported = bool(findings)
+
+    _duplicates_reported = False
 
     # ------------------------------------------------------------------ topic goals
     def _worker_loop(self) -> None:
@@ -448,6 +589,8 @@ class PlannerNode(Node):
             try:
                 self._plan_topic_goal(*item)
             except Exception as exc:  # noqa: BLE001 - the node keeps serving
+                if self._stop.is_set():
+                    return
                 self.get_logger().error(
                     f"[internal_error] topic goal: {type(exc).__name__}: {exc}\n{traceback.format_exc()}"
                 )
@@ -465,14 +608,15 @@ class PlannerNode(Node):
             "wait_s": taken_perf - received_perf,
             "use_singularity_avoidance": True,
         }
-        js_msg, js_ns = None, 0
+        js_msg, js_ns, robot = None, 0, None
         try:
-            planner = self._planner("topic", settings)
+            key, robot, spec = self._spec(settings)
             goal = point_stamped_to_goal(goal_msg, settings.base_frame, field="goal")
             context.update(goal_x=float(goal[0]), goal_y=float(goal[1]), goal_z=float(goal[2]))
             js_msg, js_ns = self._latest_joint_state()
-            self._check_fresh(settings, js_msg, js_ns)
-            q, qd = joint_state_to_arrays(js_msg, planner.robot.joint_names, field="joint_state")
+            age = self._state_age(settings, js_msg, js_ns, "joint_state")
+            q, qd = joint_state_to_arrays(js_msg, robot.joint_names, field="joint_state")
+            check_start_state(robot, q, qd, field="joint_state")
         except Exception as exc:  # noqa: BLE001
             self._reject(
                 "topic",
@@ -486,14 +630,19 @@ class PlannerNode(Node):
         inputs_logged = self._inputs_logged(
             self._js_sub.topic_name, js_msg, js_ns, self._goal_sub.topic_name, goal_msg, start_ns
         )
+        context["joint_state_age_s"] = age
+        allowed = settings.allowed_planning_time
+        deadline = time.monotonic() + allowed + PLANNING_GRACE_S
 
         while True:
             with self._exec_lock:
                 execution = self._execution
             t_plan = time.perf_counter()
             try:
-                result, sampled, t_k, replanner, info = self._replan_or_plan(planner, settings, execution, q, qd, goal)
-            except Exception as exc:  # noqa: BLE001 - unreachable goal, start out of limits, ...
+                result, sampled, t_k, worker, handle, info = self._replan_or_plan(
+                    key, spec, settings, execution, q, qd, goal, age, allowed, deadline
+                )
+            except Exception as exc:  # noqa: BLE001 - unreachable goal, start out of limits, timeout ...
                 context["planning_time_s"] = time.perf_counter() - t_plan
                 self._reject("topic", exc, context, inputs_logged)
                 return
@@ -502,7 +651,7 @@ class PlannerNode(Node):
             context["planning_time_s"] = planning_time
             published, traj_msg, error = False, None, ""
             if result.success:
-                violation = limit_violation(sampled, planner.robot.limits)
+                violation = limit_violation(sampled, robot.limits)
                 try:
                     if violation is not None:
                         raise PlanInputError("invalid_trajectory", f"not sent to the controller: {violation}")
@@ -520,10 +669,11 @@ class PlannerNode(Node):
                     context["published_ns"] = publish_ns
                     self._generation += 1
                     self._execution = _Execution(
-                        replanner,
+                        worker,
+                        handle,
                         now_ns - int(round(t_k * 1e9)),
                         float(result.trajectory.times[-1]),
-                        settings.planner_key(),
+                        key,
                         self._generation,
                     )
                 published = True
@@ -539,7 +689,7 @@ class PlannerNode(Node):
         self._finish(
             "topic",
             settings,
-            planner,
+            robot,
             result,
             sampled if published else None,
             goal,
@@ -548,82 +698,104 @@ class PlannerNode(Node):
             inputs_logged + ([(self._traj_pub.topic_name, traj_msg, publish_ns)] if published else []),
         )
 
-    def _replan_or_plan(self, planner, settings, execution, q, qd, goal):
+    def _replan_or_plan(self, key, spec, settings, execution, q, qd, goal, age, allowed, deadline):
         """Incremental replan on the executing trajectory when possible, else batch.
 
-        Returns (result, sampled to publish, t_k, replanner, diagnostics values).
+        iSAM2 pins the measured state into the executing trajectory only when that state
+        is fresh (``age <= replan_max_state_age``); otherwise the goal is planned in batch
+        from it. Returns ``(result, sampled to publish, t_k, worker, replanner handle,
+        diagnostics values)``.
         """
         info: Dict[str, Any] = {}
         now_ns = self.get_clock().now().nanoseconds
         if (
             execution is not None
-            and execution.replanner is not None
+            and isinstance(execution.handle, tuple)
+            and isinstance(execution.handle[0], int)
             and settings.replan_during_execution
-            and execution.planner_key == settings.planner_key()
+            and execution.planner_key == key
         ):
-            rp = execution.replanner
             t_exec = execution.time_at(now_ns)
-            k = rp.support_index_at(max(t_exec, 0.0))
-            if t_exec < execution.duration and k < rp.config.n_support:
-                t_k = float(rp.times[k])
-                info.update(fixed_index=k, t_fixed_s=t_k, t_exec_s=t_exec)
+            if t_exec < execution.duration and age > settings.replan_max_state_age:
+                info["isam2_status"] = "stale_state"
+                info["isam2_message"] = (
+                    f"the joint state is {age:.3f} s old, older than replan_max_state_age="
+                    f"{settings.replan_max_state_age} s: planned in batch from it instead"
+                )
+            elif t_exec < execution.duration:
+                info["t_exec_s"] = t_exec
+                worker = execution.worker
                 t_isam2 = time.perf_counter()
                 try:
-                    rp.fix_state(k, q, qd)
-                    rp.move_goal(goal)
-                    result = rp.update()
+                    payload, worker_time = worker.replan(
+                        execution.handle, t_exec, q, qd, goal, settings.sample_dt, deadline
+                    )
                     info["isam2_time_s"] = time.perf_counter() - t_isam2
-                    if result.success:
-                        sampled = rp.planner.sample(result.trajectory, settings.sample_dt, t_start=t_k)
-                        violation = limit_violation(sampled, planner.robot.limits)
-                        if violation is None:
-                            info.update(duration_s=float(rp.times[-1]), n_support=rp.config.n_support)
-                            return result, sampled, t_k, rp, info
-                        info["isam2_status"] = "invalid_trajectory"
-                        info["isam2_message"] = violation
-                    else:
-                        info["isam2_status"] = result.status.value
-                        info["isam2_message"] = result.message
+                    info["worker_time_s"] = worker_time
+                    if payload is not None:
+                        result, sampled, k, t_k, duration = payload
+                        info.update(fixed_index=k, t_fixed_s=t_k)
+                        if result.success:
+                            violation = limit_violation(sampled, spec.robot.limits)
+                            if violation is None:
+                                info.update(duration_s=duration, n_support=spec.config.n_support)
+                                return result, sampled, t_k, worker, execution.handle, info
+                            info["isam2_status"] = "invalid_trajectory"
+                            info["isam2_message"] = violation
+                        else:
+                            info["isam2_status"] = result.status.value
+                            info["isam2_message"] = result.message
+                except PlanningTimeoutError:
+                    raise  # the deadline is spent: no batch plan after it
                 except Exception as exc:  # noqa: BLE001 - bad input or a numerical failure of iSAM2
                     info["isam2_status"] = "error"
                     info["isam2_message"] = f"{type(exc).__name__}: {exc}"
                 # the incremental graph is no longer the executing trajectory
                 with self._exec_lock:
                     if self._execution is execution:
-                        execution.replanner = None
-                for key in ("fixed_index", "t_fixed_s"):
-                    info.pop(key, None)
-        request = PlanRequest(start_q=q, start_qd=qd, goal_position=goal)
-        rp, result = self._batch_with_replanner(planner, request, settings.sample_dt)
+                        execution.handle = None
+                for name in ("fixed_index", "t_fixed_s"):
+                    info.pop(name, None)
+        request = make_plan_request(start_q=q, start_qd=qd, goal_position=goal, allowed_planning_time=allowed)
+        worker = self._workers["topic"]
+        result, handle, worker_time = worker.plan(key, spec, request, settings.sample_dt, True, deadline)
+        info["worker_time_s"] = worker_time
+        self._note_handle(handle)
         info.update(duration_s=float(result.trajectory.duration), n_support=result.trajectory.n_support)
-        if rp is None:
+        if not (isinstance(handle, tuple) and isinstance(handle[0], int)):
             info["isam2_status"] = "unavailable"
-        return result, result.sampled, 0.0, rp, info
+        return result, result.sampled, 0.0, worker, handle, info
 
-    def _batch_with_replanner(self, planner: Planner, request: PlanRequest, sample_dt: float):
-        """A batch plan kept in iSAM2 for later replans: ``(replanner, result)``.
-
-        When the iSAM2 graph cannot be built (a numerical failure, not bad input), the
-        plan is made by the batch planner alone and ``replanner`` is None (later goals
-        during its execution are then planned in batch too).
-        """
-        try:
-            rp = Replanner(planner, request, sample_dt=sample_dt)
-            return rp, rp.result
-        except ManipPlannerError:
-            raise
-        except Exception as exc:  # noqa: BLE001
-            if not self._isam2_warned:
-                self._isam2_warned = True
-                self.get_logger().warn(
-                    f"iSAM2 replanner unavailable ({type(exc).__name__}: "
-                    f"{str(exc).strip().splitlines()[0] if str(exc).strip() else ''}); "
-                    f"planning in batch without live replanning (reported once)"
-                )
-            return None, planner.plan(request, sample_dt=sample_dt)
+    def _note_handle(self, handle) -> None:
+        if isinstance(handle, tuple) and handle and handle[0] == "unavailable":
+            self._warn_once(
+                "isam2", f"iSAM2 replanner unavailable ({handle[1]}); planning in batch without live replanning"
+            )
 
     # ------------------------------------------------------------------ service
-    def _on_plan_request(self, request, response):
+    async def _on_plan_request(self, request, response):
+        """Plan in a pool thread (which waits on the worker) and await it: the executor
+        keeps serving parameters, topics and shutdown meanwhile."""
+        received = time.monotonic()
+        executor = self.executor
+        if executor is None:  # not spinning in an executor (direct calls in tests)
+            return self._serve_plan(request, response, received)
+        done = Future(executor=executor)
+        done.add_done_callback(lambda _f: None)  # set_result then wakes the executor
+
+        def run():
+            try:
+                done.set_result(self._serve_plan(request, response, received))
+            except BaseException as exc:  # noqa: BLE001 - delivered to the awaiting callback
+                done.set_exception(exc)
+
+        try:
+            self._service_pool.submit(run)
+        except RuntimeError:  # shutting down
+            return fill_error(response, "planner_unavailable", "the node is shutting down", 0.0)
+        return await done
+
+    def _serve_plan(self, request, response, received: float):
         plan_id = self._next_plan_id()
         t_start = time.perf_counter()
         start_ns = self.get_clock().now().nanoseconds
@@ -633,38 +805,49 @@ class PlannerNode(Node):
             "goal_stamp_ns": _stamp_ns(request.goal.header.stamp),
             "goal_received_ns": start_ns,
             "use_singularity_avoidance": bool(request.use_singularity_avoidance),
+            "queued_s": time.monotonic() - received,
         }
         start_topic = self.resolve_topic_name("~/plan/start")
         goal_topic = self.resolve_topic_name("~/plan/goal")
-        js_msg, js_ns = (request.start, start_ns) if len(request.start.name) else (None, 0)
+        js_msg, js_ns = (request.start, start_ns) if _has_start(request.start) else (None, 0)
+        robot = None
         try:
-            planner = self._planner("service", settings)
-            inputs = request_inputs(request, planner.robot.joint_names, settings.base_frame)
+            key, robot, spec = self._spec(settings)
+            inputs = request_inputs(request, robot.joint_names, settings.base_frame, limits=settings.request_limits)
             context.update(goal_x=float(inputs.goal[0]), goal_y=float(inputs.goal[1]), goal_z=float(inputs.goal[2]))
             if inputs.start is None:
                 context["start_source"] = "joint_states"
                 js_msg, js_ns = self._latest_joint_state()
-                self._check_fresh(settings, js_msg, js_ns)
-                q, qd = joint_state_to_arrays(js_msg, planner.robot.joint_names, field="joint_state")
+                context["joint_state_age_s"] = self._state_age(settings, js_msg, js_ns, "joint_state")
+                q, qd = joint_state_to_arrays(js_msg, robot.joint_names, field="joint_state")
+                check_start_state(robot, q, qd, field="joint_state")
             else:
                 context["start_source"] = "request"
+                self._state_age(
+                    dataclasses.replace(settings, joint_state_timeout=0.0), request.start, start_ns, "start"
+                )  # an explicit start may be old, never from the future
                 q, qd = inputs.start
-            plan_request = PlanRequest(
+                check_start_state(robot, q, qd, field="start")
+            allowed = inputs.allowed_planning_time or settings.allowed_planning_time
+            context["allowed_planning_time_s"] = allowed
+            deadline = received + allowed + PLANNING_GRACE_S
+            plan_request = make_plan_request(
                 start_q=q,
                 start_qd=qd,
                 goal_position=inputs.goal,
                 duration=inputs.duration,
                 use_singularity=inputs.use_singularity,
+                allowed_planning_time=max(1e-3, allowed - (time.monotonic() - received)),
+                **inputs.core_options,
             )
             t_plan = time.perf_counter()
-            if inputs.execute:
-                replanner, result = self._batch_with_replanner(
-                    planner.with_obstacles(planner.obstacles), plan_request, settings.sample_dt
-                )
-            else:
-                replanner = None
-                result = planner.plan(plan_request, sample_dt=settings.sample_dt)
+            worker = self._workers["service"]
+            result, handle, worker_time = worker.plan(
+                key, spec, plan_request, settings.sample_dt, bool(inputs.execute), deadline
+            )
+            self._note_handle(handle)
             planning_time = time.perf_counter() - t_plan
+            context["worker_time_s"] = worker_time
         except Exception as exc:  # noqa: BLE001 - every failure is an answer, never a crash
             code, message = self._reject(
                 "service",
@@ -680,7 +863,7 @@ class PlannerNode(Node):
             n_support=result.trajectory.n_support,
         )
         traj_msg, error = None, "" if result.success else result.status.value
-        violation = limit_violation(result.sampled, planner.robot.limits) if result.success else None
+        violation = limit_violation(result.sampled, robot.limits) if result.success else None
         if violation is not None:
             error = "invalid_trajectory"
             context["conversion_error"] = f"the plan exceeds a joint limit: {violation}"
@@ -700,7 +883,7 @@ class PlannerNode(Node):
                 publish_ns = self.get_clock().now().nanoseconds
                 self._generation += 1
                 self._execution = _Execution(
-                    replanner, publish_ns, float(result.trajectory.duration), settings.planner_key(), self._generation
+                    worker, handle, publish_ns, float(result.trajectory.duration), key, self._generation
                 )
             executed = True
         context["executed"] = executed
@@ -712,7 +895,7 @@ class PlannerNode(Node):
         self._finish(
             "service",
             settings,
-            planner,
+            robot,
             result,
             result.sampled if traj_msg is not None else None,
             inputs.goal,
@@ -753,7 +936,7 @@ class PlannerNode(Node):
         self,
         source: str,
         settings: NodeSettings,
-        planner: Planner,
+        robot,
         result,
         sampled,
         goal,
@@ -762,9 +945,7 @@ class PlannerNode(Node):
         logged,
     ) -> None:
         """Queue the markers, diagnostics and run log of a plan (the trajectory is out already)."""
-        self._reports.put(
-            (self._report, (source, settings, planner, result, sampled, error, "", context, logged, goal))
-        )
+        self._reports.put((self._report, (source, settings, robot, result, sampled, error, "", context, logged, goal)))
 
     def _reporter_loop(self) -> None:
         """Run queued reports in order until the ``None`` sentinel (so planning never waits on I/O)."""
@@ -784,7 +965,7 @@ class PlannerNode(Node):
         self,
         source: str,
         settings: Optional[NodeSettings],
-        planner: Optional[Planner],
+        robot,
         result,
         sampled,
         error: str,
@@ -797,18 +978,18 @@ class PlannerNode(Node):
         stamp = self.get_clock().now()
         if sampled is not None:
             try:
-                points = tool_path(planner.robot, sampled.positions)
+                points = tool_path(robot, sampled.positions)
                 lam = sampled.manipulability
                 markers = plan_markers(
                     points,
                     lam,
                     settings.base_frame,
                     stamp.to_msg(),
-                    full_scale=planner.lambda_max,
+                    full_scale=result.lambda_max,
                     goal=goal,
                     obstacles=settings.obstacles,
-                    text=f"lambda/lambda_max: mean {result.mean_manipulability / planner.lambda_max:.2f}, "
-                    f"final {result.final_manipulability / planner.lambda_max:.2f}",
+                    text=f"lambda/lambda_max: mean {result.mean_manipulability / result.lambda_max:.2f}, "
+                    f"final {result.final_manipulability / result.lambda_max:.2f}",
                 )
                 self._marker_pub.publish(markers)
             except Exception as exc:  # noqa: BLE001 - markers are cosmetic
@@ -823,18 +1004,25 @@ class PlannerNode(Node):
             values=dict(context, **self._log_state()),
         )
         self.run_log.write_many(
-            [item for item in logged if item[1] is not None] + [("/diagnostics", diag, stamp.nanoseconds)]
+            [item for item in logged if item[1] is not None] + [(self._diag_pub.topic_name, diag, stamp.nanoseconds)]
         )
         self._diag_pub.publish(diag)
 
     def _log_state(self) -> Dict[str, Any]:
-        return {"log_error": self.run_log.error or ""}
+        return {
+            "log_error": self.run_log.error or "",
+            "duplicate_nodes": "; ".join(self._duplicates),
+            "worker_restarts": sum(w.restarts for w in self._workers.values()),
+        }
 
     # ------------------------------------------------------------------ shutdown
     def destroy_node(self):
-        """Stop the goal worker and close the run log, then destroy the node."""
+        """Stop the planning workers and the goal thread, close the run log, destroy the node."""
         self._stop.set()
         self._mailbox.close()
+        for worker in self._workers.values():
+            worker.close()  # unblocks any thread waiting on a plan
+        self._service_pool.shutdown(wait=False, cancel_futures=True)
         if self._worker.is_alive() and threading.current_thread() is not self._worker:
             self._worker.join(timeout=10.0)
         self._reports.put(None)
@@ -842,6 +1030,10 @@ class PlannerNode(Node):
             self._reporter.join(timeout=10.0)
         self.run_log.close()
         return super().destroy_node()
+
+
+def _node_path(namespace: str, name: str) -> str:
+    return f"{namespace.rstrip('/')}/{name}"
 
 
 def _stamp_ns(stamp) -> int:

@@ -4,7 +4,8 @@ It stands in for a real arm plus ros2_control (mock hardware, ``joint_state_broa
 and ``joint_trajectory_controller``) in demos and tests:
 
 * publishes ``joint_states`` (``sensor_msgs/JointState``: positions and velocities of the
-  configured joints; ``/joint_states`` in the root namespace) at ``publish_rate``;
+  configured joints; relative, so ``/arm1/joint_states`` under ``__ns:=/arm1``) at
+  ``publish_rate``;
 * subscribes to ``trajectory_topic`` (``trajectory_msgs/JointTrajectory``) and follows an
   accepted trajectory exactly, by cubic Hermite interpolation of the points' positions and
   velocities (:class:`manip_planner.hermite.HermiteSpline`; piecewise linear when the
@@ -28,7 +29,7 @@ initial_positions : double[]
 publish_rate : double
     ``joint_states`` rate, Hz, in [1, 1000]; default 100.
 trajectory_topic : string
-    Default ``/joint_trajectory_controller/joint_trajectory``.
+    Default ``joint_trajectory_controller/joint_trajectory`` (relative: in the node's namespace).
 robot_urdf : string
     URDF path giving the joints' position and velocity limits; default the UR10 of
     ``example-robot-data``.
@@ -74,7 +75,7 @@ UR10_JOINTS = (
 SPEED_TOLERANCE = 0.01
 #: Absolute excess over a position limit tolerated at a trajectory point, rad.
 POSITION_TOLERANCE = 1e-6
-DEFAULT_TRAJECTORY_TOPIC = "/joint_trajectory_controller/joint_trajectory"
+DEFAULT_TRAJECTORY_TOPIC = "joint_trajectory_controller/joint_trajectory"
 
 
 class SimArm(Node):
