@@ -13,6 +13,7 @@ planner_node:
     base_frame: base_link          # goals must be in this frame (or carry an empty frame_id)
     tool_frame: tool0
     joint_names: []                # [] = every 1-DOF joint on the base-to-tool chain
+    joint_limits: ""               # MoveIt joint_limits.yaml merged over the URDF's; "" = config/joint_limits_<robot>.yaml
     link_capsules: ""              # collision-capsule overrides, YAML: "{forearm_link: {radius: 0.07}, wrist_3_link: {disabled: true}}"
     # --- obstacles (base frame, m): one YAML flow mapping per entry ------------------------------
     # e.g. ["{type: box, name: table, center: [0.75, -0.15, 0.85], size: [0.6, 1.0, 0.05]}",

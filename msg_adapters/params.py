@@ -30,7 +30,8 @@ Node: ``sample_rate`` (Hz), ``log_directory`` ("" = no run logs; default
 ``$ROS_HOME/manip_planner/logs``, ``ROS_HOME`` defaulting to ``~/.ros``),
 ``joint_state_timeout`` (s; 0 = never stale), ``trajectory_topic`` (read-only, relative),
 ``replan_during_execution``, ``replan_max_state_age`` (s), ``future_stamp_tolerance`` (s),
-``allowed_planning_time`` (s).
+``joint_limits`` (path of a MoveIt joint_limits.yaml; "" = the default shipped for the
+robot, e.g. ``config/joint_limits_ur10.yaml``).
 """
 
 from __future__ import annotations
@@ -238,8 +239,10 @@ _PLANNER_TABLE = (
     (
         "allowed_planning_time",
         _T.PARAMETER_DOUBLE,
-        "Planning deadline of one plan, s; past it the plan ends with status timeout.",
-        (1e-3, 3600.0),
+        "Planning deadline of one plan, s (MoveIt's allowed_planning_time; a service request may ask for "
+        "another value in this range); past it the plan ends with 'timeout', and a plan still running "
+        "0.2 s later is stopped.",
+        (1e-3, 600.0),
     ),
 )
 
@@ -370,20 +373,20 @@ _NODE_SPECS = (
         range=(0.0, 60.0),
     ),
     ParamSpec(
-        "allowed_planning_time",
-        5.0,
-        _T.PARAMETER_DOUBLE,
-        "Wall time a plan may take, s (a service request may ask for another value in this range); "
-        "a plan still running 0.2 s after it is stopped and answered with 'timeout'.",
-        range=(1e-3, 600.0),
-    ),
-    ParamSpec(
         "link_capsules",
         "",
         _T.PARAMETER_STRING,
         "Overrides of the arm's collision capsules, a YAML mapping link -> {radius: m, p0: [x, y, z], "
         "p1: [x, y, z]} (link frame, m; a subset keeps the derived rest) or link -> {disabled: true}; "
         "empty = every capsule derived from the URDF.",
+    ),
+    ParamSpec(
+        "joint_limits",
+        "",
+        _T.PARAMETER_STRING,
+        "Path of a MoveIt-style joint_limits.yaml (max_velocity, max_acceleration, position limits, default "
+        "scaling factors) merged over the URDF's limits; empty = the file shipped for the robot "
+        "(config/joint_limits_ur10.yaml, config/joint_limits_panda.yaml), else the URDF's limits.",
     ),
     ParamSpec(
         "replan_during_execution",
@@ -406,6 +409,7 @@ ROBOT_PARAMETERS: Tuple[str, ...] = (
     "tool_frame",
     "joint_names",
     "link_capsules",
+    "joint_limits",
 )
 #: Parameters a Planner depends on (a change is checked by building the planner).
 PLANNER_PARAMETERS: Tuple[str, ...] = ROBOT_PARAMETERS + ("obstacles",) + PLANNER_FIELDS
@@ -444,8 +448,8 @@ class NodeSettings:
         s; older joint states are not pinned into iSAM2 replans.
     future_stamp_tolerance : float
         s; joint states stamped further ahead are refused.
-    allowed_planning_time : float
-        s; deadline of a plan (plus the node's grace).
+    joint_limits : str
+        Path of a MoveIt-style joint_limits.yaml ("" = the default shipped for the robot).
     """
 
     planner: PlannerConfig
@@ -465,8 +469,13 @@ class NodeSettings:
     link_capsules: str = ""
     replan_max_state_age: float = 0.05
     future_stamp_tolerance: float = 0.1
-    allowed_planning_time: float = 5.0
+    joint_limits: str = ""
     values: Dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def allowed_planning_time(self) -> float:
+        """Deadline of a plan, s (``PlannerConfig.allowed_planning_time``)."""
+        return float(self.planner.allowed_planning_time)
 
     @property
     def request_limits(self):
@@ -495,6 +504,7 @@ class NodeSettings:
             self.tool_frame,
             self.joint_names,
             self.link_capsules,
+            self.joint_limits,
         )
 
     @property
@@ -632,7 +642,7 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
         link_capsules=capsules,
         replan_max_state_age=float(merged["replan_max_state_age"]),
         future_stamp_tolerance=float(merged["future_stamp_tolerance"]),
-        allowed_planning_time=float(merged["allowed_planning_time"]),
+        joint_limits=str(merged["joint_limits"]).strip(),
         values={k: _plain(v) for k, v in merged.items()},
     )
 
@@ -676,12 +686,14 @@ def robot_from_settings(settings: NodeSettings):
     """The :class:`~manip_planner.robot_model.RobotModel` the settings describe.
 
     ``robot_description`` (XML) wins over ``robot_urdf`` (path); with both empty the
-    example-robot-data UR10 is loaded.
+    example-robot-data UR10 is loaded. The ``joint_limits`` file (or the default shipped
+    for the robot) is merged over the URDF's limits.
 
     Raises
     ------
-    RobotModelError, UnknownFrameError, UnknownJointError
-        Naming the parameter (``robot_urdf``, ``base_frame``, ...) and the value.
+    RobotModelError, UnknownFrameError, UnknownJointError, InvalidInputError
+        Naming the parameter (``robot_urdf``, ``base_frame``, ...) and the value; a bad
+        joint-limits file names the joint and key (``joint_limits.<joint>.<key>``).
     """
     from manip_planner.robot_model import RobotModel
 
@@ -689,10 +701,15 @@ def robot_from_settings(settings: NodeSettings):
         base_frame=settings.base_frame, tool_frame=settings.tool_frame, joint_names=list(settings.joint_names) or None
     )
     if settings.robot_description.strip():
-        return RobotModel.from_urdf_string(settings.robot_description, **kwargs)
-    if settings.robot_urdf:
-        return RobotModel.from_urdf_file(os.path.expanduser(settings.robot_urdf), **kwargs)
-    return RobotModel.ur10(**kwargs)
+        robot = RobotModel.from_urdf_string(settings.robot_description, **kwargs)
+    elif settings.robot_urdf:
+        robot = RobotModel.from_urdf_file(os.path.expanduser(settings.robot_urdf), **kwargs)
+    else:
+        robot = RobotModel.ur10(**kwargs)
+    from manip_planner.io.joint_limits_file import load_joint_limits
+
+    path = os.path.expanduser(settings.joint_limits) if settings.joint_limits else ""
+    return load_joint_limits(path, robot)
 
 
 # ---------------------------------------------------------------------- rclpy glue

@@ -232,8 +232,8 @@ class ServiceInputs:
         when the request's start is empty (= use the latest ``/joint_states``).
     goal : np.ndarray
         Shape (3,), base frame, m.
-    duration : float or None
-        s; None = the configured default.
+    duration : float
+        s; 0.0 = the shortest duration meeting every limit (auto).
     use_singularity : bool
     execute : bool
     allowed_planning_time : float or None
@@ -284,7 +284,7 @@ def request_inputs(
                 "from the latest joint state",
             )
         start = joint_state_to_arrays(request.start, joint_names, field="start")
-    duration = _bounded("duration", request.duration, limits.duration_range, "the configured default")
+    duration = _bounded("duration", request.duration, limits.duration_range, "the shortest feasible duration")
     if duration is not None and duration * limits.sample_rate + 1 > limits.max_points:
         raise InvalidInputError(
             "duration",
@@ -298,14 +298,24 @@ def request_inputs(
         limits.allowed_planning_time_range,
         "the allowed_planning_time parameter",
     )
+    options = {}
+    for name, key in (
+        ("velocity_scaling_factor", "velocity_scaling"),
+        ("acceleration_scaling_factor", "acceleration_scaling"),
+    ):
+        v = float(getattr(request, name, 0.0))
+        if not math.isfinite(v) or not 0.0 <= v <= 1.0:
+            raise InvalidInputError(name, _short(v), "must be in (0, 1], or 0 for the joint_limits file's default")
+        if v > 0.0:
+            options[key] = v
     return ServiceInputs(
         start=start,
         goal=goal,
-        duration=duration,
+        duration=0.0 if duration is None else duration,
         use_singularity=bool(request.use_singularity_avoidance),
         execute=bool(request.execute),
         allowed_planning_time=allowed,
-        core_options={},
+        core_options=options,
     )
 
 
@@ -315,6 +325,8 @@ def _bounded(name: str, value, bounds: Tuple[float, float], zero_means: str) -> 
     low, high = bounds
     if not math.isfinite(v) or v < 0.0:
         raise InvalidInputError(name, _short(v), f"must be finite and >= 0 s (0 = {zero_means})")
+    if v == 0.0:
+        return None
     if v == 0.0:
         return None
     if not low <= v <= high:
@@ -347,6 +359,8 @@ def error_code_for(exc: BaseException) -> str:
             return "invalid_goal"
         if field == "duration":
             return "invalid_duration"
+        if field.startswith("joint_limits"):
+            return "planner_unavailable"
         if field.endswith(".header.stamp"):
             return "invalid_joint_state"
         if field.endswith(".velocity") and "velocity limit" in reason:
@@ -369,43 +383,35 @@ def error_code_for(exc: BaseException) -> str:
     return "internal_error"
 
 
-def limit_violation(sampled, limits, speed_tolerance: float = 0.01) -> Optional[str]:
-    """Why a controller enforcing the URDF limits would refuse ``sampled``, or None.
+def limit_violation(sampled, limits) -> Optional[str]:
+    """Why ``sampled`` leaves a joint limit, or None: the core check
+    :func:`manip_planner.limit_check.check_limits` on its points and on the cubic Hermite
+    curve a controller follows between them.
 
     Parameters
     ----------
     sampled : SampledTrajectory
-        Positions (K, n) rad and velocities (K, n) rad/s.
+        Times (K,) s, positions (K, n) rad, velocities (K, n) rad/s, accelerations (K, n)
+        rad/s^2 when known.
     limits : JointLimits
-        ``lower``, ``upper`` (n,) rad and ``velocity`` (n,) rad/s of the planned joints.
-    speed_tolerance : float
-        Relative excess over a velocity limit still accepted (as the simulated arm does).
+        The limits the plan was made for (with its request's scaling factors).
 
     Returns
     -------
     str or None
-        The first violation, naming the joint, the sample time and the value.
+        The worst violation, naming the joint, the time, the value and the limit.
     """
-    q = np.asarray(sampled.positions, dtype=float)
-    qd = np.asarray(sampled.velocities, dtype=float)
-    names = list(sampled.joint_names)
-    low = q < np.asarray(limits.lower)[None, :] - 1e-6
-    high = q > np.asarray(limits.upper)[None, :] + 1e-6
-    fast = np.abs(qd) > np.asarray(limits.velocity)[None, :] * (1.0 + speed_tolerance)
-    for mask, what in ((low | high, "position"), (fast, "speed")):
-        if np.any(mask):
-            k, j = (int(v) for v in np.argwhere(mask)[0])
-            t = float(sampled.times[k])
-            if what == "position":
-                return (
-                    f"joint {names[j]!r} at t={t:.3f} s is at {q[k, j]:.4f} rad, outside its limits "
-                    f"[{limits.lower[j]:.4f}, {limits.upper[j]:.4f}]"
-                )
-            return (
-                f"joint {names[j]!r} at t={t:.3f} s moves at {abs(qd[k, j]):.4f} rad/s, above its limit "
-                f"{limits.velocity[j]:.4f} rad/s"
-            )
-    return None
+    from manip_planner.limit_check import check_limits
+
+    violation = check_limits(
+        limits,
+        list(sampled.joint_names),
+        sampled.times,
+        sampled.positions,
+        sampled.velocities,
+        getattr(sampled, "accelerations", None),
+    )
+    return None if violation is None else violation.message
 
 
 def fill_error(response, error_code: str, message: str, planning_time: float = 0.0):
@@ -446,4 +452,5 @@ def fill_response(response, result, trajectory_msg, planning_time: float):
     response.final_manipulability = float(result.final_manipulability)
     response.goal_error = float(result.goal_error_m)
     response.planning_time = float(planning_time)
+    response.duration = float(result.trajectory.duration)
     return response

@@ -334,7 +334,8 @@ class PlannerNode(Node):
         self.settings: NodeSettings = declare_planner_parameters(self)
         self._settings_lock = threading.Lock()
         self._robot_lock = threading.Lock()
-        self._robots: Dict[tuple, Tuple[Any, tuple]] = {}
+        self._robots: Dict[tuple, Tuple[Any, tuple, int]] = {}
+        self._robot_revision = 0
         self._specs: Dict[tuple, PlannerSpec] = {}
         self._build_robot(self.settings)  # fail at start-up on a bad robot model, as on set
         self._js_lock = threading.Lock()
@@ -386,9 +387,12 @@ class PlannerNode(Node):
         for worker in self._workers.values():
             worker.start(wait=WORKER_START_TIMEOUT_S)
         robot = self._build_robot(self.settings)[0]
+        limits = robot.limits
         self.get_logger().info(
             f"ready: {robot.n_dof} joints {list(robot.joint_names)}, base {robot.base_frame!r}, tool "
-            f"{robot.tool_frame!r}; joint states on {self._js_sub.topic_name}, goals on "
+            f"{robot.tool_frame!r}; joint limits {self.settings.joint_limits or '(shipped default)'}, "
+            f"acceleration limits {'on' if limits.has_acceleration_limits else 'off'}; "
+            f"joint states on {self._js_sub.topic_name}, goals on "
             f"{self._goal_sub.topic_name}, trajectories on {self._traj_pub.topic_name}, service "
             f"{self._srv.srv_name}; planning workers {[w.pid for w in self._workers.values()]}; run log: "
             f"{self.run_log.path or self.run_log.error or 'disabled'}"
@@ -397,7 +401,9 @@ class PlannerNode(Node):
     # ------------------------------------------------------------------ parameters
     def _validate_parameters(self, params):
         current = parameter_values(self)
-        result, settings = validate_changes(current, params, check_robot=self._build_robot)
+        result, settings = validate_changes(
+            current, params, check_robot=lambda candidate: self._build_robot(candidate, fresh=True)
+        )
         if result.successful and any(p.name in PLANNER_PARAMETERS for p in params):
             reason = self._check_planner(settings)
             if reason:
@@ -454,36 +460,43 @@ class PlannerNode(Node):
             )
 
     # ------------------------------------------------------------------ planners
-    def _build_robot(self, settings: NodeSettings) -> Tuple[Any, tuple]:
-        """The robot model and collision capsules of ``settings`` (cached; validates them).
+    def _build_robot(self, settings: NodeSettings, fresh: bool = False) -> Tuple[Any, tuple, int]:
+        """``(robot, collision capsules, revision)`` of ``settings``; validates them.
 
-        The one check of the robot parameters, used at start-up and on every set.
+        The one check of the robot parameters (URDF, frames, joints, capsules, joint
+        limits file), used at start-up and on every set (``fresh``: files are read
+        again, so re-setting ``joint_limits`` reloads an edited file). ``revision``
+        changes with every fresh build.
 
         Raises
         ------
         ManipPlannerError
-            Naming the parameter and value (unknown frame or link, bad capsule, ...).
+            Naming the parameter and value (unknown frame or link, bad capsule, the joint
+            and field of a bad joint-limits entry, ...).
         """
         key = settings.robot_key
         with self._robot_lock:
-            entry = self._robots.get(key)
-            if entry is None:
-                robot = robot_from_settings(settings)
-                entry = (robot, tuple(capsules_from_settings(robot, settings)))
-                if len(self._robots) >= 4:
+            entry = None if fresh else self._robots.get(key)
+        if entry is None:
+            robot = robot_from_settings(settings)
+            capsules = tuple(capsules_from_settings(robot, settings))
+            with self._robot_lock:
+                self._robot_revision += 1
+                entry = (robot, capsules, self._robot_revision)
+                if len(self._robots) >= 4 and key not in self._robots:
                     self._robots.pop(next(iter(self._robots)))
                 self._robots[key] = entry
-            return entry
+        return entry
 
     def _spec(self, settings: NodeSettings) -> Tuple[tuple, Any, PlannerSpec]:
         """``(planner key, robot, PlannerSpec)`` of ``settings`` for the planning workers."""
-        key = settings.planner_key()
         try:
-            robot, capsules = self._build_robot(settings)
+            robot, capsules, revision = self._build_robot(settings)
         except ManipPlannerError as exc:
             raise PlanInputError(
                 "planner_unavailable", f"the robot model cannot be built from the parameters: {exc}"
             ) from None
+        key = settings.planner_key() + (revision,)
         with self._robot_lock:
             spec = self._specs.get(key)
             if spec is None:
@@ -863,7 +876,8 @@ class PlannerNode(Node):
             n_support=result.trajectory.n_support,
         )
         traj_msg, error = None, "" if result.success else result.status.value
-        violation = limit_violation(result.sampled, robot.limits) if result.success else None
+        limits = robot.limits.replace(**inputs.core_options)
+        violation = limit_violation(result.sampled, limits) if result.success else None
         if violation is not None:
             error = "invalid_trajectory"
             context["conversion_error"] = f"the plan exceeds a joint limit: {violation}"

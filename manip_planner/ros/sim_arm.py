@@ -15,9 +15,13 @@ and ``joint_trajectory_controller``) in demos and tests:
   and a non-zero stamp starts at that time (a trajectory that already ended is refused);
 * refuses an invalid trajectory with one logged line ``rejected trajectory: <field>=<value>:
   <reason>`` and keeps its state: unknown, missing or repeated joints, a point with a wrong
-  number of values, NaN or inf, a negative or non-increasing ``time_from_start``, a point
-  outside the URDF's position limits, or speeds above the URDF's velocity limits
-  (waypoint velocities or the interpolated curve, more than :data:`SPEED_TOLERANCE` over);
+  number of values, NaN or inf, a negative or non-increasing ``time_from_start``, or a
+  motion leaving a position, velocity or acceleration limit (the URDF's, with the
+  ``joint_limits`` file merged over them) at a point or on the curve between points,
+  checked by the planner's own :func:`manip_planner.limit_check.check_limits` (the same
+  check and tolerance). A trajectory without velocities moves piecewise linearly: its
+  positions and speeds are checked, and it is refused when the joints have acceleration
+  limits (its accelerations at the points are unbounded);
 * never leaves the position limits (the interpolated curve is clamped).
 
 Parameters (all read-only after start)
@@ -33,6 +37,9 @@ trajectory_topic : string
 robot_urdf : string
     URDF path giving the joints' position and velocity limits; default the UR10 of
     ``example-robot-data``.
+joint_limits : string
+    MoveIt-style joint_limits.yaml merged over the URDF's limits (accelerations); "" =
+    the file shipped for the robot, as the planner node.
 
 Run: ``ros2 run manip_planner sim_arm --ros-args -p initial_positions:="[0.0, -1.57, 1.57,
 -1.57, -1.57, 0.0]"``.
@@ -40,6 +47,7 @@ Run: ``ros2 run manip_planner sim_arm --ros-args -p initial_positions:="[0.0, -1
 
 from __future__ import annotations
 
+import os
 import sys
 from typing import List, Optional, Tuple
 
@@ -57,6 +65,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from manip_planner.exceptions import InvalidInputError, ManipPlannerError, UnknownJointError
 from manip_planner.hermite import HermiteSpline
+from manip_planner.limit_check import LIMIT_TOLERANCE, check_limits
 from manip_planner.robot_model import RobotModel, default_ur10_urdf_path
 from msg_adapters.joint_state import arrays_to_joint_state
 from msg_adapters.trajectory import joint_trajectory_to_arrays
@@ -71,10 +80,8 @@ UR10_JOINTS = (
     "wrist_2_joint",
     "wrist_3_joint",
 )
-#: Relative excess over a velocity limit tolerated in a trajectory (numerical slack).
-SPEED_TOLERANCE = 0.01
-#: Absolute excess over a position limit tolerated at a trajectory point, rad.
-POSITION_TOLERANCE = 1e-6
+#: The one tolerance of the limit check (shared with the planner).
+SPEED_TOLERANCE = LIMIT_TOLERANCE
 DEFAULT_TRAJECTORY_TOPIC = "joint_trajectory_controller/joint_trajectory"
 
 
@@ -124,13 +131,23 @@ class SimArm(Node):
             default_urdf,
             ParameterDescriptor(type=ParameterType.PARAMETER_STRING, description="URDF with the joints' limits", **ro),
         ).value
+        limits_file = self.declare_parameter(
+            "joint_limits",
+            "",
+            ParameterDescriptor(
+                type=ParameterType.PARAMETER_STRING,
+                description="MoveIt joint_limits.yaml merged over the URDF's limits; empty = the shipped default",
+                **ro,
+            ),
+        ).value
 
         self.joint_names: Tuple[str, ...] = tuple(str(n) for n in names)
         if not self.joint_names or len(set(self.joint_names)) != len(self.joint_names):
             raise InvalidInputError("joint_names", list(self.joint_names), "need unique joint names")
         if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not 1.0 <= float(rate) <= 1000.0:
             raise InvalidInputError("publish_rate", rate, "must be a number in [1, 1000] Hz")
-        self.lower, self.upper, self.vmax = _limits(urdf, self.joint_names)
+        self.limits = _limits(urdf, limits_file, self.joint_names)
+        self.lower, self.upper, self.vmax = self.limits.lower, self.limits.upper, self.limits.max_velocity
         n = len(self.joint_names)
         if initial is None or len(initial) == 0:
             q0 = np.clip(np.zeros(n), self.lower, self.upper)
@@ -220,27 +237,6 @@ class SimArm(Node):
                 stamp_ns,
                 f"the trajectory ended {(now_ns - start_ns) * 1e-9 - times[-1]:.3f} s ago",
             )
-        for k in range(times.size):
-            low = positions[k] < self.lower - POSITION_TOLERANCE
-            high = positions[k] > self.upper + POSITION_TOLERANCE
-            if np.any(low | high):
-                j = int(np.argmax(low | high))
-                raise InvalidInputError(
-                    f"trajectory.points[{k}].positions",
-                    positions[k].tolist(),
-                    f"joint {self.joint_names[j]!r} at {positions[k, j]:.6g} rad is outside "
-                    f"its limits [{self.lower[j]:.6g}, {self.upper[j]:.6g}]",
-                )
-            if velocities is not None:
-                fast = np.abs(velocities[k]) > self.vmax * (1.0 + SPEED_TOLERANCE)
-                if np.any(fast):
-                    j = int(np.argmax(fast))
-                    raise InvalidInputError(
-                        f"trajectory.points[{k}].velocities",
-                        velocities[k].tolist(),
-                        f"joint {self.joint_names[j]!r} at {velocities[k, j]:.6g} rad/s "
-                        f"exceeds its limit {self.vmax[j]:.6g} rad/s",
-                    )
         if times[0] > 0.0:
             q_now, qd_now = self.state_at(now_ns)
             times = np.concatenate([[0.0], times])
@@ -248,29 +244,62 @@ class SimArm(Node):
             if velocities is not None:
                 velocities = np.vstack([qd_now, velocities])
         spline = HermiteSpline(times, positions, velocities)
-        peak = spline.max_abs_velocity()
-        fast = peak > self.vmax * (1.0 + SPEED_TOLERANCE)
-        if np.any(fast):
-            j = int(np.argmax(fast))
-            raise InvalidInputError(
-                "trajectory.points",
-                f"peak speed {peak[j]:.6g} rad/s of {self.joint_names[j]!r}",
-                f"the interpolated motion exceeds the velocity limit {self.vmax[j]:.6g} rad/s",
+        if velocities is not None:
+            violation = check_limits(self.limits, self.joint_names, times, positions, velocities)
+        else:  # piecewise linear: positions (in the hull of the points) and segment speeds
+            unbounded = self.limits.replace(
+                velocity=np.full(len(self.joint_names), np.inf), acceleration=np.full(len(self.joint_names), np.inf)
             )
+            violation = check_limits(unbounded, self.joint_names, times, positions, np.zeros_like(positions))
+            if violation is None:
+                peak = spline.max_abs_velocity()
+                fast = peak > self.vmax * (1.0 + SPEED_TOLERANCE)
+                if np.any(fast):
+                    j = int(np.argmax(fast))
+                    raise InvalidInputError(
+                        "trajectory.points",
+                        f"peak speed {peak[j]:.6g} rad/s of {self.joint_names[j]!r}",
+                        f"the interpolated motion exceeds the velocity limit {self.vmax[j]:.6g} rad/s",
+                    )
+                if times.size > 1 and self.limits.has_acceleration_limits:
+                    raise InvalidInputError(
+                        "trajectory.points.velocities",
+                        [],
+                        "no velocities: the piecewise-linear motion has unbounded accelerations at its points, "
+                        "and the joints have acceleration limits; give each point its velocities",
+                    )
+        if violation is not None:
+            raise InvalidInputError("trajectory.points", f"{violation.kind} {violation.value:.6g}", violation.message)
         return spline, start_ns
 
 
-def _limits(urdf: str, joint_names) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Position limits (lower, upper, rad) and speed limits (rad/s) of ``joint_names`` from a URDF."""
+def _limits(urdf: str, limits_file: str, joint_names):
+    """The :class:`~manip_planner.robot_model.JointLimits` of ``joint_names``: the URDF's, with
+    the joint-limits file (or the default shipped for the robot) merged over them."""
     if not urdf:
         raise InvalidInputError("robot_urdf", urdf, "no URDF given and the default UR10 URDF is not installed")
-    model = RobotModel.from_urdf_file(urdf)
+    from manip_planner.io.joint_limits_file import load_joint_limits
+
+    try:
+        is_default = os.path.samefile(urdf, default_ur10_urdf_path())
+    except (OSError, ManipPlannerError):
+        is_default = False
+    model = RobotModel.from_urdf_file(urdf, name="ur10" if is_default else None)
+    model = load_joint_limits(limits_file or "", model)
     known = list(model.joint_names)
     unknown = [n for n in joint_names if n not in known]
     if unknown:
         raise UnknownJointError("joint_names", unknown, f"not joints of {urdf}; its joints: {known}")
     idx = [known.index(n) for n in joint_names]
-    return (np.array(model.limits.lower)[idx], np.array(model.limits.upper)[idx], np.array(model.limits.velocity)[idx])
+    lim = model.limits
+    return lim.replace(
+        lower=np.array(lim.lower)[idx],
+        upper=np.array(lim.upper)[idx],
+        velocity=np.array(lim.velocity)[idx],
+        acceleration=np.array(lim.acceleration)[idx],
+        velocity_scaling=1.0,  # the hardware limits: scaling factors are the planner's business
+        acceleration_scaling=1.0,
+    )
 
 
 def main(args: Optional[List[str]] = None) -> int:

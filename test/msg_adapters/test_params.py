@@ -218,7 +218,7 @@ def test_link_capsules_parameter():
 
     settings = settings_from_values({"link_capsules": "{forearm_link: {radius: 0.09}, wrist_3_link: {disabled: true}}"})
     assert settings.capsule_overrides == {"forearm_link": {"radius": 0.09}, "wrist_3_link": {"disabled": True}}
-    assert settings.robot_key[-1] == settings.link_capsules  # a change rebuilds the model
+    assert settings.link_capsules in settings.robot_key  # a change rebuilds the model
     capsules = capsules_from_settings(robot_from_settings(settings), settings)
     by_link = {c.link: c for c in capsules}
     assert by_link["forearm_link"].radius == 0.09 and "wrist_3_link" not in by_link

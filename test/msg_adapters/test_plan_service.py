@@ -46,7 +46,8 @@ def _code(req):
 
 def test_empty_start_means_latest_joint_states_and_defaults():
     inputs = request_inputs(_request(), JOINTS, "base_link")
-    assert inputs.start is None and inputs.duration is None
+    assert inputs.start is None and inputs.duration == 0.0  # 0 = the shortest feasible duration
+    assert inputs.allowed_planning_time is None and inputs.core_options == {}
     assert inputs.use_singularity and not inputs.execute
     np.testing.assert_array_equal(inputs.goal, [0.6, -0.6, 0.5])
 
@@ -160,9 +161,10 @@ def test_limit_violation_names_joint_time_and_value():
     limits = JointLimits(lower=np.full(6, -1.0), upper=np.full(6, 1.0), velocity=np.full(6, 1.0))
     assert limit_violation(sampled, limits) is None
     slow = JointLimits(lower=limits.lower, upper=limits.upper, velocity=np.full(6, 0.2))
-    reason = limit_violation(sampled, slow)
-    assert "shoulder_pan_joint" in reason and "rad/s" in reason and "0.2000" in reason
-    assert limit_violation(sampled, slow, speed_tolerance=1.0) is None  # 0.3 <= 0.2 * 2
+    reason = limit_violation(sampled, slow)  # the core check: joint, kind, value, limit, time
+    assert "shoulder_pan_joint" in reason and "velocity" in reason and "rad/s" in reason and "0.2" in reason
     narrow = JointLimits(lower=np.full(6, -1.0), upper=np.full(6, 0.25), velocity=limits.velocity)
     reason = limit_violation(sampled, narrow)
-    assert "outside its limits" in reason and "t=" in reason
+    assert "position" in reason and "upper limit" in reason and "t = " in reason
+    soft = JointLimits(lower=limits.lower, upper=limits.upper, velocity=limits.velocity, acceleration=np.full(6, 1e-3))
+    assert "acceleration" in limit_violation(sampled, soft)

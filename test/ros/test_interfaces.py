@@ -20,6 +20,8 @@ def test_request_defaults_and_fields():
     assert req.use_singularity_avoidance is True
     assert req.execute is False
     assert len(req.start.name) == 0
+    assert req.allowed_planning_time == 0.0  # the parameter
+    assert req.velocity_scaling_factor == 0.0 and req.acceleration_scaling_factor == 0.0  # the file's defaults
     assert set(PlanTrajectory.Response.get_fields_and_field_types()) == {
         "success",
         "error_code",
@@ -30,6 +32,7 @@ def test_request_defaults_and_fields():
         "final_manipulability",
         "goal_error",
         "planning_time",
+        "duration",
     }
     assert PlanTrajectory.Response.get_fields_and_field_types()["manipulability"] == "sequence<double>"
 

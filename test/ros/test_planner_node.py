@@ -45,6 +45,10 @@ TRAJECTORY_TOPIC = "/joint_trajectory_controller/joint_trajectory"
 START = list(UNCONSTRAINED.start_q)
 GOAL = tuple(UNCONSTRAINED.goal_position)
 ROBOT = RobotModel.ur10()
+#: The node tests' scenarios predate acceleration-limited planning: they plan with the URDF's
+#: limits (velocity and position) and fixed durations; the acceleration limits are exercised
+#: by test_fault_injection.py and the core tests.
+VELOCITY_ONLY_LIMITS = str(Path(__file__).with_name("data") / "joint_limits_ur10_velocity_only.yaml")
 
 
 def _harness():
@@ -108,6 +112,7 @@ class Probe:
         self.spin_until(lambda: False, seconds)
 
     def call(self, goal=GOAL, frame="base_link", start=None, names=JOINTS, timeout=30.0, **fields):
+        fields.setdefault("duration", 2.0)  # the configured default (0 would ask for the shortest)
         req = PlanTrajectory.Request()
         req.goal.header.frame_id = frame
         req.goal.point.x, req.goal.point.y, req.goal.point.z = (float(v) for v in goal)
@@ -166,8 +171,19 @@ def system(colcon_install, tmp_path_factory):
     h = _harness()
     domain, lock = _reserve_domain()
     logs = tmp_path_factory.mktemp("system_logs")
-    arm = _start(h, "sim_arm", domain, {"initial_positions": START})
-    planner = _start(h, "planner_node", domain, {"log_directory": str(logs), "joint_state_timeout": 1.0})
+    arm = _start(h, "sim_arm", domain, {"initial_positions": START, "joint_limits": VELOCITY_ONLY_LIMITS})
+    planner = _start(
+        h,
+        "planner_node",
+        domain,
+        {
+            "log_directory": str(logs),
+            "joint_state_timeout": 1.0,
+            "joint_limits": VELOCITY_ONLY_LIMITS,
+            # generous: these tests are about replanning, not freshness (test_fault_injection.py is)
+            "replan_max_state_age": 0.5,
+        },
+    )
     probe = Probe(domain)
     try:
         planner.wait_for_line("planner_node.*ready", timeout=60.0)
@@ -199,7 +215,12 @@ def lonely(colcon_install, tmp_path_factory):
     h = _harness()
     domain, lock = _reserve_domain()
     logs = tmp_path_factory.mktemp("lonely_logs")
-    planner = _start(h, "planner_node", domain, {"log_directory": str(logs), "joint_state_timeout": 0.5})
+    planner = _start(
+        h,
+        "planner_node",
+        domain,
+        {"log_directory": str(logs), "joint_state_timeout": 0.5, "joint_limits": VELOCITY_ONLY_LIMITS},
+    )
     probe = Probe(domain)
     try:
         planner.wait_for_line("planner_node.*ready", timeout=60.0)
@@ -262,18 +283,22 @@ def test_moved_goal_during_execution_replans_on_isam2(system):
     # from the nearly singular start (the arm is still there): the paper's goal, then moved by ~5 cm
     first, moved = GOAL, (1.0, 0.6, 0.25)
     n_traj = len(probe.trajectories)
+    start_q = probe.position()
     probe.publish_goal(first)
-    assert probe.spin_until(lambda: len(probe.trajectories) > n_traj, 15.0)
-    probe.spin_for(0.6)  # the arm is executing
+    assert probe.spin_until(lambda: len(probe.trajectories) > n_traj, 60.0), system.planner.output
+    # the arm is executing: it has left the start (conditions, not fixed waits, under load)
+    assert probe.spin_until(lambda: np.linalg.norm(probe.position() - start_q) > 0.02, 30.0)
     probe.publish_goal(moved)
-    assert probe.spin_until(lambda: probe.topic_record(moved) is not None, 15.0), system.planner.output
+    assert probe.spin_until(lambda: probe.topic_record(moved) is not None, 60.0), system.planner.output
     record = probe.topic_record(moved)
     assert record["method"] == "isam2", {k: record.get(k) for k in ("isam2_status", "isam2_message", "t_exec_s")}
     assert record["executed"] and 0 < record["fixed_index"] < 10
-    replan = probe.trajectories[-1]
+    # the record and the trajectory travel on different topics: wait for the trajectory too
+    assert probe.spin_until(lambda: len(probe.trajectories) > n_traj + 1, 30.0)
+    replan = probe.trajectories[n_traj + 1]
     _check_controller_trajectory(replan, duration=2.0 - record["t_fixed_s"])
     final = np.array(replan.points[-1].positions)
-    assert probe.spin_until(lambda: np.allclose(probe.position(), final, atol=1e-6), 10.0)
+    assert probe.spin_until(lambda: np.allclose(probe.position(), final, atol=1e-6), 30.0)
     tool = ROBOT.tool_position(ROBOT.create_data(), probe.position())
     assert np.linalg.norm(tool - np.array(moved)) < 1e-3
 
@@ -283,17 +308,18 @@ def test_goal_topic_publishes_a_trajectory_and_the_arm_arrives(system):
     goal = (0.6, -0.5, 0.6)
     n_traj = len(probe.trajectories)
     probe.publish_goal(goal)
-    assert probe.spin_until(lambda: len(probe.trajectories) > n_traj, 15.0), system.planner.output
+    assert probe.spin_until(lambda: len(probe.trajectories) > n_traj, 60.0), system.planner.output
     traj = probe.trajectories[n_traj]
     _check_controller_trajectory(traj)
     final = np.array(traj.points[-1].positions)
-    assert probe.spin_until(lambda: np.allclose(probe.position(), final, atol=1e-6), 10.0)
+    assert probe.spin_until(lambda: np.allclose(probe.position(), final, atol=1e-6), 30.0)
     tool = ROBOT.tool_position(ROBOT.create_data(), probe.position())
     assert np.linalg.norm(tool - np.array(goal)) < 1e-3
+    assert probe.spin_until(lambda: probe.topic_record(goal) is not None, 30.0)  # the reporter is asynchronous
     record = probe.topic_record(goal)
-    assert record is not None and record["executed"] and record["method"].startswith("batch")  # arm was idle
+    assert record["executed"] and record["method"].startswith("batch")  # arm was idle
     # markers: the tool path, one colored vertex per trajectory point, in the base frame
-    assert probe.spin_until(lambda: probe.markers, 5.0)
+    assert probe.spin_until(lambda: probe.markers and len(probe.markers[-1].markers) > 0, 30.0)
     path = next(m for m in probe.markers[-1].markers if m.ns == "tool_path")
     assert path.type == Marker.LINE_STRIP and path.header.frame_id == "base_link"
     assert len(path.points) == len(path.colors) == len(traj.points)
@@ -410,7 +436,7 @@ def test_parameter_changes_apply_to_the_next_plan(system):
     probe = system.probe
     assert probe.set_params(duration=3.0, sample_rate=50.0)[0].successful
     try:
-        response = probe.call(goal=GOAL, start=START)
+        response = probe.call(goal=GOAL, start=START, duration=3.0)
         assert response.success
         _check_controller_trajectory(response.trajectory, duration=3.0)
         assert len(response.trajectory.points) == 151
@@ -564,7 +590,11 @@ def test_robot_description_topic_and_a_log_that_survives_kill_9(colcon_install, 
     planner = ros_process(
         "manip_planner",
         "planner_node",
-        params={"log_directory": str(tmp_path), "robot_description_topic": "/robot_description"},
+        params={
+            "log_directory": str(tmp_path),
+            "robot_description_topic": "/robot_description",
+            "joint_limits": VELOCITY_ONLY_LIMITS,
+        },
     )
     node = rclpy.create_node("description_publisher", context=rclpy_context)
     latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -578,6 +608,7 @@ def test_robot_description_topic_and_a_log_that_survives_kill_9(colcon_install, 
     req = PlanTrajectory.Request()
     req.start.name, req.start.position = JOINTS, START
     req.goal.point.x, req.goal.point.y, req.goal.point.z = GOAL
+    req.duration = 2.0
     assert _harness().spin_until(executor, client.service_is_ready, 10.0)
     future = client.call_async(req)
     assert _harness().spin_until(executor, future.done, 30.0)

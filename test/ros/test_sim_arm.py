@@ -192,12 +192,23 @@ def _bad_trajectories():
             r"points\[1\]\.time_from_start.*strictly greater",
         ),
         ("length mismatch", traj(JOINTS, [_point(GOAL[:4], 1.0)]), r"points\[0\]\.positions.*4 entries"),
-        ("outside limits", traj(JOINTS, [_point(out_of_limits, 2.0)]), r"elbow_joint.*outside its limits"),
-        ("too fast", traj(JOINTS, [_point(too_fast, 0.2, [0.0] * 6)]), r"exceeds the velocity limit"),
+        ("outside limits", traj(JOINTS, [_point(out_of_limits, 2.0)]), r"'elbow_joint' position.*upper limit"),
+        ("too fast", traj(JOINTS, [_point(too_fast, 0.2, [0.0] * 6)]), r"'shoulder_pan_joint' velocity.*limit"),
         (
             "waypoint velocity above limit",
             traj(JOINTS, [_point(HOME, 1.0, [3.0, 0, 0, 0, 0, 0]), _point(GOAL, 2.0, [0.0] * 6)]),
-            r"shoulder_pan_joint.*exceeds its limit",
+            r"'shoulder_pan_joint' velocity.*limit",
+        ),
+        (
+            # 0.3 rad rest to rest in 0.4 s: peak speed 1.1 rad/s (under 2.16), acceleration 11.25 rad/s^2 (over 10)
+            "acceleration above limit",
+            traj(JOINTS, [_point(HOME, 0.0, [0.0] * 6), _point([HOME[0] + 0.3] + HOME[1:], 0.4, [0.0] * 6)]),
+            r"'shoulder_pan_joint' acceleration.*limit",
+        ),
+        (
+            "positions only with acceleration limits",
+            traj(JOINTS, [_point(HOME, 0.5), _point(GOAL, 3.0)]),
+            r"no velocities: the piecewise-linear motion has unbounded accelerations",
         ),
     ]
 
