@@ -7,9 +7,10 @@ report; the result has the fields of the PlanTrajectory service response, so
 :func:`~msg_adapters.plan_service.fill_response` and
 :func:`~msg_adapters.plan_service.fill_error` fill it.
 
-Zero means "not set" for every number of the goal: ``duration`` 0 is the automatic
-duration (the shortest meeting every joint limit), the scaling factors 0 keep the
-limits' defaults, ``allowed_planning_time`` 0 the configured one.
+Zero means "not set" for every number of the goal, as in the service: ``duration`` 0
+is the automatic duration (the shortest meeting every joint limit), the scaling
+factors 0 keep the joint_limits file's defaults, ``allowed_planning_time`` 0 the
+node's parameter.
 
 Result error codes besides those of the service: ``canceled`` (the client canceled the
 goal) and ``preempted`` (a newer goal replaced it); see :data:`ACTION_ERROR_CODES`.
@@ -17,15 +18,14 @@ goal) and ``preempted`` (a newer goal replaced it); see :data:`ACTION_ERROR_CODE
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+from types import SimpleNamespace
 from typing import Optional, Sequence, Tuple
 
 import numpy as np
+from geometry_msgs.msg import PointStamped
 
-from manip_planner.exceptions import InvalidInputError
-
-from .joint_state import joint_state_to_arrays
+from .plan_service import RequestLimits, request_inputs
 from .pose_goal import PoseGoal, pose_stamped_to_goal
 
 __all__ = ["ActionInputs", "action_goal_inputs", "fill_feedback", "ACTION_ERROR_CODES"]
@@ -36,7 +36,7 @@ ACTION_ERROR_CODES = ("canceled", "preempted")
 
 @dataclass(frozen=True)
 class ActionInputs:
-    """A converted PlanTrajectory action goal.
+    """A converted PlanTrajectory action goal (the fields of ``ServiceInputs``, with a pose goal).
 
     Attributes
     ----------
@@ -48,62 +48,68 @@ class ActionInputs:
         configuration); ``rotation`` None for a position-only goal.
     duration : float
         s; 0.0 = automatic (the shortest duration meeting every limit).
-    velocity_scaling, acceleration_scaling : float or None
-        In (0, 1]; None = the limits' defaults.
-    allowed_planning_time : float or None
-        s; None = the configured one.
     use_singularity : bool
     execute : bool
+    allowed_planning_time : float or None
+        s; None = the node's parameter.
+    core_options : dict
+        Further :class:`~manip_planner.problem.PlanRequest` fields (``velocity_scaling``,
+        ``acceleration_scaling``).
     """
 
     start: Optional[Tuple[np.ndarray, np.ndarray]]
     goal: PoseGoal
     duration: float
-    velocity_scaling: Optional[float]
-    acceleration_scaling: Optional[float]
-    allowed_planning_time: Optional[float]
     use_singularity: bool
     execute: bool
+    allowed_planning_time: Optional[float]
+    core_options: dict
 
 
-def _optional(field: str, value, upper: Optional[float] = None, what: str = "") -> Optional[float]:
-    v = float(value)
-    if not math.isfinite(v) or v < 0.0 or (upper is not None and v > upper):
-        bound = f"in [0, {upper:g}]" if upper is not None else "finite and >= 0"
-        raise InvalidInputError(field, v, f"must be {bound}{what} (0 = not set)")
-    return v if v > 0.0 else None
-
-
-def action_goal_inputs(goal, joint_names: Sequence[str]) -> ActionInputs:
+def action_goal_inputs(goal, joint_names: Sequence[str], limits: Optional[RequestLimits] = None) -> ActionInputs:
     """Convert a ``PlanTrajectory.Goal``.
+
+    The start state and the numbers (duration, scaling factors, planning time) are
+    checked by the service's own rules (:func:`~msg_adapters.plan_service.request_inputs`,
+    with the same ``limits``), the goal pose by :func:`~msg_adapters.pose_goal.pose_stamped_to_goal`.
 
     Parameters
     ----------
     goal : manip_planner_msgs.action.PlanTrajectory.Goal
     joint_names : sequence of str
         The planner's joints (order of the start vectors).
+    limits : RequestLimits, optional
+        Bounds of duration and allowed_planning_time (the node's parameter ranges).
 
     Raises
     ------
     InvalidInputError
         Fields ``goal.pose.*`` (NaN, zero-norm quaternion when ``use_orientation``),
-        ``start.*``, ``duration``, ``max_velocity_scaling_factor``,
-        ``max_acceleration_scaling_factor``, ``allowed_planning_time``, with the value.
+        ``start.*``, ``duration``, ``velocity_scaling_factor``,
+        ``acceleration_scaling_factor``, ``allowed_planning_time``, with the value.
     """
     pose_goal = pose_stamped_to_goal(goal.goal, use_orientation=bool(goal.use_orientation), field="goal")
-    start = None
-    if len(goal.start.name) or len(goal.start.position):
-        start = joint_state_to_arrays(goal.start, joint_names, field="start")
-    duration = _optional("duration", goal.duration, what=" s")
+    point = PointStamped()  # the service's goal slot; the pose goal (any frame) replaces it below
+    point.point.x, point.point.y, point.point.z = (float(v) for v in pose_goal.position)
+    request = SimpleNamespace(
+        start=goal.start,
+        goal=point,
+        duration=goal.duration,
+        use_singularity_avoidance=goal.use_singularity_avoidance,
+        execute=goal.execute,
+        allowed_planning_time=goal.allowed_planning_time,
+        velocity_scaling_factor=goal.velocity_scaling_factor,
+        acceleration_scaling_factor=goal.acceleration_scaling_factor,
+    )
+    inputs = request_inputs(request, joint_names, "", limits=limits)
     return ActionInputs(
-        start=start,
+        start=inputs.start,
         goal=pose_goal,
-        duration=0.0 if duration is None else duration,
-        velocity_scaling=_optional("max_velocity_scaling_factor", goal.max_velocity_scaling_factor, 1.0),
-        acceleration_scaling=_optional("max_acceleration_scaling_factor", goal.max_acceleration_scaling_factor, 1.0),
-        allowed_planning_time=_optional("allowed_planning_time", goal.allowed_planning_time, what=" s"),
-        use_singularity=bool(goal.use_singularity_avoidance),
-        execute=bool(goal.execute),
+        duration=inputs.duration,
+        use_singularity=inputs.use_singularity,
+        execute=inputs.execute,
+        allowed_planning_time=inputs.allowed_planning_time,
+        core_options=dict(inputs.core_options or {}),
     )
 
 

@@ -66,8 +66,10 @@ class Server:
             start_qd=qd,
             goal_position=goal_b,
             goal_rotation=rotation_b,
-            duration=inputs.duration or None,
+            duration=inputs.duration,
             use_singularity=inputs.use_singularity,
+            allowed_planning_time=inputs.allowed_planning_time,
+            **inputs.core_options,
         )
         t0 = time.perf_counter()
         with monitoring(job.monitor(planner)):
@@ -226,7 +228,7 @@ def test_new_goal_preempts_the_active_one(action):
     [
         (lambda g: setattr(g.goal.pose.orientation, "w", float("nan")), "invalid_goal", "NaN"),
         (lambda g: setattr(g.goal.header, "frame_id", "camera_link"), "unknown_frame", "known frames"),
-        (lambda g: setattr(g, "max_velocity_scaling_factor", 1.5), "invalid_request", "in [0, 1]"),
+        (lambda g: setattr(g, "velocity_scaling_factor", 1.5), "invalid_request", "(0, 1]"),
         (lambda g: setattr(g, "duration", -1.0), "invalid_duration", "duration"),
     ],
 )
