@@ -77,7 +77,7 @@ def default_log_directory() -> str:
 #: Where run logs go by default (``~`` expanded when the node starts); read at import.
 DEFAULT_LOG_DIRECTORY = default_log_directory()
 #: Most points a published trajectory may have (duration x sample_rate + 1).
-MAX_TRAJECTORY_POINTS = 100_000
+MAX_TRAJECTORY_POINTS = 20_000
 
 _T = ParameterType
 
@@ -679,7 +679,13 @@ def capsules_from_settings(robot, settings: NodeSettings):
     """
     from manip_planner.collision_model import derive_link_capsules
 
-    return derive_link_capsules(robot, overrides=settings.capsule_overrides or None)
+    try:
+        return derive_link_capsules(robot, overrides=settings.capsule_overrides or None)
+    except InvalidInputError as exc:  # named after the parameter the value came from
+        field = str(exc.field)
+        if not field.startswith("link_capsules"):
+            field = "link_capsules" + (field[len("overrides") :] if field.startswith("overrides") else f".{field}")
+        raise type(exc)(field, exc.value, exc.reason) from None
 
 
 def robot_from_settings(settings: NodeSettings):

@@ -22,6 +22,9 @@ error_code                 cause
 ``invalid_request``        (also) ``allowed_planning_time`` NaN, negative or out of range
 ``timeout``                the plan did not finish within its ``allowed_planning_time``
 ``planner_crashed``        the planning worker died (a native crash); it was restarted
+``duration_infeasible``    the requested duration is shorter than the joint limits allow (the
+                           message names the joint and the minimum duration)
+``self_collision``         the plan makes the arm collide with itself
 ``start_out_of_limits``    a start joint outside its position limits, or moving faster than
                            its velocity limit
 ``invalid_joint_state``    (also) a stamp further in the future than ``future_stamp_tolerance``
@@ -91,6 +94,8 @@ ERROR_CODES = (
     "internal_error",
     "timeout",
     "planner_crashed",
+    "duration_infeasible",
+    "self_collision",
 )
 
 
@@ -218,7 +223,7 @@ class RequestLimits:
     duration_range: Tuple[float, float] = (1e-3, 600.0)
     allowed_planning_time_range: Tuple[float, float] = (1e-3, 600.0)
     sample_rate: float = 100.0
-    max_points: int = 100_000
+    max_points: int = 20_000
 
 
 @dataclass(frozen=True)

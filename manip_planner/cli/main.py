@@ -35,6 +35,30 @@ class _Parser(argparse.ArgumentParser):
         raise _ArgumentError(message)
 
 
+def _attach_negative_values(argv: List[str]) -> List[str]:
+    """``--start -1.2,0.3`` -> ``--start=-1.2,0.3``: joint angles are often negative, and
+    argparse takes a value starting with ``-`` (other than a plain number) for an option."""
+    out: List[str] = []
+    i = 0
+    while i < len(argv):
+        arg = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else None
+        if (
+            arg.startswith("--")
+            and "=" not in arg
+            and nxt is not None
+            and len(nxt) > 1
+            and nxt[0] == "-"
+            and (nxt[1].isdigit() or nxt[1] == ".")
+        ):
+            out.append(f"{arg}={nxt}")
+            i += 2
+            continue
+        out.append(arg)
+        i += 1
+    return out
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``manip-plan`` argument parser."""
     parser = _Parser(prog="manip-plan", description="Singularity-aware GP trajectory planning.")
@@ -77,7 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Optional[List[str]] = None) -> int:
     """Entry point of the ``manip-plan`` console script; returns the exit code."""
-    argv = list(sys.argv[1:] if argv is None else argv)
+    argv = _attach_negative_values(list(sys.argv[1:] if argv is None else argv))
     want_json = "--json" in argv
     parser = build_parser()
     try:

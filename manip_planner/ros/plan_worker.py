@@ -18,8 +18,8 @@ Protocol (pickled tuples over a ``multiprocessing`` pipe): the worker first send
 ``("ok", seq, payload, worker_time_s)`` or ``("error", seq, PortableError, worker_time_s)``.
 
 Fault injection (a test hook): when the environment variable
-``MANIP_PLANNER_WORKER_FAULT`` is ``<kind>@<x>,<y>,<z>``, a plan whose goal is that point
-misbehaves in the worker: ``hold_gil`` (sleeps in native code holding the GIL, as the
+``MANIP_PLANNER_WORKER_FAULT`` is ``<kind>@<x>,<y>,<z>`` (several separated by ``;``), a
+plan whose goal is that point misbehaves in the worker: ``hold_gil`` (sleeps in native code holding the GIL, as the
 python-fcl freeze does), ``busy`` (a pure-Python endless loop), ``crash`` (SIGSEGV) or
 ``exit`` (the worker exits). Nothing happens without the variable.
 """
@@ -144,15 +144,17 @@ class WorkerInternalError(Exception):
 
 # ---------------------------------------------------------------------- the worker process
 def _fault_for(spec: str, goal) -> str:
-    if "@" not in spec:
-        return ""
-    kind, _, point = spec.partition("@")
-    try:
-        target = np.array([float(v) for v in point.split(",")])
-    except ValueError:
-        return ""
-    if target.shape == (3,) and np.allclose(np.asarray(goal, dtype=float), target, atol=1e-9, rtol=0.0):
-        return kind
+    """The fault kind of ``goal`` in ``spec`` (``kind@x,y,z[;kind@x,y,z...]``), or ""."""
+    for entry in spec.split(";"):
+        kind, sep, point = entry.strip().partition("@")
+        if not sep:
+            continue
+        try:
+            target = np.array([float(v) for v in point.split(",")])
+        except ValueError:
+            continue
+        if target.shape == (3,) and np.allclose(np.asarray(goal, dtype=float), target, atol=1e-9, rtol=0.0):
+            return kind
     return ""
 
 

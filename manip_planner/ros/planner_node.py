@@ -366,6 +366,7 @@ class PlannerNode(Node):
         )
         self._goal_sub = self.create_subscription(PointStamped, GOAL_TOPIC, self._on_goal, _RELIABLE)
         self._srv = self.create_service(PlanTrajectory, "~/plan", self._on_plan_request)
+        self._service_name = self.resolve_service_name("~/plan")
         self._description_sub = None
         if self.settings.robot_description_topic:
             self._description_sub = self.create_subscription(
@@ -394,7 +395,7 @@ class PlannerNode(Node):
             f"acceleration limits {'on' if limits.has_acceleration_limits else 'off'}; "
             f"joint states on {self._js_sub.topic_name}, goals on "
             f"{self._goal_sub.topic_name}, trajectories on {self._traj_pub.topic_name}, service "
-            f"{self._srv.srv_name}; planning workers {[w.pid for w in self._workers.values()]}; run log: "
+            f"{self._service_name}; planning workers {[w.pid for w in self._workers.values()]}; run log: "
             f"{self.run_log.path or self.run_log.error or 'disabled'}"
         )
 
@@ -562,7 +563,7 @@ class PlannerNode(Node):
                 for info in self.get_publishers_info_by_topic(self._traj_pub.topic_name)
             }
             servers = set()
-            if self.count_services(self._srv.srv_name) > 1:
+            if self.count_services(self._service_name) > 1:
                 for name, namespace in self.get_node_names_and_namespaces():
                     path = _node_path(namespace, name)
                     if path == own:
@@ -571,7 +572,7 @@ class PlannerNode(Node):
                         served = self.get_service_names_and_types_by_node(name, namespace)
                     except Exception:  # noqa: BLE001 - the node left meanwhile
                         continue
-                    if any(s == self._srv.srv_name for s, _ in served):
+                    if any(s == self._service_name for s, _ in served):
                         servers.add(path)
                 if not servers:
                     servers.add("(unnamed node)")
@@ -579,7 +580,7 @@ class PlannerNode(Node):
             self._warn_once("graph_query", f"duplicate-node check failed: {type(exc).__name__}: {exc}")
             return
         findings = duplicate_findings(
-            own, self._traj_pub.topic_name, sorted(publishers - {own}), self._srv.srv_name, sorted(servers)
+            own, self._traj_pub.topic_name, sorted(publishers - {own}), self._service_name, sorted(servers)
         )
         if findings != self._duplicates:
             self._duplicates = findings

@@ -87,7 +87,8 @@ class Answer:
 class Probe:
     """The test's node on a set-up's domain: goals, service and parameter calls, recorders."""
 
-    def __init__(self, domain: int):
+    def __init__(self, domain: int, ns: str = "", node: str = "planner_node"):
+        self.ns = ns
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node("probe", context=self.context)
@@ -95,13 +96,13 @@ class Probe:
         self.node.create_subscription(
             DiagnosticArray, "/diagnostics", lambda m: self.diagnostics.extend(diagnostics_to_dicts(m)), 100
         )
-        self.node.create_subscription(JointTrajectory, TRAJECTORY_TOPIC, self.trajectories.append, 10)
-        self.node.create_subscription(MarkerArray, "/planner_node/markers", self.markers.append, 10)
-        self.node.create_subscription(JointState, "/joint_states", self.states.append, qos_profile_sensor_data)
-        self.goal_pub = self.node.create_publisher(PointStamped, "/goal_point", 100)
-        self.js_pub = self.node.create_publisher(JointState, "/joint_states", 10)
-        self.client = self.node.create_client(PlanTrajectory, "/planner_node/plan")
-        self.param_client = self.node.create_client(SetParameters, "/planner_node/set_parameters")
+        self.node.create_subscription(JointTrajectory, ns + TRAJECTORY_TOPIC, self.trajectories.append, 10)
+        self.node.create_subscription(MarkerArray, f"{ns}/{node}/markers", self.markers.append, 10)
+        self.node.create_subscription(JointState, ns + "/joint_states", self.states.append, qos_profile_sensor_data)
+        self.goal_pub = self.node.create_publisher(PointStamped, ns + "/goal_point", 100)
+        self.js_pub = self.node.create_publisher(JointState, ns + "/joint_states", 10)
+        self.client = self.node.create_client(PlanTrajectory, f"{ns}/{node}/plan")
+        self.param_client = self.node.create_client(SetParameters, f"{ns}/{node}/set_parameters")
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
@@ -111,7 +112,7 @@ class Probe:
     def spin_for(self, seconds: float) -> None:
         self.spin_until(lambda: False, seconds)
 
-    def call(self, goal=GOAL, frame="base_link", start=None, names=JOINTS, timeout=30.0, **fields):
+    def request(self, goal=GOAL, frame="base_link", start=None, names=JOINTS, **fields):
         fields.setdefault("duration", 2.0)  # the configured default (0 would ask for the shortest)
         req = PlanTrajectory.Request()
         req.goal.header.frame_id = frame
@@ -121,6 +122,10 @@ class Probe:
             req.start.position = [float(v) for v in start]
         for key, value in fields.items():
             setattr(req, key, value)
+        return req
+
+    def call(self, goal=GOAL, frame="base_link", start=None, names=JOINTS, timeout=30.0, **fields):
+        req = self.request(goal, frame, start, names, **fields)
         t0 = time.monotonic()
         future = self.client.call_async(req)
         assert self.spin_until(future.done, timeout), "no service response"
@@ -160,9 +165,11 @@ class Probe:
         rclpy.try_shutdown(context=self.context)
 
 
-def _start(h, exe, domain, params):
-    env = h.ros_run_env(dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
-    cmd = [str(h.resolve_executable("manip_planner", exe))] + h.ros_args(params)
+def _start(h, exe, domain, params, remaps=None, env=None):
+    env = h.ros_run_env(
+        dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", **(env or {}))
+    )
+    cmd = [str(h.resolve_executable("manip_planner", exe))] + h.ros_args(params, remaps)
     return h.RosProcess(cmd, env, name=exe)
 
 
@@ -628,3 +635,15 @@ def test_robot_description_topic_and_a_log_that_survives_kill_9(colcon_install, 
     } <= set(topics)
     settings = [msg.data for topic, msg, _ in read_bag(bag, topics=["/planner_node/settings"])]
     assert len(settings) >= 2 and "<robot" in settings[-1]  # the URDF from the topic became the setting
+
+
+def test_joint_state_stamped_in_the_future_is_refused(lonely):
+    probe = lonely.probe
+    _publish_state(probe, JOINTS, START, age=-2.0)  # 2 s ahead of the clock (tolerance 0.1 s)
+    response = probe.call()
+    assert (response.success, response.error_code) == (False, "invalid_joint_state"), response.message
+    assert "joint_state.header.stamp" in response.message and "future" in response.message
+    probe.publish_goal(GOAL)
+    lonely.planner.wait_for_line(r"\[invalid_joint_state\] topic.*future", timeout=10.0)
+    _publish_state(probe, JOINTS, START, age=-0.05)  # within the tolerance
+    assert probe.call().success
