@@ -1,10 +1,14 @@
 """Start the simulated arm and the planner node (a full ROS 2 Jazzy install with launch_ros).
 
-``ros2 launch manip_planner planner_sim.launch.py [goal_topic:=/clicked_point] [log_directory:=DIR]``
+``ros2 launch manip_planner planner_sim.launch.py [namespace:=/arm1] [goal_topic:=/clicked_point]
+[log_directory:=DIR] [joint_limits:=FILE]``
 
 Both nodes read their parameters from this package's ``config/`` (``sim_arm.yaml``,
-``planner.yaml``); ``goal_topic`` remaps the planner's ``/goal_point`` (e.g. to RViz's
-``/clicked_point``).
+``planner.yaml``) and run in ``namespace`` (default: the root namespace), where every name
+of theirs resolves: ``<ns>/joint_states``, ``<ns>/goal_point``,
+``<ns>/joint_trajectory_controller/joint_trajectory``, ``<ns>/planner_node/plan``. Launch
+it once per arm with different namespaces to run two arms on one domain. ``goal_topic``
+remaps the planner's ``goal_point`` (e.g. to RViz's ``/clicked_point``).
 """
 
 
@@ -21,34 +25,48 @@ def generate_launch_description():
     from launch import LaunchDescription
 
     share = get_package_share_directory("manip_planner")
+    namespace = LaunchConfiguration("namespace")
     goal_topic = LaunchConfiguration("goal_topic")
     log_directory = LaunchConfiguration("log_directory")
+    joint_limits = LaunchConfiguration("joint_limits")
+    ros_home = os.environ.get("ROS_HOME") or os.path.join("~", ".ros")
     return LaunchDescription(
         [
+            DeclareLaunchArgument("namespace", default_value="", description="Namespace of both nodes, e.g. /arm1."),
             DeclareLaunchArgument(
                 "goal_topic",
-                default_value="/goal_point",
-                description="Topic the planner takes goal points (PointStamped) from.",
+                default_value="goal_point",
+                description="Topic the planner takes goal points (PointStamped) from (relative = in the namespace).",
             ),
             DeclareLaunchArgument(
                 "log_directory",
-                default_value="~/.ros/manip_planner/logs",
-                description="Directory of the planner's MCAP run logs.",
+                default_value=os.path.join(ros_home, "manip_planner", "logs"),
+                description="Directory of the planner's MCAP run logs ($ROS_HOME/manip_planner/logs).",
+            ),
+            DeclareLaunchArgument(
+                "joint_limits",
+                default_value="",
+                description="MoveIt joint_limits.yaml for planner and arm; empty = the file shipped for the robot.",
             ),
             Node(
                 package="manip_planner",
                 executable="sim_arm",
                 name="sim_arm",
+                namespace=namespace,
                 output="screen",
-                parameters=[os.path.join(share, "config", "sim_arm.yaml")],
+                parameters=[os.path.join(share, "config", "sim_arm.yaml"), {"joint_limits": joint_limits}],
             ),
             Node(
                 package="manip_planner",
                 executable="planner_node",
                 name="planner_node",
+                namespace=namespace,
                 output="screen",
-                parameters=[os.path.join(share, "config", "planner.yaml"), {"log_directory": log_directory}],
-                remappings=[("/goal_point", goal_topic)],
+                parameters=[
+                    os.path.join(share, "config", "planner.yaml"),
+                    {"log_directory": log_directory, "joint_limits": joint_limits},
+                ],
+                remappings=[("goal_point", goal_topic)],
             ),
         ]
     )

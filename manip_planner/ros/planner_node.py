@@ -1011,7 +1011,7 @@ class PlannerNode(Node):
                 self.get_logger().warn(f"markers not published: {exc}")
         diag = plan_diagnostics(
             stamp.to_msg(),
-            self.get_name(),
+            self.get_fully_qualified_name(),
             source=source,
             error_code=error,
             message=message,

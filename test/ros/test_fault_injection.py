@@ -494,3 +494,72 @@ def test_random_requests_and_goals_never_hang_crash_or_fool_the_node(node):
     assert n_ok > 50 and len(codes) > 5  # the fuzz reaches both planning and many rejections
     assert "internal_error" not in codes, node.planner.output[-5000:]
     _ok_after(node)
+
+
+# ---------------------------------------------------------------------- namespaces (issue 7)
+def test_two_arms_in_their_own_namespaces_do_not_talk_to_each_other(colcon_install):
+    """Two planners and two sim arms under /arm1 and /arm2 on one domain: each plans from its own
+    arm's joint states, commands only its own arm, and neither reports a duplicate."""
+    h = _harness()
+    domain, lock = _reserve_domain()
+    starts = {"/arm1": START, "/arm2": [0.3, -1.4, 1.2, -1.0, 0.6, 0.2]}
+    procs = []
+    probes = {}
+    try:
+        for ns, start in starts.items():
+            remap = {"__ns": ns}
+            procs.append(
+                _start(
+                    h,
+                    "sim_arm",
+                    domain,
+                    {"initial_positions": start, "joint_limits": VELOCITY_ONLY_LIMITS},
+                    remaps=remap,
+                )
+            )
+            procs.append(
+                _start(
+                    h,
+                    "planner_node",
+                    domain,
+                    {"log_directory": "", "joint_limits": VELOCITY_ONLY_LIMITS},
+                    remaps=remap,
+                )
+            )
+        for proc in procs[1::2]:
+            line = proc.wait_for_line("planner_node.*ready", timeout=60.0)
+            ns = "/arm1" if "/arm1/joint_states" in line else "/arm2"
+            assert f"goals on {ns}/goal_point" in line and f"{ns}/joint_trajectory_controller" in line, line
+            assert f"service {ns}/planner_node/plan" in line, line
+        for ns in starts:
+            probes[ns] = Probe(domain, ns=ns)
+            probe = probes[ns]
+            assert probe.spin_until(lambda p=probe: p.client.service_is_ready() and len(p.states) > 2, 30.0)
+        for ns, start in starts.items():  # each plans from its own arm's state
+            probe = probes[ns]
+            deadline = time.monotonic() + 20.0
+            while (answer := probe.call(goal=GOAL)).error_code == "no_joint_state":
+                assert time.monotonic() < deadline
+                probe.spin_for(0.1)
+            assert answer.success, answer.message
+            np.testing.assert_allclose(answer.trajectory.points[0].positions, start, atol=1e-4)
+        # a goal for arm1 moves arm1 only
+        arm2_before = probes["/arm2"].position()
+        probes["/arm1"].publish_goal((0.6, -0.5, 0.6))
+        assert probes["/arm1"].spin_until(lambda: len(probes["/arm1"].trajectories) > 0, 60.0)
+        final = np.array(probes["/arm1"].trajectories[0].points[-1].positions)
+        assert probes["/arm1"].spin_until(lambda: np.allclose(probes["/arm1"].position(), final, atol=1e-6), 30.0)
+        probes["/arm2"].spin_for(0.5)
+        assert not probes["/arm2"].trajectories
+        np.testing.assert_array_equal(probes["/arm2"].position(), arm2_before)
+        records = [d for d in probes["/arm1"].diagnostics if d["name"].endswith(": plan")]
+        assert {d["name"] for d in records} <= {"/arm1/planner_node: plan", "/arm2/planner_node: plan"}
+        for proc in procs[1::2]:
+            assert "[duplicate_planner]" not in proc.output
+    finally:
+        for probe in probes.values():
+            probe.close()
+        for proc in procs:
+            proc.stop()
+        fcntl.flock(lock, fcntl.LOCK_UN)
+        lock.close()
