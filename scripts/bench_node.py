@@ -1,12 +1,17 @@
 #!/usr/bin/env python3
 """Benchmarks of the planner node (issue 3 targets); prints the figures.
 
-``.venv/bin/python scripts/bench_node.py [--goals 20] [--replans 8] [--flood-seconds 10] [--flood-rate 100]``
+``.venv/bin/python scripts/bench_node.py [--goals 20] [--replans 8] [--flood-seconds 10] [--flood-rate 200]
+[--service-period 0.25] [--joint-limits FILE] [--worker-only]``
 
 Starts ``sim_arm`` and ``planner_node`` as processes (through the ament index, as
 ``ros2 run`` does; build first with ``bash scripts/setup_env.sh``) on a private
 ROS_DOMAIN_ID and measures, from a probe node in this process:
 
+0. **planning worker** (in this process, no ROS): the overhead of planning in a worker
+   process (round trip minus the worker's own time, and against calling the Planner
+   directly, side by side) and the time to replace a hung worker (deadline missed ->
+   killed -> a new worker answers);
 1. **node overhead**: goal published -> trajectory received, minus the planner's own
    time reported by the node (``planning_time_s`` of the diagnostics record), p50/p95,
    for batch plans (replanning off) and for iSAM2 replans;
@@ -14,8 +19,9 @@ ROS_DOMAIN_ID and measures, from a probe node in this process:
    planned by the iSAM2 path (the others fall back to a batch plan, with the reason)
    and its time against the batch plans';
 3. **goal flood**: goals at ``--flood-rate`` Hz for ``--flood-seconds`` s while the
-   ``~/plan`` service is called every 0.5 s: service response time minus its own
-   planning time, the node's resident memory before and after, and whether the last
+   ``~/plan`` service is called every ``--service-period`` s: service response time minus
+   its own planning time (target: p95 <= 20 ms), its planning time against the same calls
+   without the flood, the node's resident memory before and after, and whether the last
    goal got a plan.
 """
 
@@ -141,11 +147,12 @@ class Probe:
             time.sleep(0.005)
         return bool(future.done() and future.result().results[0].successful)
 
-    def call_service(self, goal, timeout: float = 30.0):
+    def call_service(self, goal, timeout: float = 30.0, duration: float = 2.0):
         from msg_adapters.goal import goal_to_point_stamped
 
         request = self.PlanTrajectory.Request()
         request.goal = goal_to_point_stamped(goal, "base_link")
+        request.duration = float(duration)  # the configured default (0 = the shortest feasible)
         done = {}
         t0 = time.perf_counter()
         future = self.client.call_async(request)
@@ -192,14 +199,91 @@ def goal_set(n: int, seed: int, spread: float = 0.35):
     return goals
 
 
+def bench_worker(n_plans: int = 20, n_restarts: int = 5) -> None:
+    """Section 0: worker overhead and restart time (see the module docstring)."""
+    from manip_planner.collision_model import derive_link_capsules
+    from manip_planner.config import PlannerConfig
+    from manip_planner.planner import Planner
+    from manip_planner.problem import PlanRequest
+    from manip_planner.robot_model import RobotModel
+    from manip_planner.ros.plan_worker import PlanningTimeoutError, PlanWorker, spec_of
+
+    robot = RobotModel.ur10()
+    config = PlannerConfig()
+    capsules = derive_link_capsules(robot)
+    spec = spec_of(robot, config, (), capsules)
+    hang = (0.81, 0.41, 0.31)
+    t0 = time.perf_counter()
+    worker = PlanWorker("bench", fault=f"hold_gil@{hang[0]},{hang[1]},{hang[2]}")
+    worker.start(wait=60.0)
+    first_start = time.perf_counter() - t0
+    direct = Planner(robot, config, capsules=capsules)
+    goals = goal_set(n_plans, seed=3)
+    round_trip, inside, overhead, direct_times = [], [], [], []
+    worker.plan("k", spec, PlanRequest(start_q=START, goal_position=goals[0]), 0.01, False, time.monotonic() + 30)
+    for goal in goals:  # interleaved: worker and direct calls see the same machine load
+        request = PlanRequest(start_q=START, goal_position=np.array(goal))
+        t = time.perf_counter()
+        worker.plan("k", spec, request, 0.01, False, time.monotonic() + 30.0)
+        rt = time.perf_counter() - t
+        _, _, wt = worker.plan("k", spec, request, 0.01, True, time.monotonic() + 30.0)
+        round_trip.append(rt)
+        t = time.perf_counter()
+        direct.plan(request, sample_dt=0.01)
+        direct_times.append(time.perf_counter() - t)
+    for goal in goals:
+        request = PlanRequest(start_q=START, goal_position=np.array(goal))
+        t = time.perf_counter()
+        _, _, wt = worker.plan("k", spec, request, 0.01, False, time.monotonic() + 30.0)
+        rt = time.perf_counter() - t
+        inside.append(wt)
+        overhead.append(rt - wt)
+    restarts = []
+    for _ in range(n_restarts):
+        request = PlanRequest(start_q=START, goal_position=np.array(hang))
+        try:
+            worker.plan("k", spec, request, 0.01, False, time.monotonic() + 0.3)
+        except PlanningTimeoutError:
+            pass
+        t = time.perf_counter()  # killed and respawned at the deadline: until a plan is served again
+        worker.plan("k", spec, PlanRequest(start_q=START, goal_position=goals[0]), 0.01, False, time.monotonic() + 30)
+        plan_after = time.perf_counter() - t
+        restarts.append((worker.last_restart_s, plan_after))
+    worker.close()
+    print("0. planning worker (no ROS; same plans, interleaved)")
+    print(f"   first start (forkserver with gtsam/pinocchio preloaded, then the worker): {first_start:.2f} s")
+    print(
+        f"   overhead per plan (round trip - worker's own time): p50 {1e3 * percentile(overhead, 50):.2f} ms, "
+        f"p95 {1e3 * percentile(overhead, 95):.2f} ms; worker plan time p50 {1e3 * percentile(inside, 50):.1f} ms"
+    )
+    print(
+        f"   round trip p50 {1e3 * percentile(round_trip, 50):.1f} ms vs Planner.plan in this process p50 "
+        f"{1e3 * percentile(direct_times, 50):.1f} ms "
+        f"(ratio {percentile(round_trip, 50) / percentile(direct_times, 50):.2f})"
+    )
+    print(
+        f"   hung worker replaced ({n_restarts} times): new worker ready after p50 "
+        f"{1e3 * percentile([a for a, _ in restarts], 50):.0f} ms (max {1e3 * max(a for a, _ in restarts):.0f} ms); "
+        f"first plan after the kill (incl. the Planner rebuild) p50 "
+        f"{1e3 * percentile([b for _, b in restarts], 50):.0f} ms"
+    )
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--goals", type=int, default=20, help="goals of the latency benchmark")
     p.add_argument("--replans", type=int, default=8, help="moved goals during execution")
     p.add_argument("--flood-seconds", type=float, default=10.0)
-    p.add_argument("--flood-rate", type=float, default=100.0)
+    p.add_argument("--flood-rate", type=float, default=200.0)
+    p.add_argument("--service-period", type=float, default=0.25, help="s between service calls during the flood")
+    p.add_argument("--joint-limits", default="", help="joint_limits file of both nodes (default: the shipped one)")
+    p.add_argument("--worker-only", action="store_true", help="only section 0 (no ROS processes)")
     p.add_argument("--domain-id", type=int, default=None)
     args = p.parse_args(argv)
+
+    bench_worker()
+    if args.worker_only:
+        return 0
 
     from manip_planner.ros.demo import child_environment, find_package_prefix, start_executable
 
@@ -208,9 +292,10 @@ def main(argv=None) -> int:
     env = child_environment(prefix, domain)
     out = Path(tempfile.mkdtemp(prefix="bench_node_"))
     start = "[" + ", ".join(repr(v) for v in START) + "]"
-    sim = start_executable(prefix, "sim_arm", ["-p", f"initial_positions:={start}"], env, out / "sim_arm.log")
+    limits = ["-p", f"joint_limits:={args.joint_limits}"] if args.joint_limits else []
+    sim = start_executable(prefix, "sim_arm", ["-p", f"initial_positions:={start}"] + limits, env, out / "sim_arm.log")
     planner = start_executable(
-        prefix, "planner_node", ["-p", f"log_directory:={out / 'logs'}"], env, out / "planner_node.log"
+        prefix, "planner_node", ["-p", f"log_directory:={out / 'logs'}"] + limits, env, out / "planner_node.log"
     )
     probe = None
     try:
@@ -346,6 +431,12 @@ def main(argv=None) -> int:
         time.sleep(2.5)
         rss_before = rss_mib(planner.pid)
         flood = goals[-40:]
+        quiet = []  # the same service calls without the flood
+        for k in range(max(8, int(args.flood_seconds / args.service_period / 2))):
+            dt, resp = probe.call_service(flood[k % len(flood)])
+            if resp is not None:
+                quiet.append((dt, resp.planning_time, resp.success, resp.error_code))
+            time.sleep(args.service_period)
         stop = threading.Event()
         service = []
 
@@ -356,7 +447,7 @@ def main(argv=None) -> int:
                 if resp is not None:
                     service.append((dt, resp.planning_time, resp.success, resp.error_code))
                 k += 1
-                stop.wait(0.5)
+                stop.wait(args.service_period)
 
         caller = threading.Thread(target=call_loop, daemon=True)
         caller.start()
@@ -380,12 +471,24 @@ def main(argv=None) -> int:
             topic_plans = [d for _, d in probe.diagnostics if d.get("source") == "topic"]
         last_diag = probe.diag_for(last)
         slack = [dt - pt for dt, pt, _, _ in service]
-        print(f"\n3. {n_goals} goals at {n_goals / t_flood:.0f} Hz for {t_flood:.1f} s, service called every 0.5 s")
+        quiet_slack = [dt - pt for dt, pt, _, _ in quiet]
+        ok = sum(1 for s in service if s[2])
         print(
-            f"   service: {len(service)} answers, response time minus its planning time p50 "
-            f"{1e3 * percentile(slack, 50):.1f} ms, p95 {1e3 * percentile(slack, 95):.1f} ms, max "
-            f"{1e3 * max(slack) if slack else float('nan'):.1f} ms (target <= 200 ms); planning time p50 "
-            f"{1e3 * percentile([s[1] for s in service], 50):.0f} ms"
+            f"\n3. {n_goals} goals at {n_goals / t_flood:.0f} Hz for {t_flood:.1f} s, service called every "
+            f"{args.service_period} s"
+        )
+        print(
+            f"   service during the flood: {len(service)} answers ({ok} ok), response time minus its planning time "
+            f"p50 {1e3 * percentile(slack, 50):.1f} ms, p95 {1e3 * percentile(slack, 95):.1f} ms, max "
+            f"{1e3 * max(slack) if slack else float('nan'):.1f} ms (target p95 <= 20 ms); planning time p50 "
+            f"{1e3 * percentile([s[1] for s in service], 50):.0f} ms, "
+            f"p95 {1e3 * percentile([s[1] for s in service], 95):.0f} ms"
+        )
+        print(
+            f"   same calls without the flood: {len(quiet)} answers, response minus planning time p50 "
+            f"{1e3 * percentile(quiet_slack, 50):.1f} ms, p95 {1e3 * percentile(quiet_slack, 95):.1f} ms; planning "
+            f"time p50 {1e3 * percentile([s[1] for s in quiet], 50):.0f} ms, p95 "
+            f"{1e3 * percentile([s[1] for s in quiet], 95):.0f} ms"
         )
         print(f"   node RSS {rss_before:.1f} MiB before, {rss_after:.1f} MiB after ({rss_after - rss_before:+.1f} MiB)")
         print(
