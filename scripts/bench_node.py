@@ -470,6 +470,14 @@ def main(argv=None) -> int:
         with probe.lock:
             topic_plans = [d for _, d in probe.diagnostics if d.get("source") == "topic"]
         last_diag = probe.diag_for(last)
+        with probe.lock:
+            in_node = [
+                d["in_node_s"] - d["planning_time_s"]
+                for _, d in probe.diagnostics
+                if d.get("source") == "service"
+                and d.get("in_node_s") is not None
+                and d.get("planning_time_s") is not None
+            ]
         slack = [dt - pt for dt, pt, _, _ in service]
         quiet_slack = [dt - pt for dt, pt, _, _ in quiet]
         ok = sum(1 for s in service if s[2])
@@ -489,6 +497,10 @@ def main(argv=None) -> int:
             f"{1e3 * percentile(quiet_slack, 50):.1f} ms, p95 {1e3 * percentile(quiet_slack, 95):.1f} ms; planning "
             f"time p50 {1e3 * percentile([s[1] for s in quiet], 50):.0f} ms, p95 "
             f"{1e3 * percentile([s[1] for s in quiet], 95):.0f} ms"
+        )
+        print(
+            f"   of the service's own overhead, inside the node (request taken -> response ready, minus planning): "
+            f"p50 {1e3 * percentile(in_node, 50):.1f} ms, p95 {1e3 * percentile(in_node, 95):.1f} ms (all calls)"
         )
         print(f"   node RSS {rss_before:.1f} MiB before, {rss_after:.1f} MiB after ({rss_after - rss_before:+.1f} MiB)")
         print(

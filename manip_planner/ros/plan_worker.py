@@ -356,6 +356,9 @@ class PlanWorker:
         self._known_specs: set = set()
         self._seq = itertools.count(1)
         self._closed = False
+        self._pause_lock = threading.Lock()
+        self._paused_at: Optional[float] = None
+        self._paused_total = 0.0
         self.generation = 0
         self.restarts = 0
         self.last_restart_s = float("nan")
@@ -399,6 +402,7 @@ class PlanWorker:
 
     def _replace(self, why: str) -> None:
         """Kill the process and start another (the caller holds the lock)."""
+        self.resume()
         proc, conn = self._proc, self._conn
         if proc is not None:
             try:
@@ -413,6 +417,38 @@ class PlanWorker:
         self._log("warn", f"{self.name} planning worker replaced ({why}); restart #{self.restarts}")
         if not self._closed:
             self._spawn()
+
+    # ------------------------------------------------------------------ yielding
+    def pause(self) -> None:
+        """Stop the process (SIGSTOP) so that it yields the CPU; a call waiting on it gets its
+        deadline extended by the time paused. Idempotent."""
+        with self._pause_lock:
+            if self._paused_at is not None:
+                return
+            self._paused_at = time.monotonic()
+            self._signal(signal.SIGSTOP)
+
+    def resume(self) -> None:
+        """Continue a paused process (SIGCONT). Idempotent."""
+        with self._pause_lock:
+            if self._paused_at is None:
+                return
+            self._paused_total += time.monotonic() - self._paused_at
+            self._paused_at = None
+            self._signal(signal.SIGCONT)
+
+    def _paused_so_far(self) -> float:
+        with self._pause_lock:
+            now = time.monotonic()
+            return self._paused_total + (0.0 if self._paused_at is None else now - self._paused_at)
+
+    def _signal(self, sig) -> None:
+        proc = self._proc
+        if proc is not None and proc.pid is not None:
+            try:
+                os.kill(proc.pid, sig)
+            except ProcessLookupError:
+                pass
 
     @property
     def pid(self) -> Optional[int]:
@@ -455,11 +491,19 @@ class PlanWorker:
             t_send = time.monotonic()
             if callable(args):
                 args = args()
+            paused_at_send = self._paused_so_far()
             try:
                 self._conn.send((op, seq) + args)
                 while True:
-                    remaining = deadline - time.monotonic()
-                    if remaining <= 0 or not self._conn.poll(remaining):
+                    extended = deadline + (self._paused_so_far() - paused_at_send)  # paused time does not count
+                    remaining = extended - time.monotonic()
+                    if self._paused_at is not None:
+                        remaining = max(remaining, 0.05)
+                    if remaining <= 0 or not self._conn.poll(min(remaining, 0.25)):
+                        if time.monotonic() < deadline + (self._paused_so_far() - paused_at_send) or (
+                            self._paused_at is not None
+                        ):
+                            continue
                         waited = time.monotonic() - t_send
                         self._replace(f"{what} still running after {waited:.3f} s")
                         raise PlanningTimeoutError(

@@ -127,6 +127,8 @@ GOAL_TOPIC = "goal_point"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 #: Time a plan may overrun its allowed_planning_time before its worker is killed, s.
 PLANNING_GRACE_S = 0.2
+#: Quiet time after a service response before reports (markers, log, diagnostics) run, s.
+REPORT_QUIET_S = 0.01
 #: Period of the duplicate-node check, s.
 DUPLICATE_CHECK_PERIOD_S = 2.0
 #: How long a parameter change may take to build its planner before it is refused, s.
@@ -354,6 +356,9 @@ class PlannerNode(Node):
         }  # the service never waits behind topic goals
         for worker in self._workers.values():
             worker.start()
+        self._service_lock = threading.Lock()
+        self._service_active = 0
+        self._service_idle_since = time.monotonic()
         self._service_pool = concurrent.futures.ThreadPoolExecutor(
             max_workers=4, thread_name_prefix="planner_node_service"
         )
@@ -810,6 +815,38 @@ class PlannerNode(Node):
         return await done
 
     def _serve_plan(self, request, response, received: float):
+        """Serve one request; topic planning and reporting yield meanwhile (see :meth:`_yield_to_service`)."""
+        self._yield_to_service(True)
+        try:
+            return self._plan_for_service(request, response, received)
+        finally:
+            self._yield_to_service(False)
+
+    def _yield_to_service(self, starting: bool) -> None:
+        """Topic goals yield to the service: the topic worker is paused (SIGSTOP, its deadline
+        extended by the pause) while any service request is being served, and the reporter
+        waits, so the service plans on an otherwise quiet node."""
+        with self._service_lock:
+            self._service_active += 1 if starting else -1
+            first, last = starting and self._service_active == 1, not starting and self._service_active == 0
+            if last:
+                self._service_idle_since = time.monotonic()
+        if first:
+            self._workers["topic"].pause()
+        elif last:
+            self._workers["topic"].resume()
+
+    def _wait_for_service_idle(self) -> None:
+        """Until no service request is being served and its response had time to leave (bounded)."""
+        deadline = time.monotonic() + 2.0 * PARAMETER_CHECK_TIMEOUT_S
+        while not self._stop.is_set() and time.monotonic() < deadline:
+            with self._service_lock:
+                idle = self._service_active == 0 and time.monotonic() - self._service_idle_since > REPORT_QUIET_S
+            if idle:
+                return
+            time.sleep(0.002)
+
+    def _plan_for_service(self, request, response, received: float):
         plan_id = self._next_plan_id()
         t_start = time.perf_counter()
         start_ns = self.get_clock().now().nanoseconds
@@ -902,6 +939,7 @@ class PlannerNode(Node):
                 )
             executed = True
         context["executed"] = executed
+        context["in_node_s"] = time.monotonic() - received  # request taken -> response ready
         if error:
             self.get_logger().warn(f"[{error}] service plan to {inputs.goal.tolist()}: {response.message}")
         extra = [(self.resolve_topic_name("~/plan/trajectory"), traj_msg, publish_ns)] if traj_msg is not None else []
@@ -969,6 +1007,7 @@ class PlannerNode(Node):
             if job is None:
                 return
             function, args = job
+            self._wait_for_service_idle()  # reports never compete with a service response
             try:
                 function(*args)
             except Exception as exc:  # noqa: BLE001 - reporting must not stop the node
