@@ -19,6 +19,10 @@ from .joint_state import stamp_to_time_msg
 __all__ = ["point_stamped_to_goal", "goal_to_point_stamped"]
 
 
+#: Largest goal coordinate accepted, m (anything further is a unit or encoding error).
+MAX_GOAL_COORDINATE = 1000.0
+
+
 def point_stamped_to_goal(msg: PointStamped, base_frame: str, field: str = "goal") -> np.ndarray:
     """Goal position (3,) in the base frame from a ``PointStamped``.
 
@@ -40,7 +44,8 @@ def point_stamped_to_goal(msg: PointStamped, base_frame: str, field: str = "goal
     ------
     InvalidInputError
         ``field.header.frame_id`` when the frame is another one (no transforms are
-        applied), ``field.point`` when a coordinate is NaN or inf.
+        applied), ``field.point`` when a coordinate is NaN, inf or beyond
+        :data:`MAX_GOAL_COORDINATE`.
     """
     frame = str(msg.header.frame_id)
     if frame not in ("", base_frame):
@@ -53,6 +58,12 @@ def point_stamped_to_goal(msg: PointStamped, base_frame: str, field: str = "goal
     p = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=float)
     if not np.all(np.isfinite(p)):
         raise InvalidInputError(f"{field}.point", p.tolist(), "contains NaN or inf")
+    if np.any(np.abs(p) > MAX_GOAL_COORDINATE):
+        raise InvalidInputError(
+            f"{field}.point",
+            [float(f"{v:.6g}") for v in p],
+            f"a coordinate is beyond +-{MAX_GOAL_COORDINATE:g} m of the base: not a goal for an arm",
+        )
     return p
 
 

@@ -45,3 +45,10 @@ def test_round_trip():
     np.testing.assert_array_equal(point_stamped_to_goal(msg, "base_link"), [0.1, 0.2, 0.3])
     with pytest.raises(InvalidInputError):
         goal_to_point_stamped([0.1, 0.2], "base_link")
+
+
+def test_coordinates_beyond_a_physical_range_are_rejected():
+    with pytest.raises(InvalidInputError) as err:
+        point_stamped_to_goal(_goal(1e300, 0.0, 0.5, "base_link"), "base_link")
+    assert err.value.field == "goal.point" and "1e+300" in str(err.value) and len(str(err.value)) < 200
+    point_stamped_to_goal(_goal(999.0, 0.0, 0.5, "base_link"), "base_link")  # unreachable, but a goal

@@ -168,3 +168,55 @@ def test_limit_violation_names_joint_time_and_value():
     assert "position" in reason and "upper limit" in reason and "t = " in reason
     soft = JointLimits(lower=limits.lower, upper=limits.upper, velocity=limits.velocity, acceleration=np.full(6, 1e-3))
     assert "acceleration" in limit_violation(sampled, soft)
+
+
+# ---------------------------------------------------------------------- bounds (issue 6)
+@pytest.mark.parametrize(
+    "kw, code, words",
+    [
+        (dict(duration=7200.0), "invalid_duration", "duration=7200.0: must be 0"),
+        (dict(duration=1e300), "invalid_duration", "duration=1e+300"),
+        (dict(duration=300.0), "invalid_duration", "trajectory points"),
+        (dict(allowed_planning_time=-1.0), "invalid_request", "allowed_planning_time"),
+        (dict(allowed_planning_time=math.inf), "invalid_request", "allowed_planning_time"),
+        (dict(velocity_scaling_factor=1.01), "invalid_request", "velocity_scaling_factor"),
+        (dict(acceleration_scaling_factor=math.nan), "invalid_request", "acceleration_scaling_factor"),
+    ],
+)
+def test_request_numbers_are_bounded_and_named(kw, code, words):
+    got, message = _code(_request(**kw))
+    assert got == code and words in message and len(message) < 300
+
+
+def test_request_options_pass_through():
+    inputs = request_inputs(
+        _request(duration=3.0, allowed_planning_time=0.5, velocity_scaling_factor=0.5), JOINTS, "base_link"
+    )
+    assert inputs.duration == 3.0 and inputs.allowed_planning_time == 0.5
+    assert inputs.core_options == {"velocity_scaling": 0.5}
+
+
+def test_a_start_with_only_velocities_is_refused():
+    req = _request()
+    req.start.velocity = [0.1] * 6
+    got, message = _code(req)
+    assert got == "invalid_joint_state" and "start.name" in message
+
+
+def test_state_age_and_start_velocity_checks():
+    from manip_planner.robot_model import RobotModel
+    from msg_adapters.plan_service import PlanInputError, check_start_state, check_state_age
+
+    check_state_age(0.5, 1.0, 0.1, "/joint_states", "joint_state")
+    check_state_age(-0.05, 1.0, 0.1, "/joint_states", "joint_state")  # within the tolerance
+    with pytest.raises(InvalidInputError) as err:
+        check_state_age(-2.0, 1.0, 0.1, "/joint_states", "joint_state")
+    assert error_code_for(err.value) == "invalid_joint_state" and "future" in str(err.value)
+    with pytest.raises(PlanInputError) as err:
+        check_state_age(2.0, 1.0, 0.1, "/joint_states", "joint_state")
+    assert err.value.code == "stale_joint_state"
+    robot = RobotModel.ur10()
+    check_start_state(robot, np.zeros(6), robot.limits.velocity)
+    with pytest.raises(InvalidInputError) as err:
+        check_start_state(robot, np.zeros(6), [0, 0, 0, 9.0, 0, 0], field="start")
+    assert error_code_for(err.value) == "start_out_of_limits" and "wrist_1_joint" in str(err.value)
