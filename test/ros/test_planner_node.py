@@ -398,9 +398,17 @@ def test_bad_goals_on_the_topic_are_reported_and_skipped(system):
     probe.publish_goal((0.6, -0.6, 0.5), frame="map")
     system.planner.wait_for_line(r"\[unknown_frame\] topic.*'map'", timeout=5.0, start=start)
     assert probe.spin_until(
-        lambda: len([d for d in probe.diagnostics[since:] if d.get("status") == "rejected"]) >= 2, 5.0
+        lambda: (
+            len([d for d in probe.diagnostics[since:] if d.get("status") == "rejected" and d.get("source") == "topic"])
+            >= 2
+        ),
+        5.0,
     )
-    codes = [d["error_code"] for d in probe.diagnostics[since:] if d.get("status") == "rejected"]
+    codes = [
+        d["error_code"]
+        for d in probe.diagnostics[since:]
+        if d.get("status") == "rejected" and d.get("source") == "topic"
+    ]
     assert codes[:2] == ["invalid_goal", "unknown_frame"]
     _assert_still_serving(probe)
 
@@ -532,6 +540,18 @@ def test_stale_joint_state_by_receive_time(lonely):
     assert response.error_code == "stale_joint_state", response.message
 
 
+def test_joint_state_stamped_in_the_future_is_refused(lonely):
+    probe = lonely.probe
+    _publish_state(probe, JOINTS, START, age=-2.0)  # 2 s ahead of the clock (tolerance 0.1 s)
+    response = probe.call()
+    assert (response.success, response.error_code) == (False, "invalid_joint_state"), response.message
+    assert "joint_state.header.stamp" in response.message and "future" in response.message
+    probe.publish_goal(GOAL)
+    lonely.planner.wait_for_line(r"\[invalid_joint_state\] topic.*future", timeout=10.0)
+    _publish_state(probe, JOINTS, START, age=-0.05)  # within the tolerance
+    assert probe.call().success
+
+
 # ---------------------------------------------------------------------- run logs
 def _read_with_rosbags(folder):
     from rosbags.highlevel import AnyReader
@@ -635,15 +655,3 @@ def test_robot_description_topic_and_a_log_that_survives_kill_9(colcon_install, 
     } <= set(topics)
     settings = [msg.data for topic, msg, _ in read_bag(bag, topics=["/planner_node/settings"])]
     assert len(settings) >= 2 and "<robot" in settings[-1]  # the URDF from the topic became the setting
-
-
-def test_joint_state_stamped_in_the_future_is_refused(lonely):
-    probe = lonely.probe
-    _publish_state(probe, JOINTS, START, age=-2.0)  # 2 s ahead of the clock (tolerance 0.1 s)
-    response = probe.call()
-    assert (response.success, response.error_code) == (False, "invalid_joint_state"), response.message
-    assert "joint_state.header.stamp" in response.message and "future" in response.message
-    probe.publish_goal(GOAL)
-    lonely.planner.wait_for_line(r"\[invalid_joint_state\] topic.*future", timeout=10.0)
-    _publish_state(probe, JOINTS, START, age=-0.05)  # within the tolerance
-    assert probe.call().success
