@@ -38,15 +38,15 @@ planner_node:
     # sigma_end_velocity: 0.0001     # rad/s
     # sigma_limits: 0.01
     # joint_limit_margin: 0.05       # rad
-    # velocity_limit_margin: 0.15
+    # velocity_limit_margin: 0.05
     # velocity_limit_scale: 1.0
     # manipulability: full           # full | translation
     # lambda_floor: 0.000001
     # relative_error_tol: 0.01
     # goal_tolerance: 0.001          # m
     # allowed_planning_time: 5.0    # s, planning deadline (status timeout past it)
-    # sigma_acceleration_limits: 0.1   # rad/s^2
-    # acceleration_limit_margin: 0.05
+    # sigma_acceleration_limits: 0.01  # rad/s^2
+    # acceleration_limit_margin: 0.02
     # feasibility_rounds: 3
     # feasibility_penalty_growth: 10.0
     # --- node ----------------------------------------------------------------------------------

@@ -9,7 +9,8 @@ prepared request; every solve it makes is recorded as an
   goal) is solved again from its own solution with the weights of every limit hinge
   (or of the goal) multiplied by ``PlannerConfig.feasibility_penalty_growth``: penalty
   escalation, so the limits win over the singularity and goal factors within a few
-  rounds instead of being traded against them at a fixed weight.
+  rounds instead of being traded against them at a fixed weight. A trajectory that
+  penetrates an obstacle gets the same escalation of its collision hinges.
 * **Fallbacks** (METHOD.md section 12, :func:`plan_at`): when the singularity-aware
   solve fails, plain GPMP2 is solved; when it succeeds, the singularity-aware problem
   is solved again warm-started from the GPMP2 trajectory, and the better of the two
@@ -32,7 +33,7 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
-from .graph import GraphSpec, states_to_values, straight_line_values, values_to_states
+from .graph import FactorBuilder, GraphSpec, states_to_values, straight_line_values, values_to_states
 from .limit_check import check_trajectory_limits
 from .results import Attempt, PlanResult, PlanStatus
 from .solver import SolveOutcome, solve_batch
@@ -40,6 +41,8 @@ from .trajectory import Trajectory
 
 __all__ = ["plan_problem", "plan_at", "plan_shortest", "solve_feasible", "DURATION_RTOL"]
 
+#: Sample period of the collision check between feasibility rounds, s (the published one).
+COLLISION_CHECK_DT = 0.01
 #: Relative width of the final bracket of the shortest-duration search.
 DURATION_RTOL = 0.03
 #: Longest duration the search tries, as a multiple of the rest-to-rest bound (and
@@ -55,13 +58,17 @@ def _trajectory(planner, values, duration: float) -> Trajectory:
     return Trajectory(times=times, states=states, qc=cfg.qc, joint_names=planner.robot.joint_names)
 
 
-def _infeasible(planner, spec: GraphSpec, outcome: SolveOutcome, limits) -> Tuple[bool, bool]:
-    """(limits violated on the continuous trajectory, goal missed) of a finite outcome."""
+def _infeasible(planner, spec: GraphSpec, outcome: SolveOutcome, limits) -> Tuple[bool, bool, bool]:
+    """(limits violated on the continuous trajectory, goal missed, in collision) of a finite outcome."""
     traj = _trajectory(planner, outcome.values, spec.duration)
     limits_bad = check_trajectory_limits(traj, limits) is not None
     q_end = traj.positions[-1]
     goal_err = float(np.linalg.norm(planner.robot.tool_position(planner._data, q_end) - spec.goal_position))
-    return limits_bad, goal_err > planner.config.goal_tolerance
+    collision = False
+    if planner.checker is not None and planner.checker.n_pairs:
+        positions = traj.sample(COLLISION_CHECK_DT, knots=True).positions
+        collision = min(planner.checker.min_clearance(planner._data, q)[0] for q in positions) < 0.0
+    return limits_bad, goal_err > planner.config.goal_tolerance, collision
 
 
 def solve_feasible(planner, spec: GraphSpec, initial, limits, deadline: Optional[float]) -> SolveOutcome:
@@ -74,15 +81,24 @@ def solve_feasible(planner, spec: GraphSpec, initial, limits, deadline: Optional
         and ``extras``-free; ``timed_out`` when the deadline stopped any round.
     """
     cfg = planner.config
-    outcome = solve_batch(planner.builder, spec, initial, deadline=deadline)
+    builder = planner.builder
+    outcome = solve_batch(builder, spec, initial, deadline=deadline)
     iterations, elapsed = outcome.iterations, outcome.solve_time_s
     growth = cfg.feasibility_penalty_growth
     for _ in range(cfg.feasibility_rounds):
         if not outcome.finite or outcome.timed_out:
             break
-        limits_bad, goal_bad = _infeasible(planner, spec, outcome, limits)
-        if not (limits_bad or goal_bad):
+        limits_bad, goal_bad, collision = _infeasible(planner, spec, outcome, limits)
+        if not (limits_bad or goal_bad or collision):
             break
+        if collision:  # the collision hinges' weight, through their configured sigma
+            sigma = builder.config.sigma_obstacle / growth
+            builder = FactorBuilder(
+                planner.robot,
+                builder.config.with_changes(sigma_obstacle=sigma),
+                planner.manipulability,
+                planner.checker,
+            )
         if deadline is not None and time.perf_counter() >= deadline:
             outcome = replace(outcome, timed_out=True)
             break
@@ -92,7 +108,7 @@ def solve_feasible(planner, spec: GraphSpec, initial, limits, deadline: Optional
             goal_weight=spec.goal_weight * (growth if goal_bad else 1.0),
         )
         outcome = solve_batch(
-            planner.builder,
+            builder,
             spec,
             outcome.values,
             deadline=deadline,

@@ -73,12 +73,12 @@ class PlannerConfig:
         Default 1e-2.
     sigma_acceleration_limits : float
         Standard deviation of the acceleration limit hinges, rad/s^2 (METHOD.md section 9).
-        Default 0.1.
+        Default 0.01.
     acceleration_limit_margin : float
         Fraction of the acceleration limit kept free, in [0, 1): the hinge starts at
         (1 - margin) * limit. Covers the difference between the continuous trajectory
         and the cubic a controller interpolates through its samples across a support
-        time. Default 0.05.
+        time. Default 0.02.
     feasibility_rounds : int
         Extra solves with the limit-hinge weights (and, when the goal is missed, the goal
         weight) multiplied by ``feasibility_penalty_growth`` each, warm-started, while the
@@ -89,7 +89,8 @@ class PlannerConfig:
         Margin kept inside the URDF position limits, rad. Default 0.05.
     velocity_limit_margin : float
         Fraction of the URDF velocity limit kept free, in [0, 1): the hinge starts at
-        (1 - margin) * limit, so that its small violations stay within the limit. Default 0.15.
+        (1 - margin) * limit, so that the small violations a penalty leaves stay within the
+        limit. Default 0.05.
     velocity_limit_scale : float
         Velocity limit used = scale * URDF limit * (1 - margin). Default 1.0.
     manipulability : str
@@ -130,12 +131,12 @@ class PlannerConfig:
     sigma_start: float = 1e-6
     sigma_end_velocity: float = 1e-4
     sigma_limits: float = 1e-2
-    sigma_acceleration_limits: float = 0.1
-    acceleration_limit_margin: float = 0.05
+    sigma_acceleration_limits: float = 0.01
+    acceleration_limit_margin: float = 0.02
     feasibility_rounds: int = 3
     feasibility_penalty_growth: float = 10.0
     joint_limit_margin: float = 0.05
-    velocity_limit_margin: float = 0.15
+    velocity_limit_margin: float = 0.05
     velocity_limit_scale: float = 1.0
     manipulability: str = "full"
     lambda_floor: float = 1e-6

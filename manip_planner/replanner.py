@@ -57,6 +57,7 @@ from typing import Dict, List, Optional
 import gtsam
 import numpy as np
 
+from .attempts import solve_feasible
 from .chain_lm import LinearHinge
 from .collision import ArmCollisionChecker
 from .exceptions import InvalidInputError
@@ -65,7 +66,7 @@ from .graph import FactorBuilder, GraphSpec, TrajectoryGraph, X, states_to_value
 from .planner import Planner
 from .problem import PlanRequest
 from .results import PlanResult
-from .solver import ABSOLUTE_ERROR_TOL, SolveOutcome, solve_batch
+from .solver import ABSOLUTE_ERROR_TOL, SolveOutcome
 from .validation import check_vector
 
 __all__ = ["Replanner", "PROX_SIGMA", "RELINEARIZE_THRESHOLD"]
@@ -136,11 +137,19 @@ class Replanner:
         self.step_tolerance = float(step_tolerance)
         self.relative_error_tol = float(REPLAN_RELATIVE_TOL if relative_error_tol is None else relative_error_tol)
         problem = planner.prepare(request)
-        outcome = solve_batch(planner.builder, problem.spec, problem.initial)
+        self._limits = problem.limits
+        # the batch solve with its feasibility rounds (METHOD.md section 10); iSAM2 then keeps
+        # the final round's graph, escalated limit weights included
+        outcome = solve_feasible(planner, problem.spec, problem.initial, problem.limits, None)
         self.request = request
         self.spec: GraphSpec = replace(problem.spec, sigma_singularity=self.config.sigma_singularity)
         self.result = planner.make_result(
-            self.spec, outcome, problem.init_time_s, self.sample_dt, method=f"batch-{self.config.solver}"
+            self.spec,
+            outcome,
+            problem.init_time_s,
+            self.sample_dt,
+            method=f"batch-{self.config.solver}",
+            limits=self._limits,
         )
         self.times = np.linspace(0.0, self.spec.duration, self.config.n_support + 1)
         self._builder = planner.builder
@@ -297,7 +306,9 @@ class Replanner:
             solve_time_s=elapsed,
             failure=failure,
         )
-        self.result = self.planner.make_result(self.spec, outcome, 0.0, self.sample_dt, method="isam2")
+        self.result = self.planner.make_result(
+            self.spec, outcome, 0.0, self.sample_dt, method="isam2", limits=self._limits
+        )
         return self.result
 
     # ------------------------------------------------------------------ internals

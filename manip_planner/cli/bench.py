@@ -15,6 +15,7 @@ from typing import Callable, List
 import numpy as np
 
 from ..config import PlannerConfig
+from ..io.joint_limits_file import load_joint_limits
 from ..planner import Planner
 from ..problem import PlanRequest
 from ..replanner import Replanner
@@ -32,10 +33,11 @@ def _median_ms(fn: Callable[[], float], runs: int) -> float:
 def run_bench(args) -> int:
     """Print the benchmark table."""
     runs = max(1, int(args.runs))
-    robot = RobotModel.ur10()
+    robot = load_joint_limits("", RobotModel.ur10())  # shipped limits: 10 rad/s^2 on every joint
     lam_max = Planner(robot).lambda_max
     lines: List[str] = [
-        f"manip-plan bench: medians over {runs} runs (UR10, lambda_max {lam_max:.4f})",
+        f"manip-plan bench: medians over {runs} runs (UR10 with config/joint_limits_ur10.yaml, "
+        f"lambda_max {lam_max:.4f})",
         "",
         "| figure | value |",
         "|---|---|",
@@ -72,14 +74,14 @@ def run_bench(args) -> int:
     # iSAM2 replan after a 5 cm goal move vs batch re-solve of the same change.
     sc, planner = planner_for("unconstrained")
     req = PlanRequest(start_q=sc.start, goal_position=sc.goal)
-    isam_times, batch_times = [], []
+    isam_times, batch_times, isam_failed = [], [], []
     for k in range(runs):
         rp = Replanner(planner, req)
         goal = sc.goal + np.array([0.05, 0.0, 0.0]) * (1 if k % 2 == 0 else -1)
         rp.move_goal(goal)
         res = rp.update()
-        if not res.success:
-            raise RuntimeError(f"iSAM2 replan failed: {res.message}")
+        if not res.success:  # the node then re-plans in batch; counted, not hidden
+            isam_failed.append(res.status.value)
         isam_times.append(res.solve_time_s)
         t0 = time.perf_counter()
         batch = planner.plan(PlanRequest(start_q=sc.start, goal_position=goal))
@@ -87,7 +89,8 @@ def run_bench(args) -> int:
         if not batch.success:
             raise RuntimeError(f"batch re-solve failed: {batch.message}")
     isam_ms, batch_ms = 1e3 * median(isam_times), 1e3 * median(batch_times)
-    lines.append(f"| iSAM2 replan after a 5 cm goal move | {isam_ms:.1f} ms |")
+    failed = f" ({len(isam_failed)}/{runs} not ok: {sorted(set(isam_failed))})" if isam_failed else ""
+    lines.append(f"| iSAM2 replan after a 5 cm goal move | {isam_ms:.1f} ms{failed} |")
     lines.append(f"| batch re-solve of the same change (from scratch) | {batch_ms:.1f} ms |")
     lines.append(f"| ratio batch / iSAM2 | {batch_ms / isam_ms:.1f}x |")
 
