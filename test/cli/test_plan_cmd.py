@@ -161,3 +161,53 @@ def test_bad_link_capsules_are_invalid_input(capsys, tmp_path, text, field):
     cfg.write_text(text)
     code, obj = run(capsys, "--start", START, "--goal", GOAL, "--config", str(cfg))
     assert code == 2 and obj["status"] == "invalid_input" and field in obj["message"]
+
+
+# ---------------------------------------------------------------------------- joint limits, duration
+@pytest.mark.parametrize(
+    "text, field",
+    [
+        ("joint_limits:\n  wrist_9_joint:\n    max_velocity: 1.0\n", "joint_limits.wrist_9_joint"),
+        ("joint_limits:\n  elbow_joint:\n    max_acceleration: -3\n", "joint_limits.elbow_joint.max_acceleration"),
+        ("joint_limits:\n  elbow_joint:\n    max_velocity: .nan\n", "joint_limits.elbow_joint.max_velocity"),
+        ("joint_limits: [not, yaml: {", "joint_limits"),
+    ],
+)
+def test_bad_joint_limits_file_exits_2_naming_joint_and_field(capsys, tmp_path, text, field):
+    path = tmp_path / "limits.yaml"
+    path.write_text(text)
+    code, obj = run(capsys, "--start", START, "--goal", GOAL, "--joint-limits", str(path))
+    assert code == 2 and obj["status"] == "invalid_input"
+    assert obj["message"].startswith(field + "=")
+
+
+def test_shipped_limits_are_used_and_kept(capsys):
+    import numpy as np
+
+    code, obj = run(capsys, "--start", START, "--goal", GOAL)
+    assert code == 0 and obj["status"] == "ok"
+    assert obj["joint_limits"]["max_acceleration"] == [10.0] * 6
+    acc = np.abs(np.array(obj["accelerations"]))
+    assert acc.max() <= 10.0 * (1 + 1e-6)
+    # independent of the reported accelerations: finite differences of the velocities
+    t, v = np.array(obj["times"]), np.array(obj["velocities"])
+    assert np.max(np.abs(np.diff(v, axis=0)) / np.diff(t)[:, None]) <= 10.0 * (1 + 1e-6)
+
+
+def test_duration_auto_and_panda(capsys):
+    code, obj = run(capsys, "--robot", "panda", "--start=0,-0.5,0,-2,0,1.5,0.7", "--goal", "0.4,0.3,0.5")
+    assert code == 0 and obj["joint_names"][0] == "panda_joint1" and obj["duration"] == 2.0
+    code, auto = run(
+        capsys, "--robot", "panda", "--start=0,-0.5,0,-2,0,1.5,0.7", "--goal", "0.4,0.3,0.5", "--duration", "auto"
+    )
+    assert code == 0 and auto["status"] == "ok"
+    assert 0.1 < auto["duration"] < 2.0 and auto["times"][-1] == pytest.approx(auto["duration"])
+    assert len(auto["attempts"]) >= 2 and all("duration" in a["name"] for a in auto["attempts"])
+
+
+def test_too_short_duration_is_refused_with_its_code(capsys):
+    code, obj = run(capsys, "--start", START, "--goal", GOAL, "--duration", "0.0015")
+    assert code == 1 and obj["status"] == "duration_infeasible"
+    assert "at least" in obj["message"]
+    code, obj = run(capsys, "--start", START, "--goal", GOAL, "--duration", "soon")
+    assert code == 2 and obj["message"].startswith("--duration=")
