@@ -125,6 +125,7 @@ def _attempt(planner, problem, name, spec, initial, sample_dt, deadline) -> Tupl
     result = planner.make_result(
         spec, outcome, problem.init_time_s, sample_dt, method=f"batch-{planner.config.solver}", limits=problem.limits
     )
+    result = replace(result, graph=outcome.graph)
     record = Attempt(
         name=name,
         status=result.status,

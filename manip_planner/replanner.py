@@ -52,12 +52,13 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import replace
+from types import SimpleNamespace
 from typing import Dict, List, Optional
 
 import gtsam
 import numpy as np
 
-from .attempts import solve_feasible
+from .attempts import plan_problem
 from .chain_lm import LinearHinge
 from .collision import ArmCollisionChecker
 from .exceptions import InvalidInputError
@@ -136,21 +137,25 @@ class Replanner:
         self.max_update_iterations = int(max_update_iterations)
         self.step_tolerance = float(step_tolerance)
         self.relative_error_tol = float(REPLAN_RELATIVE_TOL if relative_error_tol is None else relative_error_tol)
-        problem = planner.prepare(request)
+        # the batch plan as Planner.plan makes it (feasibility rounds, fallbacks, shortest
+        # duration, deadline: METHOD.md sections 10-14); iSAM2 then keeps the graph of the
+        # solve that produced it, escalated weights included
+        with planner._lock:
+            t0 = time.perf_counter()
+            budget = request.allowed_planning_time
+            deadline = t0 + (budget if budget is not None else planner.config.allowed_planning_time)
+            problem = planner.prepare(request)
+            self.result = plan_problem(planner, problem, self.sample_dt, deadline)
         self._limits = problem.limits
-        # the batch solve with its feasibility rounds (METHOD.md section 10); iSAM2 then keeps
-        # the final round's graph, escalated limit weights included
-        outcome = solve_feasible(planner, problem.spec, problem.initial, problem.limits, None)
         self.request = request
-        self.spec: GraphSpec = replace(problem.spec, sigma_singularity=self.config.sigma_singularity)
-        self.result = planner.make_result(
-            self.spec,
-            outcome,
-            problem.init_time_s,
-            self.sample_dt,
-            method=f"batch-{self.config.solver}",
-            limits=self._limits,
+        chosen = self.result.graph if self.result.graph is not None else planner.builder.build(problem.spec)
+        self.spec: GraphSpec = replace(
+            problem.spec,
+            duration=float(self.result.duration),
+            use_singularity=any(k == "singularity" for k in chosen.types),
+            sigma_singularity=self.config.sigma_singularity,
         )
+        outcome = SimpleNamespace(graph=chosen, values=states_to_values(self.result.trajectory.states))
         self.times = np.linspace(0.0, self.spec.duration, self.config.n_support + 1)
         self._builder = planner.builder
         self._obstacles = list(planner.obstacles)

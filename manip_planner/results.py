@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass, field
-from typing import Dict, Optional, Tuple
+from typing import Any, Dict, Optional, Tuple
 
 from .trajectory import SampledTrajectory, Trajectory
 
@@ -101,6 +101,9 @@ class PlanResult:
         Every solve that led to this result, in order (the chosen one included).
     duration : float
         Duration of the returned trajectory, s (the chosen one for ``duration = 0``).
+    graph : TrajectoryGraph or None
+        The factor graph whose solution the trajectory is (with the weights of its last
+        feasibility round), for incremental replanning; None when not kept.
     """
 
     status: PlanStatus
@@ -122,6 +125,7 @@ class PlanResult:
     extras: Dict[str, float] = field(default_factory=dict)
     attempts: Tuple[Attempt, ...] = ()
     duration: float = float("nan")
+    graph: Optional[Any] = field(default=None, repr=False, compare=False)
 
     @property
     def success(self) -> bool:
