@@ -45,7 +45,7 @@ planner_node:
     # relative_error_tol: 0.01
     # goal_tolerance: 0.001          # m
     # allowed_planning_time: 5.0    # s, planning deadline (status timeout past it)
-    # sigma_acceleration_limits: 0.01  # rad/s^2
+    # sigma_acceleration_limits: 0.1   # rad/s^2
     # acceleration_limit_margin: 0.02
     # feasibility_rounds: 3
     # feasibility_penalty_growth: 10.0

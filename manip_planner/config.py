@@ -73,7 +73,7 @@ class PlannerConfig:
         Default 1e-2.
     sigma_acceleration_limits : float
         Standard deviation of the acceleration limit hinges, rad/s^2 (METHOD.md section 9).
-        Default 0.01.
+        Default 0.1.
     acceleration_limit_margin : float
         Fraction of the acceleration limit kept free, in [0, 1): the hinge starts at
         (1 - margin) * limit. Covers the difference between the continuous trajectory
@@ -131,7 +131,7 @@ class PlannerConfig:
     sigma_start: float = 1e-6
     sigma_end_velocity: float = 1e-4
     sigma_limits: float = 1e-2
-    sigma_acceleration_limits: float = 0.01
+    sigma_acceleration_limits: float = 0.1
     acceleration_limit_margin: float = 0.02
     feasibility_rounds: int = 3
     feasibility_penalty_growth: float = 10.0

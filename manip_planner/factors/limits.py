@@ -27,7 +27,7 @@ the limits.
 
 from __future__ import annotations
 
-from functools import partial
+from functools import lru_cache, partial
 from typing import Tuple
 
 import gtsam
@@ -172,6 +172,16 @@ def interpolated_limit_factor(
     )
 
 
+@lru_cache(maxsize=64)
+def _acceleration_rows_cached(dt: float, n: int) -> Tuple[np.ndarray, np.ndarray]:
+    eye = np.eye(n)
+    a_first = np.kron(np.array([[-6.0 / dt**2, -4.0 / dt], [6.0 / dt**2, 2.0 / dt]]), eye)
+    a_second = np.kron(np.array([[6.0 / dt**2, -2.0 / dt], [-6.0 / dt**2, 4.0 / dt]]), eye)
+    a_first.setflags(write=False)
+    a_second.setflags(write=False)
+    return a_first, a_second
+
+
 def acceleration_rows(dt: float, n: int) -> Tuple[np.ndarray, np.ndarray]:
     r"""Rows of the interval-end accelerations on the two support states.
 
@@ -190,15 +200,12 @@ def acceleration_rows(dt: float, n: int) -> Tuple[np.ndarray, np.ndarray]:
     Returns
     -------
     A_first, A_second : np.ndarray
-        Shape (2n, 2n) each, rad/s^2 per rad and per rad/s.
+        Shape (2n, 2n) each, rad/s^2 per rad and per rad/s (read-only, shared).
     """
     dt = float(dt)
     if not np.isfinite(dt) or dt <= 0.0:
         raise InvalidInputError("dt", dt, "must be finite and > 0 (s)")
-    eye = np.eye(int(n))
-    a_first = np.block([[-6.0 / dt**2 * eye, -4.0 / dt * eye], [6.0 / dt**2 * eye, 2.0 / dt * eye]])
-    a_second = np.block([[6.0 / dt**2 * eye, -2.0 / dt * eye], [-6.0 / dt**2 * eye, 4.0 / dt * eye]])
-    return a_first, a_second
+    return _acceleration_rows_cached(dt, int(n))
 
 
 def _acceleration_error(key_i, key_j, A_i, A_j, lo, hi, this, values, H) -> np.ndarray:
