@@ -374,15 +374,21 @@ def test_bad_goals_on_the_topic_are_reported_and_skipped(system):
 
 def test_a_plan_that_does_not_converge_is_an_error(system):
     probe = system.probe
-    assert all(r.successful for r in probe.set_params(max_iterations=1, goal_tolerance=1e-9))
+    # plain GPMP2 without feasibility rounds: otherwise the rounds and the GPMP2 fallback
+    # (METHOD.md sections 10, 12) reach even 1e-9 m within the iteration limit
+    assert all(
+        r.successful for r in probe.set_params(max_iterations=1, goal_tolerance=1e-9, feasibility_rounds=0)
+    )
     try:
-        response = probe.call(goal=GOAL, start=START)
+        response = probe.call(goal=GOAL, start=START, use_singularity_avoidance=False)
         assert not response.success
         assert response.error_code == "goal_not_reached", response.message
         assert "tolerance" in response.message
         assert len(response.trajectory.points) > 0  # returned for inspection
     finally:
-        assert all(r.successful for r in probe.set_params(max_iterations=100, goal_tolerance=1e-3))
+        assert all(
+            r.successful for r in probe.set_params(max_iterations=100, goal_tolerance=1e-3, feasibility_rounds=3)
+        )
     _assert_still_serving(probe)
 
 
