@@ -82,6 +82,10 @@ def solve_feasible(planner, spec: GraphSpec, initial, limits, deadline: Optional
     """
     cfg = planner.config
     builder = planner.builder
+    if not spec.use_singularity:
+        # plain GPMP2 trajectories are smooth: the acceleration hinges are added only if its
+        # solution breaks a limit (measured: table scenario 8 instead of 18 iterations)
+        spec = replace(spec, acceleration_hinges=False)
     outcome = solve_batch(builder, spec, initial, deadline=deadline)
     iterations, elapsed = outcome.iterations, outcome.solve_time_s
     growth = cfg.feasibility_penalty_growth
@@ -102,9 +106,11 @@ def solve_feasible(planner, spec: GraphSpec, initial, limits, deadline: Optional
         if deadline is not None and time.perf_counter() >= deadline:
             outcome = replace(outcome, timed_out=True)
             break
+        lazy = not spec.acceleration_hinges
         spec = replace(
             spec,
-            limit_weight=spec.limit_weight * (growth if limits_bad else 1.0),
+            acceleration_hinges=True,
+            limit_weight=spec.limit_weight * (growth if limits_bad and not lazy else 1.0),
             goal_weight=spec.goal_weight * (growth if goal_bad else 1.0),
         )
         outcome = solve_batch(

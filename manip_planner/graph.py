@@ -85,6 +85,8 @@ class GraphSpec:
         feasibility rounds (METHOD.md section 10). Default 1.
     goal_weight : float
         Multiplier of the goal factor's weight (1/sigma). Default 1.
+    acceleration_hinges : bool
+        Add the acceleration limit hinges (when the limits have any). Default True.
     """
 
     start_state: np.ndarray
@@ -96,6 +98,7 @@ class GraphSpec:
     limits: Optional[JointLimits] = None
     limit_weight: float = 1.0
     goal_weight: float = 1.0
+    acceleration_hinges: bool = True
 
 
 @dataclass
@@ -336,7 +339,7 @@ class FactorBuilder:
                     "limits",
                     self.limit_hinge(i, interp, bounds=bounds, weight=w),
                 )
-        if np.any(np.isfinite(a_max)):
+        if spec.acceleration_hinges and np.any(np.isfinite(a_max)):
             sigma_a = cfg.sigma_acceleration_limits / w
             for i in range(N):
                 tg.add(

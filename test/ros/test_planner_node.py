@@ -376,9 +376,7 @@ def test_a_plan_that_does_not_converge_is_an_error(system):
     probe = system.probe
     # plain GPMP2 without feasibility rounds: otherwise the rounds and the GPMP2 fallback
     # (METHOD.md sections 10, 12) reach even 1e-9 m within the iteration limit
-    assert all(
-        r.successful for r in probe.set_params(max_iterations=1, goal_tolerance=1e-9, feasibility_rounds=0)
-    )
+    assert all(r.successful for r in probe.set_params(max_iterations=1, goal_tolerance=1e-9, feasibility_rounds=0))
     try:
         response = probe.call(goal=GOAL, start=START, use_singularity_avoidance=False)
         assert not response.success
