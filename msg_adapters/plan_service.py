@@ -60,6 +60,7 @@ __all__ = [
     "fill_response",
     "fill_error",
     "limit_violation",
+    "published_violation",
     "error_code_for",
     "no_joint_state_error",
     "stale_joint_state_error",
@@ -416,6 +417,25 @@ def limit_violation(sampled, limits) -> Optional[str]:
         sampled.velocities,
         getattr(sampled, "accelerations", None),
     )
+    return None if violation is None else violation.message
+
+
+def published_violation(msg, limits) -> Optional[str]:
+    """Why a ``JointTrajectory`` about to be published leaves a joint limit, or None.
+
+    The core check (:func:`manip_planner.limit_check.check_limits`) on exactly what the
+    controller receives: the points' positions and velocities and the cubic Hermite curve
+    between them.
+    """
+    from manip_planner.limit_check import check_limits
+
+    from .trajectory import joint_trajectory_to_arrays
+
+    names = list(msg.joint_names)
+    times, positions, velocities = joint_trajectory_to_arrays(msg, names, field="trajectory")
+    if velocities is None:
+        velocities = np.zeros_like(positions)
+    violation = check_limits(limits, names, times, positions, velocities)
     return None if violation is None else violation.message
 
 

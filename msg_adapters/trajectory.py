@@ -34,6 +34,8 @@ __all__ = [
 #: Largest final speed (rad/s) that :func:`sampled_to_joint_trajectory` rounds to exactly
 #: zero; a trajectory ending faster than this is not "at rest" and is rejected.
 DEFAULT_FINAL_VELOCITY_TOL = 1e-2
+#: Final velocities below this are written as exactly 0 (numerical rest), rad/s.
+FINAL_VELOCITY_ZERO = 1e-4
 
 
 def seconds_to_duration(t: float) -> Duration:
@@ -67,8 +69,16 @@ def sampled_to_joint_trajectory(
         Anything with ``times`` (K,) s, ``positions`` (K, n) rad, ``velocities``
         (K, n) rad/s and ``joint_names`` (n,); other attributes are ignored.
     final_velocity_tol : float or None
-        The last point's velocities are set to exactly 0; when any of them exceeds this
-        (rad/s) the trajectory does not end at rest and is rejected. ``None``: no check.
+        When a velocity of the last point exceeds this (rad/s) the trajectory does not
+        end at rest and is rejected. ``None``: no check. Final velocities below
+        :data:`FINAL_VELOCITY_ZERO` are written as exactly 0; larger ones (a plan braking
+        at its acceleration limits up to the end) are kept, so that the controller's curve
+        through the points stays the planned one (zeroing them would change its last
+        interval's acceleration by about 4 v / dt).
+        A last interval shorter than half the one before it is merged into that one (the
+        sample before the end is dropped): setting the end velocity to 0 over a tiny
+        interval would give the controller's cubic a large acceleration there, while
+        over the merged interval it follows the planned curve.
     frame_id : str
         ``header.frame_id`` (the controller ignores it).
 
@@ -112,6 +122,10 @@ def sampled_to_joint_trajectory(
         raise InvalidInputError(
             "trajectory.times", times.tolist(), f"must be strictly increasing by at least 1 ns (sample {k})"
         )
+    if K >= 3 and (times[-1] - times[-2]) < 0.5 * (times[-2] - times[-3]):
+        keep = np.r_[0 : K - 2, K - 1]
+        times, positions, velocities, rel_ns = times[keep], positions[keep], velocities[keep], rel_ns[keep]
+        K -= 1
     final = velocities[-1]
     if final_velocity_tol is not None and np.max(np.abs(final)) > float(final_velocity_tol):
         raise InvalidInputError(
@@ -119,6 +133,7 @@ def sampled_to_joint_trajectory(
             final.tolist(),
             f"the trajectory does not end at rest (|qd| > {final_velocity_tol} rad/s)",
         )
+    final_point_velocities = np.where(np.abs(final) < FINAL_VELOCITY_ZERO, 0.0, final).tolist()
     msg = JointTrajectory()
     msg.header.frame_id = frame_id
     msg.joint_names = names
@@ -126,7 +141,7 @@ def sampled_to_joint_trajectory(
     for k in range(K):
         point = JointTrajectoryPoint()
         point.positions = positions[k].tolist()
-        point.velocities = [0.0] * len(names) if k == K - 1 else velocities[k].tolist()
+        point.velocities = final_point_velocities if k == K - 1 else velocities[k].tolist()
         ns = int(rel_ns[k])
         point.time_from_start = Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
         points.append(point)

@@ -304,9 +304,46 @@ def _serve(conn, fault: str = "") -> None:
         except BaseException as exc:  # noqa: BLE001 - every failure is an answer
             reply = ("error", seq, PortableError.capture(exc), time.perf_counter() - t0)
         try:
-            conn.send(reply)
+            conn.send_bytes(_dumps(reply))
         except (EOFError, OSError):
             return
+
+
+def _dumps(reply) -> bytes:
+    """Pickle a reply; fields that cannot cross processes (e.g. a result's gtsam graph) become None."""
+    import pickle
+
+    try:
+        return pickle.dumps(reply, protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception:  # noqa: BLE001 - sanitize below
+        pass
+    kind, seq, payload, worker_time = reply
+    try:
+        portable = _portable(payload)
+        return pickle.dumps((kind, seq, portable, worker_time), protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception as exc:  # noqa: BLE001 - report it instead of dying
+        return pickle.dumps(("error", seq, PortableError.capture(exc), worker_time), protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def _portable(value):
+    """``value`` with unpicklable dataclass fields set to None (tuples and lists walked)."""
+    import dataclasses
+    import pickle
+
+    if isinstance(value, (tuple, list)):
+        return type(value)(_portable(v) for v in value)
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        changes = {}
+        for f in dataclasses.fields(value):
+            if not f.init:
+                continue
+            item = getattr(value, f.name)
+            try:
+                pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL)
+            except Exception:  # noqa: BLE001
+                changes[f.name] = None
+        return dataclasses.replace(value, **changes) if changes else value
+    return value
 
 
 def _mp_context():

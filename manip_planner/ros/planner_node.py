@@ -114,6 +114,7 @@ from msg_adapters.plan_service import (
     limit_violation,
     make_plan_request,
     no_joint_state_error,
+    published_violation,
     request_inputs,
 )
 from msg_adapters.plan_service import has_start as _has_start
@@ -675,6 +676,10 @@ class PlannerNode(Node):
                     if violation is not None:
                         raise PlanInputError("invalid_trajectory", f"not sent to the controller: {violation}")
                     traj_msg = sampled_to_joint_trajectory(sampled)
+                    violation = published_violation(traj_msg, robot.limits)
+                    if violation is not None:  # what the controller would follow
+                        traj_msg = None
+                        raise PlanInputError("invalid_trajectory", f"not sent to the controller: {violation}")
                 except ManipPlannerError as exc:
                     error, context["conversion_error"] = "invalid_trajectory", str(exc)
             else:
@@ -924,6 +929,11 @@ class PlannerNode(Node):
         except ManipPlannerError as exc:
             error = "invalid_trajectory"
             context["conversion_error"] = str(exc)
+        if traj_msg is not None and not error:
+            violation = published_violation(traj_msg, limits)  # what a controller would follow
+            if violation is not None:
+                error = "invalid_trajectory"
+                context["conversion_error"] = f"the published trajectory exceeds a joint limit: {violation}"
         fill_response(response, result, traj_msg, planning_time)
         if error == "invalid_trajectory":
             fill_error(response, error, context["conversion_error"], planning_time)

@@ -69,7 +69,29 @@ def test_not_at_rest_rejected():
         sampled_to_joint_trajectory(_sampled(final_speed=0.5))
     assert err.value.field == "trajectory.velocities[-1]"
     msg = sampled_to_joint_trajectory(_sampled(final_speed=0.5), final_velocity_tol=None)
+    np.testing.assert_allclose(msg.points[-1].velocities, [0.5, 0.5, 0.5], atol=1e-12)  # as planned
+
+
+def test_final_velocity_zeroed_only_below_numerical_rest():
+    msg = sampled_to_joint_trajectory(_sampled(final_speed=5e-5))
     assert list(msg.points[-1].velocities) == [0.0, 0.0, 0.0]
+    msg = sampled_to_joint_trajectory(_sampled(final_speed=3e-3))  # braking up to the end: kept
+    np.testing.assert_allclose(msg.points[-1].velocities, [3e-3] * 3, atol=1e-12)
+
+
+def test_a_tiny_last_interval_is_merged():
+    s = _sampled(K=11)
+    times = np.append(s.times[:-1], [s.times[-2] + 1e-3, s.times[-1] + 1e-3])  # last interval 1 ms
+    times[-2], times[-1] = s.times[-1], s.times[-1] + 1e-3
+    s2 = SimpleNamespace(
+        times=times,
+        positions=np.vstack([s.positions, s.positions[-1]]),
+        velocities=np.vstack([s.velocities, np.zeros(3)]),
+        joint_names=NAMES,
+    )
+    msg = sampled_to_joint_trajectory(s2)
+    assert len(msg.points) == 11 and _seconds(msg.points[-1]) == pytest.approx(2.001)
+    assert _seconds(msg.points[-2]) == pytest.approx(1.8)
     # tiny numerical residue is rounded to exactly zero
     msg = sampled_to_joint_trajectory(_sampled(final_speed=1e-9))
     assert list(msg.points[-1].velocities) == [0.0, 0.0, 0.0]

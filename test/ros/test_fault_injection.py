@@ -563,3 +563,48 @@ def test_two_arms_in_their_own_namespaces_do_not_talk_to_each_other(colcon_insta
             proc.stop()
         fcntl.flock(lock, fcntl.LOCK_UN)
         lock.close()
+
+
+# ---------------------------------------------------------------------- the shipped joint limits (issue 8)
+def test_shipped_limits_auto_duration_and_scaling_end_to_end(colcon_install):
+    """Default joint limits (config/joint_limits_ur10.yaml: 10 rad/s^2): a service plan with
+    duration 0 (the shortest feasible) and a velocity scaling factor is within the limits by the
+    core check, reports its duration, and the sim arm (enforcing the same limits) executes it."""
+    h = _harness()
+    domain, lock = _reserve_domain()
+    arm = _start(h, "sim_arm", domain, {"initial_positions": START})
+    planner = _start(h, "planner_node", domain, {"log_directory": ""})
+    probe = Probe(domain)
+    shipped = load_joint_limits("", RobotModel.ur10()).limits
+    assert np.all(np.isfinite(shipped.acceleration))
+    try:
+        line = planner.wait_for_line("planner_node.*ready", timeout=60.0)
+        assert "acceleration limits on" in line
+        assert probe.spin_until(lambda: probe.client.service_is_ready() and len(probe.states) > 2, 30.0)
+        deadline = time.monotonic() + 20.0
+        while (auto := probe.call(goal=GOAL, duration=0.0, allowed_planning_time=20.0)).error_code == "no_joint_state":
+            assert time.monotonic() < deadline
+            probe.spin_for(0.1)
+        assert auto.success, auto.message
+        _check_ok_plan(auto, shipped)
+        assert 0.0 < auto.duration == pytest.approx(duration_to_seconds(auto.trajectory.points[-1].time_from_start))
+        slow = probe.call(goal=GOAL, duration=0.0, velocity_scaling_factor=0.5, allowed_planning_time=20.0)
+        if slow.success:
+            _check_ok_plan(slow, shipped.replace(velocity_scaling=0.5))
+            assert slow.duration >= auto.duration * 0.99
+        else:
+            assert slow.error_code in ERROR_CODES, slow.error_code
+        too_short = probe.call(goal=GOAL, duration=0.05)
+        assert (too_short.success, too_short.error_code) == (False, "duration_infeasible"), too_short.message
+        start = len(arm.lines())
+        executed = probe.call(goal=GOAL, duration=0.0, execute=True, allowed_planning_time=20.0)
+        assert executed.success, executed.message
+        arm.wait_for_line("accepted trajectory", timeout=10.0, start=start)
+        final = np.array(executed.trajectory.points[-1].positions)
+        assert probe.spin_until(lambda: np.allclose(probe.position(), final, atol=1e-6), 30.0)
+    finally:
+        probe.close()
+        planner.stop()
+        arm.stop()
+        fcntl.flock(lock, fcntl.LOCK_UN)
+        lock.close()

@@ -98,3 +98,15 @@ def _faulty_worker_recovers(worker, fault_goal, error):
     result, _, _ = worker.plan("k", SPEC, _request(), 0.01, False, _deadline())
     assert result.success
     assert worker.last_restart_s < 5.0
+
+
+def test_unpicklable_result_fields_are_dropped_not_fatal(worker):
+    from manip_planner.io.joint_limits_file import load_joint_limits
+
+    robot = load_joint_limits("", ROBOT)  # acceleration limits: the result may carry solver objects
+    spec = spec_of(robot, PlannerConfig(), (), derive_link_capsules(robot))
+    request = PlanRequest(start_q=START, goal_position=GOAL, duration=0.0)
+    result, _, _ = worker.plan("shipped", spec, request, 0.01, False, _deadline(60.0))
+    assert result.success and result.trajectory.duration > 0
+    result, _, _ = worker.plan("k", SPEC, _request(), 0.01, False, _deadline())  # the same process serves on
+    assert result.success
