@@ -22,6 +22,9 @@ error_code                 cause
 ``invalid_request``        (also) ``allowed_planning_time`` NaN, negative or out of range
 ``timeout``                the plan did not finish within its ``allowed_planning_time``
 ``planner_crashed``        the planning worker died (a native crash); it was restarted
+``duration_infeasible``    the requested duration is shorter than the joint limits allow (the
+                           message names the joint and the minimum duration)
+``self_collision``         the plan makes the arm collide with itself
 ``start_out_of_limits``    a start joint outside its position limits, or moving faster than
                            its velocity limit
 ``invalid_joint_state``    (also) a stamp further in the future than ``future_stamp_tolerance``
@@ -57,6 +60,7 @@ __all__ = [
     "fill_response",
     "fill_error",
     "limit_violation",
+    "published_violation",
     "error_code_for",
     "no_joint_state_error",
     "stale_joint_state_error",
@@ -91,6 +95,8 @@ ERROR_CODES = (
     "internal_error",
     "timeout",
     "planner_crashed",
+    "duration_infeasible",
+    "self_collision",
 )
 
 
@@ -218,7 +224,7 @@ class RequestLimits:
     duration_range: Tuple[float, float] = (1e-3, 600.0)
     allowed_planning_time_range: Tuple[float, float] = (1e-3, 600.0)
     sample_rate: float = 100.0
-    max_points: int = 100_000
+    max_points: int = 20_000
 
 
 @dataclass(frozen=True)
@@ -411,6 +417,25 @@ def limit_violation(sampled, limits) -> Optional[str]:
         sampled.velocities,
         getattr(sampled, "accelerations", None),
     )
+    return None if violation is None else violation.message
+
+
+def published_violation(msg, limits) -> Optional[str]:
+    """Why a ``JointTrajectory`` about to be published leaves a joint limit, or None.
+
+    The core check (:func:`manip_planner.limit_check.check_limits`) on exactly what the
+    controller receives: the points' positions and velocities and the cubic Hermite curve
+    between them.
+    """
+    from manip_planner.limit_check import check_limits
+
+    from .trajectory import joint_trajectory_to_arrays
+
+    names = list(msg.joint_names)
+    times, positions, velocities = joint_trajectory_to_arrays(msg, names, field="trajectory")
+    if velocities is None:
+        velocities = np.zeros_like(positions)
+    violation = check_limits(limits, names, times, positions, velocities)
     return None if violation is None else violation.message
 
 

@@ -18,8 +18,8 @@ Protocol (pickled tuples over a ``multiprocessing`` pipe): the worker first send
 ``("ok", seq, payload, worker_time_s)`` or ``("error", seq, PortableError, worker_time_s)``.
 
 Fault injection (a test hook): when the environment variable
-``MANIP_PLANNER_WORKER_FAULT`` is ``<kind>@<x>,<y>,<z>``, a plan whose goal is that point
-misbehaves in the worker: ``hold_gil`` (sleeps in native code holding the GIL, as the
+``MANIP_PLANNER_WORKER_FAULT`` is ``<kind>@<x>,<y>,<z>`` (several separated by ``;``), a
+plan whose goal is that point misbehaves in the worker: ``hold_gil`` (sleeps in native code holding the GIL, as the
 python-fcl freeze does), ``busy`` (a pure-Python endless loop), ``crash`` (SIGSEGV) or
 ``exit`` (the worker exits). Nothing happens without the variable.
 """
@@ -144,15 +144,17 @@ class WorkerInternalError(Exception):
 
 # ---------------------------------------------------------------------- the worker process
 def _fault_for(spec: str, goal) -> str:
-    if "@" not in spec:
-        return ""
-    kind, _, point = spec.partition("@")
-    try:
-        target = np.array([float(v) for v in point.split(",")])
-    except ValueError:
-        return ""
-    if target.shape == (3,) and np.allclose(np.asarray(goal, dtype=float), target, atol=1e-9, rtol=0.0):
-        return kind
+    """The fault kind of ``goal`` in ``spec`` (``kind@x,y,z[;kind@x,y,z...]``), or ""."""
+    for entry in spec.split(";"):
+        kind, sep, point = entry.strip().partition("@")
+        if not sep:
+            continue
+        try:
+            target = np.array([float(v) for v in point.split(",")])
+        except ValueError:
+            continue
+        if target.shape == (3,) and np.allclose(np.asarray(goal, dtype=float), target, atol=1e-9, rtol=0.0):
+            return kind
     return ""
 
 
@@ -302,9 +304,46 @@ def _serve(conn, fault: str = "") -> None:
         except BaseException as exc:  # noqa: BLE001 - every failure is an answer
             reply = ("error", seq, PortableError.capture(exc), time.perf_counter() - t0)
         try:
-            conn.send(reply)
+            conn.send_bytes(_dumps(reply))
         except (EOFError, OSError):
             return
+
+
+def _dumps(reply) -> bytes:
+    """Pickle a reply; fields that cannot cross processes (e.g. a result's gtsam graph) become None."""
+    import pickle
+
+    try:
+        return pickle.dumps(reply, protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception:  # noqa: BLE001 - sanitize below
+        pass
+    kind, seq, payload, worker_time = reply
+    try:
+        portable = _portable(payload)
+        return pickle.dumps((kind, seq, portable, worker_time), protocol=pickle.HIGHEST_PROTOCOL)
+    except Exception as exc:  # noqa: BLE001 - report it instead of dying
+        return pickle.dumps(("error", seq, PortableError.capture(exc), worker_time), protocol=pickle.HIGHEST_PROTOCOL)
+
+
+def _portable(value):
+    """``value`` with unpicklable dataclass fields set to None (tuples and lists walked)."""
+    import dataclasses
+    import pickle
+
+    if isinstance(value, (tuple, list)):
+        return type(value)(_portable(v) for v in value)
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        changes = {}
+        for f in dataclasses.fields(value):
+            if not f.init:
+                continue
+            item = getattr(value, f.name)
+            try:
+                pickle.dumps(item, protocol=pickle.HIGHEST_PROTOCOL)
+            except Exception:  # noqa: BLE001
+                changes[f.name] = None
+        return dataclasses.replace(value, **changes) if changes else value
+    return value
 
 
 def _mp_context():
@@ -354,6 +393,9 @@ class PlanWorker:
         self._known_specs: set = set()
         self._seq = itertools.count(1)
         self._closed = False
+        self._pause_lock = threading.Lock()
+        self._paused_at: Optional[float] = None
+        self._paused_total = 0.0
         self.generation = 0
         self.restarts = 0
         self.last_restart_s = float("nan")
@@ -397,6 +439,7 @@ class PlanWorker:
 
     def _replace(self, why: str) -> None:
         """Kill the process and start another (the caller holds the lock)."""
+        self.resume()
         proc, conn = self._proc, self._conn
         if proc is not None:
             try:
@@ -411,6 +454,38 @@ class PlanWorker:
         self._log("warn", f"{self.name} planning worker replaced ({why}); restart #{self.restarts}")
         if not self._closed:
             self._spawn()
+
+    # ------------------------------------------------------------------ yielding
+    def pause(self) -> None:
+        """Stop the process (SIGSTOP) so that it yields the CPU; a call waiting on it gets its
+        deadline extended by the time paused. Idempotent."""
+        with self._pause_lock:
+            if self._paused_at is not None:
+                return
+            self._paused_at = time.monotonic()
+            self._signal(signal.SIGSTOP)
+
+    def resume(self) -> None:
+        """Continue a paused process (SIGCONT). Idempotent."""
+        with self._pause_lock:
+            if self._paused_at is None:
+                return
+            self._paused_total += time.monotonic() - self._paused_at
+            self._paused_at = None
+            self._signal(signal.SIGCONT)
+
+    def _paused_so_far(self) -> float:
+        with self._pause_lock:
+            now = time.monotonic()
+            return self._paused_total + (0.0 if self._paused_at is None else now - self._paused_at)
+
+    def _signal(self, sig) -> None:
+        proc = self._proc
+        if proc is not None and proc.pid is not None:
+            try:
+                os.kill(proc.pid, sig)
+            except ProcessLookupError:
+                pass
 
     @property
     def pid(self) -> Optional[int]:
@@ -453,11 +528,19 @@ class PlanWorker:
             t_send = time.monotonic()
             if callable(args):
                 args = args()
+            paused_at_send = self._paused_so_far()
             try:
                 self._conn.send((op, seq) + args)
                 while True:
-                    remaining = deadline - time.monotonic()
-                    if remaining <= 0 or not self._conn.poll(remaining):
+                    extended = deadline + (self._paused_so_far() - paused_at_send)  # paused time does not count
+                    remaining = extended - time.monotonic()
+                    if self._paused_at is not None:
+                        remaining = max(remaining, 0.05)
+                    if remaining <= 0 or not self._conn.poll(min(remaining, 0.25)):
+                        if time.monotonic() < deadline + (self._paused_so_far() - paused_at_send) or (
+                            self._paused_at is not None
+                        ):
+                            continue
                         waited = time.monotonic() - t_send
                         self._replace(f"{what} still running after {waited:.3f} s")
                         raise PlanningTimeoutError(

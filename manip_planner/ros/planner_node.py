@@ -114,6 +114,7 @@ from msg_adapters.plan_service import (
     limit_violation,
     make_plan_request,
     no_joint_state_error,
+    published_violation,
     request_inputs,
 )
 from msg_adapters.plan_service import has_start as _has_start
@@ -127,6 +128,8 @@ GOAL_TOPIC = "goal_point"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 #: Time a plan may overrun its allowed_planning_time before its worker is killed, s.
 PLANNING_GRACE_S = 0.2
+#: Quiet time after a service response before reports (markers, log, diagnostics) run, s.
+REPORT_QUIET_S = 0.01
 #: Period of the duplicate-node check, s.
 DUPLICATE_CHECK_PERIOD_S = 2.0
 #: How long a parameter change may take to build its planner before it is refused, s.
@@ -354,6 +357,9 @@ class PlannerNode(Node):
         }  # the service never waits behind topic goals
         for worker in self._workers.values():
             worker.start()
+        self._service_lock = threading.Lock()
+        self._service_active = 0
+        self._service_idle_since = time.monotonic()
         self._service_pool = concurrent.futures.ThreadPoolExecutor(
             max_workers=4, thread_name_prefix="planner_node_service"
         )
@@ -366,6 +372,7 @@ class PlannerNode(Node):
         )
         self._goal_sub = self.create_subscription(PointStamped, GOAL_TOPIC, self._on_goal, _RELIABLE)
         self._srv = self.create_service(PlanTrajectory, "~/plan", self._on_plan_request)
+        self._service_name = self.resolve_service_name("~/plan")
         self._description_sub = None
         if self.settings.robot_description_topic:
             self._description_sub = self.create_subscription(
@@ -394,7 +401,7 @@ class PlannerNode(Node):
             f"acceleration limits {'on' if limits.has_acceleration_limits else 'off'}; "
             f"joint states on {self._js_sub.topic_name}, goals on "
             f"{self._goal_sub.topic_name}, trajectories on {self._traj_pub.topic_name}, service "
-            f"{self._srv.srv_name}; planning workers {[w.pid for w in self._workers.values()]}; run log: "
+            f"{self._service_name}; planning workers {[w.pid for w in self._workers.values()]}; run log: "
             f"{self.run_log.path or self.run_log.error or 'disabled'}"
         )
 
@@ -562,7 +569,7 @@ class PlannerNode(Node):
                 for info in self.get_publishers_info_by_topic(self._traj_pub.topic_name)
             }
             servers = set()
-            if self.count_services(self._srv.srv_name) > 1:
+            if self.count_services(self._service_name) > 1:
                 for name, namespace in self.get_node_names_and_namespaces():
                     path = _node_path(namespace, name)
                     if path == own:
@@ -571,7 +578,7 @@ class PlannerNode(Node):
                         served = self.get_service_names_and_types_by_node(name, namespace)
                     except Exception:  # noqa: BLE001 - the node left meanwhile
                         continue
-                    if any(s == self._srv.srv_name for s, _ in served):
+                    if any(s == self._service_name for s, _ in served):
                         servers.add(path)
                 if not servers:
                     servers.add("(unnamed node)")
@@ -579,7 +586,7 @@ class PlannerNode(Node):
             self._warn_once("graph_query", f"duplicate-node check failed: {type(exc).__name__}: {exc}")
             return
         findings = duplicate_findings(
-            own, self._traj_pub.topic_name, sorted(publishers - {own}), self._srv.srv_name, sorted(servers)
+            own, self._traj_pub.topic_name, sorted(publishers - {own}), self._service_name, sorted(servers)
         )
         if findings != self._duplicates:
             self._duplicates = findings
@@ -669,6 +676,10 @@ class PlannerNode(Node):
                     if violation is not None:
                         raise PlanInputError("invalid_trajectory", f"not sent to the controller: {violation}")
                     traj_msg = sampled_to_joint_trajectory(sampled)
+                    violation = published_violation(traj_msg, robot.limits)
+                    if violation is not None:  # what the controller would follow
+                        traj_msg = None
+                        raise PlanInputError("invalid_trajectory", f"not sent to the controller: {violation}")
                 except ManipPlannerError as exc:
                     error, context["conversion_error"] = "invalid_trajectory", str(exc)
             else:
@@ -809,6 +820,38 @@ class PlannerNode(Node):
         return await done
 
     def _serve_plan(self, request, response, received: float):
+        """Serve one request; topic planning and reporting yield meanwhile (see :meth:`_yield_to_service`)."""
+        self._yield_to_service(True)
+        try:
+            return self._plan_for_service(request, response, received)
+        finally:
+            self._yield_to_service(False)
+
+    def _yield_to_service(self, starting: bool) -> None:
+        """Topic goals yield to the service: the topic worker is paused (SIGSTOP, its deadline
+        extended by the pause) while any service request is being served, and the reporter
+        waits, so the service plans on an otherwise quiet node."""
+        with self._service_lock:
+            self._service_active += 1 if starting else -1
+            first, last = starting and self._service_active == 1, not starting and self._service_active == 0
+            if last:
+                self._service_idle_since = time.monotonic()
+        if first:
+            self._workers["topic"].pause()
+        elif last:
+            self._workers["topic"].resume()
+
+    def _wait_for_service_idle(self) -> None:
+        """Until no service request is being served and its response had time to leave (bounded)."""
+        deadline = time.monotonic() + 2.0 * PARAMETER_CHECK_TIMEOUT_S
+        while not self._stop.is_set() and time.monotonic() < deadline:
+            with self._service_lock:
+                idle = self._service_active == 0 and time.monotonic() - self._service_idle_since > REPORT_QUIET_S
+            if idle:
+                return
+            time.sleep(0.002)
+
+    def _plan_for_service(self, request, response, received: float):
         plan_id = self._next_plan_id()
         t_start = time.perf_counter()
         start_ns = self.get_clock().now().nanoseconds
@@ -886,6 +929,11 @@ class PlannerNode(Node):
         except ManipPlannerError as exc:
             error = "invalid_trajectory"
             context["conversion_error"] = str(exc)
+        if traj_msg is not None and not error:
+            violation = published_violation(traj_msg, limits)  # what a controller would follow
+            if violation is not None:
+                error = "invalid_trajectory"
+                context["conversion_error"] = f"the published trajectory exceeds a joint limit: {violation}"
         fill_response(response, result, traj_msg, planning_time)
         if error == "invalid_trajectory":
             fill_error(response, error, context["conversion_error"], planning_time)
@@ -901,6 +949,7 @@ class PlannerNode(Node):
                 )
             executed = True
         context["executed"] = executed
+        context["in_node_s"] = time.monotonic() - received  # request taken -> response ready
         if error:
             self.get_logger().warn(f"[{error}] service plan to {inputs.goal.tolist()}: {response.message}")
         extra = [(self.resolve_topic_name("~/plan/trajectory"), traj_msg, publish_ns)] if traj_msg is not None else []
@@ -968,6 +1017,7 @@ class PlannerNode(Node):
             if job is None:
                 return
             function, args = job
+            self._wait_for_service_idle()  # reports never compete with a service response
             try:
                 function(*args)
             except Exception as exc:  # noqa: BLE001 - reporting must not stop the node
@@ -1010,7 +1060,7 @@ class PlannerNode(Node):
                 self.get_logger().warn(f"markers not published: {exc}")
         diag = plan_diagnostics(
             stamp.to_msg(),
-            self.get_name(),
+            self.get_fully_qualified_name(),
             source=source,
             error_code=error,
             message=message,

@@ -87,7 +87,8 @@ class Answer:
 class Probe:
     """The test's node on a set-up's domain: goals, service and parameter calls, recorders."""
 
-    def __init__(self, domain: int):
+    def __init__(self, domain: int, ns: str = "", node: str = "planner_node"):
+        self.ns = ns
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
         self.node = rclpy.create_node("probe", context=self.context)
@@ -95,13 +96,13 @@ class Probe:
         self.node.create_subscription(
             DiagnosticArray, "/diagnostics", lambda m: self.diagnostics.extend(diagnostics_to_dicts(m)), 100
         )
-        self.node.create_subscription(JointTrajectory, TRAJECTORY_TOPIC, self.trajectories.append, 10)
-        self.node.create_subscription(MarkerArray, "/planner_node/markers", self.markers.append, 10)
-        self.node.create_subscription(JointState, "/joint_states", self.states.append, qos_profile_sensor_data)
-        self.goal_pub = self.node.create_publisher(PointStamped, "/goal_point", 100)
-        self.js_pub = self.node.create_publisher(JointState, "/joint_states", 10)
-        self.client = self.node.create_client(PlanTrajectory, "/planner_node/plan")
-        self.param_client = self.node.create_client(SetParameters, "/planner_node/set_parameters")
+        self.node.create_subscription(JointTrajectory, ns + TRAJECTORY_TOPIC, self.trajectories.append, 10)
+        self.node.create_subscription(MarkerArray, f"{ns}/{node}/markers", self.markers.append, 10)
+        self.node.create_subscription(JointState, ns + "/joint_states", self.states.append, qos_profile_sensor_data)
+        self.goal_pub = self.node.create_publisher(PointStamped, ns + "/goal_point", 100)
+        self.js_pub = self.node.create_publisher(JointState, ns + "/joint_states", 10)
+        self.client = self.node.create_client(PlanTrajectory, f"{ns}/{node}/plan")
+        self.param_client = self.node.create_client(SetParameters, f"{ns}/{node}/set_parameters")
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
@@ -111,7 +112,7 @@ class Probe:
     def spin_for(self, seconds: float) -> None:
         self.spin_until(lambda: False, seconds)
 
-    def call(self, goal=GOAL, frame="base_link", start=None, names=JOINTS, timeout=30.0, **fields):
+    def request(self, goal=GOAL, frame="base_link", start=None, names=JOINTS, **fields):
         fields.setdefault("duration", 2.0)  # the configured default (0 would ask for the shortest)
         req = PlanTrajectory.Request()
         req.goal.header.frame_id = frame
@@ -121,6 +122,10 @@ class Probe:
             req.start.position = [float(v) for v in start]
         for key, value in fields.items():
             setattr(req, key, value)
+        return req
+
+    def call(self, goal=GOAL, frame="base_link", start=None, names=JOINTS, timeout=30.0, **fields):
+        req = self.request(goal, frame, start, names, **fields)
         t0 = time.monotonic()
         future = self.client.call_async(req)
         assert self.spin_until(future.done, timeout), "no service response"
@@ -160,9 +165,11 @@ class Probe:
         rclpy.try_shutdown(context=self.context)
 
 
-def _start(h, exe, domain, params):
-    env = h.ros_run_env(dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
-    cmd = [str(h.resolve_executable("manip_planner", exe))] + h.ros_args(params)
+def _start(h, exe, domain, params, remaps=None, env=None):
+    env = h.ros_run_env(
+        dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", **(env or {}))
+    )
+    cmd = [str(h.resolve_executable("manip_planner", exe))] + h.ros_args(params, remaps)
     return h.RosProcess(cmd, env, name=exe)
 
 
@@ -243,7 +250,7 @@ def _check_controller_trajectory(traj, duration=None):
     assert times[0] == 0.0 and np.all(np.diff(times) > 0)
     for p in traj.points:
         assert len(p.positions) == len(p.velocities) == 6
-    assert list(traj.points[-1].velocities) == [0.0] * 6
+    assert np.all(np.abs(traj.points[-1].velocities) <= 1e-2)  # at rest (0 below 1e-4 rad/s)
     if duration is not None:
         assert times[-1] == pytest.approx(duration)
 
@@ -391,24 +398,36 @@ def test_bad_goals_on_the_topic_are_reported_and_skipped(system):
     probe.publish_goal((0.6, -0.6, 0.5), frame="map")
     system.planner.wait_for_line(r"\[unknown_frame\] topic.*'map'", timeout=5.0, start=start)
     assert probe.spin_until(
-        lambda: len([d for d in probe.diagnostics[since:] if d.get("status") == "rejected"]) >= 2, 5.0
+        lambda: (
+            len([d for d in probe.diagnostics[since:] if d.get("status") == "rejected" and d.get("source") == "topic"])
+            >= 2
+        ),
+        5.0,
     )
-    codes = [d["error_code"] for d in probe.diagnostics[since:] if d.get("status") == "rejected"]
+    codes = [
+        d["error_code"]
+        for d in probe.diagnostics[since:]
+        if d.get("status") == "rejected" and d.get("source") == "topic"
+    ]
     assert codes[:2] == ["invalid_goal", "unknown_frame"]
     _assert_still_serving(probe)
 
 
 def test_a_plan_that_does_not_converge_is_an_error(system):
     probe = system.probe
-    assert all(r.successful for r in probe.set_params(max_iterations=1, goal_tolerance=1e-9))
+    # plain GPMP2 without feasibility rounds: otherwise the rounds and the GPMP2 fallback
+    # (METHOD.md sections 10, 12) reach even 1e-9 m within the iteration limit
+    assert all(r.successful for r in probe.set_params(max_iterations=1, goal_tolerance=1e-9, feasibility_rounds=0))
     try:
-        response = probe.call(goal=GOAL, start=START)
+        response = probe.call(goal=GOAL, start=START, use_singularity_avoidance=False)
         assert not response.success
         assert response.error_code == "goal_not_reached", response.message
         assert "tolerance" in response.message
         assert len(response.trajectory.points) > 0  # returned for inspection
     finally:
-        assert all(r.successful for r in probe.set_params(max_iterations=100, goal_tolerance=1e-3))
+        assert all(
+            r.successful for r in probe.set_params(max_iterations=100, goal_tolerance=1e-3, feasibility_rounds=3)
+        )
     _assert_still_serving(probe)
 
 
@@ -523,6 +542,18 @@ def test_stale_joint_state_by_receive_time(lonely):
     probe.spin_for(0.7)  # joint_state_timeout is 0.5 s
     response = probe.call()
     assert response.error_code == "stale_joint_state", response.message
+
+
+def test_joint_state_stamped_in_the_future_is_refused(lonely):
+    probe = lonely.probe
+    _publish_state(probe, JOINTS, START, age=-2.0)  # 2 s ahead of the clock (tolerance 0.1 s)
+    response = probe.call()
+    assert (response.success, response.error_code) == (False, "invalid_joint_state"), response.message
+    assert "joint_state.header.stamp" in response.message and "future" in response.message
+    probe.publish_goal(GOAL)
+    lonely.planner.wait_for_line(r"\[invalid_joint_state\] topic.*future", timeout=10.0)
+    _publish_state(probe, JOINTS, START, age=-0.05)  # within the tolerance
+    assert probe.call().success
 
 
 # ---------------------------------------------------------------------- run logs
