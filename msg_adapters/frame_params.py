@@ -33,51 +33,70 @@ from manip_planner.exceptions import InvalidInputError
 from manip_planner.frames import FrameLookup, GoalFrames, rotation_from_quaternion
 from manip_planner.validation import check_vector
 
-from .params import ParamSpec
-
-__all__ = ["FRAME_PARAMETERS", "FRAME_PARAMETER_NAMES", "FrameSettings", "frame_settings_from_values", "goal_frames"]
+__all__ = [
+    "FRAME_PARAMETER_ROWS",
+    "FRAME_PARAMETER_NAMES",
+    "frame_param_specs",
+    "FrameSettings",
+    "frame_settings_from_values",
+    "goal_frames",
+]
 
 _T = ParameterType
 
-#: The frame parameters, declared like the node's others.
-FRAME_PARAMETERS: Tuple[ParamSpec, ...] = (
-    ParamSpec(
+#: ``(name, default, type, description, range)`` of the frame parameters; :func:`frame_param_specs`
+#: makes them :class:`~msg_adapters.params.ParamSpec` objects, declared like the node's others.
+FRAME_PARAMETER_ROWS = (
+    (
         "world_frame",
         "",
         _T.PARAMETER_STRING,
         "A fixed frame outside the URDF that goals and obstacles may be given in, placed by "
         "world_to_base_translation / world_to_base_rotation; empty = none. Must not be a link of the URDF.",
+        None,
     ),
-    ParamSpec(
+    (
         "world_to_base_translation",
         [0.0, 0.0, 0.0],
         _T.PARAMETER_DOUBLE_ARRAY,
         "Origin of base_frame in world_frame (the tf world_frame -> base_frame translation), [x, y, z] m.",
+        None,
     ),
-    ParamSpec(
+    (
         "world_to_base_rotation",
         [0.0, 0.0, 0.0, 1.0],
         _T.PARAMETER_DOUBLE_ARRAY,
         "Orientation of base_frame in world_frame, quaternion [x, y, z, w] (normalized).",
+        None,
     ),
-    ParamSpec(
+    (
         "goal_pose_orientation",
         True,
         _T.PARAMETER_BOOL,
         "Goals on goal_pose (geometry_msgs/PoseStamped) also constrain the tool orientation (true) or only "
         "its position (false).",
+        None,
     ),
-    ParamSpec(
+    (
         "tf2_timeout",
         0.1,
         _T.PARAMETER_DOUBLE,
         "How long a goal or obstacle frame that is neither base_frame, a URDF link nor world_frame is waited "
         "for in tf2, s (only when tf2_ros is installed).",
-        range=(0.0, 10.0),
+        (0.0, 10.0),
     ),
 )
-FRAME_PARAMETER_NAMES: Tuple[str, ...] = tuple(s.name for s in FRAME_PARAMETERS)
-_DEFAULTS = {s.name: s.default for s in FRAME_PARAMETERS}
+FRAME_PARAMETER_NAMES: Tuple[str, ...] = tuple(row[0] for row in FRAME_PARAMETER_ROWS)
+_DEFAULTS = {row[0]: row[1] for row in FRAME_PARAMETER_ROWS}
+
+
+def frame_param_specs() -> tuple:
+    """The frame parameters as :class:`~msg_adapters.params.ParamSpec` objects."""
+    from .params import ParamSpec
+
+    return tuple(
+        ParamSpec(name, default, ptype, text, range=rng) for name, default, ptype, text, rng in FRAME_PARAMETER_ROWS
+    )
 
 
 @dataclass(frozen=True)

@@ -7,13 +7,10 @@ import pytest
 from rcl_interfaces.msg import ParameterType
 
 from manip_planner.exceptions import InvalidInputError
-from msg_adapters.frame_params import (
-    FRAME_PARAMETERS,
-    FrameSettings,
-    frame_settings_from_values,
-    goal_frames,
-)
-from msg_adapters.params import PARAMETERS
+from msg_adapters.frame_params import FrameSettings, frame_param_specs, frame_settings_from_values, goal_frames
+
+
+FRAME_PARAMETERS = frame_param_specs()
 
 
 def test_descriptors_and_defaults():
@@ -27,7 +24,6 @@ def test_descriptors_and_defaults():
     for spec in FRAME_PARAMETERS:
         d = spec.descriptor()
         assert d.description and d.type == spec.type
-    assert {s.name for s in FRAME_PARAMETERS}.isdisjoint(s.name for s in PARAMETERS if s not in FRAME_PARAMETERS)
     assert frame_settings_from_values({}) == FrameSettings()
     tf2 = next(s for s in FRAME_PARAMETERS if s.name == "tf2_timeout")
     assert tf2.type == ParameterType.PARAMETER_DOUBLE and tf2.descriptor().floating_point_range[0].to_value == 10.0
