@@ -26,9 +26,9 @@ import numpy as np
 from geometry_msgs.msg import PointStamped
 
 from .plan_service import RequestLimits, request_inputs
-from .pose_goal import PoseGoal, pose_stamped_to_goal
+from .pose_goal import PoseGoal, point_stamped_to_pose_goal, pose_stamped_to_goal
 
-__all__ = ["ActionInputs", "action_goal_inputs", "fill_feedback", "ACTION_ERROR_CODES"]
+__all__ = ["ActionInputs", "action_goal_inputs", "service_goal_inputs", "fill_feedback", "ACTION_ERROR_CODES"]
 
 #: Error codes of an action result that the service does not have.
 ACTION_ERROR_CODES = ("canceled", "preempted")
@@ -89,19 +89,33 @@ def action_goal_inputs(goal, joint_names: Sequence[str], limits: Optional[Reques
         ``acceleration_scaling_factor``, ``allowed_planning_time``, with the value.
     """
     pose_goal = pose_stamped_to_goal(goal.goal, use_orientation=bool(goal.use_orientation), field="goal")
-    point = PointStamped()  # the service's goal slot; the pose goal (any frame) replaces it below
+    return _with_goal(goal, pose_goal, joint_names, limits)
+
+
+def service_goal_inputs(request, joint_names: Sequence[str], limits: Optional[RequestLimits] = None) -> ActionInputs:
+    """Convert a ``PlanTrajectory`` service request with its point goal in any frame (position only).
+
+    As :func:`~msg_adapters.plan_service.request_inputs`, except that ``goal.header.frame_id``
+    may be any frame :class:`~manip_planner.frames.GoalFrames` places (resolve the goal with
+    :meth:`PoseGoal.in_base`).
+    """
+    return _with_goal(request, point_stamped_to_pose_goal(request.goal, field="goal"), joint_names, limits)
+
+
+def _with_goal(request, pose_goal: PoseGoal, joint_names, limits) -> ActionInputs:
+    point = PointStamped()  # the service's base-frame goal slot; the goal in its own frame replaces it below
     point.point.x, point.point.y, point.point.z = (float(v) for v in pose_goal.position)
-    request = SimpleNamespace(
-        start=goal.start,
+    view = SimpleNamespace(
+        start=request.start,
         goal=point,
-        duration=goal.duration,
-        use_singularity_avoidance=goal.use_singularity_avoidance,
-        execute=goal.execute,
-        allowed_planning_time=goal.allowed_planning_time,
-        velocity_scaling_factor=goal.velocity_scaling_factor,
-        acceleration_scaling_factor=goal.acceleration_scaling_factor,
+        duration=request.duration,
+        use_singularity_avoidance=request.use_singularity_avoidance,
+        execute=request.execute,
+        allowed_planning_time=request.allowed_planning_time,
+        velocity_scaling_factor=request.velocity_scaling_factor,
+        acceleration_scaling_factor=request.acceleration_scaling_factor,
     )
-    inputs = request_inputs(request, joint_names, "", limits=limits)
+    inputs = request_inputs(view, joint_names, "", limits=limits)
     return ActionInputs(
         start=inputs.start,
         goal=pose_goal,

@@ -96,3 +96,22 @@ def test_fill_feedback():
         0.1,
         0.05,
     )
+
+
+def test_service_request_with_a_point_in_any_frame():
+    from manip_planner_msgs.srv import PlanTrajectory as PlanService
+    from msg_adapters.plan_goal import service_goal_inputs
+
+    request = PlanService.Request()
+    request.goal.header.frame_id = "wrist_1_link"
+    request.goal.point.x = 0.2
+    request.duration = 1.5
+    request.velocity_scaling_factor = 0.5
+    inputs = service_goal_inputs(request, JOINTS)
+    assert inputs.goal.frame_id == "wrist_1_link" and inputs.goal.rotation is None
+    np.testing.assert_array_equal(inputs.goal.position, [0.2, 0.0, 0.0])
+    assert inputs.duration == 1.5 and inputs.core_options == {"velocity_scaling": 0.5}
+    request.goal.point.y = float("nan")
+    with pytest.raises(InvalidInputError) as err:
+        service_goal_inputs(request, JOINTS)
+    assert err.value.field == "goal.point" and error_code_for(err.value) == "invalid_goal"
