@@ -16,7 +16,7 @@ The orientation is ``pose.orientation``, a quaternion ``[x, y, z, w]`` of the to
 axes in ``header.frame_id``; it is normalized, and refused when it has a NaN/inf entry or
 (nearly) zero norm. When the orientation is not used it is not checked either.
 
-The tf2 edge (:func:`tf2_frame_lookup`, :func:`make_tf2_lookup`) is optional: tf2_ros is
+The tf2 edge (:func:`make_tf2_buffer`, :func:`tf2_frame_lookup`) is optional: tf2_ros is
 not required, and frames of the URDF never go through tf2 (they are placed by the
 planner's own kinematics at the measured configuration, as the plan is). Transforms
 are looked up at their latest time, not at ``header.stamp``.
@@ -46,7 +46,7 @@ __all__ = [
     "goal_to_pose_stamped",
     "transform_to_arrays",
     "tf2_frame_lookup",
-    "make_tf2_lookup",
+    "make_tf2_buffer",
 ]
 
 
@@ -196,15 +196,15 @@ def tf2_frame_lookup(buffer, base_frame: str, timeout_s: float = 0.1) -> FrameLo
     return lookup
 
 
-def make_tf2_lookup(node, base_frame: str, timeout_s: float = 0.1):
-    """``(lookup, listener)`` backed by a tf2 listener on ``node``, or None without tf2_ros.
+def make_tf2_buffer(node):
+    """``(buffer, listener)``: a tf2 buffer filled by a listener on ``node``, or None without tf2_ros.
 
-    Keep the returned listener alive as long as the lookup is used.
+    Keep the listener alive as long as the buffer is used; :func:`tf2_frame_lookup` turns
+    the buffer into a frame lookup for a base frame.
     """
     try:
         import tf2_ros
     except ImportError:
         return None
     buffer = tf2_ros.Buffer()
-    listener = tf2_ros.TransformListener(buffer, node)
-    return tf2_frame_lookup(buffer, base_frame, timeout_s), listener
+    return buffer, tf2_ros.TransformListener(buffer, node)

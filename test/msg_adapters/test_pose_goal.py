@@ -11,7 +11,7 @@ from manip_planner.exceptions import InvalidInputError, UnknownGoalFrameError
 from manip_planner.frames import GoalFrames
 from msg_adapters.pose_goal import (
     goal_to_pose_stamped,
-    make_tf2_lookup,
+    make_tf2_buffer,
     point_stamped_to_pose_goal,
     pose_stamped_to_goal,
     tf2_frame_lookup,
@@ -146,6 +146,6 @@ def test_tf2_is_optional():
     try:
         import tf2_ros  # noqa: F401
     except ImportError:
-        assert make_tf2_lookup(node=None, base_frame="base_link") is None
+        assert make_tf2_buffer(node=None) is None
     else:
         pytest.skip("tf2_ros is installed here")
