@@ -19,7 +19,20 @@ from typing import Iterable, Tuple
 
 from manip_planner.exceptions import ObstacleSpecError
 
-__all__ = ["ObstacleChange", "RuntimeObstacles"]
+__all__ = ["ObstacleChange", "RuntimeObstacles", "obstacle_ops"]
+
+
+def obstacle_ops(before, after) -> Tuple[tuple, ...]:
+    """``("remove", name)`` then ``("add", obstacle)`` operations turning the set ``before`` into ``after``.
+
+    Both are sequences of named obstacles; an obstacle of the same name that changed is
+    removed and added again.
+    """
+    old = {o.name: o for o in before}
+    new = {o.name: o for o in after}
+    removed = sorted(n for n in old if n not in new or new[n] != old[n])
+    added = sorted(n for n in new if n not in old or new[n] != old[n])
+    return tuple(("remove", n) for n in removed) + tuple(("add", new[n]) for n in added)
 
 
 @dataclass(frozen=True)
@@ -49,10 +62,7 @@ class ObstacleChange:
 
     def replanner_ops(self) -> Tuple[tuple, ...]:
         """``("remove", name)`` and ``("add", obstacle)`` operations, removals first, for a live graph."""
-        after = {o.name: o for o in self.after}
-        ops = [("remove", name) for name in sorted(self.removed + self.replaced)]
-        ops += [("add", after[name]) for name in sorted(self.replaced + self.added)]
-        return tuple(ops)
+        return obstacle_ops(self.before, self.after)
 
     def summary(self) -> str:
         """e.g. ``added ['box1'], removed ['ball']; 3 runtime obstacles``."""

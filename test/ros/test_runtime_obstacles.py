@@ -8,7 +8,7 @@ from manip_planner.obstacles import Box, Sphere
 from manip_planner.planner import Planner
 from manip_planner.problem import PlanRequest
 from manip_planner.replanner import Replanner
-from manip_planner.ros.runtime_obstacles import RuntimeObstacles
+from manip_planner.ros.runtime_obstacles import RuntimeObstacles, obstacle_ops
 from msg_adapters.obstacle_msgs import ObstacleOp, ObstacleUpdate
 
 BALL = Sphere(center=[0.5, 0.5, 0.5], radius=0.1, name="ball")
@@ -23,6 +23,8 @@ def test_add_replace_remove_and_revision():
     change = store.apply(ObstacleUpdate(False, (ObstacleOp("ball", bigger), ObstacleOp("box", None))))
     assert change.replaced == ("ball",) and change.removed == ("box",) and change.revision == 2
     assert change.replanner_ops() == (("remove", "ball"), ("remove", "box"), ("add", bigger))
+    assert obstacle_ops((BALL, BOX), (bigger,)) == change.replanner_ops()
+    assert obstacle_ops((BALL,), (BALL, BOX)) == (("add", BOX),) and obstacle_ops((BOX,), (BOX,)) == ()
     assert "replaced ['ball']" in change.summary() and "1 runtime obstacles" in change.summary()
     same = store.apply(ObstacleUpdate(False, (ObstacleOp("ball", bigger), ObstacleOp("nothing", None))))
     assert not same.changed and same.revision == 2
