@@ -29,7 +29,18 @@ hold the Planner and the iSAM2 replanner. Every plan has a deadline,
 with the GIL held) is killed and replaced, and the plan is answered with ``timeout``.
 A worker that crashes is replaced too (``planner_crashed``). The executor only stores
 what arrives: the service callback is a coroutine awaiting a pool thread, so
-parameters, topics and SIGINT are served while any plan runs.
+parameters, topics and SIGINT are served while any plan runs. Topic goals yield to the
+service: while a service request is served the topic worker is paused (SIGSTOP; its
+deadline is extended by the pause) and reports wait, so the service plans on a quiet
+node. A parameter change that affects the planner is validated by building that planner
+in a throw-away worker, exactly as the first plan would (a value that crashes or hangs
+the planner is refused instead of failing every plan).
+
+What is published is checked as the controller will follow it: the core limit check
+(:func:`manip_planner.limit_check.check_limits`) on the planner's samples and on the
+JointTrajectory message itself (points and the cubic Hermite curve between them), with
+the request's scaling factors; a plan that fails it is answered ``invalid_trajectory``
+and never sent.
 
 Topic goals go to a one-slot mailbox (latest wins; superseded goals are counted, never
 queued), so a goal flood costs one plan at a time and the last goal is always planned.

@@ -189,6 +189,9 @@ def system(colcon_install, tmp_path_factory):
             "joint_limits": VELOCITY_ONLY_LIMITS,
             # generous: these tests are about replanning, not freshness (test_fault_injection.py is)
             "replan_max_state_age": 0.5,
+            # headroom for the iSAM2 updates, whose velocity hinges are soft: an update a fraction of
+            # a percent over a limit is refused by the node's limit check (and planned in batch)
+            "velocity_limit_margin": 0.25,
         },
     )
     probe = Probe(domain)
