@@ -22,7 +22,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from manip_planner.exceptions import InvalidInputError, ManipPlannerError
-from manip_planner.ros.bag_log import (
+from manip_planner.ros.bag import (
     BagLogError,
     BagLogger,
     bag_topics,
@@ -309,7 +309,7 @@ def test_flush_interval_closes_chunks(tmp_path):
 
 CRASHING_WRITER = textwrap.dedent("""
     import os, sys, time
-    from manip_planner.ros.bag_log import BagLogger
+    from manip_planner.ros.bag import BagLogger
     from sensor_msgs.msg import JointState
 
     log = BagLogger(sys.argv[1], chunk_size=2048, flush_interval=None)
@@ -364,21 +364,175 @@ def test_kill_9_keeps_completed_chunks(tmp_path):
             proc.wait()
     assert proc.returncode == -signal.SIGKILL
     assert 0 < size_complete < 150  # chunks completed by size alone before the explicit flush
-    assert not (file_path.parent / "metadata.yaml").exists()
 
-    # independent check with mcap's own sequential reader, stopping at the truncated tail
+    # the folder is a complete bag as it is: metadata.yaml and the MCAP summary are current
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([file_path.parent]) as reader:
+        got = [reader.deserialize(raw, c.msgtype).position[0] for c, _, raw in reader.messages()]
+    assert got == [float(i) for i in range(150)]  # the open chunk (150..154) is lost
+    with open(file_path, "rb") as fh:
+        summary = make_reader(fh).get_summary()
+    assert summary.statistics.message_count == 150
+
+    # independent check with mcap's own sequential reader
     positions = []
     with open(file_path, "rb") as fh:
-        try:
-            for record in StreamReader(fh, validate_crcs=True).records:
-                if isinstance(record, Message):
-                    positions.append(record.log_time - 1000)
-        except Exception:  # the file ends inside the open chunk or without footer
-            pass
+        for record in StreamReader(fh, validate_crcs=True).records:
+            if isinstance(record, Message):
+                positions.append(record.log_time - 1000)
     assert positions == list(range(150))
 
-    recovered = list(read_bag(file_path.parent))
+    recovered = list(read_bag(file_path.parent, recover=False))
     assert [m.position[0] for _, m, _ in recovered] == [float(i) for i in range(150)]
     assert all(t == "/joint_states" and isinstance(m, JointState) for t, m, _ in recovered)
-    with pytest.raises(BagLogError):
-        list(read_bag(file_path, recover=False))
+
+
+# ---------------------------------------------------------------------- complete after every chunk
+def _rosbags_positions(folder):
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([Path(folder)]) as reader:
+        conns = [c for c in reader.connections if c.topic == "/joint_states"]
+        return [reader.deserialize(raw, c.msgtype).position[0] for c, _, raw in reader.messages(connections=conns)]
+
+
+def _snapshot(bag_dir: Path, dest: Path) -> Path:
+    """A byte copy of the bag folder as it is now (what a kill -9 at this moment leaves)."""
+    import shutil
+
+    shutil.copytree(bag_dir, dest)
+    return dest
+
+
+def test_the_folder_is_a_complete_bag_after_every_flush(tmp_path):
+    log = BagLogger(tmp_path / "logs", chunk_size=1 << 20, flush_interval=None)
+    for group in range(4):
+        for i in range(5):
+            log.write("/joint_states", _joint_state(5 * group + i), stamp_ns=T0 + 5 * group + i)
+        if group == 2:  # a new topic appears in a later chunk
+            log.write("/goal", _goal(), stamp_ns=T0 + 100)
+        log.flush()
+        snap = _snapshot(log.path, tmp_path / f"snap{group}")
+        expected = [0.1 * k for k in range(5 * (group + 1))]
+        np.testing.assert_allclose(_rosbags_positions(snap), expected)  # rosbags: metadata.yaml + MCAP
+        with open(next(snap.glob("*.mcap")), "rb") as fh:
+            summary = make_reader(fh).get_summary()  # mcap's seeking reader: footer + summary
+        assert summary.statistics.message_count == 5 * (group + 1) + (group >= 2)
+        info = yaml.safe_load((snap / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+        assert info["message_count"] == 5 * (group + 1) + (group >= 2)
+    # messages of the open chunk are not in the file yet
+    log.write("/joint_states", _joint_state(99), stamp_ns=T0 + 1000)
+    snap = _snapshot(log.path, tmp_path / "open")
+    assert len(_rosbags_positions(snap)) == 20
+    log.close()
+    assert len(_rosbags_positions(log.path)) == 21
+
+
+def test_reindex_repairs_a_file_cut_anywhere(tmp_path):
+    from rosbags.highlevel import AnyReader, AnyReaderError
+
+    from manip_planner.ros.bag import reindex_bag
+
+    log = BagLogger(tmp_path / "logs", chunk_size=600, flush_interval=None)
+    for i in range(40):
+        log.write("/joint_states", _joint_state(i), stamp_ns=T0 + i)
+    log.close()
+    full = log.file_path.read_bytes()
+    cuts = sorted({len(full) - 1, len(full) - 40, len(full) // 2, len(full) // 3 + 7, 200})
+    for cut in cuts:
+        bag = tmp_path / f"cut{cut}"
+        bag.mkdir()
+        (bag / log.file_path.name).write_bytes(full[:cut])  # a torn tail, no metadata.yaml
+        with pytest.raises(AnyReaderError):  # the lone file: no footer, no summary
+            with AnyReader([bag / log.file_path.name]) as reader:
+                list(reader.messages())
+        reports = reindex_bag(bag)
+        assert len(reports) == 1 and reports[0].rewritten, cut
+        positions = _rosbags_positions(bag)
+        n = len(positions)
+        np.testing.assert_allclose(positions, [0.1 * k for k in range(n)])  # a prefix, in order
+        assert reports[0].messages == n
+        if cut >= len(full) - 40:  # only the summary was cut: nothing lost
+            assert n == 40
+        with open(bag / log.file_path.name, "rb") as fh:
+            assert make_reader(fh).get_summary().statistics.message_count == n
+        again = reindex_bag(bag)  # idempotent: the repaired file is left as it is
+        assert not again[0].rewritten and again[0].messages == n
+
+
+def test_reindex_of_an_intact_bag_only_rewrites_metadata(tmp_path, bag):
+    from manip_planner.ros.bag import reindex_bag
+
+    log, _ = bag
+    before = log.file_path.read_bytes()
+    meta = yaml.safe_load((log.path / "metadata.yaml").read_text())
+    (log.path / "metadata.yaml").unlink()
+    reports = reindex_bag(log.path)
+    assert not reports[0].rewritten and log.file_path.read_bytes() == before
+    again = yaml.safe_load((log.path / "metadata.yaml").read_text())
+    assert again == meta
+
+
+def test_reindex_command_line(tmp_path, capsys):
+    from manip_planner.ros.reindex import main
+
+    log = BagLogger(tmp_path / "logs", chunk_size=300, flush_interval=None)
+    for i in range(20):
+        log.write("/joint_states", _joint_state(i), stamp_ns=T0 + i)
+    log.flush()
+    data = log.file_path.read_bytes()
+    log.file_path.write_bytes(data[: len(data) - 10])  # the summary torn off
+    (log.path / "metadata.yaml").unlink()
+    assert main([str(log.path)]) == 0
+    out = capsys.readouterr().out
+    assert "rebuilt" in out and "metadata.yaml" in out
+    assert len(_rosbags_positions(log.path)) == 20
+    assert main([str(tmp_path / "missing")]) == 2
+    assert "no such bag" in capsys.readouterr().err
+
+
+def test_offered_qos_profiles_one_per_publisher(tmp_path):
+    best_effort = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
+    with BagLogger(tmp_path) as log:
+        log.write("/joint_states", _joint_state(0), stamp_ns=T0, qos=[best_effort, LATCHED])
+    from rosbags.highlevel import AnyReader
+
+    with AnyReader([log.path]) as reader:
+        profiles = reader.connections[0].ext.offered_qos_profiles
+    assert [(p.reliability.name, p.durability.name, p.depth) for p in profiles] == [
+        ("BEST_EFFORT", "VOLATILE", 5),
+        ("RELIABLE", "TRANSIENT_LOCAL", 1),
+    ]
+
+
+def test_sqlite3_and_other_storages_get_a_clear_message(tmp_path):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    path = tmp_path / "sqlite_bag"
+    with Writer(path, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        conn = writer.add_connection("/point", "geometry_msgs/msg/Point", typestore=store)
+        writer.write(conn, T0, store.serialize_cdr(store.types["geometry_msgs/msg/Point"](1.0, 2.0, 3.0), conn.msgtype))
+    for target in (path, next(path.glob("*.db3"))):
+        with pytest.raises(BagLogError) as err:
+            list(read_bag(target))
+        assert err.value.code == "unsupported_storage"
+        assert "sqlite3 storage is not supported; convert" in str(err.value)
+        assert "--dst-storage mcap" in str(err.value)
+    ros1 = tmp_path / "old.bag"
+    ros1.write_bytes(b"#ROSBAG V2.0\n" + bytes(100))
+    with pytest.raises(BagLogError) as err:
+        list(read_bag(ros1))
+    assert err.value.code == "unsupported_storage" and "ROS 1" in str(err.value)
+
+
+def test_service_event_schema_as_rosbag2_writes_it():
+    encoding, text = message_definition("manip_planner_msgs/srv/PlanTrajectory_Event")
+    assert encoding == "ros2msg"
+    lines = text.splitlines()
+    assert lines[0] == "=" * 80 and lines[1] == "SRV: manip_planner_msgs/srv/PlanTrajectory"
+    assert "---" in lines and "MSG: sensor_msgs/JointState" in lines
+    assert sum(line == "MSG: std_msgs/Header" for line in lines) == 1  # each dependency once
+    assert type_description_hash("manip_planner_msgs/srv/PlanTrajectory_Event").startswith("RIHS01_")
