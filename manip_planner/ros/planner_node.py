@@ -58,7 +58,6 @@ from dataclasses import dataclass
 from typing import Any, Dict, Optional, Tuple
 
 import rclpy
-import yaml
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -73,6 +72,7 @@ from manip_planner.exceptions import ManipPlannerError
 from manip_planner.planner import Planner
 from manip_planner.problem import PlanRequest
 from manip_planner.replanner import Replanner
+from manip_planner.ros.run_log import RunLog as _RunLog
 from manip_planner_msgs.srv import PlanTrajectory
 from msg_adapters.diagnostics import plan_diagnostics
 from msg_adapters.goal import point_stamped_to_goal
@@ -177,114 +177,6 @@ class _Execution:
 
     def time_at(self, now_ns: int) -> float:
         return (now_ns - self.t0_ns) * 1e-9
-
-
-class _RunLog:
-    """The node's MCAP log: opened lazily, thread-safe, errors reported once per directory."""
-
-    def __init__(self, node: PlannerNode):
-        self._node = node
-        self._lock = threading.Lock()
-        self._logger = None
-        self._directory: Optional[str] = None
-        self._failed_for: Optional[str] = None
-        self._closed = False
-        self.error: Optional[str] = None
-
-    def _open(self, directory: str) -> bool:
-        if self._logger is not None and self._directory == directory:
-            return True
-        self._close_locked()
-        self._directory = directory
-        if not directory:
-            return False
-        if self._failed_for == directory:
-            return False
-        try:
-            from manip_planner.ros.bag_log import BagLogger
-
-            self._logger = BagLogger(directory, NODE_NAME)
-        except Exception as exc:  # noqa: BLE001 - any failure disables logging, never planning
-            self._report(directory, exc)
-            return False
-        self.error = None
-        self._write_settings_locked()
-        return True
-
-    def _report(self, directory: str, exc: Exception) -> None:
-        self._failed_for = directory
-        self._logger = None
-        self.error = (
-            f"log_directory={directory!r} cannot be written ({type(exc).__name__}: {exc}); "
-            f"planning continues without run logs"
-        )
-        self._node.get_logger().error(f"[log_unwritable] {self.error}")
-
-    def _write_settings_locked(self) -> None:
-        settings = self._node.settings
-        text = yaml.safe_dump(settings.values, sort_keys=True)
-        self._write_locked(self._node.settings_topic, String(data=text), None)
-
-    def _write_locked(self, topic: str, msg, stamp_ns: Optional[int], qos=None) -> None:
-        if self._logger is None:
-            return
-        try:
-            self._logger.write(topic, msg, stamp_ns=stamp_ns, qos=qos or _RELIABLE)
-        except Exception as exc:  # noqa: BLE001
-            directory = self._directory or ""
-            try:
-                self._logger.close()
-            except Exception:  # noqa: BLE001
-                pass
-            self._report(directory, exc)
-
-    def write_many(self, items) -> None:
-        """Write ``(topic, msg, stamp_ns[, qos])`` items as one group, then close the chunk.
-
-        Closing the chunk after every plan puts the plan on disk at once: a
-        ``kill -9`` loses nothing that was logged before it.
-        """
-        with self._lock:
-            if self._closed or not self._open(self._node.settings.log_directory):
-                return
-            for item in items:
-                self._write_locked(*item)
-            if self._logger is not None:
-                try:
-                    self._logger.flush()
-                except Exception as exc:  # noqa: BLE001
-                    self._report(self._directory or "", exc)
-
-    def settings_changed(self) -> None:
-        """Record the new settings (and switch directory if it changed)."""
-        with self._lock:
-            if self._closed:
-                return
-            directory = self._node.settings.log_directory
-            if directory != self._directory:
-                self._close_locked()
-                self._failed_for = None if directory != self._failed_for else self._failed_for
-                self._open(directory)
-            elif self._logger is not None:
-                self._write_settings_locked()
-
-    @property
-    def path(self) -> Optional[str]:
-        logger = self._logger
-        return None if logger is None else str(logger.path)
-
-    def _close_locked(self) -> None:
-        if self._logger is not None:
-            try:
-                self._logger.close()
-            except Exception as exc:  # noqa: BLE001
-                self._node.get_logger().error(f"closing the run log failed: {exc}")
-        self._logger = None
-
-    def close(self) -> None:
-        with self._lock:
-            self._close_locked()
-            self._closed = True
 
 
 class PlannerNode(Node):

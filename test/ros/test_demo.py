@@ -29,7 +29,7 @@ def test_demo_reaches_the_goal_and_leaves_a_log_and_a_plot(colcon_install, ros_h
     bags = [p for p in (out / "logs").iterdir() if p.is_dir()]
     assert len(bags) == 1 and (bags[0] / "metadata.yaml").is_file()  # closed cleanly
     topics = bag_topics(bags[0])
-    assert topics["/joint_trajectory_controller/joint_trajectory"][1] == 1
+    assert topics["/manip_planner/log/joint_trajectory_controller/joint_trajectory"][1] == 1
     assert topics["/planner_node/plan/trajectory"][1] == 1  # the plain GPMP2 comparison
 
 

@@ -42,6 +42,7 @@ from msg_adapters.trajectory import duration_to_seconds
 
 JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
 TRAJECTORY_TOPIC = "/joint_trajectory_controller/joint_trajectory"
+LOGGED_TRAJECTORY_TOPIC = "/manip_planner/log" + TRAJECTORY_TOPIC  # run logs never replay onto a controller
 START = list(UNCONSTRAINED.start_q)
 GOAL = tuple(UNCONSTRAINED.goal_position)
 ROBOT = RobotModel.ur10()
@@ -529,7 +530,7 @@ def test_run_logs_read_back_with_rosbags_after_sigint_and_sigterm(system, lonely
     for expected in [
         ("/joint_states", "sensor_msgs/msg/JointState"),
         ("/goal_point", "geometry_msgs/msg/PointStamped"),
-        (TRAJECTORY_TOPIC, "trajectory_msgs/msg/JointTrajectory"),
+        (LOGGED_TRAJECTORY_TOPIC, "trajectory_msgs/msg/JointTrajectory"),
         ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
         ("/planner_node/settings", "std_msgs/msg/String"),
         ("/planner_node/plan/goal", "geometry_msgs/msg/PointStamped"),
@@ -545,7 +546,7 @@ def test_run_logs_read_back_with_rosbags_after_sigint_and_sigterm(system, lonely
     assert {d["plan_id"] for d in system.probe.diagnostics} - unlogged <= logged_ids
     assert {r["status"] for r in records} >= {"converged", "rejected", "goal_not_reached"}
     assert any(r.get("method") == "isam2" for r in records)
-    executed = [m for t, _, m in messages if t == TRAJECTORY_TOPIC]
+    executed = [m for t, _, m in messages if t == LOGGED_TRAJECTORY_TOPIC]
     assert len(executed) == sum(r.get("executed") == "true" for r in records)
     lonely_bags = sorted(p for p in lonely.logs.iterdir() if p.is_dir())
     lonely_records = [m for bag in lonely_bags for t, _, m in _read_with_rosbags(bag) if t == "/diagnostics"]
@@ -587,7 +588,7 @@ def test_robot_description_topic_and_a_log_that_survives_kill_9(colcon_install, 
     planner.proc.wait(timeout=5.0)
     node.destroy_node()
     bag = next(p for p in tmp_path.iterdir() if p.is_dir())
-    assert not (bag / "metadata.yaml").exists()  # never closed
+    assert (bag / "metadata.yaml").is_file()  # never closed, yet kept current after every plan
     topics = [topic for topic, _, _ in read_bag(bag)]
     assert {
         "/planner_node/plan/start",
