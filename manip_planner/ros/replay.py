@@ -22,9 +22,22 @@ overrides them), the recorded per-plan options (singularity avoidance on or off,
 duration), and repeats the node's iSAM2 replans on the plan they updated (see
 :class:`_Replayer`). Without them, the defaults of ``config/planner.yaml`` apply.
 
-Exit status: 0 when every comparison is within the thresholds, 1 when a threshold is
-exceeded or a plan that succeeded in the recording fails now, 2 when the bag cannot be
-read or holds no goal.
+A planner_node run log records the controller command topic as
+``/manip_planner/log/<trajectory topic>`` (so that ``ros2 bag play`` cannot drive an arm,
+:mod:`manip_planner.ros.run_log`); replay reads that name and the plain one of older logs
+and other recorders. Goals with no recorded trajectory are planned all the same and the
+new plan's figures are printed (status, mean and final manipulability, goal error).
+
+Exit status:
+
+* 0 (``RESULT: PASS``): at least one goal was planned, every comparison is within the
+  thresholds and no plan fails that succeeded in the recording;
+* 1 (``RESULT: FAIL``): a threshold is exceeded or a plan that succeeded in the
+  recording fails (or is rejected) now;
+* 2: the bag cannot be used: unreadable, not MCAP (``sqlite3 storage is not supported;
+  convert ...``), no goal topic, or the joint-states topic is missing or of another type;
+* 3 (``RESULT: NOTHING PLANNED``): no goal could be planned and nothing was compared
+  (every goal rejected, e.g. ``no_joint_state``, ``unknown_frame``, or every plan failed).
 """
 
 from __future__ import annotations
@@ -40,22 +53,26 @@ import numpy as np
 import yaml
 
 from manip_planner.exceptions import ManipPlannerError
-from manip_planner.planner import Planner
-from manip_planner.problem import PlanRequest
-from msg_adapters.diagnostics import diagnostics_to_dicts
-from msg_adapters.goal import point_stamped_to_goal
-from msg_adapters.joint_state import joint_state_to_arrays
-from msg_adapters.params import (
+from manip_planner.msg_adapters.diagnostics import diagnostics_to_dicts
+from manip_planner.msg_adapters.goal import point_stamped_to_goal
+from manip_planner.msg_adapters.joint_state import joint_state_to_arrays
+from manip_planner.msg_adapters.params import (
     PARAMETERS,
     capsules_from_settings,
     load_parameter_file,
     robot_from_settings,
     settings_from_values,
 )
-from msg_adapters.plan_service import error_code_for
-from msg_adapters.trajectory import joint_trajectory_to_arrays
+from manip_planner.msg_adapters.plan_service import error_code_for
+from manip_planner.msg_adapters.trajectory import joint_trajectory_to_arrays
+from manip_planner.planner import Planner
+from manip_planner.problem import PlanRequest
+from manip_planner.ros.run_log import LOG_PREFIX
 
-__all__ = ["Episode", "ReplayReport", "replay_bag", "main"]
+__all__ = ["Episode", "ReplayReport", "replay_bag", "main", "EXIT_PASS", "EXIT_FAIL", "EXIT_UNUSABLE", "EXIT_NOTHING"]
+
+#: Exit statuses of :func:`main` (see the module docstring).
+EXIT_PASS, EXIT_FAIL, EXIT_UNUSABLE, EXIT_NOTHING = 0, 1, 2, 3
 
 DEFAULT_JOINT_STATES_TOPIC = "/joint_states"
 DEFAULT_GOAL_TOPIC = "/goal_point"
@@ -98,9 +115,18 @@ class Episode:
     max_joint_deviation : float or None
         rad.
     recorded_mean_manipulability, new_mean_manipulability : float or None
-        Time-means at the recorded times.
+        Time-means at the recorded times (when compared); without a recording,
+        ``new_mean_manipulability`` is the new plan's own time-mean.
     manipulability_drop : float or None
         Relative drop (positive = worse).
+    planned : bool
+        True when a new plan was computed and succeeded.
+    new_final_manipulability : float or None
+        The new plan's manipulability at its end.
+    new_goal_error_m : float or None
+        The new plan's goal position error, m.
+    new_duration_s : float or None
+        The new plan's duration, s.
     exceeded : list of str
         Which checks failed: ``joint_deviation``, ``manipulability``, ``plan_failed``.
     """
@@ -119,6 +145,10 @@ class Episode:
     new_mean_manipulability: Optional[float] = None
     manipulability_drop: Optional[float] = None
     exceeded: List[str] = field(default_factory=list)
+    planned: bool = False
+    new_final_manipulability: Optional[float] = None
+    new_goal_error_m: Optional[float] = None
+    new_duration_s: Optional[float] = None
 
 
 @dataclass
@@ -151,9 +181,26 @@ class ReplayReport:
         return [e for e in self.episodes if e.exceeded]
 
     @property
+    def planned(self) -> int:
+        """Episodes whose new plan succeeded."""
+        return sum(e.planned for e in self.episodes)
+
+    @property
     def ok(self) -> bool:
-        """True when no episode exceeded a threshold."""
-        return not self.failed
+        """True when no episode exceeded a threshold and something was planned or compared."""
+        return not self.failed and not self.nothing_planned
+
+    @property
+    def nothing_planned(self) -> bool:
+        """True when no goal could be planned and nothing was compared."""
+        return self.planned == 0 and self.compared == 0
+
+    @property
+    def exit_status(self) -> int:
+        """:data:`EXIT_PASS`, :data:`EXIT_FAIL` or :data:`EXIT_NOTHING`."""
+        if self.failed:
+            return EXIT_FAIL
+        return EXIT_NOTHING if self.nothing_planned else EXIT_PASS
 
     def to_dict(self) -> Dict[str, Any]:
         """Plain-data form (for ``--json``)."""
@@ -161,6 +208,8 @@ class ReplayReport:
             "bag": self.bag,
             "settings_source": self.settings_source,
             "ok": self.ok,
+            "exit_status": self.exit_status,
+            "planned": self.planned,
             "compared": self.compared,
             "max_joint_deviation_threshold": self.max_joint_deviation_threshold,
             "max_manipulability_drop_threshold": self.max_manipulability_drop_threshold,
@@ -181,7 +230,17 @@ class ReplayReport:
             rec = f"{e.recorded_mean_manipulability:.4f}" if e.recorded_mean_manipulability is not None else "-"
             new = f"{e.new_mean_manipulability:.4f}" if e.new_mean_manipulability is not None else "-"
             drop = f"{100 * e.manipulability_drop:+.1f}%" if e.manipulability_drop is not None else "-"
-            verdict = ("EXCEEDED " + ",".join(e.exceeded)) if e.exceeded else ("ok" if e.compared else "not compared")
+            if e.exceeded:
+                verdict = "EXCEEDED " + ",".join(e.exceeded)
+            elif e.compared:
+                verdict = "ok"
+            elif e.planned:
+                verdict = (
+                    f"no recording; new: final lam {e.new_final_manipulability:.4f}, goal error "
+                    f"{e.new_goal_error_m:.1e} m, T {e.new_duration_s:.2f} s"
+                )
+            else:
+                verdict = "not planned"
             lines.append(
                 f"{e.index:>3} {e.time_s:>7.2f} {e.source:<8} {recorded[:22]:<22} {e.status[:26]:<26} "
                 f"{dev:>13} {rec:>12} {new:>12} {drop:>7}  {verdict}"
@@ -189,18 +248,26 @@ class ReplayReport:
         devs = [e.max_joint_deviation for e in self.episodes if e.max_joint_deviation is not None]
         drops = [e.manipulability_drop for e in self.episodes if e.manipulability_drop is not None]
         lines.append(
-            f"summary: {len(self.episodes)} goals, {self.compared} compared, {len(self.failed)} exceeded; "
+            f"summary: {len(self.episodes)} goals, {self.planned} planned, {self.compared} compared, "
+            f"{len(self.failed)} exceeded; "
             f"max joint deviation {max(devs) if devs else float('nan'):.2e} rad "
             f"(threshold {self.max_joint_deviation_threshold}), largest manipulability drop "
             f"{100 * max(drops) if drops else float('nan'):+.2f}% "
             f"(threshold {100 * self.max_manipulability_drop_threshold:.1f}%)"
         )
-        lines.append("RESULT: " + ("PASS" if self.ok else "FAIL"))
+        status = self.exit_status
+        if status == EXIT_NOTHING:
+            lines.append(
+                "RESULT: NOTHING PLANNED (no goal could be planned and no recorded trajectory was compared; "
+                "see the status column)"
+            )
+        else:
+            lines.append("RESULT: " + ("PASS" if status == EXIT_PASS else "FAIL"))
         return "\n".join(lines)
 
 
 def _read(path: str, topics: Sequence[str]):
-    from manip_planner.ros.bag_log import bag_topics, read_bag
+    from manip_planner.ros.bag.reader import bag_topics, read_bag
 
     available = bag_topics(path)
     wanted = [t for t in topics if t in available]
@@ -270,23 +337,41 @@ def replay_bag(
         When the bag cannot be read, holds no goal on ``goal_topic``, or the settings
         are invalid.
     """
-    from manip_planner.ros.bag_log import BagLogError
+    from manip_planner.ros.bag.errors import BagLogError
 
+    logged_trajectory_topic = LOG_PREFIX + trajectory_topic
     available, messages = _read(
         bag,
         [
             joint_states_topic,
             goal_topic,
             trajectory_topic,
+            logged_trajectory_topic,
             SERVICE_START_TOPIC,
             SERVICE_GOAL_TOPIC,
             SERVICE_TRAJECTORY_TOPIC,
         ],
     )
+
+    def of_type(type_name: str) -> List[str]:
+        return sorted(t for t, (ty, _) in available.items() if ty == type_name)
+
     if goal_topic not in available:
         raise BagLogError(
-            bag, f"no goal topic {goal_topic!r} in the bag; topics: {sorted(available)}", code="bag_unreadable"
+            bag,
+            f"no goal topic {goal_topic!r} in the bag (--goal-topic); PointStamped topics: "
+            f"{of_type(_POINT_STAMPED)}, all topics: {sorted(available)}",
+            code="bag_unusable",
         )
+    if joint_states_topic not in available and goal_topic != SERVICE_GOAL_TOPIC:
+        raise BagLogError(
+            bag,
+            f"no joint-states topic {joint_states_topic!r} in the bag (--joint-states-topic): no goal could be "
+            f"planned; JointState topics: {of_type(_JOINT_STATE)}",
+            code="bag_unusable",
+        )
+    if logged_trajectory_topic in available:
+        trajectory_topic = logged_trajectory_topic
     for topic, expected in (
         (goal_topic, _POINT_STAMPED),
         (joint_states_topic, _JOINT_STATE),
@@ -294,7 +379,7 @@ def replay_bag(
     ):
         if topic in available and available[topic][0] != expected:
             raise BagLogError(
-                bag, f"topic {topic!r} has type {available[topic][0]}, expected {expected}", code="bag_unreadable"
+                bag, f"topic {topic!r} has type {available[topic][0]}, expected {expected}", code="bag_unusable"
             )
     recorded = _recorded_settings(messages)
     values = dict(recorded or {})
@@ -317,7 +402,7 @@ def replay_bag(
         (raw for stream in streams for raw in _split(messages, *stream)), key=lambda raw: raw["stamp"]
     )
     if not episodes_raw:
-        raise BagLogError(bag, f"no messages on the goal topic {goal_topic!r}", code="bag_unreadable")
+        raise BagLogError(bag, f"no messages on the goal topic {goal_topic!r}", code="bag_unusable")
 
     episodes = []
     replayer = _Replayer(planner, settings, (recorded or {}).get("duration"))
@@ -338,6 +423,11 @@ def replay_bag(
             continue
         episode.status = f"{result.method}/{result.status.value}"
         episode.message = result.message
+        episode.planned = bool(result.success)
+        episode.new_final_manipulability = float(result.final_manipulability)
+        episode.new_goal_error_m = float(result.goal_error_m)
+        episode.new_duration_s = float(result.trajectory.duration) - t_offset
+        episode.new_mean_manipulability = float(result.mean_manipulability)
         if raw["traj"] is not None:
             _compare(episode, planner, data, result, raw["traj"], robot.joint_names, t_offset)
             if not result.success:
@@ -408,8 +498,8 @@ class _Replayer:
     def plan(self, raw: Dict[str, Any], diag: Dict[str, Any]):
         """``(result, t_offset)``: the new plan and the time of its timeline where the
         recorded trajectory starts (t_k for an iSAM2 replan, else 0)."""
+        from manip_planner.msg_adapters.plan_service import no_joint_state_error
         from manip_planner.replanner import Replanner
-        from msg_adapters.plan_service import no_joint_state_error
 
         planner, settings = self.planner, self.settings
         goal = point_stamped_to_goal(raw["goal"], settings.base_frame, field="goal")
@@ -509,7 +599,7 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
-    """Console entry point; returns the exit status (0 pass, 1 regression, 2 unusable input)."""
+    """Console entry point; returns the exit status (0 pass, 1 regression, 2 unusable input, 3 nothing planned)."""
     if argv is None:
         argv = sys.argv[1:]
     try:  # drop ROS arguments that ros2 run may append
@@ -542,7 +632,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     if args.json:
         with open(args.json, "w", encoding="utf-8") as fh:
             json.dump(report.to_dict(), fh, indent=2)
-    return 0 if report.ok else 1
+    return report.exit_status
 
 
 if __name__ == "__main__":

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from manip_planner.ros.bag_log import read_bag
+from manip_planner.ros.bag import read_bag
 from manip_planner.ros.replay import main as replay_main
 from manip_planner.ros.replay import replay_bag
 
@@ -146,3 +146,128 @@ def test_module_runs_as_a_script():
         [sys.executable, "-m", "manip_planner.ros.replay", "--help"], capture_output=True, text=True, timeout=60
     )
     assert run.returncode == 0 and "--max-manipulability-drop" in run.stdout
+
+
+# ---------------------------------------------------------------------- honest exit codes, other writers
+def _copy_bag(source: Path, target: Path, rename=None, only=None, transform=None) -> None:
+    """Copy ``source`` with rosbags' writer, topics renamed by ``rename``; ``transform(topic, msg)`` may edit."""
+    from rclpy.serialization import serialize_message
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from manip_planner.ros.bag import bag_topics
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    rename = rename or {}
+    topics = {t: ty for t, (ty, _) in bag_topics(source).items() if only is None or t in only}
+    with Writer(target, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conns = {t: writer.add_connection(rename.get(t, t), ty, typestore=store) for t, ty in topics.items()}
+        for topic, msg, stamp in read_bag(source, topics=list(topics)):
+            if transform is not None:
+                msg = transform(topic, msg)
+            writer.write(conns[topic], stamp, serialize_message(msg))
+
+
+def test_run_logs_with_the_command_topic_under_the_log_prefix_replay_the_same(tmp_path):
+    from manip_planner.ros.run_log import LOG_PREFIX
+
+    old = "/joint_trajectory_controller/joint_trajectory"
+    bag = tmp_path / "new_names"
+    _copy_bag(REPO / "bags" / "ur10_goal_sequence", bag, rename={old: LOG_PREFIX + old})
+    report = replay_bag(str(bag))
+    reference = replay_bag(str(REPO / "bags" / "ur10_goal_sequence"))
+    assert report.compared == reference.compared >= 3
+    assert report.ok and max(e.max_joint_deviation for e in report.episodes if e.compared) < 1e-6
+
+
+def test_missing_joint_states_topic_exits_2_naming_the_topics(capsys):
+    assert replay_main([str(BAGS[0]), "--joint-states-topic", "/arm/joint_states"]) == 2
+    err = capsys.readouterr().err
+    assert "no joint-states topic '/arm/joint_states'" in err and "/joint_states" in err
+    assert "RESULT: PASS" not in err
+
+
+def test_every_goal_rejected_exits_3(tmp_path, capsys):
+    def other_frame(topic, msg):
+        if topic == "/goal_point":
+            msg.header.frame_id = "no_such_frame"
+        return msg
+
+    bag = tmp_path / "rejected"
+    _copy_bag(REPO / "bags" / "ur10_goal_sequence", bag, only={"/joint_states", "/goal_point"}, transform=other_frame)
+    code = replay_main([str(bag)])
+    out = capsys.readouterr().out
+    assert code == 3, out
+    assert "RESULT: NOTHING PLANNED" in out and "RESULT: PASS" not in out
+    assert "rejected: unknown_frame" in out
+    assert "0 planned, 0 compared" in out
+
+
+def test_a_bag_written_by_rosbags_with_goals_only_replays_and_prints_the_new_figures(tmp_path, capsys):
+    """JointState + PointStamped written by another tool: nothing to compare, every goal planned."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from manip_planner.scenarios import UNCONSTRAINED
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    JointState = store.types["sensor_msgs/msg/JointState"]
+    PointStamped = store.types["geometry_msgs/msg/PointStamped"]
+    Header = store.types["std_msgs/msg/Header"]
+    Time = store.types["builtin_interfaces/msg/Time"]
+    Point = store.types["geometry_msgs/msg/Point"]
+    import numpy as np
+
+    names = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint"]
+    names += ["wrist_3_joint"]
+    q = np.asarray(UNCONSTRAINED.start_q, dtype=float)
+    goals = [tuple(UNCONSTRAINED.goal_position), (0.9, 0.4, 0.5)]
+    bag = tmp_path / "rosbags_bag"
+    t0 = 1_700_000_000_000_000_000
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        js = writer.add_connection("/joint_states", "sensor_msgs/msg/JointState", typestore=store)
+        gp = writer.add_connection("/goal_point", "geometry_msgs/msg/PointStamped", typestore=store)
+        for k, goal in enumerate(goals):
+            stamp = t0 + k * 1_000_000_000
+            header = Header(stamp=Time(sec=k, nanosec=0), frame_id="")
+            state = JointState(header=header, name=names, position=q, velocity=np.zeros(6), effort=np.zeros(0))
+            writer.write(js, stamp, store.serialize_cdr(state, js.msgtype))
+            point = PointStamped(header=Header(stamp=Time(sec=k, nanosec=1), frame_id="base_link"), point=Point(*goal))
+            writer.write(gp, stamp + 1000, store.serialize_cdr(point, gp.msgtype))
+    code = replay_main([str(bag)])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "2 goals, 2 planned, 0 compared" in out and "RESULT: PASS" in out
+    assert out.count("no recording; new: final lam") == 2
+    report = replay_bag(str(bag))
+    for e in report.episodes:
+        assert e.planned and not e.compared
+        assert e.new_mean_manipulability > 0 and e.new_goal_error_m < 1e-3 and e.new_duration_s > 0
+
+
+def test_sqlite3_bags_are_refused_with_the_conversion_command(tmp_path, capsys):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    bag = tmp_path / "db3_bag"
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        writer.add_connection("/goal_point", "geometry_msgs/msg/PointStamped", typestore=store)
+    assert replay_main([str(bag)]) == 2
+    err = capsys.readouterr().err
+    assert "sqlite3 storage is not supported; convert" in err and "rosbags-convert" in err
+
+
+def test_a_truncated_bag_replays_with_one_warning(tmp_path, capsys, caplog):
+    source = REPO / "bags" / "ur10_goal_sequence"
+    bag = tmp_path / "torn"
+    bag.mkdir()
+    mcap = next(source.glob("*.mcap"))
+    data = mcap.read_bytes()
+    (bag / mcap.name).write_bytes(data[: int(len(data) * 0.8)])  # no summary, no metadata.yaml
+    with caplog.at_level("WARNING"):
+        code = replay_main([str(bag)])
+    out = capsys.readouterr().out
+    assert code in (0, 1), out
+    warnings = [r for r in caplog.records if "truncated or corrupt" in r.getMessage()]
+    assert len(warnings) == 1, [r.getMessage() for r in caplog.records]
