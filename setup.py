@@ -1,4 +1,13 @@
-"""ament_python package definition for manip_planner."""
+"""ament_python package definition for manip_planner.
+
+The ROS message conversions live in the top-level source folder ``msg_adapters/`` and
+are the subpackage ``manip_planner.msg_adapters`` through the committed symlink
+``manip_planner/msg_adapters -> ../msg_adapters``, so nothing but ``manip_planner`` lands
+at the top level of site-packages (``colcon build``, ``pip install .``) and an editable
+install (``pip install -e .``, which puts the source tree on ``sys.path``) imports the
+same ``manip_planner.msg_adapters``. (A ``package_dir`` mapping would do for a regular
+install but is ignored by setuptools' ``develop`` editable mode.)
+"""
 
 from glob import glob
 
@@ -9,7 +18,7 @@ PACKAGE = "manip_planner"
 setup(
     name=PACKAGE,
     version="0.1.0",
-    packages=find_packages(include=["manip_planner", "manip_planner.*", "msg_adapters", "msg_adapters.*"]),
+    packages=find_packages(include=[PACKAGE, f"{PACKAGE}.*"]),
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -28,6 +37,7 @@ setup(
             "planner_node = manip_planner.ros.planner_node:main",
             "sim_arm = manip_planner.ros.sim_arm:main",
             "replay = manip_planner.ros.replay:main",
+            "reindex = manip_planner.ros.reindex:main",
             "demo = manip_planner.ros.demo:main",
         ],
     },

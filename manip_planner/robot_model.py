@@ -30,16 +30,43 @@ from .validation import check_vector
 __all__ = ["JointLimits", "RobotModel", "default_ur10_urdf_path"]
 
 
+def _example_robot_data_in_ros_prefixes(*parts: str) -> Optional[str]:
+    """``robots/<parts>`` of example-robot-data installed as a ROS / CMake package, or None.
+
+    Looked up, in order, in ``$EXAMPLE_ROBOT_DATA_MODEL_DIR`` (example-robot-data's own
+    variable: its ``robots`` folder), then ``<prefix>/share/example-robot-data/robots`` of
+    every prefix of ``AMENT_PREFIX_PATH`` and ``CMAKE_PREFIX_PATH`` (a sourced ROS 2
+    workspace, a Debian ``ros-<distro>-example-robot-data``, a conda env) and
+    ``/opt/ros/$ROS_DISTRO``. Environment variables only: no ROS import.
+    """
+    roots = [os.environ.get("EXAMPLE_ROBOT_DATA_MODEL_DIR", "")]
+    prefixes = []
+    for var in ("AMENT_PREFIX_PATH", "CMAKE_PREFIX_PATH"):
+        prefixes += [p for p in os.environ.get(var, "").split(os.pathsep) if p]
+    if os.environ.get("ROS_DISTRO"):
+        prefixes.append(os.path.join("/opt/ros", os.environ["ROS_DISTRO"]))
+    roots += [os.path.join(p, "share", "example-robot-data", "robots") for p in prefixes]
+    for root in roots:
+        path = os.path.join(root, *parts) if root else ""
+        if path and os.path.isfile(path):
+            return path
+    return None
+
+
 def default_ur10_urdf_path() -> str:
-    """Path of the UR10 URDF shipped by the ``example-robot-data`` wheel.
+    """Path of the UR10 URDF of ``example-robot-data``: a ROS / CMake install first, else the PyPI wheel.
 
     Raises
     ------
     RobotModelError
-        When the wheel is not installed.
+        When neither is installed.
     """
     import site
     import sys
+
+    found = _example_robot_data_in_ros_prefixes("ur_description", "urdf", "ur10_robot.urdf")
+    if found is not None:
+        return found
 
     rel = os.path.join(
         "cmeel.prefix", "share", "example-robot-data", "robots", "ur_description", "urdf", "ur10_robot.urdf"

@@ -73,8 +73,8 @@ def singular_start(probe):
     d = _goal_and_wait(probe, (1.0, 0.6, 0.25))
     print(f"  moved goal: {d['method']} {d['status']} fixed_index={d.get('fixed_index')}")
     _arrived(probe)
-    from msg_adapters.goal import goal_to_point_stamped
-    from msg_adapters.joint_state import arrays_to_joint_state
+    from manip_planner.msg_adapters.goal import goal_to_point_stamped
+    from manip_planner.msg_adapters.joint_state import arrays_to_joint_state
 
     request = probe.PlanTrajectory.Request()
     request.start = arrays_to_joint_state(JOINTS, START)
@@ -93,7 +93,7 @@ def goal_sequence(probe):
         print(f"  goal {goal}: {d['method']} {d['status']} {d.get('error_code') or ''}")
         if d.get("executed"):
             _arrived(probe)
-    from msg_adapters.goal import goal_to_point_stamped
+    from manip_planner.msg_adapters.goal import goal_to_point_stamped
 
     request = probe.PlanTrajectory.Request()
     request.goal = goal_to_point_stamped((0.6, -0.5, 0.6), "base_link")

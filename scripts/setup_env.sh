@@ -78,6 +78,9 @@ if [ "$(cat "$COLCON_STAMP_FILE" 2>/dev/null)" != "$COLCON_STAMP" ] \
     exit 1
   fi
   rm -f "$COLCON_STAMP_FILE"
+  # a fresh build and install of the package: colcon never removes installed modules whose
+  # source moved or was deleted (they would stay importable from install/)
+  rm -rf "$ROOT/build/manip_planner" "$ROOT/install/manip_planner"
   mkdir -p "$ROOT/log"
   if ! AMENT_PREFIX_PATH="$VENV" PATH="$VENV/bin:$PATH" "$VENV/bin/colcon" --log-base "$ROOT/log" build \
       --base-paths "$ROOT" --build-base "$ROOT/build" --install-base "$ROOT/install" \
