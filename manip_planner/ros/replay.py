@@ -77,7 +77,9 @@ EXIT_PASS, EXIT_FAIL, EXIT_UNUSABLE, EXIT_NOTHING = 0, 1, 2, 3
 DEFAULT_JOINT_STATES_TOPIC = "/joint_states"
 DEFAULT_GOAL_TOPIC = "/goal_point"
 DEFAULT_TRAJECTORY_TOPIC = "/joint_trajectory_controller/joint_trajectory"
-#: Where planner_node logs the inputs and results of its ~/plan service.
+#: Where planner_node logs the inputs and results of its ~/plan service (un-namespaced node; a
+#: bag of a node under a namespace or another name holds ``<node>/plan/{start,goal,trajectory}``,
+#: found by :func:`_service_topics`).
 SERVICE_START_TOPIC = "/planner_node/plan/start"
 SERVICE_GOAL_TOPIC = "/planner_node/plan/goal"
 SERVICE_TRAJECTORY_TOPIC = "/planner_node/plan/trajectory"
@@ -266,18 +268,43 @@ class ReplayReport:
         return "\n".join(lines)
 
 
-def _read(path: str, topics: Sequence[str]):
+def _diagnostics_topics(available) -> List[str]:
+    """``/diagnostics`` and namespaced ``/<ns>/diagnostics`` DiagnosticArray topics."""
+    return sorted(
+        t
+        for t, (type_name, _) in available.items()
+        if type_name == "diagnostic_msgs/msg/DiagnosticArray" and (t == "/diagnostics" or t.endswith("/diagnostics"))
+    )
+
+
+def _service_topics(available, goal_topic: str):
+    """``(start, goal, trajectory)`` topics of a planner_node's logged service plans, or None.
+
+    ``/planner_node/plan/...`` when present, else the ``<node>/plan/goal`` PointStamped topic
+    (a node under a namespace or renamed); with several, the one in the goal topic's
+    namespace, else the first by name.
+    """
+    if SERVICE_GOAL_TOPIC in available:
+        return SERVICE_START_TOPIC, SERVICE_GOAL_TOPIC, SERVICE_TRAJECTORY_TOPIC
+    goals = sorted(t for t, (ty, _) in available.items() if ty == _POINT_STAMPED and t.endswith("/plan/goal"))
+    if not goals:
+        return None
+    namespace = goal_topic.rsplit("/", 1)[0] + "/"
+    chosen = next((g for g in goals if g.startswith(namespace) and namespace != "/"), goals[0])
+    base = chosen[: -len("/goal")]
+    return base + "/start", chosen, base + "/trajectory"
+
+
+def _read(path: str, topics: Sequence[str], goal_topic: str):
     from manip_planner.ros.bag.reader import bag_topics, read_bag
 
     available = bag_topics(path)
-    wanted = [t for t in topics if t in available]
-    extra = [
-        t
-        for t, (type_name, _) in available.items()
-        if type_name in ("diagnostic_msgs/msg/DiagnosticArray", "std_msgs/msg/String")
-        and (t == "/diagnostics" or t.endswith("/settings"))
+    service = _service_topics(available, goal_topic) or ()
+    wanted = [t for t in list(topics) + list(service) if t in available]
+    extra = _diagnostics_topics(available) + [
+        t for t, (type_name, _) in available.items() if type_name == "std_msgs/msg/String" and t.endswith("/settings")
     ]
-    return available, list(read_bag(path, topics=wanted + extra))
+    return available, list(read_bag(path, topics=sorted(set(wanted + extra))))
 
 
 def _recorded_settings(messages) -> Optional[Dict[str, Any]]:
@@ -324,8 +351,8 @@ def replay_bag(
     config : str, optional
         A ``planner_node: ros__parameters:`` YAML file overriding the recorded settings.
     include_service : bool
-        Also replay the node's service plans (``/planner_node/plan/{start,goal,trajectory}``)
-        when the bag has them.
+        Also replay the node's service plans (``<node>/plan/{start,goal,trajectory}``, e.g.
+        ``/planner_node/plan/goal``) when the bag has them.
 
     Returns
     -------
@@ -341,17 +368,10 @@ def replay_bag(
 
     logged_trajectory_topic = LOG_PREFIX + trajectory_topic
     available, messages = _read(
-        bag,
-        [
-            joint_states_topic,
-            goal_topic,
-            trajectory_topic,
-            logged_trajectory_topic,
-            SERVICE_START_TOPIC,
-            SERVICE_GOAL_TOPIC,
-            SERVICE_TRAJECTORY_TOPIC,
-        ],
+        bag, [joint_states_topic, goal_topic, trajectory_topic, logged_trajectory_topic], goal_topic
     )
+    service_topics = _service_topics(available, goal_topic)
+    diag_topics = set(_diagnostics_topics(available))
 
     def of_type(type_name: str) -> List[str]:
         return sorted(t for t, (ty, _) in available.items() if ty == type_name)
@@ -363,7 +383,7 @@ def replay_bag(
             f"{of_type(_POINT_STAMPED)}, all topics: {sorted(available)}",
             code="bag_unusable",
         )
-    if joint_states_topic not in available and goal_topic != SERVICE_GOAL_TOPIC:
+    if joint_states_topic not in available and (service_topics is None or goal_topic != service_topics[1]):
         raise BagLogError(
             bag,
             f"no joint-states topic {joint_states_topic!r} in the bag (--joint-states-topic): no goal could be "
@@ -393,13 +413,12 @@ def replay_bag(
     data = robot.create_data()
     t0 = messages[0][2] if messages else 0
 
-    streams = [
-        (joint_states_topic, goal_topic, trajectory_topic, "service" if goal_topic == SERVICE_GOAL_TOPIC else "topic")
-    ]
-    if include_service and goal_topic != SERVICE_GOAL_TOPIC and SERVICE_GOAL_TOPIC in available:
-        streams.append((SERVICE_START_TOPIC, SERVICE_GOAL_TOPIC, SERVICE_TRAJECTORY_TOPIC, "service"))
+    is_service_goal = service_topics is not None and goal_topic == service_topics[1]
+    streams = [(joint_states_topic, goal_topic, trajectory_topic, "service" if is_service_goal else "topic")]
+    if include_service and service_topics is not None and not is_service_goal:
+        streams.append((*service_topics, "service"))
     episodes_raw = sorted(
-        (raw for stream in streams for raw in _split(messages, *stream)), key=lambda raw: raw["stamp"]
+        (raw for stream in streams for raw in _split(messages, *stream, diag_topics)), key=lambda raw: raw["stamp"]
     )
     if not episodes_raw:
         raise BagLogError(bag, f"no messages on the goal topic {goal_topic!r}", code="bag_unusable")
@@ -456,7 +475,9 @@ def _same_goal(status: Dict[str, Any], point) -> bool:
     )
 
 
-def _split(messages, js_topic: str, goal_topic: str, traj_topic: str, source: str) -> List[Dict[str, Any]]:
+def _split(
+    messages, js_topic: str, goal_topic: str, traj_topic: str, source: str, diag_topics=frozenset({"/diagnostics"})
+) -> List[Dict[str, Any]]:
     """The goals of one stream, each with the latest joint state logged before it, and
     the first trajectory and the diagnostics record of ``source`` after it (until the
     next goal; a trajectory after the record belongs to another plan)."""
@@ -471,7 +492,7 @@ def _split(messages, js_topic: str, goal_topic: str, traj_topic: str, source: st
             continue
         elif topic == traj_topic and out[-1]["traj"] is None:
             out[-1]["traj"] = msg
-        elif topic == "/diagnostics":
+        elif topic in diag_topics:
             for status in diagnostics_to_dicts(msg):
                 if status.get("source") == source and _same_goal(status, out[-1]["goal"].point):
                     out[-1]["diag"] = status

@@ -271,3 +271,34 @@ def test_a_truncated_bag_replays_with_one_warning(tmp_path, capsys, caplog):
     assert code in (0, 1), out
     warnings = [r for r in caplog.records if "truncated or corrupt" in r.getMessage()]
     assert len(warnings) == 1, [r.getMessage() for r in caplog.records]
+
+
+def test_a_run_log_of_a_namespaced_node_replays_like_the_original(tmp_path):
+    from manip_planner.ros.run_log import LOG_PREFIX
+
+    source = REPO / "bags" / "ur10_goal_sequence"
+    command = "/joint_trajectory_controller/joint_trajectory"
+    rename = {
+        "/joint_states": "/arm/joint_states",
+        "/goal_point": "/arm/goal_point",
+        command: LOG_PREFIX + "/arm" + command,
+        "/diagnostics": "/arm/diagnostics",
+        "/planner_node/settings": "/arm/planner_node/settings",
+        "/planner_node/plan/start": "/arm/planner_node/plan/start",
+        "/planner_node/plan/goal": "/arm/planner_node/plan/goal",
+        "/planner_node/plan/trajectory": "/arm/planner_node/plan/trajectory",
+    }
+    bag = tmp_path / "namespaced"
+    _copy_bag(source, bag, rename=rename)
+    report = replay_bag(
+        str(bag),
+        joint_states_topic="/arm/joint_states",
+        goal_topic="/arm/goal_point",
+        trajectory_topic="/arm" + command,
+    )
+    reference = replay_bag(str(source))
+    assert report.settings_source == "recorded in the bag"
+    assert [e.status for e in report.episodes] == [e.status for e in reference.episodes]
+    assert [e.recorded_status for e in report.episodes] == [e.recorded_status for e in reference.episodes]
+    assert {e.source for e in report.episodes if e.compared} == {"topic", "service"}
+    assert report.compared == reference.compared and report.ok
