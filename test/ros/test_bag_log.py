@@ -536,3 +536,31 @@ def test_service_event_schema_as_rosbag2_writes_it():
     assert "---" in lines and "MSG: sensor_msgs/JointState" in lines
     assert sum(line == "MSG: std_msgs/Header" for line in lines) == 1  # each dependency once
     assert type_description_hash("manip_planner_msgs/srv/PlanTrajectory_Event").startswith("RIHS01_")
+
+
+def test_the_bag_is_split_to_bound_the_rewritten_summary(tmp_path):
+    from manip_planner.ros.bag import reindex_bag
+
+    log = BagLogger(tmp_path / "logs", flush_interval=None, max_file_chunks=3)
+    for i in range(10):
+        log.write("/joint_states", _joint_state(i), stamp_ns=T0 + i)
+        log.write("/goal", _goal(), stamp_ns=T0 + i)
+        log.flush()  # one chunk per "plan"
+        if i == 6:
+            snap = _snapshot(log.path, tmp_path / "mid_run")
+    log.close()
+    names = [p.name for p in log.file_paths]
+    assert names == [f"{log.path.name}_{k}.mcap" for k in range(4)]
+    info = yaml.safe_load((log.path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    assert info["relative_file_paths"] == names and info["message_count"] == 20
+    assert [f["message_count"] for f in info["files"]] == [6, 6, 6, 2]
+    counts = {t["topic_metadata"]["name"]: t["message_count"] for t in info["topics_with_message_count"]}
+    assert counts == {"/joint_states": 10, "/goal": 10}
+    np.testing.assert_allclose(_rosbags_positions(log.path), [0.1 * i for i in range(10)])
+    assert [m.position[0] for t, m, _ in read_bag(log.path) if t == "/joint_states"] == pytest.approx(
+        [0.1 * i for i in range(10)]
+    )
+    np.testing.assert_allclose(_rosbags_positions(snap), [0.1 * i for i in range(7)])  # a kill at plan 7
+    (snap / "metadata.yaml").unlink()
+    assert [r.rewritten for r in reindex_bag(snap)] == [False, False, False]
+    np.testing.assert_allclose(_rosbags_positions(snap), [0.1 * i for i in range(7)])

@@ -26,7 +26,7 @@ import zlib
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Dict, List
+from typing import Dict, List, Optional
 
 from mcap.data_stream import RecordBuilder
 from mcap.opcode import Opcode
@@ -129,6 +129,20 @@ class IndexState:
     message_count: int = 0
     start_time: int = 0
     end_time: int = 0
+    #: Chunk indexes serialized so far (the summary is rewritten after every chunk: serialize each once).
+    _chunk_index_bytes: bytearray = field(default_factory=bytearray, repr=False, compare=False)
+    _chunk_indexes_serialized: int = field(default=0, repr=False, compare=False)
+
+    def _chunk_index_group(self) -> bytes:
+        if self._chunk_indexes_serialized > len(self.chunk_indexes):  # the list was replaced
+            self._chunk_index_bytes, self._chunk_indexes_serialized = bytearray(), 0
+        if self._chunk_indexes_serialized < len(self.chunk_indexes):
+            out = RecordBuilder()
+            for index in self.chunk_indexes[self._chunk_indexes_serialized :]:
+                index.write(out)
+            self._chunk_index_bytes += out.end()
+            self._chunk_indexes_serialized = len(self.chunk_indexes)
+        return bytes(self._chunk_index_bytes)
 
     def add_chunk(self, index: ChunkIndex, chunk: ChunkBuffer) -> None:
         """Account for a chunk that is now in the data section."""
@@ -151,12 +165,19 @@ class IndexState:
         body = RecordBuilder()
         offsets: List[SummaryOffset] = []
 
-        def group(opcode: Opcode, records) -> None:
-            start = body.count
-            for record in records:
-                record.write(body)
-            if body.count > start:
-                offsets.append(SummaryOffset(opcode, summary_start + start, body.count - start))
+        parts: List[bytes] = []
+        length = 0
+
+        def group(opcode: Opcode, records=None, data: Optional[bytes] = None) -> None:
+            nonlocal length
+            if data is None:
+                for record in records:
+                    record.write(body)
+                data = body.end()
+            if data:
+                offsets.append(SummaryOffset(opcode, summary_start + length, len(data)))
+                parts.append(data)
+                length += len(data)
 
         statistics = Statistics(
             attachment_count=len(self.attachment_indexes),
@@ -172,13 +193,14 @@ class IndexState:
         group(Opcode.SCHEMA, self.schemas.values())
         group(Opcode.CHANNEL, self.channels.values())
         group(Opcode.STATISTICS, [statistics])
-        group(Opcode.CHUNK_INDEX, self.chunk_indexes)
+        group(Opcode.CHUNK_INDEX, data=self._chunk_index_group())
         group(Opcode.ATTACHMENT_INDEX, self.attachment_indexes)
         group(Opcode.METADATA_INDEX, self.metadata_indexes)
-        summary_offset_start = summary_start + body.count
+        summary_offset_start = summary_start + length
         for offset in offsets:
             offset.write(body)
-        summary = body.end()
+        parts.append(body.end())
+        summary = b"".join(parts)
         crc = zlib.crc32(summary)
         crc = zlib.crc32(struct.pack("<BQQQ", Opcode.FOOTER, 20, summary_start, summary_offset_start), crc)
         Footer(summary_start=summary_start, summary_offset_start=summary_offset_start, summary_crc=crc).write(body)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+import functools
 import os
 from pathlib import Path
 from typing import List, Sequence
@@ -17,13 +19,22 @@ __all__ = ["METADATA_VERSION", "bag_metadata", "metadata_text", "write_metadata_
 METADATA_VERSION = 9
 
 
-def _qos_list(channel) -> list:
-    text = channel.metadata.get("offered_qos_profiles", "")
+#: libyaml's dumper and loader where PyYAML has them (metadata.yaml is rewritten after every chunk).
+_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+
+
+@functools.lru_cache(maxsize=256)
+def _parse_qos(text: str) -> tuple:
     try:
-        profiles = yaml.safe_load(text) if text else []
+        profiles = yaml.load(text, Loader=_LOADER) if text else []
     except yaml.YAMLError:
-        return []
-    return profiles if isinstance(profiles, list) else []
+        return ()
+    return tuple(profiles) if isinstance(profiles, list) else ()
+
+
+def _qos_list(channel) -> list:
+    return copy.deepcopy(list(_parse_qos(channel.metadata.get("offered_qos_profiles", ""))))
 
 
 def bag_metadata(files: Sequence[tuple[str, IndexState]]) -> dict:
@@ -50,21 +61,20 @@ def bag_metadata(files: Sequence[tuple[str, IndexState]]) -> dict:
         for channel_id, channel in index.channels.items():
             schema = index.schemas.get(channel.schema_id)
             type_name = schema.name if schema is not None else ""
-            qos = _qos_list(channel)
-            key = (channel.topic, type_name, yaml.safe_dump(qos), channel.metadata.get("topic_type_hash", ""))
-            entry = topics.setdefault(
-                key,
-                {
+            qos_text = channel.metadata.get("offered_qos_profiles", "")
+            key = (channel.topic, type_name, qos_text, channel.metadata.get("topic_type_hash", ""))
+            entry = topics.get(key)
+            if entry is None:
+                entry = topics[key] = {
                     "topic_metadata": {
                         "name": channel.topic,
                         "type": type_name,
                         "serialization_format": channel.message_encoding,
-                        "offered_qos_profiles": qos,
+                        "offered_qos_profiles": _qos_list(channel),
                         "type_description_hash": key[3],
                     },
                     "message_count": 0,
-                },
-            )
+                }
             entry["message_count"] += int(index.channel_message_counts.get(channel_id, 0))
         start = index.start_time if index.message_count else 0
         duration = index.end_time - index.start_time if index.message_count else 0
@@ -99,7 +109,7 @@ def bag_metadata(files: Sequence[tuple[str, IndexState]]) -> dict:
 
 def metadata_text(info: dict) -> str:
     """The YAML text of a metadata mapping (also stored in the MCAP ``rosbag2`` metadata record)."""
-    return yaml.safe_dump(info, default_flow_style=False, sort_keys=False)
+    return yaml.dump(info, Dumper=_DUMPER, default_flow_style=False, sort_keys=False)
 
 
 def write_metadata_yaml(folder: Path, info: dict) -> Path:

@@ -16,6 +16,9 @@
   and footer (:mod:`~manip_planner.ros.bag.mcap_file`) and ``metadata.yaml`` is rewritten
   atomically: at any moment the folder is a complete rosbag2 bag of everything written
   up to the last chunk, readable by ``rosbags``, ``mcap``, ``ros2 bag``;
+* the bag is split into ``<name>_1.mcap``, ``<name>_2.mcap``, ... (rosbag2's split
+  naming, all listed in ``metadata.yaml``) every ``max_file_chunks`` chunks, which
+  bounds the summary rewritten with each chunk (one chunk index per chunk);
 * :meth:`BagLogger.close` adds the ``rosbag2`` metadata record (key
   ``serialized_metadata``), as rosbag2 does, and syncs the file.
 """
@@ -25,7 +28,7 @@ from __future__ import annotations
 import threading
 import time
 from pathlib import Path
-from typing import Dict, Optional, Sequence, Tuple, Union
+from typing import Dict, List, Optional, Sequence, Tuple, Union
 
 from rclpy.qos import QoSProfile
 
@@ -39,10 +42,14 @@ from .metadata import bag_metadata, metadata_text, write_metadata_yaml
 from .qos import qos_profiles_yaml
 from .schema import message_definition, message_type_name, type_description_hash
 
-__all__ = ["BagLogger", "DEFAULT_CHUNK_SIZE"]
+__all__ = ["BagLogger", "DEFAULT_CHUNK_SIZE", "DEFAULT_MAX_FILE_CHUNKS"]
+
+_LIBRARY = f"manip_planner {__version__} bag"
 
 #: Uncompressed chunk size, bytes: a written chunk is on disk, the open one is lost on a crash.
 DEFAULT_CHUNK_SIZE = 32 * 1024
+#: Chunks per file before the bag is split (the run log writes about one chunk per plan).
+DEFAULT_MAX_FILE_CHUNKS = 2048
 
 
 class BagLogger:
@@ -61,6 +68,9 @@ class BagLogger:
     flush_interval : float or None
         A chunk is also written when it is older than this, s (default 1.0), bounding what
         a crash can lose in time. ``None``: by size only.
+    max_file_chunks : int or None
+        Split the bag into a new ``.mcap`` file after this many chunks (default
+        :data:`DEFAULT_MAX_FILE_CHUNKS`); ``None``: one file.
 
     Attributes
     ----------
@@ -68,7 +78,9 @@ class BagLogger:
         The bag folder (pass it to :func:`~manip_planner.ros.bag.reader.read_bag`,
         ``rosbags``, ``ros2 bag info`` or ``ros2 bag play``).
     file_path : Path
-        The ``.mcap`` file inside it.
+        The ``.mcap`` file being written (``<folder name>_<k>.mcap``).
+    file_paths : list of Path
+        Every ``.mcap`` file of the bag so far, in split order.
     message_count : int
         Messages written so far (including those of the open chunk).
 
@@ -91,6 +103,7 @@ class BagLogger:
         name_prefix: str = "run",
         chunk_size: int = DEFAULT_CHUNK_SIZE,
         flush_interval: Optional[float] = 1.0,
+        max_file_chunks: Optional[int] = DEFAULT_MAX_FILE_CHUNKS,
     ):
         if not isinstance(name_prefix, str) or not name_prefix or "/" in name_prefix or "\\" in name_prefix:
             raise InvalidInputError("name_prefix", name_prefix, "must be a non-empty name without path separators")
@@ -98,6 +111,10 @@ class BagLogger:
             raise InvalidInputError("chunk_size", chunk_size, "must be > 0 bytes")
         if flush_interval is not None and not float(flush_interval) > 0.0:
             raise InvalidInputError("flush_interval", flush_interval, "must be > 0 s or None")
+        if max_file_chunks is not None and int(max_file_chunks) < 1:
+            raise InvalidInputError("max_file_chunks", max_file_chunks, "must be >= 1 or None")
+        self._max_file_chunks = None if max_file_chunks is None else int(max_file_chunks)
+        self._closed_files: list = []
         self._lock = threading.Lock()
         self._chunk_size = int(chunk_size)
         self._flush_interval = None if flush_interval is None else float(flush_interval)
@@ -115,7 +132,7 @@ class BagLogger:
                     name = f"{base}_{k}"
             self.path = parent / name
             self.file_path = self.path / f"{name}_0.mcap"
-            self._writer = LiveMcapWriter(self.file_path, "ros2", f"manip_planner {__version__} bag")
+            self._writer = LiveMcapWriter(self.file_path, "ros2", _LIBRARY)
         except OSError as exc:
             raise BagLogError(parent, f"cannot create the run log: {exc.strerror or exc}") from None
         self._schemas: Dict[str, int] = {}
@@ -201,7 +218,7 @@ class BagLogger:
             self._closed = True
             try:
                 self._writer.write_chunk()
-                info = bag_metadata([(self.file_path.name, self._writer.index)])
+                info = bag_metadata(self._files())
                 self._writer.add_metadata("rosbag2", {"serialized_metadata": metadata_text(info)})
                 self._writer.close()
             except OSError as exc:
@@ -219,6 +236,11 @@ class BagLogger:
         """True after :meth:`close`."""
         return self._closed
 
+    @property
+    def file_paths(self) -> List[Path]:
+        """Every ``.mcap`` file of the bag so far, in split order."""
+        return [self.path / name for name, _ in self._files()]
+
     def __enter__(self) -> BagLogger:
         return self
 
@@ -235,11 +257,29 @@ class BagLogger:
             written = self._writer.write_chunk()
         except OSError as exc:
             raise BagLogError(self.file_path, f"cannot write the run log: {exc.strerror or exc}") from None
+        if written and self._max_file_chunks is not None:
+            if len(self._writer.index.chunk_indexes) >= self._max_file_chunks:
+                self._split_locked()
         if written:
             self._write_metadata()
 
+    def _split_locked(self) -> None:
+        """Close the current file (complete, with its summary) and continue in the next one."""
+        try:
+            self._writer.close()
+            self._closed_files.append((self.file_path.name, self._writer.index))
+            self.file_path = self.path / f"{self.path.name}_{len(self._closed_files)}.mcap"
+            self._writer = LiveMcapWriter(self.file_path, "ros2", _LIBRARY)
+        except OSError as exc:
+            raise BagLogError(self.file_path, f"cannot split the run log: {exc.strerror or exc}") from None
+        self._schemas.clear()  # every file carries its own schemas and channels
+        self._channels.clear()
+
+    def _files(self) -> list:
+        return self._closed_files + [(self.file_path.name, self._writer.index)]
+
     def _write_metadata(self) -> None:
-        write_metadata_yaml(self.path, bag_metadata([(self.file_path.name, self._writer.index)]))
+        write_metadata_yaml(self.path, bag_metadata(self._files()))
 
     def _channel(self, topic: str, type_name: str, qos) -> int:
         key = (topic, type_name)
