@@ -73,7 +73,31 @@ def _top_level_imports(paths):
             else:
                 continue
             found |= {n.split(".")[0] for n in names if n.split(".")[0] not in stdlib}
-    return found - {"manip_planner", "__future__"}
+    return found - {"manip_planner", "__future__", "msg_adapters"}  # msg_adapters: see the test below
+
+
+#: What turns imports of the top-level name into the installed one (the package's only spelling).
+SED = (
+    "grep -rlE '\\b(from|import) msg_adapters\\b' --include='*.py' manip_planner msg_adapters test scripts launch"
+    " | xargs -r sed -i -E 's/\\b(from|import) msg_adapters\\b/\\1 manip_planner.msg_adapters/g'"
+    " && .venv/bin/ruff check --fix ."
+)
+
+
+def test_nothing_imports_msg_adapters_as_a_top_level_package():
+    """The install has no top-level ``msg_adapters`` (only ``manip_planner.msg_adapters``): such an
+    import works from the source tree only and fails in a colcon install."""
+    offenders = []
+    for path in _sources("manip_planner", "msg_adapters", "launch", "scripts", "test"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"))):
+            names = []
+            if isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                names = [node.module]
+            if any(n == "msg_adapters" or n.startswith("msg_adapters.") for n in names):
+                offenders.append(f"{path.relative_to(REPO)}:{node.lineno}")
+    assert offenders == [], f"import manip_planner.msg_adapters instead ({SED}): {offenders}"
 
 
 def _sources(*folders):
