@@ -564,3 +564,28 @@ def test_the_bag_is_split_to_bound_the_rewritten_summary(tmp_path):
     (snap / "metadata.yaml").unlink()
     assert [r.rewritten for r in reindex_bag(snap)] == [False, False, False]
     np.testing.assert_allclose(_rosbags_positions(snap), [0.1 * i for i in range(7)])
+
+
+def test_reindex_does_not_trust_a_stale_footer_behind_a_torn_write(tmp_path):
+    from manip_planner.ros.bag import reindex_bag
+
+    log = BagLogger(tmp_path / "logs", chunk_size=1 << 20, flush_interval=None)
+    for i in range(5):
+        log.write("/joint_states", _joint_state(i), stamp_ns=T0 + i)
+    log.flush()
+    complete = log.file_path.read_bytes()
+    data_end = log._writer.data_end
+    log.write("/joint_states", _joint_state(5), stamp_ns=T0 + 5)
+    log.flush()
+    grown = log.file_path.read_bytes()
+    log.close()
+    # a kill during the second chunk's pwrite after 20 bytes: the old tail's end (its footer and
+    # magic) is still at the end of the file, the start of its summary is overwritten
+    torn = bytearray(complete)
+    torn[data_end : data_end + 20] = grown[data_end : data_end + 20]
+    bag = tmp_path / "torn"
+    bag.mkdir()
+    (bag / log.file_path.name).write_bytes(bytes(torn))
+    reports = reindex_bag(bag)
+    assert reports[0].rewritten
+    np.testing.assert_allclose(_rosbags_positions(bag), [0.1 * i for i in range(5)])

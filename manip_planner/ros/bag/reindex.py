@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 import struct
+import zlib
 from dataclasses import dataclass
 from io import BytesIO
 from pathlib import Path
@@ -38,6 +39,9 @@ from .reader import check_storage
 from .writer import DEFAULT_CHUNK_SIZE
 
 __all__ = ["FileReport", "reindex_bag"]
+
+#: Footer record: opcode, length, summary_start, summary_offset_start, summary_crc.
+_FOOTER_SIZE = 1 + 8 + 8 + 8 + 4
 
 
 @dataclass
@@ -68,9 +72,19 @@ def _index_from_summary(path: Path) -> Optional[IndexState]:
     """The IndexState of a file with an intact footer, summary and statistics, else None."""
     try:
         with open(path, "rb") as fh:
-            fh.seek(-len(MCAP_MAGIC), os.SEEK_END)
-            if fh.read() != MCAP_MAGIC:
+            size = fh.seek(0, os.SEEK_END)
+            if size < len(MCAP_MAGIC) * 2 + _FOOTER_SIZE:
                 return None
+            fh.seek(size - _FOOTER_SIZE - len(MCAP_MAGIC))
+            footer = fh.read()
+            if footer[-len(MCAP_MAGIC) :] != MCAP_MAGIC or footer[0] != Opcode.FOOTER:
+                return None
+            summary_start, _, summary_crc = struct.unpack_from("<QQI", footer, 9)
+            if summary_crc != 0:  # a stale footer left behind a torn write does not match the bytes
+                fh.seek(summary_start)
+                covered = fh.read(size - len(MCAP_MAGIC) - 4 - summary_start)
+                if zlib.crc32(covered) != summary_crc:
+                    return None
             fh.seek(0)
             summary = SeekingReader(fh).get_summary()
     except (McapError, struct.error, ValueError, EOFError, OSError):
