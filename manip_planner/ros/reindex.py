@@ -29,7 +29,9 @@ __all__ = ["main"]
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="reindex",
-        description=__doc__.split("\n\n")[0].strip("`"),
+        description="Rebuild the MCAP summary and metadata.yaml of a rosbag2 MCAP bag whose writer died "
+        "(like `ros2 bag reindex`). Intact files are left as they are; a torn file is rewritten with every "
+        "complete record. Exit 0 when every bag was reindexed, 2 when one could not be.",
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("bags", nargs="+", metavar="BAG", help="rosbag2 MCAP folder or .mcap file")
