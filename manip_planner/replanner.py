@@ -261,6 +261,7 @@ class Replanner:
             self._fixed_index = None
         self._drop_pending("fixed_state")
         self._queue(self._builder.state_prior(X(int(k)), np.concatenate([q, qd])), "fixed_state")
+        self._fixed_support = int(k)
 
     def add_obstacle(self, obstacle) -> None:
         """Queue an obstacle (Box, Sphere or Cylinder) to be avoided from now on."""
@@ -364,16 +365,31 @@ class Replanner:
         return values_to_states(self._isam.calculateEstimate(), self.config.n_support)
 
     def _project_goal(self, states: np.ndarray) -> np.ndarray:
-        """Move q_N by the minimum-norm change that puts the tool on the goal (Gauss-Newton)."""
+        """Move q_N by the minimum-norm change that puts the tool on the goal (Gauss-Newton).
+
+        The change dq is blended in over the free supports with the smoothstep
+        h(s) = 3s^2 - 2s^3, s from 0 at the last pinned support (or the start) to 1 at t_N:
+        q_i += h(s_i) dq, qd_i += h'(s_i) dq / (t_N - t_0). Moving q_N alone would put the
+        whole change into the last interval's acceleration (6 dq / dt^2), which the
+        acceleration hinges (METHOD.md section 9) reject.
+        """
         robot, n = self.planner.robot, self.planner.robot.n_dof
         if not hasattr(self, "_data"):
             self._data = robot.create_data()
         out = states.copy()
-        q = out[-1, :n]
+        q = out[-1, :n].copy()
         for _ in range(2):
             e = robot.tool_position(self._data, q) - self.spec.goal_position
             J = robot.tool_jacobian(self._data, q)[:3]
             q = q - J.T @ np.linalg.solve(J @ J.T + 1e-12 * np.eye(3), e)
+        dq = q - out[-1, :n]
+        k0 = getattr(self, "_fixed_support", 0)
+        t0, tN = self.times[k0], self.times[-1]
+        span = max(tN - t0, 1e-12)
+        for i in range(k0 + 1, self.config.n_support + 1):
+            u = (self.times[i] - t0) / span
+            out[i, :n] += (3 * u * u - 2 * u**3) * dq
+            out[i, n:] += (6 * u - 6 * u * u) / span * dq
         out[-1, :n] = q
         return out
 

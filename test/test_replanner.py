@@ -169,3 +169,18 @@ def test_iteration_limit_is_reported(planner, request_):
     result = rp.update()
     assert result.iterations == 1
     assert not result.success or result.iterations <= 1
+
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_isam2_goal_move_under_acceleration_limits(ur10, sign):
+    from manip_planner.io.joint_limits_file import load_joint_limits
+    from manip_planner.limit_check import check_trajectory_limits
+
+    robot = load_joint_limits("", ur10)
+    rp = Replanner(Planner(robot), PlanRequest(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal))
+    rp.move_goal(UNCONSTRAINED.goal + sign * np.array([0.05, 0.0, 0.0]))
+    result = rp.update()
+    # the goal change is blended in over the free supports (moving q_N alone breaks the
+    # last interval's acceleration limit and every iSAM2 step was rejected)
+    assert result.success and result.method == "isam2", result.message
+    assert check_trajectory_limits(result.trajectory, robot.limits) is None
