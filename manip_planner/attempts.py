@@ -39,8 +39,12 @@ from .results import Attempt, PlanResult, PlanStatus
 from .solver import SolveOutcome, solve_batch
 from .trajectory import Trajectory
 
-__all__ = ["plan_problem", "plan_at", "plan_shortest", "solve_feasible", "DURATION_RTOL"]
+__all__ = ["plan_problem", "plan_at", "plan_shortest", "solve_feasible", "boundary_violation", "DURATION_RTOL"]
 
+#: Largest deviation of the first support state from the requested start (rad, rad/s)
+#: and largest final speed (rad/s) of an ok plan.
+START_TOLERANCE = 1e-4
+END_SPEED_TOLERANCE = 1e-3
 #: Sample period of the collision check between feasibility rounds, s (the published one).
 COLLISION_CHECK_DT = 0.01
 #: Relative width of the final bracket of the shortest-duration search.
@@ -59,9 +63,9 @@ def _trajectory(planner, values, duration: float) -> Trajectory:
 
 
 def _infeasible(planner, spec: GraphSpec, outcome: SolveOutcome, limits) -> Tuple[bool, bool, bool]:
-    """(limits violated on the continuous trajectory, goal missed, in collision) of a finite outcome."""
+    """(limits violated or boundary states not kept, goal missed, in collision) of a finite outcome."""
     traj = _trajectory(planner, outcome.values, spec.duration)
-    limits_bad = check_trajectory_limits(traj, limits) is not None
+    limits_bad = check_trajectory_limits(traj, limits) is not None or boundary_violation(traj, spec) != ""
     q_end = traj.positions[-1]
     goal_err = float(np.linalg.norm(planner.robot.tool_position(planner._data, q_end) - spec.goal_position))
     collision = False
@@ -69,6 +73,30 @@ def _infeasible(planner, spec: GraphSpec, outcome: SolveOutcome, limits) -> Tupl
         positions = traj.sample(COLLISION_CHECK_DT, knots=True).positions
         collision = min(planner.checker.min_clearance(planner._data, q)[0] for q in positions) < 0.0
     return limits_bad, goal_err > planner.config.goal_tolerance, collision
+
+
+def boundary_violation(traj: Trajectory, spec: GraphSpec) -> str:
+    """Why the trajectory does not start at the requested state or end at rest, or "".
+
+    Tolerances :data:`START_TOLERANCE` (rad, rad/s) and :data:`END_SPEED_TOLERANCE` (rad/s).
+    """
+    n = traj.n_dof
+    dx = np.abs(traj.states[0] - spec.start_state)
+    if dx.max() > START_TOLERANCE:
+        j = int(np.argmax(dx))
+        what = "position" if j < n else "velocity"
+        return (
+            f"the trajectory leaves the start state: joint {traj.joint_names[j % n]!r} {what} differs by "
+            f"{dx[j]:.2e} (tolerance {START_TOLERANCE:g})"
+        )
+    v = np.abs(traj.velocities[-1])
+    if v.max() > END_SPEED_TOLERANCE:
+        j = int(np.argmax(v))
+        return (
+            f"the trajectory does not end at rest: joint {traj.joint_names[j]!r} moves at {v[j]:.3g} rad/s "
+            f"at t = T (tolerance {END_SPEED_TOLERANCE:g} rad/s)"
+        )
+    return ""
 
 
 def solve_feasible(planner, spec: GraphSpec, initial, limits, deadline: Optional[float]) -> SolveOutcome:
@@ -111,6 +139,7 @@ def solve_feasible(planner, spec: GraphSpec, initial, limits, deadline: Optional
             spec,
             acceleration_hinges=True,
             limit_weight=spec.limit_weight * (growth if limits_bad and not lazy else 1.0),
+            boundary_weight=spec.boundary_weight * (growth if limits_bad and not lazy else 1.0),
             goal_weight=spec.goal_weight * (growth if goal_bad else 1.0),
         )
         outcome = solve_batch(

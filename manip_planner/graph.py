@@ -87,6 +87,9 @@ class GraphSpec:
         Multiplier of the goal factor's weight (1/sigma). Default 1.
     acceleration_hinges : bool
         Add the acceleration limit hinges (when the limits have any). Default True.
+    boundary_weight : float
+        Multiplier of the weights of the start prior and the end-at-rest prior (escalated
+        with the limits, so that they are not traded against them). Default 1.
     """
 
     start_state: np.ndarray
@@ -99,6 +102,7 @@ class GraphSpec:
     limit_weight: float = 1.0
     goal_weight: float = 1.0
     acceleration_hinges: bool = True
+    boundary_weight: float = 1.0
 
 
 @dataclass
@@ -316,12 +320,13 @@ class FactorBuilder:
         dt = spec.duration / N
         interp = GPInterpolator(dt, cfg.qc, n, cfg.n_interp) if cfg.n_interp > 0 else None
         tg = TrajectoryGraph()
-        tg.add(linear.state_prior_factor(X(0), spec.start_state, cfg.sigma_start), "start")
+        bw = float(spec.boundary_weight)
+        tg.add(linear.state_prior_factor(X(0), spec.start_state, cfg.sigma_start / bw), "start")
         for i in range(N):
             tg.add(linear.gp_prior_factor(X(i), X(i + 1), dt, cfg.qc, n), "gp_prior")
         goal = self.goal_factor(spec.goal_position, spec.goal_rotation, X(N), sigma_scale=1.0 / spec.goal_weight)
         tg.goal_indices.append(tg.add(goal, "goal"))
-        tg.add(linear.end_velocity_factor(X(N), n, cfg.sigma_end_velocity), "end_velocity")
+        tg.add(linear.end_velocity_factor(X(N), n, cfg.sigma_end_velocity / bw), "end_velocity")
         bounds = self.bounds(spec.limits)
         q_lower, q_upper, v_max, a_max = bounds
         w = float(spec.limit_weight)

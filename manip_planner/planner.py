@@ -19,7 +19,7 @@ from typing import Optional, Sequence
 
 import numpy as np
 
-from .attempts import plan_problem
+from .attempts import boundary_violation, plan_problem
 from .collision import ArmCollisionChecker
 from .collision_model import LinkCapsule, derive_link_capsules
 from .config import PlannerConfig
@@ -260,7 +260,7 @@ class Planner:
         mean_lam = (
             float(np.trapezoid(lam, sampled.times) / max(spec.duration, 1e-12)) if lam.size > 1 else float(lam[0])
         )
-        violation = self.limit_violation(trajectory, sampled, limits)
+        violation = self.limit_violation(trajectory, sampled, limits) or boundary_violation(trajectory, spec)
         if getattr(outcome, "timed_out", False):
             status = PlanStatus.TIMEOUT
             message = f"planning deadline reached after {outcome.iterations} iterations; best trajectory so far: " + (

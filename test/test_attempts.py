@@ -134,3 +134,22 @@ def test_chain_lm_stops_at_its_deadline(ur10_limited):
     assert res.timed_out and res.iterations == 0 and np.array_equal(res.states, states)
     res = optimize_chain(tg.graph, tg.hinges, states, LMSettings(max_iterations=3), goal_indices=tg.goal_indices)
     assert not res.timed_out and res.iterations == 3
+
+
+def test_a_plan_that_leaves_its_start_or_does_not_stop_is_not_ok(ur10_limited):
+    from dataclasses import replace as dc_replace
+
+    from manip_planner.attempts import boundary_violation
+
+    result = ur10_limited.plan(PlanRequest(**REQ))
+    assert result.success
+    problem = ur10_limited.prepare(PlanRequest(**REQ))
+    traj = result.trajectory
+    assert boundary_violation(traj, problem.spec) == ""
+    moving = traj.states.copy()
+    moving[-1, 6:] = 0.01  # 10 mrad/s at t = T
+    moved = dc_replace(traj, states=moving)
+    assert "does not end at rest" in boundary_violation(moved, problem.spec)
+    shifted = traj.states.copy()
+    shifted[0, 0] += 1e-3
+    assert "leaves the start state" in boundary_violation(dc_replace(traj, states=shifted), problem.spec)
