@@ -81,7 +81,8 @@ def load_joint_limits(path: str, robot: RobotModel) -> RobotModel:
     ----------
     path : str
         A MoveIt-style ``joint_limits.yaml``; ``""`` (or None) = the shipped default of
-        ``robot.name`` if there is one, else ``robot`` unchanged.
+        ``robot.name`` if there is one and it names joints of ``robot``, else ``robot``
+        unchanged.
     robot : RobotModel
 
     Returns
@@ -99,5 +100,10 @@ def load_joint_limits(path: str, robot: RobotModel) -> RobotModel:
         path = default_joint_limits_path(robot.name)
         if path is None:
             return robot
+        spec = read_joint_limits_yaml(path)
+        # a URDF that only shares the name (e.g. prefixed joints): the default is not its file
+        if not set((spec.get("joint_limits") or {})) & set(robot.joint_names):
+            return robot
+        return merge_joint_limits(robot, spec)
     spec = read_joint_limits_yaml(str(path))
     return merge_joint_limits(robot, spec)

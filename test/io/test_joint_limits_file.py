@@ -57,3 +57,12 @@ def test_missing_and_binary_files(tmp_path, ur10):
     with pytest.raises(InvalidInputError) as info:
         load_joint_limits(str(path), ur10)
     assert info.value.field == "joint_limits"
+
+
+def test_default_of_a_namesake_robot_with_other_joints_is_not_applied(ur10):
+    xml = ur10.urdf_xml
+    for joint in ur10.joint_names:
+        xml = xml.replace(f'"{joint}"', f'"arm_{joint}"')
+    other = RobotModel.from_urdf_string(xml, base_frame="base_link")
+    assert other.name == "ur10" and other.joint_names[0] == "arm_shoulder_pan_joint"
+    assert load_joint_limits("", other) is other
