@@ -102,7 +102,7 @@ def load_joint_limits(path: str, robot: RobotModel) -> RobotModel:
             return robot
         spec = read_joint_limits_yaml(path)
         # a URDF that only shares the name (e.g. prefixed joints): the default is not its file
-        if not set((spec.get("joint_limits") or {})) & set(robot.joint_names):
+        if not set(spec.get("joint_limits") or {}) & set(robot.joint_names):
             return robot
         return merge_joint_limits(robot, spec)
     spec = read_joint_limits_yaml(str(path))
