@@ -222,7 +222,7 @@ def plan_at(planner, problem, duration: float, sample_dt: float, deadline, attem
     return _finish(gpmp2, attempts, method="gpmp2-fallback")
 
 
-def _limit_ratio(planner, result: PlanResult, limits) -> float:
+def _limit_ratio(result: PlanResult, limits) -> float:
     """Time scale factor that brings the trajectory's peak speed or acceleration onto its limit."""
     traj = result.trajectory
     ts = np.linspace(0.0, traj.duration, 20 * traj.n_support + 1)
@@ -242,11 +242,10 @@ def plan_shortest(planner, problem, sample_dt: float, deadline) -> PlanResult:
     t_lb = max(problem.minimum_duration, 1e-2)
     t_cap = max(DURATION_SEARCH_FACTOR * t_lb, DURATION_SEARCH_MIN_S)
     cfg = planner.config
-    lo, hi, best, last = t_lb, None, None, None
+    lo, hi, best = t_lb, None, None
     T = min(max(1.25 * t_lb, 0.2), t_cap)
     while T <= t_cap * (1 + 1e-9):
         res = _single(planner, problem, T, sample_dt, deadline, attempts)
-        last = res
         if res.success:
             hi, best = T, res
             break
@@ -256,10 +255,9 @@ def plan_shortest(planner, problem, sample_dt: float, deadline) -> PlanResult:
         T = min(T * 1.6, t_cap) if T < t_cap else t_cap * 2
     if best is None:
         # no duration up to the cap works without fallbacks: the fixed-duration plan with them
-        res = plan_at(planner, problem, min(t_cap, max(cfg.duration, lo)), sample_dt, deadline, attempts)
-        return res
+        return plan_at(planner, problem, min(t_cap, max(cfg.duration, lo)), sample_dt, deadline, attempts)
     # time-scaling estimate of the boundary, then bisection
-    est = best.duration * _limit_ratio(planner, best, problem.limits)
+    est = best.duration * _limit_ratio(best, problem.limits)
     if lo < est < hi * (1 - DURATION_RTOL):
         res = _single(planner, problem, max(est, lo * (1 + DURATION_RTOL)), sample_dt, deadline, attempts)
         if res.success:
@@ -273,7 +271,6 @@ def plan_shortest(planner, problem, sample_dt: float, deadline) -> PlanResult:
             hi, best = T, res
         else:
             lo = T
-    del last
     return _finish(best, attempts)
 
 
