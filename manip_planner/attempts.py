@@ -39,8 +39,12 @@ from .results import Attempt, PlanResult, PlanStatus
 from .solver import SolveOutcome, solve_batch
 from .trajectory import Trajectory
 
-__all__ = ["plan_problem", "plan_at", "plan_shortest", "solve_feasible", "DURATION_RTOL"]
+__all__ = ["plan_problem", "plan_at", "plan_shortest", "solve_feasible", "boundary_violation", "DURATION_RTOL"]
 
+#: Largest deviation of the first support state from the requested start (rad, rad/s)
+#: and largest final speed (rad/s) of an ok plan.
+START_TOLERANCE = 1e-4
+END_SPEED_TOLERANCE = 1e-3
 #: Sample period of the collision check between feasibility rounds, s (the published one).
 COLLISION_CHECK_DT = 0.01
 #: Relative width of the final bracket of the shortest-duration search.
@@ -59,9 +63,9 @@ def _trajectory(planner, values, duration: float) -> Trajectory:
 
 
 def _infeasible(planner, spec: GraphSpec, outcome: SolveOutcome, limits) -> Tuple[bool, bool, bool]:
-    """(limits violated on the continuous trajectory, goal missed, in collision) of a finite outcome."""
+    """(limits violated or boundary states not kept, goal missed, in collision) of a finite outcome."""
     traj = _trajectory(planner, outcome.values, spec.duration)
-    limits_bad = check_trajectory_limits(traj, limits) is not None
+    limits_bad = check_trajectory_limits(traj, limits) is not None or boundary_violation(traj, spec) != ""
     q_end = traj.positions[-1]
     goal_err = float(np.linalg.norm(planner.robot.tool_position(planner._data, q_end) - spec.goal_position))
     collision = False
@@ -69,6 +73,30 @@ def _infeasible(planner, spec: GraphSpec, outcome: SolveOutcome, limits) -> Tupl
         positions = traj.sample(COLLISION_CHECK_DT, knots=True).positions
         collision = min(planner.checker.min_clearance(planner._data, q)[0] for q in positions) < 0.0
     return limits_bad, goal_err > planner.config.goal_tolerance, collision
+
+
+def boundary_violation(traj: Trajectory, spec: GraphSpec) -> str:
+    """Why the trajectory does not start at the requested state or end at rest, or "".
+
+    Tolerances :data:`START_TOLERANCE` (rad, rad/s) and :data:`END_SPEED_TOLERANCE` (rad/s).
+    """
+    n = traj.n_dof
+    dx = np.abs(traj.states[0] - spec.start_state)
+    if dx.max() > START_TOLERANCE:
+        j = int(np.argmax(dx))
+        what = "position" if j < n else "velocity"
+        return (
+            f"the trajectory leaves the start state: joint {traj.joint_names[j % n]!r} {what} differs by "
+            f"{dx[j]:.2e} (tolerance {START_TOLERANCE:g})"
+        )
+    v = np.abs(traj.velocities[-1])
+    if v.max() > END_SPEED_TOLERANCE:
+        j = int(np.argmax(v))
+        return (
+            f"the trajectory does not end at rest: joint {traj.joint_names[j]!r} moves at {v[j]:.3g} rad/s "
+            f"at t = T (tolerance {END_SPEED_TOLERANCE:g} rad/s)"
+        )
+    return ""
 
 
 def solve_feasible(planner, spec: GraphSpec, initial, limits, deadline: Optional[float]) -> SolveOutcome:
@@ -111,6 +139,7 @@ def solve_feasible(planner, spec: GraphSpec, initial, limits, deadline: Optional
             spec,
             acceleration_hinges=True,
             limit_weight=spec.limit_weight * (growth if limits_bad and not lazy else 1.0),
+            boundary_weight=spec.boundary_weight * (growth if limits_bad and not lazy else 1.0),
             goal_weight=spec.goal_weight * (growth if goal_bad else 1.0),
         )
         outcome = solve_batch(
@@ -193,7 +222,7 @@ def plan_at(planner, problem, duration: float, sample_dt: float, deadline, attem
     return _finish(gpmp2, attempts, method="gpmp2-fallback")
 
 
-def _limit_ratio(planner, result: PlanResult, limits) -> float:
+def _limit_ratio(result: PlanResult, limits) -> float:
     """Time scale factor that brings the trajectory's peak speed or acceleration onto its limit."""
     traj = result.trajectory
     ts = np.linspace(0.0, traj.duration, 20 * traj.n_support + 1)
@@ -213,11 +242,10 @@ def plan_shortest(planner, problem, sample_dt: float, deadline) -> PlanResult:
     t_lb = max(problem.minimum_duration, 1e-2)
     t_cap = max(DURATION_SEARCH_FACTOR * t_lb, DURATION_SEARCH_MIN_S)
     cfg = planner.config
-    lo, hi, best, last = t_lb, None, None, None
+    lo, hi, best = t_lb, None, None
     T = min(max(1.25 * t_lb, 0.2), t_cap)
     while T <= t_cap * (1 + 1e-9):
         res = _single(planner, problem, T, sample_dt, deadline, attempts)
-        last = res
         if res.success:
             hi, best = T, res
             break
@@ -227,10 +255,9 @@ def plan_shortest(planner, problem, sample_dt: float, deadline) -> PlanResult:
         T = min(T * 1.6, t_cap) if T < t_cap else t_cap * 2
     if best is None:
         # no duration up to the cap works without fallbacks: the fixed-duration plan with them
-        res = plan_at(planner, problem, min(t_cap, max(cfg.duration, lo)), sample_dt, deadline, attempts)
-        return res
+        return plan_at(planner, problem, min(t_cap, max(cfg.duration, lo)), sample_dt, deadline, attempts)
     # time-scaling estimate of the boundary, then bisection
-    est = best.duration * _limit_ratio(planner, best, problem.limits)
+    est = best.duration * _limit_ratio(best, problem.limits)
     if lo < est < hi * (1 - DURATION_RTOL):
         res = _single(planner, problem, max(est, lo * (1 + DURATION_RTOL)), sample_dt, deadline, attempts)
         if res.success:
@@ -244,7 +271,6 @@ def plan_shortest(planner, problem, sample_dt: float, deadline) -> PlanResult:
             hi, best = T, res
         else:
             lo = T
-    del last
     return _finish(best, attempts)
 
 
