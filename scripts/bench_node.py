@@ -69,8 +69,8 @@ class Probe:
         from sensor_msgs.msg import JointState
         from trajectory_msgs.msg import JointTrajectory
 
+        from manip_planner.msg_adapters.diagnostics import diagnostics_to_dicts
         from manip_planner_msgs.srv import PlanTrajectory
-        from msg_adapters.diagnostics import diagnostics_to_dicts
 
         self.context = rclpy.Context()
         rclpy.init(context=self.context, domain_id=domain)
@@ -148,7 +148,7 @@ class Probe:
         return bool(future.done() and future.result().results[0].successful)
 
     def call_service(self, goal, timeout: float = 30.0, duration: float = 2.0):
-        from msg_adapters.goal import goal_to_point_stamped
+        from manip_planner.msg_adapters.goal import goal_to_point_stamped
 
         request = self.PlanTrajectory.Request()
         request.goal = goal_to_point_stamped(goal, "base_link")

@@ -98,14 +98,11 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from manip_planner.exceptions import ManipPlannerError
-from manip_planner.ros.plan_worker import PlannerSpec, PlanningTimeoutError, PlanWorker, spec_of
-from manip_planner.ros.run_log import RunLog as _RunLog
-from manip_planner_msgs.srv import PlanTrajectory
-from msg_adapters.diagnostics import duplicate_diagnostics, duplicate_findings, plan_diagnostics
-from msg_adapters.goal import point_stamped_to_goal
-from msg_adapters.joint_state import joint_state_to_arrays
-from msg_adapters.markers import plan_markers, tool_path
-from msg_adapters.params import (
+from manip_planner.msg_adapters.diagnostics import duplicate_diagnostics, duplicate_findings, plan_diagnostics
+from manip_planner.msg_adapters.goal import point_stamped_to_goal
+from manip_planner.msg_adapters.joint_state import joint_state_to_arrays
+from manip_planner.msg_adapters.markers import plan_markers, tool_path
+from manip_planner.msg_adapters.params import (
     PLANNER_PARAMETERS,
     NodeSettings,
     capsules_from_settings,
@@ -115,7 +112,7 @@ from msg_adapters.params import (
     settings_from_values,
     validate_changes,
 )
-from msg_adapters.plan_service import (
+from manip_planner.msg_adapters.plan_service import (
     PlanInputError,
     check_start_state,
     check_state_age,
@@ -128,8 +125,11 @@ from msg_adapters.plan_service import (
     published_violation,
     request_inputs,
 )
-from msg_adapters.plan_service import has_start as _has_start
-from msg_adapters.trajectory import sampled_to_joint_trajectory
+from manip_planner.msg_adapters.plan_service import has_start as _has_start
+from manip_planner.msg_adapters.trajectory import sampled_to_joint_trajectory
+from manip_planner.ros.plan_worker import PlannerSpec, PlanningTimeoutError, PlanWorker, spec_of
+from manip_planner.ros.run_log import RunLog as _RunLog
+from manip_planner_msgs.srv import PlanTrajectory
 
 __all__ = ["PlannerNode", "GoalMailbox", "main"]
 

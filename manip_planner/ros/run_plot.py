@@ -15,8 +15,8 @@ import argparse
 import sys
 from typing import List, Optional, Sequence
 
-from msg_adapters.diagnostics import diagnostics_to_dicts
-from msg_adapters.trajectory import joint_trajectory_to_arrays
+from manip_planner.msg_adapters.diagnostics import diagnostics_to_dicts
+from manip_planner.msg_adapters.trajectory import joint_trajectory_to_arrays
 
 __all__ = ["RunPlan", "load_plans", "plot_run", "main"]
 

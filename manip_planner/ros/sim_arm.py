@@ -66,9 +66,9 @@ from trajectory_msgs.msg import JointTrajectory
 from manip_planner.exceptions import InvalidInputError, ManipPlannerError, UnknownJointError
 from manip_planner.hermite import HermiteSpline
 from manip_planner.limit_check import LIMIT_TOLERANCE, check_limits
+from manip_planner.msg_adapters.joint_state import arrays_to_joint_state
+from manip_planner.msg_adapters.trajectory import joint_trajectory_to_arrays
 from manip_planner.robot_model import RobotModel, default_ur10_urdf_path
-from msg_adapters.joint_state import arrays_to_joint_state
-from msg_adapters.trajectory import joint_trajectory_to_arrays
 
 __all__ = ["SimArm", "main", "UR10_JOINTS", "SPEED_TOLERANCE"]
 

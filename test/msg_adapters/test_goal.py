@@ -7,7 +7,7 @@ import pytest
 from geometry_msgs.msg import PointStamped
 
 from manip_planner.exceptions import InvalidInputError
-from msg_adapters.goal import goal_to_point_stamped, point_stamped_to_goal
+from manip_planner.msg_adapters.goal import goal_to_point_stamped, point_stamped_to_goal
 
 
 def _goal(x, y, z, frame):

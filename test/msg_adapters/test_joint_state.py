@@ -7,7 +7,7 @@ import pytest
 from sensor_msgs.msg import JointState
 
 from manip_planner.exceptions import InvalidInputError
-from msg_adapters.joint_state import arrays_to_joint_state, joint_state_to_arrays, stamp_to_time_msg
+from manip_planner.msg_adapters.joint_state import arrays_to_joint_state, joint_state_to_arrays, stamp_to_time_msg
 
 UR10 = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
 

@@ -11,8 +11,7 @@ from rclpy.parameter import Parameter
 
 from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import InvalidInputError, ObstacleSpecError
-from manip_planner.obstacles import Box, Cylinder, Sphere
-from msg_adapters.params import (
+from manip_planner.msg_adapters.params import (
     PARAMETERS,
     PLANNER_FIELDS,
     UNDESCRIBED_FIELDS,
@@ -24,6 +23,7 @@ from msg_adapters.params import (
     settings_from_values,
     validate_changes,
 )
+from manip_planner.obstacles import Box, Cylinder, Sphere
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 CONFIG = os.path.join(ROOT, "config", "planner.yaml")
@@ -214,7 +214,7 @@ def test_declare_on_a_node_reads_overrides_and_types_empty_arrays(node):
 
 
 def test_link_capsules_parameter():
-    from msg_adapters.params import capsules_from_settings, robot_from_settings
+    from manip_planner.msg_adapters.params import capsules_from_settings, robot_from_settings
 
     settings = settings_from_values({"link_capsules": "{forearm_link: {radius: 0.09}, wrist_3_link: {disabled: true}}"})
     assert settings.capsule_overrides == {"forearm_link": {"radius": 0.09}, "wrist_3_link": {"disabled": True}}

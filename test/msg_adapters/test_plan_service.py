@@ -6,10 +6,7 @@ import numpy as np
 import pytest
 
 from manip_planner.exceptions import InvalidInputError, StartInCollisionError, UnreachableGoalError
-from manip_planner.results import PlanResult, PlanStatus
-from manip_planner.trajectory import Trajectory
-from manip_planner_msgs.srv import PlanTrajectory
-from msg_adapters.plan_service import (
+from manip_planner.msg_adapters.plan_service import (
     ERROR_CODES,
     PlanInputError,
     error_code_for,
@@ -20,7 +17,10 @@ from msg_adapters.plan_service import (
     request_inputs,
     stale_joint_state_error,
 )
-from msg_adapters.trajectory import sampled_to_joint_trajectory
+from manip_planner.msg_adapters.trajectory import sampled_to_joint_trajectory
+from manip_planner.results import PlanResult, PlanStatus
+from manip_planner.trajectory import Trajectory
+from manip_planner_msgs.srv import PlanTrajectory
 
 JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
 
@@ -204,8 +204,8 @@ def test_a_start_with_only_velocities_is_refused():
 
 
 def test_state_age_and_start_velocity_checks():
+    from manip_planner.msg_adapters.plan_service import PlanInputError, check_start_state, check_state_age
     from manip_planner.robot_model import RobotModel
-    from msg_adapters.plan_service import PlanInputError, check_start_state, check_state_age
 
     check_state_age(0.5, 1.0, 0.1, "/joint_states", "joint_state")
     check_state_age(-0.05, 1.0, 0.1, "/joint_states", "joint_state")  # within the tolerance

@@ -9,7 +9,7 @@ from builtin_interfaces.msg import Duration
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from manip_planner.exceptions import InvalidInputError
-from msg_adapters.trajectory import (
+from manip_planner.msg_adapters.trajectory import (
     duration_to_seconds,
     joint_trajectory_to_arrays,
     sampled_to_joint_trajectory,

@@ -7,9 +7,9 @@ import numpy as np
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
+from manip_planner.msg_adapters.goal import goal_to_point_stamped
+from manip_planner.msg_adapters.joint_state import arrays_to_joint_state
 from manip_planner_msgs.srv import PlanTrajectory  # built into the venv by scripts/build_interfaces.sh
-from msg_adapters.goal import goal_to_point_stamped
-from msg_adapters.joint_state import arrays_to_joint_state
 
 REPO = Path(__file__).resolve().parents[2]
 
