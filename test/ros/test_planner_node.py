@@ -34,14 +34,15 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
+from manip_planner.msg_adapters.diagnostics import diagnostics_to_dicts
+from manip_planner.msg_adapters.trajectory import duration_to_seconds
 from manip_planner.robot_model import RobotModel
 from manip_planner.scenarios import UNCONSTRAINED
 from manip_planner_msgs.srv import PlanTrajectory
-from msg_adapters.diagnostics import diagnostics_to_dicts
-from msg_adapters.trajectory import duration_to_seconds
 
 JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
 TRAJECTORY_TOPIC = "/joint_trajectory_controller/joint_trajectory"
+LOGGED_TRAJECTORY_TOPIC = "/manip_planner/log" + TRAJECTORY_TOPIC  # run logs never replay onto a controller
 START = list(UNCONSTRAINED.start_q)
 GOAL = tuple(UNCONSTRAINED.goal_position)
 ROBOT = RobotModel.ur10()
@@ -189,6 +190,9 @@ def system(colcon_install, tmp_path_factory):
             "joint_limits": VELOCITY_ONLY_LIMITS,
             # generous: these tests are about replanning, not freshness (test_fault_injection.py is)
             "replan_max_state_age": 0.5,
+            # headroom for the iSAM2 updates, whose velocity hinges are soft: an update a fraction of
+            # a percent over a limit is refused by the node's limit check (and planned in batch)
+            "velocity_limit_margin": 0.25,
         },
     )
     probe = Probe(domain)
@@ -586,7 +590,7 @@ def test_run_logs_read_back_with_rosbags_after_sigint_and_sigterm(system, lonely
     for expected in [
         ("/joint_states", "sensor_msgs/msg/JointState"),
         ("/goal_point", "geometry_msgs/msg/PointStamped"),
-        (TRAJECTORY_TOPIC, "trajectory_msgs/msg/JointTrajectory"),
+        (LOGGED_TRAJECTORY_TOPIC, "trajectory_msgs/msg/JointTrajectory"),
         ("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray"),
         ("/planner_node/settings", "std_msgs/msg/String"),
         ("/planner_node/plan/goal", "geometry_msgs/msg/PointStamped"),
@@ -602,7 +606,7 @@ def test_run_logs_read_back_with_rosbags_after_sigint_and_sigterm(system, lonely
     assert {d["plan_id"] for d in system.probe.diagnostics} - unlogged <= logged_ids
     assert {r["status"] for r in records} >= {"converged", "rejected", "goal_not_reached"}
     assert any(r.get("method") == "isam2" for r in records)
-    executed = [m for t, _, m in messages if t == TRAJECTORY_TOPIC]
+    executed = [m for t, _, m in messages if t == LOGGED_TRAJECTORY_TOPIC]
     assert len(executed) == sum(r.get("executed") == "true" for r in records)
     lonely_bags = sorted(p for p in lonely.logs.iterdir() if p.is_dir())
     lonely_records = [m for bag in lonely_bags for t, _, m in _read_with_rosbags(bag) if t == "/diagnostics"]
@@ -649,7 +653,7 @@ def test_robot_description_topic_and_a_log_that_survives_kill_9(colcon_install, 
     planner.proc.wait(timeout=5.0)
     node.destroy_node()
     bag = next(p for p in tmp_path.iterdir() if p.is_dir())
-    assert not (bag / "metadata.yaml").exists()  # never closed
+    assert (bag / "metadata.yaml").is_file()  # never closed, yet kept current after every plan
     topics = [topic for topic, _, _ in read_bag(bag)]
     assert {
         "/planner_node/plan/start",
