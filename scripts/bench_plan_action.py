@@ -37,6 +37,9 @@ def bench_cancel(n: int, seed: int) -> None:
     from rclpy.executors import SingleThreadedExecutor
 
     from manip_planner.config import PlannerConfig
+    from manip_planner.msg_adapters.joint_state import arrays_to_joint_state
+    from manip_planner.msg_adapters.plan_service import fill_response
+    from manip_planner.msg_adapters.trajectory import sampled_to_joint_trajectory
     from manip_planner.planner import Planner
     from manip_planner.problem import PlanRequest
     from manip_planner.progress import monitoring
@@ -44,9 +47,6 @@ def bench_cancel(n: int, seed: int) -> None:
     from manip_planner.ros.plan_action import PlanActionServer
     from manip_planner.scenarios import TABLE
     from manip_planner_msgs.action import PlanTrajectory
-    from msg_adapters.joint_state import arrays_to_joint_state
-    from msg_adapters.plan_service import fill_response
-    from msg_adapters.trajectory import sampled_to_joint_trajectory
 
     robot = RobotModel.ur10()
     planner = Planner(robot, PlannerConfig().with_changes(**TABLE.config), TABLE.obstacles)

@@ -33,10 +33,10 @@ from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.task import Future
 
 from manip_planner.exceptions import PlanningCanceledError
+from manip_planner.msg_adapters.plan_goal import fill_feedback
+from manip_planner.msg_adapters.plan_service import fill_error
 from manip_planner.progress import PlanMonitor, ProgressSummary, summary_monitor
 from manip_planner_msgs.action import PlanTrajectory
-from msg_adapters.plan_goal import fill_feedback
-from msg_adapters.plan_service import fill_error
 
 __all__ = ["PlanJob", "PlanActionServer", "DEFAULT_ACTION_NAME"]
 

@@ -7,7 +7,12 @@ import pytest
 from rcl_interfaces.msg import ParameterType
 
 from manip_planner.exceptions import InvalidInputError
-from msg_adapters.frame_params import FrameSettings, frame_param_specs, frame_settings_from_values, goal_frames
+from manip_planner.msg_adapters.frame_params import (
+    FrameSettings,
+    frame_param_specs,
+    frame_settings_from_values,
+    goal_frames,
+)
 
 FRAME_PARAMETERS = frame_param_specs()
 

@@ -8,9 +8,9 @@ from shape_msgs.msg import SolidPrimitive
 
 from manip_planner.exceptions import InvalidInputError, ObstacleSpecError, UnknownGoalFrameError
 from manip_planner.frames import GoalFrames
+from manip_planner.msg_adapters.obstacle_msgs import obstacle_array_to_update, obstacles_to_array
 from manip_planner.obstacles import Box, Cylinder, Sphere
 from manip_planner_msgs.msg import Obstacle, ObstacleArray
-from msg_adapters.obstacle_msgs import obstacle_array_to_update, obstacles_to_array
 
 Q = np.array([0.3, -1.1, 0.9, -1.4, 0.6, 0.2])
 S = math.sqrt(0.5)

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 
 from manip_planner.exceptions import InvalidInputError
+from manip_planner.msg_adapters.joint_state import arrays_to_joint_state
+from manip_planner.msg_adapters.plan_goal import action_goal_inputs, fill_feedback
+from manip_planner.msg_adapters.plan_service import error_code_for
 from manip_planner.progress import ProgressSummary
 from manip_planner_msgs.action import PlanTrajectory
-from msg_adapters.joint_state import arrays_to_joint_state
-from msg_adapters.plan_goal import action_goal_inputs, fill_feedback
-from msg_adapters.plan_service import error_code_for
 
 JOINTS = ["a", "b", "c"]
 
@@ -99,8 +99,8 @@ def test_fill_feedback():
 
 
 def test_service_request_with_a_point_in_any_frame():
+    from manip_planner.msg_adapters.plan_goal import service_goal_inputs
     from manip_planner_msgs.srv import PlanTrajectory as PlanService
-    from msg_adapters.plan_goal import service_goal_inputs
 
     request = PlanService.Request()
     request.goal.header.frame_id = "wrist_1_link"

@@ -9,7 +9,7 @@ from geometry_msgs.msg import PointStamped, PoseStamped, TransformStamped
 
 from manip_planner.exceptions import InvalidInputError, UnknownGoalFrameError
 from manip_planner.frames import GoalFrames
-from msg_adapters.pose_goal import (
+from manip_planner.msg_adapters.pose_goal import (
     goal_to_pose_stamped,
     make_tf2_buffer,
     point_stamped_to_pose_goal,

@@ -29,6 +29,8 @@ ROSDEP_KEYS = {
     "trajectory_msgs": "trajectory_msgs",
     "visualization_msgs": "visualization_msgs",
     "diagnostic_msgs": "diagnostic_msgs",
+    "shape_msgs": "shape_msgs",
+    "tf2_ros": "tf2_ros",  # imported only when installed (goal frames outside the URDF); a full ROS install has it
     "manip_planner_msgs": "manip_planner_msgs",
     "launch": "launch",
     "launch_ros": "launch_ros",
@@ -47,6 +49,7 @@ TEST_KEYS = {
     "scipy": "python3-scipy",
     "rosbags": "python3-rosbags-pip",
     "catkin_pkg": "python3-catkin-pkg",
+    "action_msgs": "action_msgs",
 }
 TEST_PIP_ONLY = {"roboticstoolbox": "roboticstoolbox-python"}
 
