@@ -226,3 +226,22 @@ def test_link_capsules_parameter():
         with pytest.raises(InvalidInputError) as err:
             settings_from_values({"link_capsules": bad})
         assert err.value.field == "link_capsules"
+
+
+def test_log_directory_default_honours_ros_home(monkeypatch):
+    from manip_planner.msg_adapters.params import default_log_directory
+
+    monkeypatch.setenv("ROS_HOME", "/tmp/some_ros_home")
+    assert default_log_directory() == "/tmp/some_ros_home/manip_planner/logs"
+    monkeypatch.delenv("ROS_HOME")
+    assert default_log_directory() == "~/.ros/manip_planner/logs"
+
+
+def test_new_node_parameters_are_validated():
+    for name, bad in (("replan_max_state_age", -1.0), ("future_stamp_tolerance", 1e9), ("allowed_planning_time", 0.0)):
+        with pytest.raises(InvalidInputError) as err:
+            settings_from_values({name: bad})
+        assert err.value.field == name
+    with pytest.raises(InvalidInputError) as err:
+        settings_from_values({"duration": 300.0})  # 30001 points at 100 Hz
+    assert err.value.field == "duration" and "trajectory points" in str(err.value)
