@@ -56,6 +56,6 @@ planner_node:
     joint_state_timeout: 1.0       # s; an older joint state is stale (0 = never)
     trajectory_topic: joint_trajectory_controller/joint_trajectory   # read-only; relative = in the node's namespace
     replan_during_execution: true  # iSAM2 update for goals arriving during execution
-    replan_max_state_age: 0.05     # s; an older joint state is not pinned into an iSAM2 replan (batch instead)
+    replan_max_state_age: 0.03     # s; an older joint state is not pinned into an iSAM2 replan (batch instead)
     future_stamp_tolerance: 0.1    # s; a joint state stamped further ahead of the clock is refused
     allowed_planning_time: 5.0     # s; a plan still running 0.2 s later is stopped ('timeout'); per request too

@@ -383,10 +383,10 @@ _NODE_SPECS = (
     ),
     ParamSpec(
         "replan_max_state_age",
-        0.05,
+        0.03,
         _T.PARAMETER_DOUBLE,
         "A joint state older than this is not pinned into a live iSAM2 replan (the goal is planned in "
-        "batch from it instead), s.",
+        "batch from it instead), s; default 3 periods of a 100 Hz joint_states stream.",
         range=(0.0, 10.0),
     ),
     ParamSpec(
@@ -491,7 +491,7 @@ class NodeSettings:
     trajectory_topic: str = "joint_trajectory_controller/joint_trajectory"
     replan_during_execution: bool = True
     link_capsules: str = ""
-    replan_max_state_age: float = 0.05
+    replan_max_state_age: float = 0.03
     future_stamp_tolerance: float = 0.1
     joint_limits: str = ""
     values: Dict[str, Any] = field(default_factory=dict, compare=False, repr=False)

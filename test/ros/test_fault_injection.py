@@ -392,7 +392,7 @@ def test_a_stale_state_is_not_pinned_into_a_live_replan(node):
             f"{final} vs {probe.position()}; arm:\n{node.arm.output[-2000:]}"
         )
     finally:
-        assert probe.set_params(replan_max_state_age=0.05)[0].successful
+        assert probe.set_params(replan_max_state_age=0.03)[0].successful
 
 
 def test_a_second_planner_on_the_same_names_is_reported(node):
