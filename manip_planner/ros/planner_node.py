@@ -32,7 +32,8 @@ what arrives: the service callback is a coroutine awaiting a pool thread, so
 parameters, topics and SIGINT are served while any plan runs. Topic goals yield to the
 service: while a service request is served the topic worker is paused (SIGSTOP; its
 deadline is extended by the pause) and reports wait, so the service plans on a quiet
-node. A parameter change that affects the planner is validated by building that planner
+node. The topic thread also waits for the service to go idle before it checks and publishes
+a topic plan. A parameter change that affects the planner is validated by building that planner
 in a throw-away worker, exactly as the first plan would (a value that crashes or hangs
 the planner is refused instead of failing every plan).
 
@@ -572,6 +573,9 @@ class PlannerNode(Node):
             planning_time = time.perf_counter() - t_plan
             context.update(info)
             context["planning_time_s"] = planning_time
+            t_yield = time.perf_counter()
+            self._wait_for_service_idle()  # topic goals yield to the service (no GIL race with its answer)
+            context["yield_s"] = time.perf_counter() - t_yield
             published, traj_msg, error = False, None, ""
             if result.success:
                 violation = limit_violation(sampled, robot.limits)
@@ -605,7 +609,7 @@ class PlannerNode(Node):
                     )
                 published = True
                 context["latency_s"] = time.perf_counter() - received_perf
-                context["publish_s"] = time.perf_counter() - t_plan - planning_time
+                context["publish_s"] = time.perf_counter() - t_plan - planning_time - context["yield_s"]
             break
 
         context["executed"] = published
