@@ -89,6 +89,7 @@ import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
@@ -275,7 +276,12 @@ class PlannerNode(Node):
             JointState, JOINT_STATES_TOPIC, self._on_joint_state, qos_profile_sensor_data
         )
         self._goal_sub = self.create_subscription(PointStamped, GOAL_TOPIC, self._on_goal, _RELIABLE)
-        self._srv = self.create_service(PlanTrajectory, "~/plan", self._on_plan_request)
+        # The service's own callback group: rclpy holds a callback group for as long as a
+        # coroutine callback of it runs, so in the default group a plan being awaited would
+        # block the parameter services and the topic callbacks.
+        self._srv = self.create_service(
+            PlanTrajectory, "~/plan", self._on_plan_request, callback_group=MutuallyExclusiveCallbackGroup()
+        )
         self._service_name = self.resolve_service_name("~/plan")
         self._description_sub = None
         if self.settings.robot_description_topic:

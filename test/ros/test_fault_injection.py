@@ -116,12 +116,13 @@ def _set_params_timed(probe, **values):
 @pytest.mark.parametrize("goal", [HANG_GOAL, BUSY_GOAL], ids=["native_hang_holding_the_gil", "python_busy_loop"])
 def test_a_hung_worker_times_out_while_parameters_and_topics_are_served(node, goal):
     probe = node.probe
-    allowed = 1.0
+    allowed = 3.0
     t0, future = _call_async(probe, goal=goal, start=START, allowed_planning_time=allowed)
     probe.spin_for(0.3)
     assert not future.done()
-    results, took = _set_params_timed(probe, sample_rate=100.0)  # the executor is free meanwhile
-    assert results[0].successful and took < 1.0
+    results, took = _set_params_timed(probe, sample_rate=100.0)  # the executor is free meanwhile:
+    assert results[0].successful and took < 2.0  # answered well before the hung plan's deadline
+    assert not future.done()
     assert probe.spin_until(future.done, allowed + GRACE + SLACK + 5.0)
     elapsed = time.monotonic() - t0
     response = future.result()
