@@ -16,41 +16,51 @@ contributes (envelope theorem: the nearest points may slide, the first-order cha
 
 How the distance is computed
 ----------------------------
-A capsule is its core segment ``[a, b]`` swept by a ball of radius ``r``, hence, for a
-convex obstacle ``O`` that the core does not touch,
+All pairs of a state are evaluated in one call of pinocchio's ``computeDistances``
+on a ``GeometryModel`` holding the capsules (on their joints) and the obstacles (on
+the universe): coal's specialised capsule-sphere routine and its GJK for capsule-box
+and capsule-cylinder, both with bounded iteration counts (GJK at most
+``gjk_max_iterations``, EPA at most ``epa_max_iterations``), so no configuration can
+make the query loop. On separated pairs GJK agrees with the closed forms below to
+~5e-11 m (measured on random UR10 states), and its normal and nearest point give the
+Jacobian row.
+
+A pair whose coal distance is at most ``SEPARATED_TOL`` (touching or penetrating) is
+recomputed in closed form, because EPA's penetration depth and normal are only
+accurate to its tolerance (~1e-7 m) and FD-consistent Jacobians matter exactly there,
+where the hinge is active. A capsule is its core segment ``[a, b]`` swept by a ball of
+radius ``r``, hence, for a convex obstacle ``O`` that the core does not touch,
 
 .. math::
 
     d = \min_{t \in [0, 1]} \operatorname{dist}(a + t (b - a), O) - r
 
-exactly, both apart and in shallow penetration (depth < ``r``). The minimum is solved
-in closed form for spheres (nearest segment point to the centre; a sphere is its centre
-inflated by its radius, so ``d = |s - centre| - R - r`` holds at any depth) and boxes
-(a convex piecewise quadratic in ``t``: the root of its piecewise-linear derivative is
-found between consecutive breakpoints), and by Newton steps inside a bisection bracket
-for upright cylinders (the squared distance is convex and C1 in ``t``). The nearest core
-point ``s`` and obstacle point ``c`` give ``n = (s - c)/|s - c|`` and ``p = s`` (any
-point on the normal line through the contact gives the same ``n^T J_p``). These are
-exact to rounding, so the Jacobian agrees with finite differences of ``d``.
+exactly (shallow penetration, depth < ``r``). The minimum is solved in closed form for
+spheres (nearest segment point to the centre; a sphere is its centre inflated by its
+radius, so ``d = |s - centre| - R - r`` holds at any depth) and boxes (a convex piecewise
+quadratic in ``t``: the root of its piecewise-linear derivative is found between
+consecutive breakpoints), and by at most ``_NEWTON_ITERATIONS`` Newton steps inside a
+bisection bracket for upright cylinders. The nearest core point ``s`` and obstacle
+point ``c`` give ``n = (s - c)/|s - c|`` and ``p = s``.
 
-When the core segment itself touches or enters a box or cylinder (penetration of at
-least the capsule radius; ``|s - c| <= CORE_CONTACT_TOL``) or passes through a
-sphere's centre, there is no nearest-point pair;
-then python-fcl's signed distance (``fcl.distance`` with
-``DistanceRequest(enable_nearest_points=True, enable_signed_distance=True)``, i.e.
-GJK/EPA) gives ``d``, the arm's deepest point ``p`` and the obstacle's point ``p_o``,
-and ``n = (p - p_o)/d``: ``p - p_o = d n`` holds on both sides of contact, so the sign
-is right in penetration. Should that be degenerate too, the direction from the
-obstacle's centre to the capsule's centre is used, and a zero row as the last resort:
-the Jacobian is always finite.
+Deep penetration (the core itself touches the obstacle, ``|s - c| <= CORE_CONTACT_TOL``):
 
-Why not python-fcl for every pair: python-fcl 0.7 evaluates capsule-box and
-capsule-cylinder distances with libccd's GJK, whose results were measured here to be
-off by up to 6e-5 m in distance and 1.5e-2 rad in normal direction (its
-``gjk_solver_type`` setting made no difference), which makes ``dd/dq`` disagree with
-finite differences of ``d`` at the 1e-4 level. fcl's (unsigned) distances from a
-sphere to a box, sphere or cylinder are exact, and the analytic distances above match
-them to rounding.
+* sphere: ``d = |s - centre| - R - r`` still holds; when the core passes exactly through
+  the centre (``s = centre``, e.g. a goal at a sphere obstacle's centre), ``n`` is a fixed
+  unit vector perpendicular to the core (any such direction increases ``d`` at unit
+  rate: a valid subgradient);
+* box: the signed distance of the core segment ``S`` to the box ``B`` is
+  ``max_n [min_{x in S} n.x - max_{y in B} n.y]`` over unit ``n``; inside, the maximum is
+  attained at a facet normal of the polytope ``S - B``, i.e. one of the box axes
+  ``e_k`` or ``e_k x u / |e_k x u|`` (``u = b - a``), with both signs: twelve candidates,
+  evaluated in closed form, exact. ``p`` is the core point of the witness feature (the
+  deeper end point for a box face, the point nearest the box edge for an edge normal);
+* cylinder: coal's EPA result (bounded), with the direction from the cylinder's axis
+  as a fallback when it is degenerate.
+
+The Jacobian is always finite. python-fcl is not used: its capsule-sphere distance
+never returns for coincident centres (and holds the GIL), and its capsule-box GJK was
+measured off by up to 1.6e-4 m.
 
 Frames: obstacles are given in the robot's base frame; internally every shape is placed
 in pinocchio's world frame (obstacle poses mapped once at construction) so that the
@@ -63,7 +73,7 @@ from __future__ import annotations
 import math
 from typing import List, Optional, Sequence, Tuple
 
-import fcl
+import coal
 import numpy as np
 import pinocchio as pin
 
@@ -72,10 +82,15 @@ from .exceptions import InvalidInputError
 from .obstacles import Box, Cylinder, Sphere
 from .robot_model import RobotModel
 
-__all__ = ["ArmCollisionChecker", "CORE_CONTACT_TOL"]
+__all__ = ["ArmCollisionChecker", "CORE_CONTACT_TOL", "SEPARATED_TOL", "capsule_geometry_object"]
 
-#: Core-segment-to-obstacle distance (m) at or below which python-fcl's EPA is used.
+#: Core-segment-to-obstacle distance (m) at or below which the deep-penetration formulas are used.
 CORE_CONTACT_TOL = 1e-9
+#: coal distance (m) above which coal's GJK result is used as is.
+SEPARATED_TOL = 1e-6
+
+#: coal's GJK/EPA convergence tolerance (its default 1e-6 leaves cylinder distances ~1e-6 m off).
+GJK_TOLERANCE = 1e-12
 
 _NEWTON_ITERATIONS = 60
 _NEWTON_TOL = 1e-15
@@ -89,6 +104,89 @@ def _rotation_z_to(axis: np.ndarray) -> np.ndarray:
     x /= np.linalg.norm(x)
     y = np.array([z[1] * x[2] - z[2] * x[1], z[2] * x[0] - z[0] * x[2], z[0] * x[1] - z[1] * x[0]])
     return np.column_stack((x, y, z))
+
+
+def capsule_geometry_object(robot: RobotModel, capsule: LinkCapsule, name: str) -> pin.GeometryObject:
+    """A pinocchio ``GeometryObject`` (coal capsule, or sphere when degenerate) for ``capsule``.
+
+    Placed on the capsule's parent joint, its axis (z) along ``p1 - p0``.
+    """
+    frame = robot.pin_model.frames[capsule.frame_id]
+    axis = capsule.p1 - capsule.p0
+    length = float(np.linalg.norm(axis))
+    if length > 0.0:
+        geometry, fRc = coal.Capsule(capsule.radius, length), _rotation_z_to(axis)
+    else:
+        geometry, fRc = coal.Sphere(capsule.radius), np.eye(3)
+    jMc = frame.placement * pin.SE3(fRc, 0.5 * (capsule.p0 + capsule.p1))
+    return pin.GeometryObject(name, frame.parentJoint, jMc, geometry)
+
+
+def _obstacle_geometry(obstacle) -> coal.CollisionGeometry:
+    if isinstance(obstacle, Box):
+        return coal.Box(*map(float, obstacle.size))
+    if isinstance(obstacle, Sphere):
+        return coal.Sphere(float(obstacle.radius))
+    return coal.Cylinder(float(obstacle.radius), float(obstacle.length))
+
+
+def _perpendicular(u) -> list:
+    """A fixed unit vector perpendicular to ``u`` (3-list); e_z when ``u`` is zero."""
+    ux, uy, uz = u
+    if ux == 0.0 and uy == 0.0 and uz == 0.0:
+        return [0.0, 0.0, 1.0]
+    k = min(range(3), key=lambda i: abs(u[i]))
+    e = [0.0, 0.0, 0.0]
+    e[k] = 1.0
+    v = [uy * e[2] - uz * e[1], uz * e[0] - ux * e[2], ux * e[1] - uy * e[0]]
+    norm = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    return [v[0] / norm, v[1] / norm, v[2] / norm]
+
+
+def _box_deep(a, u, h):
+    """Signed distance of the segment ``a + t u`` to the box ``[-h, h]`` when they intersect.
+
+    Returns ``(sd, t, n)``: ``sd <= 0`` (m), the witness parameter ``t`` on the segment
+    and the unit normal ``n`` (3-list, from the box towards the segment), all in the
+    box's frame. Exact: the maximum of ``min_S n.x - max_B n.y`` over facet normals of
+    ``S - B`` (module docstring).
+    """
+    b = [a[0] + u[0], a[1] + u[1], a[2] + u[2]]
+    best = (-math.inf, 0.0, [0.0, 0.0, 1.0])
+    uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
+    for k in range(3):
+        for sign in (1.0, -1.0):
+            # face normal sign * e_k
+            pa, pb = sign * a[k], sign * b[k]
+            value = min(pa, pb) - h[k]
+            if value > best[0]:
+                n = [0.0, 0.0, 0.0]
+                n[k] = sign
+                t = 0.0 if pa < pb else (1.0 if pb < pa else 0.5)
+                best = (value, t, n)
+        # edge normals e_k x u
+        ek = [0.0, 0.0, 0.0]
+        ek[k] = 1.0
+        c = [ek[1] * u[2] - ek[2] * u[1], ek[2] * u[0] - ek[0] * u[2], ek[0] * u[1] - ek[1] * u[0]]
+        cn = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
+        if cn <= 1e-12 * math.sqrt(uu):
+            continue
+        for sign in (1.0, -1.0):
+            n = [sign * c[0] / cn, sign * c[1] / cn, sign * c[2] / cn]
+            na = n[0] * a[0] + n[1] * a[1] + n[2] * a[2]  # n is perpendicular to u: n.a = n.b
+            support = abs(n[0]) * h[0] + abs(n[1]) * h[1] + abs(n[2]) * h[2]
+            value = na - support
+            if value > best[0]:
+                # Witness: the segment point nearest the box edge along e_k through the
+                # box's support point in direction n (n_k = 0 there).
+                e0 = [math.copysign(h[i], n[i]) if i != k else 0.0 for i in range(3)]
+                w = [a[0] - e0[0], a[1] - e0[1], a[2] - e0[2]]
+                # min |w + t u - s e_k|: eliminate s (s = w_k + t u_k) -> 2D problem
+                num = sum(-w[i] * u[i] for i in range(3) if i != k)
+                den = sum(u[i] * u[i] for i in range(3) if i != k)
+                t = num / den if den > 0.0 else 0.5
+                best = (value, min(max(t, 0.0), 1.0), n)
+    return best
 
 
 # ---------------------------------------------------------------------------- segment vs primitive
@@ -257,8 +355,8 @@ class ArmCollisionChecker:
 
     Notes
     -----
-    The python-fcl objects used for deep penetrations are built once and moved in place,
-    so a checker (like a pinocchio ``data``) must not be shared between threads.
+    The checker holds a pinocchio ``GeometryData`` work buffer, so (like a pinocchio
+    ``data``) it must not be shared between threads.
     """
 
     def __init__(self, robot: RobotModel, capsules: Sequence[LinkCapsule], obstacles: Sequence):
@@ -293,8 +391,7 @@ class ArmCollisionChecker:
         for k, c in enumerate(capsules):
             self._ends_h[k, :3, 0] = c.p0
             self._ends_h[k, :3, 1] = c.p1
-        self._radius = np.array([c.radius for c in capsules], dtype=float)
-        self._radius_list = self._radius.tolist()
+        self._radius_list = [c.radius for c in capsules]
         # Column mask of each capsule: the joints supporting its link.
         mask = np.zeros((n_caps, n))
         for k, c in enumerate(capsules):
@@ -307,6 +404,7 @@ class ArmCollisionChecker:
         # base axes), plus the kernel parameters (half extents; radius; radius, half height).
         oMb = robot.oMbase
         self._R_ob = np.array(oMb.rotation)
+        self._R_list = self._R_ob.tolist()
         self._rotated = not np.allclose(self._R_ob, np.eye(3), atol=1e-15)
         self._obs_centers = np.array([oMb.act(np.array(o.center, dtype=float)) for o in obstacles]).reshape(n_obs, 3)
         self._obs_specs = []
@@ -319,24 +417,20 @@ class ArmCollisionChecker:
                 self._obs_specs.append((_CYLINDER, [o.radius, 0.5 * o.length], 0.0))
         self._centers_list = self._obs_centers.tolist()
 
-        # python-fcl objects for deep penetrations (core segment touching an obstacle).
-        self._request = fcl.DistanceRequest(enable_nearest_points=True, enable_signed_distance=True)
-        self._fcl_obstacles = []
+        # coal geometry: capsules on their joints, obstacles on the universe, all pairs.
+        self._geom_model = pin.GeometryModel()
+        for k, c in enumerate(capsules):
+            self._geom_model.addGeometryObject(capsule_geometry_object(robot, c, f"capsule_{k}_{c.link}"))
         for i, o in enumerate(obstacles):
-            obj = o.fcl_object()
-            obj.setTransform(fcl.Transform(self._R_ob.copy(), self._obs_centers[i].copy()))
-            self._fcl_obstacles.append(obj)
-        self._fcl_capsules = []
-        self._fMc = []
-        for c in capsules:
-            axis = c.p1 - c.p0
-            length = float(np.linalg.norm(axis))
-            if length > 0.0:
-                geom, fRc = fcl.Capsule(c.radius, length), _rotation_z_to(axis)
-            else:
-                geom, fRc = fcl.Sphere(c.radius), np.eye(3)
-            self._fMc.append(pin.SE3(fRc, 0.5 * (c.p0 + c.p1)))
-            self._fcl_capsules.append(fcl.CollisionObject(geom, fcl.Transform()))
+            oMo = pin.SE3(self._R_ob, self._obs_centers[i])
+            self._geom_model.addGeometryObject(pin.GeometryObject(f"obstacle_{i}", 0, oMo, _obstacle_geometry(o)))
+        for ci in range(n_caps):
+            for oi in range(n_obs):
+                self._geom_model.addCollisionPair(pin.CollisionPair(ci, n_caps + oi))
+        self._geom_data = pin.GeometryData(self._geom_model)
+        for request in self._geom_data.distanceRequests:
+            request.gjk_tolerance = GJK_TOLERANCE
+            request.epa_tolerance = GJK_TOLERANCE
 
     # ------------------------------------------------------------------ construction
     def with_obstacles(self, obstacles: Sequence) -> ArmCollisionChecker:
@@ -376,10 +470,9 @@ class ArmCollisionChecker:
             q = self.robot.check_q(q)
         if self.n_pairs == 0:
             return np.zeros(0), (np.zeros((0, self._n)) if with_jacobian else None)
-        if with_jacobian:
-            self.robot.compute_joint_jacobians(data, q)
-        else:
-            self.robot.forward(data, q)
+        if not with_jacobian:
+            return self._coal_distances(data, q), None
+        self.robot.compute_joint_jacobians(data, q)
         oMf = data.oMf
         ends = np.array([oMf[fid].homogeneous for fid in self._frame_ids]) @ self._ends_h  # (C, 4, 2)
         A = ends[:, :3, 0]
@@ -388,17 +481,16 @@ class ArmCollisionChecker:
         rotated = self._rotated
         if rotated:
             U_loc = (U @ self._R_ob).tolist()
-            R = self._R_ob.tolist()
+            R = self._R_list
         d = []
-        rows = [] if with_jacobian else None
+        rows = []
         for ci in range(len(A_list)):
             a_w, u_w = A_list[ci], U_list[ci]
             r = self._radius_list[ci]
             for oi, (kind, params, offset) in enumerate(self._obs_specs):
                 cx, cy, cz = self._centers_list[oi]
                 if rotated:
-                    a = (A[ci] - self._obs_centers[oi]) @ self._R_ob
-                    a = a.tolist()
+                    a = ((A[ci] - self._obs_centers[oi]) @ self._R_ob).tolist()
                     u = U_loc[ci]
                 else:
                     a = [a_w[0] - cx, a_w[1] - cy, a_w[2] - cz]
@@ -409,16 +501,11 @@ class ArmCollisionChecker:
                 vx, vy, vz = sl[0] - cl[0], sl[1] - cl[1], sl[2] - cl[2]
                 g = math.sqrt(vx * vx + vy * vy + vz * vz)
                 if g <= CORE_CONTACT_TOL:
-                    dk, p, nrm = self._deep(data, ci * self._n_obs + oi)
+                    dk, (px, py, pz), (nx, ny, nz) = self._deep(data, q, ci, oi, a, u, a_w, u_w, t, sl)
                     d.append(dk)
-                    if with_jacobian:
-                        px, py, pz = p.tolist()
-                        nx, ny, nz = nrm.tolist()
-                        rows.append([nx, ny, nz, py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx])
+                    rows.append([nx, ny, nz, py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx])
                     continue
                 d.append(g - offset - r)
-                if not with_jacobian:
-                    continue
                 nx, ny, nz = vx / g, vy / g, vz / g
                 if rotated:
                     nx, ny, nz = (
@@ -430,29 +517,81 @@ class ArmCollisionChecker:
                 # joint Jacobian to dd/dq = n^T (Jv_o - [p]x Jw).
                 px, py, pz = a_w[0] + t * u_w[0], a_w[1] + t * u_w[1], a_w[2] + t * u_w[2]
                 rows.append([nx, ny, nz, py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx])
-        d = np.array(d)
-        if not with_jacobian:
-            return d, None
         D = np.array(rows) @ data.J
         D *= self._mask
-        return d, D
+        return np.array(d), D
 
-    def _deep(self, data: pin.Data, k: int):
-        """python-fcl signed distance of pair ``k`` (core touching the obstacle): d, p_arm, n (world)."""
-        ci, oi = divmod(k, self._n_obs)
-        oMc = data.oMf[self._frame_ids[ci]] * self._fMc[ci]
-        cap = self._fcl_capsules[ci]
-        cap.setRotation(oMc.rotation)
-        cap.setTranslation(oMc.translation)
-        result = fcl.DistanceResult()
-        dk = float(fcl.distance(cap, self._fcl_obstacles[oi], self._request, result))
-        p_arm, p_obs = (np.asarray(p, dtype=float) for p in result.nearest_points)
-        v = p_arm - p_obs
-        if float(np.linalg.norm(v)) > 1e-12 and abs(dk) > 1e-12:
-            return dk, p_arm, v / dk
-        v = oMc.translation - self._obs_centers[oi]
-        norm = float(np.linalg.norm(v))
-        return dk, p_arm, (v / norm if norm > 0.0 else np.zeros(3))
+    def _coal_distances(self, data: pin.Data, q: np.ndarray) -> np.ndarray:
+        """Distances only: one coal call for all pairs; touching or penetrating pairs in closed form."""
+        self.robot.forward(data, q)
+        gd = self._geom_data
+        pin.updateGeometryPlacements(self.robot.pin_model, data, self._geom_model, gd)
+        pin.computeDistances(self._geom_model, gd)
+        d = [r.min_distance for r in gd.distanceResults]
+        for k, dk in enumerate(d):
+            if not dk > SEPARATED_TOL:
+                ci, oi = divmod(k, self._n_obs)
+                ends = data.oMf[self._frame_ids[ci]].homogeneous @ self._ends_h[ci]
+                d[k] = self._pair_closed_form(data, q, ci, oi, ends[:3, 0], ends[:3, 1] - ends[:3, 0])
+        return np.array(d)
+
+    def _pair_closed_form(self, data, q, ci: int, oi: int, a_w: np.ndarray, u_w: np.ndarray) -> float:
+        """Closed-form signed distance of one pair (world end point ``a_w`` and axis ``u_w``), m."""
+        kind, params, offset = self._obs_specs[oi]
+        a = (a_w - self._obs_centers[oi]) @ self._R_ob if self._rotated else a_w - self._obs_centers[oi]
+        u = u_w @ self._R_ob if self._rotated else u_w
+        a, u = a.tolist(), u.tolist()
+        t = _nearest_parameter(kind, a, u, params)
+        sl = [a[0] + t * u[0], a[1] + t * u[1], a[2] + t * u[2]]
+        cl = _closest_on_obstacle(kind, sl, params)
+        g = math.sqrt(sum((x - y) ** 2 for x, y in zip(sl, cl)))
+        if g > CORE_CONTACT_TOL:
+            return g - offset - self._radius_list[ci]
+        return self._deep(data, q, ci, oi, a, u, a_w.tolist(), u_w.tolist(), t, sl)[0]
+
+    def _deep(self, data, q, ci: int, oi: int, a, u, a_w, u_w, t: float, sl):
+        """Deep penetration (the core touches obstacle ``oi``): d, p_arm, n (world, 3-lists).
+
+        ``a``, ``u`` and ``sl`` (the core point nearest the obstacle, parameter ``t``) are
+        in the obstacle's frame, ``a_w``, ``u_w`` in the world frame.
+        """
+        kind, params, offset = self._obs_specs[oi]
+        r = self._radius_list[ci]
+        R = self._R_list
+
+        def world(n):
+            if not self._rotated:
+                return n
+            return [R[i][0] * n[0] + R[i][1] * n[1] + R[i][2] * n[2] for i in range(3)]
+
+        def point(t):
+            return [a_w[0] + t * u_w[0], a_w[1] + t * u_w[1], a_w[2] + t * u_w[2]]
+
+        if kind == _SPHERE:
+            g = math.sqrt(sl[0] * sl[0] + sl[1] * sl[1] + sl[2] * sl[2])
+            n = [sl[0] / g, sl[1] / g, sl[2] / g] if g > 0.0 else _perpendicular(u)
+            return g - offset - r, point(t), world(n)
+        if kind == _BOX:
+            sd, t, n = _box_deep(a, u, params)
+            return sd - r, point(t), world(n)
+        # cylinder: coal's EPA (bounded iterations) on this pair
+        self.robot.forward(data, q)
+        gd = self._geom_data
+        pin.updateGeometryPlacements(self.robot.pin_model, data, self._geom_model, gd)
+        k = ci * self._n_obs + oi
+        pin.computeDistance(self._geom_model, gd, k)
+        res = gd.distanceResults[k]
+        dk = float(res.min_distance)
+        p = res.getNearestPoint1().tolist()
+        n = (-res.normal).tolist()
+        norm = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
+        if not (math.isfinite(dk) and all(math.isfinite(x) for x in p) and abs(norm - 1.0) < 1e-6):
+            rho = math.hypot(sl[0], sl[1])
+            n = world([sl[0] / rho, sl[1] / rho, 0.0] if rho > 0.0 else _perpendicular(u))
+            p = point(t)
+            if not math.isfinite(dk):
+                dk = -r
+        return dk, p, n
 
     def min_clearance(self, data: pin.Data, q: np.ndarray) -> Tuple[float, str, str]:
         """The smallest signed distance over all pairs.

@@ -11,7 +11,23 @@ Three spellings are supported:
   ``{"type": "box", "center": [..], "size": [..], "name": ".."}``, with ``radius`` for
   a sphere and ``radius`` and ``length`` for a cylinder.
 
-Each obstacle builds its python-fcl collision object with :meth:`fcl_object`.
+Physical ranges (checked at construction, so a value from a message, a parameter
+or the command line is refused with :class:`ObstacleSpecError` naming the field and
+the value before any geometry routine sees it):
+
+==========================================  =================================
+field                                       range
+==========================================  =================================
+every centre coordinate                     ``|c| <= MAX_COORDINATE`` = 100 m
+box edge lengths, radii, cylinder length    ``[MIN_EXTENT, MAX_EXTENT]`` = [1e-4, 100] m
+==========================================  =================================
+
+A 100 m obstacle or one centred 100 m away is already far beyond any arm's workspace;
+larger values are typing or unit errors (and values around 1e160 overflow the squared
+distances of the geometry kernels).
+
+Each obstacle builds its python-fcl collision object with :meth:`fcl_object` (for
+users' own checks; the planner's distances use coal, see :mod:`manip_planner.collision`).
 """
 
 from __future__ import annotations
@@ -34,7 +50,17 @@ __all__ = [
     "parse_obstacle_spec",
     "obstacle_from_dict",
     "obstacle_to_dict",
+    "MAX_COORDINATE",
+    "MIN_EXTENT",
+    "MAX_EXTENT",
 ]
+
+#: Largest absolute centre coordinate, m.
+MAX_COORDINATE = 100.0
+#: Smallest box edge length, radius or cylinder length, m.
+MIN_EXTENT = 1e-4
+#: Largest box edge length, radius or cylinder length, m.
+MAX_EXTENT = 100.0
 
 
 def _vec3(kind: str, field: str, value) -> np.ndarray:
@@ -51,6 +77,21 @@ def _vec3(kind: str, field: str, value) -> np.ndarray:
     return arr
 
 
+def _center(kind: str, value) -> np.ndarray:
+    arr = _vec3(kind, "center", value)
+    if np.any(np.abs(arr) > MAX_COORDINATE):
+        raise ObstacleSpecError(
+            f"{kind}.center", arr.tolist(), f"every coordinate must be within +-{MAX_COORDINATE:g} m of the base"
+        )
+    return arr
+
+
+def _extent_range(kind: str, field: str, v: float) -> float:
+    if not MIN_EXTENT <= v <= MAX_EXTENT:
+        raise ObstacleSpecError(f"{kind}.{field}", v, f"must be in [{MIN_EXTENT:g}, {MAX_EXTENT:g}] m")
+    return v
+
+
 def _positive(kind: str, field: str, value) -> float:
     if isinstance(value, bool):
         raise ObstacleSpecError(f"{kind}.{field}", value, "must be a number (m)")
@@ -60,7 +101,7 @@ def _positive(kind: str, field: str, value) -> float:
         raise ObstacleSpecError(f"{kind}.{field}", value, "must be a number (m)") from None
     if not math.isfinite(v) or v <= 0.0:
         raise ObstacleSpecError(f"{kind}.{field}", value, "must be finite and > 0 (m)")
-    return v
+    return _extent_range(kind, field, v)
 
 
 def _name(kind: str, value) -> str:
@@ -89,7 +130,8 @@ class Box:
     Raises
     ------
     ObstacleSpecError
-        When a vector has the wrong length, a non-finite entry or a size <= 0.
+        When a vector has the wrong length, a non-finite entry, a coordinate beyond
+        ``MAX_COORDINATE`` or an edge length outside ``[MIN_EXTENT, MAX_EXTENT]``.
     """
 
     center: np.ndarray
@@ -99,10 +141,14 @@ class Box:
     kind = "box"
 
     def __post_init__(self):
-        object.__setattr__(self, "center", _vec3("box", "center", self.center))
+        object.__setattr__(self, "center", _center("box", self.center))
         size = _vec3("box", "size", self.size)
         if not np.all(size > 0.0):
             raise ObstacleSpecError("box.size", size.tolist(), "every edge length must be > 0 (m)")
+        if not np.all((size >= MIN_EXTENT) & (size <= MAX_EXTENT)):
+            raise ObstacleSpecError(
+                "box.size", size.tolist(), f"every edge length must be in [{MIN_EXTENT:g}, {MAX_EXTENT:g}] m"
+            )
         object.__setattr__(self, "size", size)
         object.__setattr__(self, "name", _name("box", self.name))
 
@@ -143,6 +189,7 @@ class Sphere:
     Raises
     ------
     ObstacleSpecError
+        On a wrong or non-finite value, or one outside the physical ranges (module docstring).
     """
 
     center: np.ndarray
@@ -152,7 +199,7 @@ class Sphere:
     kind = "sphere"
 
     def __post_init__(self):
-        object.__setattr__(self, "center", _vec3("sphere", "center", self.center))
+        object.__setattr__(self, "center", _center("sphere", self.center))
         object.__setattr__(self, "radius", _positive("sphere", "radius", self.radius))
         object.__setattr__(self, "name", _name("sphere", self.name))
 
@@ -195,6 +242,7 @@ class Cylinder:
     Raises
     ------
     ObstacleSpecError
+        On a wrong or non-finite value, or one outside the physical ranges (module docstring).
     """
 
     center: np.ndarray
@@ -205,7 +253,7 @@ class Cylinder:
     kind = "cylinder"
 
     def __post_init__(self):
-        object.__setattr__(self, "center", _vec3("cylinder", "center", self.center))
+        object.__setattr__(self, "center", _center("cylinder", self.center))
         object.__setattr__(self, "radius", _positive("cylinder", "radius", self.radius))
         object.__setattr__(self, "length", _positive("cylinder", "length", self.length))
         object.__setattr__(self, "name", _name("cylinder", self.name))

@@ -27,14 +27,13 @@ def _world(robot, data, q, link, p):
 
 
 def _fd(checker, data, q, eps=EPS):
+    """Central differences of the closed-form distances (the Jacobian path; coal's GJK
+    distances of the distance-only path agree to ~5e-11 m, which FD would amplify)."""
     cols = []
     for k in range(q.size):
         dq = np.zeros_like(q)
         dq[k] = eps
-        cols.append(
-            (checker.signed_distances(data, q + dq, False)[0] - checker.signed_distances(data, q - dq, False)[0])
-            / (2 * eps)
-        )
+        cols.append((checker.signed_distances(data, q + dq)[0] - checker.signed_distances(data, q - dq)[0]) / (2 * eps))
     return np.column_stack(cols)
 
 
@@ -200,7 +199,7 @@ def test_jacobian_in_shallow_penetration(ur10, ur10_data, capsules, rng):
         tested += 1
 
 
-def test_deep_penetration_uses_fcl_and_stays_finite_and_signed(ur10, ur10_data, capsules):
+def test_deep_penetration_stays_finite_and_signed(ur10, ur10_data, capsules):
     q = np.array([0.2, -1.1, 1.4, -1.9, -1.5, 0.3])
     fore = capsules[2]
     mid = _world(ur10, ur10_data, q, fore.link, 0.5 * (fore.p0 + fore.p1))
@@ -209,7 +208,7 @@ def test_deep_penetration_uses_fcl_and_stays_finite_and_signed(ur10, ur10_data, 
     d, D = checker.signed_distances(ur10_data, q)
     assert d[0] < -fore.radius and np.all(np.isfinite(D))
     assert np.abs(D).max() > 0.0
-    # Moving along the gradient reduces the penetration (first order, EPA-accurate).
+    # Moving along the gradient reduces the penetration (first order; exact closed form).
     step = 1e-3 * D[0] / np.linalg.norm(D[0])
     d_plus, _ = checker.signed_distances(ur10_data, q + step, False)
     assert d_plus[0] > d[0]
@@ -219,7 +218,7 @@ def test_jacobian_finite_when_touching(ur10, ur10_data):
     tip = LinkCapsule("wrist_3_link", ur10.frame_id("wrist_3_link"), [0, 0.0922, 0], [0, 0.0922, 0], 0.03)
     q = np.array([0.2, -1.1, 1.4, -1.9, -1.5, 0.3])
     p = _world(ur10, ur10_data, q, "wrist_3_link", tip.p0)
-    # The sphere's centre on the box's top face: core distance 0 -> fcl path.
+    # The sphere's centre on the box's top face: core distance 0 -> deep-penetration path.
     box = Box(center=p - [0.0, 0.0, 0.05], size=(0.4, 0.4, 0.1), name="box")
     checker = ArmCollisionChecker(ur10, [tip], [box])
     d, D = checker.signed_distances(ur10_data, q)
@@ -279,10 +278,10 @@ def test_pair_order_min_clearance_and_with_obstacles(ur10, ur10_data, capsules):
     d, D = checker.signed_distances(ur10_data, q, with_jacobian=True)
     d2, none = checker.signed_distances(ur10_data, q, with_jacobian=False)
     assert none is None
-    np.testing.assert_array_equal(d, d2)
+    np.testing.assert_allclose(d, d2, atol=1e-10)  # closed form vs coal's GJK
     clearance, link, obstacle = checker.min_clearance(ur10_data, q)
-    k = int(np.argmin(d))
-    assert clearance == d[k] and (link, obstacle) == checker.pair_names[k]
+    k = int(np.argmin(d2))
+    assert clearance == d2[k] and (link, obstacle) == checker.pair_names[k]
     only_ball = checker.with_obstacles([ball])
     assert only_ball.pair_names == [(c.link, "ball") for c in capsules]
     np.testing.assert_allclose(only_ball.signed_distances(ur10_data, q)[0], d[1::2], atol=0)

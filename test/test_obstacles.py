@@ -128,3 +128,35 @@ def test_fcl_objects_have_the_right_pose_and_size():
     assert _distance_to_point_sphere(cyl.fcl_object(), (0.6, 0.0, 1.1)) == pytest.approx(0.5, abs=1e-9)
     # Pure: every call builds a new object.
     assert box.fcl_object() is not box.fcl_object()
+
+
+# ---------------------------------------------------------------------------- physical ranges
+@pytest.mark.parametrize(
+    "spec, field",
+    [
+        ({"type": "box", "center": [0, 0, 0], "size": [1e300, 1e300, 1e300]}, "box.size"),
+        ({"type": "box", "center": [0, 0, 0], "size": [0.1, 0.1, 1e-6]}, "box.size"),
+        ({"type": "box", "center": [0, 1e160, 0], "size": [0.1, 0.1, 0.1]}, "box.center"),
+        ({"type": "sphere", "center": [0, 0, 0], "radius": 1e300}, "sphere.radius"),
+        ({"type": "sphere", "center": [0, 0, -101.0], "radius": 0.1}, "sphere.center"),
+        ({"type": "sphere", "center": [0, 0, 0], "radius": 1e-5}, "sphere.radius"),
+        ({"type": "cylinder", "center": [0, 0, 0], "radius": 0.1, "length": 1e200}, "cylinder.length"),
+        ({"type": "cylinder", "center": [0, 0, 0], "radius": 500.0, "length": 1.0}, "cylinder.radius"),
+        ({"type": "cylinder", "center": [1e9, 0, 0], "radius": 0.1, "length": 1.0}, "cylinder.center"),
+    ],
+)
+def test_out_of_physical_range_is_refused_naming_field_and_value(spec, field):
+    with pytest.raises(ObstacleSpecError) as err:
+        obstacle_from_dict(spec)
+    assert err.value.field == field and err.value.code == "invalid_obstacle"
+    assert field in str(err.value) and len(str(err.value)) < 300  # value shown, abbreviated
+
+
+def test_range_limits_are_inclusive():
+    from manip_planner.obstacles import MAX_COORDINATE, MAX_EXTENT, MIN_EXTENT
+
+    Box(center=(MAX_COORDINATE, -MAX_COORDINATE, 0.0), size=(MIN_EXTENT, MAX_EXTENT, 1.0))
+    Sphere(center=(0.0, 0.0, MAX_COORDINATE), radius=MAX_EXTENT)
+    Cylinder(center=(0.0, 0.0, 0.0), radius=MIN_EXTENT, length=MAX_EXTENT)
+    with pytest.raises(ObstacleSpecError):
+        parse_obstacle_spec("sphere:0,0,0,100.0001")
