@@ -355,8 +355,9 @@ class ArmCollisionChecker:
 
     Notes
     -----
-    The checker holds a pinocchio ``GeometryData`` work buffer, so (like a pinocchio
-    ``data``) it must not be shared between threads.
+    The checker holds a default coal work buffer (``GeometryData``); threads or factors
+    sharing a checker pass their own from :meth:`create_geometry_data`, as they pass
+    their own pinocchio ``data``.
     """
 
     def __init__(self, robot: RobotModel, capsules: Sequence[LinkCapsule], obstacles: Sequence):
@@ -427,10 +428,7 @@ class ArmCollisionChecker:
         for ci in range(n_caps):
             for oi in range(n_obs):
                 self._geom_model.addCollisionPair(pin.CollisionPair(ci, n_caps + oi))
-        self._geom_data = pin.GeometryData(self._geom_model)
-        for request in self._geom_data.distanceRequests:
-            request.gjk_tolerance = GJK_TOLERANCE
-            request.epa_tolerance = GJK_TOLERANCE
+        self._geom_data = self.create_geometry_data()
 
     # ------------------------------------------------------------------ construction
     def with_obstacles(self, obstacles: Sequence) -> ArmCollisionChecker:
@@ -438,8 +436,16 @@ class ArmCollisionChecker:
         return ArmCollisionChecker(self.robot, self.capsules, obstacles)
 
     # ------------------------------------------------------------------ queries
+    def create_geometry_data(self) -> pin.GeometryData:
+        """A new coal work buffer for :meth:`signed_distances` (one per thread or factor)."""
+        gd = pin.GeometryData(self._geom_model)
+        for request in gd.distanceRequests:
+            request.gjk_tolerance = GJK_TOLERANCE
+            request.epa_tolerance = GJK_TOLERANCE
+        return gd
+
     def signed_distances(
-        self, data: pin.Data, q: np.ndarray, with_jacobian: bool = True
+        self, data: pin.Data, q: np.ndarray, with_jacobian: bool = True, geom_data: Optional[pin.GeometryData] = None
     ) -> Tuple[np.ndarray, Optional[np.ndarray]]:
         """Signed distances of all (capsule, obstacle) pairs and their Jacobian.
 
@@ -451,6 +457,8 @@ class ArmCollisionChecker:
             Shape (n,): joint configuration, rad.
         with_jacobian : bool
             Also compute ``D``.
+        geom_data : pinocchio.GeometryData, optional
+            coal work buffer from :meth:`create_geometry_data`; default the checker's own.
 
         Returns
         -------
@@ -470,8 +478,9 @@ class ArmCollisionChecker:
             q = self.robot.check_q(q)
         if self.n_pairs == 0:
             return np.zeros(0), (np.zeros((0, self._n)) if with_jacobian else None)
+        gd = self._geom_data if geom_data is None else geom_data
         if not with_jacobian:
-            return self._coal_distances(data, q), None
+            return self._coal_distances(data, q, gd), None
         self.robot.compute_joint_jacobians(data, q)
         oMf = data.oMf
         ends = np.array([oMf[fid].homogeneous for fid in self._frame_ids]) @ self._ends_h  # (C, 4, 2)
@@ -501,7 +510,7 @@ class ArmCollisionChecker:
                 vx, vy, vz = sl[0] - cl[0], sl[1] - cl[1], sl[2] - cl[2]
                 g = math.sqrt(vx * vx + vy * vy + vz * vz)
                 if g <= CORE_CONTACT_TOL:
-                    dk, (px, py, pz), (nx, ny, nz) = self._deep(data, q, ci, oi, a, u, a_w, u_w, t, sl)
+                    dk, (px, py, pz), (nx, ny, nz) = self._deep(data, q, ci, oi, a, u, a_w, u_w, t, sl, gd)
                     d.append(dk)
                     rows.append([nx, ny, nz, py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx])
                     continue
@@ -521,10 +530,9 @@ class ArmCollisionChecker:
         D *= self._mask
         return np.array(d), D
 
-    def _coal_distances(self, data: pin.Data, q: np.ndarray) -> np.ndarray:
+    def _coal_distances(self, data: pin.Data, q: np.ndarray, gd: pin.GeometryData) -> np.ndarray:
         """Distances only: one coal call for all pairs; touching or penetrating pairs in closed form."""
         self.robot.forward(data, q)
-        gd = self._geom_data
         pin.updateGeometryPlacements(self.robot.pin_model, data, self._geom_model, gd)
         pin.computeDistances(self._geom_model, gd)
         d = [r.min_distance for r in gd.distanceResults]
@@ -532,10 +540,10 @@ class ArmCollisionChecker:
             if not dk > SEPARATED_TOL:
                 ci, oi = divmod(k, self._n_obs)
                 ends = data.oMf[self._frame_ids[ci]].homogeneous @ self._ends_h[ci]
-                d[k] = self._pair_closed_form(data, q, ci, oi, ends[:3, 0], ends[:3, 1] - ends[:3, 0])
+                d[k] = self._pair_closed_form(data, q, ci, oi, ends[:3, 0], ends[:3, 1] - ends[:3, 0], gd)
         return np.array(d)
 
-    def _pair_closed_form(self, data, q, ci: int, oi: int, a_w: np.ndarray, u_w: np.ndarray) -> float:
+    def _pair_closed_form(self, data, q, ci: int, oi: int, a_w: np.ndarray, u_w: np.ndarray, gd) -> float:
         """Closed-form signed distance of one pair (world end point ``a_w`` and axis ``u_w``), m."""
         kind, params, offset = self._obs_specs[oi]
         a = (a_w - self._obs_centers[oi]) @ self._R_ob if self._rotated else a_w - self._obs_centers[oi]
@@ -547,9 +555,9 @@ class ArmCollisionChecker:
         g = math.sqrt(sum((x - y) ** 2 for x, y in zip(sl, cl)))
         if g > CORE_CONTACT_TOL:
             return g - offset - self._radius_list[ci]
-        return self._deep(data, q, ci, oi, a, u, a_w.tolist(), u_w.tolist(), t, sl)[0]
+        return self._deep(data, q, ci, oi, a, u, a_w.tolist(), u_w.tolist(), t, sl, gd)[0]
 
-    def _deep(self, data, q, ci: int, oi: int, a, u, a_w, u_w, t: float, sl):
+    def _deep(self, data, q, ci: int, oi: int, a, u, a_w, u_w, t: float, sl, gd):
         """Deep penetration (the core touches obstacle ``oi``): d, p_arm, n (world, 3-lists).
 
         ``a``, ``u`` and ``sl`` (the core point nearest the obstacle, parameter ``t``) are
@@ -576,7 +584,6 @@ class ArmCollisionChecker:
             return sd - r, point(t), world(n)
         # cylinder: coal's EPA (bounded iterations) on this pair
         self.robot.forward(data, q)
-        gd = self._geom_data
         pin.updateGeometryPlacements(self.robot.pin_model, data, self._geom_model, gd)
         k = ci * self._n_obs + oi
         pin.computeDistance(self._geom_model, gd, k)

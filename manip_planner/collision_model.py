@@ -8,7 +8,19 @@ shapes that make signed distances and their gradients cheap and smooth. A
 Derivation rule (:func:`derive_link_capsules`)
 ----------------------------------------------
 For every link moved by a planned joint (a BODY frame of the model whose parent joint
-is not the universe) that has ``<collision>`` elements in the URDF:
+is not the universe; with ``include_fixed=True`` also the links fixed to the base, for
+self-collision) that has ``<collision>`` elements in the URDF:
+
+0. If the URDF's ``<robot name>`` has a fitted table (:data:`ROBOT_LINK_CAPSULES`:
+   ``ur10`` and ``panda`` of example-robot-data) and the link's ``<collision>`` elements
+   are the ones the table was fitted to (same geometry, mesh file names and origins,
+   compared through a digest), the link gets the table's capsule: the smallest capsule
+   containing every vertex of its collision meshes and primitives, +2 mm, fitted by
+   :func:`manip_planner.cli.mesh_check.fit_link_capsules`. A capsule is convex, so it
+   contains the meshes themselves: a configuration whose capsules are apart has its
+   collision meshes apart (the planner's capsules are conservative).
+
+Otherwise:
 
 1. Each primitive ``<collision>`` geometry gives the capsule bounding it, placed by the
    element's ``<origin>``:
@@ -19,38 +31,40 @@ is not the universe) that has ``<collision>`` elements in the URDF:
    * ``<box size="a b c">``: segment along the longest edge, spanning that edge, with
      the radius of the half-diagonal of the other two edges.
 
-2. If the link has any other geometry (meshes, as every link of the UR10 URDF), it gets
-   the segment from its frame origin to the origin of the next joint on the chain (for
-   links of the last planned joint: to the tool frame origin), inflated by the link's
-   radius. A zero-length segment gives a sphere at the link origin.
+2. If the link has any other geometry (meshes), it gets the segment from its frame
+   origin to the origin of the next joint on the chain (for links of the last planned
+   joint: to the tool frame origin), inflated by the link's radius. A zero-length
+   segment gives a sphere at the link origin. This rule does not bound the meshes in
+   general (measured on the UR10: vertices up to 0.115 m outside), hence the tables.
 
 3. A capsule that lies entirely inside another capsule on the same rigid body (same
    parent joint) is dropped: it can never be closer to an obstacle than its container.
 
-Links without ``<collision>`` elements (e.g. ``tool0``) and links fixed to the robot's
-base get no shape (the base cannot move away from an obstacle anyway). When the model
-carries no URDF text, rule 2 is applied to each planned joint's child link.
+Links without ``<collision>`` elements (e.g. ``tool0``) get no shape; links fixed to
+the robot's base get none either unless ``include_fixed`` (the base cannot move away
+from an obstacle). When the model carries no URDF text, rule 2 is applied to each
+planned joint's child link.
 
 Mesh-link radii
 ---------------
 ``radius`` may be a float (every mesh link), a mapping ``link -> radius`` or ``None``:
-per-robot defaults, keyed by the URDF's ``<robot name>``, else
-:data:`DEFAULT_RADIUS`. The UR10 defaults follow its real link dimensions
-(datasheet outer diameters, rounded up):
+the fitted tables, else per-robot defaults keyed by the URDF's ``<robot name>``
+(:data:`ROBOT_LINK_RADII`), else :data:`DEFAULT_RADIUS`. A radius given explicitly
+for a link replaces the fitted one (the fitted segment is kept).
 
-=================  ========  ==================================================
-link               radius m  what it covers
-=================  ========  ==================================================
-``shoulder_link``  0.080     shoulder housing, about 0.16 m across
-``upper_arm_link`` 0.075     upper-arm tube and its end housings (size-4 joints)
-``forearm_link``   0.060     forearm tube, about 0.12 m across at the elbow
-``wrist_1_link``   0.050     wrist housings, about 0.09-0.10 m across
-``wrist_2_link``   0.050
-``wrist_3_link``   0.050     wrist 3 and the tool flange
-=================  ========  ==================================================
+Fitted capsules of the UR10 (link frame, m):
 
-Consecutive capsules overlap at the joints; that is harmless because only
-arm-versus-obstacle distances are evaluated.
+==================  =================================  =======
+link                segment p0 -> p1                    radius
+==================  =================================  =======
+``base_link``       (0, -0.024, 0.008) -> (0, 0.024, 0.008)  0.083
+``shoulder_link``   about the shoulder housing          0.108
+``upper_arm_link``  (0, -0.052, 0) -> (0.005, -0.052, 0.573)  0.113
+``forearm_link``    (0, 0.005, 0) -> (0.001, 0.009, 0.551)    0.087
+``wrist_1_link``    wrist 1 housing                     0.068
+``wrist_2_link``    wrist 2 housing                     0.067
+``wrist_3_link``    sphere at (0, 0.070, 0.001)         0.048
+==================  =================================  =======
 
 Overrides
 ---------
@@ -63,6 +77,7 @@ No file is read here: the URDF text comes from ``robot.urdf_xml``.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -74,7 +89,7 @@ import pinocchio as pin
 from .exceptions import InvalidInputError, RobotModelError, UnknownFrameError
 from .robot_model import RobotModel
 
-__all__ = ["LinkCapsule", "derive_link_capsules", "DEFAULT_RADIUS", "ROBOT_LINK_RADII"]
+__all__ = ["LinkCapsule", "derive_link_capsules", "DEFAULT_RADIUS", "ROBOT_LINK_RADII", "ROBOT_LINK_CAPSULES"]
 
 #: Radius (m) of mesh links of robots without a per-link table.
 DEFAULT_RADIUS = 0.05
@@ -88,6 +103,35 @@ ROBOT_LINK_RADII: Dict[str, Dict[str, float]] = {
         "wrist_1_link": 0.050,
         "wrist_2_link": 0.050,
         "wrist_3_link": 0.050,
+    },
+}
+
+#: Fitted capsules (rule 0), keyed by URDF ``<robot name>`` and link: (digest of the link's
+#: ``<collision>`` elements, p0, p1 in the link frame (m), radius (m)). Generated by
+#: ``python -m manip_planner.cli.mesh_check fit ur10`` (and ``panda``).
+ROBOT_LINK_CAPSULES: Dict[str, Dict[str, Tuple[str, Tuple[float, ...], Tuple[float, ...], float]]] = {
+    "ur10": {
+        "base_link": ("25a383faed29", (0.0, -0.024, 0.0081), (-0.0, 0.024, 0.008), 0.083),
+        "shoulder_link": ("7f1dbb5ad338", (0.0013, 0.0122, 0.0009), (-0.0037, 0.0036, -0.0189), 0.108),
+        "upper_arm_link": ("03cce7c82387", (0.0001, -0.0524, -0.0), (0.0051, -0.0523, 0.5734), 0.113),
+        "forearm_link": ("129636666e44", (0.0, 0.0052, 0.0008), (0.0012, 0.0091, 0.5509), 0.087),
+        "wrist_1_link": ("f3465add04a2", (0.0003, 0.1077, -0.0013), (-0.0009, 0.1138, 0.0154), 0.068),
+        "wrist_2_link": ("63996d16b447", (-0.0, 0.015, 0.115), (0.0001, -0.0015, 0.109), 0.067),
+        "wrist_3_link": ("da3d0cef2e91", (-0.0, 0.0701, 0.001), (0.0, 0.0701, 0.001), 0.048),
+        "ee_link": ("9e75805cba6b", (-0.0118, 0.0, -0.0), (-0.0082, 0.0, 0.0), 0.01),
+    },
+    "panda": {
+        "panda_link0": ("caac4dcab38b", (-0.0017, -0.0001, 0.0509), (-0.0574, 0.0001, 0.0239), 0.108),
+        "panda_link1": ("58bca71d6eae", (0.0, -0.0536, 0.0019), (0.0, -0.0002, -0.1399), 0.078),
+        "panda_link2": ("2f3489206e43", (-0.0001, -0.1418, 0.0), (-0.0001, 0.0015, 0.0535), 0.078),
+        "panda_link3": ("a43cf481451f", (0.001, -0.0001, -0.0808), (0.0837, 0.0428, 0.0012), 0.071),
+        "panda_link4": ("35dfab2b27d1", (-0.0824, 0.0813, 0.0), (-0.0006, -0.0001, 0.0419), 0.072),
+        "panda_link5": ("484bbac219dd", (0.0036, 0.0631, 0.0003), (0.0066, 0.0106, -0.2419), 0.072),
+        "panda_link6": ("244171c4bf4c", (0.0236, 0.006, 0.0061), (0.0868, 0.0086, -0.0006), 0.077),
+        "panda_link7": ("671fda3b7b0c", (-0.0051, -0.0052, 0.073), (0.0326, 0.0328, 0.0822), 0.051),
+        "panda_hand": ("46492773367c", (-0.0001, -0.0759, 0.0212), (-0.0002, 0.06, 0.0314), 0.051),
+        "panda_leftfinger": ("c9746f3c9fdb", (-0.0, 0.014, 0.0063), (0.0, 0.011, 0.0449), 0.019),
+        "panda_rightfinger": ("df7a44f8e727", (0.0, -0.014, 0.0063), (-0.0, -0.011, 0.0449), 0.019),
     },
 }
 
@@ -247,6 +291,23 @@ def _urdf_collisions(urdf_xml: str):
     return root.get("name", ""), out
 
 
+def collision_digest(items) -> str:
+    """Digest of a link's ``<collision>`` elements (geometry, mesh file name, origin): identifies
+    the geometry a fitted capsule was made for."""
+    parts = []
+    for lMg, geometry in items:
+        if geometry is None:
+            parts.append("none")
+            continue
+        for child in geometry:
+            attrs = dict(child.attrib)
+            if "filename" in attrs:
+                attrs["filename"] = attrs["filename"].replace("\\", "/").rsplit("/", 1)[-1]
+            parts.append(child.tag + repr(sorted(attrs.items())))
+        parts.append(repr(np.round(lMg.homogeneous, 9).tolist()))
+    return hashlib.sha1(";".join(parts).encode()).hexdigest()[:12]
+
+
 # ---------------------------------------------------------------------------- derivation
 def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> float:
     ab = b - a
@@ -312,6 +373,7 @@ def derive_link_capsules(
     robot: RobotModel,
     radius: Union[None, float, Mapping[str, float]] = None,
     overrides: Optional[Mapping[str, Mapping]] = None,
+    include_fixed: bool = False,
 ) -> Tuple[LinkCapsule, ...]:
     """Collision capsules of the links moved by the planned joints (rule in the module docstring).
 
@@ -326,6 +388,9 @@ def derive_link_capsules(
     overrides : mapping, optional
         ``link -> {"p0": (3,), "p1": (3,), "radius": float}`` (link frame, m; a subset
         keeps the derived rest) or ``link -> {"disabled": True}``.
+    include_fixed : bool
+        Also give shapes to links fixed to the base (for self-collision); they are
+        first in the result.
 
     Returns
     -------
@@ -344,7 +409,7 @@ def derive_link_capsules(
     model = robot.pin_model
     body_frames = {}
     for fid, frame in enumerate(model.frames):
-        if frame.type == pin.FrameType.BODY and frame.parentJoint != 0:
+        if frame.type == pin.FrameType.BODY and (frame.parentJoint != 0 or include_fixed):
             body_frames.setdefault(frame.name, fid)
 
     if robot.urdf_xml is not None:
@@ -362,6 +427,14 @@ def derive_link_capsules(
         if name not in collisions:
             continue
         frame = model.frames[fid]
+        fitted = ROBOT_LINK_CAPSULES.get(robot_name, {}).get(name)
+        if fitted is not None and fitted[0] == collision_digest(collisions[name]):
+            explicit = (
+                isinstance(radius, Mapping) and name in radius or not (radius is None or isinstance(radius, Mapping))
+            )
+            r = _mesh_radius(radius, robot_name, name) if explicit else fitted[3]
+            derived[name] = [LinkCapsule(name, fid, fitted[1], fitted[2], r)]
+            continue
         caps = []
         has_mesh = False
         for k, (lMg, geometry) in enumerate(collisions[name]):

@@ -99,6 +99,12 @@ class PlannerConfig:
         between optimizer iterations and between attempts; when it passes the plan ends
         with ``PlanStatus.TIMEOUT`` and the best trajectory so far (METHOD.md section 14).
         Default 5.0.
+    self_collision : bool
+        Self-collision hinges between capsules of non-adjacent links (METHOD.md section 10)
+        and the ``self_collision`` check of the result. Default True.
+    self_collision_margin : float
+        Safety distance eps_self of the self-collision hinge max(0, eps_self - d), m
+        (the capsules already bound the collision meshes). Default 0.02.
     """
 
     n_support: int = 10
@@ -126,6 +132,8 @@ class PlannerConfig:
     relative_error_tol: float = 1e-2
     goal_tolerance: float = 1e-3
     allowed_planning_time: float = 5.0
+    self_collision: bool = True
+    self_collision_margin: float = 0.02
 
     def __post_init__(self):
         for name in ("n_support", "n_interp", "max_iterations", "singularity_skip_intervals"):
@@ -164,7 +172,9 @@ class PlannerConfig:
             "allowed_planning_time",
         ):
             object.__setattr__(self, name, check_positive(name, getattr(self, name)))
-        for name in ("epsilon", "joint_limit_margin", "singularity_huber"):
+        if not isinstance(self.self_collision, bool):
+            raise InvalidInputError("self_collision", self.self_collision, "must be true or false")
+        for name in ("epsilon", "joint_limit_margin", "singularity_huber", "self_collision_margin"):
             object.__setattr__(self, name, check_positive(name, getattr(self, name), allow_zero=True))
         m = check_positive("velocity_limit_margin", self.velocity_limit_margin, allow_zero=True)
         if m >= 1.0:

@@ -128,3 +128,27 @@ class InfeasibleDurationError(ManipPlannerError):
             f"{self.minimum_s:.4g} s{(' (' + detail + ')') if detail else ''}; "
             f"use a duration >= {self.minimum_s:.4g} s or duration 0 (the shortest feasible one)"
         )
+
+
+class StartInSelfCollisionError(ManipPlannerError):
+    """The start configuration already has two non-adjacent links in contact (their capsules).
+
+    Attributes
+    ----------
+    clearance_m : float
+        Signed distance of the closest capsule pair, m (< 0).
+    link_a, link_b : str
+        The two links.
+    """
+
+    code = "start_in_self_collision"
+
+    def __init__(self, clearance_m: float, link_a: str, link_b: str):
+        self.clearance_m = float(clearance_m)
+        self.link_a = link_a
+        self.link_b = link_b
+        super().__init__(
+            f"start configuration is in self-collision: links {link_a!r} and {link_b!r} are "
+            f"{self.clearance_m:.4f} m apart (their collision capsules overlap); disable the pair in the "
+            f"SRDF or set self_collision false if this configuration is known to be safe"
+        )

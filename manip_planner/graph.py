@@ -37,11 +37,22 @@ from .factors import singularity as singularity_factors
 from .gp import GPInterpolator
 from .manipulability import ManipulabilityModel
 from .robot_model import RobotModel
+from .self_collision import SelfCollisionChecker
 
 __all__ = ["X", "FactorType", "TrajectoryGraph", "GraphSpec"]
 
 FactorType = str  # one of FACTOR_TYPES
-FACTOR_TYPES = ("start", "gp_prior", "goal", "end_velocity", "limits", "singularity", "collision", "fixed_state")
+FACTOR_TYPES = (
+    "start",
+    "gp_prior",
+    "goal",
+    "end_velocity",
+    "limits",
+    "singularity",
+    "collision",
+    "fixed_state",
+    "self_collision",
+)
 
 
 def X(i: int) -> int:
@@ -132,6 +143,9 @@ class FactorBuilder:
     manipulability : ManipulabilityModel
     checker : ArmCollisionChecker or None
         None when there are no obstacles.
+    self_checker : SelfCollisionChecker or None
+        Self-collision pairs; None (or ``config.self_collision`` False) adds no
+        self-collision factors.
 
     Notes
     -----
@@ -145,11 +159,13 @@ class FactorBuilder:
         config: PlannerConfig,
         manipulability: ManipulabilityModel,
         checker: Optional[ArmCollisionChecker],
+        self_checker: Optional[SelfCollisionChecker] = None,
     ):
         self.robot = robot
         self.config = config
         self.manipulability = manipulability
         self.checker = checker
+        self.self_checker = self_checker
         n = robot.n_dof
         margin = config.joint_limit_margin
         self.q_lower = robot.limits.lower + margin
@@ -182,12 +198,13 @@ class FactorBuilder:
         ``n_pairs`` of a collision factor, bound to a fresh work buffer."""
         data = self.robot.create_data()
         checker = self.checker
+        geom_data = checker.create_geometry_data()
 
         def distance_only(q):
-            return checker.signed_distances(data, q, with_jacobian=False)[0]
+            return checker.signed_distances(data, q, with_jacobian=False, geom_data=geom_data)[0]
 
         return {
-            "distance_fn": partial(checker.signed_distances, data),
+            "distance_fn": partial(checker.signed_distances, data, geom_data=geom_data),
             "distance_only_fn": distance_only,
             "n_pairs": checker.n_pairs,
         }
@@ -277,6 +294,7 @@ class FactorBuilder:
         if spec.use_singularity:
             self._add_singularity(tg, spec.sigma_singularity, interp)
         self._add_collision(tg, interp)
+        self._add_self_collision(tg, interp)
         return tg
 
     def with_sigma_singularity(self, tg: TrajectoryGraph, spec: GraphSpec) -> TrajectoryGraph:
@@ -351,6 +369,54 @@ class FactorBuilder:
                     ),
                     "collision",
                 )
+
+    def _add_self_collision(self, tg: TrajectoryGraph, interp: Optional[GPInterpolator]) -> None:
+        """Self-collision hinges (METHOD.md section 10): one factor per support state and one per
+        interval, each over all checked link pairs (interpolated states in one batched call)."""
+        sc = self.self_checker
+        if sc is None or sc.n_pairs == 0 or not self.config.self_collision:
+            return
+        cfg = self.config
+        N = cfg.n_support
+        eps, sigma = cfg.self_collision_margin, cfg.sigma_obstacle
+        for i in range(1, N + 1):
+            data = self.robot.create_data()
+            tg.add(
+                collision_factors.collision_factor(
+                    X(i),
+                    partial(sc.signed_distances, data),
+                    epsilon=eps,
+                    sigma=sigma,
+                    n_pairs=sc.n_pairs,
+                    distance_only_fn=partial(_distances_only, sc, data),
+                ),
+                "self_collision",
+            )
+        if interp is not None:
+            for i in range(N):
+                data = self.robot.create_data()
+                tg.add(
+                    collision_factors.interpolated_collision_factor(
+                        X(i),
+                        X(i + 1),
+                        interp,
+                        None,
+                        epsilon=eps,
+                        sigma=sigma,
+                        n_pairs=sc.n_pairs,
+                        batch_distance_fn=partial(sc.signed_distances_batch, data),
+                        batch_distance_only_fn=partial(_batch_distances_only, sc, data),
+                    ),
+                    "self_collision",
+                )
+
+
+def _distances_only(checker, data, q):
+    return checker.signed_distances(data, q, with_jacobian=False)[0]
+
+
+def _batch_distances_only(checker, data, Q):
+    return checker.signed_distances_batch(data, Q, with_jacobian=False)[0]
 
 
 def straight_line_values(

@@ -23,7 +23,7 @@ from .collision import ArmCollisionChecker
 from .collision_model import LinkCapsule, derive_link_capsules
 from .config import PlannerConfig
 from .duration import minimum_duration
-from .exceptions import InfeasibleDurationError, InvalidInputError, StartInCollisionError
+from .exceptions import InfeasibleDurationError, InvalidInputError, StartInCollisionError, StartInSelfCollisionError
 from .graph import FactorBuilder, GraphSpec, straight_line_values, values_to_states
 from .ik import check_goal_reachable, solve_position_ik
 from .initialization import manipulability_ascent
@@ -32,6 +32,7 @@ from .manipulability import ManipulabilityModel
 from .problem import PlanRequest
 from .results import Attempt, PlanResult, PlanStatus
 from .robot_model import JointLimits, RobotModel
+from .self_collision import SelfCollisionChecker
 from .solver import SolveOutcome, solve_batch
 from .trajectory import SampledTrajectory, Trajectory
 
@@ -82,6 +83,10 @@ class Planner:
         The arm's collision shapes; derived from the URDF when omitted.
     lambda_max : float, optional
         The robot's largest manipulability; estimated (once per model, cached) when omitted.
+    srdf_xml : str, optional
+        SRDF text (MoveIt's ``robot_description_semantic``, not a path) whose
+        ``disable_collisions`` pairs are not checked for self-collision; without it, see
+        :func:`~manip_planner.self_collision.self_collision_pairs`.
 
     Notes
     -----
@@ -96,6 +101,7 @@ class Planner:
         obstacles: Sequence = (),
         capsules: Optional[Sequence[LinkCapsule]] = None,
         lambda_max: Optional[float] = None,
+        srdf_xml: Optional[str] = None,
     ):
         if not isinstance(robot, RobotModel):
             raise InvalidInputError("robot", robot, "must be a RobotModel")
@@ -110,7 +116,11 @@ class Planner:
         )
         self.lambda_max = float(self.manipulability.lambda_max)
         self.checker = ArmCollisionChecker(robot, self.capsules, self.obstacles) if self.obstacles else None
-        self.builder = FactorBuilder(robot, self.config, self.manipulability, self.checker)
+        self.srdf_xml = srdf_xml
+        self.self_checker = (
+            SelfCollisionChecker.for_robot(robot, capsules, srdf_xml) if self.config.self_collision else None
+        )
+        self.builder = FactorBuilder(robot, self.config, self.manipulability, self.checker, self.self_checker)
         self._data = robot.create_data()
         self._lock = threading.RLock()
 
@@ -118,11 +128,13 @@ class Planner:
     def with_config(self, config: PlannerConfig) -> Planner:
         """A planner with another configuration (shares the robot, shapes and lambda_max)."""
         lam = self.lambda_max if config.manipulability == self.config.manipulability else None
-        return Planner(self.robot, config, self.obstacles, self.capsules, lambda_max=lam)
+        return Planner(self.robot, config, self.obstacles, self.capsules, lambda_max=lam, srdf_xml=self.srdf_xml)
 
     def with_obstacles(self, obstacles: Sequence) -> Planner:
         """A planner with another obstacle set."""
-        return Planner(self.robot, self.config, obstacles, self.capsules, lambda_max=self.lambda_max)
+        return Planner(
+            self.robot, self.config, obstacles, self.capsules, lambda_max=self.lambda_max, srdf_xml=self.srdf_xml
+        )
 
     # ------------------------------------------------------------------ planning
     def prepare(self, request: PlanRequest) -> PreparedProblem:
@@ -138,6 +150,8 @@ class Planner:
             Goal beyond the arm's reach.
         StartInCollisionError
             The start configuration penetrates an obstacle.
+        StartInSelfCollisionError
+            Two checked links' capsules overlap at the start configuration.
         """
         t0 = time.perf_counter()
         if not isinstance(request, PlanRequest):
@@ -163,6 +177,10 @@ class Planner:
             clearance, link, obstacle = self.checker.min_clearance(self._data, q0)
             if clearance < 0.0:
                 raise StartInCollisionError(clearance, link, obstacle)
+        if self.self_checker is not None:
+            clearance, link_a, link_b = self.self_checker.min_clearance(self._data, q0)
+            if clearance < 0.0:
+                raise StartInSelfCollisionError(clearance, link_a, link_b)
         limits = self.request_limits(request)
         duration = request.duration if request.duration is not None else self.config.duration
         ik = solve_position_ik(robot, self._data, request.goal_position, q0, goal_rotation=request.goal_rotation)
@@ -251,6 +269,11 @@ class Planner:
             np.linalg.norm(self.robot.tool_position(self._data, trajectory.positions[-1]) - spec.goal_position)
         )
         min_clearance = self._min_clearance(sampled.positions)
+        self_clearance = (
+            self.self_checker.min_clearance_along(self._data, sampled.positions)
+            if self.self_checker is not None
+            else (float("inf"), "", "", -1)
+        )
         mean_lam = (
             float(np.trapezoid(lam, sampled.times) / max(spec.duration, 1e-12)) if lam.size > 1 else float(lam[0])
         )
@@ -261,6 +284,12 @@ class Planner:
         elif min_clearance is not None and min_clearance < 0.0:
             status = PlanStatus.IN_COLLISION
             message = f"trajectory penetrates an obstacle: minimum clearance {min_clearance:.4f} m"
+        elif self_clearance[0] < 0.0:
+            status = PlanStatus.SELF_COLLISION
+            message = (
+                f"links {self_clearance[1]!r} and {self_clearance[2]!r} collide at t = "
+                f"{sampled.times[self_clearance[3]]:.3f} s (capsules {-self_clearance[0]:.4f} m into each other)"
+            )
         elif violation:
             status, message = PlanStatus.LIMIT_VIOLATION, violation
         elif goal_error > cfg.goal_tolerance:
@@ -291,6 +320,7 @@ class Planner:
             method=method,
             attempts=tuple(attempts),
             duration=float(spec.duration),
+            min_self_clearance_m=self_clearance[0] if self.self_checker is not None else None,
         )
 
     def sample(self, trajectory: Trajectory, dt: float, t_start: Optional[float] = None) -> SampledTrajectory:

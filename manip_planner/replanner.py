@@ -426,7 +426,7 @@ class Replanner:
         planner = self.planner
         self._obstacles = list(obstacles)
         checker = ArmCollisionChecker(planner.robot, planner.capsules, self._obstacles) if self._obstacles else None
-        self._builder = FactorBuilder(planner.robot, self.config, planner.manipulability, checker)
+        self._builder = FactorBuilder(planner.robot, self.config, planner.manipulability, checker, planner.self_checker)
         self.planner = planner.with_obstacles(self._obstacles)
         self._pending_remove.extend(self._collision_indices)
         self._collision_indices = []

@@ -17,7 +17,8 @@ class PlanStatus(str, enum.Enum):
     the rest are failures. ``LIMIT_VIOLATION``: a sample exceeds a URDF joint position or
     velocity limit, so the trajectory is not executable. ``TIMEOUT``: the planning deadline
     (``allowed_planning_time``) passed; the result holds the best trajectory so far, not
-    a usable plan."""
+    a usable plan. ``SELF_COLLISION``: two non-adjacent links' capsules touch on a sample
+    of the trajectory."""
 
     CONVERGED = "converged"
     ITERATION_LIMIT = "iteration_limit"
@@ -26,6 +27,7 @@ class PlanStatus(str, enum.Enum):
     IN_COLLISION = "in_collision"
     LIMIT_VIOLATION = "limit_violation"
     TIMEOUT = "timeout"
+    SELF_COLLISION = "self_collision"
 
     @property
     def success(self) -> bool:
@@ -97,6 +99,9 @@ class PlanResult:
         Time-mean, last and minimum manipulability of the sampled trajectory.
     method : str
         "batch-<solver>" or "isam2".
+    min_self_clearance_m : float or None
+        Minimum signed distance between checked link capsules along the samples, m
+        (the ``self_collision`` check); None when self-collision is off.
     attempts : tuple of Attempt
         Every solve that led to this result, in order (the chosen one included).
     duration : float
@@ -122,6 +127,7 @@ class PlanResult:
     extras: Dict[str, float] = field(default_factory=dict)
     attempts: Tuple[Attempt, ...] = ()
     duration: float = float("nan")
+    min_self_clearance_m: Optional[float] = None
 
     @property
     def success(self) -> bool:

@@ -18,6 +18,15 @@ An optional ``distance_only_fn(q) -> d`` (shape (P,)) is used when gtsam evaluat
 the error without Jacobians (``error()``; gtsam 4.3 passes ``H=None`` there and a
 list in ``linearize()``), to skip the Jacobian computation.
 
+The interpolated factor also takes batched callables, which evaluate all interpolated
+states of the interval in one call (one vectorized pass over states and pairs, as
+:meth:`~manip_planner.self_collision.SelfCollisionChecker.signed_distances_batch`)::
+
+    batch_distance_fn(Q) -> (d (m, P), D (m, P, n)),   batch_distance_only_fn(Q) -> d (m, P)
+
+The same residuals serve the obstacle pairs (arm, obstacle) and the self-collision
+pairs (link, link) (METHOD.md section 10).
+
 Residual per pair: the hinge ``e_p = max(0, eps_p - d_p)`` (m), zero when the pair is
 at least ``eps_p`` apart; Jacobian ``-D[p]`` where active (``d_p < eps_p``), else 0.
 """
@@ -184,10 +193,13 @@ def _interpolated_error(
     this: gtsam.CustomFactor,
     values: gtsam.Values,
     H,
+    batch=None,
 ) -> np.ndarray:
     Q = interpolator.interpolate_positions(values.atVector(key_i), values.atVector(key_j))
     m, n = Q.shape
     P = eps.size
+    if batch is not None:
+        return _interpolated_batch(interpolator, batch, eps, Q, H)
     E = np.empty((m, P))
     if H is None:
         for k in range(m):
@@ -205,15 +217,42 @@ def _interpolated_error(
     return E.reshape(-1)
 
 
+def _interpolated_batch(interpolator: GPInterpolator, batch, eps: np.ndarray, Q: np.ndarray, H) -> np.ndarray:
+    batch_fn, batch_only_fn = batch
+    m, n = Q.shape
+    P = eps.size
+    if H is None and batch_only_fn is not None:
+        d = np.asarray(batch_only_fn(Q), dtype=float)
+        if d.shape != (m, P):
+            raise InvalidInputError("batch_distance_only_fn", d.shape, f"must return d of shape ({m}, {P})")
+        return np.maximum(eps[None, :] - d, 0.0).reshape(-1)
+    d, D = batch_fn(Q)
+    d = np.asarray(d, dtype=float)
+    D = np.asarray(D, dtype=float)
+    if d.shape != (m, P) or D.shape != (m, P, n):
+        raise InvalidInputError(
+            "batch_distance_fn", (d.shape, D.shape), f"must return d of shape ({m}, {P}) and D of shape ({m}, {P}, {n})"
+        )
+    gap = eps[None, :] - d
+    E = np.maximum(gap, 0.0)
+    if H is not None:
+        dE = np.where((gap > 0.0)[:, :, None], -D, 0.0)
+        H[0] = np.matmul(dE, interpolator.Lambdas_q).reshape(m * P, 2 * n)
+        H[1] = np.matmul(dE, interpolator.Psis_q).reshape(m * P, 2 * n)
+    return E.reshape(-1)
+
+
 def interpolated_collision_factor(
     key_i: int,
     key_j: int,
     interpolator: GPInterpolator,
-    distance_fn: DistanceFn,
+    distance_fn: Optional[DistanceFn],
     epsilon,
     sigma,
     n_pairs: Optional[int] = None,
     distance_only_fn: Optional[Callable[[np.ndarray], np.ndarray]] = None,
+    batch_distance_fn: Optional[Callable] = None,
+    batch_distance_only_fn: Optional[Callable] = None,
 ) -> gtsam.CustomFactor:
     r"""Collision hinge at the GP-interpolated states of one interval (METHOD.md sections 4, 5).
 
@@ -229,6 +268,12 @@ def interpolated_collision_factor(
         Interpolation of the interval.
     distance_fn, epsilon, sigma, n_pairs, distance_only_fn
         As in :func:`collision_factor` (``sigma`` repeated for every interpolated state).
+        ``distance_fn`` may be None when ``batch_distance_fn`` is given.
+    batch_distance_fn : callable, optional
+        ``Q (m, n) -> (d (m, P), D (m, P, n))``: all interpolated states in one call;
+        used instead of ``distance_fn``.
+    batch_distance_only_fn : callable, optional
+        ``Q (m, n) -> d (m, P)``, used when no Jacobian is requested.
 
     Returns
     -------
@@ -240,13 +285,16 @@ def interpolated_collision_factor(
     key_i, key_j = check_key("key_i", key_i), check_key("key_j", key_j)
     check_distinct_keys(key_i, key_j)
     interpolator = check_interpolator(interpolator)
-    check_callable("distance_fn", distance_fn)
+    check_callable("batch_distance_fn", batch_distance_fn, optional=True)
+    check_callable("batch_distance_only_fn", batch_distance_only_fn, optional=True)
+    check_callable("distance_fn", distance_fn, optional=batch_distance_fn is not None)
     check_callable("distance_only_fn", distance_only_fn, optional=True)
-    P = _pair_count(distance_fn, epsilon, sigma, n_pairs)
+    P = _pair_count(distance_fn if distance_fn is not None else batch_distance_fn, epsilon, sigma, n_pairs)
     eps = _epsilons(epsilon, P)
     sigmas = np.tile(check_sigmas("sigma", sigma, P), interpolator.n_interp)
+    batch = (batch_distance_fn, batch_distance_only_fn) if batch_distance_fn is not None else None
     return gtsam.CustomFactor(
         noise_model(sigmas),
         [key_i, key_j],
-        partial(_interpolated_error, key_i, key_j, interpolator, distance_fn, distance_only_fn, eps),
+        partial(_interpolated_error, key_i, key_j, interpolator, distance_fn, distance_only_fn, eps, batch=batch),
     )
