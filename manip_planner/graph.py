@@ -372,13 +372,21 @@ class FactorBuilder:
 
     def _add_self_collision(self, tg: TrajectoryGraph, interp: Optional[GPInterpolator]) -> None:
         """Self-collision hinges (METHOD.md section 10): one factor per support state and one per
-        interval, each over all checked link pairs (interpolated states in one batched call)."""
+        interval, each over all checked link pairs; all states of the trajectory are evaluated
+        in one batched call per linearization (:class:`~manip_planner.factors.collision.TrajectoryDistances`)."""
         sc = self.self_checker
         if sc is None or sc.n_pairs == 0 or not self.config.self_collision:
             return
         cfg = self.config
         N = cfg.n_support
         eps, sigma = cfg.self_collision_margin, cfg.sigma_obstacle
+        batch_data = self.robot.create_data()
+        trajectory = collision_factors.TrajectoryDistances(
+            [X(i) for i in range(N + 1)],
+            interp,
+            partial(sc.signed_distances_batch, batch_data),
+            partial(_batch_distances_only, sc, batch_data),
+        )
         for i in range(1, N + 1):
             data = self.robot.create_data()
             tg.add(
@@ -389,6 +397,8 @@ class FactorBuilder:
                     sigma=sigma,
                     n_pairs=sc.n_pairs,
                     distance_only_fn=partial(_distances_only, sc, data),
+                    trajectory=trajectory,
+                    index=i,
                 ),
                 "self_collision",
             )
@@ -406,6 +416,8 @@ class FactorBuilder:
                         n_pairs=sc.n_pairs,
                         batch_distance_fn=partial(sc.signed_distances_batch, data),
                         batch_distance_only_fn=partial(_batch_distances_only, sc, data),
+                        trajectory=trajectory,
+                        index=i,
                     ),
                     "self_collision",
                 )

@@ -66,6 +66,7 @@ __all__ = [
     "self_collision_pairs",
     "srdf_disabled_pairs",
     "segment_distances",
+    "ChainKinematics",
     "PAIR_SAMPLES",
     "CORE_CONTACT_TOL",
 ]
@@ -118,35 +119,34 @@ def segment_distances(A1, U1, A2, U2):
     P1, P2 : np.ndarray
         Shape (K, 3): closest points on each segment.
     """
-    r = A1 - A2
-    a = np.einsum("ij,ij->i", U1, U1)
-    e = np.einsum("ij,ij->i", U2, U2)
-    b = np.einsum("ij,ij->i", U1, U2)
-    c = np.einsum("ij,ij->i", U1, r)
-    f = np.einsum("ij,ij->i", U2, r)
+    W = np.stack((U1, U2, A1 - A2))  # (3, K, 3)
+    G = np.einsum("aki,bki->kab", W, W)  # Gram matrix per pair
+    a, b, c, e, f = G[:, 0, 0], G[:, 0, 1], G[:, 0, 2], G[:, 1, 1], G[:, 1, 2]
     denom = a * e - b * b
     a_ok, e_ok = a > 0.0, e > 0.0
     a_safe = np.where(a_ok, a, 1.0)
     e_safe = np.where(e_ok, e, 1.0)
     general = denom > _PARALLEL_TOL * a * e
-    s = np.where(general, np.clip((b * f - c * e) / np.where(general, denom, 1.0), 0.0, 1.0), 0.0)
-    s = np.where(a_ok, np.where(e_ok, s, np.clip(-c / a_safe, 0.0, 1.0)), 0.0)  # second a point: nearest s
-    t = np.where(e_ok, (b * s + f) / e_safe, 0.0)
-    low, high = t < 0.0, t > 1.0
-    t = np.clip(t, 0.0, 1.0)
-    s = np.where(a_ok & low, np.clip(-c / a_safe, 0.0, 1.0), s)
-    s = np.where(a_ok & high, np.clip((b - c) / a_safe, 0.0, 1.0), s)
+    # s: unconstrained minimizer (general), 0 for parallel segments or a point, the
+    # nearest parameter to the second segment's point when that one is a point
+    s = np.where(general, (b * f - c * e) / np.where(general, denom, 1.0), 0.0)
+    s = np.where(e_ok, s, -c / a_safe)
+    s = np.clip(np.where(a_ok, s, 0.0), 0.0, 1.0)
+    t = (b * s + f) / e_safe
+    t_clipped = np.clip(np.where(e_ok, t, 0.0), 0.0, 1.0)
+    # a clamped t moves s to the point nearest the clamped end
+    s = np.where(a_ok & (t != t_clipped) & e_ok, np.clip((b * t_clipped - c) / a_safe, 0.0, 1.0), s)
     P1 = A1 + s[:, None] * U1
-    P2 = A2 + t[:, None] * U2
-    return np.linalg.norm(P1 - P2, axis=1), P1, P2
+    P2 = A2 + t_clipped[:, None] * U2
+    V = P1 - P2
+    return np.sqrt(np.einsum("ki,ki->k", V, V)), P1, P2
 
 
 def _contact_normals(V, dist, U1, U2, M12):
     """Unit normals from the second capsule to the first; fixed directions for crossing cores."""
     N = V / np.where(dist > CORE_CONTACT_TOL, dist, 1.0)[:, None]
-    bad = dist <= CORE_CONTACT_TOL
-    if np.any(bad):
-        for k in np.flatnonzero(bad):
+    if dist.min() <= CORE_CONTACT_TOL:
+        for k in np.flatnonzero(dist <= CORE_CONTACT_TOL):
             c = np.cross(U1[k], U2[k])
             nc = float(np.linalg.norm(c))
             if nc <= _PARALLEL_TOL * max(float(np.linalg.norm(U1[k]) * np.linalg.norm(U2[k])), 1e-300):
@@ -158,6 +158,97 @@ def _contact_normals(V, dist, U1, U2, M12):
                 n = -n
             N[k] = n
     return N
+
+
+_AXES = {"X": 0, "Y": 1, "Z": 2}
+
+
+class ChainKinematics:
+    """Forward kinematics of many configurations at once, in numpy (vectorized over states).
+
+    For models whose joints are all 1-DOF revolute or prismatic joints about a frame axis
+    (pinocchio's ``JointModelR{X,Y,Z}``, ``JointModelP{X,Y,Z}``: the UR10 and the Panda):
+    ``oMi[j] = oMi[parent(j)] * jointPlacement[j] * exp(axis q_j)`` for every state in a
+    few array operations, instead of one pinocchio call and one placement read per state
+    and frame (which dominate the cost of a trajectory's worth of self-collision queries).
+    Checked against pinocchio in the tests. ``supported`` is False for other models, whose
+    callers use pinocchio state by state.
+
+    Attributes
+    ----------
+    supported : bool
+    """
+
+    def __init__(self, model: pin.Model):
+        self.njoints = model.njoints
+        self.parents = [int(model.parents[j]) for j in range(model.njoints)]
+        self.placements = [np.array(model.jointPlacements[j].homogeneous) for j in range(model.njoints)]
+        self.kinds, self.axes, self.idx_q, self.idx_v = [None], [None], [None], [None]
+        self.supported = True
+        for j in range(1, model.njoints):
+            joint = model.joints[j]
+            name = joint.shortname()
+            kind, axis = name[10:11], name[11:12]
+            ok = joint.nq == 1 and joint.nv == 1 and name.startswith("JointModel") and len(name) == 12
+            if not (ok and kind in "RP" and axis in _AXES):
+                self.supported = False
+                break
+            self.kinds.append(kind)
+            self.axes.append(_AXES[axis])
+            self.idx_q.append(joint.idx_q)
+            self.idx_v.append(joint.idx_v)
+
+    def placements_of(self, Q: np.ndarray) -> np.ndarray:
+        """World placements ``oMi`` of every joint, shape (S, njoints, 4, 4), for states Q (S, nq)."""
+        S = Q.shape[0]
+        T = np.empty((S, self.njoints, 4, 4))
+        T[:, 0] = self.placements[0]
+        for j in range(1, self.njoints):
+            q = Q[:, self.idx_q[j]]
+            local = np.zeros((S, 4, 4))
+            local[:, 3, 3] = 1.0
+            a = self.axes[j]
+            if self.kinds[j] == "R":
+                b, c = (a + 1) % 3, (a + 2) % 3
+                cq, sq = np.cos(q), np.sin(q)
+                local[:, a, a] = 1.0
+                local[:, b, b] = cq
+                local[:, c, c] = cq
+                local[:, b, c] = -sq
+                local[:, c, b] = sq
+            else:
+                local[:, 0, 0] = local[:, 1, 1] = local[:, 2, 2] = 1.0
+                local[:, a, 3] = q
+            T[:, j] = np.matmul(T[:, self.parents[j]] @ self.placements[j], local)
+        return T
+
+    def world_jacobians(self, T: np.ndarray, nv: int) -> np.ndarray:
+        """pinocchio's WORLD joint Jacobians ``data.J`` for placements ``T``, shape (S, 6, nv).
+
+        Column of joint j: ``[o_j x w_j; w_j]`` (revolute, ``w_j`` its axis in the world)
+        or ``[z_j; 0]`` (prismatic): the twist at the world origin.
+        """
+        S = T.shape[0]
+        J = np.zeros((S, 6, nv))
+        for j in range(1, self.njoints):
+            axis = T[:, j, :3, self.axes[j]]
+            v = self.idx_v[j]
+            if self.kinds[j] == "R":
+                o = T[:, j, :3, 3]
+                J[:, :3, v] = _cross(o, axis)
+                J[:, 3:, v] = axis
+            else:
+                J[:, :3, v] = axis
+        return J
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of (K, 3) arrays (cheaper than ``np.cross`` on small arrays)."""
+    return a[:, _ROLL1] * b[:, _ROLL2] - a[:, _ROLL2] * b[:, _ROLL1]
+
+
+_ROLL1 = [1, 2, 0]
+_ROLL2 = [2, 0, 1]
 
 
 def _perpendicular(u: np.ndarray) -> np.ndarray:
@@ -223,8 +314,10 @@ class SelfCollisionChecker:
         self._n = n
         C = len(capsules)
         self._frame_ids = [c.frame_id for c in capsules]
-        self._p0 = np.array([c.p0 for c in capsules]).reshape(C, 3)
-        self._p1 = np.array([c.p1 for c in capsules]).reshape(C, 3)
+        self._ends_h = np.ones((C, 4, 2))  # end points as homogeneous columns
+        for k, c in enumerate(capsules):
+            self._ends_h[k, :3, 0] = c.p0
+            self._ends_h[k, :3, 1] = c.p1
         self._radius = np.array([c.radius for c in capsules], dtype=float)
         if pairs is None:
             pairs = self_collision_pairs(robot, capsules, srdf_xml)
@@ -250,10 +343,13 @@ class SelfCollisionChecker:
                     mask[k, model.joints[jt].idx_v] = 1.0
         self._mask1 = mask[self._I] if self.n_pairs else np.zeros((0, n))
         self._mask2 = mask[self._J] if self.n_pairs else np.zeros((0, n))
-        # Distinct frames whose placements are needed.
-        self._frames = sorted(set(self._frame_ids))
-        self._frame_index = {f: k for k, f in enumerate(self._frames)}
-        self._cap_frame = np.array([self._frame_index[f] for f in self._frame_ids], dtype=int)
+        self._mask12 = self._mask1 - self._mask2
+        # Vectorized kinematics: capsule end points in their parent joint's frame.
+        self._kin = ChainKinematics(model)
+        self._cap_joint = np.array([model.frames[c.frame_id].parentJoint for c in capsules], dtype=int)
+        self._joint_ends = np.array(
+            [np.array(model.frames[c.frame_id].placement.homogeneous) @ self._ends_h[k] for k, c in enumerate(capsules)]
+        ).reshape(C, 4, 2)
 
     @classmethod
     def for_robot(
@@ -277,25 +373,34 @@ class SelfCollisionChecker:
     def _world_segments(self, data: pin.Data):
         """Capsule start points and axes in the world frame, shape (C, 3) each, from ``data.oMf``."""
         oMf = data.oMf
-        R = np.array([oMf[f].rotation for f in self._frames])[self._cap_frame]  # (C, 3, 3)
-        p = np.array([oMf[f].translation for f in self._frames])[self._cap_frame]  # (C, 3)
-        A = p + np.einsum("cij,cj->ci", R, self._p0)
-        B = p + np.einsum("cij,cj->ci", R, self._p1)
-        return A, B - A
+        E = np.array([oMf[f].homogeneous for f in self._frame_ids]) @ self._ends_h  # (C, 4, 2)
+        A = E[:, :3, 0]
+        return A, E[:, :3, 1] - A
 
     def _pair_geometry(self, A, U):
         """d (K,), P1, P2, N (K, 3) for stacked capsule segments A, U of shape (S, C, 3)."""
         A1, U1 = A[:, self._I].reshape(-1, 3), U[:, self._I].reshape(-1, 3)
         A2, U2 = A[:, self._J].reshape(-1, 3), U[:, self._J].reshape(-1, 3)
         dist, P1, P2 = segment_distances(A1, U1, A2, U2)
-        M12 = (A1 + 0.5 * U1) - (A2 + 0.5 * U2)
-        N = _contact_normals(P1 - P2, dist, U1, U2, M12)
+        if dist.min() <= CORE_CONTACT_TOL:
+            N = _contact_normals(P1 - P2, dist, U1, U2, (A1 + 0.5 * U1) - (A2 + 0.5 * U2))
+        else:
+            N = (P1 - P2) / dist[:, None]
         d = dist - np.tile(self._rsum, A.shape[0])
         return d, P1, P2, N
 
-    def _rows(self, P, N):
-        """[n; p x n] rows, shape (K, 6): they map WORLD joint Jacobians to n^T J_p."""
-        return np.concatenate([N, np.cross(P, N)], axis=1)
+    def _jacobian(self, P1, P2, N, J):
+        """``n^T (J_p1 - J_p2)`` of every pair, from WORLD joint Jacobians ``J`` (S, 6, n).
+
+        ``J_p = Jv - [p]x Jw`` for a point on a capsule's body, so the row is
+        ``n^T Jv + (p x n)^T Jw``, masked by the joints that move each capsule.
+        """
+        S = J.shape[0]
+        P = self.n_pairs
+        X = np.concatenate((_cross(P1, N).reshape(S, P, 3), _cross(P2, N).reshape(S, P, 3)), axis=1)
+        NJ = np.matmul(N.reshape(S, P, 3), J[:, :3])  # (S, P, n)
+        XJ = np.matmul(X, J[:, 3:])  # (S, 2P, n)
+        return NJ * self._mask12 + XJ[:, :P] * self._mask1 - XJ[:, P:] * self._mask2
 
     # ------------------------------------------------------------------ queries
     def signed_distances(
@@ -338,9 +443,7 @@ class SelfCollisionChecker:
         d, P1, P2, N = self._pair_geometry(A[None], U[None])
         if not with_jacobian:
             return d, None
-        J = data.J
-        D = (self._rows(P1, N) @ J) * self._mask1 - (self._rows(P2, N) @ J) * self._mask2
-        return d, D
+        return d, self._jacobian(P1, P2, N, data.J[None])[0]
 
     def signed_distances_batch(
         self, data: pin.Data, Q: np.ndarray, with_jacobian: bool = True
@@ -366,8 +469,18 @@ class SelfCollisionChecker:
         P = self.n_pairs
         if P == 0:
             return np.zeros((m, 0)), (np.zeros((m, 0, self._n)) if with_jacobian else None)
-        A = np.empty((m, len(self.capsules), 3))
-        U = np.empty_like(A)
+        C = len(self.capsules)
+        if self._kin.supported:
+            T = self._kin.placements_of(Q)
+            E = np.matmul(T[:, self._cap_joint], self._joint_ends)  # (m, C, 4, 2)
+            A = E[:, :, :3, 0]
+            U = E[:, :, :3, 1] - A
+            d, P1, P2, N = self._pair_geometry(A, U)
+            d = d.reshape(m, P)
+            if not with_jacobian:
+                return d, None
+            return d, self._jacobian(P1, P2, N, self._kin.world_jacobians(T, self._n))
+        H = []
         Js = np.empty((m, 6, self._n)) if with_jacobian else None
         for k in range(m):
             if with_jacobian:
@@ -375,15 +488,16 @@ class SelfCollisionChecker:
                 Js[k] = data.J
             else:
                 self.robot.forward(data, Q[k])
-            A[k], U[k] = self._world_segments(data)
+            oMf = data.oMf
+            H.extend(oMf[f].homogeneous for f in self._frame_ids)
+        E = np.array(H).reshape(m, C, 4, 4) @ self._ends_h
+        A = E[:, :, :3, 0]
+        U = E[:, :, :3, 1] - A
         d, P1, P2, N = self._pair_geometry(A, U)
         d = d.reshape(m, P)
         if not with_jacobian:
             return d, None
-        R1 = self._rows(P1, N).reshape(m, P, 6)
-        R2 = self._rows(P2, N).reshape(m, P, 6)
-        D = np.matmul(R1, Js) * self._mask1 - np.matmul(R2, Js) * self._mask2
-        return d, D
+        return d, self._jacobian(P1, P2, N, Js)
 
     def min_clearance(self, data: pin.Data, q: np.ndarray) -> Tuple[float, str, str]:
         """The smallest signed distance over the checked pairs: (m, link, link); ``inf`` without pairs."""

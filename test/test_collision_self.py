@@ -119,11 +119,35 @@ def test_batch_equals_single_states(robot, rng):
     d_b, D_b = checker.signed_distances_batch(data, Q)
     for k, q in enumerate(Q):
         d, D = checker.signed_distances(data, q)
-        np.testing.assert_allclose(d_b[k], d, atol=1e-14)
-        np.testing.assert_allclose(D_b[k], D, atol=1e-14)
+        np.testing.assert_allclose(d_b[k], d, atol=1e-12)
+        np.testing.assert_allclose(D_b[k], D, atol=1e-12)
     d_only, none = checker.signed_distances_batch(data, Q, with_jacobian=False)
     assert none is None
     np.testing.assert_allclose(d_only, d_b, atol=0)
+
+
+def test_vectorized_kinematics_match_pinocchio(robot, rng):
+    from manip_planner.self_collision import ChainKinematics
+
+    kin = ChainKinematics(robot.pin_model)
+    assert kin.supported
+    Q = np.array([robot.random_configuration(rng) for _ in range(6)])
+    T = kin.placements_of(Q)
+    J = kin.world_jacobians(T, robot.n_dof)
+    data = robot.create_data()
+    for k, q in enumerate(Q):
+        pin.computeJointJacobians(robot.pin_model, data, q)
+        for j in range(robot.pin_model.njoints):
+            np.testing.assert_allclose(T[k, j], data.oMi[j].homogeneous, atol=1e-12)
+        np.testing.assert_allclose(J[k], data.J, atol=1e-12)
+
+
+def test_unsupported_joints_fall_back_to_pinocchio():
+    from manip_planner.self_collision import ChainKinematics
+
+    model = pin.Model()
+    model.addJoint(0, pin.JointModelSpherical(), pin.SE3.Identity(), "ball")
+    assert not ChainKinematics(model).supported
 
 
 # ---------------------------------------------------------------------------- Jacobians

@@ -27,6 +27,15 @@ states of the interval in one call (one vectorized pass over states and pairs, a
 The same residuals serve the obstacle pairs (arm, obstacle) and the self-collision
 pairs (link, link) (METHOD.md section 10).
 
+Trajectory batches: a :class:`TrajectoryDistances` evaluates the distances of every
+support state and every GP-interpolated state of the trajectory in ONE batched call and
+keeps the last result, keyed by the exact bytes of all support states. Factors built
+with ``trajectory=`` (and their support or interval ``index``) read their rows from it:
+the first factor linearized (or evaluated) at a given ``gtsam.Values`` pays for the
+whole trajectory, the others reuse it; a factor whose ``values`` lack a support key
+(e.g. a single factor in a test) falls back to its own callables. Same residuals and
+Jacobians either way.
+
 Residual per pair: the hinge ``e_p = max(0, eps_p - d_p)`` (m), zero when the pair is
 at least ``eps_p`` apart; Jacobian ``-D[p]`` where active (``d_p < eps_p``), else 0.
 """
@@ -43,7 +52,7 @@ from ..exceptions import InvalidInputError
 from ..gp import GPInterpolator
 from ._common import check_callable, check_distinct_keys, check_interpolator, check_key, check_sigmas, noise_model
 
-__all__ = ["collision_factor", "interpolated_collision_factor"]
+__all__ = ["collision_factor", "interpolated_collision_factor", "TrajectoryDistances"]
 
 DistanceFn = Callable[[np.ndarray], Tuple[np.ndarray, np.ndarray]]
 
@@ -119,6 +128,80 @@ def _distances_only(distance_fn: DistanceFn, distance_only_fn, q: np.ndarray, P:
     return d
 
 
+class TrajectoryDistances:
+    """Signed distances of all support and interpolated states of a trajectory, one batch per ``Values``.
+
+    Parameters
+    ----------
+    keys : sequence of int
+        Keys of the support states ``x_0 .. x_N``, shape (2n,) each.
+    interpolator : GPInterpolator or None
+        Interpolation of every interval (None: support states only).
+    batch_distance_fn : callable
+        ``Q (m, n) -> (d (m, P), D (m, P, n))``.
+    batch_distance_only_fn : callable
+        ``Q (m, n) -> d (m, P)``.
+
+    Notes
+    -----
+    Holds the last result (like a pinocchio ``data``): one instance per graph and thread.
+    """
+
+    def __init__(self, keys, interpolator: Optional[GPInterpolator], batch_distance_fn, batch_distance_only_fn):
+        self.keys = tuple(int(k) for k in keys)
+        self.interpolator = interpolator
+        self._fn = check_callable("batch_distance_fn", batch_distance_fn)
+        self._only_fn = check_callable("batch_distance_only_fn", batch_distance_only_fn)
+        self._S = None
+        self._d = self._D = None
+        self.batches = 0  # batched evaluations so far (diagnostics)
+
+    def _evaluate(self, values: gtsam.Values, with_jacobian: bool, own: Tuple[int, ...]) -> bool:
+        """Make the cache hold ``values``' result for the supports ``own``; False without a whole trajectory.
+
+        A factor's rows depend only on its own support states, so the cached batch serves
+        it exactly when those states are unchanged (cheap check); otherwise the whole
+        trajectory is evaluated again from ``values``.
+        """
+        S = self._S
+        if S is not None and (self._D is not None or not with_jacobian):
+            if all(np.array_equal(values.atVector(self.keys[i]), S[i]) for i in own):
+                return True
+        try:
+            S = np.stack([values.atVector(k) for k in self.keys])
+        except RuntimeError:  # a support key is missing: not a whole trajectory
+            return False
+        n = S.shape[1] // 2
+        Q = [S[1:, :n]]
+        if self.interpolator is not None:
+            interp = self.interpolator
+            Qi = np.matmul(interp.Lambdas_q, S[:-1].T) + np.matmul(interp.Psis_q, S[1:].T)  # (m, n, N)
+            Q.append(Qi.transpose(2, 0, 1).reshape(-1, n))
+        Q = np.concatenate(Q)
+        if with_jacobian:
+            self._d, self._D = self._fn(Q)
+        else:
+            self._d, self._D = self._only_fn(Q), None
+        self._S = S
+        self.batches += 1
+        return True
+
+    def support(self, values: gtsam.Values, index: int, with_jacobian: bool):
+        """(d (P,), D (P, n) or None) of support state ``index`` (1..N), or None without a whole trajectory."""
+        if not self._evaluate(values, with_jacobian, (index,)):
+            return None
+        k = index - 1
+        return self._d[k], (self._D[k] if with_jacobian else None)
+
+    def interval(self, values: gtsam.Values, index: int, with_jacobian: bool):
+        """(d (m, P), D (m, P, n) or None) of the interpolated states of interval ``index`` (0..N-1)."""
+        if not self._evaluate(values, with_jacobian, (index, index + 1)):
+            return None
+        m = self.interpolator.n_interp
+        k = len(self.keys) - 1 + index * m
+        return self._d[k : k + m], (self._D[k : k + m] if with_jacobian else None)
+
+
 def _support_error(
     key: int,
     distance_fn: DistanceFn,
@@ -127,12 +210,16 @@ def _support_error(
     this: gtsam.CustomFactor,
     values: gtsam.Values,
     H,
+    trajectory: Optional[TrajectoryDistances] = None,
+    index: int = 0,
 ) -> np.ndarray:
     x = values.atVector(key)
     n = x.size // 2
+    shared = trajectory.support(values, index, H is not None) if trajectory is not None else None
     if H is None:
-        return np.maximum(eps - _distances_only(distance_fn, distance_only_fn, x[:n], eps.size, n), 0.0)
-    d, D = _distances(distance_fn, x[:n], eps.size, n)
+        d = shared[0] if shared is not None else _distances_only(distance_fn, distance_only_fn, x[:n], eps.size, n)
+        return np.maximum(eps - d, 0.0)
+    d, D = shared if shared is not None else _distances(distance_fn, x[:n], eps.size, n)
     gap = eps - d
     e = np.maximum(gap, 0.0)
     Hx = np.zeros((eps.size, 2 * n))
@@ -148,6 +235,8 @@ def collision_factor(
     sigma,
     n_pairs: Optional[int] = None,
     distance_only_fn: Optional[Callable[[np.ndarray], np.ndarray]] = None,
+    trajectory: Optional[TrajectoryDistances] = None,
+    index: int = 0,
 ) -> gtsam.CustomFactor:
     r"""Collision hinge at one support state (METHOD.md section 5).
 
@@ -168,6 +257,10 @@ def collision_factor(
         P; see the module notes for the other ways to give it.
     distance_only_fn : callable, optional
         ``distance_only_fn(q) -> d (P,)``, used when no Jacobian is requested.
+    trajectory : TrajectoryDistances, optional
+        Shared trajectory batch; ``key`` must be its support ``index`` (1..N).
+    index : int
+        Support index of ``key`` in ``trajectory``.
 
     Returns
     -------
@@ -180,7 +273,11 @@ def collision_factor(
     P = _pair_count(distance_fn, epsilon, sigma, n_pairs)
     eps = _epsilons(epsilon, P)
     noise = noise_model(check_sigmas("sigma", sigma, P))
-    return gtsam.CustomFactor(noise, [key], partial(_support_error, key, distance_fn, distance_only_fn, eps))
+    return gtsam.CustomFactor(
+        noise,
+        [key],
+        partial(_support_error, key, distance_fn, distance_only_fn, eps, trajectory=trajectory, index=int(index)),
+    )
 
 
 def _interpolated_error(
@@ -194,7 +291,13 @@ def _interpolated_error(
     values: gtsam.Values,
     H,
     batch=None,
+    trajectory: Optional[TrajectoryDistances] = None,
+    index: int = 0,
 ) -> np.ndarray:
+    if trajectory is not None:
+        shared = trajectory.interval(values, index, H is not None)
+        if shared is not None:
+            return _interpolated_hinge(interpolator, eps, shared[0], shared[1], H)
     Q = interpolator.interpolate_positions(values.atVector(key_i), values.atVector(key_j))
     m, n = Q.shape
     P = eps.size
@@ -233,9 +336,16 @@ def _interpolated_batch(interpolator: GPInterpolator, batch, eps: np.ndarray, Q:
         raise InvalidInputError(
             "batch_distance_fn", (d.shape, D.shape), f"must return d of shape ({m}, {P}) and D of shape ({m}, {P}, {n})"
         )
+    return _interpolated_hinge(interpolator, eps, d, D, H)
+
+
+def _interpolated_hinge(interpolator: GPInterpolator, eps: np.ndarray, d: np.ndarray, D, H) -> np.ndarray:
+    """Hinge residuals (m P,) of interpolated distances d (m, P) and, into ``H``, their Jacobians."""
+    m, P = d.shape
     gap = eps[None, :] - d
     E = np.maximum(gap, 0.0)
     if H is not None:
+        n = D.shape[2]
         dE = np.where((gap > 0.0)[:, :, None], -D, 0.0)
         H[0] = np.matmul(dE, interpolator.Lambdas_q).reshape(m * P, 2 * n)
         H[1] = np.matmul(dE, interpolator.Psis_q).reshape(m * P, 2 * n)
@@ -253,6 +363,8 @@ def interpolated_collision_factor(
     distance_only_fn: Optional[Callable[[np.ndarray], np.ndarray]] = None,
     batch_distance_fn: Optional[Callable] = None,
     batch_distance_only_fn: Optional[Callable] = None,
+    trajectory: Optional[TrajectoryDistances] = None,
+    index: int = 0,
 ) -> gtsam.CustomFactor:
     r"""Collision hinge at the GP-interpolated states of one interval (METHOD.md sections 4, 5).
 
@@ -274,6 +386,11 @@ def interpolated_collision_factor(
         used instead of ``distance_fn``.
     batch_distance_only_fn : callable, optional
         ``Q (m, n) -> d (m, P)``, used when no Jacobian is requested.
+    trajectory : TrajectoryDistances, optional
+        Shared trajectory batch (same interpolator); this is its interval ``index``
+        (0..N-1, between supports ``index`` and ``index + 1``).
+    index : int
+        Interval index in ``trajectory``.
 
     Returns
     -------
@@ -296,5 +413,16 @@ def interpolated_collision_factor(
     return gtsam.CustomFactor(
         noise_model(sigmas),
         [key_i, key_j],
-        partial(_interpolated_error, key_i, key_j, interpolator, distance_fn, distance_only_fn, eps, batch=batch),
+        partial(
+            _interpolated_error,
+            key_i,
+            key_j,
+            interpolator,
+            distance_fn,
+            distance_only_fn,
+            eps,
+            batch=batch,
+            trajectory=trajectory,
+            index=int(index),
+        ),
     )
