@@ -39,9 +39,9 @@ exactly (shallow penetration, depth < ``r``). The minimum is solved in closed fo
 spheres (nearest segment point to the centre; a sphere is its centre inflated by its
 radius, so ``d = |s - centre| - R - r`` holds at any depth) and boxes (a convex piecewise
 quadratic in ``t``: the root of its piecewise-linear derivative is found between
-consecutive breakpoints), and by at most ``_NEWTON_ITERATIONS`` Newton steps inside a
-bisection bracket for upright cylinders. The nearest core point ``s`` and obstacle
-point ``c`` give ``n = (s - c)/|s - c|`` and ``p = s``.
+consecutive breakpoints), and by at most ``NEWTON_ITERATIONS`` Newton steps inside a
+bisection bracket for upright cylinders (kernels in :mod:`manip_planner.primitive_distance`).
+The nearest core point ``s`` and obstacle point ``c`` give ``n = (s - c)/|s - c|`` and ``p = s``.
 
 Deep penetration (the core itself touches the obstacle, ``|s - c| <= CORE_CONTACT_TOL``):
 
@@ -80,6 +80,7 @@ import pinocchio as pin
 from .collision_model import LinkCapsule
 from .exceptions import InvalidInputError
 from .obstacles import Box, Cylinder, Sphere
+from .primitive_distance import BOX, CYLINDER, SPHERE, box_deep, closest_on_obstacle, nearest_parameter, perpendicular
 from .robot_model import RobotModel
 
 __all__ = ["ArmCollisionChecker", "CORE_CONTACT_TOL", "SEPARATED_TOL", "capsule_geometry_object"]
@@ -91,9 +92,6 @@ SEPARATED_TOL = 1e-6
 
 #: coal's GJK/EPA convergence tolerance (its default 1e-6 leaves cylinder distances ~1e-6 m off).
 GJK_TOLERANCE = 1e-12
-
-_NEWTON_ITERATIONS = 60
-_NEWTON_TOL = 1e-15
 
 
 def _rotation_z_to(axis: np.ndarray) -> np.ndarray:
@@ -128,200 +126,6 @@ def _obstacle_geometry(obstacle) -> coal.CollisionGeometry:
     if isinstance(obstacle, Sphere):
         return coal.Sphere(float(obstacle.radius))
     return coal.Cylinder(float(obstacle.radius), float(obstacle.length))
-
-
-def _perpendicular(u) -> list:
-    """A fixed unit vector perpendicular to ``u`` (3-list); e_z when ``u`` is zero."""
-    ux, uy, uz = u
-    if ux == 0.0 and uy == 0.0 and uz == 0.0:
-        return [0.0, 0.0, 1.0]
-    k = min(range(3), key=lambda i: abs(u[i]))
-    e = [0.0, 0.0, 0.0]
-    e[k] = 1.0
-    v = [uy * e[2] - uz * e[1], uz * e[0] - ux * e[2], ux * e[1] - uy * e[0]]
-    norm = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
-    return [v[0] / norm, v[1] / norm, v[2] / norm]
-
-
-def _box_deep(a, u, h):
-    """Signed distance of the segment ``a + t u`` to the box ``[-h, h]`` when they intersect.
-
-    Returns ``(sd, t, n)``: ``sd <= 0`` (m), the witness parameter ``t`` on the segment
-    and the unit normal ``n`` (3-list, from the box towards the segment), all in the
-    box's frame. Exact: the maximum of ``min_S n.x - max_B n.y`` over facet normals of
-    ``S - B`` (module docstring).
-    """
-    b = [a[0] + u[0], a[1] + u[1], a[2] + u[2]]
-    best = (-math.inf, 0.0, [0.0, 0.0, 1.0])
-    uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
-    for k in range(3):
-        for sign in (1.0, -1.0):
-            # face normal sign * e_k
-            pa, pb = sign * a[k], sign * b[k]
-            value = min(pa, pb) - h[k]
-            if value > best[0]:
-                n = [0.0, 0.0, 0.0]
-                n[k] = sign
-                t = 0.0 if pa < pb else (1.0 if pb < pa else 0.5)
-                best = (value, t, n)
-        # edge normals e_k x u
-        ek = [0.0, 0.0, 0.0]
-        ek[k] = 1.0
-        c = [ek[1] * u[2] - ek[2] * u[1], ek[2] * u[0] - ek[0] * u[2], ek[0] * u[1] - ek[1] * u[0]]
-        cn = math.sqrt(c[0] * c[0] + c[1] * c[1] + c[2] * c[2])
-        if cn <= 1e-12 * math.sqrt(uu):
-            continue
-        for sign in (1.0, -1.0):
-            n = [sign * c[0] / cn, sign * c[1] / cn, sign * c[2] / cn]
-            na = n[0] * a[0] + n[1] * a[1] + n[2] * a[2]  # n is perpendicular to u: n.a = n.b
-            support = abs(n[0]) * h[0] + abs(n[1]) * h[1] + abs(n[2]) * h[2]
-            value = na - support
-            if value > best[0]:
-                # Witness: the segment point nearest the box edge along e_k through the
-                # box's support point in direction n (n_k = 0 there).
-                e0 = [math.copysign(h[i], n[i]) if i != k else 0.0 for i in range(3)]
-                w = [a[0] - e0[0], a[1] - e0[1], a[2] - e0[2]]
-                # min |w + t u - s e_k|: eliminate s (s = w_k + t u_k) -> 2D problem
-                num = sum(-w[i] * u[i] for i in range(3) if i != k)
-                den = sum(u[i] * u[i] for i in range(3) if i != k)
-                t = num / den if den > 0.0 else 0.5
-                best = (value, min(max(t, 0.0), 1.0), n)
-    return best
-
-
-# ---------------------------------------------------------------------------- segment vs primitive
-# Each kernel takes one segment a + t u, t in [0, 1] (3-lists of floats, m) in the
-# obstacle's frame (origin at its centre, base-frame axes) and returns the parameter t
-# of its point nearest the obstacle. Plain floats: for the handful of pairs of an arm,
-# scalar Python is several times faster than small-array numpy.
-
-
-def _t_sphere(a, u) -> float:
-    """Nearest segment point to the sphere's centre (the origin)."""
-    uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
-    if uu == 0.0:
-        return 0.0
-    t = -(a[0] * u[0] + a[1] * u[1] + a[2] * u[2]) / uu
-    return 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
-
-
-def _box_slope(t: float, a, u, h) -> float:
-    """f'(t)/2 of ``f(t) = sum_i max(|a_i + t u_i| - h_i, 0)^2``."""
-    g = 0.0
-    for ai, ui, hi in zip(a, u, h):
-        x = ai + t * ui
-        if x > hi:
-            g += (x - hi) * ui
-        elif x < -hi:
-            g += (x + hi) * ui
-    return g
-
-
-def _t_box(a, u, h) -> float:
-    """Minimizer of the squared segment-box distance ``f`` (box ``[-h, h]``).
-
-    ``f`` is convex and piecewise quadratic, so ``f'`` is continuous, nondecreasing and
-    linear between the breakpoints ``t = (+-h_i - a_i) / u_i``: the root of ``f'`` is
-    found exactly by walking the breakpoints and interpolating on the piece where ``f'``
-    changes sign.
-    """
-    g0 = _box_slope(0.0, a, u, h)
-    if g0 >= 0.0:
-        return 0.0
-    if _box_slope(1.0, a, u, h) <= 0.0:
-        return 1.0
-    knots = []
-    for ai, ui, hi in zip(a, u, h):
-        if ui != 0.0:
-            for k in ((hi - ai) / ui, (-hi - ai) / ui):
-                if 0.0 < k < 1.0:
-                    knots.append(k)
-    knots.sort()
-    knots.append(1.0)
-    t0 = 0.0
-    for k in knots:
-        g1 = _box_slope(k, a, u, h)
-        if g1 >= 0.0:
-            return t0 - g0 * (k - t0) / (g1 - g0) if g1 > g0 else k
-        t0, g0 = k, g1
-    return 1.0
-
-
-def _cylinder_slope(t: float, a, u, radius: float, half: float):
-    """f'(t)/2 and f''(t)/2 of ``f = max(rho - R, 0)^2 + max(|z| - h, 0)^2``."""
-    x = a[0] + t * u[0]
-    y = a[1] + t * u[1]
-    z = a[2] + t * u[2]
-    g1 = g2 = 0.0
-    rho = math.hypot(x, y)
-    if rho > radius:
-        drho = (x * u[0] + y * u[1]) / rho
-        phi = rho - radius
-        g1 += phi * drho
-        g2 += drho * drho + phi * (u[0] * u[0] + u[1] * u[1] - drho * drho) / rho
-    if z > half:
-        g1 += (z - half) * u[2]
-        g2 += u[2] * u[2]
-    elif z < -half:
-        g1 += (z + half) * u[2]
-        g2 += u[2] * u[2]
-    return g1, g2
-
-
-def _t_cylinder(a, u, radius: float, half: float) -> float:
-    """Minimizer of the squared segment-cylinder distance (axis z, ``|z| <= half``).
-
-    The squared distance is convex and C1 in ``t`` (the cylinder is a disk times an
-    interval), so its minimum on [0, 1] is an end point or the root of ``f'``, found by
-    Newton steps kept inside a shrinking bisection bracket.
-    """
-    if _cylinder_slope(0.0, a, u, radius, half)[0] >= 0.0:
-        return 0.0
-    if _cylinder_slope(1.0, a, u, radius, half)[0] <= 0.0:
-        return 1.0
-    lo, hi, t = 0.0, 1.0, 0.5
-    for _ in range(_NEWTON_ITERATIONS):
-        g1, g2 = _cylinder_slope(t, a, u, radius, half)
-        if g1 == 0.0:
-            return t
-        if g1 < 0.0:
-            lo = t
-        else:
-            hi = t
-        t_new = t - g1 / g2 if g2 > 0.0 else 0.5 * (lo + hi)
-        if not lo < t_new < hi:
-            t_new = 0.5 * (lo + hi)
-        if abs(t_new - t) <= _NEWTON_TOL:
-            return t_new
-        t = t_new
-    return t
-
-
-def _closest_on_obstacle(kind: int, s, params):
-    """Point of the obstacle nearest ``s`` (its own frame), as a 3-list; a sphere's centre.
-
-    A sphere is its centre inflated by its radius, so the signed distance of a capsule
-    to it is ``|s - centre| - radius - r`` whether apart or penetrating, however deep.
-    """
-    if kind == _BOX:
-        return [min(max(si, -hi), hi) for si, hi in zip(s, params)]
-    if kind == _SPHERE:
-        return [0.0, 0.0, 0.0]  # the centre: sphere distances are |s - centre| - radius
-    radius, half = params
-    rho = math.hypot(s[0], s[1])
-    scale = radius / rho if rho > radius else 1.0
-    return [s[0] * scale, s[1] * scale, min(max(s[2], -half), half)]
-
-
-_BOX, _SPHERE, _CYLINDER = 0, 1, 2
-
-
-def _nearest_parameter(kind: int, a, u, params) -> float:
-    if kind == _BOX:
-        return _t_box(a, u, params)
-    if kind == _SPHERE:
-        return _t_sphere(a, u)
-    return _t_cylinder(a, u, params[0], params[1])
 
 
 class ArmCollisionChecker:
@@ -411,11 +215,11 @@ class ArmCollisionChecker:
         self._obs_specs = []
         for o in obstacles:
             if isinstance(o, Box):
-                self._obs_specs.append((_BOX, (0.5 * o.size).tolist(), 0.0))
+                self._obs_specs.append((BOX, (0.5 * o.size).tolist(), 0.0))
             elif isinstance(o, Sphere):
-                self._obs_specs.append((_SPHERE, [o.radius], o.radius))
+                self._obs_specs.append((SPHERE, [o.radius], o.radius))
             else:
-                self._obs_specs.append((_CYLINDER, [o.radius, 0.5 * o.length], 0.0))
+                self._obs_specs.append((CYLINDER, [o.radius, 0.5 * o.length], 0.0))
         self._centers_list = self._obs_centers.tolist()
 
         # coal geometry: capsules on their joints, obstacles on the universe, all pairs.
@@ -504,9 +308,9 @@ class ArmCollisionChecker:
                 else:
                     a = [a_w[0] - cx, a_w[1] - cy, a_w[2] - cz]
                     u = u_w
-                t = _nearest_parameter(kind, a, u, params)
+                t = nearest_parameter(kind, a, u, params)
                 sl = [a[0] + t * u[0], a[1] + t * u[1], a[2] + t * u[2]]
-                cl = _closest_on_obstacle(kind, sl, params)
+                cl = closest_on_obstacle(kind, sl, params)
                 vx, vy, vz = sl[0] - cl[0], sl[1] - cl[1], sl[2] - cl[2]
                 g = math.sqrt(vx * vx + vy * vy + vz * vz)
                 if g <= CORE_CONTACT_TOL:
@@ -549,9 +353,9 @@ class ArmCollisionChecker:
         a = (a_w - self._obs_centers[oi]) @ self._R_ob if self._rotated else a_w - self._obs_centers[oi]
         u = u_w @ self._R_ob if self._rotated else u_w
         a, u = a.tolist(), u.tolist()
-        t = _nearest_parameter(kind, a, u, params)
+        t = nearest_parameter(kind, a, u, params)
         sl = [a[0] + t * u[0], a[1] + t * u[1], a[2] + t * u[2]]
-        cl = _closest_on_obstacle(kind, sl, params)
+        cl = closest_on_obstacle(kind, sl, params)
         g = math.sqrt(sum((x - y) ** 2 for x, y in zip(sl, cl)))
         if g > CORE_CONTACT_TOL:
             return g - offset - self._radius_list[ci]
@@ -575,12 +379,12 @@ class ArmCollisionChecker:
         def point(t):
             return [a_w[0] + t * u_w[0], a_w[1] + t * u_w[1], a_w[2] + t * u_w[2]]
 
-        if kind == _SPHERE:
+        if kind == SPHERE:
             g = math.sqrt(sl[0] * sl[0] + sl[1] * sl[1] + sl[2] * sl[2])
-            n = [sl[0] / g, sl[1] / g, sl[2] / g] if g > 0.0 else _perpendicular(u)
+            n = [sl[0] / g, sl[1] / g, sl[2] / g] if g > 0.0 else perpendicular(u)
             return g - offset - r, point(t), world(n)
-        if kind == _BOX:
-            sd, t, n = _box_deep(a, u, params)
+        if kind == BOX:
+            sd, t, n = box_deep(a, u, params)
             return sd - r, point(t), world(n)
         # cylinder: coal's EPA (bounded iterations) on this pair
         self.robot.forward(data, q)
@@ -594,7 +398,7 @@ class ArmCollisionChecker:
         norm = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
         if not (math.isfinite(dk) and all(math.isfinite(x) for x in p) and abs(norm - 1.0) < 1e-6):
             rho = math.hypot(sl[0], sl[1])
-            n = world([sl[0] / rho, sl[1] / rho, 0.0] if rho > 0.0 else _perpendicular(u))
+            n = world([sl[0] / rho, sl[1] / rho, 0.0] if rho > 0.0 else perpendicular(u))
             p = point(t)
             if not math.isfinite(dk):
                 dk = -r

@@ -36,7 +36,6 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping, Union
 
-import fcl
 import numpy as np
 
 from .exceptions import ObstacleSpecError
@@ -110,7 +109,9 @@ def _name(kind: str, value) -> str:
     return value
 
 
-def _translation(center: np.ndarray) -> fcl.Transform:
+def _translation(center: np.ndarray):
+    import fcl  # python-fcl: only for these helpers, never on the planner's path
+
     return fcl.Transform(np.eye(3), np.array(center, dtype=float))
 
 
@@ -152,12 +153,16 @@ class Box:
         object.__setattr__(self, "size", size)
         object.__setattr__(self, "name", _name("box", self.name))
 
-    def fcl_geometry(self) -> fcl.Box:
+    def fcl_geometry(self):
         """A new python-fcl box centred at its own origin."""
+        import fcl
+
         return fcl.Box(*map(float, self.size))
 
-    def fcl_object(self) -> fcl.CollisionObject:
+    def fcl_object(self):
         """A new python-fcl collision object placed at ``center`` (base frame)."""
+        import fcl
+
         return fcl.CollisionObject(self.fcl_geometry(), _translation(self.center))
 
     def _key(self):
@@ -203,12 +208,16 @@ class Sphere:
         object.__setattr__(self, "radius", _positive("sphere", "radius", self.radius))
         object.__setattr__(self, "name", _name("sphere", self.name))
 
-    def fcl_geometry(self) -> fcl.Sphere:
+    def fcl_geometry(self):
         """A new python-fcl sphere centred at its own origin."""
+        import fcl
+
         return fcl.Sphere(self.radius)
 
-    def fcl_object(self) -> fcl.CollisionObject:
+    def fcl_object(self):
         """A new python-fcl collision object placed at ``center`` (base frame)."""
+        import fcl
+
         return fcl.CollisionObject(self.fcl_geometry(), _translation(self.center))
 
     def _key(self):
@@ -258,12 +267,16 @@ class Cylinder:
         object.__setattr__(self, "length", _positive("cylinder", "length", self.length))
         object.__setattr__(self, "name", _name("cylinder", self.name))
 
-    def fcl_geometry(self) -> fcl.Cylinder:
+    def fcl_geometry(self):
         """A new python-fcl cylinder centred at its own origin, axis along z."""
+        import fcl
+
         return fcl.Cylinder(self.radius, self.length)
 
-    def fcl_object(self) -> fcl.CollisionObject:
+    def fcl_object(self):
         """A new python-fcl collision object placed at ``center`` (base frame)."""
+        import fcl
+
         return fcl.CollisionObject(self.fcl_geometry(), _translation(self.center))
 
     def _key(self):

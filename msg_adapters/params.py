@@ -228,6 +228,18 @@ _PLANNER_TABLE = (
         "Planning deadline of one plan, s; past it the plan ends with status timeout.",
         (1e-3, 3600.0),
     ),
+    (
+        "self_collision",
+        _T.PARAMETER_BOOL,
+        "Self-collision hinges between capsules of non-adjacent links, and the self_collision check of plans.",
+        None,
+    ),
+    (
+        "self_collision_margin",
+        _T.PARAMETER_DOUBLE,
+        "Safety distance of the self-collision hinge max(0, margin - d), m (capsules already bound the meshes).",
+        (0.0, 0.5),
+    ),
 )
 
 

@@ -139,6 +139,12 @@ def test_capsule_distances_agree_with_python_fcl(ur10, ur10_data, capsules, obst
             a = _world(ur10, ur10_data, q, cap.link, cap.p0)
             b = _world(ur10, ur10_data, q, cap.link, cap.p1)
             axis = b - a
+            if np.linalg.norm(axis) == 0.0:  # a sphere (python-fcl crashes on a zero-length capsule)
+                obj = fcl.CollisionObject(fcl.Sphere(cap.radius), fcl.Transform(np.eye(3), a))
+                d_fcl = fcl.distance(obj, obstacle.fcl_object(), request, fcl.DistanceResult())
+                if d_fcl > 0.01:
+                    assert d[k] == pytest.approx(d_fcl, abs=2e-4)
+                continue
             z = axis / np.linalg.norm(axis)
             x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
             x /= np.linalg.norm(x)

@@ -48,7 +48,40 @@ def toy():
     return RobotModel.from_urdf_string(PRIMITIVE_URDF, tool_frame="tool")
 
 
-def test_ur10_capsules_follow_the_chain(ur10):
+@pytest.fixture
+def no_fitted_tables(monkeypatch):
+    """The derivation rules 1-3 alone (without the fitted tables of rule 0)."""
+    import manip_planner.collision_model as cm
+
+    monkeypatch.setattr(cm, "ROBOT_LINK_CAPSULES", {})
+
+
+def test_ur10_uses_its_fitted_capsules(ur10):
+    from manip_planner.collision_model import ROBOT_LINK_CAPSULES
+
+    table = ROBOT_LINK_CAPSULES["ur10"]
+    caps = derive_link_capsules(ur10)
+    assert [c.link for c in caps] == UR10_LINKS
+    for c in caps:
+        _, p0, p1, r = table[c.link]
+        np.testing.assert_array_equal(c.p0, p0)
+        np.testing.assert_array_equal(c.p1, p1)
+        assert c.radius == r
+    fixed = derive_link_capsules(ur10, include_fixed=True)
+    assert [c.link for c in fixed] == ["base_link"] + UR10_LINKS
+
+
+def test_fitted_table_needs_the_same_collision_geometry(ur10):
+    """A URDF whose link geometry differs from the fitted one falls back to the segment rule."""
+    xml = ur10.urdf_xml.replace("collision/upperarm.stl", "collision/other_upperarm.stl")
+    other = RobotModel.from_urdf_string(xml, base_frame="base_link")
+    by_link = {c.link: c for c in derive_link_capsules(other)}
+    np.testing.assert_allclose(by_link["upper_arm_link"].p1, [0.0, -0.1719, 0.612])
+    assert by_link["upper_arm_link"].radius == ROBOT_LINK_RADII["ur10"]["upper_arm_link"]
+    assert by_link["forearm_link"].radius != ROBOT_LINK_RADII["ur10"]["forearm_link"]  # still fitted
+
+
+def test_ur10_capsules_follow_the_chain(ur10, no_fitted_tables):
     caps = derive_link_capsules(ur10)
     assert [c.link for c in caps] == UR10_LINKS
     model = ur10.pin_model
@@ -102,7 +135,9 @@ def test_radius_argument(ur10):
     assert all(c.radius == 0.1 for c in caps)
     caps = derive_link_capsules(ur10, radius={"forearm_link": 0.2})
     radii = {c.link: c.radius for c in caps}
-    assert radii["forearm_link"] == 0.2 and radii["upper_arm_link"] == ROBOT_LINK_RADII["ur10"]["upper_arm_link"]
+    from manip_planner.collision_model import ROBOT_LINK_CAPSULES
+
+    assert radii["forearm_link"] == 0.2 and radii["upper_arm_link"] == ROBOT_LINK_CAPSULES["ur10"]["upper_arm_link"][3]
     with pytest.raises(InvalidInputError):
         derive_link_capsules(ur10, radius=-0.1)
     with pytest.raises(UnknownFrameError):
@@ -116,7 +151,7 @@ def test_robot_without_table_uses_default_radius(ur10):
     assert all(c.radius == DEFAULT_RADIUS for c in caps)
 
 
-def test_overrides(ur10):
+def test_overrides(ur10, no_fitted_tables):
     caps = derive_link_capsules(
         ur10,
         overrides={
