@@ -26,9 +26,10 @@ make the query loop. On separated pairs GJK agrees with the closed forms below t
 Jacobian row.
 
 A pair whose coal distance is at most ``SEPARATED_TOL`` (touching or penetrating) is
-recomputed in closed form, because EPA's penetration depth and normal are only
-accurate to its tolerance (~1e-7 m) and FD-consistent Jacobians matter exactly there,
-where the hinge is active. A capsule is its core segment ``[a, b]`` swept by a ball of
+recomputed in closed form: coal's EPA penetration depths are not exact (see below) and
+FD-consistent Jacobians matter exactly there, where the hinge is active. The Jacobian
+path computes every pair in closed form (coal's GJK normals are not accurate enough
+for finite-difference-consistent Jacobians). A capsule is its core segment ``[a, b]`` swept by a ball of
 radius ``r``, hence, for a convex obstacle ``O`` that the core does not touch,
 
 .. math::
@@ -55,8 +56,11 @@ Deep penetration (the core itself touches the obstacle, ``|s - c| <= CORE_CONTAC
   ``e_k`` or ``e_k x u / |e_k x u|`` (``u = b - a``), with both signs: twelve candidates,
   evaluated in closed form, exact. ``p`` is the core point of the witness feature (the
   deeper end point for a box face, the point nearest the box edge for an edge normal);
-* cylinder: coal's EPA result (bounded), with the direction from the cylinder's axis
-  as a fallback when it is degenerate.
+* cylinder: the same formula over unit ``n``; the end points' nearest faces in closed
+  form and, on the great circle ``n . u = 0``, a bounded 1D search (fixed samples and
+  golden-section steps, :func:`~manip_planner.primitive_distance.cylinder_deep`). coal's
+  EPA is not used for penetration: on capsule-in-cylinder cases it was measured 1 cm
+  off (and further off with more iterations allowed).
 
 The Jacobian is always finite. python-fcl is not used: its capsule-sphere distance
 never returns for coincident centres (and holds the GIL), and its capsule-box GJK was
@@ -80,7 +84,16 @@ import pinocchio as pin
 from .collision_model import LinkCapsule
 from .exceptions import InvalidInputError
 from .obstacles import Box, Cylinder, Sphere
-from .primitive_distance import BOX, CYLINDER, SPHERE, box_deep, closest_on_obstacle, nearest_parameter, perpendicular
+from .primitive_distance import (
+    BOX,
+    CYLINDER,
+    SPHERE,
+    box_deep,
+    closest_on_obstacle,
+    cylinder_deep,
+    nearest_parameter,
+    perpendicular,
+)
 from .robot_model import RobotModel
 
 __all__ = ["ArmCollisionChecker", "CORE_CONTACT_TOL", "SEPARATED_TOL", "capsule_geometry_object"]
@@ -386,23 +399,8 @@ class ArmCollisionChecker:
         if kind == BOX:
             sd, t, n = box_deep(a, u, params)
             return sd - r, point(t), world(n)
-        # cylinder: coal's EPA (bounded iterations) on this pair
-        self.robot.forward(data, q)
-        pin.updateGeometryPlacements(self.robot.pin_model, data, self._geom_model, gd)
-        k = ci * self._n_obs + oi
-        pin.computeDistance(self._geom_model, gd, k)
-        res = gd.distanceResults[k]
-        dk = float(res.min_distance)
-        p = res.getNearestPoint1().tolist()
-        n = (-res.normal).tolist()
-        norm = math.sqrt(n[0] * n[0] + n[1] * n[1] + n[2] * n[2])
-        if not (math.isfinite(dk) and all(math.isfinite(x) for x in p) and abs(norm - 1.0) < 1e-6):
-            rho = math.hypot(sl[0], sl[1])
-            n = world([sl[0] / rho, sl[1] / rho, 0.0] if rho > 0.0 else perpendicular(u))
-            p = point(t)
-            if not math.isfinite(dk):
-                dk = -r
-        return dk, p, n
+        sd, t, n = cylinder_deep(a, u, params[0], params[1])
+        return sd - r, point(t), world(n)
 
     def min_clearance(self, data: pin.Data, q: np.ndarray) -> Tuple[float, str, str]:
         """The smallest signed distance over all pairs.

@@ -14,7 +14,16 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["BOX", "SPHERE", "CYLINDER", "nearest_parameter", "closest_on_obstacle", "box_deep", "perpendicular"]
+__all__ = [
+    "BOX",
+    "SPHERE",
+    "CYLINDER",
+    "nearest_parameter",
+    "closest_on_obstacle",
+    "box_deep",
+    "cylinder_deep",
+    "perpendicular",
+]
 
 NEWTON_ITERATIONS = 60
 _NEWTON_TOL = 1e-15
@@ -205,3 +214,87 @@ def nearest_parameter(kind: int, a, u, params) -> float:
     if kind == SPHERE:
         return _t_sphere(a, u)
     return _t_cylinder(a, u, params[0], params[1])
+
+
+#: Samples and golden-section steps of the bounded 1D search of :func:`cylinder_deep`.
+CIRCLE_SAMPLES = 256
+GOLDEN_STEPS = 60
+
+
+def _cylinder_support(n, radius: float, half: float) -> float:
+    return radius * math.hypot(n[0], n[1]) + half * abs(n[2])
+
+
+def _face_candidates(p, radius: float, half: float):
+    """Depths of a point inside the cylinder below each of its faces (side, top, bottom), with
+    the outward normals: the local minima of ``h(n) - n.p`` over unit ``n``."""
+    rho = math.hypot(p[0], p[1])
+    side = [p[0] / rho, p[1] / rho, 0.0] if rho > 0.0 else [1.0, 0.0, 0.0]
+    return ((radius - rho, side), (half - p[2], [0.0, 0.0, 1.0]), (half + p[2], [0.0, 0.0, -1.0]))
+
+
+def cylinder_deep(a, u, radius: float, half: float):
+    """Signed distance of the segment ``a + t u`` to the upright cylinder when they intersect.
+
+    The cylinder has radius ``radius`` and spans ``|z| <= half`` (its own frame). Returns
+    ``(sd, t, n)`` as :func:`box_deep`. The penetration depth of the segment is
+    ``min_n f(n)`` over unit ``n`` with ``f(n) = h(n) - min(n.a, n.b)`` (``h`` the
+    cylinder's support function, ``b = a + u``): on the region where ``n.a < n.b`` the
+    local minima are the depths of the end point ``a`` below the side, top and bottom
+    (closed form, kept when in the region), likewise for ``b``, and on the great circle
+    ``n.u = 0`` between them it is found by ``CIRCLE_SAMPLES`` samples and ``GOLDEN_STEPS``
+    golden-section steps around the best
+    (bounded work; exact to rounding where the minimum is smooth).
+    """
+    b = [a[0] + u[0], a[1] + u[1], a[2] + u[2]]
+    best = None
+    for t, p in ((0.0, a), (1.0, b)):
+        for depth, n in _face_candidates(p, radius, half):
+            na = n[0] * a[0] + n[1] * a[1] + n[2] * a[2]
+            nb = n[0] * b[0] + n[1] * b[1] + n[2] * b[2]
+            if ((na <= nb) if t == 0.0 else (nb <= na)) and (best is None or depth < best[0]):
+                best = (depth, t, n)
+    uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
+    if uu > 0.0:
+        norm = math.sqrt(uu)
+        w = [u[0] / norm, u[1] / norm, u[2] / norm]
+        e1 = perpendicular(w)
+        e2 = [w[1] * e1[2] - w[2] * e1[1], w[2] * e1[0] - w[0] * e1[2], w[0] * e1[1] - w[1] * e1[0]]
+
+        def f(phi):
+            c, s = math.cos(phi), math.sin(phi)
+            n = [c * e1[0] + s * e2[0], c * e1[1] + s * e2[1], c * e1[2] + s * e2[2]]
+            return _cylinder_support(n, radius, half) - (n[0] * a[0] + n[1] * a[1] + n[2] * a[2]), n
+
+        step = 2.0 * math.pi / CIRCLE_SAMPLES
+        k_best = min(range(CIRCLE_SAMPLES), key=lambda k: f(k * step)[0])
+        lo, hi = (k_best - 1) * step, (k_best + 1) * step
+        g = 0.5 * (math.sqrt(5.0) - 1.0)
+        x1, x2 = hi - g * (hi - lo), lo + g * (hi - lo)
+        f1, f2 = f(x1)[0], f(x2)[0]
+        for _ in range(GOLDEN_STEPS):
+            if f1 <= f2:
+                hi, x2, f2 = x2, x1, f1
+                x1 = hi - g * (hi - lo)
+                f1 = f(x1)[0]
+            else:
+                lo, x1, f1 = x1, x2, f2
+                x2 = lo + g * (hi - lo)
+                f2 = f(x2)[0]
+        depth, n = f(0.5 * (lo + hi))
+        if best is None or depth < best[0]:
+            # witness: the segment point facing the cylinder's support point in direction n
+            rho = math.hypot(n[0], n[1])
+            y = [radius * n[0] / rho, radius * n[1] / rho, 0.0] if rho > 1e-12 else [0.0, 0.0, 0.0]
+            y[2] = math.copysign(half, n[2]) if abs(n[2]) > 1e-12 else 0.0
+            x = [y[i] - depth * n[i] for i in range(3)]
+            uxy = u[0] * u[0] + u[1] * u[1]
+            if abs(n[2]) <= 1e-12 and uxy > 0.0:
+                # side contact: the support set is a vertical line; the witness is the
+                # segment point over it (closest point of the two lines)
+                t = ((x[0] - a[0]) * u[0] + (x[1] - a[1]) * u[1]) / uxy
+            else:
+                t = sum((x[i] - a[i]) * u[i] for i in range(3)) / uu
+            best = (depth, min(max(t, 0.0), 1.0), n)
+    depth, t, n = best
+    return -depth, t, n  # n: from the cylinder towards the segment (moving along it separates)

@@ -85,11 +85,16 @@ def _oracle(a, b, r, obstacle):
         n = np.array([np.sin(th) * np.cos(ph), np.sin(th) * np.sin(ph), np.cos(th)])
         return min(n @ a, n @ b) - r - _support(obstacle, n)
 
-    k = np.arange(4000) + 0.5
+    k = np.arange(20000) + 0.5
     th, ph = np.arccos(1 - 2 * k / k.size), np.pi * (1 + 5**0.5) * k
-    start = max(zip(th, ph), key=sep)
-    best = minimize(lambda x: -sep(x), start, method="Nelder-Mead", options={"xatol": 1e-12, "fatol": 1e-14})
-    return max(-best.fun, sep(start))
+    values = [sep(x) for x in zip(th, ph)]
+    best = max(values)
+    for i in np.argsort(values)[-8:]:  # refine the best few samples (the maximum may be at a kink)
+        res = minimize(
+            lambda x: -sep(x), [th[i], ph[i]], method="Nelder-Mead", options={"xatol": 1e-12, "fatol": 1e-15}
+        )
+        best = max(best, -res.fun)
+    return best
 
 
 def _check(ur10, capsule, obstacle, expected=None, tol=1e-9):
@@ -216,3 +221,44 @@ def test_planner_goal_at_sphere_centre_returns(ur10):
 
     status = _in_child(plan)
     assert status == "in_collision"
+
+
+@pytest.mark.parametrize(
+    "obstacle",
+    [Cylinder((0.5, -0.3, 0.4), 0.15, 0.7, name="post"), Box((0.5, -0.3, 0.4), (0.3, 0.25, 0.7), name="block")],
+    ids=["cylinder", "box"],
+)
+def test_deep_penetrations_at_random_configurations(ur10, obstacle, rng):
+    """Cores inside the obstacle at random arm configurations: depth against the oracle, FD Jacobian."""
+    from manip_planner.collision_model import derive_link_capsules
+
+    caps = derive_link_capsules(ur10)
+    checker = ArmCollisionChecker(ur10, caps, [obstacle])
+    data = ur10.create_data()
+    found = 0
+    for _ in range(3000):
+        q = ur10.random_configuration(rng)
+        d, D = checker.signed_distances(data, q)
+        deep = [k for k, c in enumerate(caps) if d[k] < -c.radius - 1e-3]
+        if not deep:
+            continue
+        ur10.forward(data, q)
+        for k in deep:
+            c = caps[k]
+            a = ur10.bMframe(data, c.frame_id).act(c.p0)
+            b = ur10.bMframe(data, c.frame_id).act(c.p1)
+            assert d[k] == pytest.approx(_oracle(a, b, c.radius, obstacle), abs=1e-7)
+        d_only, _ = checker.signed_distances(data, q, with_jacobian=False)
+        np.testing.assert_allclose(d_only, d, atol=1e-9)
+        fd = np.column_stack(
+            [
+                (checker.signed_distances(data, q + EPS * e)[0] - checker.signed_distances(data, q - EPS * e)[0])
+                / (2 * EPS)
+                for e in np.eye(6)
+            ]
+        )
+        np.testing.assert_allclose(D[deep], fd[deep], atol=1e-5)
+        found += 1
+        if found >= 8:
+            break
+    assert found >= 4
