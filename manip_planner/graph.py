@@ -387,8 +387,10 @@ class FactorBuilder:
             partial(sc.signed_distances_batch, batch_data),
             partial(_batch_distances_only, sc, batch_data),
         )
+        # one work buffer for the fallbacks of this graph's self-collision factors (they are
+        # evaluated one after the other, like the shared trajectory batch)
+        data = self.robot.create_data()
         for i in range(1, N + 1):
-            data = self.robot.create_data()
             tg.add(
                 collision_factors.collision_factor(
                     X(i),
@@ -404,7 +406,6 @@ class FactorBuilder:
             )
         if interp is not None:
             for i in range(N):
-                data = self.robot.create_data()
                 tg.add(
                     collision_factors.interpolated_collision_factor(
                         X(i),

@@ -140,7 +140,8 @@ class TrajectoryDistances:
     batch_distance_fn : callable
         ``Q (m, n) -> (d (m, P), D (m, P, n))``.
     batch_distance_only_fn : callable
-        ``Q (m, n) -> d (m, P)``.
+        ``Q (m, n) -> d (m, P)`` (kept for callers; the batch is always evaluated with
+        Jacobians, see :meth:`_evaluate`).
 
     Notes
     -----
@@ -152,7 +153,7 @@ class TrajectoryDistances:
         self.interpolator = interpolator
         self._fn = check_callable("batch_distance_fn", batch_distance_fn)
         self._only_fn = check_callable("batch_distance_only_fn", batch_distance_only_fn)
-        self._S = None
+        self._rows = None
         self._d = self._D = None
         self.batches = 0  # batched evaluations so far (diagnostics)
 
@@ -163,10 +164,9 @@ class TrajectoryDistances:
         it exactly when those states are unchanged (cheap check); otherwise the whole
         trajectory is evaluated again from ``values``.
         """
-        S = self._S
-        if S is not None and (self._D is not None or not with_jacobian):
-            if all(np.array_equal(values.atVector(self.keys[i]), S[i]) for i in own):
-                return True
+        rows = self._rows
+        if rows is not None and all(values.atVector(self.keys[i]).tobytes() == rows[i] for i in own):
+            return True
         try:
             S = np.stack([values.atVector(k) for k in self.keys])
         except RuntimeError:  # a support key is missing: not a whole trajectory
@@ -178,11 +178,10 @@ class TrajectoryDistances:
             Qi = np.matmul(interp.Lambdas_q, S[:-1].T) + np.matmul(interp.Psis_q, S[1:].T)  # (m, n, N)
             Q.append(Qi.transpose(2, 0, 1).reshape(-1, n))
         Q = np.concatenate(Q)
-        if with_jacobian:
-            self._d, self._D = self._fn(Q)
-        else:
-            self._d, self._D = self._only_fn(Q), None
-        self._S = S
+        # Always with Jacobians: an error evaluation at a trial point is usually followed
+        # by a linearization at the same point (accepted step); one batch serves both.
+        self._d, self._D = self._fn(Q)
+        self._rows = [x.tobytes() for x in S]
         self.batches += 1
         return True
 
