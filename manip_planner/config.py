@@ -100,7 +100,7 @@ class PlannerConfig:
         with ``PlanStatus.TIMEOUT`` and the best trajectory so far (METHOD.md section 14).
         Default 5.0.
     self_collision : bool
-        Self-collision hinges between capsules of non-adjacent links (METHOD.md section 10)
+        Self-collision hinges between capsules of non-adjacent links (METHOD.md section 15)
         and the ``self_collision`` check of the result. Default True.
     self_collision_margin : float
         Safety distance eps_self of the self-collision hinge max(0, eps_self - d), m

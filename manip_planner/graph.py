@@ -371,7 +371,7 @@ class FactorBuilder:
                 )
 
     def _add_self_collision(self, tg: TrajectoryGraph, interp: Optional[GPInterpolator]) -> None:
-        """Self-collision hinges (METHOD.md section 10): one factor per support state and one per
+        """Self-collision hinges (METHOD.md section 15): one factor per support state and one per
         interval, each over all checked link pairs; all states of the trajectory are evaluated
         in one batched call per linearization (:class:`~manip_planner.factors.collision.TrajectoryDistances`)."""
         sc = self.self_checker

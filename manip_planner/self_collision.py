@@ -43,7 +43,7 @@ drops forearm-wrist_2 (capsules 2 mm into each other at zero, meshes apart), who
 meshes can still touch (0.8 % of random configurations): the one pair the independent
 mesh check sees and the factors do not.
 
-Cost (METHOD section 10): hinge ``max(0, eps_self - d)`` per pair, on the support states
+Cost (METHOD.md section 15): hinge ``max(0, eps_self - d)`` per pair, on the support states
 and the GP-interpolated states, as the obstacle factors (:mod:`manip_planner.factors.collision`),
 all pairs of a state (or of all interpolated states of an interval) in one evaluation.
 """

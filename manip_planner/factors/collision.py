@@ -25,7 +25,7 @@ states of the interval in one call (one vectorized pass over states and pairs, a
     batch_distance_fn(Q) -> (d (m, P), D (m, P, n)),   batch_distance_only_fn(Q) -> d (m, P)
 
 The same residuals serve the obstacle pairs (arm, obstacle) and the self-collision
-pairs (link, link) (METHOD.md section 10).
+pairs (link, link) (METHOD.md section 15).
 
 Trajectory batches: a :class:`TrajectoryDistances` evaluates the distances of every
 support state and every GP-interpolated state of the trajectory in ONE batched call and
