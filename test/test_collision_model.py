@@ -61,24 +61,25 @@ def test_ur10_uses_its_fitted_capsules(ur10):
 
     table = ROBOT_LINK_CAPSULES["ur10"]
     caps = derive_link_capsules(ur10)
-    assert [c.link for c in caps] == UR10_LINKS
-    for c in caps:
-        _, p0, p1, r = table[c.link]
-        np.testing.assert_array_equal(c.p0, p0)
-        np.testing.assert_array_equal(c.p1, p1)
-        assert c.radius == r
+    assert list(dict.fromkeys(c.link for c in caps)) == UR10_LINKS
+    for link in UR10_LINKS:
+        mine = [(c.p0.tolist(), c.p1.tolist(), c.radius) for c in caps if c.link == link]
+        assert mine == [(list(p0), list(p1), r) for p0, p1, r in table[link][1]]
     fixed = derive_link_capsules(ur10, include_fixed=True)
-    assert [c.link for c in fixed] == ["base_link"] + UR10_LINKS
+    assert list(dict.fromkeys(c.link for c in fixed)) == ["base_link"] + UR10_LINKS
 
 
 def test_fitted_table_needs_the_same_collision_geometry(ur10):
     """A URDF whose link geometry differs from the fitted one falls back to the segment rule."""
     xml = ur10.urdf_xml.replace("collision/upperarm.stl", "collision/other_upperarm.stl")
     other = RobotModel.from_urdf_string(xml, base_frame="base_link")
-    by_link = {c.link: c for c in derive_link_capsules(other)}
-    np.testing.assert_allclose(by_link["upper_arm_link"].p1, [0.0, -0.1719, 0.612])
-    assert by_link["upper_arm_link"].radius == ROBOT_LINK_RADII["ur10"]["upper_arm_link"]
-    assert by_link["forearm_link"].radius != ROBOT_LINK_RADII["ur10"]["forearm_link"]  # still fitted
+    caps = derive_link_capsules(other)
+    upper = [c for c in caps if c.link == "upper_arm_link"]
+    assert len(upper) == 1
+    np.testing.assert_allclose(upper[0].p1, [0.0, -0.1719, 0.612])
+    assert upper[0].radius == ROBOT_LINK_RADII["ur10"]["upper_arm_link"]
+    fore = [c for c in caps if c.link == "forearm_link"]
+    assert all(c.radius != ROBOT_LINK_RADII["ur10"]["forearm_link"] for c in fore)  # still fitted
 
 
 def test_ur10_capsules_follow_the_chain(ur10, no_fitted_tables):
@@ -134,10 +135,11 @@ def test_radius_argument(ur10):
     caps = derive_link_capsules(ur10, radius=0.1)
     assert all(c.radius == 0.1 for c in caps)
     caps = derive_link_capsules(ur10, radius={"forearm_link": 0.2})
-    radii = {c.link: c.radius for c in caps}
     from manip_planner.collision_model import ROBOT_LINK_CAPSULES
 
-    assert radii["forearm_link"] == 0.2 and radii["upper_arm_link"] == ROBOT_LINK_CAPSULES["ur10"]["upper_arm_link"][3]
+    assert all(c.radius == 0.2 for c in caps if c.link == "forearm_link")
+    upper = [c.radius for c in caps if c.link == "upper_arm_link"]
+    assert upper == [r for _, _, r in ROBOT_LINK_CAPSULES["ur10"]["upper_arm_link"][1]]
     with pytest.raises(InvalidInputError):
         derive_link_capsules(ur10, radius=-0.1)
     with pytest.raises(UnknownFrameError):

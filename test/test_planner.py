@@ -96,7 +96,7 @@ def test_table_initialization_passes_through_the_table(table):
         times=np.linspace(0, 2, len(states)), states=states, qc=p.config.qc, joint_names=p.robot.joint_names
     )
     data = p.robot.create_data()
-    assert min(p.checker.min_clearance(data, q)[0] for q in init.sample(0.02).positions) < -0.05
+    assert min(p.checker.min_clearance(data, q)[0] for q in init.sample(0.02).positions) < -0.03
 
 
 def test_variants_share_lambda_max(planner):

@@ -206,6 +206,12 @@ def mesh_self_collision(
 # ---------------------------------------------------------------------------- capsule fitting
 def _link_vertices(robot: RobotModel, package_dirs=None) -> dict:
     """Collision vertices of every link, in the link's own frame: name -> (K, 3)."""
+    return {k: v[0] for k, v in _link_meshes(robot, package_dirs).items()}
+
+
+def _link_meshes(robot: RobotModel, package_dirs=None) -> dict:
+    """Collision geometry of every link in the link's own frame: name -> (vertices (K, 3), triangles (M, 3)
+    indices into them; primitives contribute their corners and no triangles)."""
     model = robot.pin_model
     dirs = list(package_dirs) if package_dirs is not None else default_package_dirs()
     geom = pin.buildGeomFromUrdf(model, _urdf_path(robot), pin.GeometryType.COLLISION, package_dirs=dirs)
@@ -236,8 +242,37 @@ def _link_vertices(robot: RobotModel, package_dirs=None) -> dict:
         # geometry placement is relative to the parent joint; express in the link frame
         lMg = frame.placement.actInv(g.placement)
         P = V @ lMg.rotation.T + lMg.translation
-        out.setdefault(frame.name, []).append(P)
-    return {k: np.vstack(v) for k, v in out.items()}
+        if hasattr(shape, "num_tris") and hasattr(shape, "vertices"):
+            T = np.array([[t[0], t[1], t[2]] for t in (shape.tri_indices(i) for i in range(shape.num_tris))], dtype=int)
+        else:
+            T = np.zeros((0, 3), dtype=int)
+        out.setdefault(frame.name, []).append((P, T))
+    merged = {}
+    for link, parts in out.items():
+        offset, Vs, Ts = 0, [], []
+        for P, T in parts:
+            Vs.append(P)
+            Ts.append(T.reshape(-1, 3) + offset)
+            offset += len(P)
+        merged[link] = (np.vstack(Vs), np.vstack(Ts))
+    return merged
+
+
+def _clip(V: np.ndarray, T: np.ndarray, axis: np.ndarray, split: float):
+    """Points whose convex hulls cover the parts ``z <= split`` and ``z >= split`` of the mesh
+    (``z = x . axis``): each side's vertices plus the points where triangle edges cross the plane."""
+    z = V @ axis
+    below, above = [V[z <= split]], [V[z >= split]]
+    for i, j in ((0, 1), (1, 2), (2, 0)):
+        a, b = T[:, i], T[:, j]
+        za, zb = z[a], z[b]
+        cross = (za - split) * (zb - split) < 0.0
+        if np.any(cross):
+            w = ((split - za[cross]) / (zb[cross] - za[cross]))[:, None]
+            X = V[a[cross]] + w * (V[b[cross]] - V[a[cross]])
+            below.append(X)
+            above.append(X)
+    return np.vstack(below), np.vstack(above)
 
 
 def _capsule_for_axis(P: np.ndarray, axis: np.ndarray, centre: np.ndarray):
@@ -261,7 +296,7 @@ def _capsule_for_axis(P: np.ndarray, axis: np.ndarray, centre: np.ndarray):
     return best
 
 
-def _fit_capsule(P: np.ndarray):
+def _fit_capsule(P: np.ndarray, quick: bool = False):
     from scipy.optimize import minimize
 
     c0 = P.mean(axis=0)
@@ -277,7 +312,7 @@ def _fit_capsule(P: np.ndarray):
         return axis, c0 + x[2] * e1 + x[3] * e2
 
     best = None
-    for axis in list(vt) + list(np.eye(3)):
+    for axis in [vt[0]] if quick else list(vt) + list(np.eye(3)):
         th = math.acos(max(-1.0, min(1.0, axis[2])))
         ph = math.atan2(axis[1], axis[0])
         res = minimize(
@@ -289,6 +324,57 @@ def _fit_capsule(P: np.ndarray):
         cand = _capsule_for_axis(P, *unpack(res.x))
         if best is None or cand[0] < best[0]:
             best = cand
+    return best
+
+
+def _parts(V: np.ndarray, T: np.ndarray, axis: np.ndarray, cuts) -> list:
+    """Point sets whose convex hulls cover the slabs of the mesh between consecutive ``cuts``."""
+    if not cuts:
+        return [V]
+    parts = []
+    clipped = [_clip(V, T, axis, c) for c in cuts]  # (below, above) per cut
+    bounds = [-np.inf] + list(cuts) + [np.inf]
+    for k in range(len(cuts) + 1):
+        lo, hi = bounds[k], bounds[k + 1]
+        pts = []
+        if k > 0:
+            above = clipped[k - 1][1]
+            pts.append(above[above @ axis <= hi + 1e-12])
+        if k < len(cuts):
+            below = clipped[k][0]
+            pts.append(below[below @ axis >= lo - 1e-12])
+        parts.append(np.vstack(pts))
+    return parts
+
+
+#: A link's mesh is cut into several capsules only when its extent along the principal
+#: axis is at least this multiple of its extent along the second axis.
+ELONGATION = 2.0
+
+
+def _fit_link(V: np.ndarray, T: np.ndarray):
+    """One, two or three capsules along the principal axis of an elongated link, the fewest whose
+    volume is within 75 % of the next-fewer (triangles clipped at every cut plane: each capsule contains its
+    slab of the mesh exactly)."""
+    best = [_fit_capsule(V)]
+    if len(T) == 0:
+        return best
+    c = V.mean(axis=0)
+    vt = np.linalg.svd(V - c, full_matrices=False)[2]
+    axis = vt[0]
+    z = V @ axis
+    if np.ptp(z) < ELONGATION * np.ptp((V - c) @ vt[1]):
+        return best  # not elongated (a disc, a housing): cutting across it does not pay
+    grid = [float(np.quantile(z, q)) for q in (0.15, 0.3, 0.5, 0.7, 0.85)]
+    for cuts in ([[g] for g in grid], [[a, b] for i, a in enumerate(grid) for b in grid[i + 1 :]]):
+        candidate = None
+        for cut in cuts:
+            caps = [_fit_capsule(P, quick=True) for P in _parts(V, T, axis, cut)]
+            volume = sum(cap[0] for cap in caps)
+            if candidate is None or volume < candidate[0]:
+                candidate = (volume, caps)
+        if candidate[0] < 0.75 * sum(cap[0] for cap in best):
+            best = candidate[1]
     return best
 
 
@@ -308,12 +394,17 @@ def fit_link_capsules(robot: RobotModel, package_dirs=None, margin: float = 0.00
     Returns
     -------
     dict
-        ``link -> {"p0": [x, y, z], "p1": [x, y, z], "radius": r}``.
+        ``link -> [{"p0": [x, y, z], "p1": [x, y, z], "radius": r}, ...]``: one capsule, or
+        two or three when cutting the mesh across its principal axis (triangles clipped at
+        the cut planes, so each capsule contains its slab exactly) saves a quarter of the
+        volume at each step.
     """
     out = {}
-    for link, P in _link_vertices(robot, package_dirs).items():
-        _, a, b, r = _fit_capsule(P)
-        out[link] = {"p0": np.round(a, 4).tolist(), "p1": np.round(b, 4).tolist(), "radius": round(r + margin, 3)}
+    for link, (V, T) in _link_meshes(robot, package_dirs).items():
+        out[link] = [
+            {"p0": np.round(a, 4).tolist(), "p1": np.round(b, 4).tolist(), "radius": round(r + margin, 3)}
+            for _, a, b, r in _fit_link(V, T)
+        ]
     return out
 
 
@@ -394,9 +485,10 @@ def _main(argv: Sequence[str]) -> int:
         print(generate_srdf(robot), end="")
         return 0
     _, collisions = _urdf_collisions(robot.urdf_xml)
-    for link, cap in fit_link_capsules(robot).items():
+    for link, caps in fit_link_capsules(robot).items():
         digest = collision_digest(collisions[link])
-        print(f'        "{link}": ("{digest}", {tuple(cap["p0"])}, {tuple(cap["p1"])}, {cap["radius"]}),')
+        shapes = ", ".join(f"({tuple(c['p0'])}, {tuple(c['p1'])}, {c['radius']})" for c in caps)
+        print(f'        "{link}": ("{digest}", ({shapes},)),')
     return 0
 
 

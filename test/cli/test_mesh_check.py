@@ -37,15 +37,19 @@ def _segment_distance(P, a, b):
 
 
 def test_fitted_capsules_contain_every_mesh_vertex(robot):
-    caps = {c.link: c for c in derive_link_capsules(robot, include_fixed=True)}
+    """Each vertex lies inside a capsule of its link (and each capsule contains its clipped slab)."""
+    caps = derive_link_capsules(robot, include_fixed=True)
     table = ROBOT_LINK_CAPSULES[robot.name]
     for link, P in _link_vertices(robot).items():
         assert link in table
-        c = caps.get(link)
-        if c is None:  # dropped: contained in another capsule of the same body
+        mine = [c for c in caps if c.link == link]
+        if not mine:  # dropped: contained in another capsule of the same body
             continue
-        assert (c.p0.tolist(), c.p1.tolist(), c.radius) == (list(table[link][1]), list(table[link][2]), table[link][3])
-        assert np.max(_segment_distance(P, c.p0, c.p1) - c.radius) < 0.0
+        assert [(c.p0.tolist(), c.p1.tolist(), c.radius) for c in mine] == [
+            (list(p0), list(p1), r) for p0, p1, r in table[link][1]
+        ]
+        outside = np.min([_segment_distance(P, c.p0, c.p1) - c.radius for c in mine], axis=0)
+        assert np.max(outside) < 0.0
 
 
 def test_signature_and_free_home(ur10):
