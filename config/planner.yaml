@@ -46,7 +46,7 @@ planner_node:
     # goal_tolerance: 0.001          # m
     # allowed_planning_time: 5.0    # s, planning deadline (status timeout past it)
     # self_collision: true          # self-collision hinges and check (capsules of non-adjacent links)
-    # self_collision_margin: 0.02   # m, safety distance of the self-collision hinge
+    # self_collision_margin: 0.01   # m, safety distance of the self-collision hinge
     # --- node ----------------------------------------------------------------------------------
     sample_rate: 100.0             # Hz, points of the published trajectory
     log_directory: ~/.ros/manip_planner/logs   # MCAP run logs; "" = none

@@ -104,7 +104,7 @@ class PlannerConfig:
         and the ``self_collision`` check of the result. Default True.
     self_collision_margin : float
         Safety distance eps_self of the self-collision hinge max(0, eps_self - d), m
-        (the capsules already bound the collision meshes). Default 0.02.
+        (the capsules already bound the collision meshes, +2 mm). Default 0.01.
     """
 
     n_support: int = 10
@@ -133,7 +133,7 @@ class PlannerConfig:
     goal_tolerance: float = 1e-3
     allowed_planning_time: float = 5.0
     self_collision: bool = True
-    self_collision_margin: float = 0.02
+    self_collision_margin: float = 0.01
 
     def __post_init__(self):
         for name in ("n_support", "n_interp", "max_iterations", "singularity_skip_intervals"):

@@ -312,7 +312,7 @@ def test_self_collision_status_and_start_check(panda):
 
 def test_config_fields():
     cfg = PlannerConfig()
-    assert cfg.self_collision is True and cfg.self_collision_margin == pytest.approx(0.02)
+    assert cfg.self_collision is True and cfg.self_collision_margin == pytest.approx(0.01)
     with pytest.raises(InvalidInputError):
         PlannerConfig(self_collision_margin=-0.1)
     with pytest.raises(InvalidInputError):
