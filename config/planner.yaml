@@ -13,6 +13,7 @@ planner_node:
     base_frame: base_link          # goals must be in this frame (or carry an empty frame_id)
     tool_frame: tool0
     joint_names: []                # [] = every 1-DOF joint on the base-to-tool chain
+    joint_limits: ""               # MoveIt joint_limits.yaml merged over the URDF's; "" = config/joint_limits_<robot>.yaml
     link_capsules: ""              # collision-capsule overrides, YAML: "{forearm_link: {radius: 0.07}, wrist_3_link: {disabled: true}}"
     # --- obstacles (base frame, m): one YAML flow mapping per entry ------------------------------
     # e.g. ["{type: box, name: table, center: [0.75, -0.15, 0.85], size: [0.6, 1.0, 0.05]}",
@@ -38,18 +39,25 @@ planner_node:
     # sigma_end_velocity: 0.0001     # rad/s
     # sigma_limits: 0.01
     # joint_limit_margin: 0.05       # rad
-    # velocity_limit_margin: 0.15
+    # velocity_limit_margin: 0.05
     # velocity_limit_scale: 1.0
     # manipulability: full           # full | translation
     # lambda_floor: 0.000001
     # relative_error_tol: 0.01
     # goal_tolerance: 0.001          # m
     # allowed_planning_time: 5.0    # s, planning deadline (status timeout past it)
+    # sigma_acceleration_limits: 0.1   # rad/s^2
+    # acceleration_limit_margin: 0.02
+    # feasibility_rounds: 3
+    # feasibility_penalty_growth: 10.0
     # self_collision: true          # self-collision hinges and check (capsules of non-adjacent links)
     # self_collision_margin: 0.01   # m, safety distance of the self-collision hinge
     # --- node ----------------------------------------------------------------------------------
     sample_rate: 100.0             # Hz, points of the published trajectory
-    log_directory: ~/.ros/manip_planner/logs   # MCAP run logs; "" = none
-    joint_state_timeout: 1.0       # s; an older /joint_states is stale (0 = never)
-    trajectory_topic: /joint_trajectory_controller/joint_trajectory   # read-only
+    # log_directory: ~/.ros/manip_planner/logs   # MCAP run logs; "" = none; default $ROS_HOME/manip_planner/logs
+    joint_state_timeout: 1.0       # s; an older joint state is stale (0 = never)
+    trajectory_topic: joint_trajectory_controller/joint_trajectory   # read-only; relative = in the node's namespace
     replan_during_execution: true  # iSAM2 update for goals arriving during execution
+    replan_max_state_age: 0.03     # s; an older joint state is not pinned into an iSAM2 replan (batch instead)
+    future_stamp_tolerance: 0.1    # s; a joint state stamped further ahead of the clock is refused
+    allowed_planning_time: 5.0     # s; a plan still running 0.2 s later is stopped ('timeout'); per request too

@@ -52,11 +52,13 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import replace
+from types import SimpleNamespace
 from typing import Dict, List, Optional
 
 import gtsam
 import numpy as np
 
+from .attempts import plan_problem
 from .chain_lm import LinearHinge
 from .collision import ArmCollisionChecker
 from .exceptions import InvalidInputError
@@ -65,7 +67,7 @@ from .graph import FactorBuilder, GraphSpec, TrajectoryGraph, X, states_to_value
 from .planner import Planner
 from .problem import PlanRequest
 from .results import PlanResult
-from .solver import ABSOLUTE_ERROR_TOL, SolveOutcome, solve_batch
+from .solver import ABSOLUTE_ERROR_TOL, SolveOutcome
 from .validation import check_vector
 
 __all__ = ["Replanner", "PROX_SIGMA", "RELINEARIZE_THRESHOLD"]
@@ -135,13 +137,25 @@ class Replanner:
         self.max_update_iterations = int(max_update_iterations)
         self.step_tolerance = float(step_tolerance)
         self.relative_error_tol = float(REPLAN_RELATIVE_TOL if relative_error_tol is None else relative_error_tol)
-        problem = planner.prepare(request)
-        outcome = solve_batch(planner.builder, problem.spec, problem.initial)
+        # the batch plan as Planner.plan makes it (feasibility rounds, fallbacks, shortest
+        # duration, deadline: METHOD.md sections 10-14); iSAM2 then keeps the graph of the
+        # solve that produced it, escalated weights included
+        with planner._lock:
+            t0 = time.perf_counter()
+            budget = request.allowed_planning_time
+            deadline = t0 + (budget if budget is not None else planner.config.allowed_planning_time)
+            problem = planner.prepare(request)
+            self.result = plan_problem(planner, problem, self.sample_dt, deadline)
+        self._limits = problem.limits
         self.request = request
-        self.spec: GraphSpec = replace(problem.spec, sigma_singularity=self.config.sigma_singularity)
-        self.result = planner.make_result(
-            self.spec, outcome, problem.init_time_s, self.sample_dt, method=f"batch-{self.config.solver}"
+        chosen = self.result.graph if self.result.graph is not None else planner.builder.build(problem.spec)
+        self.spec: GraphSpec = replace(
+            problem.spec,
+            duration=float(self.result.duration),
+            use_singularity=any(k == "singularity" for k in chosen.types),
+            sigma_singularity=self.config.sigma_singularity,
         )
+        outcome = SimpleNamespace(graph=chosen, values=states_to_values(self.result.trajectory.states))
         self.times = np.linspace(0.0, self.spec.duration, self.config.n_support + 1)
         self._builder = planner.builder
         self._obstacles = list(planner.obstacles)
@@ -247,6 +261,7 @@ class Replanner:
             self._fixed_index = None
         self._drop_pending("fixed_state")
         self._queue(self._builder.state_prior(X(int(k)), np.concatenate([q, qd])), "fixed_state")
+        self._fixed_support = int(k)
 
     def add_obstacle(self, obstacle) -> None:
         """Queue an obstacle (Box, Sphere or Cylinder) to be avoided from now on."""
@@ -297,7 +312,9 @@ class Replanner:
             solve_time_s=elapsed,
             failure=failure,
         )
-        self.result = self.planner.make_result(self.spec, outcome, 0.0, self.sample_dt, method="isam2")
+        self.result = self.planner.make_result(
+            self.spec, outcome, 0.0, self.sample_dt, method="isam2", limits=self._limits
+        )
         return self.result
 
     # ------------------------------------------------------------------ internals
@@ -348,16 +365,31 @@ class Replanner:
         return values_to_states(self._isam.calculateEstimate(), self.config.n_support)
 
     def _project_goal(self, states: np.ndarray) -> np.ndarray:
-        """Move q_N by the minimum-norm change that puts the tool on the goal (Gauss-Newton)."""
+        """Move q_N by the minimum-norm change that puts the tool on the goal (Gauss-Newton).
+
+        The change dq is blended in over the free supports with the smoothstep
+        h(s) = 3s^2 - 2s^3, s from 0 at the last pinned support (or the start) to 1 at t_N:
+        q_i += h(s_i) dq, qd_i += h'(s_i) dq / (t_N - t_0). Moving q_N alone would put the
+        whole change into the last interval's acceleration (6 dq / dt^2), which the
+        acceleration hinges (METHOD.md section 9) reject.
+        """
         robot, n = self.planner.robot, self.planner.robot.n_dof
         if not hasattr(self, "_data"):
             self._data = robot.create_data()
         out = states.copy()
-        q = out[-1, :n]
+        q = out[-1, :n].copy()
         for _ in range(2):
             e = robot.tool_position(self._data, q) - self.spec.goal_position
             J = robot.tool_jacobian(self._data, q)[:3]
             q = q - J.T @ np.linalg.solve(J @ J.T + 1e-12 * np.eye(3), e)
+        dq = q - out[-1, :n]
+        k0 = getattr(self, "_fixed_support", 0)
+        t0, tN = self.times[k0], self.times[-1]
+        span = max(tN - t0, 1e-12)
+        for i in range(k0 + 1, self.config.n_support + 1):
+            u = (self.times[i] - t0) / span
+            out[i, :n] += (3 * u * u - 2 * u**3) * dq
+            out[i, n:] += (6 * u - 6 * u * u) / span * dq
         out[-1, :n] = q
         return out
 

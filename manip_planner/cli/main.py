@@ -35,6 +35,30 @@ class _Parser(argparse.ArgumentParser):
         raise _ArgumentError(message)
 
 
+def _attach_negative_values(argv: List[str]) -> List[str]:
+    """``--start -1.2,0.3`` -> ``--start=-1.2,0.3``: joint angles are often negative, and
+    argparse takes a value starting with ``-`` (other than a plain number) for an option."""
+    out: List[str] = []
+    i = 0
+    while i < len(argv):
+        arg = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else None
+        if (
+            arg.startswith("--")
+            and "=" not in arg
+            and nxt is not None
+            and len(nxt) > 1
+            and nxt[0] == "-"
+            and (nxt[1].isdigit() or nxt[1] == ".")
+        ):
+            out.append(f"{arg}={nxt}")
+            i += 2
+            continue
+        out.append(arg)
+        i += 1
+    return out
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``manip-plan`` argument parser."""
     parser = _Parser(prog="manip-plan", description="Singularity-aware GP trajectory planning.")
@@ -44,14 +68,22 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("plan", help="plan one trajectory")
     p.add_argument("--start", required=True, help="start configuration Q1,..,Qn (rad)")
     p.add_argument("--goal", required=True, help="goal position X,Y,Z of the tool in the base frame (m)")
-    p.add_argument("--robot", default="ur10", help="'ur10' (default) or a URDF file")
+    p.add_argument("--robot", default="ur10", help="'ur10' (default), 'panda' or a URDF file")
     p.add_argument("--base", default=None, help="base frame (default: URDF root link; base_link for ur10)")
-    p.add_argument("--tool", default="tool0", help="tool frame (default tool0)")
+    p.add_argument("--tool", default=None, help="tool frame (default tool0; panda_hand_tcp for panda)")
     p.add_argument("--joints", default=None, help="planned joints J1,..,Jn (default: the chain to the tool)")
     p.add_argument("--no-singularity", action="store_true", help="plain GPMP2: no singularity factors")
     p.add_argument("--support", type=int, default=None, help="number of support intervals N")
     p.add_argument("--interp", type=int, default=None, help="interpolated states per interval")
-    p.add_argument("--duration", type=float, default=None, help="trajectory duration (s)")
+    p.add_argument("--duration", default=None, help="trajectory duration (s), or 'auto': the shortest feasible")
+    p.add_argument(
+        "--joint-limits",
+        default=None,
+        help="MoveIt joint_limits.yaml merged over the URDF limits (default: the shipped one of ur10/panda)",
+    )
+    p.add_argument("--velocity-scaling", type=float, default=None, help="velocity limit scaling in (0, 1]")
+    p.add_argument("--acceleration-scaling", type=float, default=None, help="acceleration limit scaling in (0, 1]")
+    p.add_argument("--allowed-planning-time", type=float, default=None, help="planning deadline (s)")
     p.add_argument("--sample-dt", type=float, default=0.01, help="output sample period (s), default 0.01")
     p.add_argument(
         "--obstacle",
@@ -77,7 +109,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Optional[List[str]] = None) -> int:
     """Entry point of the ``manip-plan`` console script; returns the exit code."""
-    argv = list(sys.argv[1:] if argv is None else argv)
+    argv = _attach_negative_values(list(sys.argv[1:] if argv is None else argv))
     want_json = "--json" in argv
     parser = build_parser()
     try:

@@ -11,8 +11,7 @@ from rclpy.parameter import Parameter
 
 from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import InvalidInputError, ObstacleSpecError
-from manip_planner.obstacles import Box, Cylinder, Sphere
-from msg_adapters.params import (
+from manip_planner.msg_adapters.params import (
     PARAMETERS,
     PLANNER_FIELDS,
     UNDESCRIBED_FIELDS,
@@ -24,6 +23,7 @@ from msg_adapters.params import (
     settings_from_values,
     validate_changes,
 )
+from manip_planner.obstacles import Box, Cylinder, Sphere
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 CONFIG = os.path.join(ROOT, "config", "planner.yaml")
@@ -214,11 +214,11 @@ def test_declare_on_a_node_reads_overrides_and_types_empty_arrays(node):
 
 
 def test_link_capsules_parameter():
-    from msg_adapters.params import capsules_from_settings, robot_from_settings
+    from manip_planner.msg_adapters.params import capsules_from_settings, robot_from_settings
 
     settings = settings_from_values({"link_capsules": "{forearm_link: {radius: 0.09}, wrist_3_link: {disabled: true}}"})
     assert settings.capsule_overrides == {"forearm_link": {"radius": 0.09}, "wrist_3_link": {"disabled": True}}
-    assert settings.robot_key[-1] == settings.link_capsules  # a change rebuilds the model
+    assert settings.link_capsules in settings.robot_key  # a change rebuilds the model
     capsules = capsules_from_settings(robot_from_settings(settings), settings)
     by_link = {c.link: c for c in capsules}
     assert by_link["forearm_link"].radius == 0.09 and "wrist_3_link" not in by_link
@@ -226,3 +226,22 @@ def test_link_capsules_parameter():
         with pytest.raises(InvalidInputError) as err:
             settings_from_values({"link_capsules": bad})
         assert err.value.field == "link_capsules"
+
+
+def test_log_directory_default_honours_ros_home(monkeypatch):
+    from manip_planner.msg_adapters.params import default_log_directory
+
+    monkeypatch.setenv("ROS_HOME", "/tmp/some_ros_home")
+    assert default_log_directory() == "/tmp/some_ros_home/manip_planner/logs"
+    monkeypatch.delenv("ROS_HOME")
+    assert default_log_directory() == "~/.ros/manip_planner/logs"
+
+
+def test_new_node_parameters_are_validated():
+    for name, bad in (("replan_max_state_age", -1.0), ("future_stamp_tolerance", 1e9), ("allowed_planning_time", 0.0)):
+        with pytest.raises(InvalidInputError) as err:
+            settings_from_values({name: bad})
+        assert err.value.field == name
+    with pytest.raises(InvalidInputError) as err:
+        settings_from_values({"duration": 300.0})  # 30001 points at 100 Hz
+    assert err.value.field == "duration" and "trajectory points" in str(err.value)

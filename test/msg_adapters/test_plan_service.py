@@ -6,10 +6,7 @@ import numpy as np
 import pytest
 
 from manip_planner.exceptions import InvalidInputError, StartInCollisionError, UnreachableGoalError
-from manip_planner.results import PlanResult, PlanStatus
-from manip_planner.trajectory import Trajectory
-from manip_planner_msgs.srv import PlanTrajectory
-from msg_adapters.plan_service import (
+from manip_planner.msg_adapters.plan_service import (
     ERROR_CODES,
     PlanInputError,
     error_code_for,
@@ -20,7 +17,10 @@ from msg_adapters.plan_service import (
     request_inputs,
     stale_joint_state_error,
 )
-from msg_adapters.trajectory import sampled_to_joint_trajectory
+from manip_planner.msg_adapters.trajectory import sampled_to_joint_trajectory
+from manip_planner.results import PlanResult, PlanStatus
+from manip_planner.trajectory import Trajectory
+from manip_planner_msgs.srv import PlanTrajectory
 
 JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
 
@@ -46,7 +46,8 @@ def _code(req):
 
 def test_empty_start_means_latest_joint_states_and_defaults():
     inputs = request_inputs(_request(), JOINTS, "base_link")
-    assert inputs.start is None and inputs.duration is None
+    assert inputs.start is None and inputs.duration == 0.0  # 0 = the shortest feasible duration
+    assert inputs.allowed_planning_time is None and inputs.core_options == {}
     assert inputs.use_singularity and not inputs.execute
     np.testing.assert_array_equal(inputs.goal, [0.6, -0.6, 0.5])
 
@@ -160,9 +161,62 @@ def test_limit_violation_names_joint_time_and_value():
     limits = JointLimits(lower=np.full(6, -1.0), upper=np.full(6, 1.0), velocity=np.full(6, 1.0))
     assert limit_violation(sampled, limits) is None
     slow = JointLimits(lower=limits.lower, upper=limits.upper, velocity=np.full(6, 0.2))
-    reason = limit_violation(sampled, slow)
-    assert "shoulder_pan_joint" in reason and "rad/s" in reason and "0.2000" in reason
-    assert limit_violation(sampled, slow, speed_tolerance=1.0) is None  # 0.3 <= 0.2 * 2
+    reason = limit_violation(sampled, slow)  # the core check: joint, kind, value, limit, time
+    assert "shoulder_pan_joint" in reason and "velocity" in reason and "rad/s" in reason and "0.2" in reason
     narrow = JointLimits(lower=np.full(6, -1.0), upper=np.full(6, 0.25), velocity=limits.velocity)
     reason = limit_violation(sampled, narrow)
-    assert "outside its limits" in reason and "t=" in reason
+    assert "position" in reason and "upper limit" in reason and "t = " in reason
+    soft = JointLimits(lower=limits.lower, upper=limits.upper, velocity=limits.velocity, acceleration=np.full(6, 1e-3))
+    assert "acceleration" in limit_violation(sampled, soft)
+
+
+# ---------------------------------------------------------------------- bounds (issue 6)
+@pytest.mark.parametrize(
+    "kw, code, words",
+    [
+        (dict(duration=7200.0), "invalid_duration", "duration=7200.0: must be 0"),
+        (dict(duration=1e300), "invalid_duration", "duration=1e+300"),
+        (dict(duration=300.0), "invalid_duration", "trajectory points"),
+        (dict(allowed_planning_time=-1.0), "invalid_request", "allowed_planning_time"),
+        (dict(allowed_planning_time=math.inf), "invalid_request", "allowed_planning_time"),
+        (dict(velocity_scaling_factor=1.01), "invalid_request", "velocity_scaling_factor"),
+        (dict(acceleration_scaling_factor=math.nan), "invalid_request", "acceleration_scaling_factor"),
+    ],
+)
+def test_request_numbers_are_bounded_and_named(kw, code, words):
+    got, message = _code(_request(**kw))
+    assert got == code and words in message and len(message) < 300
+
+
+def test_request_options_pass_through():
+    inputs = request_inputs(
+        _request(duration=3.0, allowed_planning_time=0.5, velocity_scaling_factor=0.5), JOINTS, "base_link"
+    )
+    assert inputs.duration == 3.0 and inputs.allowed_planning_time == 0.5
+    assert inputs.core_options == {"velocity_scaling": 0.5}
+
+
+def test_a_start_with_only_velocities_is_refused():
+    req = _request()
+    req.start.velocity = [0.1] * 6
+    got, message = _code(req)
+    assert got == "invalid_joint_state" and "start.name" in message
+
+
+def test_state_age_and_start_velocity_checks():
+    from manip_planner.msg_adapters.plan_service import PlanInputError, check_start_state, check_state_age
+    from manip_planner.robot_model import RobotModel
+
+    check_state_age(0.5, 1.0, 0.1, "/joint_states", "joint_state")
+    check_state_age(-0.05, 1.0, 0.1, "/joint_states", "joint_state")  # within the tolerance
+    with pytest.raises(InvalidInputError) as err:
+        check_state_age(-2.0, 1.0, 0.1, "/joint_states", "joint_state")
+    assert error_code_for(err.value) == "invalid_joint_state" and "future" in str(err.value)
+    with pytest.raises(PlanInputError) as err:
+        check_state_age(2.0, 1.0, 0.1, "/joint_states", "joint_state")
+    assert err.value.code == "stale_joint_state"
+    robot = RobotModel.ur10()
+    check_start_state(robot, np.zeros(6), robot.limits.velocity)
+    with pytest.raises(InvalidInputError) as err:
+        check_start_state(robot, np.zeros(6), [0, 0, 0, 9.0, 0, 0], field="start")
+    assert error_code_for(err.value) == "start_out_of_limits" and "wrist_1_joint" in str(err.value)
