@@ -100,7 +100,7 @@ def test_add_and_remove_obstacle(planner, request_, ur10):
     data = ur10.create_data()
     # a box below the tool at mid-trajectory, ~4 cm from the arm: inside the safety distance
     mid = ur10.tool_position(data, samples[len(samples) // 2])
-    box = Box(center=mid + np.array([0.0, 0.0, -0.14]), size=(0.1, 0.1, 0.1), name="crate")
+    box = Box(center=mid + np.array([0.0, 0.0, -0.13]), size=(0.1, 0.1, 0.1), name="crate")
     before = min(ArmCollisionChecker(ur10, planner.capsules, [box]).min_clearance(data, q)[0] for q in samples)
     assert 0.0 < before < planner.config.epsilon
     rp.add_obstacle(box)

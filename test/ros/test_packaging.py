@@ -33,6 +33,8 @@ ROSDEP_KEYS = {
     "launch": "launch",
     "launch_ros": "launch_ros",
     "pinocchio": "pinocchio",
+    "coal": "coal",
+    "scipy": "python3-scipy",
     "fcl": "python-fcl-pip",
     "numpy": "python3-numpy",
     "yaml": "python3-yaml",
@@ -153,6 +155,7 @@ def test_every_runtime_pin_is_used():
         "numpy": "numpy",
         "pyyaml": "yaml",
         "matplotlib": "matplotlib",
+        "scipy": "scipy",
     }
     for line in _requirement_lines("requirements.txt"):
         dist = line.split("==")[0].split("[")[0].lower()
