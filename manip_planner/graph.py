@@ -38,6 +38,7 @@ from .factors import singularity as singularity_factors
 from .gp import GPInterpolator
 from .manipulability import ManipulabilityModel
 from .robot_model import JointLimits, RobotModel
+from .self_collision import SelfCollisionChecker
 
 __all__ = ["X", "FactorType", "TrajectoryGraph", "GraphSpec"]
 
@@ -52,6 +53,7 @@ FACTOR_TYPES = (
     "singularity",
     "collision",
     "fixed_state",
+    "self_collision",
 )
 
 
@@ -160,6 +162,9 @@ class FactorBuilder:
     manipulability : ManipulabilityModel
     checker : ArmCollisionChecker or None
         None when there are no obstacles.
+    self_checker : SelfCollisionChecker or None
+        Self-collision pairs; None (or ``config.self_collision`` False) adds no
+        self-collision factors.
 
     Notes
     -----
@@ -173,11 +178,13 @@ class FactorBuilder:
         config: PlannerConfig,
         manipulability: ManipulabilityModel,
         checker: Optional[ArmCollisionChecker],
+        self_checker: Optional[SelfCollisionChecker] = None,
     ):
         self.robot = robot
         self.config = config
         self.manipulability = manipulability
         self.checker = checker
+        self.self_checker = self_checker
         n = robot.n_dof
         self.q_lower, self.q_upper, self.v_max, self.a_max = self.bounds(robot.limits)
         self.n = n
@@ -227,12 +234,13 @@ class FactorBuilder:
         ``n_pairs`` of a collision factor, bound to a fresh work buffer."""
         data = self.robot.create_data()
         checker = self.checker
+        geom_data = checker.create_geometry_data()
 
         def distance_only(q):
-            return checker.signed_distances(data, q, with_jacobian=False)[0]
+            return checker.signed_distances(data, q, with_jacobian=False, geom_data=geom_data)[0]
 
         return {
-            "distance_fn": partial(checker.signed_distances, data),
+            "distance_fn": partial(checker.signed_distances, data, geom_data=geom_data),
             "distance_only_fn": distance_only,
             "n_pairs": checker.n_pairs,
         }
@@ -355,6 +363,7 @@ class FactorBuilder:
         if spec.use_singularity:
             self._add_singularity(tg, spec.sigma_singularity, interp)
         self._add_collision(tg, interp)
+        self._add_self_collision(tg, interp)
         return tg
 
     def with_sigma_singularity(self, tg: TrajectoryGraph, spec: GraphSpec) -> TrajectoryGraph:
@@ -429,6 +438,67 @@ class FactorBuilder:
                     ),
                     "collision",
                 )
+
+    def _add_self_collision(self, tg: TrajectoryGraph, interp: Optional[GPInterpolator]) -> None:
+        """Self-collision hinges (METHOD.md section 15): one factor per support state and one per
+        interval, each over all checked link pairs; all states of the trajectory are evaluated
+        in one batched call per linearization (:class:`~manip_planner.factors.collision.TrajectoryDistances`)."""
+        sc = self.self_checker
+        if sc is None or sc.n_pairs == 0 or not self.config.self_collision:
+            return
+        cfg = self.config
+        N = cfg.n_support
+        eps, sigma = cfg.self_collision_margin, cfg.sigma_obstacle
+        batch_data = self.robot.create_data()
+        trajectory = collision_factors.TrajectoryDistances(
+            [X(i) for i in range(N + 1)],
+            interp,
+            partial(sc.signed_distances_batch, batch_data),
+            partial(_batch_distances_only, sc, batch_data),
+        )
+        # one work buffer for the fallbacks of this graph's self-collision factors (they are
+        # evaluated one after the other, like the shared trajectory batch)
+        data = self.robot.create_data()
+        for i in range(1, N + 1):
+            tg.add(
+                collision_factors.collision_factor(
+                    X(i),
+                    partial(sc.signed_distances, data),
+                    epsilon=eps,
+                    sigma=sigma,
+                    n_pairs=sc.n_pairs,
+                    distance_only_fn=partial(_distances_only, sc, data),
+                    trajectory=trajectory,
+                    index=i,
+                ),
+                "self_collision",
+            )
+        if interp is not None:
+            for i in range(N):
+                tg.add(
+                    collision_factors.interpolated_collision_factor(
+                        X(i),
+                        X(i + 1),
+                        interp,
+                        None,
+                        epsilon=eps,
+                        sigma=sigma,
+                        n_pairs=sc.n_pairs,
+                        batch_distance_fn=partial(sc.signed_distances_batch, data),
+                        batch_distance_only_fn=partial(_batch_distances_only, sc, data),
+                        trajectory=trajectory,
+                        index=i,
+                    ),
+                    "self_collision",
+                )
+
+
+def _distances_only(checker, data, q):
+    return checker.signed_distances(data, q, with_jacobian=False)[0]
+
+
+def _batch_distances_only(checker, data, Q):
+    return checker.signed_distances_batch(data, Q, with_jacobian=False)[0]
 
 
 def straight_line_values(

@@ -48,7 +48,41 @@ def toy():
     return RobotModel.from_urdf_string(PRIMITIVE_URDF, tool_frame="tool")
 
 
-def test_ur10_capsules_follow_the_chain(ur10):
+@pytest.fixture
+def no_fitted_tables(monkeypatch):
+    """The derivation rules 1-3 alone (without the fitted tables of rule 0)."""
+    import manip_planner.collision_model as cm
+
+    monkeypatch.setattr(cm, "ROBOT_LINK_CAPSULES", {})
+
+
+def test_ur10_uses_its_fitted_capsules(ur10):
+    from manip_planner.collision_model import ROBOT_LINK_CAPSULES
+
+    table = ROBOT_LINK_CAPSULES["ur10"]
+    caps = derive_link_capsules(ur10)
+    assert list(dict.fromkeys(c.link for c in caps)) == UR10_LINKS
+    for link in UR10_LINKS:
+        mine = [(c.p0.tolist(), c.p1.tolist(), c.radius) for c in caps if c.link == link]
+        assert mine == [(list(p0), list(p1), r) for p0, p1, r in table[link][1]]
+    fixed = derive_link_capsules(ur10, include_fixed=True)
+    assert list(dict.fromkeys(c.link for c in fixed)) == ["base_link"] + UR10_LINKS
+
+
+def test_fitted_table_needs_the_same_collision_geometry(ur10):
+    """A URDF whose link geometry differs from the fitted one falls back to the segment rule."""
+    xml = ur10.urdf_xml.replace("collision/upperarm.stl", "collision/other_upperarm.stl")
+    other = RobotModel.from_urdf_string(xml, base_frame="base_link")
+    caps = derive_link_capsules(other)
+    upper = [c for c in caps if c.link == "upper_arm_link"]
+    assert len(upper) == 1
+    np.testing.assert_allclose(upper[0].p1, [0.0, -0.1719, 0.612])
+    assert upper[0].radius == ROBOT_LINK_RADII["ur10"]["upper_arm_link"]
+    fore = [c for c in caps if c.link == "forearm_link"]
+    assert all(c.radius != ROBOT_LINK_RADII["ur10"]["forearm_link"] for c in fore)  # still fitted
+
+
+def test_ur10_capsules_follow_the_chain(ur10, no_fitted_tables):
     caps = derive_link_capsules(ur10)
     assert [c.link for c in caps] == UR10_LINKS
     model = ur10.pin_model
@@ -101,8 +135,11 @@ def test_radius_argument(ur10):
     caps = derive_link_capsules(ur10, radius=0.1)
     assert all(c.radius == 0.1 for c in caps)
     caps = derive_link_capsules(ur10, radius={"forearm_link": 0.2})
-    radii = {c.link: c.radius for c in caps}
-    assert radii["forearm_link"] == 0.2 and radii["upper_arm_link"] == ROBOT_LINK_RADII["ur10"]["upper_arm_link"]
+    from manip_planner.collision_model import ROBOT_LINK_CAPSULES
+
+    assert all(c.radius == 0.2 for c in caps if c.link == "forearm_link")
+    upper = [c.radius for c in caps if c.link == "upper_arm_link"]
+    assert upper == [r for _, _, r in ROBOT_LINK_CAPSULES["ur10"]["upper_arm_link"][1]]
     with pytest.raises(InvalidInputError):
         derive_link_capsules(ur10, radius=-0.1)
     with pytest.raises(UnknownFrameError):
@@ -116,7 +153,7 @@ def test_robot_without_table_uses_default_radius(ur10):
     assert all(c.radius == DEFAULT_RADIUS for c in caps)
 
 
-def test_overrides(ur10):
+def test_overrides(ur10, no_fitted_tables):
     caps = derive_link_capsules(
         ur10,
         overrides={
