@@ -9,6 +9,9 @@ paper
     The paper's experiments (:mod:`manip_planner.cli.paper`): table and figures.
 bench
     Timing benchmarks (:mod:`manip_planner.cli.bench`).
+random
+    Random benchmark of GPMP2, the singularity-aware planner and the NEO-style
+    controller (:mod:`manip_planner.cli.random_bench`).
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 from typing import List, Optional
 
@@ -28,8 +32,21 @@ class _ArgumentError(Exception):
     pass
 
 
+#: A negative number or a comma-separated list of numbers starting with one ("-1.2,0.3,-0.5",
+#: "-1e-3"): an option's value, not an option. argparse's own pattern admits single numbers only.
+_NUMBER = r"(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?"
+_NEGATIVE_NUMBERS = re.compile(rf"^-{_NUMBER}(?:\s*,\s*[-+]?{_NUMBER})*$")
+
+
 class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser that raises instead of exiting, so --json can report the error."""
+    """An ArgumentParser that raises instead of exiting, so --json can report the error.
+
+    Values starting with a minus sign (``--start -1.2,0.3,...``) are taken as values.
+    """
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = _NEGATIVE_NUMBERS
 
     def error(self, message):
         raise _ArgumentError(message)
@@ -72,6 +89,15 @@ def build_parser() -> argparse.ArgumentParser:
     pb = sub.add_parser("bench", help="timing benchmarks (medians over repeated runs)")
     pb.add_argument("--runs", type=int, default=20, help="runs per figure (>= 1)")
     pb.add_argument("--quick", action="store_true", help="fewer support-state sizes and runs, for smoke tests")
+
+    pr = sub.add_parser("random", help="random benchmark: GPMP2 vs singularity-aware vs NEO, with limit checks")
+    pr.add_argument("--problems", type=int, default=50, help="number of problems (>= 1), default 50")
+    pr.add_argument("--seed", type=int, default=0, help="seed of the problem generator, default 0")
+    pr.add_argument("--robots", default="ur10,panda", help="comma-separated robots (ur10, panda), default both")
+    pr.add_argument("--duration", default=None, help="plan duration s, or 'auto' (default: the planner's)")
+    pr.add_argument("--no-neo", action="store_true", help="skip the NEO-style controller and equal-time plans")
+    pr.add_argument("--markdown", default=None, help="also write the table as Markdown to this file")
+    pr.add_argument("--verbose", action="store_true", help="one progress line per problem")
     return parser
 
 
@@ -95,6 +121,10 @@ def main(argv: Optional[List[str]] = None) -> int:
             from .paper import run_paper
 
             return run_paper(args)
+        if args.command == "random":
+            from .random_bench import run_random
+
+            return run_random(args)
         from .bench import run_bench
 
         return run_bench(args)

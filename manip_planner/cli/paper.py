@@ -2,8 +2,9 @@
 
 Runs the unconstrained and the table scenario, each with plain GPMP2 (no
 singularity factors) and with singularity factors, sweeps the interpolated states
-per interval, tests random nearly singular problems, compares with a reactive
-manipulability-gradient controller, prints the tables and writes the figures.
+per interval, tests random nearly singular problems, compares with a NEO-style QP
+controller under the same speed and acceleration limits at the controller's own
+arrival times (:func:`equal_time_comparison`), prints the tables and writes the figures.
 """
 
 from __future__ import annotations
@@ -24,12 +25,23 @@ from ..scenarios import SCENARIOS, Scenario
 from ..solver import SolveOutcome
 from .main import EXIT_FAILURE, EXIT_OK
 from .metrics import NEARLY_SINGULAR_FRACTION, TrajectoryMetrics, metrics_of
-from .reactive import ReactiveResult, run_reactive
+from .random_bench import check_samples, load_bench_robot
+from .reactive import NeoSettings, effective_limits, run_neo
 
-__all__ = ["run_paper", "plan_scenario", "ik_only", "random_problems", "REACTIVE_GAINS"]
+__all__ = [
+    "run_paper",
+    "plan_scenario",
+    "ik_only",
+    "random_problems",
+    "equal_time_comparison",
+    "NEO_GAINS",
+    "EQUAL_TIME_TARGET",
+]
 
-#: Null-space gains tried for the reactive baseline; the best one that arrives is plotted.
-REACTIVE_GAINS = (5.0, 20.0, 50.0, 200.0)
+#: (position gain k_p 1/s, manipulability gain k_m) of the NEO-style controller runs.
+NEO_GAINS = ((2.0, 0.3), (4.0, 0.3), (8.0, 0.3), (4.0, 1.0), (8.0, 1.0))
+#: The plan's time-mean manipulability must be at least this multiple of the controller's.
+EQUAL_TIME_TARGET = 1.05
 
 
 def plan_scenario(robot: RobotModel, scenario: Scenario, use_singularity: bool, lambda_max: float, **config_changes):
@@ -87,6 +99,74 @@ def random_problems(robot: RobotModel, count: int, seed: int):
     return problems
 
 
+def _limits_cell(check) -> str:
+    return "within" if check.within_limits else f"{check.violation.kind} exceeded"
+
+
+def equal_time_comparison(robot: RobotModel, scenario: Scenario, lambda_max: float, gains=NEO_GAINS):
+    """Run the NEO-style controller with each (k_p, k_m) of ``gains`` and plan with its arrival time.
+
+    Both are checked by the one limit check against the same limits (``robot.limits``:
+    position, speed and acceleration). Returns (best arrived controller run or None,
+    Markdown lines).
+    """
+    limits = robot.limits
+    _, a_max = effective_limits(limits)
+    lines = [
+        "",
+        f"### NEO-style QP controller vs plan at equal arrival time ({scenario.name}; same limits: "
+        f"URDF speeds, accelerations {_fmt_limits(a_max)} rad/s^2)",
+        "",
+        "| k_p | k_m | arrival s | NEO mean lambda | plan mean lambda | plan / NEO | "
+        "NEO min lambda t>=0.2T | plan min lambda t>=0.2T | NEO max speed, acc / limit | "
+        "plan max speed, acc / limit | limit check NEO / plan | plan status | >= 1.05x |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    best = None
+    for kp, km in gains:
+        config = PlannerConfig().with_changes(**scenario.config)
+        planner = Planner(robot, config, scenario.obstacles, lambda_max=lambda_max)
+        run = run_neo(
+            robot,
+            scenario.start,
+            scenario.goal,
+            settings=NeoSettings(position_gain=kp, manipulability_gain=km),
+            manipulability=planner.manipulability,
+        )
+        neo_check = check_samples(robot, limits, run.times, run.positions, run.velocities, run.accelerations)
+        head = f"| {kp:g} | {km:g} | {_fmt(run.arrival_time_s, '.2f')} | {run.mean_manipulability:.4f} |"
+        neo_cells = f"{run.max_speed_ratio:.2f}, {run.max_acceleration_ratio:.2f}"
+        if not run.arrived:
+            lines.append(
+                f"{head} - | - | {run.min_manipulability_after:.4f} | - | {neo_cells} | - | - | not arrived | - |"
+            )
+            continue
+        if best is None or run.mean_manipulability > best.mean_manipulability:
+            best = run
+        request = PlanRequest(
+            start_q=scenario.start, goal_position=scenario.goal, use_singularity=True, duration=run.arrival_time_s
+        )
+        result = planner.plan(request, sample_dt=0.01)
+        s = result.sampled
+        plan_check = check_samples(robot, limits, s.times, s.positions, s.velocities, getattr(s, "accelerations", None))
+        after = s.times >= 0.2 * s.times[-1]
+        ratio = result.mean_manipulability / run.mean_manipulability
+        met = result.success and plan_check.within_limits and neo_check.within_limits and ratio >= EQUAL_TIME_TARGET
+        lines.append(
+            f"{head} {result.mean_manipulability:.4f} | {ratio:.3f} | {run.min_manipulability_after:.4f} | "
+            f"{float(s.manipulability[after].min()):.4f} | {neo_cells} | "
+            f"{plan_check.max_speed_ratio:.2f}, {plan_check.max_acceleration_ratio:.2f} | "
+            f"{_limits_cell(neo_check)} / {_limits_cell(plan_check)} | {result.status.value} | "
+            f"{'yes' if met else 'no'} |"
+        )
+    return best, lines
+
+
+def _fmt_limits(values) -> str:
+    vals = sorted({float(v) for v in values})
+    return "/".join(f"{v:g}" for v in vals)
+
+
 def _fmt(x, spec=".4f"):
     return "-" if x is None else format(x, spec)
 
@@ -111,7 +191,7 @@ def run_paper(args) -> int:
     """Run the experiments; prints Markdown tables, writes figures to ``args.out``."""
     from . import plots
 
-    robot = RobotModel.ur10()
+    robot = load_bench_robot("ur10")  # URDF limits with the shipped joint_limits (accelerations)
     lam_max = Planner(robot).lambda_max
     vlim = robot.limits.velocity
     lines: List[str] = [
@@ -144,32 +224,9 @@ def run_paper(args) -> int:
             f"| {name}: ratio | {s.mean_lambda / g.mean_lambda:.1f}x | "
             f"{s.final_lambda / g.final_lambda:.1f}x | | | | | | | |"
         )
-    # Reactive baseline at the same arrival time and speed limits.
-    sc = SCENARIOS["unconstrained"]
-    lines += [
-        "",
-        "### Reactive manipulability-gradient controller (unconstrained; same T = 2 s, same speed limits)",
-        "",
-        "| null-space gain | mean lambda | final lambda | goal error m | arrival s | max speed / limit |",
-        "|---|---|---|---|---|---|",
-    ]
-    reactive: ReactiveResult = None
-    for gain in REACTIVE_GAINS:
-        run = run_reactive(robot, sc.start, sc.goal, duration=2.0, lambda_max=lam_max, null_gain=gain)
-        lines.append(
-            f"| {gain:g} | {run.mean_manipulability:.4f} | {run.final_manipulability:.4f} | "
-            f"{run.goal_error_m:.1e} | {_fmt(run.arrival_time_s, '.2f')} | {run.max_speed_ratio:.2f} |"
-        )
-        if run.arrival_time_s is not None and (
-            reactive is None or run.mean_manipulability > reactive.mean_manipulability
-        ):
-            reactive = run
-    aware = results["unconstrained"]["singularity-aware"][2]
-    if reactive is not None:
-        lines.append(
-            f"| best reactive vs singularity-aware plan | {reactive.mean_manipulability:.4f} vs "
-            f"{aware.mean_lambda:.4f} | | | | |"
-        )
+    # NEO-style QP controller at its own arrival times; the plan with that duration.
+    reactive, neo_lines = equal_time_comparison(robot, SCENARIOS["unconstrained"], lam_max)
+    lines += neo_lines
     # Interpolation sweep.
     sweep = [int(v) for v in args.interp_sweep.split(",") if v.strip()]
     lines += [

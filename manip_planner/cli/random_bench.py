@@ -1,0 +1,540 @@
+"""``manip-plan random``: a random benchmark of plain GPMP2, the singularity-aware planner and NEO.
+
+Problems are drawn with a fixed seed for each robot (UR10 and Panda by default), half
+of them from a nearly singular start, half from a generic one, a third of them with a
+sphere obstacle near the straight path; they are never tuned on. Each problem is
+planned with plain GPMP2 and with singularity factors (same settings, same
+duration), and every trajectory is checked on its 100 Hz samples by
+
+* the one limit check of the core (position, speed and acceleration limits, also on
+  the cubic Hermite curve between samples), and
+* an independent self-collision check on the URDF's collision meshes
+  (:mod:`manip_planner.cli.mesh_check`: pinocchio GeometryModel + coal, SRDF pairs).
+
+On the obstacle-free problems the NEO-style controller (:mod:`.reactive`, same
+limits) runs as well, and the singularity-aware planner plans again with the
+controller's arrival time as duration, to compare the two at equal time.
+
+Problem generation (robot-agnostic)
+-----------------------------------
+* generic start: uniform within the position limits, shrunk by ``START_MARGIN``;
+* nearly singular start: a generic start moved down the gradient of ln(lambda) in
+  steps of 0.05 rad until lambda < ``NEAR_SINGULAR_FRACTION`` * lambda_max (wherever
+  the nearest singularity lies: wrist, elbow or shoulder);
+* goal: the tool position of another generic configuration, ``GOAL_DISTANCE`` times
+  the robot's reach away from the start's tool position, above ``MIN_HEIGHT``, and
+  reachable by the damped least-squares IK from the start;
+* start and goal configurations free of self-collision by the mesh check; obstacle
+  problems keep ``OBSTACLE_CLEARANCE`` between the sphere and the arm's capsules at the
+  start, the goal configuration and the IK solution.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Dict, List, Mapping, Optional, Sequence, Tuple
+
+import numpy as np
+
+from ..collision import ArmCollisionChecker
+from ..collision_model import derive_link_capsules
+from ..config import PlannerConfig
+from ..exceptions import ManipPlannerError
+from ..ik import reach_radius, solve_position_ik
+from ..limit_check import LimitViolation, check_limits
+from ..manipulability import ManipulabilityModel
+from ..obstacles import Sphere
+from ..planner import Planner
+from ..problem import PlanRequest
+from ..results import PlanResult
+from ..robot_model import RobotModel
+from .main import EXIT_FAILURE, EXIT_OK
+from .reactive import DEFAULT_NEO_SETTINGS, NeoSettings, ReactiveResult, effective_limits, run_neo
+
+__all__ = [
+    "BenchProblem",
+    "SampleCheck",
+    "PlanRecord",
+    "ProblemOutcome",
+    "make_problems",
+    "check_samples",
+    "hermite_accelerations",
+    "run_problem",
+    "summary_markdown",
+    "run_random",
+    "load_bench_robot",
+]
+
+#: Generic starts and goal configurations keep this distance from the position limits, rad.
+START_MARGIN = 0.1
+#: A nearly singular start has lambda below this fraction of lambda_max.
+NEAR_SINGULAR_FRACTION = 0.01
+#: Goal distance from the start's tool position, as fractions of the robot's reach.
+GOAL_DISTANCE = (0.3, 0.9)
+#: Start and goal tool positions lie at least this high above the base, m.
+MIN_HEIGHT = 0.1
+#: Sphere radius range of obstacle problems, m, and clearance kept at start and goal, m.
+OBSTACLE_RADIUS = (0.06, 0.12)
+OBSTACLE_CLEARANCE = 0.08
+#: Fraction of the problems with an obstacle.
+OBSTACLE_SHARE = 1.0 / 3.0
+
+
+@dataclass(frozen=True)
+class BenchProblem:
+    """One random problem.
+
+    Attributes
+    ----------
+    index : int
+    robot : str
+        Name of the robot ("ur10", "panda").
+    start_kind : str
+        "near-singular" or "generic".
+    start : np.ndarray
+        Shape (n,), rad.
+    goal : np.ndarray
+        Shape (3,), base frame, m.
+    obstacles : tuple
+        Sphere obstacles in the base frame (empty for most problems).
+    start_lambda_ratio : float
+        lambda(start) / lambda_max.
+    """
+
+    index: int
+    robot: str
+    start_kind: str
+    start: np.ndarray
+    goal: np.ndarray
+    obstacles: Tuple = ()
+    start_lambda_ratio: float = math.nan
+
+
+@dataclass(frozen=True)
+class SampleCheck:
+    """The checks of one sampled trajectory.
+
+    Attributes
+    ----------
+    violation : LimitViolation or None
+        First limit violation found by the core limit check; None when within limits.
+    self_collision : str or None
+        The first self-collision found by the mesh check ("link_a-link_b at t = ... s"); None when free.
+    max_speed_ratio, max_acceleration_ratio : float
+        Largest |qd| / v_max and |qdd| / a_max over the samples and the Hermite curve between them.
+    """
+
+    violation: Optional[LimitViolation]
+    self_collision: Optional[str]
+    max_speed_ratio: float
+    max_acceleration_ratio: float
+
+    @property
+    def within_limits(self) -> bool:
+        """No position, speed or acceleration limit exceeded."""
+        return self.violation is None
+
+    @property
+    def collision_free(self) -> bool:
+        """No self-collision on the samples."""
+        return self.self_collision is None
+
+    def kind(self, kind: str) -> bool:
+        """True when the violation found is of ``kind`` ("position", "velocity", "acceleration")."""
+        return self.violation is not None and self.violation.kind == kind
+
+
+@dataclass(frozen=True)
+class PlanRecord:
+    """A plan of the benchmark and its checks (``check`` None when the plan raised)."""
+
+    status: str
+    message: str
+    ok: bool
+    mean_lambda: float
+    plan_time_s: float
+    duration_s: float
+    check: Optional[SampleCheck]
+    result: Optional[PlanResult] = field(default=None, repr=False)
+
+
+@dataclass(frozen=True)
+class ProblemOutcome:
+    """Everything measured on one problem."""
+
+    problem: BenchProblem
+    lambda_max: float
+    gpmp2: PlanRecord
+    aware: PlanRecord
+    neo: Optional[ReactiveResult] = None
+    neo_check: Optional[SampleCheck] = None
+    neo_plan: Optional[PlanRecord] = None
+
+
+# ---------------------------------------------------------------------------- robots
+def load_bench_robot(name: str) -> RobotModel:
+    """The named robot ("ur10" or "panda") with its shipped joint limits (speeds, accelerations)."""
+    from ..io.joint_limits_file import load_joint_limits
+
+    robot = RobotModel.ur10() if name == "ur10" else RobotModel.panda()
+    return load_joint_limits("", robot)
+
+
+# ---------------------------------------------------------------------------- problems
+def _descend_to_singularity(manip: ManipulabilityModel, data, q: np.ndarray, lo, hi, target: float):
+    """Move ``q`` down the gradient of ln(lambda) in 0.05 rad steps until lambda < target."""
+    q = q.copy()
+    for _ in range(400):
+        log_lam, g = manip.log_lambda_and_gradient(data, q)
+        if math.exp(log_lam) < target:
+            return q
+        norm = float(np.linalg.norm(g))
+        if norm < 1e-12:
+            return None
+        q = np.clip(q - 0.05 * g / norm, lo, hi)
+    return None
+
+
+def make_problems(
+    robots: Mapping[str, RobotModel],
+    count: int,
+    seed: int,
+    mesh_checkers: Optional[Mapping[str, object]] = None,
+    lambda_max: Optional[Mapping[str, float]] = None,
+) -> List[BenchProblem]:
+    """Draw ``count`` problems, alternating between the robots (see the module notes).
+
+    Parameters
+    ----------
+    robots : mapping name -> RobotModel
+    count : int
+    seed : int
+        Seed of the one random generator (the problems are a function of it).
+    mesh_checkers : mapping name -> mesh checker, optional
+        Starts and goal configurations in self-collision are redrawn.
+    lambda_max : mapping name -> float, optional
+    """
+    rng = np.random.default_rng(seed)
+    names = list(robots)
+    ctx = {}
+    for name in names:
+        robot = robots[name]
+        lam = None if lambda_max is None else lambda_max.get(name)
+        manip = ManipulabilityModel(robot, lambda_max=lam)
+        lo = np.maximum(robot.limits.lower + START_MARGIN, -np.pi)
+        hi = np.minimum(robot.limits.upper - START_MARGIN, np.pi)
+        ctx[name] = (robot, manip, robot.create_data(), lo, hi, reach_radius(robot), derive_link_capsules(robot))
+    problems: List[BenchProblem] = []
+    while len(problems) < count:
+        k = len(problems)
+        name = names[k % len(names)]
+        robot, manip, data, lo, hi, reach, capsules = ctx[name]
+        kind = "near-singular" if (k // len(names)) % 2 == 0 else "generic"
+        with_obstacle = (k // (2 * len(names))) % 3 == 2 if OBSTACLE_SHARE else False
+        mesh = None if mesh_checkers is None else mesh_checkers.get(name)
+        for _attempt in range(1000):
+            q0 = rng.uniform(lo, hi)
+            if kind == "near-singular":
+                q0 = _descend_to_singularity(manip, data, q0, lo, hi, NEAR_SINGULAR_FRACTION * manip.lambda_max)
+                if q0 is None:
+                    continue
+            p0 = robot.tool_position(data, q0)
+            qg = rng.uniform(lo, hi)
+            goal = robot.tool_position(data, qg)
+            dist = float(np.linalg.norm(goal - p0))
+            if p0[2] < MIN_HEIGHT or goal[2] < MIN_HEIGHT:
+                continue
+            if not (GOAL_DISTANCE[0] * reach <= dist <= GOAL_DISTANCE[1] * reach):
+                continue
+            if mesh is not None and (mesh.in_collision(q0) or mesh.in_collision(qg)):
+                continue
+            ik = solve_position_ik(robot, data, goal, q0)
+            if not ik.converged:
+                continue
+            obstacles: Tuple = ()
+            if with_obstacle:
+                obstacles = _place_sphere(rng, robot, capsules, data, (q0, qg, ik.q), p0, goal)
+                if not obstacles:
+                    continue
+            problems.append(
+                BenchProblem(
+                    index=k,
+                    robot=name,
+                    start_kind=kind,
+                    start=q0,
+                    goal=goal,
+                    obstacles=obstacles,
+                    start_lambda_ratio=float(manip.value(data, q0) / manip.lambda_max),
+                )
+            )
+            break
+        else:  # pragma: no cover - the acceptance rates are far above 1/1000
+            raise RuntimeError(f"no {kind} problem found for {name} in 1000 draws")
+    return problems
+
+
+def _place_sphere(rng, robot, capsules, data, configurations, p0, goal) -> Tuple:
+    """A sphere near the middle of the straight tool path, clear of the arm at the given configurations."""
+    for _ in range(50):
+        radius = float(rng.uniform(*OBSTACLE_RADIUS))
+        d = goal - p0
+        u = d / max(np.linalg.norm(d), 1e-9)
+        side = np.cross(u, rng.normal(size=3))
+        side /= max(np.linalg.norm(side), 1e-9)
+        center = p0 + rng.uniform(0.35, 0.65) * d + side * rng.uniform(0.0, 0.15)
+        if center[2] < radius:
+            continue
+        sphere = Sphere(center=tuple(center), radius=radius, name="sphere")
+        checker = ArmCollisionChecker(robot, capsules, (sphere,))
+        if all(checker.min_clearance(data, q)[0] > OBSTACLE_CLEARANCE for q in configurations):
+            return (sphere,)
+    return ()
+
+
+# ---------------------------------------------------------------------------- checks
+def hermite_accelerations(times: np.ndarray, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
+    """Largest |acceleration| of the cubic Hermite curve on each interval, shape (K - 1, n), rad/s^2.
+
+    The acceleration of a cubic is linear on the interval, so its extremes are at the ends:
+    ``a(0) = (6 dq - 4 h v0 - 2 h v1) / h^2`` and ``a(h) = (-6 dq + 2 h v0 + 4 h v1) / h^2``.
+    """
+    h = np.diff(times)[:, None]
+    dq = np.diff(positions, axis=0)
+    v0, v1 = velocities[:-1], velocities[1:]
+    a0 = (6 * dq - 4 * h * v0 - 2 * h * v1) / h**2
+    a1 = (-6 * dq + 2 * h * v0 + 4 * h * v1) / h**2
+    return np.maximum(np.abs(a0), np.abs(a1))
+
+
+def check_samples(robot: RobotModel, limits, times, positions, velocities, accelerations=None, mesh=None):
+    """Check a sampled trajectory: the core limit check and, with ``mesh``, the self-collision check.
+
+    Parameters
+    ----------
+    robot : RobotModel
+    limits : JointLimits
+        The limits to hold (position, speed, acceleration).
+    times : np.ndarray
+        Shape (K,), s.
+    positions, velocities : np.ndarray
+        Shape (K, n), rad and rad/s.
+    accelerations : np.ndarray, optional
+        Shape (K, n), rad/s^2, when the trajectory has them at the samples.
+    mesh : mesh checker, optional
+        ``first_collision(times, positions) -> str or None``.
+
+    Returns
+    -------
+    SampleCheck
+    """
+    times = np.asarray(times, dtype=float)
+    positions = np.asarray(positions, dtype=float)
+    velocities = np.asarray(velocities, dtype=float)
+    violation = check_limits(limits, robot.joint_names, times, positions, velocities, accelerations)
+    v_max, a_max = effective_limits(limits)
+    speed = float(np.max(np.abs(velocities) / v_max))
+    acc = hermite_accelerations(times, positions, velocities) if len(times) > 1 else np.zeros((1, robot.n_dof))
+    if accelerations is not None:
+        acc = np.vstack([acc, np.abs(np.asarray(accelerations, dtype=float))])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        acc_ratio = float(np.max(np.where(np.isfinite(a_max), acc / a_max, 0.0)))
+    collision = None if mesh is None else mesh.first_collision(times, positions)
+    return SampleCheck(
+        violation=violation, self_collision=collision, max_speed_ratio=speed, max_acceleration_ratio=acc_ratio
+    )
+
+
+# ---------------------------------------------------------------------------- planning
+def _config_for(problem: BenchProblem, base: PlannerConfig) -> PlannerConfig:
+    """The paper's settings: sigma_S = 0.1 (Sigma_S = 1e-2) with obstacles, the defaults without."""
+    return base.with_changes(sigma_singularity=0.1) if problem.obstacles else base
+
+
+def _plan(planner: Planner, problem: BenchProblem, use_singularity: bool, duration, mesh) -> PlanRecord:
+    request = PlanRequest(
+        start_q=problem.start, goal_position=problem.goal, use_singularity=use_singularity, duration=duration
+    )
+    t0 = time.perf_counter()
+    try:
+        result = planner.plan(request, sample_dt=0.01)
+    except ManipPlannerError as exc:
+        return PlanRecord(
+            status=exc.code,
+            message=str(exc),
+            ok=False,
+            mean_lambda=math.nan,
+            plan_time_s=time.perf_counter() - t0,
+            duration_s=math.nan,
+            check=None,
+        )
+    s = result.sampled
+    check = check_samples(
+        planner.robot, planner.robot.limits, s.times, s.positions, s.velocities, getattr(s, "accelerations", None), mesh
+    )
+    return PlanRecord(
+        status=result.status.value,
+        message=result.message,
+        ok=result.success,
+        mean_lambda=result.mean_manipulability,
+        plan_time_s=result.total_time_s,
+        duration_s=float(s.times[-1] - s.times[0]),
+        check=check,
+        result=result,
+    )
+
+
+def run_problem(
+    planner: Planner,
+    problem: BenchProblem,
+    mesh=None,
+    duration=None,
+    neo_settings: Optional[NeoSettings] = DEFAULT_NEO_SETTINGS,
+) -> ProblemOutcome:
+    """Plan ``problem`` with plain GPMP2 and with singularity factors; run NEO on obstacle-free problems.
+
+    ``planner`` is the robot's planner without obstacles (the problem's are added).
+    """
+    config = _config_for(problem, planner.config)
+    p = Planner(planner.robot, config, problem.obstacles, planner.capsules, lambda_max=planner.lambda_max)
+    gpmp2 = _plan(p, problem, False, duration, mesh)
+    aware = _plan(p, problem, True, duration, mesh)
+    neo = neo_check = neo_plan = None
+    if neo_settings is not None and not problem.obstacles:
+        neo = run_neo(p.robot, problem.start, problem.goal, settings=neo_settings, manipulability=p.manipulability)
+        neo_check = check_samples(
+            p.robot, p.robot.limits, neo.times, neo.positions, neo.velocities, neo.accelerations, mesh
+        )
+        if neo.arrived and neo.arrival_time_s > 0:
+            neo_plan = _plan(p, problem, True, neo.arrival_time_s, mesh)
+    return ProblemOutcome(problem, p.lambda_max, gpmp2, aware, neo, neo_check, neo_plan)
+
+
+# ---------------------------------------------------------------------------- summary
+def _spread(values: Sequence[float], fmt: str) -> str:
+    v = np.asarray([x for x in values if np.isfinite(x)], dtype=float)
+    if v.size == 0:
+        return "-"
+    return f"{np.median(v):{fmt}} ({v.min():{fmt}} - {v.max():{fmt}})"
+
+
+def _count(flags: Sequence[bool]) -> str:
+    flags = list(flags)
+    return f"{sum(flags)}/{len(flags)}"
+
+
+def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
+    ok_g = [o for o in outcomes if o.gpmp2.ok]
+    ok_s = [o for o in outcomes if o.aware.ok]
+    ok_plans = [o.gpmp2 for o in ok_g] + [o.aware for o in ok_s]
+    both = [o for o in outcomes if o.gpmp2.ok and o.aware.ok]
+    neo = [o for o in outcomes if o.neo is not None]
+    arrived = [o for o in neo if o.neo.arrived]
+    eq = [o for o in arrived if o.neo_plan is not None and o.neo_plan.ok]
+    eq_ratio = [o.neo_plan.mean_lambda / o.neo.mean_manipulability for o in eq]
+    kinds = [o.problem.start_kind for o in outcomes]
+    return {
+        "problems (near-singular / generic / with an obstacle)": (
+            f"{len(outcomes)} ({kinds.count('near-singular')} / {kinds.count('generic')} / "
+            f"{sum(bool(o.problem.obstacles) for o in outcomes)})"
+        ),
+        "GPMP2 ok": _count([o.gpmp2.ok for o in outcomes]),
+        "singularity-aware ok": _count([o.aware.ok for o in outcomes]),
+        "singularity-aware ok where GPMP2 ok": _count([o.aware.ok for o in ok_g]),
+        "ok plans within position limits (100 Hz samples, core limit check)": _count(
+            [not p.check.kind("position") for p in ok_plans]
+        ),
+        "ok plans within speed limits": _count([not p.check.kind("velocity") for p in ok_plans]),
+        "ok plans within acceleration limits": _count([not p.check.kind("acceleration") for p in ok_plans]),
+        "ok plans free of self-collision (mesh check)": _count([p.check.collision_free for p in ok_plans]),
+        "max speed / limit, ok plans: median (min - max)": _spread([p.check.max_speed_ratio for p in ok_plans], ".2f"),
+        "max acceleration / limit, ok plans": _spread([p.check.max_acceleration_ratio for p in ok_plans], ".2f"),
+        "mean-lambda ratio singularity-aware / GPMP2 (both ok)": _spread(
+            [o.aware.mean_lambda / max(o.gpmp2.mean_lambda, 1e-12) for o in both], ".2f"
+        ),
+        "mean lambda / lambda_max, singularity-aware ok": _spread(
+            [o.aware.mean_lambda / o.lambda_max for o in ok_s], ".2f"
+        ),
+        "plan time GPMP2, s": _spread([o.gpmp2.plan_time_s for o in outcomes], ".3f"),
+        "plan time singularity-aware, s": _spread([o.aware.plan_time_s for o in outcomes], ".3f"),
+        "NEO arrived (obstacle-free problems)": _count([o.neo.arrived for o in neo]),
+        "NEO within limits / free of self-collision": (
+            f"{_count([o.neo_check.within_limits for o in neo])} / {_count([o.neo_check.collision_free for o in neo])}"
+        ),
+        "NEO arrival time, s": _spread([o.neo.arrival_time_s for o in arrived], ".2f"),
+        "plan at NEO's arrival time ok": _count([o.neo_plan is not None and o.neo_plan.ok for o in arrived]),
+        "mean-lambda ratio plan / NEO at equal time": _spread(eq_ratio, ".2f"),
+        "plan >= 1.05x NEO at equal time": _count([r >= 1.05 for r in eq_ratio]),
+    }
+
+
+def summary_markdown(outcomes: Sequence[ProblemOutcome], seed: int) -> str:
+    """The benchmark's Markdown table (one column per robot and one for all) and the failure list."""
+    robots = sorted({o.problem.robot for o in outcomes})
+    columns = [_column([o for o in outcomes if o.problem.robot == r]) for r in robots] + [_column(outcomes)]
+    names = robots + ["all"]
+    lines = [
+        f"### Random benchmark: {len(outcomes)} problems, seed {seed}",
+        "",
+        "| figure | " + " | ".join(names) + " |",
+        "|---|" + "---|" * len(names),
+    ]
+    for key in columns[-1]:
+        lines.append(f"| {key} | " + " | ".join(c[key] for c in columns) + " |")
+    failures = []
+    for o in outcomes:
+        pr = o.problem
+        for label, rec in (("GPMP2", o.gpmp2), ("singularity-aware", o.aware), ("plan at NEO time", o.neo_plan)):
+            if rec is None:
+                continue
+            notes = []
+            if not rec.ok:
+                notes.append(f"{rec.status}: {rec.message}")
+            elif rec.check is not None and not rec.check.within_limits:
+                notes.append(f"ok but the limit check finds: {rec.check.violation.message}")
+            if rec.ok and rec.check is not None and not rec.check.collision_free:
+                notes.append(f"ok but self-collision: {rec.check.self_collision}")
+            if notes:
+                failures.append(
+                    f"- problem {pr.index} ({pr.robot}, {pr.start_kind}"
+                    f"{', obstacle' if pr.obstacles else ''}), {label}: " + "; ".join(notes)
+                )
+        if o.neo is not None and o.neo_check is not None and not o.neo_check.within_limits:
+            failures.append(f"- problem {pr.index} ({pr.robot}), NEO: {o.neo_check.violation.message}")
+    if failures:
+        lines += ["", "Failures and findings:", ""] + failures
+    return "\n".join(lines)
+
+
+def run_random(args) -> int:
+    """Run the benchmark; prints the Markdown table (and writes it to ``args.markdown``)."""
+    from .mesh_check import MeshCollisionChecker
+
+    t_start = time.perf_counter()
+    names = [r.strip() for r in args.robots.split(",") if r.strip()]
+    robots = {name: load_bench_robot(name) for name in names}
+    meshes = {name: MeshCollisionChecker(robot) for name, robot in robots.items()}
+    planners = {name: Planner(robot) for name, robot in robots.items()}
+    problems = make_problems(robots, args.problems, args.seed, meshes, {n: p.lambda_max for n, p in planners.items()})
+    duration = None if args.duration is None else (0.0 if args.duration == "auto" else float(args.duration))
+    neo_settings = None if args.no_neo else NeoSettings()
+    outcomes = []
+    for problem in problems:
+        outcomes.append(run_problem(planners[problem.robot], problem, meshes[problem.robot], duration, neo_settings))
+        if args.verbose:
+            o = outcomes[-1]
+            print(
+                f"problem {problem.index} {problem.robot} {problem.start_kind}: GPMP2 {o.gpmp2.status}, "
+                f"aware {o.aware.status}, {time.perf_counter() - t_start:.0f} s",
+                flush=True,
+            )
+    text = summary_markdown(outcomes, args.seed)
+    text += f"\n\n(benchmark wall time {time.perf_counter() - t_start:.0f} s)"
+    print(text)
+    if args.markdown:
+        with open(args.markdown, "w", encoding="utf-8") as fh:
+            fh.write(text + "\n")
+    ok_plans = [r for o in outcomes for r in (o.gpmp2, o.aware) if r.ok]
+    clean = all(r.check.within_limits and r.check.collision_free for r in ok_plans)
+    return EXIT_OK if clean else EXIT_FAILURE
