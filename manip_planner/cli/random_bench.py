@@ -471,7 +471,7 @@ def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
 
 def summary_markdown(outcomes: Sequence[ProblemOutcome], seed: int) -> str:
     """The benchmark's Markdown table (one column per robot and one for all) and the failure list."""
-    robots = sorted({o.problem.robot for o in outcomes})
+    robots = list(dict.fromkeys(o.problem.robot for o in outcomes))
     columns = [_column([o for o in outcomes if o.problem.robot == r]) for r in robots] + [_column(outcomes)]
     names = robots + ["all"]
     lines = [

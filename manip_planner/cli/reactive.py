@@ -179,16 +179,13 @@ class ReactiveResult:
 
 
 def effective_limits(limits: JointLimits):
-    """Speed and acceleration limits a controller must keep, shape (n,) each.
+    """Speed and acceleration limits a controller must keep, shape (n,) each (rad/s, rad/s^2).
 
-    The URDF / joint_limits values times the default scaling factors (MoveIt's
-    ``default_velocity_scaling_factor`` / ``default_acceleration_scaling_factor``) when
-    the limits carry them; ``inf`` acceleration where none is given.
+    The scaled limits ``limits.max_velocity`` and ``limits.max_acceleration`` (MoveIt's
+    default scaling factors applied; ``inf`` acceleration where none is given), the
+    ones the limit check holds plans to.
     """
-    v = np.asarray(limits.velocity, dtype=float) * float(getattr(limits, "velocity_scaling", 1.0))
-    a = np.asarray(getattr(limits, "acceleration", np.full(v.shape, np.inf)), dtype=float)
-    a = a * float(getattr(limits, "acceleration_scaling", 1.0))
-    return v, a
+    return np.asarray(limits.max_velocity, dtype=float), np.asarray(limits.max_acceleration, dtype=float)
 
 
 def step_bounds(

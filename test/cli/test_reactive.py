@@ -1,6 +1,6 @@
 """The NEO-style QP controller: limits, arrival, determinism, the per-step bounds."""
 
-from types import SimpleNamespace
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,10 +13,7 @@ LAMBDA_MAX = 0.3578
 
 
 def _limits(robot, acceleration):
-    lim = robot.limits
-    return SimpleNamespace(
-        lower=lim.lower, upper=lim.upper, velocity=lim.velocity, acceleration=np.full(robot.n_dof, acceleration)
-    )
+    return replace(robot.limits, acceleration=np.full(robot.n_dof, acceleration))
 
 
 def _assert_within(run, limits, dt):
