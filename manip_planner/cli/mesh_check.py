@@ -102,7 +102,7 @@ class MeshCollisionChecker:
         if self.srdf_path:
             pin.removeCollisionPairs(self.model, self.geom, self.srdf_path)
         keep = []
-        for k, cp in enumerate(self.geom.collisionPairs):
+        for cp in self.geom.collisionPairs:
             a, b = self.geom.geometryObjects[cp.first], self.geom.geometryObjects[cp.second]
             if a.parentJoint == b.parentJoint or self._adjacent(a.parentJoint, b.parentJoint):
                 continue
