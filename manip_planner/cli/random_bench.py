@@ -41,7 +41,7 @@ import numpy as np
 from ..collision import ArmCollisionChecker
 from ..collision_model import derive_link_capsules
 from ..config import PlannerConfig
-from ..exceptions import ManipPlannerError
+from ..exceptions import InvalidInputError, ManipPlannerError
 from ..ik import reach_radius, solve_position_ik
 from ..limit_check import LimitViolation, check_limits
 from ..manipulability import ManipulabilityModel
@@ -174,10 +174,16 @@ class ProblemOutcome:
 
 
 # ---------------------------------------------------------------------------- robots
+#: Robots the benchmark knows.
+BENCH_ROBOTS = ("ur10", "panda")
+
+
 def load_bench_robot(name: str) -> RobotModel:
     """The named robot ("ur10" or "panda") with its shipped joint limits (speeds, accelerations)."""
     from ..io.joint_limits_file import load_joint_limits
 
+    if name not in BENCH_ROBOTS:
+        raise InvalidInputError("robot", name, f"must be one of {BENCH_ROBOTS}")
     robot = RobotModel.ur10() if name == "ur10" else RobotModel.panda()
     return load_joint_limits("", robot)
 
@@ -507,17 +513,37 @@ def summary_markdown(outcomes: Sequence[ProblemOutcome], seed: int) -> str:
     return "\n".join(lines)
 
 
+def _parse_duration(value):
+    """None (the planner's), 0.0 for "auto" (shortest feasible) or a positive duration, s."""
+    if value is None:
+        return None
+    if value == "auto":
+        return 0.0
+    try:
+        d = float(value)
+    except ValueError:
+        raise InvalidInputError("--duration", value, "must be a number of seconds or 'auto'") from None
+    if not (np.isfinite(d) and d > 0):
+        raise InvalidInputError("--duration", value, "must be finite and > 0 s, or 'auto'")
+    return d
+
+
 def run_random(args) -> int:
     """Run the benchmark; prints the Markdown table (and writes it to ``args.markdown``)."""
     from .mesh_check import MeshCollisionChecker
 
     t_start = time.perf_counter()
+    if args.problems < 1:
+        raise InvalidInputError("--problems", args.problems, "must be >= 1")
     names = [r.strip() for r in args.robots.split(",") if r.strip()]
+    unknown = [n for n in names if n not in BENCH_ROBOTS]
+    if unknown or not names:
+        raise InvalidInputError("--robots", args.robots, f"must name robots among {BENCH_ROBOTS}")
+    duration = _parse_duration(args.duration)
     robots = {name: load_bench_robot(name) for name in names}
     meshes = {name: MeshCollisionChecker(robot) for name, robot in robots.items()}
     planners = {name: Planner(robot) for name, robot in robots.items()}
     problems = make_problems(robots, args.problems, args.seed, meshes, {n: p.lambda_max for n, p in planners.items()})
-    duration = None if args.duration is None else (0.0 if args.duration == "auto" else float(args.duration))
     neo_settings = None if args.no_neo else NeoSettings()
     outcomes = []
     for problem in problems:

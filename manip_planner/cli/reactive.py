@@ -94,9 +94,9 @@ class NeoSettings:
     """
 
     dt: float = 0.01
-    position_gain: float = 2.0
+    position_gain: float = 4.0
     max_task_speed: float = math.inf
-    manipulability_gain: float = 1.0
+    manipulability_gain: float = 0.3
     joint_velocity_weight: float = 0.01
     slack_bound: float = 10.0
     min_slack_error: float = 1e-4
@@ -306,8 +306,16 @@ def run_neo(
         A[:, :n] = J[:3]
         c[:n] = -settings.manipulability_gain * (value / lam_max) * dlog  # -k_m d(lambda/lambda_max)/dq
         lb, ub = step_bounds(q, qd, lower, upper, v_max, a_max, dt, settings)
+        # quadprog takes a bound as two inequalities: keep them from coinciding (lb == ub).
+        widen = np.where(ub - lb < 1e-9, 1e-9, 0.0)
         x = qpsolvers.solve_qp(
-            P, c, A=A, b=nu, lb=np.concatenate([lb, s_lb]), ub=np.concatenate([ub, s_ub]), solver="quadprog"
+            P,
+            c,
+            A=A,
+            b=nu,
+            lb=np.concatenate([lb - widen, s_lb]),
+            ub=np.concatenate([ub + widen, s_ub]),
+            solver="quadprog",
         )
         if x is None or not np.all(np.isfinite(x)):
             failures += 1

@@ -14,7 +14,7 @@ def test_paper_writes_tables_and_figures(tmp_path, capsys):
         assert os.path.getsize(tmp_path / name) > 10_000
     text = md.read_text()
     assert "unconstrained: singularity-aware" in text and "table: GPMP2" in text
-    assert "random nearly singular problems" in text and "Reactive" in text
+    assert "random nearly singular problems" in text and "NEO-style QP controller vs plan at equal arrival time" in text
 
 
 def test_bench_quick_prints_every_figure(capsys):

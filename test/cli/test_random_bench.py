@@ -1,0 +1,148 @@
+"""The random benchmark harness: problems, checks that can fail, the summary, the CLI."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from manip_planner.cli import random_bench as rb
+from manip_planner.cli.main import main
+from manip_planner.cli.mesh_check import MeshCollisionChecker
+from manip_planner.manipulability import ManipulabilityModel
+from manip_planner.planner import Planner
+
+
+@pytest.fixture(scope="module")
+def robots():
+    return {name: rb.load_bench_robot(name) for name in ("ur10", "panda")}
+
+
+@pytest.fixture(scope="module")
+def meshes(robots):
+    return {name: MeshCollisionChecker(robot) for name, robot in robots.items()}
+
+
+@pytest.fixture(scope="module")
+def outcomes(robots, meshes):
+    """Three problems: UR10 and Panda nearly singular, UR10 generic; each planned both ways and by NEO."""
+    problems = rb.make_problems(robots, 3, seed=7, mesh_checkers=meshes)
+    planners = {name: Planner(robot) for name, robot in robots.items()}
+    return [rb.run_problem(planners[p.robot], p, meshes[p.robot]) for p in problems]
+
+
+def test_problems_are_deterministic_valid_and_mixed(robots, meshes):
+    a = rb.make_problems(robots, 8, seed=3, mesh_checkers=meshes)
+    b = rb.make_problems(robots, 8, seed=3, mesh_checkers=meshes)
+    assert [p.robot for p in a] == ["ur10", "panda"] * 4
+    assert {p.start_kind for p in a} == {"near-singular", "generic"}
+    for p, q in zip(a, b):
+        assert np.array_equal(p.start, q.start) and np.array_equal(p.goal, q.goal)
+    for p in a:
+        robot = robots[p.robot]
+        assert robot.limits.contains(p.start)
+        assert not meshes[p.robot].in_collision(p.start)
+        manip = ManipulabilityModel(robot)
+        ratio = manip.value(robot.create_data(), p.start) / manip.lambda_max
+        assert ratio == pytest.approx(p.start_lambda_ratio)
+        if p.start_kind == "near-singular":
+            assert ratio < rb.NEAR_SINGULAR_FRACTION
+    c = rb.make_problems(robots, 8, seed=4, mesh_checkers=meshes)
+    assert not np.array_equal(a[0].start, c[0].start)
+
+
+def test_obstacle_problems_keep_clear_of_the_start(robots):
+    problems = rb.make_problems(robots, 12, seed=5)
+    with_obstacles = [p for p in problems if p.obstacles]
+    assert 2 <= len(with_obstacles) <= 6
+    for p in with_obstacles:
+        planner = Planner(robots[p.robot], obstacles=p.obstacles)
+        clearance = planner.checker.min_clearance(robots[p.robot].create_data(), p.start)[0]
+        assert clearance > rb.OBSTACLE_CLEARANCE
+
+
+def test_harness_runs_and_reports_every_figure(outcomes):
+    text = rb.summary_markdown(outcomes, seed=7)
+    for key in ("GPMP2 ok", "singularity-aware ok", "within speed limits", "acceleration limits",
+                "self-collision", "mean-lambda ratio", "plan time", "NEO arrived"):  # fmt: skip
+        assert key in text
+    for o in outcomes:
+        assert o.gpmp2.check is not None and o.aware.check is not None
+        assert o.neo is not None and o.neo_check is not None  # no obstacles in these three
+    n_ok = sum(o.gpmp2.ok for o in outcomes)
+    assert _line(text, "GPMP2 ok").split("|")[-2].strip() == f"{n_ok}/3"
+
+
+def _line(text, key):
+    return next(line for line in text.splitlines() if line.startswith(f"| {key} |"))
+
+
+def test_a_trajectory_over_a_speed_limit_is_counted(robots, outcomes):
+    o = next(o for o in outcomes if o.gpmp2.ok)
+    robot = robots[o.problem.robot]
+    s = o.gpmp2.result.sampled
+    # twice as fast over half the time: the same path breaks the speed (and acceleration) limits
+    fast = rb.check_samples(robot, robot.limits, s.times / 2.5, s.positions, s.velocities * 2.5)
+    assert fast.violation is not None and fast.violation.kind == "velocity"
+    assert fast.max_speed_ratio > 1.0
+    assert rb.check_samples(robot, robot.limits, s.times, s.positions, s.velocities).within_limits
+    broken = [replace(o, gpmp2=replace(o.gpmp2, check=fast))] + [x for x in outcomes if x is not o]
+    text = rb.summary_markdown(broken, seed=7)
+    ok_plans = sum(x.gpmp2.ok for x in broken) + sum(x.aware.ok for x in broken)
+    assert _line(text, "ok plans within speed limits").split("|")[-2].strip() == f"{ok_plans - 1}/{ok_plans}"
+    assert "ok but the limit check finds" in text
+
+
+def test_a_velocity_jump_breaks_the_acceleration_limit(robots):
+    robot = robots["ur10"]
+    times = np.arange(5) * 0.01
+    qd = np.zeros((5, 6))
+    qd[3:, 0] = 0.5  # 0.5 rad/s within 10 ms: 50 rad/s^2 and more on the Hermite curve
+    q = np.cumsum(qd * 0.01, axis=0)
+    check = rb.check_samples(robot, robot.limits, times, q, qd)
+    assert check.violation is not None and check.violation.kind == "acceleration"
+    assert check.max_acceleration_ratio > 5.0
+
+
+def test_a_position_beyond_its_limit_is_counted(robots):
+    robot = robots["panda"]
+    q = np.tile(np.clip(np.zeros(7), robot.limits.lower, robot.limits.upper), (3, 1))
+    q[1, 3] = robot.limits.upper[3] + 0.05
+    check = rb.check_samples(robot, robot.limits, np.arange(3) * 0.01, q, np.zeros((3, 7)))
+    assert check.violation is not None and check.violation.kind == "position"
+
+
+def test_self_collision_is_found_by_the_mesh_check(robots, meshes):
+    robot, mesh = robots["ur10"], meshes["ur10"]
+    folded = np.array([0.0, -1.0, 3.1, 0.0, 0.0, 0.0])  # forearm folded onto the upper arm
+    straight = np.array([0.0, -1.57, 0.0, -1.57, 0.0, 0.0])
+    assert mesh.in_collision(folded) and not mesh.in_collision(straight)
+    times = np.arange(3) * 0.01
+    Q = np.vstack([straight, straight, folded])
+    check = rb.check_samples(robot, robot.limits, times, Q, np.zeros((3, 6)), mesh=mesh)
+    assert not check.collision_free and "t = 0.020 s" in check.self_collision
+
+
+def test_hermite_accelerations_are_exact_for_a_quadratic():
+    t = np.linspace(0.0, 1.0, 11)
+    q = (1.5 * t**2)[:, None]
+    qd = (3.0 * t)[:, None]
+    assert np.allclose(rb.hermite_accelerations(t, q, qd), 3.0)
+
+
+def test_cli_writes_the_markdown_table(tmp_path, capsys):
+    md = tmp_path / "random.md"
+    code = main(["random", "--problems", "2", "--seed", "1", "--robots", "ur10", "--no-neo", "--markdown", str(md)])
+    out = capsys.readouterr().out
+    assert code in (0, 1)
+    text = md.read_text()
+    assert "Random benchmark: 2 problems, seed 1" in text and "| ur10 | all |" in text
+    assert text.strip() in out
+
+
+@pytest.mark.parametrize(
+    "args",
+    [["--problems", "0"], ["--robots", "kuka"], ["--duration", "-1"], ["--duration", "soon"]],
+)
+def test_cli_refuses_bad_arguments(args, capsys):
+    assert main(["random", *args]) == 2
+    assert "invalid input" in capsys.readouterr().err
