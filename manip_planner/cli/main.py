@@ -94,7 +94,11 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--problems", type=int, default=50, help="number of problems (>= 1), default 50")
     pr.add_argument("--seed", type=int, default=0, help="seed of the problem generator, default 0")
     pr.add_argument("--robots", default="ur10,panda", help="comma-separated robots (ur10, panda), default both")
-    pr.add_argument("--duration", default=None, help="plan duration s, or 'auto' (default: the planner's)")
+    pr.add_argument(
+        "--duration",
+        default=None,
+        help="plan duration s, or 'auto' (shortest feasible); default max(2 s, 1.5x the rest-to-rest bound)",
+    )
     pr.add_argument("--no-neo", action="store_true", help="skip the NEO-style controller and equal-time plans")
     pr.add_argument("--markdown", default=None, help="also write the table as Markdown to this file")
     pr.add_argument("--verbose", action="store_true", help="one progress line per problem")

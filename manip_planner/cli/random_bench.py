@@ -41,6 +41,7 @@ import numpy as np
 from ..collision import ArmCollisionChecker
 from ..collision_model import derive_link_capsules
 from ..config import PlannerConfig
+from ..duration import minimum_duration
 from ..exceptions import InvalidInputError, ManipPlannerError
 from ..ik import reach_radius, solve_position_ik
 from ..limit_check import LimitViolation, check_limits
@@ -62,6 +63,7 @@ __all__ = [
     "check_samples",
     "hermite_accelerations",
     "run_problem",
+    "problem_duration",
     "summary_markdown",
     "run_random",
     "load_bench_robot",
@@ -358,6 +360,25 @@ def _config_for(problem: BenchProblem, base: PlannerConfig) -> PlannerConfig:
     return base.with_changes(sigma_singularity=0.1) if problem.obstacles else base
 
 
+#: Default duration policy: at least this long, s, and this multiple of the rest-to-rest bound.
+BASE_DURATION = 2.0
+DURATION_MARGIN = 1.5
+
+
+def problem_duration(planner: Planner, problem: BenchProblem, base: float = BASE_DURATION) -> float:
+    """The benchmark's duration of a problem, s: ``max(base, 1.5 T_min)`` rounded up to 0.1 s.
+
+    ``T_min`` is the planner's own lower bound (:func:`~manip_planner.duration.minimum_duration`)
+    of the rest-to-rest motion to the IK solution of the goal, so that the same duration
+    is feasible for both planners and long goals are not refused as too short.
+    """
+    robot = planner.robot
+    ik = solve_position_ik(robot, robot.create_data(), problem.goal, problem.start)
+    lim = robot.limits
+    t_min, _ = minimum_duration(problem.start, np.zeros(robot.n_dof), ik.q, lim.max_velocity, lim.max_acceleration)
+    return max(base, math.ceil(DURATION_MARGIN * t_min * 10.0) / 10.0)
+
+
 def _plan(planner: Planner, problem: BenchProblem, use_singularity: bool, duration, mesh) -> PlanRecord:
     request = PlanRequest(
         start_q=problem.start, goal_position=problem.goal, use_singularity=use_singularity, duration=duration
@@ -400,10 +421,13 @@ def run_problem(
 ) -> ProblemOutcome:
     """Plan ``problem`` with plain GPMP2 and with singularity factors; run NEO on obstacle-free problems.
 
-    ``planner`` is the robot's planner without obstacles (the problem's are added).
+    ``planner`` is the robot's planner without obstacles (the problem's are added);
+    ``duration`` None = :func:`problem_duration`, 0.0 = the planner's shortest feasible.
     """
     config = _config_for(problem, planner.config)
     p = Planner(planner.robot, config, problem.obstacles, planner.capsules, lambda_max=planner.lambda_max)
+    if duration is None:
+        duration = problem_duration(p, problem)
     gpmp2 = _plan(p, problem, False, duration, mesh)
     aware = _plan(p, problem, True, duration, mesh)
     neo = neo_check = neo_plan = None
