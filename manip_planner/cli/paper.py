@@ -107,8 +107,8 @@ def equal_time_comparison(robot: RobotModel, scenario: Scenario, lambda_max: flo
     """Run the NEO-style controller with each (k_p, k_m) of ``gains`` and plan with its arrival time.
 
     Both are checked by the one limit check against the same limits (``robot.limits``:
-    position, speed and acceleration). Returns (best arrived controller run or None,
-    Markdown lines).
+    position, speed and acceleration). Returns (pairs, Markdown lines); ``pairs`` holds
+    ``(label, controller run, plan result or None)`` per gain.
     """
     limits = robot.limits
     _, a_max = effective_limits(limits)
@@ -122,7 +122,7 @@ def equal_time_comparison(robot: RobotModel, scenario: Scenario, lambda_max: flo
         "plan max speed, acc / limit | limit check NEO / plan | plan status | >= 1.05x |",
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    best = None
+    pairs = []
     for kp, km in gains:
         config = PlannerConfig().with_changes(**scenario.config)
         planner = Planner(robot, config, scenario.obstacles, lambda_max=lambda_max)
@@ -136,17 +136,18 @@ def equal_time_comparison(robot: RobotModel, scenario: Scenario, lambda_max: flo
         neo_check = check_samples(robot, limits, run.times, run.positions, run.velocities, run.accelerations)
         head = f"| {kp:g} | {km:g} | {_fmt(run.arrival_time_s, '.2f')} | {run.mean_manipulability:.4f} |"
         neo_cells = f"{run.max_speed_ratio:.2f}, {run.max_acceleration_ratio:.2f}"
+        label = f"k_p {kp:g}, k_m {km:g}"
         if not run.arrived:
+            pairs.append((label, run, None))
             lines.append(
                 f"{head} - | - | {run.min_manipulability_after:.4f} | - | {neo_cells} | - | - | not arrived | - |"
             )
             continue
-        if best is None or run.mean_manipulability > best.mean_manipulability:
-            best = run
         request = PlanRequest(
             start_q=scenario.start, goal_position=scenario.goal, use_singularity=True, duration=run.arrival_time_s
         )
         result = planner.plan(request, sample_dt=0.01)
+        pairs.append((label, run, result))
         s = result.sampled
         plan_check = check_samples(robot, limits, s.times, s.positions, s.velocities, getattr(s, "accelerations", None))
         after = s.times >= 0.2 * s.times[-1]
@@ -159,7 +160,7 @@ def equal_time_comparison(robot: RobotModel, scenario: Scenario, lambda_max: flo
             f"{_limits_cell(neo_check)} / {_limits_cell(plan_check)} | {result.status.value} | "
             f"{'yes' if met else 'no'} |"
         )
-    return best, lines
+    return pairs, lines
 
 
 def _fmt_limits(values) -> str:
@@ -225,8 +226,10 @@ def run_paper(args) -> int:
             f"{s.final_lambda / g.final_lambda:.1f}x | | | | | | | |"
         )
     # NEO-style QP controller at its own arrival times; the plan with that duration.
-    reactive, neo_lines = equal_time_comparison(robot, SCENARIOS["unconstrained"], lam_max)
+    neo_pairs, neo_lines = equal_time_comparison(robot, SCENARIOS["unconstrained"], lam_max)
     lines += neo_lines
+    arrived = [run for _, run, _ in neo_pairs if run.arrived]
+    reactive = max(arrived, key=lambda run: run.mean_manipulability) if arrived else None
     # Interpolation sweep.
     sweep = [int(v) for v in args.interp_sweep.split(",") if v.strip()]
     lines += [
@@ -306,5 +309,6 @@ def run_paper(args) -> int:
             fh.write(text + "\n")
     os.makedirs(args.out, exist_ok=True)
     written = plots.paper_figures(robot, results, sweep, sweep_data, reactive, args.out)
+    written.append(plots.equal_time_figure(neo_pairs, args.out))
     print("\nfigures: " + ", ".join(written))
     return EXIT_OK if ok else EXIT_FAILURE

@@ -11,9 +11,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-__all__ = ["paper_figures", "tool_path"]
+__all__ = ["paper_figures", "tool_path", "equal_time_figure"]
 
 COLORS = {"GPMP2": "tab:red", "singularity-aware": "tab:blue", "reactive": "tab:green"}
+LABELS = {"reactive": "NEO-style QP (best arrived)"}
 
 
 def tool_path(robot, positions: np.ndarray) -> np.ndarray:
@@ -56,7 +57,7 @@ def paper_figures(
             curves["reactive"] = (reactive.times[keep], reactive.manipulability[keep])
         top = max(float(np.max(v)) for _, v in curves.values())
         for label, (t, v) in curves.items():
-            ax.plot(t, v / top, label=label, color=COLORS[label])
+            ax.plot(t, v / top, label=LABELS.get(label, label), color=COLORS[label])
         ax.set_title(f"{name}: manipulability / max observed")
         ax.set_xlabel("t [s]")
         ax.set_ylim(0, 1.05)
@@ -122,3 +123,27 @@ def paper_figures(
     plt.close(fig)
     written.append(path)
     return written
+
+
+def equal_time_figure(pairs, out: str) -> str:
+    """Manipulability over time of each NEO-style controller run and of the plan with its arrival time.
+
+    ``pairs``: ``(label, ReactiveResult, PlanResult or None)``. Returns the written path.
+    """
+    fig, axes = plt.subplots(1, max(len(pairs), 1), figsize=(3.6 * max(len(pairs), 1), 3.2), squeeze=False)
+    for ax, (label, run, plan) in zip(axes[0], pairs):
+        ax.plot(run.times, run.manipulability, color=COLORS["reactive"], label="NEO-style QP")
+        if plan is not None:
+            ax.plot(plan.sampled.times, plan.sampled.manipulability, color=COLORS["singularity-aware"], label="plan")
+            ax.set_title(f"{label}: T = {run.arrival_time_s:.2f} s", fontsize=9)
+        else:
+            ax.set_title(f"{label}: not arrived", fontsize=9)
+        ax.set_xlabel("t [s]")
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("manipulability")
+    axes[0, 0].legend(fontsize=7)
+    path = os.path.join(out, "equal_time.png")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
