@@ -10,7 +10,7 @@ def test_paper_writes_tables_and_figures(tmp_path, capsys):
     code = main(["paper", "--out", str(tmp_path), "--random", "2", "--interp-sweep", "0,2", "--markdown", str(md)])
     out = capsys.readouterr().out
     assert code == 0, out
-    for name in ("manipulability.png", "tool_path.png", "joints.png", "interp_sweep.png"):
+    for name in ("manipulability.png", "tool_path.png", "joints.png", "interp_sweep.png", "equal_time.png"):
         assert os.path.getsize(tmp_path / name) > 10_000
     text = md.read_text()
     assert "unconstrained: singularity-aware" in text and "table: GPMP2" in text
