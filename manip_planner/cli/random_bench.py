@@ -454,6 +454,13 @@ def _count(flags: Sequence[bool]) -> str:
     return f"{sum(flags)}/{len(flags)}"
 
 
+def _kinds(records: Sequence[PlanRecord]) -> str:
+    """'a/n, b/n, c/n': plans whose limit check finds no position / speed / acceleration violation."""
+    return ", ".join(
+        _count([not r.check.kind(kind) for r in records]) for kind in ("position", "velocity", "acceleration")
+    )
+
+
 def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
     ok_g = [o for o in outcomes if o.gpmp2.ok]
     ok_s = [o for o in outcomes if o.aware.ok]
@@ -472,14 +479,20 @@ def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
         "GPMP2 ok": _count([o.gpmp2.ok for o in outcomes]),
         "singularity-aware ok": _count([o.aware.ok for o in outcomes]),
         "singularity-aware ok where GPMP2 ok": _count([o.aware.ok for o in ok_g]),
-        "ok plans within position limits (100 Hz samples, core limit check)": _count(
-            [not p.check.kind("position") for p in ok_plans]
+        "GPMP2 ok plans within position / speed / acceleration limits (core limit check, 100 Hz)": _kinds(
+            [o.gpmp2 for o in ok_g]
         ),
-        "ok plans within speed limits": _count([not p.check.kind("velocity") for p in ok_plans]),
-        "ok plans within acceleration limits": _count([not p.check.kind("acceleration") for p in ok_plans]),
-        "ok plans free of self-collision (mesh check)": _count([p.check.collision_free for p in ok_plans]),
-        "max speed / limit, ok plans: median (min - max)": _spread([p.check.max_speed_ratio for p in ok_plans], ".2f"),
-        "max acceleration / limit, ok plans": _spread([p.check.max_acceleration_ratio for p in ok_plans], ".2f"),
+        "GPMP2 ok plans free of self-collision (mesh check)": _count([o.gpmp2.check.collision_free for o in ok_g]),
+        "singularity-aware ok plans within position / speed / acceleration limits": _kinds([o.aware for o in ok_s]),
+        "singularity-aware ok plans free of self-collision (mesh check)": _count(
+            [o.aware.check.collision_free for o in ok_s]
+        ),
+        "max speed / limit, ok plans (both planners): median (min - max)": _spread(
+            [p.check.max_speed_ratio for p in ok_plans], ".2f"
+        ),
+        "max acceleration / limit, ok plans (both planners)": _spread(
+            [p.check.max_acceleration_ratio for p in ok_plans], ".2f"
+        ),
         "mean-lambda ratio singularity-aware / GPMP2 (both ok)": _spread(
             [o.aware.mean_lambda / max(o.gpmp2.mean_lambda, 1e-12) for o in both], ".2f"
         ),
@@ -530,8 +543,14 @@ def summary_markdown(outcomes: Sequence[ProblemOutcome], seed: int) -> str:
                     f"- problem {pr.index} ({pr.robot}, {pr.start_kind}"
                     f"{', obstacle' if pr.obstacles else ''}), {label}: " + "; ".join(notes)
                 )
-        if o.neo is not None and o.neo_check is not None and not o.neo_check.within_limits:
-            failures.append(f"- problem {pr.index} ({pr.robot}), NEO: {o.neo_check.violation.message}")
+        if o.neo is not None and o.neo_check is not None:
+            notes = [] if o.neo.arrived else [f"not arrived within {o.neo.settings.max_time:g} s"]
+            if not o.neo_check.within_limits:
+                notes.append(o.neo_check.violation.message)
+            if not o.neo_check.collision_free:
+                notes.append(f"self-collision: {o.neo_check.self_collision}")
+            if notes:
+                failures.append(f"- problem {pr.index} ({pr.robot}, {pr.start_kind}), NEO: " + "; ".join(notes))
     if failures:
         lines += ["", "Failures and findings:", ""] + failures
     return "\n".join(lines)

@@ -62,7 +62,7 @@ def test_obstacle_problems_keep_clear_of_the_start(robots):
 
 def test_harness_runs_and_reports_every_figure(outcomes):
     text = rb.summary_markdown(outcomes, seed=7)
-    for key in ("GPMP2 ok", "singularity-aware ok", "within speed limits", "acceleration limits",
+    for key in ("GPMP2 ok", "singularity-aware ok", "speed / acceleration limits",
                 "self-collision", "mean-lambda ratio", "plan time", "NEO arrived"):  # fmt: skip
         assert key in text
     for o in outcomes:
@@ -87,8 +87,9 @@ def test_a_trajectory_over_a_speed_limit_is_counted(robots, outcomes):
     assert rb.check_samples(robot, robot.limits, s.times, s.positions, s.velocities).within_limits
     broken = [replace(o, gpmp2=replace(o.gpmp2, check=fast))] + [x for x in outcomes if x is not o]
     text = rb.summary_markdown(broken, seed=7)
-    ok_plans = sum(x.gpmp2.ok for x in broken) + sum(x.aware.ok for x in broken)
-    assert _line(text, "ok plans within speed limits").split("|")[-2].strip() == f"{ok_plans - 1}/{ok_plans}"
+    n = sum(x.gpmp2.ok for x in broken)
+    cell = _line(text, "GPMP2 ok plans within position / speed / acceleration limits (core limit check, 100 Hz)")
+    assert cell.split("|")[-2].strip() == f"{n}/{n}, {n - 1}/{n}, {n}/{n}"
     assert "ok but the limit check finds" in text
 
 
