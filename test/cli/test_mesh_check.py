@@ -35,15 +35,17 @@ def test_collision_agrees_with_the_mesh_distances(ur10, ur10_mesh, rng):
     m, geom = ur10_mesh.model, ur10_mesh.geom
     data, gdata = m.createData(), pin.GeometryData(geom)
     found = 0
-    for _ in range(250):
+    for k in range(100):
         q = ur10.random_configuration(rng)
+        if k % 2:  # elbow nearly folded: many self-collisions
+            q[2] = rng.choice([-1, 1]) * rng.uniform(2.6, 3.14)
         pin.computeDistances(m, data, geom, gdata, ur10_mesh.full_configuration(q))
         dmin = min(r.min_distance for r in gdata.distanceResults)
         if 0.0 < dmin < 1e-6:
             continue  # touching: either answer is right
         assert ur10_mesh.in_collision(q) == (dmin <= 0.0), dmin
         found += dmin <= 0.0
-    assert found > 5  # the check was exercised on colliding states
+    assert found >= 10  # the check was exercised on colliding states
 
 
 def test_folded_arms_collide_and_stretched_ones_do_not(ur10_mesh):
