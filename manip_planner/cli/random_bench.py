@@ -476,6 +476,13 @@ def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
             f"{len(outcomes)} ({kinds.count('near-singular')} / {kinds.count('generic')} / "
             f"{sum(bool(o.problem.obstacles) for o in outcomes)})"
         ),
+        "start lambda / lambda_max, near-singular starts": _spread(
+            [o.problem.start_lambda_ratio for o in outcomes if o.problem.start_kind == "near-singular"], ".1e"
+        ),
+        "start lambda / lambda_max, generic starts": _spread(
+            [o.problem.start_lambda_ratio for o in outcomes if o.problem.start_kind == "generic"], ".2f"
+        ),
+        "plan duration, s": _spread([o.aware.duration_s for o in outcomes], ".1f"),
         "GPMP2 ok": _count([o.gpmp2.ok for o in outcomes]),
         "singularity-aware ok": _count([o.aware.ok for o in outcomes]),
         "singularity-aware ok where GPMP2 ok": _count([o.aware.ok for o in ok_g]),
