@@ -9,6 +9,7 @@ arrival times (:func:`equal_time_comparison`), prints the tables and writes the 
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from dataclasses import replace
@@ -42,6 +43,8 @@ __all__ = [
 NEO_GAINS = ((2.0, 0.3), (4.0, 0.3), (8.0, 0.3), (4.0, 1.0), (8.0, 1.0))
 #: The plan's time-mean manipulability must be at least this multiple of the controller's.
 EQUAL_TIME_TARGET = 1.05
+#: The paper scenario's support interval (T = 2 s, N = 10), s: longer plans keep it in the second variant.
+SUPPORT_INTERVAL = 0.2
 
 
 def plan_scenario(robot: RobotModel, scenario: Scenario, use_singularity: bool, lambda_max: float, **config_changes):
@@ -106,9 +109,12 @@ def _limits_cell(check) -> str:
 def equal_time_comparison(robot: RobotModel, scenario: Scenario, lambda_max: float, gains=NEO_GAINS):
     """Run the NEO-style controller with each (k_p, k_m) of ``gains`` and plan with its arrival time.
 
+    The plan uses the scenario's settings (N = 10 support intervals whatever the
+    duration) and, when the arrival time is longer than N * 0.2 s, once more with the
+    scenario's support interval of at most :data:`SUPPORT_INTERVAL` s (N grows with T).
     Both are checked by the one limit check against the same limits (``robot.limits``:
     position, speed and acceleration). Returns (pairs, Markdown lines); ``pairs`` holds
-    ``(label, controller run, plan result or None)`` per gain.
+    ``(label, controller run, plan result with the scenario's N or None)`` per gain.
     """
     limits = robot.limits
     _, a_max = effective_limits(limits)
@@ -117,21 +123,21 @@ def equal_time_comparison(robot: RobotModel, scenario: Scenario, lambda_max: flo
         f"### NEO-style QP controller vs plan at equal arrival time ({scenario.name}; same limits: "
         f"URDF speeds, accelerations {_fmt_limits(a_max)} rad/s^2)",
         "",
-        "| k_p | k_m | arrival s | NEO mean lambda | plan mean lambda | plan / NEO | "
+        "| k_p | k_m | arrival s | NEO mean lambda | plan N | plan mean lambda | plan / NEO | "
         "NEO min lambda t>=0.2T | plan min lambda t>=0.2T | NEO max speed, acc / limit | "
         "plan max speed, acc / limit | limit check NEO / plan | plan status | >= 1.05x |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     pairs = []
+    base = PlannerConfig().with_changes(**scenario.config)
+    manip = Planner(robot, base, scenario.obstacles, lambda_max=lambda_max).manipulability
     for kp, km in gains:
-        config = PlannerConfig().with_changes(**scenario.config)
-        planner = Planner(robot, config, scenario.obstacles, lambda_max=lambda_max)
         run = run_neo(
             robot,
             scenario.start,
             scenario.goal,
             settings=NeoSettings(position_gain=kp, manipulability_gain=km),
-            manipulability=planner.manipulability,
+            manipulability=manip,
         )
         neo_check = check_samples(robot, limits, run.times, run.positions, run.velocities, run.accelerations)
         head = f"| {kp:g} | {km:g} | {_fmt(run.arrival_time_s, '.2f')} | {run.mean_manipulability:.4f} |"
@@ -140,26 +146,34 @@ def equal_time_comparison(robot: RobotModel, scenario: Scenario, lambda_max: flo
         if not run.arrived:
             pairs.append((label, run, None))
             lines.append(
-                f"{head} - | - | {run.min_manipulability_after:.4f} | - | {neo_cells} | - | - | not arrived | - |"
+                f"{head} - | - | - | {run.min_manipulability_after:.4f} | - | {neo_cells} | - | - | not arrived | - |"
             )
             continue
-        request = PlanRequest(
-            start_q=scenario.start, goal_position=scenario.goal, use_singularity=True, duration=run.arrival_time_s
-        )
-        result = planner.plan(request, sample_dt=0.01)
-        pairs.append((label, run, result))
-        s = result.sampled
-        plan_check = check_samples(robot, limits, s.times, s.positions, s.velocities, getattr(s, "accelerations", None))
-        after = s.times >= 0.2 * s.times[-1]
-        ratio = result.mean_manipulability / run.mean_manipulability
-        met = result.success and plan_check.within_limits and neo_check.within_limits and ratio >= EQUAL_TIME_TARGET
-        lines.append(
-            f"{head} {result.mean_manipulability:.4f} | {ratio:.3f} | {run.min_manipulability_after:.4f} | "
-            f"{float(s.manipulability[after].min()):.4f} | {neo_cells} | "
-            f"{plan_check.max_speed_ratio:.2f}, {plan_check.max_acceleration_ratio:.2f} | "
-            f"{_limits_cell(neo_check)} / {_limits_cell(plan_check)} | {result.status.value} | "
-            f"{'yes' if met else 'no'} |"
-        )
+        T = run.arrival_time_s
+        supports = [base.n_support]
+        dense = max(base.n_support, int(math.ceil(T / SUPPORT_INTERVAL - 1e-9)))
+        if dense != base.n_support:
+            supports.append(dense)
+        for n_support in supports:
+            planner = Planner(robot, base.with_changes(n_support=n_support), scenario.obstacles, lambda_max=lambda_max)
+            request = PlanRequest(start_q=scenario.start, goal_position=scenario.goal, use_singularity=True, duration=T)
+            result = planner.plan(request, sample_dt=0.01)
+            if n_support == base.n_support:
+                pairs.append((label, run, result))
+            s = result.sampled
+            plan_check = check_samples(
+                robot, limits, s.times, s.positions, s.velocities, getattr(s, "accelerations", None)
+            )
+            after = s.times >= 0.2 * s.times[-1]
+            ratio = result.mean_manipulability / run.mean_manipulability
+            met = result.success and plan_check.within_limits and neo_check.within_limits and ratio >= EQUAL_TIME_TARGET
+            lines.append(
+                f"{head} {n_support} | {result.mean_manipulability:.4f} | {ratio:.3f} | "
+                f"{run.min_manipulability_after:.4f} | {float(s.manipulability[after].min()):.4f} | {neo_cells} | "
+                f"{plan_check.max_speed_ratio:.2f}, {plan_check.max_acceleration_ratio:.2f} | "
+                f"{_limits_cell(neo_check)} / {_limits_cell(plan_check)} | {result.status.value} | "
+                f"{'yes' if met else 'no'} |"
+            )
     return pairs, lines
 
 
@@ -176,15 +190,15 @@ def _row(name: str, m: TrajectoryMetrics, lam_max: float) -> str:
     return (
         f"| {name} | {m.mean_lambda:.4f} ({m.mean_lambda / lam_max:.2f}) | {m.final_lambda:.4f} | "
         f"{m.min_lambda_after:.2e} | {m.singular_fraction:.2f} | {m.goal_error_m:.1e} | "
-        f"{m.max_speed:.2f} ({m.max_speed_ratio:.2f}) | {_fmt(m.min_clearance_m)} | "
-        f"{m.solve_time_s * 1e3:.0f} | {m.status} |"
+        f"{m.max_speed:.2f} ({m.max_speed_ratio:.2f}) | {m.max_acceleration_ratio:.2f} | {m.limit_check} | "
+        f"{_fmt(m.min_clearance_m)} | {m.solve_time_s * 1e3:.0f} | {m.status} |"
     )
 
 
 HEADER = (
     "| run | mean lambda (/lambda_max) | final lambda | min lambda t>=0.2T | time nearly singular | "
-    "goal error m | max speed rad/s (/limit) | min clearance m | solve ms | status |\n"
-    "|---|---|---|---|---|---|---|---|---|---|"
+    "goal error m | max speed rad/s (/limit) | max acc / limit | limit check | min clearance m | solve ms | status |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|"
 )
 
 
@@ -210,12 +224,12 @@ def run_paper(args) -> int:
             Planner(robot, PlannerConfig().with_changes(**scenario.config), scenario.obstacles, lambda_max=lam_max),
             scenario,
         )
-        m_ik = metrics_of(ik, vlim, scenario.start)
+        m_ik = metrics_of(ik, vlim, scenario.start, robot.limits)
         m_ik = replace(m_ik, status="not optimized" if ik.success else ik.status.value)
         lines.append(_row(f"{name}: IK-only (initialization)", m_ik, lam_max))
         for label, use in (("GPMP2", False), ("singularity-aware", True)):
             planner, result = plan_scenario(robot, scenario, use, lam_max)
-            m = metrics_of(result, vlim, scenario.start)
+            m = metrics_of(result, vlim, scenario.start, robot.limits)
             results[name][label] = (planner, result, m)
             lines.append(_row(f"{name}: {label}", m, lam_max))
             ok = ok and result.success
@@ -223,7 +237,7 @@ def run_paper(args) -> int:
         s = results[name]["singularity-aware"][2]
         lines.append(
             f"| {name}: ratio | {s.mean_lambda / g.mean_lambda:.1f}x | "
-            f"{s.final_lambda / g.final_lambda:.1f}x | | | | | | | |"
+            f"{s.final_lambda / g.final_lambda:.1f}x | | | | | | | | | |"
         )
     # NEO-style QP controller at its own arrival times; the plan with that duration.
     neo_pairs, neo_lines = equal_time_comparison(robot, SCENARIOS["unconstrained"], lam_max)

@@ -44,7 +44,6 @@ from ..config import PlannerConfig
 from ..duration import minimum_duration
 from ..exceptions import InvalidInputError, ManipPlannerError
 from ..ik import reach_radius, solve_position_ik
-from ..limit_check import LimitViolation, check_limits
 from ..manipulability import ManipulabilityModel
 from ..obstacles import Sphere
 from ..planner import Planner
@@ -52,7 +51,8 @@ from ..problem import PlanRequest
 from ..results import PlanResult
 from ..robot_model import RobotModel
 from .main import EXIT_FAILURE, EXIT_OK
-from .reactive import DEFAULT_NEO_SETTINGS, NeoSettings, ReactiveResult, effective_limits, run_neo
+from .metrics import SampleCheck, check_samples, hermite_accelerations
+from .reactive import DEFAULT_NEO_SETTINGS, NeoSettings, ReactiveResult, run_neo
 
 __all__ = [
     "BenchProblem",
@@ -112,40 +112,6 @@ class BenchProblem:
     goal: np.ndarray
     obstacles: Tuple = ()
     start_lambda_ratio: float = math.nan
-
-
-@dataclass(frozen=True)
-class SampleCheck:
-    """The checks of one sampled trajectory.
-
-    Attributes
-    ----------
-    violation : LimitViolation or None
-        First limit violation found by the core limit check; None when within limits.
-    self_collision : str or None
-        The first self-collision found by the mesh check ("link_a-link_b at t = ... s"); None when free.
-    max_speed_ratio, max_acceleration_ratio : float
-        Largest |qd| / v_max and |qdd| / a_max over the samples and the Hermite curve between them.
-    """
-
-    violation: Optional[LimitViolation]
-    self_collision: Optional[str]
-    max_speed_ratio: float
-    max_acceleration_ratio: float
-
-    @property
-    def within_limits(self) -> bool:
-        """No position, speed or acceleration limit exceeded."""
-        return self.violation is None
-
-    @property
-    def collision_free(self) -> bool:
-        """No self-collision on the samples."""
-        return self.self_collision is None
-
-    def kind(self, kind: str) -> bool:
-        """True when the violation found is of ``kind`` ("position", "velocity", "acceleration")."""
-        return self.violation is not None and self.violation.kind == kind
 
 
 @dataclass(frozen=True)
@@ -299,59 +265,6 @@ def _place_sphere(rng, robot, capsules, data, configurations, p0, goal) -> Tuple
         if all(checker.min_clearance(data, q)[0] > OBSTACLE_CLEARANCE for q in configurations):
             return (sphere,)
     return ()
-
-
-# ---------------------------------------------------------------------------- checks
-def hermite_accelerations(times: np.ndarray, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
-    """Largest |acceleration| of the cubic Hermite curve on each interval, shape (K - 1, n), rad/s^2.
-
-    The acceleration of a cubic is linear on the interval, so its extremes are at the ends:
-    ``a(0) = (6 dq - 4 h v0 - 2 h v1) / h^2`` and ``a(h) = (-6 dq + 2 h v0 + 4 h v1) / h^2``.
-    """
-    h = np.diff(times)[:, None]
-    dq = np.diff(positions, axis=0)
-    v0, v1 = velocities[:-1], velocities[1:]
-    a0 = (6 * dq - 4 * h * v0 - 2 * h * v1) / h**2
-    a1 = (-6 * dq + 2 * h * v0 + 4 * h * v1) / h**2
-    return np.maximum(np.abs(a0), np.abs(a1))
-
-
-def check_samples(robot: RobotModel, limits, times, positions, velocities, accelerations=None, mesh=None):
-    """Check a sampled trajectory: the core limit check and, with ``mesh``, the self-collision check.
-
-    Parameters
-    ----------
-    robot : RobotModel
-    limits : JointLimits
-        The limits to hold (position, speed, acceleration).
-    times : np.ndarray
-        Shape (K,), s.
-    positions, velocities : np.ndarray
-        Shape (K, n), rad and rad/s.
-    accelerations : np.ndarray, optional
-        Shape (K, n), rad/s^2, when the trajectory has them at the samples.
-    mesh : mesh checker, optional
-        ``first_collision(times, positions) -> str or None``.
-
-    Returns
-    -------
-    SampleCheck
-    """
-    times = np.asarray(times, dtype=float)
-    positions = np.asarray(positions, dtype=float)
-    velocities = np.asarray(velocities, dtype=float)
-    violation = check_limits(limits, robot.joint_names, times, positions, velocities, accelerations)
-    v_max, a_max = effective_limits(limits)
-    speed = float(np.max(np.abs(velocities) / v_max))
-    acc = hermite_accelerations(times, positions, velocities) if len(times) > 1 else np.zeros((1, robot.n_dof))
-    if accelerations is not None:
-        acc = np.vstack([acc, np.abs(np.asarray(accelerations, dtype=float))])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        acc_ratio = float(np.max(np.where(np.isfinite(a_max), acc / a_max, 0.0)))
-    collision = None if mesh is None else mesh.first_collision(times, positions)
-    return SampleCheck(
-        violation=violation, self_collision=collision, max_speed_ratio=speed, max_acceleration_ratio=acc_ratio
-    )
 
 
 # ---------------------------------------------------------------------------- planning
