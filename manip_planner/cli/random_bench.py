@@ -399,6 +399,9 @@ def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
         "GPMP2 ok": _count([o.gpmp2.ok for o in outcomes]),
         "singularity-aware ok": _count([o.aware.ok for o in outcomes]),
         "singularity-aware ok where GPMP2 ok": _count([o.aware.ok for o in ok_g]),
+        "singularity-aware ok plans that are the GPMP2 fallback": _count(
+            [o.aware.result is not None and o.aware.result.method == "gpmp2-fallback" for o in ok_s]
+        ),
         "GPMP2 ok plans within position / speed / acceleration limits (core limit check, 100 Hz)": _kinds(
             [o.gpmp2 for o in ok_g]
         ),
