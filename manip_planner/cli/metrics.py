@@ -17,6 +17,7 @@ __all__ = [
     "NEARLY_SINGULAR_FRACTION",
     "SampleCheck",
     "check_samples",
+    "first_self_collision",
     "hermite_accelerations",
 ]
 
@@ -72,6 +73,24 @@ def hermite_accelerations(times: np.ndarray, positions: np.ndarray, velocities: 
     return np.maximum(np.abs(a0), np.abs(a1))
 
 
+def first_self_collision(mesh, times, positions) -> Optional[str]:
+    """The first sample whose meshes touch (coal's collision test), as "link_a-link_b at t = ... s"; or None.
+
+    Parameters
+    ----------
+    mesh : MeshCollisionChecker
+    times : array_like
+        Shape (K,), s.
+    positions : array_like
+        Shape (K, n), rad.
+    """
+    for t, q in zip(np.asarray(times, dtype=float), np.asarray(positions, dtype=float)):
+        if mesh.in_collision(q):
+            d, (a, b) = mesh.min_distance(q)
+            return f"{a}-{b} at t = {t:.3f} s (mesh distance {d:.4f} m)"
+    return None
+
+
 def check_samples(robot: RobotModel, limits, times, positions, velocities, accelerations=None, mesh=None):
     """Check a sampled trajectory: the core limit check and, with ``mesh``, the self-collision check.
 
@@ -86,8 +105,8 @@ def check_samples(robot: RobotModel, limits, times, positions, velocities, accel
         Shape (K, n), rad and rad/s.
     accelerations : np.ndarray, optional
         Shape (K, n), rad/s^2, when the trajectory has them at the samples.
-    mesh : mesh checker, optional
-        ``first_collision(times, positions) -> str or None``.
+    mesh : MeshCollisionChecker, optional
+        The independent mesh check (:mod:`manip_planner.cli.mesh_check`); None = not checked.
 
     Returns
     -------
@@ -105,7 +124,7 @@ def check_samples(robot: RobotModel, limits, times, positions, velocities, accel
         acc = np.vstack([acc, np.abs(np.asarray(accelerations, dtype=float))])
     with np.errstate(divide="ignore", invalid="ignore"):
         acc_ratio = float(np.max(np.where(np.isfinite(a_max), acc / a_max, 0.0)))
-    collision = None if mesh is None else mesh.first_collision(times, positions)
+    collision = None if mesh is None else first_self_collision(mesh, times, positions)
     return SampleCheck(
         violation=violation, self_collision=collision, max_speed_ratio=speed, max_acceleration_ratio=acc_ratio
     )

@@ -9,7 +9,9 @@ duration), and every trajectory is checked on its 100 Hz samples by
 * the one limit check of the core (position, speed and acceleration limits, also on
   the cubic Hermite curve between samples), and
 * an independent self-collision check on the URDF's collision meshes
-  (:mod:`manip_planner.cli.mesh_check`: pinocchio GeometryModel + coal, SRDF pairs).
+  (:mod:`manip_planner.cli.mesh_check`: pinocchio GeometryModel + coal) with
+  example-robot-data's own SRDF pairs (:func:`independent_mesh_checker`), not the
+  planner's capsules nor its SRDF.
 
 On the obstacle-free problems the NEO-style controller (:mod:`.reactive`, same
 limits) runs as well, and the singularity-aware planner plans again with the
@@ -24,7 +26,8 @@ Problem generation (robot-agnostic)
 * goal: the tool position of another generic configuration, ``GOAL_DISTANCE`` times
   the robot's reach away from the start's tool position, above ``MIN_HEIGHT``, and
   reachable by the damped least-squares IK from the start;
-* start and goal configurations free of self-collision by the mesh check; obstacle
+* start and goal configurations at least ``SELF_CLEARANCE`` from self-contact by the
+  mesh check; obstacle
   problems keep ``OBSTACLE_CLEARANCE`` between the sphere and the arm's capsules at the
   start, the goal configuration and the IK solution.
 """
@@ -32,6 +35,7 @@ Problem generation (robot-agnostic)
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass, field
 from typing import Dict, List, Mapping, Optional, Sequence, Tuple
@@ -49,7 +53,7 @@ from ..obstacles import Sphere
 from ..planner import Planner
 from ..problem import PlanRequest
 from ..results import PlanResult
-from ..robot_model import RobotModel
+from ..robot_model import RobotModel, default_ur10_urdf_path
 from .main import EXIT_FAILURE, EXIT_OK
 from .metrics import SampleCheck, check_samples, hermite_accelerations
 from .reactive import DEFAULT_NEO_SETTINGS, NeoSettings, ReactiveResult, run_neo
@@ -67,6 +71,7 @@ __all__ = [
     "summary_markdown",
     "run_random",
     "load_bench_robot",
+    "independent_mesh_checker",
 ]
 
 #: Generic starts and goal configurations keep this distance from the position limits, rad.
@@ -80,6 +85,8 @@ MIN_HEIGHT = 0.1
 #: Sphere radius range of obstacle problems, m, and clearance kept at start and goal, m.
 OBSTACLE_RADIUS = (0.06, 0.12)
 OBSTACLE_CLEARANCE = 0.08
+#: Mesh distance between the arm's own links at the start and goal configurations, m.
+SELF_CLEARANCE = 0.02
 #: Fraction of the problems with an obstacle.
 OBSTACLE_SHARE = 1.0 / 3.0
 
@@ -144,6 +151,11 @@ class ProblemOutcome:
 # ---------------------------------------------------------------------------- robots
 #: Robots the benchmark knows.
 BENCH_ROBOTS = ("ur10", "panda")
+#: SRDF of the independent mesh check per robot, inside example-robot-data's ``robots`` folder.
+CHECK_SRDF = {
+    "ur10": ("ur_description", "srdf", "ur5.srdf"),
+    "panda": ("panda_description", "srdf", "panda.srdf"),
+}
 
 
 def load_bench_robot(name: str) -> RobotModel:
@@ -222,7 +234,7 @@ def make_problems(
                 continue
             if not (GOAL_DISTANCE[0] * reach <= dist <= GOAL_DISTANCE[1] * reach):
                 continue
-            if mesh is not None and (mesh.in_collision(q0) or mesh.in_collision(qg)):
+            if mesh is not None and not all(_self_clear(mesh, q) for q in (q0, qg)):
                 continue
             ik = solve_position_ik(robot, data, goal, q0)
             if not ik.converged:
@@ -247,6 +259,11 @@ def make_problems(
         else:  # pragma: no cover - the acceptance rates are far above 1/1000
             raise RuntimeError(f"no {kind} problem found for {name} in 1000 draws")
     return problems
+
+
+def _self_clear(mesh, q) -> bool:
+    """At least ``SELF_CLEARANCE`` between the checked mesh pairs at ``q``."""
+    return not mesh.in_collision(q) and mesh.min_distance(q)[0] >= SELF_CLEARANCE
 
 
 def _place_sphere(rng, robot, capsules, data, configurations, p0, goal) -> Tuple:
@@ -494,9 +511,24 @@ def _parse_duration(value):
     return d
 
 
+def independent_mesh_checker(robot: RobotModel):
+    """The mesh check of a benchmark robot with example-robot-data's own SRDF (not the planner's).
+
+    UR10: ``ur_description/srdf/ur5.srdf`` (its link names match the UR10's); Panda:
+    ``panda_description/srdf/panda.srdf``; other robots: no SRDF (adjacent links skipped).
+    """
+    from .mesh_check import MeshCollisionChecker
+
+    parts = CHECK_SRDF.get(robot.name)
+    srdf = None
+    if parts is not None:
+        robots_dir = os.path.dirname(os.path.dirname(os.path.dirname(default_ur10_urdf_path())))
+        srdf = os.path.join(robots_dir, *parts)
+    return MeshCollisionChecker(robot, srdf_path=srdf)
+
+
 def run_random(args) -> int:
     """Run the benchmark; prints the Markdown table (and writes it to ``args.markdown``)."""
-    from .mesh_check import MeshCollisionChecker
 
     t_start = time.perf_counter()
     if args.problems < 1:
@@ -507,7 +539,7 @@ def run_random(args) -> int:
         raise InvalidInputError("--robots", args.robots, f"must name robots among {BENCH_ROBOTS}")
     duration = _parse_duration(args.duration)
     robots = {name: load_bench_robot(name) for name in names}
-    meshes = {name: MeshCollisionChecker(robot) for name, robot in robots.items()}
+    meshes = {name: independent_mesh_checker(robot) for name, robot in robots.items()}
     planners = {name: Planner(robot) for name, robot in robots.items()}
     problems = make_problems(robots, args.problems, args.seed, meshes, {n: p.lambda_max for n, p in planners.items()})
     neo_settings = None if args.no_neo else NeoSettings()

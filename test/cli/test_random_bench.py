@@ -7,7 +7,6 @@ import pytest
 
 from manip_planner.cli import random_bench as rb
 from manip_planner.cli.main import main
-from manip_planner.cli.mesh_check import MeshCollisionChecker
 from manip_planner.manipulability import ManipulabilityModel
 from manip_planner.planner import Planner
 
@@ -19,7 +18,7 @@ def robots():
 
 @pytest.fixture(scope="module")
 def meshes(robots):
-    return {name: MeshCollisionChecker(robot) for name, robot in robots.items()}
+    return {name: rb.independent_mesh_checker(robot) for name, robot in robots.items()}
 
 
 @pytest.fixture(scope="module")
@@ -66,8 +65,10 @@ def test_harness_runs_and_reports_every_figure(outcomes):
                 "self-collision", "mean-lambda ratio", "plan time", "NEO arrived"):  # fmt: skip
         assert key in text
     for o in outcomes:
-        assert o.gpmp2.check is not None and o.aware.check is not None
+        for record in (o.gpmp2, o.aware):
+            assert (record.check is not None) == (record.result is not None)
         assert o.neo is not None and o.neo_check is not None  # no obstacles in these three
+    assert any(o.gpmp2.ok for o in outcomes)
     n_ok = sum(o.gpmp2.ok for o in outcomes)
     assert _line(text, "GPMP2 ok").split("|")[-2].strip() == f"{n_ok}/3"
 
@@ -80,11 +81,13 @@ def test_a_trajectory_over_a_speed_limit_is_counted(robots, outcomes):
     o = next(o for o in outcomes if o.gpmp2.ok)
     robot = robots[o.problem.robot]
     s = o.gpmp2.result.sampled
-    # twice as fast over half the time: the same path breaks the speed (and acceleration) limits
-    fast = rb.check_samples(robot, robot.limits, s.times / 2.5, s.positions, s.velocities * 2.5)
+    original = rb.check_samples(robot, robot.limits, s.times, s.positions, s.velocities)
+    assert original.within_limits and original.max_speed_ratio <= 1.0
+    # the same path in less time: its speed exceeds a limit by 20 %
+    k = 1.2 / original.max_speed_ratio
+    fast = rb.check_samples(robot, robot.limits, s.times / k, s.positions, s.velocities * k)
     assert fast.violation is not None and fast.violation.kind == "velocity"
-    assert fast.max_speed_ratio > 1.0
-    assert rb.check_samples(robot, robot.limits, s.times, s.positions, s.velocities).within_limits
+    assert fast.max_speed_ratio == pytest.approx(1.2)
     broken = [replace(o, gpmp2=replace(o.gpmp2, check=fast))] + [x for x in outcomes if x is not o]
     text = rb.summary_markdown(broken, seed=7)
     n = sum(x.gpmp2.ok for x in broken)
@@ -147,3 +150,30 @@ def test_cli_writes_the_markdown_table(tmp_path, capsys):
 def test_cli_refuses_bad_arguments(args, capsys):
     assert main(["random", *args]) == 2
     assert "invalid input" in capsys.readouterr().err
+
+
+def test_the_independent_check_uses_example_robot_data_srdfs(meshes):
+    ur10 = {frozenset(p) for p in meshes["ur10"].pairs}
+    # ur5.srdf disables these (adjacent or never touching) ...
+    assert frozenset(("upper_arm_link", "forearm_link")) not in ur10
+    assert frozenset(("forearm_link", "wrist_2_link")) not in ur10
+    # ... and keeps these, which the planner's own SRDF may skip
+    assert frozenset(("base_link", "wrist_1_link")) in ur10
+    assert frozenset(("upper_arm_link", "wrist_2_link")) in ur10
+    assert len(meshes["panda"].pairs) > 10
+
+
+def test_the_mesh_check_agrees_with_mesh_distances(robots, meshes, rng):
+    """Collision (coal's boolean test) iff the smallest mesh distance is <= 0, on random states."""
+    robot, mesh = robots["ur10"], meshes["ur10"]
+    found = 0
+    for k in range(60):
+        q = robot.random_configuration(rng)
+        if k % 2:  # elbow nearly folded: many self-collisions
+            q[2] = rng.choice([-1, 1]) * rng.uniform(2.6, 3.14)
+        d, _ = mesh.min_distance(q)
+        if 0.0 < d < 1e-6:
+            continue  # touching: either answer is right
+        assert mesh.in_collision(q) == (d <= 0.0), d
+        found += d <= 0.0
+    assert found >= 5
