@@ -2,6 +2,8 @@
 
 import os
 
+import pytest
+
 from manip_planner.cli.main import main
 
 
@@ -22,3 +24,22 @@ def test_bench_quick_prints_every_figure(capsys):
     out = capsys.readouterr().out
     for figure in ("full plan", "time per iteration", "iSAM2 replan", "batch re-solve", "ratio", "N = 20"):
         assert figure in out
+
+
+def test_equal_time_comparison_plans_with_the_controllers_arrival_time():
+    from manip_planner.cli.paper import EQUAL_TIME_TARGET, equal_time_comparison
+    from manip_planner.cli.random_bench import load_bench_robot
+    from manip_planner.scenarios import UNCONSTRAINED
+
+    robot = load_bench_robot("ur10")
+    pairs, lines = equal_time_comparison(robot, UNCONSTRAINED, 0.3578, gains=((4.0, 0.3),))
+    (label, run, plan) = pairs[0]
+    assert label == "k_p 4, k_m 0.3" and run.arrived
+    assert plan.sampled.times[-1] == pytest.approx(run.arrival_time_s)
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in lines if line.startswith("| 4 | 0.3 |")]
+    cells = next(r for r in rows if r[4] == "10")  # the scenario's N = 10 (pairs[0]); a denser one may follow
+    row = " | ".join(cells)
+    assert float(cells[2]) == pytest.approx(run.arrival_time_s, abs=0.005)
+    ratio = plan.mean_manipulability / run.mean_manipulability
+    assert float(cells[6]) == pytest.approx(ratio, abs=5e-4)
+    assert cells[-1] == ("yes" if plan.success and ratio >= EQUAL_TIME_TARGET and "exceeded" not in row else "no")
