@@ -93,6 +93,11 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--random", type=int, default=20, help="random nearly singular problems to test (0: none)")
     pp.add_argument("--seed", type=int, default=1)
     pp.add_argument("--markdown", default=None, help="also write the tables as Markdown to this file")
+    pp.add_argument(
+        "--neo-gains",
+        default="2:0.3,4:0.3,8:0.3,4:1,8:1",
+        help="NEO-style controller gains KP:KM,... (position gain 1/s, manipulability gain) for the equal-time table",
+    )
 
     pb = sub.add_parser("bench", help="timing benchmarks (medians over repeated runs)")
     pb.add_argument("--runs", type=int, default=20, help="runs per figure (>= 1)")

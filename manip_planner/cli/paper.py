@@ -18,6 +18,7 @@ from typing import Dict, List
 import numpy as np
 
 from ..config import PlannerConfig
+from ..exceptions import InvalidInputError
 from ..ik import solve_position_ik
 from ..planner import Planner
 from ..problem import PlanRequest
@@ -36,6 +37,7 @@ __all__ = [
     "random_problems",
     "equal_time_comparison",
     "NEO_GAINS",
+    "parse_gains",
     "EQUAL_TIME_TARGET",
 ]
 
@@ -100,6 +102,21 @@ def random_problems(robot: RobotModel, count: int, seed: int):
             continue
         problems.append((q, goal))
     return problems
+
+
+def parse_gains(text) -> tuple:
+    """``"KP:KM,KP:KM"`` -> ((kp, km), ...); None or "" = :data:`NEO_GAINS`. InvalidInputError otherwise."""
+    if not text:
+        return NEO_GAINS
+    gains = []
+    for item in str(text).split(","):
+        try:
+            kp, km = (float(v) for v in item.split(":"))
+        except ValueError:
+            raise InvalidInputError("--neo-gains", text, "expected KP:KM,KP:KM,... (e.g. 4:0.3,8:1)") from None
+        NeoSettings(position_gain=kp, manipulability_gain=km)  # validates both
+        gains.append((kp, km))
+    return tuple(gains)
 
 
 def _limits_cell(check) -> str:
@@ -206,6 +223,7 @@ def run_paper(args) -> int:
     """Run the experiments; prints Markdown tables, writes figures to ``args.out``."""
     from . import plots
 
+    gains = parse_gains(getattr(args, "neo_gains", None))
     robot = load_bench_robot("ur10")  # URDF limits with the shipped joint_limits (accelerations)
     lam_max = Planner(robot).lambda_max
     vlim = robot.limits.velocity
@@ -240,7 +258,7 @@ def run_paper(args) -> int:
             f"{s.final_lambda / g.final_lambda:.1f}x | | | | | | | | | |"
         )
     # NEO-style QP controller at its own arrival times; the plan with that duration.
-    neo_pairs, neo_lines = equal_time_comparison(robot, SCENARIOS["unconstrained"], lam_max)
+    neo_pairs, neo_lines = equal_time_comparison(robot, SCENARIOS["unconstrained"], lam_max, gains)
     lines += neo_lines
     arrived = [run for _, run, _ in neo_pairs if run.arrived]
     reactive = max(arrived, key=lambda run: run.mean_manipulability) if arrived else None

@@ -9,7 +9,10 @@ from manip_planner.cli.main import main
 
 def test_paper_writes_tables_and_figures(tmp_path, capsys):
     md = tmp_path / "paper.md"
-    code = main(["paper", "--out", str(tmp_path), "--random", "2", "--interp-sweep", "0,2", "--markdown", str(md)])
+    code = main(
+        ["paper", "--out", str(tmp_path), "--random", "2", "--interp-sweep", "2", "--markdown", str(md)]
+        + ["--neo-gains", "4:0.3"]
+    )
     out = capsys.readouterr().out
     assert code == 0, out
     for name in ("manipulability.png", "tool_path.png", "joints.png", "interp_sweep.png", "equal_time.png"):
@@ -43,3 +46,9 @@ def test_equal_time_comparison_plans_with_the_controllers_arrival_time():
     ratio = plan.mean_manipulability / run.mean_manipulability
     assert float(cells[6]) == pytest.approx(ratio, abs=5e-4)
     assert cells[-1] == ("yes" if plan.success and ratio >= EQUAL_TIME_TARGET and "exceeded" not in row else "no")
+
+
+def test_paper_refuses_bad_gains(capsys):
+    assert main(["paper", "--neo-gains", "4"]) == 2
+    assert main(["paper", "--neo-gains=-4:0.3"]) == 2
+    assert "position_gain" in capsys.readouterr().err
