@@ -49,6 +49,8 @@ planner_node:
     # acceleration_limit_margin: 0.02
     # feasibility_rounds: 3
     # feasibility_penalty_growth: 10.0
+    # self_collision: true          # self-collision hinges and check (capsules of non-adjacent links)
+    # self_collision_margin: 0.02   # m, safety distance of the self-collision hinge
     # --- node ----------------------------------------------------------------------------------
     sample_rate: 100.0             # Hz, points of the published trajectory
     log_directory: ~/.ros/manip_planner/logs   # MCAP run logs; "" = none
