@@ -439,8 +439,15 @@ def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
         "mean lambda / lambda_max, singularity-aware ok": _spread(
             [o.aware.mean_lambda / o.lambda_max for o in ok_s], ".2f"
         ),
-        "plan time GPMP2, s": _spread([o.gpmp2.plan_time_s for o in outcomes], ".3f"),
-        "plan time singularity-aware, s": _spread([o.aware.plan_time_s for o in outcomes], ".3f"),
+        "plan time GPMP2 (planned problems), s": _spread(
+            [o.gpmp2.plan_time_s for o in outcomes if o.gpmp2.result is not None], ".3f"
+        ),
+        "plan time singularity-aware (planned problems), s": _spread(
+            [o.aware.plan_time_s for o in outcomes if o.aware.result is not None], ".3f"
+        ),
+        "problems refused before planning (both planners)": _count(
+            [o.gpmp2.result is None and o.aware.result is None for o in outcomes]
+        ),
         "NEO arrived (obstacle-free problems)": _count([o.neo.arrived for o in neo]),
         "NEO within limits / free of self-collision": (
             f"{_count([o.neo_check.within_limits for o in neo])} / {_count([o.neo_check.collision_free for o in neo])}"
