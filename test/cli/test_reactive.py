@@ -110,3 +110,17 @@ def test_bad_settings_are_refused():
         NeoSettings(dt=0.0)
     with pytest.raises(InvalidInputError, match="damper_stop"):
         NeoSettings(damper_stop=0.6, damper_influence=0.5)
+
+
+def test_panda_reaches_a_goal_within_its_datasheet_limits():
+    from manip_planner.cli.random_bench import load_bench_robot
+
+    panda = load_bench_robot("panda")  # Franka's accelerations 7.5 ... 20 rad/s^2
+    q_ready = np.array([0.0, -0.785, 0.0, -2.356, 0.0, 1.571, 0.785])
+    goal = panda.tool_position(panda.create_data(), q_ready) + np.array([0.15, -0.2, -0.1])
+    run = run_neo(panda, q_ready, goal)
+    assert run.arrived and run.goal_error_m <= 1e-3 and run.qp_failures == 0
+    dt = run.settings.dt
+    assert np.all(np.abs(run.velocities) <= panda.limits.max_velocity * (1 + 1e-9))
+    assert np.all(np.abs(np.diff(run.velocities, axis=0)) / dt <= panda.limits.max_acceleration * (1 + 1e-9) + 1e-9)
+    assert panda.limits.contains(run.positions.min(axis=0)) and panda.limits.contains(run.positions.max(axis=0))
