@@ -3,8 +3,10 @@
 Problems are drawn with a fixed seed for each robot (UR10 and Panda by default), half
 of them from a nearly singular start, half from a generic one, a third of them with a
 sphere obstacle near the straight path; they are never tuned on. Each problem is
-planned with plain GPMP2 and with singularity factors (same settings, same
-duration), and every trajectory is checked on its 100 Hz samples by
+planned with plain GPMP2 and with singularity factors (same settings, same duration,
+:func:`problem_duration`); a problem a planner refuses (e.g. a start its capsules see
+in self-collision) counts as a failure with the refusal's code. Every trajectory is
+checked on its 100 Hz samples (plus the support times the planner adds) by
 
 * the one limit check of the core (position, speed and acceleration limits, also on
   the cubic Hermite curve between samples), and
@@ -27,9 +29,8 @@ Problem generation (robot-agnostic)
   the robot's reach away from the start's tool position, above ``MIN_HEIGHT``, and
   reachable by the damped least-squares IK from the start;
 * start and goal configurations at least ``SELF_CLEARANCE`` from self-contact by the
-  mesh check; obstacle
-  problems keep ``OBSTACLE_CLEARANCE`` between the sphere and the arm's capsules at the
-  start, the goal configuration and the IK solution.
+  mesh check; obstacle problems keep ``OBSTACLE_CLEARANCE`` between the sphere and the
+  arm's capsules at the start, the goal configuration and the IK solution.
 """
 
 from __future__ import annotations
