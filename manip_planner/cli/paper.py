@@ -130,8 +130,10 @@ def equal_time_comparison(robot: RobotModel, scenario: Scenario, lambda_max: flo
     duration) and, when the arrival time is longer than N * 0.2 s, once more with the
     scenario's support interval of at most :data:`SUPPORT_INTERVAL` s (N grows with T).
     Both are checked by the one limit check against the same limits (``robot.limits``:
-    position, speed and acceleration). Returns (pairs, Markdown lines); ``pairs`` holds
-    ``(label, controller run, plan result with the scenario's N or None)`` per gain.
+    position, speed and acceleration). With obstacles the controller uses NEO's
+    collision dampers on the planner's capsules; its clearance is reported. Returns
+    (pairs, Markdown lines); ``pairs`` holds ``(label, controller run, plan result with
+    the scenario's N or None)`` per gain.
     """
     limits = robot.limits
     _, a_max = effective_limits(limits)
@@ -142,19 +144,20 @@ def equal_time_comparison(robot: RobotModel, scenario: Scenario, lambda_max: flo
         "",
         "| k_p | k_m | arrival s | NEO mean lambda | plan N | plan mean lambda | plan / NEO | "
         "NEO min lambda t>=0.2T | plan min lambda t>=0.2T | NEO max speed, acc / limit | "
-        "plan max speed, acc / limit | limit check NEO / plan | plan status | >= 1.05x |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "plan max speed, acc / limit | limit check NEO / plan | min clearance m NEO / plan | plan status | >= 1.05x |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     pairs = []
     base = PlannerConfig().with_changes(**scenario.config)
-    manip = Planner(robot, base, scenario.obstacles, lambda_max=lambda_max).manipulability
+    base_planner = Planner(robot, base, scenario.obstacles, lambda_max=lambda_max)
     for kp, km in gains:
         run = run_neo(
             robot,
             scenario.start,
             scenario.goal,
             settings=NeoSettings(position_gain=kp, manipulability_gain=km),
-            manipulability=manip,
+            manipulability=base_planner.manipulability,
+            collision=base_planner.checker,
         )
         neo_check = check_samples(robot, limits, run.times, run.positions, run.velocities, run.accelerations)
         head = f"| {kp:g} | {km:g} | {_fmt(run.arrival_time_s, '.2f')} | {run.mean_manipulability:.4f} |"
@@ -163,7 +166,8 @@ def equal_time_comparison(robot: RobotModel, scenario: Scenario, lambda_max: flo
         if not run.arrived:
             pairs.append((label, run, None))
             lines.append(
-                f"{head} - | - | - | {run.min_manipulability_after:.4f} | - | {neo_cells} | - | - | not arrived | - |"
+                f"{head} - | - | - | {run.min_manipulability_after:.4f} | - | {neo_cells} | - | - | "
+                f"{_fmt(run.min_clearance_m)} / - | not arrived | - |"
             )
             continue
         T = run.arrival_time_s
@@ -188,7 +192,8 @@ def equal_time_comparison(robot: RobotModel, scenario: Scenario, lambda_max: flo
                 f"{head} {n_support} | {result.mean_manipulability:.4f} | {ratio:.3f} | "
                 f"{run.min_manipulability_after:.4f} | {float(s.manipulability[after].min()):.4f} | {neo_cells} | "
                 f"{plan_check.max_speed_ratio:.2f}, {plan_check.max_acceleration_ratio:.2f} | "
-                f"{_limits_cell(neo_check)} / {_limits_cell(plan_check)} | {result.status.value} | "
+                f"{_limits_cell(neo_check)} / {_limits_cell(plan_check)} | "
+                f"{_fmt(run.min_clearance_m)} / {_fmt(result.min_clearance_m)} | {result.status.value} | "
                 f"{'yes' if met else 'no'} |"
             )
     return pairs, lines
@@ -260,6 +265,8 @@ def run_paper(args) -> int:
     # NEO-style QP controller at its own arrival times; the plan with that duration.
     neo_pairs, neo_lines = equal_time_comparison(robot, SCENARIOS["unconstrained"], lam_max, gains)
     lines += neo_lines
+    _, table_lines = equal_time_comparison(robot, SCENARIOS["table"], lam_max, gains)
+    lines += table_lines
     arrived = [run for _, run, _ in neo_pairs if run.arrived]
     reactive = max(arrived, key=lambda run: run.mean_manipulability) if arrived else None
     # Interpolation sweep.

@@ -15,9 +15,10 @@ checked on its 100 Hz samples (plus the support times the planner adds) by
   example-robot-data's own SRDF pairs (:func:`independent_mesh_checker`), not the
   planner's capsules nor its SRDF.
 
-On the obstacle-free problems the NEO-style controller (:mod:`.reactive`, same
-limits) runs as well, and the singularity-aware planner plans again with the
-controller's arrival time as duration, to compare the two at equal time.
+The NEO-style controller (:mod:`.reactive`, same limits; NEO's collision dampers on
+the planner's capsules where there is an obstacle) runs on every problem as well, and
+the singularity-aware planner plans again with the controller's arrival time as
+duration, to compare the two at equal time.
 
 Problem generation (robot-agnostic)
 -----------------------------------
@@ -350,7 +351,7 @@ def run_problem(
     duration=None,
     neo_settings: Optional[NeoSettings] = DEFAULT_NEO_SETTINGS,
 ) -> ProblemOutcome:
-    """Plan ``problem`` with plain GPMP2 and with singularity factors; run NEO on obstacle-free problems.
+    """Plan ``problem`` with plain GPMP2 and with singularity factors; run NEO (with its collision dampers).
 
     ``planner`` is the robot's planner without obstacles (the problem's are added);
     ``duration`` None = :func:`problem_duration`, 0.0 = the planner's shortest feasible.
@@ -362,8 +363,15 @@ def run_problem(
     gpmp2 = _plan(p, problem, False, duration, mesh)
     aware = _plan(p, problem, True, duration, mesh)
     neo = neo_check = neo_plan = None
-    if neo_settings is not None and not problem.obstacles:
-        neo = run_neo(p.robot, problem.start, problem.goal, settings=neo_settings, manipulability=p.manipulability)
+    if neo_settings is not None:
+        neo = run_neo(
+            p.robot,
+            problem.start,
+            problem.goal,
+            settings=neo_settings,
+            manipulability=p.manipulability,
+            collision=p.checker,
+        )
         neo_check = check_samples(
             p.robot, p.robot.limits, neo.times, neo.positions, neo.velocities, neo.accelerations, mesh
         )
@@ -449,7 +457,10 @@ def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
         "problems refused before planning (both planners)": _count(
             [o.gpmp2.result is None and o.aware.result is None for o in outcomes]
         ),
-        "NEO arrived (obstacle-free problems)": _count([o.neo.arrived for o in neo]),
+        "NEO arrived": _count([o.neo.arrived for o in neo]),
+        "NEO clear of the obstacle (obstacle problems)": _count(
+            [o.neo.min_clearance_m >= 0.0 for o in neo if o.neo.min_clearance_m is not None]
+        ),
         "NEO within limits / free of self-collision": (
             f"{_count([o.neo_check.within_limits for o in neo])} / {_count([o.neo_check.collision_free for o in neo])}"
         ),
@@ -497,6 +508,8 @@ def summary_markdown(outcomes: Sequence[ProblemOutcome], seed: int) -> str:
                 notes.append(o.neo_check.violation.message)
             if not o.neo_check.collision_free:
                 notes.append(f"self-collision: {o.neo_check.self_collision}")
+            if o.neo.min_clearance_m is not None and o.neo.min_clearance_m < 0.0:
+                notes.append(f"penetrates the obstacle by {-o.neo.min_clearance_m:.4f} m")
             if notes:
                 failures.append(f"- problem {pr.index} ({pr.robot}, {pr.start_kind}), NEO: " + "; ".join(notes))
     if failures:

@@ -32,6 +32,14 @@ Expeditious Optimisation Algorithm for Reactive Motion Control of Manipulators"
   asks for more deceleration than the acceleration limit allows, the acceleration
   limit wins and the joint brakes as hard as allowed.
 
+* Obstacles (optional, an :class:`~manip_planner.collision.ArmCollisionChecker`) are
+  NEO's collision velocity dampers: for every capsule-obstacle pair closer than
+  ``d_i``, its signed distance ``d`` may shrink at most at
+  ``xi_c (d - d_s) / (d_i - d_s)``, i.e. ``-D(q_k) qd <= xi_c (d - d_s) / (d_i - d_s)``
+  with ``D = dd/dq``. As the acceleration limit can make these rows unsatisfiable, they
+  share one slack ``sigma >= 0`` (``-D qd - sigma <= ...``) weighted ``w_sigma``, so the
+  QP always has a solution; steps with ``sigma > 0`` are counted.
+
 Between control instants the velocity ramps linearly from ``qd_k`` to ``qd_{k+1}``
 (constant acceleration over the step, positions by the trapezoidal rule), so the
 recorded samples are exactly the piecewise-quadratic motion whose cubic Hermite
@@ -91,6 +99,12 @@ class NeoSettings:
         The run stops here when it has not arrived, s.
     manipulability : str
         "full" or "translation", as the planner's ``manipulability`` setting.
+    collision_influence, collision_stop : float
+        d_i and d_s of the collision damper, m.
+    collision_gain : float
+        xi_c of the collision damper, m/s.
+    collision_slack_weight : float
+        w_sigma of the collision rows' common slack, (m/s)^-2.
     """
 
     dt: float = 0.01
@@ -107,6 +121,10 @@ class NeoSettings:
     rest_speed: float = 0.05
     max_time: float = 10.0
     manipulability: str = "full"
+    collision_influence: float = 0.3
+    collision_stop: float = 0.02
+    collision_gain: float = 1.0
+    collision_slack_weight: float = 1e6
 
     def __post_init__(self):
         for name in ("dt", "position_gain", "joint_velocity_weight", "slack_bound", "min_slack_error",
@@ -116,6 +134,18 @@ class NeoSettings:
                 raise InvalidInputError(name, value, "must be a positive number")
         if not (self.manipulability_gain >= 0 and math.isfinite(self.manipulability_gain)):
             raise InvalidInputError("manipulability_gain", self.manipulability_gain, "must be finite and >= 0")
+        if not (0 <= self.collision_stop < self.collision_influence):
+            raise InvalidInputError(
+                "collision_stop",
+                self.collision_stop,
+                f"must lie in [0, collision_influence = {self.collision_influence})",
+            )
+        if not (self.collision_gain > 0 and self.collision_slack_weight > 0):
+            raise InvalidInputError(
+                "collision_gain",
+                (self.collision_gain, self.collision_slack_weight),
+                "gain and slack weight must be > 0",
+            )
         if not (0 <= self.damper_stop < self.damper_influence):
             raise InvalidInputError(
                 "damper_stop", self.damper_stop, f"must lie in [0, damper_influence = {self.damper_influence})"
@@ -154,6 +184,10 @@ class ReactiveResult:
     qp_failures : int
         Control steps where the QP had no solution (then the joints brake as hard as allowed).
     settings : NeoSettings
+    min_clearance_m : float or None
+        Smallest capsule-obstacle distance over the run, m (None without obstacles).
+    collision_relaxed_steps : int
+        Control steps whose collision dampers needed their slack beyond 1 mm/s (acceleration-limited).
     """
 
     times: np.ndarray
@@ -171,6 +205,8 @@ class ReactiveResult:
     max_acceleration_ratio: float
     qp_failures: int
     settings: NeoSettings
+    min_clearance_m: Optional[float] = None
+    collision_relaxed_steps: int = 0
 
     @property
     def arrived(self) -> bool:
@@ -235,6 +271,7 @@ def run_neo(
     settings: NeoSettings = DEFAULT_NEO_SETTINGS,
     limits: Optional[JointLimits] = None,
     manipulability: Optional[ManipulabilityModel] = None,
+    collision=None,
 ) -> ReactiveResult:
     """Run the controller from rest at ``q0`` (rad) to the tool position ``goal`` (base frame, m).
 
@@ -252,6 +289,8 @@ def run_neo(
         Position, speed and acceleration limits; default ``robot.limits``.
     manipulability : ManipulabilityModel, optional
         Shared model (avoids re-estimating lambda_max).
+    collision : ArmCollisionChecker, optional
+        Arm capsules and obstacles for the collision dampers; None = no obstacles.
 
     Returns
     -------
@@ -270,15 +309,22 @@ def run_neo(
     lower, upper = np.asarray(limits.lower, dtype=float), np.asarray(limits.upper, dtype=float)
     dt = settings.dt
     steps = int(math.ceil(settings.max_time / dt))
-    P = np.zeros((n + 3, n + 3))
+    use_collision = collision is not None and collision.n_pairs > 0
+    m = n + 3 + (1 if use_collision else 0)
+    P = np.zeros((m, m))
     P[np.arange(n), np.arange(n)] = settings.joint_velocity_weight
-    A = np.zeros((3, n + 3))
-    A[:, n:] = np.eye(3)
-    c = np.zeros(n + 3)
-    s_lb, s_ub = np.full(3, -settings.slack_bound), np.full(3, settings.slack_bound)
+    if use_collision:
+        P[m - 1, m - 1] = settings.collision_slack_weight
+    A = np.zeros((3, m))
+    A[:, n : n + 3] = np.eye(3)
+    c = np.zeros(m)
+    extra_lb = np.concatenate([np.full(3, -settings.slack_bound), np.zeros(m - n - 3)])
+    extra_ub = np.concatenate([np.full(3, settings.slack_bound), np.full(m - n - 3, np.inf)])
+    d_i, d_s, xi_c = settings.collision_influence, settings.collision_stop, settings.collision_gain
     qd = np.zeros(n)
     times, Q, QD, QDD, lam = [], [], [], [], []
-    arrival, failures = None, 0
+    arrival, failures, relaxed = None, 0, 0
+    min_clearance = math.inf
     for k in range(steps + 1):
         t = k * dt
         log_lam, dlog = manip.log_lambda_and_gradient(data, q)
@@ -287,6 +333,16 @@ def run_neo(
         p = robot.tool_position(data, q)
         e = goal - p
         err = float(np.linalg.norm(e))
+        G = h = None
+        if use_collision:
+            d, D = collision.signed_distances(data, q)
+            min_clearance = min(min_clearance, float(d.min()))
+            near = d < d_i
+            if np.any(near):
+                G = np.zeros((int(near.sum()), m))
+                G[:, :n] = -D[near]
+                G[:, m - 1] = -1.0
+                h = xi_c * (d[near] - d_s) / (d_i - d_s)
         times.append(t)
         Q.append(q.copy())
         QD.append(qd.copy())
@@ -302,7 +358,7 @@ def run_neo(
         speed = float(np.linalg.norm(nu))
         if speed > settings.max_task_speed:
             nu *= settings.max_task_speed / speed
-        P[n:, n:] = np.eye(3) / max(err, settings.min_slack_error)
+        P[n : n + 3, n : n + 3] = np.eye(3) / max(err, settings.min_slack_error)
         A[:, :n] = J[:3]
         c[:n] = -settings.manipulability_gain * (value / lam_max) * dlog  # -k_m d(lambda/lambda_max)/dq
         lb, ub = step_bounds(q, qd, lower, upper, v_max, a_max, dt, settings)
@@ -311,10 +367,12 @@ def run_neo(
         x = qpsolvers.solve_qp(
             P,
             c,
+            G=G,
+            h=h,
             A=A,
             b=nu,
-            lb=np.concatenate([lb - widen, s_lb]),
-            ub=np.concatenate([ub + widen, s_ub]),
+            lb=np.concatenate([lb - widen, extra_lb]),
+            ub=np.concatenate([ub + widen, extra_ub]),
             solver="quadprog",
         )
         if x is None or not np.all(np.isfinite(x)):
@@ -322,6 +380,8 @@ def run_neo(
             qd_next = np.clip(np.zeros(n), lb, ub)  # brake as hard as allowed
         else:
             qd_next = np.clip(x[:n], lb, ub)  # remove solver round-off beyond the bounds
+            if use_collision and G is not None and x[m - 1] > 1e-3:
+                relaxed += 1
         QDD.append((qd_next - qd) / dt)
         q = q + 0.5 * dt * (qd + qd_next)
         qd = qd_next
@@ -347,4 +407,6 @@ def run_neo(
         max_acceleration_ratio=float(np.max(acc_ratio)),
         qp_failures=failures,
         settings=settings,
+        min_clearance_m=min_clearance if use_collision else None,
+        collision_relaxed_steps=relaxed,
     )

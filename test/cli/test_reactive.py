@@ -124,3 +124,20 @@ def test_panda_reaches_a_goal_within_its_datasheet_limits():
     assert np.all(np.abs(run.velocities) <= panda.limits.max_velocity * (1 + 1e-9))
     assert np.all(np.abs(np.diff(run.velocities, axis=0)) / dt <= panda.limits.max_acceleration * (1 + 1e-9) + 1e-9)
     assert panda.limits.contains(run.positions.min(axis=0)) and panda.limits.contains(run.positions.max(axis=0))
+
+
+def test_collision_dampers_keep_the_arm_off_the_table(ur10):
+    from manip_planner.planner import Planner
+    from manip_planner.scenarios import TABLE
+
+    limits = _limits(ur10, 10.0)
+    planner = Planner(ur10.with_limits(limits), obstacles=TABLE.obstacles, lambda_max=LAMBDA_MAX)
+    kwargs = dict(settings=NeoSettings(), limits=limits, manipulability=planner.manipulability)
+    free = run_neo(ur10, TABLE.start, TABLE.goal, LAMBDA_MAX, **kwargs)
+    data = ur10.create_data()
+    assert min(planner.checker.min_clearance(data, q)[0] for q in free.positions) < 0.0  # blind: through the table
+    run = run_neo(ur10, TABLE.start, TABLE.goal, LAMBDA_MAX, collision=planner.checker, **kwargs)
+    assert run.arrived and run.qp_failures == 0
+    assert run.min_clearance_m >= NeoSettings().collision_stop - 2e-3
+    assert min(planner.checker.min_clearance(data, q)[0] for q in run.positions) == pytest.approx(run.min_clearance_m)
+    _assert_within(run, limits, run.settings.dt)
