@@ -502,6 +502,14 @@ def summary_markdown(outcomes: Sequence[ProblemOutcome], seed: int) -> str:
                     f"- problem {pr.index} ({pr.robot}, {pr.start_kind}"
                     f"{', obstacle' if pr.obstacles else ''}), {label}: " + "; ".join(notes)
                 )
+        if o.neo_plan is not None and o.neo_plan.ok and o.neo is not None:
+            ratio = o.neo_plan.mean_lambda / o.neo.mean_manipulability
+            if ratio < 1.05:
+                failures.append(
+                    f"- problem {pr.index} ({pr.robot}, {pr.start_kind}), plan at NEO time "
+                    f"{o.neo.arrival_time_s:.2f} s: mean lambda {o.neo_plan.mean_lambda:.4f} = {ratio:.3f}x NEO's "
+                    f"{o.neo.mean_manipulability:.4f}"
+                )
         if o.neo is not None and o.neo_check is not None:
             notes = [] if o.neo.arrived else [f"not arrived within {o.neo.settings.max_time:g} s"]
             if not o.neo_check.within_limits:
