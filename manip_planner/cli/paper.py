@@ -130,8 +130,9 @@ def equal_time_comparison(robot: RobotModel, scenario: Scenario, lambda_max: flo
     duration) and, when the arrival time is longer than N * 0.2 s, once more with the
     scenario's support interval of at most :data:`SUPPORT_INTERVAL` s (N grows with T).
     Both are checked by the one limit check against the same limits (``robot.limits``:
-    position, speed and acceleration). With obstacles the controller uses NEO's
-    collision dampers on the planner's capsules; its clearance is reported. Returns
+    position, speed and acceleration). The controller uses NEO's collision dampers
+    on the planner's capsules (obstacles and self-collision pairs); its obstacle clearance
+    is reported. Returns
     (pairs, Markdown lines); ``pairs`` holds ``(label, controller run, plan result with
     the scenario's N or None)`` per gain.
     """
@@ -158,6 +159,7 @@ def equal_time_comparison(robot: RobotModel, scenario: Scenario, lambda_max: flo
             settings=NeoSettings(position_gain=kp, manipulability_gain=km),
             manipulability=base_planner.manipulability,
             collision=base_planner.checker,
+            self_collision=base_planner.self_checker,
         )
         neo_check = check_samples(robot, limits, run.times, run.positions, run.velocities, run.accelerations)
         head = f"| {kp:g} | {km:g} | {_fmt(run.arrival_time_s, '.2f')} | {run.mean_manipulability:.4f} |"

@@ -16,7 +16,8 @@ checked on its 100 Hz samples (plus the support times the planner adds) by
   planner's capsules nor its SRDF.
 
 The NEO-style controller (:mod:`.reactive`, same limits; NEO's collision dampers on
-the planner's capsules where there is an obstacle) runs on every problem as well, and
+the planner's capsules, for the obstacle and the arm's own link pairs) runs on every
+problem as well, and
 the singularity-aware planner plans again with the controller's arrival time as
 duration, to compare the two at equal time.
 
@@ -371,6 +372,7 @@ def run_problem(
             settings=neo_settings,
             manipulability=p.manipulability,
             collision=p.checker,
+            self_collision=p.self_checker,
         )
         neo_check = check_samples(
             p.robot, p.robot.limits, neo.times, neo.positions, neo.velocities, neo.accelerations, mesh

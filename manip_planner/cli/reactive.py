@@ -38,7 +38,9 @@ Expeditious Optimisation Algorithm for Reactive Motion Control of Manipulators"
   ``xi_c (d - d_s) / (d_i - d_s)``, i.e. ``-D(q_k) qd <= xi_c (d - d_s) / (d_i - d_s)``
   with ``D = dd/dq``. As the acceleration limit can make these rows unsatisfiable, they
   share one slack ``sigma >= 0`` (``-D qd - sigma <= ...``) weighted ``w_sigma``, so the
-  QP always has a solution; steps with ``sigma > 0`` are counted.
+  QP always has a solution; steps with ``sigma > 0`` are counted. Self-collision (an
+  optional :class:`~manip_planner.self_collision.SelfCollisionChecker`, the planner's
+  capsule pairs) adds the same damper rows for the arm's own link pairs.
 
 Between control instants the velocity ramps linearly from ``qd_k`` to ``qd_{k+1}``
 (constant acceleration over the step, positions by the trapezoidal rule), so the
@@ -186,6 +188,9 @@ class ReactiveResult:
     settings : NeoSettings
     min_clearance_m : float or None
         Smallest capsule-obstacle distance over the run, m (None without obstacles).
+    min_self_clearance_m : float or None
+        Smallest distance between the checked capsule pairs of the arm, m (None without
+        a self-collision checker).
     collision_relaxed_steps : int
         Control steps whose collision dampers needed their slack beyond 1 mm/s (acceleration-limited).
     """
@@ -207,6 +212,7 @@ class ReactiveResult:
     settings: NeoSettings
     min_clearance_m: Optional[float] = None
     collision_relaxed_steps: int = 0
+    min_self_clearance_m: Optional[float] = None
 
     @property
     def arrived(self) -> bool:
@@ -272,6 +278,7 @@ def run_neo(
     limits: Optional[JointLimits] = None,
     manipulability: Optional[ManipulabilityModel] = None,
     collision=None,
+    self_collision=None,
 ) -> ReactiveResult:
     """Run the controller from rest at ``q0`` (rad) to the tool position ``goal`` (base frame, m).
 
@@ -291,6 +298,8 @@ def run_neo(
         Shared model (avoids re-estimating lambda_max).
     collision : ArmCollisionChecker, optional
         Arm capsules and obstacles for the collision dampers; None = no obstacles.
+    self_collision : SelfCollisionChecker, optional
+        The arm's capsule pairs for self-collision dampers; None = none.
 
     Returns
     -------
@@ -309,7 +318,8 @@ def run_neo(
     lower, upper = np.asarray(limits.lower, dtype=float), np.asarray(limits.upper, dtype=float)
     dt = settings.dt
     steps = int(math.ceil(settings.max_time / dt))
-    use_collision = collision is not None and collision.n_pairs > 0
+    checkers = [ch for ch in (collision, self_collision) if ch is not None and ch.n_pairs > 0]
+    use_collision = bool(checkers)
     m = n + 3 + (1 if use_collision else 0)
     P = np.zeros((m, m))
     P[np.arange(n), np.arange(n)] = settings.joint_velocity_weight
@@ -324,7 +334,7 @@ def run_neo(
     qd = np.zeros(n)
     times, Q, QD, QDD, lam = [], [], [], [], []
     arrival, failures, relaxed = None, 0, 0
-    min_clearance = math.inf
+    min_clear = {id(ch): math.inf for ch in checkers}
     for k in range(steps + 1):
         t = k * dt
         log_lam, dlog = manip.log_lambda_and_gradient(data, q)
@@ -335,8 +345,11 @@ def run_neo(
         err = float(np.linalg.norm(e))
         G = h = None
         if use_collision:
-            d, D = collision.signed_distances(data, q)
-            min_clearance = min(min_clearance, float(d.min()))
+            dists = [ch.signed_distances(data, q) for ch in checkers]
+            for ch, (d_ch, _) in zip(checkers, dists):
+                min_clear[id(ch)] = min(min_clear[id(ch)], float(d_ch.min()))
+            d = np.concatenate([dd for dd, _ in dists])
+            D = np.vstack([DD for _, DD in dists])
             near = d < d_i
             if np.any(near):
                 G = np.zeros((int(near.sum()), m))
@@ -407,6 +420,7 @@ def run_neo(
         max_acceleration_ratio=float(np.max(acc_ratio)),
         qp_failures=failures,
         settings=settings,
-        min_clearance_m=min_clearance if use_collision else None,
+        min_clearance_m=min_clear.get(id(collision)) if collision is not None else None,
         collision_relaxed_steps=relaxed,
+        min_self_clearance_m=min_clear.get(id(self_collision)) if self_collision is not None else None,
     )

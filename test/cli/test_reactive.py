@@ -141,3 +141,25 @@ def test_collision_dampers_keep_the_arm_off_the_table(ur10):
     assert run.min_clearance_m >= NeoSettings().collision_stop - 2e-3
     assert min(planner.checker.min_clearance(data, q)[0] for q in run.positions) == pytest.approx(run.min_clearance_m)
     _assert_within(run, limits, run.settings.dt)
+
+
+def test_self_collision_dampers_keep_the_links_apart():
+    """A random UR10 problem where the controller, blind to its own links, folds its capsules into each other."""
+    from manip_planner.cli import random_bench as rb
+    from manip_planner.planner import Planner
+
+    robot = rb.load_bench_robot("ur10")
+    problem = rb.make_problems({"ur10": robot}, 4, seed=0, mesh_checkers={"ur10": rb.independent_mesh_checker(robot)})[
+        3
+    ]
+    planner = Planner(robot)
+    data = robot.create_data()
+    blind = run_neo(robot, problem.start, problem.goal, manipulability=planner.manipulability)
+    assert planner.self_checker.min_clearance_along(data, blind.positions)[0] < -0.01
+    run = run_neo(
+        robot, problem.start, problem.goal, manipulability=planner.manipulability, self_collision=planner.self_checker
+    )
+    start_clearance = planner.self_checker.min_clearance(data, problem.start)[0]
+    assert run.min_self_clearance_m >= min(start_clearance, run.settings.collision_stop) - 2e-3
+    assert run.min_clearance_m is None and run.arrived
+    _assert_within(run, robot.limits, run.settings.dt)
