@@ -440,7 +440,7 @@ class FactorBuilder:
                 )
 
     def _add_self_collision(self, tg: TrajectoryGraph, interp: Optional[GPInterpolator]) -> None:
-        """Self-collision hinges (METHOD.md section 10): one factor per support state and one per
+        """Self-collision hinges (METHOD.md section 15): one factor per support state and one per
         interval, each over all checked link pairs; all states of the trajectory are evaluated
         in one batched call per linearization (:class:`~manip_planner.factors.collision.TrajectoryDistances`)."""
         sc = self.self_checker
@@ -456,8 +456,10 @@ class FactorBuilder:
             partial(sc.signed_distances_batch, batch_data),
             partial(_batch_distances_only, sc, batch_data),
         )
+        # one work buffer for the fallbacks of this graph's self-collision factors (they are
+        # evaluated one after the other, like the shared trajectory batch)
+        data = self.robot.create_data()
         for i in range(1, N + 1):
-            data = self.robot.create_data()
             tg.add(
                 collision_factors.collision_factor(
                     X(i),
@@ -473,7 +475,6 @@ class FactorBuilder:
             )
         if interp is not None:
             for i in range(N):
-                data = self.robot.create_data()
                 tg.add(
                     collision_factors.interpolated_collision_factor(
                         X(i),
