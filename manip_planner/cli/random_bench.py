@@ -32,7 +32,9 @@ Problem generation (robot-agnostic)
   reachable by the damped least-squares IK from the start;
 * start and goal configurations at least ``SELF_CLEARANCE`` from self-contact by the
   mesh check; obstacle problems keep ``OBSTACLE_CLEARANCE`` between the sphere and the
-  arm's capsules at the start, the goal configuration and the IK solution.
+  arm's collision meshes (:class:`MeshSphereClearance`) at the start, the goal
+  configuration and the IK solution. Nothing in the generation depends on the
+  planner's own collision model.
 """
 
 from __future__ import annotations
@@ -45,8 +47,6 @@ from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from ..collision import ArmCollisionChecker
-from ..collision_model import derive_link_capsules
 from ..config import PlannerConfig
 from ..duration import minimum_duration
 from ..exceptions import InvalidInputError, ManipPlannerError
@@ -75,6 +75,7 @@ __all__ = [
     "run_random",
     "load_bench_robot",
     "independent_mesh_checker",
+    "MeshSphereClearance",
 ]
 
 #: Generic starts and goal configurations keep this distance from the position limits, rad.
@@ -85,7 +86,7 @@ NEAR_SINGULAR_FRACTION = 0.01
 GOAL_DISTANCE = (0.3, 0.9)
 #: Start and goal tool positions lie at least this high above the base, m.
 MIN_HEIGHT = 0.1
-#: Sphere radius range of obstacle problems, m, and clearance kept at start and goal, m.
+#: Sphere radius range of obstacle problems, m, and mesh clearance kept at start and goal, m.
 OBSTACLE_RADIUS = (0.06, 0.12)
 OBSTACLE_CLEARANCE = 0.08
 #: Mesh distance between the arm's own links at the start and goal configurations, m.
@@ -214,12 +215,12 @@ def make_problems(
         manip = ManipulabilityModel(robot, lambda_max=lam)
         lo = np.maximum(robot.limits.lower + START_MARGIN, -np.pi)
         hi = np.minimum(robot.limits.upper - START_MARGIN, np.pi)
-        ctx[name] = (robot, manip, robot.create_data(), lo, hi, reach_radius(robot), derive_link_capsules(robot))
+        ctx[name] = (robot, manip, robot.create_data(), lo, hi, reach_radius(robot), MeshSphereClearance(robot))
     problems: List[BenchProblem] = []
     while len(problems) < count:
         k = len(problems)
         name = names[k % len(names)]
-        robot, manip, data, lo, hi, reach, capsules = ctx[name]
+        robot, manip, data, lo, hi, reach, sphere_clearance = ctx[name]
         kind = "near-singular" if (k // len(names)) % 2 == 0 else "generic"
         with_obstacle = (k // (2 * len(names))) % 3 == 2 if OBSTACLE_SHARE else False
         mesh = None if mesh_checkers is None else mesh_checkers.get(name)
@@ -244,7 +245,7 @@ def make_problems(
                 continue
             obstacles: Tuple = ()
             if with_obstacle:
-                obstacles = _place_sphere(rng, robot, capsules, data, (q0, qg, ik.q), p0, goal)
+                obstacles = _place_sphere(rng, sphere_clearance, (q0, qg, ik.q), p0, goal)
                 if not obstacles:
                     continue
             problems.append(
@@ -269,8 +270,46 @@ def _self_clear(mesh, q) -> bool:
     return not mesh.in_collision(q) and mesh.min_distance(q)[0] >= SELF_CLEARANCE
 
 
-def _place_sphere(rng, robot, capsules, data, configurations, p0, goal) -> Tuple:
-    """A sphere near the middle of the straight tool path, clear of the arm at the given configurations."""
+class MeshSphereClearance:
+    """Distance between a sphere and the arm's URDF collision meshes (coal), independent of the planner.
+
+    Used to place the benchmark's obstacles, so that the problems do not depend on the
+    planner's collision capsules.
+    """
+
+    def __init__(self, robot: RobotModel):
+        import coal
+        import pinocchio as pin
+
+        from .mesh_check import default_package_dirs
+
+        self._coal, self._pin = coal, pin
+        self.robot = robot
+        self._geom = pin.buildGeomFromUrdf(
+            robot.pin_model, robot.urdf_path, pin.GeometryType.COLLISION, package_dirs=default_package_dirs()
+        )
+        self._gdata = pin.GeometryData(self._geom)
+        self._data = robot.pin_model.createData()
+
+    def clearance(self, q: np.ndarray, center_b: np.ndarray, radius: float) -> float:
+        """Smallest distance, m, from the sphere (centre in the base frame) to any link mesh at ``q``."""
+        coal, pin = self._coal, self._pin
+        pin.updateGeometryPlacements(self.robot.pin_model, self._data, self._geom, self._gdata, np.asarray(q, float))
+        c_world = self.robot.oMbase.act(np.asarray(center_b, dtype=float))
+        sphere, T = coal.Sphere(float(radius)), coal.Transform3s(np.eye(3), c_world)
+        req, res = coal.DistanceRequest(), coal.DistanceResult()
+        best = math.inf
+        for i, obj in enumerate(self._geom.geometryObjects):
+            M = self._gdata.oMg[i]
+            res.clear()
+            best = min(
+                best, coal.distance(obj.geometry, coal.Transform3s(M.rotation, M.translation), sphere, T, req, res)
+            )
+        return float(best)
+
+
+def _place_sphere(rng, clearance: MeshSphereClearance, configurations, p0, goal) -> Tuple:
+    """A sphere near the middle of the straight tool path, clear of the arm's meshes at the given configurations."""
     for _ in range(50):
         radius = float(rng.uniform(*OBSTACLE_RADIUS))
         d = goal - p0
@@ -280,10 +319,8 @@ def _place_sphere(rng, robot, capsules, data, configurations, p0, goal) -> Tuple
         center = p0 + rng.uniform(0.35, 0.65) * d + side * rng.uniform(0.0, 0.15)
         if center[2] < radius:
             continue
-        sphere = Sphere(center=tuple(center), radius=radius, name="sphere")
-        checker = ArmCollisionChecker(robot, capsules, (sphere,))
-        if all(checker.min_clearance(data, q)[0] > OBSTACLE_CLEARANCE for q in configurations):
-            return (sphere,)
+        if all(clearance.clearance(q, center, radius) > OBSTACLE_CLEARANCE for q in configurations):
+            return (Sphere(center=tuple(center), radius=radius, name="sphere"),)
     return ()
 
 

@@ -54,9 +54,20 @@ def test_obstacle_problems_keep_clear_of_the_start(robots):
     with_obstacles = [p for p in problems if p.obstacles]
     assert 2 <= len(with_obstacles) <= 6
     for p in with_obstacles:
-        planner = Planner(robots[p.robot], obstacles=p.obstacles)
-        clearance = planner.checker.min_clearance(robots[p.robot].create_data(), p.start)[0]
+        sphere = p.obstacles[0]
+        clearance = rb.MeshSphereClearance(robots[p.robot]).clearance(p.start, sphere.center, sphere.radius)
         assert clearance > rb.OBSTACLE_CLEARANCE
+
+
+def test_mesh_sphere_clearance_shrinks_with_the_radius(robots):
+    robot = robots["ur10"]
+    meter = rb.MeshSphereClearance(robot)
+    q = np.array([0.0, -1.57, 0.0, -1.57, 0.0, 0.0])
+    far = meter.clearance(q, np.array([0.5, 0.2, 0.5]), 0.1)
+    near = meter.clearance(q, np.array([0.5, 0.2, 0.5]), 0.2)
+    assert far > 0.1 and near == pytest.approx(far - 0.1, abs=1e-6)
+    tool = robot.tool_position(robot.create_data(), q)
+    assert meter.clearance(q, tool, 0.05) < 0.0  # a sphere around the flange touches the wrist
 
 
 def test_harness_runs_and_reports_every_figure(outcomes):
