@@ -17,9 +17,8 @@ checked on its 100 Hz samples (plus the support times the planner adds) by
 
 The NEO-style controller (:mod:`.reactive`, same limits; NEO's collision dampers on
 the planner's capsules, for the obstacle and the arm's own link pairs) runs on every
-problem as well, and
-the singularity-aware planner plans again with the controller's arrival time as
-duration, to compare the two at equal time.
+problem as well, and the singularity-aware planner plans again with the controller's
+arrival time as duration, to compare the two at equal time.
 
 Problem generation (robot-agnostic)
 -----------------------------------
@@ -597,7 +596,6 @@ def independent_mesh_checker(robot: RobotModel):
 
 def run_random(args) -> int:
     """Run the benchmark; prints the Markdown table (and writes it to ``args.markdown``)."""
-
     t_start = time.perf_counter()
     if args.problems < 1:
         raise InvalidInputError("--problems", args.problems, "must be >= 1")
