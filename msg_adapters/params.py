@@ -26,9 +26,12 @@ flow mapping in the base frame (m), e.g.
 ``"{type: cylinder, center: [...], radius: 0.05, length: 0.4}"``. Empty entries are
 ignored (``['']`` clears the list: ROS cannot send a typed empty array).
 
-Node: ``sample_rate`` (Hz), ``log_directory`` ("" = no run logs),
-``joint_state_timeout`` (s; 0 = never stale), ``trajectory_topic`` (read-only),
-``replan_during_execution``.
+Node: ``sample_rate`` (Hz), ``log_directory`` ("" = no run logs; default
+``$ROS_HOME/manip_planner/logs``, ``ROS_HOME`` defaulting to ``~/.ros``),
+``joint_state_timeout`` (s; 0 = never stale), ``trajectory_topic`` (read-only, relative),
+``replan_during_execution``, ``replan_max_state_age`` (s), ``future_stamp_tolerance`` (s),
+``joint_limits`` (path of a MoveIt joint_limits.yaml; "" = the default shipped for the
+robot, e.g. ``config/joint_limits_ur10.yaml``).
 """
 
 from __future__ import annotations
@@ -49,6 +52,7 @@ __all__ = [
     "PARAMETERS",
     "PLANNER_FIELDS",
     "ROBOT_PARAMETERS",
+    "PLANNER_PARAMETERS",
     "NodeSettings",
     "declare_planner_parameters",
     "parameter_values",
@@ -60,10 +64,20 @@ __all__ = [
     "parse_obstacles",
     "load_parameter_file",
     "DEFAULT_LOG_DIRECTORY",
+    "default_log_directory",
+    "MAX_TRAJECTORY_POINTS",
 ]
 
-#: Where run logs go by default (``~`` expanded when the node starts).
-DEFAULT_LOG_DIRECTORY = "~/.ros/manip_planner/logs"
+
+def default_log_directory() -> str:
+    """``$ROS_HOME/manip_planner/logs`` (``ROS_HOME`` defaults to ``~/.ros``, as ROS 2's own logs)."""
+    return os.path.join(os.environ.get("ROS_HOME") or "~/.ros", "manip_planner", "logs")
+
+
+#: Where run logs go by default (``~`` expanded when the node starts); read at import.
+DEFAULT_LOG_DIRECTORY = default_log_directory()
+#: Most points a published trajectory may have (duration x sample_rate + 1).
+MAX_TRAJECTORY_POINTS = 20_000
 
 _T = ParameterType
 
@@ -127,8 +141,8 @@ _PLANNER_TABLE = (
     (
         "duration",
         _T.PARAMETER_DOUBLE,
-        "Default trajectory duration T, s (a service request may override it).",
-        (1e-3, 3600.0),
+        "Default trajectory duration T, s (a service request may override it within this range).",
+        (1e-3, 600.0),
     ),
     (
         "qc",
@@ -225,8 +239,10 @@ _PLANNER_TABLE = (
     (
         "allowed_planning_time",
         _T.PARAMETER_DOUBLE,
-        "Planning deadline of one plan, s; past it the plan ends with status timeout.",
-        (1e-3, 3600.0),
+        "Planning deadline of one plan, s (MoveIt's allowed_planning_time; a service request may ask for "
+        "another value in this range); past it the plan ends with 'timeout', and a plan still running "
+        "0.2 s later is stopped.",
+        (1e-3, 600.0),
     ),
     (
         "sigma_acceleration_limits",
@@ -359,7 +375,8 @@ _NODE_SPECS = (
         "log_directory",
         DEFAULT_LOG_DIRECTORY,
         _T.PARAMETER_STRING,
-        "Directory of the MCAP run logs (one bag per node run); empty = no logs.",
+        "Directory of the MCAP run logs (one bag per node run); empty = no logs; default "
+        "$ROS_HOME/manip_planner/logs (ROS_HOME defaults to ~/.ros).",
     ),
     ParamSpec(
         "joint_state_timeout",
@@ -370,10 +387,26 @@ _NODE_SPECS = (
     ),
     ParamSpec(
         "trajectory_topic",
-        "/joint_trajectory_controller/joint_trajectory",
+        "joint_trajectory_controller/joint_trajectory",
         _T.PARAMETER_STRING,
-        "Topic of the published trajectory_msgs/JointTrajectory (the controller's command topic).",
+        "Topic of the published trajectory_msgs/JointTrajectory (the controller's command topic; "
+        "relative names resolve in the node's namespace).",
         read_only=True,
+    ),
+    ParamSpec(
+        "replan_max_state_age",
+        0.03,
+        _T.PARAMETER_DOUBLE,
+        "A joint state older than this is not pinned into a live iSAM2 replan (the goal is planned in "
+        "batch from it instead), s; default 3 periods of a 100 Hz joint_states stream.",
+        range=(0.0, 10.0),
+    ),
+    ParamSpec(
+        "future_stamp_tolerance",
+        0.1,
+        _T.PARAMETER_DOUBLE,
+        "A joint state stamped more than this ahead of the node's clock is refused, s.",
+        range=(0.0, 60.0),
     ),
     ParamSpec(
         "link_capsules",
@@ -382,6 +415,14 @@ _NODE_SPECS = (
         "Overrides of the arm's collision capsules, a YAML mapping link -> {radius: m, p0: [x, y, z], "
         "p1: [x, y, z]} (link frame, m; a subset keeps the derived rest) or link -> {disabled: true}; "
         "empty = every capsule derived from the URDF.",
+    ),
+    ParamSpec(
+        "joint_limits",
+        "",
+        _T.PARAMETER_STRING,
+        "Path of a MoveIt-style joint_limits.yaml (max_velocity, max_acceleration, position limits, default "
+        "scaling factors) merged over the URDF's limits; empty = the file shipped for the robot "
+        "(config/joint_limits_ur10.yaml, config/joint_limits_panda.yaml), else the URDF's limits.",
     ),
     ParamSpec(
         "replan_during_execution",
@@ -404,7 +445,10 @@ ROBOT_PARAMETERS: Tuple[str, ...] = (
     "tool_frame",
     "joint_names",
     "link_capsules",
+    "joint_limits",
 )
+#: Parameters a Planner depends on (a change is checked by building the planner).
+PLANNER_PARAMETERS: Tuple[str, ...] = ROBOT_PARAMETERS + ("obstacles",) + PLANNER_FIELDS
 #: All declared parameters, node settings first.
 PARAMETERS: Tuple[ParamSpec, ...] = _NODE_SPECS + _planner_specs()
 _SPECS: Dict[str, ParamSpec] = {s.name: s for s in PARAMETERS}
@@ -436,6 +480,12 @@ class NodeSettings:
         The ``link_capsules`` parameter (YAML text); :attr:`capsule_overrides` is its
         parsed mapping.
     replan_during_execution : bool
+    replan_max_state_age : float
+        s; older joint states are not pinned into iSAM2 replans.
+    future_stamp_tolerance : float
+        s; joint states stamped further ahead are refused.
+    joint_limits : str
+        Path of a MoveIt-style joint_limits.yaml ("" = the default shipped for the robot).
     """
 
     planner: PlannerConfig
@@ -450,10 +500,30 @@ class NodeSettings:
     sample_rate: float = 100.0
     log_directory: str = ""
     joint_state_timeout: float = 1.0
-    trajectory_topic: str = "/joint_trajectory_controller/joint_trajectory"
+    trajectory_topic: str = "joint_trajectory_controller/joint_trajectory"
     replan_during_execution: bool = True
     link_capsules: str = ""
+    replan_max_state_age: float = 0.03
+    future_stamp_tolerance: float = 0.1
+    joint_limits: str = ""
     values: Dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+
+    @property
+    def allowed_planning_time(self) -> float:
+        """Deadline of a plan, s (``PlannerConfig.allowed_planning_time``)."""
+        return float(self.planner.allowed_planning_time)
+
+    @property
+    def request_limits(self):
+        """The bounds a service request is checked against (:class:`~msg_adapters.plan_service.RequestLimits`)."""
+        from .plan_service import RequestLimits
+
+        return RequestLimits(
+            duration_range=_SPECS["duration"].range,
+            allowed_planning_time_range=_SPECS["allowed_planning_time"].range,
+            sample_rate=self.sample_rate,
+            max_points=MAX_TRAJECTORY_POINTS,
+        )
 
     @property
     def sample_dt(self) -> float:
@@ -470,6 +540,7 @@ class NodeSettings:
             self.tool_frame,
             self.joint_names,
             self.link_capsules,
+            self.joint_limits,
         )
 
     @property
@@ -579,6 +650,13 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
         raise InvalidInputError("trajectory_topic", merged["trajectory_topic"], "must be a topic name")
     specs = tuple(str(s) for s in merged["obstacles"])
     obstacles = parse_obstacles(specs)
+    points = planner.duration * rate + 1
+    if points > MAX_TRAJECTORY_POINTS:
+        raise InvalidInputError(
+            "duration",
+            merged["duration"],
+            f"at sample_rate={rate:g} Hz gives {points:.0f} trajectory points, more than {MAX_TRAJECTORY_POINTS}",
+        )
     log_dir = merged["log_directory"].strip()
     capsules = str(merged["link_capsules"])
     parse_link_capsules(capsules)
@@ -598,6 +676,9 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
         trajectory_topic=topic,
         replan_during_execution=bool(merged["replan_during_execution"]),
         link_capsules=capsules,
+        replan_max_state_age=float(merged["replan_max_state_age"]),
+        future_stamp_tolerance=float(merged["future_stamp_tolerance"]),
+        joint_limits=str(merged["joint_limits"]).strip(),
         values={k: _plain(v) for k, v in merged.items()},
     )
 
@@ -634,19 +715,27 @@ def capsules_from_settings(robot, settings: NodeSettings):
     """
     from manip_planner.collision_model import derive_link_capsules
 
-    return derive_link_capsules(robot, overrides=settings.capsule_overrides or None)
+    try:
+        return derive_link_capsules(robot, overrides=settings.capsule_overrides or None)
+    except InvalidInputError as exc:  # named after the parameter the value came from
+        field = str(exc.field)
+        if not field.startswith("link_capsules"):
+            field = "link_capsules" + (field[len("overrides") :] if field.startswith("overrides") else f".{field}")
+        raise type(exc)(field, exc.value, exc.reason) from None
 
 
 def robot_from_settings(settings: NodeSettings):
     """The :class:`~manip_planner.robot_model.RobotModel` the settings describe.
 
     ``robot_description`` (XML) wins over ``robot_urdf`` (path); with both empty the
-    example-robot-data UR10 is loaded.
+    example-robot-data UR10 is loaded. The ``joint_limits`` file (or the default shipped
+    for the robot) is merged over the URDF's limits.
 
     Raises
     ------
-    RobotModelError, UnknownFrameError, UnknownJointError
-        Naming the parameter (``robot_urdf``, ``base_frame``, ...) and the value.
+    RobotModelError, UnknownFrameError, UnknownJointError, InvalidInputError
+        Naming the parameter (``robot_urdf``, ``base_frame``, ...) and the value; a bad
+        joint-limits file names the joint and key (``joint_limits.<joint>.<key>``).
     """
     from manip_planner.robot_model import RobotModel
 
@@ -654,10 +743,15 @@ def robot_from_settings(settings: NodeSettings):
         base_frame=settings.base_frame, tool_frame=settings.tool_frame, joint_names=list(settings.joint_names) or None
     )
     if settings.robot_description.strip():
-        return RobotModel.from_urdf_string(settings.robot_description, **kwargs)
-    if settings.robot_urdf:
-        return RobotModel.from_urdf_file(os.path.expanduser(settings.robot_urdf), **kwargs)
-    return RobotModel.ur10(**kwargs)
+        robot = RobotModel.from_urdf_string(settings.robot_description, **kwargs)
+    elif settings.robot_urdf:
+        robot = RobotModel.from_urdf_file(os.path.expanduser(settings.robot_urdf), **kwargs)
+    else:
+        robot = RobotModel.ur10(**kwargs)
+    from manip_planner.io.joint_limits_file import load_joint_limits
+
+    path = os.path.expanduser(settings.joint_limits) if settings.joint_limits else ""
+    return load_joint_limits(path, robot)
 
 
 # ---------------------------------------------------------------------- rclpy glue

@@ -19,7 +19,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import re
 import sys
 from typing import List, Optional
 
@@ -32,24 +31,35 @@ class _ArgumentError(Exception):
     pass
 
 
-#: A negative number or a comma-separated list of numbers starting with one ("-1.2,0.3,-0.5",
-#: "-1e-3"): an option's value, not an option. argparse's own pattern admits single numbers only.
-_NUMBER = r"(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][-+]?\d+)?"
-_NEGATIVE_NUMBERS = re.compile(rf"^-{_NUMBER}(?:\s*,\s*[-+]?{_NUMBER})*$")
-
-
 class _Parser(argparse.ArgumentParser):
-    """An ArgumentParser that raises instead of exiting, so --json can report the error.
-
-    Values starting with a minus sign (``--start -1.2,0.3,...``) are taken as values.
-    """
-
-    def __init__(self, *args, **kwargs):
-        super().__init__(*args, **kwargs)
-        self._negative_number_matcher = _NEGATIVE_NUMBERS
+    """An ArgumentParser that raises instead of exiting, so --json can report the error."""
 
     def error(self, message):
         raise _ArgumentError(message)
+
+
+def _attach_negative_values(argv: List[str]) -> List[str]:
+    """``--start -1.2,0.3`` -> ``--start=-1.2,0.3``: joint angles are often negative, and
+    argparse takes a value starting with ``-`` (other than a plain number) for an option."""
+    out: List[str] = []
+    i = 0
+    while i < len(argv):
+        arg = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else None
+        if (
+            arg.startswith("--")
+            and "=" not in arg
+            and nxt is not None
+            and len(nxt) > 1
+            and nxt[0] == "-"
+            and (nxt[1].isdigit() or nxt[1] == ".")
+        ):
+            out.append(f"{arg}={nxt}")
+            i += 2
+            continue
+        out.append(arg)
+        i += 1
+    return out
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -120,7 +130,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Optional[List[str]] = None) -> int:
     """Entry point of the ``manip-plan`` console script; returns the exit code."""
-    argv = list(sys.argv[1:] if argv is None else argv)
+    argv = _attach_negative_values(list(sys.argv[1:] if argv is None else argv))
     want_json = "--json" in argv
     parser = build_parser()
     try:

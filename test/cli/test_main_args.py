@@ -1,18 +1,27 @@
-"""``manip-plan`` arguments: values starting with a minus sign are values, not options."""
+"""``manip-plan`` argument handling: negative joint angles after an option."""
 
 import json
 
 import pytest
 
-from manip_planner.cli.main import build_parser, main
+from manip_planner.cli.main import _attach_negative_values, build_parser, main
 
 
-@pytest.mark.parametrize(
-    "value",
-    ["-1.2,0.3,-0.001,-1.2,0.001,0", "-1.2", "-.5,1,2", "-1e-3,0,2.5E+1", "-1.2, 0.3, -0.5"],
-)
-def test_negative_number_lists_are_option_values(value):
-    args = build_parser().parse_args(["plan", "--start", value, "--goal", value])
+def test_negative_values_are_attached_to_their_option():
+    argv = ["plan", "--start", "-1.2,0.3,-0.001", "--goal", "-.5,0.2,0.6", "--json", "--duration", "2"]
+    fixed = _attach_negative_values(argv)
+    assert fixed == ["plan", "--start=-1.2,0.3,-0.001", "--goal=-.5,0.2,0.6", "--json", "--duration", "2"]
+    args = build_parser().parse_args(fixed)
+    assert args.start == "-1.2,0.3,-0.001" and args.goal == "-.5,0.2,0.6"
+
+
+def test_options_are_not_swallowed():
+    assert _attach_negative_values(["plan", "--json", "--no-singularity"]) == ["plan", "--json", "--no-singularity"]
+
+
+@pytest.mark.parametrize("value", ["-1.2,0.3,-0.001,-1.2,0.001,0", "-1.2", "-.5,1,2", "-1e-3,0,2.5E+1"])
+def test_negative_number_lists_reach_the_parser_as_values(value):
+    args = build_parser().parse_args(_attach_negative_values(["plan", "--start", value, "--goal", value]))
     assert args.start == value and args.goal == value
 
 
