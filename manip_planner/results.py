@@ -130,8 +130,8 @@ class PlanResult:
     extras: Dict[str, float] = field(default_factory=dict)
     attempts: Tuple[Attempt, ...] = ()
     duration: float = float("nan")
-    min_self_clearance_m: Optional[float] = None
     graph: Optional[Any] = field(default=None, repr=False, compare=False)
+    min_self_clearance_m: Optional[float] = None
 
     @property
     def success(self) -> bool:
