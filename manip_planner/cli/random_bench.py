@@ -39,7 +39,6 @@ Problem generation (robot-agnostic)
 from __future__ import annotations
 
 import math
-import os
 import time
 from dataclasses import dataclass, field
 from typing import Dict, List, Mapping, Optional, Sequence, Tuple
@@ -55,7 +54,8 @@ from ..obstacles import Sphere
 from ..planner import Planner
 from ..problem import PlanRequest
 from ..results import PlanResult
-from ..robot_model import RobotModel, default_ur10_urdf_path
+from ..robot_data import example_robot_data_path
+from ..robot_model import RobotModel
 from .main import EXIT_FAILURE, EXIT_OK
 from .metrics import SampleCheck, check_samples, hermite_accelerations
 from .reactive import DEFAULT_NEO_SETTINGS, NeoSettings, ReactiveResult, run_neo
@@ -587,10 +587,7 @@ def independent_mesh_checker(robot: RobotModel):
     from .mesh_check import MeshCollisionChecker
 
     parts = CHECK_SRDF.get(robot.name)
-    srdf = None
-    if parts is not None:
-        robots_dir = os.path.dirname(os.path.dirname(os.path.dirname(default_ur10_urdf_path())))
-        srdf = os.path.join(robots_dir, *parts)
+    srdf = None if parts is None else example_robot_data_path(robot.name, *parts)
     return MeshCollisionChecker(robot, srdf_path=srdf)
 
 

@@ -44,7 +44,7 @@ SHIPPED_SRDF = {
 
 def shipped_srdf_path(robot: RobotModel) -> Optional[str]:
     """Path of the SRDF shipped for ``robot`` (by ``robot.name``), or None."""
-    from ..robot_model import _example_robot_data_path
+    from ..robot_data import example_robot_data_path
     from .joint_limits_file import _candidate_dirs
 
     entry = SHIPPED_SRDF.get(getattr(robot, "name", ""))
@@ -57,7 +57,7 @@ def shipped_srdf_path(robot: RobotModel) -> Optional[str]:
                 return path
         return None
     try:
-        return _example_robot_data_path(robot.name, *entry[1:])
+        return example_robot_data_path(robot.name, *entry[1:])
     except InvalidInputError:
         return None
 
