@@ -2,12 +2,14 @@
 
 Runs the unconstrained and the table scenario, each with plain GPMP2 (no
 singularity factors) and with singularity factors, sweeps the interpolated states
-per interval, tests random nearly singular problems, compares with a reactive
-manipulability-gradient controller, prints the tables and writes the figures.
+per interval, tests random nearly singular problems, compares with a NEO-style QP
+controller under the same speed and acceleration limits at the controller's own
+arrival times (:func:`equal_time_comparison`), prints the tables and writes the figures.
 """
 
 from __future__ import annotations
 
+import math
 import os
 import time
 from dataclasses import replace
@@ -16,6 +18,7 @@ from typing import Dict, List
 import numpy as np
 
 from ..config import PlannerConfig
+from ..exceptions import InvalidInputError
 from ..ik import solve_position_ik
 from ..planner import Planner
 from ..problem import PlanRequest
@@ -24,12 +27,26 @@ from ..scenarios import SCENARIOS, Scenario
 from ..solver import SolveOutcome
 from .main import EXIT_FAILURE, EXIT_OK
 from .metrics import NEARLY_SINGULAR_FRACTION, TrajectoryMetrics, metrics_of
-from .reactive import ReactiveResult, run_reactive
+from .random_bench import check_samples, load_bench_robot
+from .reactive import NeoSettings, effective_limits, run_neo
 
-__all__ = ["run_paper", "plan_scenario", "ik_only", "random_problems", "REACTIVE_GAINS"]
+__all__ = [
+    "run_paper",
+    "plan_scenario",
+    "ik_only",
+    "random_problems",
+    "equal_time_comparison",
+    "NEO_GAINS",
+    "parse_gains",
+    "EQUAL_TIME_TARGET",
+]
 
-#: Null-space gains tried for the reactive baseline; the best one that arrives is plotted.
-REACTIVE_GAINS = (5.0, 20.0, 50.0, 200.0)
+#: (position gain k_p 1/s, manipulability gain k_m) of the NEO-style controller runs.
+NEO_GAINS = ((2.0, 0.3), (4.0, 0.3), (8.0, 0.3), (4.0, 1.0), (8.0, 1.0))
+#: The plan's time-mean manipulability must be at least this multiple of the controller's.
+EQUAL_TIME_TARGET = 1.05
+#: The paper scenario's support interval (T = 2 s, N = 10), s: longer plans keep it in the second variant.
+SUPPORT_INTERVAL = 0.2
 
 
 def plan_scenario(robot: RobotModel, scenario: Scenario, use_singularity: bool, lambda_max: float, **config_changes):
@@ -87,6 +104,108 @@ def random_problems(robot: RobotModel, count: int, seed: int):
     return problems
 
 
+def parse_gains(text) -> tuple:
+    """``"KP:KM,KP:KM"`` -> ((kp, km), ...); None or "" = :data:`NEO_GAINS`. InvalidInputError otherwise."""
+    if not text:
+        return NEO_GAINS
+    gains = []
+    for item in str(text).split(","):
+        try:
+            kp, km = (float(v) for v in item.split(":"))
+        except ValueError:
+            raise InvalidInputError("--neo-gains", text, "expected KP:KM,KP:KM,... (e.g. 4:0.3,8:1)") from None
+        NeoSettings(position_gain=kp, manipulability_gain=km)  # validates both
+        gains.append((kp, km))
+    return tuple(gains)
+
+
+def _limits_cell(check) -> str:
+    return "within" if check.within_limits else f"{check.violation.kind} exceeded"
+
+
+def equal_time_comparison(robot: RobotModel, scenario: Scenario, lambda_max: float, gains=NEO_GAINS):
+    """Run the NEO-style controller with each (k_p, k_m) of ``gains`` and plan with its arrival time.
+
+    The plan uses the scenario's settings (N = 10 support intervals whatever the
+    duration) and, when the arrival time is longer than N * 0.2 s, once more with the
+    scenario's support interval of at most :data:`SUPPORT_INTERVAL` s (N grows with T).
+    Both are checked by the one limit check against the same limits (``robot.limits``:
+    position, speed and acceleration). The controller uses NEO's collision dampers
+    on the planner's capsules (obstacles and self-collision pairs); its obstacle clearance
+    is reported. Returns
+    (pairs, Markdown lines); ``pairs`` holds ``(label, controller run, plan result with
+    the scenario's N or None)`` per gain.
+    """
+    limits = robot.limits
+    _, a_max = effective_limits(limits)
+    lines = [
+        "",
+        f"### NEO-style QP controller vs plan at equal arrival time ({scenario.name}; same limits: "
+        f"URDF speeds, accelerations {_fmt_limits(a_max)} rad/s^2)",
+        "",
+        "| k_p | k_m | arrival s | NEO mean lambda | plan N | plan mean lambda | plan / NEO | "
+        "NEO min lambda t>=0.2T | plan min lambda t>=0.2T | NEO max speed, acc / limit | "
+        "plan max speed, acc / limit | limit check NEO / plan | min clearance m NEO / plan | plan status | >= 1.05x |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    pairs = []
+    base = PlannerConfig().with_changes(**scenario.config)
+    base_planner = Planner(robot, base, scenario.obstacles, lambda_max=lambda_max)
+    for kp, km in gains:
+        run = run_neo(
+            robot,
+            scenario.start,
+            scenario.goal,
+            settings=NeoSettings(position_gain=kp, manipulability_gain=km),
+            manipulability=base_planner.manipulability,
+            collision=base_planner.checker,
+            self_collision=base_planner.self_checker,
+        )
+        neo_check = check_samples(robot, limits, run.times, run.positions, run.velocities, run.accelerations)
+        head = f"| {kp:g} | {km:g} | {_fmt(run.arrival_time_s, '.2f')} | {run.mean_manipulability:.4f} |"
+        neo_cells = f"{run.max_speed_ratio:.2f}, {run.max_acceleration_ratio:.2f}"
+        label = f"k_p {kp:g}, k_m {km:g}"
+        if not run.arrived:
+            pairs.append((label, run, None))
+            lines.append(
+                f"{head} - | - | - | {run.min_manipulability_after:.4f} | - | {neo_cells} | - | - | "
+                f"{_fmt(run.min_clearance_m)} / - | not arrived | - |"
+            )
+            continue
+        T = run.arrival_time_s
+        supports = [base.n_support]
+        dense = max(base.n_support, int(math.ceil(T / SUPPORT_INTERVAL - 1e-9)))
+        if dense != base.n_support:
+            supports.append(dense)
+        for n_support in supports:
+            planner = Planner(robot, base.with_changes(n_support=n_support), scenario.obstacles, lambda_max=lambda_max)
+            request = PlanRequest(start_q=scenario.start, goal_position=scenario.goal, use_singularity=True, duration=T)
+            result = planner.plan(request, sample_dt=0.01)
+            if n_support == base.n_support:
+                pairs.append((label, run, result))
+            s = result.sampled
+            plan_check = check_samples(
+                robot, limits, s.times, s.positions, s.velocities, getattr(s, "accelerations", None)
+            )
+            after = s.times >= 0.2 * s.times[-1]
+            ratio = result.mean_manipulability / run.mean_manipulability
+            met = result.success and plan_check.within_limits and neo_check.within_limits and ratio >= EQUAL_TIME_TARGET
+            lines.append(
+                f"{head} {n_support} | {result.mean_manipulability:.4f} | {ratio:.3f} | "
+                f"{run.min_manipulability_after:.4f} | {float(s.manipulability[after].min()):.4f} | {neo_cells} | "
+                f"{plan_check.max_speed_ratio:.2f}, {plan_check.max_acceleration_ratio:.2f} | "
+                f"{_limits_cell(neo_check)} / {_limits_cell(plan_check)} | "
+                f"{_fmt(run.min_clearance_m)} / {_fmt(result.min_clearance_m)} | {result.status.value} | "
+                f"{'yes' if met else 'no'} |"
+            )
+    return pairs, lines
+
+
+def _fmt_limits(values) -> str:
+    vals = sorted({float(v) for v in values})
+    return "/".join(f"{v:g}" for v in vals)
+
+
 def _fmt(x, spec=".4f"):
     return "-" if x is None else format(x, spec)
 
@@ -95,15 +214,15 @@ def _row(name: str, m: TrajectoryMetrics, lam_max: float) -> str:
     return (
         f"| {name} | {m.mean_lambda:.4f} ({m.mean_lambda / lam_max:.2f}) | {m.final_lambda:.4f} | "
         f"{m.min_lambda_after:.2e} | {m.singular_fraction:.2f} | {m.goal_error_m:.1e} | "
-        f"{m.max_speed:.2f} ({m.max_speed_ratio:.2f}) | {_fmt(m.min_clearance_m)} | "
-        f"{m.solve_time_s * 1e3:.0f} | {m.status} |"
+        f"{m.max_speed:.2f} ({m.max_speed_ratio:.2f}) | {m.max_acceleration_ratio:.2f} | {m.limit_check} | "
+        f"{_fmt(m.min_clearance_m)} | {m.solve_time_s * 1e3:.0f} | {m.status} |"
     )
 
 
 HEADER = (
     "| run | mean lambda (/lambda_max) | final lambda | min lambda t>=0.2T | time nearly singular | "
-    "goal error m | max speed rad/s (/limit) | min clearance m | solve ms | status |\n"
-    "|---|---|---|---|---|---|---|---|---|---|"
+    "goal error m | max speed rad/s (/limit) | max acc / limit | limit check | min clearance m | solve ms | status |\n"
+    "|---|---|---|---|---|---|---|---|---|---|---|---|"
 )
 
 
@@ -111,7 +230,8 @@ def run_paper(args) -> int:
     """Run the experiments; prints Markdown tables, writes figures to ``args.out``."""
     from . import plots
 
-    robot = RobotModel.ur10()
+    gains = parse_gains(getattr(args, "neo_gains", None))
+    robot = load_bench_robot("ur10")  # URDF limits with the shipped joint_limits (accelerations)
     lam_max = Planner(robot).lambda_max
     vlim = robot.limits.velocity
     lines: List[str] = [
@@ -129,12 +249,12 @@ def run_paper(args) -> int:
             Planner(robot, PlannerConfig().with_changes(**scenario.config), scenario.obstacles, lambda_max=lam_max),
             scenario,
         )
-        m_ik = metrics_of(ik, vlim, scenario.start)
+        m_ik = metrics_of(ik, vlim, scenario.start, robot.limits)
         m_ik = replace(m_ik, status="not optimized" if ik.success else ik.status.value)
         lines.append(_row(f"{name}: IK-only (initialization)", m_ik, lam_max))
         for label, use in (("GPMP2", False), ("singularity-aware", True)):
             planner, result = plan_scenario(robot, scenario, use, lam_max)
-            m = metrics_of(result, vlim, scenario.start)
+            m = metrics_of(result, vlim, scenario.start, robot.limits)
             results[name][label] = (planner, result, m)
             lines.append(_row(f"{name}: {label}", m, lam_max))
             ok = ok and result.success
@@ -142,34 +262,15 @@ def run_paper(args) -> int:
         s = results[name]["singularity-aware"][2]
         lines.append(
             f"| {name}: ratio | {s.mean_lambda / g.mean_lambda:.1f}x | "
-            f"{s.final_lambda / g.final_lambda:.1f}x | | | | | | | |"
+            f"{s.final_lambda / g.final_lambda:.1f}x | | | | | | | | | |"
         )
-    # Reactive baseline at the same arrival time and speed limits.
-    sc = SCENARIOS["unconstrained"]
-    lines += [
-        "",
-        "### Reactive manipulability-gradient controller (unconstrained; same T = 2 s, same speed limits)",
-        "",
-        "| null-space gain | mean lambda | final lambda | goal error m | arrival s | max speed / limit |",
-        "|---|---|---|---|---|---|",
-    ]
-    reactive: ReactiveResult = None
-    for gain in REACTIVE_GAINS:
-        run = run_reactive(robot, sc.start, sc.goal, duration=2.0, lambda_max=lam_max, null_gain=gain)
-        lines.append(
-            f"| {gain:g} | {run.mean_manipulability:.4f} | {run.final_manipulability:.4f} | "
-            f"{run.goal_error_m:.1e} | {_fmt(run.arrival_time_s, '.2f')} | {run.max_speed_ratio:.2f} |"
-        )
-        if run.arrival_time_s is not None and (
-            reactive is None or run.mean_manipulability > reactive.mean_manipulability
-        ):
-            reactive = run
-    aware = results["unconstrained"]["singularity-aware"][2]
-    if reactive is not None:
-        lines.append(
-            f"| best reactive vs singularity-aware plan | {reactive.mean_manipulability:.4f} vs "
-            f"{aware.mean_lambda:.4f} | | | | |"
-        )
+    # NEO-style QP controller at its own arrival times; the plan with that duration.
+    neo_pairs, neo_lines = equal_time_comparison(robot, SCENARIOS["unconstrained"], lam_max, gains)
+    lines += neo_lines
+    _, table_lines = equal_time_comparison(robot, SCENARIOS["table"], lam_max, gains)
+    lines += table_lines
+    arrived = [run for _, run, _ in neo_pairs if run.arrived]
+    reactive = max(arrived, key=lambda run: run.mean_manipulability) if arrived else None
     # Interpolation sweep.
     sweep = [int(v) for v in args.interp_sweep.split(",") if v.strip()]
     lines += [
@@ -249,5 +350,6 @@ def run_paper(args) -> int:
             fh.write(text + "\n")
     os.makedirs(args.out, exist_ok=True)
     written = plots.paper_figures(robot, results, sweep, sweep_data, reactive, args.out)
+    written.append(plots.equal_time_figure(neo_pairs, args.out))
     print("\nfigures: " + ", ".join(written))
     return EXIT_OK if ok else EXIT_FAILURE
