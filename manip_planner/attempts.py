@@ -69,9 +69,15 @@ def _infeasible(planner, spec: GraphSpec, outcome: SolveOutcome, limits) -> Tupl
     q_end = traj.positions[-1]
     goal_err = float(np.linalg.norm(planner.robot.tool_position(planner._data, q_end) - spec.goal_position))
     collision = False
+    positions = None
     if planner.checker is not None and planner.checker.n_pairs:
         positions = traj.sample(COLLISION_CHECK_DT, knots=True).positions
         collision = min(planner.checker.min_clearance(planner._data, q)[0] for q in positions) < 0.0
+    self_checker = getattr(planner, "self_checker", None)
+    if not collision and self_checker is not None and self_checker.n_pairs:  # self-collision: same hinge sigma
+        if positions is None:
+            positions = traj.sample(COLLISION_CHECK_DT, knots=True).positions
+        collision = self_checker.min_clearance_along(planner._data, positions)[0] < 0.0
     return limits_bad, goal_err > planner.config.goal_tolerance, collision
 
 
@@ -130,6 +136,7 @@ def solve_feasible(planner, spec: GraphSpec, initial, limits, deadline: Optional
                 builder.config.with_changes(sigma_obstacle=sigma),
                 planner.manipulability,
                 planner.checker,
+                getattr(planner, "self_checker", None),
             )
         if deadline is not None and time.perf_counter() >= deadline:
             outcome = replace(outcome, timed_out=True)
