@@ -58,7 +58,7 @@ from typing import Dict, List, Optional
 import gtsam
 import numpy as np
 
-from .attempts import plan_problem
+from .attempts import _infeasible, plan_problem
 from .chain_lm import LinearHinge
 from .collision import ArmCollisionChecker
 from .exceptions import InvalidInputError
@@ -67,10 +67,10 @@ from .graph import FactorBuilder, GraphSpec, TrajectoryGraph, X, states_to_value
 from .planner import Planner
 from .problem import PlanRequest
 from .results import PlanResult
-from .solver import ABSOLUTE_ERROR_TOL, SolveOutcome
+from .solver import ABSOLUTE_ERROR_TOL, SolveOutcome, optimize_graph
 from .validation import check_vector
 
-__all__ = ["Replanner", "PROX_SIGMA", "RELINEARIZE_THRESHOLD"]
+__all__ = ["Replanner", "PROX_SIGMA", "RELINEARIZE_THRESHOLD", "ISAM2_UPDATES"]
 
 #: Initial standard deviation of the proximal priors of an update (rad, rad/s).
 PROX_SIGMA = 0.02
@@ -87,7 +87,13 @@ GOAL_PROJECTION = True
 #: iSAM2 factorization (the proximal priors keep the systems well conditioned).
 FACTORIZATION = "CHOLESKY"
 #: Default relative error decrease below which an update has converged.
-REPLAN_RELATIVE_TOL = 1e-3
+REPLAN_RELATIVE_TOL = 3e-3
+#: Default number of iSAM2 updates of an update before the exact polish (measured on
+#: moved goals under the shipped UR10 acceleration limits: 1, 2, 3 or 12 updates reach the
+#: same final error after the polish; 2 keeps one accepted step when the first is rejected).
+ISAM2_UPDATES = 2
+#: Factor types whose weights the feasibility rounds of an update escalate (METHOD.md section 10).
+_ESCALATED_KINDS = ("start", "end_velocity", "limits", "acceleration_limits")
 #: Factor types that belong to the update iterations, not to the problem.
 _SOLVER_KINDS = ("proximal",)
 
@@ -103,8 +109,14 @@ class Replanner:
         The initial problem, solved in batch by the constructor.
     sample_dt : float
         Period of the samples in every returned result, s.
-    max_update_iterations : int
-        iSAM2 updates per :meth:`update` at most. Default 12.
+    max_update_iterations : int, optional
+        iSAM2 updates per :meth:`update` at most. Default :data:`ISAM2_UPDATES` with the
+        polish, 12 without.
+    polish : bool
+        Finish every update with the exact-hinge trajectory LM of ``chain_lm`` on the
+        current graph from the iSAM2 estimate, and the feasibility rounds (see the module
+        notes). Default True; False leaves the iSAM2 iterations alone (their linearized
+        hinges stop short of the acceleration limits: METHOD.md section 15).
     step_tolerance : float
         An update stops after an accepted step that moves no state by more than this
         (rad, rad/s). Default 1e-4.
@@ -127,13 +139,17 @@ class Replanner:
         planner: Planner,
         request: PlanRequest,
         sample_dt: float = 0.01,
-        max_update_iterations: int = 12,
+        max_update_iterations: Optional[int] = None,
         step_tolerance: float = 1e-4,
         relative_error_tol: Optional[float] = None,
+        polish: bool = True,
     ):
         self.planner = planner
         self.config = planner.config
         self.sample_dt = float(sample_dt)
+        self.polish = bool(polish)
+        if max_update_iterations is None:
+            max_update_iterations = ISAM2_UPDATES if self.polish else 12
         self.max_update_iterations = int(max_update_iterations)
         self.step_tolerance = float(step_tolerance)
         self.relative_error_tol = float(REPLAN_RELATIVE_TOL if relative_error_tol is None else relative_error_tol)
@@ -156,6 +172,17 @@ class Replanner:
             sigma_singularity=self.config.sigma_singularity,
         )
         outcome = SimpleNamespace(graph=chosen, values=states_to_values(self.result.trajectory.states))
+        # the penalty weights of the kept graph (escalated by the batch feasibility rounds,
+        # limits and boundary priors together, METHOD.md section 10)
+        self._limit_weight = max(
+            [
+                float(np.max(h.inv_sigma)) * self.config.sigma_limits
+                for h in chosen.hinges
+                if chosen.types[h.index] == "limits"
+            ]
+            or [1.0]
+        )
+        self._goal_weight = 1.0
         self.times = np.linspace(0.0, self.spec.duration, self.config.n_support + 1)
         self._builder = planner.builder
         self._obstacles = list(planner.obstacles)
@@ -260,8 +287,9 @@ class Replanner:
             self._pending_remove.append(self._fixed_index)
             self._fixed_index = None
         self._drop_pending("fixed_state")
-        self._queue(self._builder.state_prior(X(int(k)), np.concatenate([q, qd])), "fixed_state")
+        self._fixed_state = np.concatenate([q, qd])
         self._fixed_support = int(k)
+        self._queue(self._fixed_prior(), "fixed_state")
 
     def add_obstacle(self, obstacle) -> None:
         """Queue an obstacle (Box, Sphere or Cylinder) to be avoided from now on."""
@@ -283,19 +311,21 @@ class Replanner:
         Returns
         -------
         PlanResult
-            ``method="isam2"``; ``iterations`` counts iSAM2 updates.
+            ``method="isam2"``; ``iterations`` counts iSAM2 updates plus the iterations
+            of the polish and its feasibility rounds.
         """
         t0 = time.perf_counter()
         if self._goal_changed:
             self._pending_remove.extend(self._goal_indices)
             self._goal_indices = []
             self._drop_pending("goal")
-            self._queue(
-                self._builder.goal_factor(self.spec.goal_position, self.spec.goal_rotation, X(self.config.n_support)),
-                "goal",
-            )
+            self._queue(self._goal(), "goal")
             self._goal_changed = False
         steps, hit, failure = self._iterate()
+        isam2_updates, rounds = steps, 0
+        if self.polish and not failure:
+            polished, hit, failure, rounds = self._polish_feasible()
+            steps += polished
         values = states_to_values(self._states)
         elapsed = time.perf_counter() - t0
         finite = not failure and bool(np.all(np.isfinite(self._states)))
@@ -312,9 +342,10 @@ class Replanner:
             solve_time_s=elapsed,
             failure=failure,
         )
-        self.result = self.planner.make_result(
-            self.spec, outcome, 0.0, self.sample_dt, method="isam2", limits=self._limits
-        )
+        result = self.planner.make_result(self.spec, outcome, 0.0, self.sample_dt, method="isam2", limits=self._limits)
+        extras = dict(result.extras or {})
+        extras.update(isam2_updates=isam2_updates, feasibility_rounds=rounds, limit_weight=self._limit_weight)
+        self.result = replace(result, extras=extras)
         return self.result
 
     # ------------------------------------------------------------------ internals
@@ -360,6 +391,87 @@ class Replanner:
                 return steps, False, ""
             if steps >= self.max_update_iterations:
                 return steps, True, ""
+
+    def _polish_feasible(self):
+        """The exact polish and its feasibility rounds; returns (iterations, hit_limit, failure, rounds).
+
+        The trajectory LM of ``chain_lm`` (exact hinge steps, goal correction) solves the
+        current graph from the iSAM2 estimate. While the result breaks a limit, leaves the
+        start state, does not end at rest or misses the goal (the checks of the batch
+        feasibility rounds, ``attempts``), the limit hinges and boundary priors (or the
+        goal) are swapped in iSAM2 for ones ``feasibility_penalty_growth`` times heavier and
+        the polish runs again from its own solution, at most ``feasibility_rounds`` times.
+        """
+        cfg = self.config
+        polish_cfg = cfg.with_changes(relative_error_tol=self.relative_error_tol)
+        iterations, hit, lam, rounds = 0, False, None, 0
+        for round_ in range(cfg.feasibility_rounds + 1):
+            tg = self.current_graph()
+            out = optimize_graph(tg, states_to_values(self._states), polish_cfg, lambda_initial=lam)
+            iterations += out.iterations
+            if not out.finite:
+                return iterations, False, out.failure or "the polish diverged", round_
+            states = values_to_states(out.values, cfg.n_support)
+            if self._problem_error(states) <= self._problem_error(self._states):
+                self._states = states
+            hit, lam = out.hit_limit, out.lambda_final
+            if round_ == cfg.feasibility_rounds:
+                break
+            limits_bad, goal_bad, _ = _infeasible(
+                self.planner, self.spec, SimpleNamespace(values=states_to_values(self._states)), self._limits
+            )
+            if not (limits_bad or goal_bad):
+                break
+            self._escalate(limits_bad, goal_bad)
+            rounds += 1
+        self._last_accepted = True
+        return iterations, hit, "", rounds
+
+    def _escalate(self, limits: bool, goal: bool) -> None:
+        """Swap the limit hinges and boundary priors (and/or the goal) for heavier ones in iSAM2."""
+        growth = self.config.feasibility_penalty_growth
+        if limits:
+            self._limit_weight *= growth
+            spec = replace(
+                self.spec,
+                limit_weight=self._limit_weight,
+                boundary_weight=self._limit_weight,
+                acceleration_hinges=True,
+                use_singularity=False,
+            )
+            heavier = self._builder.build(spec)
+            hinge_of = {h.index: h for h in heavier.hinges}
+            self._pending_remove.extend(
+                i for i, kind in enumerate(self._types) if kind in _ESCALATED_KINDS and i not in self._removed
+            )
+            for i, kind in enumerate(heavier.types):
+                if kind in _ESCALATED_KINDS:
+                    self._queue(heavier.graph.at(i), kind, hinge_of.get(i))
+            if self._fixed_index is not None:
+                self._pending_remove.append(self._fixed_index)
+                self._fixed_index = None
+                self._queue(self._fixed_prior(), "fixed_state")
+        if goal:
+            self._goal_weight *= growth
+            self._pending_remove.extend(self._goal_indices)
+            self._goal_indices = []
+            self._queue(self._goal(), "goal")
+        # tight proximal priors: the swap leaves the estimate where the polish put it
+        self._queue_proximal(self._states, PROX_SIGMA_MIN)
+        self._apply_pending(True)
+
+    def _goal(self):
+        return self._builder.goal_factor(
+            self.spec.goal_position,
+            self.spec.goal_rotation,
+            X(self.config.n_support),
+            sigma_scale=1.0 / self._goal_weight,
+        )
+
+    def _fixed_prior(self):
+        return linear.state_prior_factor(
+            X(self._fixed_support), self._fixed_state, self.config.sigma_start / self._limit_weight
+        )
 
     def _estimate_states(self) -> np.ndarray:
         return values_to_states(self._isam.calculateEstimate(), self.config.n_support)

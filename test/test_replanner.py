@@ -18,6 +18,12 @@ COST_TOL = 0.01  # relative
 #: Errors closer than this are equal (chi-square: 0.05 is a total whitened residual of 0.3 sigma);
 #: it matters only for plain GPMP2, whose optimum has an error of ~1e-3.
 COST_FLOOR = 0.05
+#: How much further a batch solve from the iSAM2 result may lower the error on the moved-goal
+#: problems under acceleration limits (relative). The polish stops at a relative decrease of
+#: 3e-3 per step; a batch LM continued from it then lowered the error by at most 2.4 % on 15
+#: moved goals, while batch plans from scratch leave up to 13 % (8 random UR10 goals, the
+#: shipped limits, measured by continuing the same LM from their results).
+STATIONARY_TOL = 0.03
 
 
 @pytest.fixture(scope="module")
@@ -40,13 +46,13 @@ def _batch_errors(rp, planner, start_states):
     return e_isam, tg.graph.error(from_isam.values), tg.graph.error(from_batch.values)
 
 
-def _check_equivalent(rp, planner, start_states, result):
+def _check_equivalent(rp, planner, start_states, result, stationary_tol=COST_TOL):
     assert result.method == "isam2"
     assert result.success, result.message
     assert result.goal_error_m <= GOAL_TOL
     e_isam, e_from_isam, e_from_batch = _batch_errors(rp, planner, start_states)
     assert e_isam == pytest.approx(result.final_error, rel=1e-9)
-    assert e_isam <= (1 + COST_TOL) * e_from_isam + COST_FLOOR
+    assert e_isam <= (1 + stationary_tol) * e_from_isam + COST_FLOOR
     assert e_isam <= (1 + COST_TOL) * e_from_batch + COST_FLOOR
 
 
@@ -164,11 +170,18 @@ def test_plain_gpmp2_replanning(planner):
 
 
 def test_iteration_limit_is_reported(planner, request_):
-    rp = Replanner(planner, request_, max_update_iterations=1)
+    # the iSAM2 iterations alone (no polish): one update, then the limit stops them
+    rp = Replanner(planner, request_, max_update_iterations=1, polish=False)
     rp.move_goal(UNCONSTRAINED.goal + np.array([0.05, 0.0, 0.0]))
     result = rp.update()
     assert result.iterations == 1
-    assert not result.success or result.iterations <= 1
+    assert result.extras["isam2_updates"] == 1 and result.extras["feasibility_rounds"] == 0
+    # with the polish the iSAM2 updates are capped the same way and the polish finishes
+    rp = Replanner(planner, request_, max_update_iterations=1)
+    rp.move_goal(UNCONSTRAINED.goal + np.array([0.05, 0.0, 0.0]))
+    result = rp.update()
+    assert result.extras["isam2_updates"] == 1 and result.iterations > 1
+    assert result.success, result.message
 
 
 @pytest.mark.parametrize("sign", [1.0, -1.0])
@@ -184,3 +197,77 @@ def test_isam2_goal_move_under_acceleration_limits(ur10, sign):
     # last interval's acceleration limit and every iSAM2 step was rejected)
     assert result.success and result.method == "isam2", result.message
     assert check_trajectory_limits(result.trajectory, robot.limits) is None
+
+
+@pytest.fixture(scope="module")
+def shipped(ur10):
+    """The UR10 with the shipped joint limits (10 rad/s^2 on every joint) and its planner."""
+    from manip_planner.io.joint_limits_file import load_joint_limits
+
+    robot = load_joint_limits("", ur10)
+    assert np.all(np.isfinite(robot.limits.acceleration))
+    return robot, Planner(robot)
+
+
+def _random_goals(robot, n, seed):
+    """Tool positions of random configurations near a generic start (not tuned to a scenario)."""
+    rng = np.random.default_rng(seed)
+    data = robot.create_data()
+    start = np.array([0.0, -1.3, 1.4, -1.6, -1.57, 0.0])
+    return start, [robot.tool_position(data, start + rng.uniform(-0.35, 0.35, 6)) for _ in range(n)]
+
+
+@pytest.mark.parametrize("seed", [3, 4])
+def test_moved_goals_during_execution_under_acceleration_limits(shipped, seed):
+    """As the node replans: pin the support at the execution time to the measured state, move the goal 2 cm."""
+    from manip_planner.limit_check import check_limits
+
+    robot, planner = shipped
+    start, goals = _random_goals(robot, 1, seed)
+    rp = Replanner(planner, PlanRequest(start_q=start, goal_position=goals[0]))
+    assert rp.result.success, rp.result.message
+    rng = np.random.default_rng(seed)
+    for t in (0.15, 0.3, 0.45):
+        before = rp.estimate()
+        before = np.array([before.atVector(key) for key in before.keys()])
+        k = rp.support_index_at(t)
+        q, qd = rp.result.trajectory.state_at(t)
+        rp.fix_state(k, q, qd)
+        angle = rng.uniform(0.0, 2.0 * np.pi)
+        rp.move_goal(goals[0] + 0.02 * np.array([np.cos(angle), np.sin(angle), 0.0]))
+        result = rp.update()
+        _check_equivalent(rp, planner, before, result, STATIONARY_TOL)
+        # the samples the node publishes (from the pinned support) pass the one limit check
+        s = planner.sample(result.trajectory, 0.01, t_start=float(rp.times[k]))
+        assert check_limits(robot.limits, s.joint_names, s.times, s.positions, s.velocities) is None
+        np.testing.assert_allclose(result.trajectory.states[k], np.concatenate([q, qd]), atol=1e-4)
+
+
+def test_feasibility_round_escalates_limits_and_boundary_priors_in_isam2(shipped):
+    robot, planner = shipped
+    start, goals = _random_goals(robot, 1, 5)
+    rp = Replanner(planner, PlanRequest(start_q=start, goal_position=goals[0]))
+    k = rp.support_index_at(0.3)
+    q, qd = rp.result.trajectory.state_at(0.3)
+    rp.fix_state(k, q, qd)
+    rp.update()
+    graph = rp.current_graph()
+    weight = rp._limit_weight
+    inv_before = {(graph.types[h.index], h.first): h.inv_sigma.copy() for h in graph.hinges}
+    error_before = graph.error_by_type(rp.estimate())
+    rp._escalate(limits=True, goal=False)
+    growth = planner.config.feasibility_penalty_growth
+    assert rp._limit_weight == pytest.approx(weight * growth)
+    graph = rp.current_graph()
+    assert sorted(graph.types) == sorted(rp.current_graph().types)
+    assert sum(1 for t in graph.types if t == "fixed_state") == 1 and sum(1 for t in graph.types if t == "goal") == 1
+    inv_after = {(graph.types[h.index], h.first): h.inv_sigma for h in graph.hinges}
+    assert inv_after.keys() == inv_before.keys()
+    for key, inv in inv_after.items():
+        np.testing.assert_allclose(inv, inv_before[key] * growth)
+    # the priors' errors scale with the weight squared; the estimate stays where it was
+    error_after = graph.error_by_type(rp.estimate())
+    for kind in ("start", "end_velocity", "fixed_state"):
+        assert error_after[kind] == pytest.approx(error_before[kind] * growth**2, rel=1e-6, abs=1e-12)
+    result = rp.update()
+    assert result.success and result.method == "isam2", result.message
