@@ -14,37 +14,53 @@ How an update iterates
 iSAM2 takes Gauss-Newton steps, and on these graphs plain Gauss-Newton diverges (the
 weak GP prior, Q_c = 1e3, against the goal's sigma of 1e-4 m leaves the linear
 systems nearly indeterminate, and the joint-limit hinges only enter the linearization
-once violated). Each update therefore runs Levenberg-Marquardt with iSAM2 as the
+once violated). Each update therefore first runs Levenberg-Marquardt with iSAM2 as the
 linear solver: weak *proximal* priors ``x_k ~ N(x_k^acc, sigma^2 I)`` on the supports
 1..N, centred on the last accepted iterate ``x^acc``, damp the step (damping
 ``1/sigma^2`` in whitened units). After each iSAM2 update the final configuration of
-the estimate is projected onto the goal position (minimum-norm change of q_N, two
-Gauss-Newton steps on the tool position), and the true graph error (without the
-proximal priors) decides:
+the estimate is projected onto the goal position (minimum-norm change of q_N blended in
+over the free supports, two Gauss-Newton steps on the tool position), and the true
+graph error (without the proximal priors) decides:
 
 * lower: accept and loosen the damping (``sigma *= SIGMA_GROWTH``);
 * not lower: keep ``x^acc``, tighten (``sigma *= SIGMA_SHRINK``), and let the next
   iSAM2 update keep the current linearization point (``noRelinKeys``), so that a
   rejected estimate never becomes one.
 
-The update stops when an accepted step lowers the error by less than
+These iterations stop when an accepted step lowers the error by less than
 ``relative_error_tol`` of it (or by less than ``ABSOLUTE_ERROR_TOL``), or moves no
 state by more than ``step_tolerance``, or after ``max_update_iterations`` iSAM2
-updates. At a fixed point the priors are centred on the solution and contribute
-nothing, so the result is a stationary point of the graph of :meth:`current_graph`,
-which a batch solve of that graph confirms (``test/test_replanner.py``).
+updates (:data:`ISAM2_UPDATES`, 2, with the polish).
+
+The polish (METHOD.md sections 6 and 9). A linearized hinge only sees the rows that are
+violated at the linearization point, so under acceleration limits the iSAM2 steps drive
+other accelerations through their limits, get rejected or stop short: measured on moved
+goals with the shipped 10 rad/s^2, the iSAM2 iterations alone ended 0.1-11 % over an
+acceleration limit in most updates, at errors up to 7 times the one a batch solve of
+the same graph reaches from them. Each update therefore ends with the trajectory LM of
+``chain_lm`` (exact hinge steps, goal correction) on :meth:`current_graph`, started from
+the iSAM2 estimate, at ``relative_error_tol``; then the checks of the batch feasibility
+rounds (limits of the continuous trajectory, start state, end at rest, goal) and, while
+one fails, at most ``feasibility_rounds`` rounds that swap every limit hinge and the
+start, end-at-rest and pinned-state priors (or the goal) in iSAM2 for ones
+``feasibility_penalty_growth`` times heavier and polish again. The accepted result is
+the new ``x^acc``; the next update's iSAM2 iterations start from it. The result is a
+point where the exact-hinge LM of the same graph stops, which a batch solve of that
+graph confirms (``test/test_replanner.py``).
 
 The batch solution enters iSAM2 with tight proximal priors: iSAM2's first solve is an
 undamped Gauss-Newton step, which would otherwise leave the estimate (and the next
-linearization point) tens of radians away.
+linearization point) tens of radians away. The kept graph carries the penalty weights
+of the batch feasibility rounds; the pinned-state prior gets the same weight as the
+start prior.
 
 Cost: re-centring the priors touches every support, and gtsam's iSAM2 re-eliminates
-from scratch, relinearizing *every* factor (Python callbacks, ~1.4 ms here), whenever
-an update affects 65 % of the variables or more (``kBatchThreshold`` in
-``ISAM2.cpp``). A 5 cm goal move re-shapes the whole trajectory (support states move
-by up to 0.25 rad, velocities by up to 3 rad/s) in any case, so each update costs
-about one batch iteration (~2.9 ms with the error evaluation); what iSAM2 saves is the
-number of iterations (3-5 instead of the 11-15 of a solve from scratch).
+from scratch, relinearizing *every* factor, whenever an update affects 65 % of the
+variables or more (``kBatchThreshold`` in ``ISAM2.cpp``). A goal move re-shapes the
+whole trajectory in any case, so each iSAM2 update costs about one batch iteration;
+what the incremental path saves over a batch re-plan is the initialization, the
+continuation on sigma_S and most iterations (``scripts/bench_replan.py`` measures both
+side by side).
 """
 
 from __future__ import annotations
@@ -116,15 +132,16 @@ class Replanner:
         Finish every update with the exact-hinge trajectory LM of ``chain_lm`` on the
         current graph from the iSAM2 estimate, and the feasibility rounds (see the module
         notes). Default True; False leaves the iSAM2 iterations alone (their linearized
-        hinges stop short of the acceleration limits: METHOD.md section 15).
+        hinges stop short of the acceleration limits: METHOD.md section 9).
     step_tolerance : float
         An update stops after an accepted step that moves no state by more than this
         (rad, rad/s). Default 1e-4.
     relative_error_tol : float, optional
-        An update stops after an accepted step that lowers the graph error by less
-        than this fraction. Default :data:`REPLAN_RELATIVE_TOL` (3e-3: tighter than a
-        batch solve from scratch, so that the result stays within 1 % of the error a
-        batch solve of the same graph reaches).
+        The iSAM2 iterations and the polish stop after an accepted step that lowers the
+        graph error by less than this fraction. Default :data:`REPLAN_RELATIVE_TOL`
+        (3e-3, tighter than the 1e-2 of a batch solve: a batch LM continued from an update's
+        result lowered its error by at most 2.4 % on moved goals under acceleration limits,
+        against up to 13 % from batch plans; 1e-3 took 15 instead of 9 polish iterations).
 
     Attributes
     ----------

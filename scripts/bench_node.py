@@ -389,7 +389,7 @@ def main(argv=None) -> int:
         base = goals[1 + args.goals]
         probe.publish_goal(base)
         probe.wait(lambda: probe.diag_for(base) is not None, 30.0)
-        methods, isam_times, isam_overhead, isam_attempts = [], [], [], []
+        methods, isam_times, isam_overhead, isam_attempts, fallbacks, reasons = [], [], [], [], [], []
         for i in range(args.replans):
             time.sleep(0.12)
             angle = 2.0 * np.pi * i / max(args.replans, 1)  # the goal moves by 2 cm, in a new direction each time
@@ -408,6 +408,9 @@ def main(argv=None) -> int:
             )
             if d.get("isam2_time_s") is not None:
                 isam_attempts.append(d["isam2_time_s"])
+            if d.get("method", "").startswith("batch") and d.get("isam2_status") and not d.get("error_code"):
+                fallbacks.append(d["planning_time_s"])
+                reasons.append(f"t_exec {float(d.get('t_exec_s', 'nan')):.2f} s: {str(d.get('isam2_message'))[:90]}")
             if d.get("method") == "isam2" and not d.get("error_code"):
                 isam_times.append(d["planning_time_s"])
                 if probe.wait(lambda n_traj=n_traj: len(probe.trajectories) > n_traj, 5.0):
@@ -424,6 +427,18 @@ def main(argv=None) -> int:
             f"   iSAM2 updates attempted: {len(isam_attempts)}/{args.replans}, update time p50 "
             f"{1e3 * percentile(isam_attempts, 50):.1f} ms (a failed update is followed by a batch plan)"
         )
+        if isam_times and batch_times:
+            ratio = percentile(batch_times, 50) / percentile(isam_times, 50)
+            print(
+                f"   ratio batch plan p50 / iSAM2 replan p50: {ratio:.2f}x"
+                + (
+                    f"; batch re-plans of the moved goals p50 {1e3 * percentile(fallbacks, 50):.0f} ms"
+                    if fallbacks
+                    else ""
+                )
+            )
+        for reason in reasons:
+            print(f"   batch instead of iSAM2 at {reason}")
 
         # 3. flood
         if args.flood_seconds <= 0:

@@ -46,10 +46,6 @@ LOGGED_TRAJECTORY_TOPIC = "/manip_planner/log" + TRAJECTORY_TOPIC  # run logs ne
 START = list(UNCONSTRAINED.start_q)
 GOAL = tuple(UNCONSTRAINED.goal_position)
 ROBOT = RobotModel.ur10()
-#: The node tests' scenarios predate acceleration-limited planning: they plan with the URDF's
-#: limits (velocity and position) and fixed durations; the acceleration limits are exercised
-#: by test_fault_injection.py and the core tests.
-VELOCITY_ONLY_LIMITS = str(Path(__file__).with_name("data") / "joint_limits_ur10_velocity_only.yaml")
 
 
 def _harness():
@@ -179,7 +175,9 @@ def system(colcon_install, tmp_path_factory):
     h = _harness()
     domain, lock = _reserve_domain()
     logs = tmp_path_factory.mktemp("system_logs")
-    arm = _start(h, "sim_arm", domain, {"initial_positions": START, "joint_limits": VELOCITY_ONLY_LIMITS})
+    # both nodes with the shipped joint limits (config/joint_limits_ur10.yaml: 10 rad/s^2): the
+    # plans, iSAM2 updates included, are checked against them by the node and the arm
+    arm = _start(h, "sim_arm", domain, {"initial_positions": START})
     planner = _start(
         h,
         "planner_node",
@@ -187,12 +185,8 @@ def system(colcon_install, tmp_path_factory):
         {
             "log_directory": str(logs),
             "joint_state_timeout": 1.0,
-            "joint_limits": VELOCITY_ONLY_LIMITS,
             # generous: these tests are about replanning, not freshness (test_fault_injection.py is)
             "replan_max_state_age": 0.5,
-            # headroom for the iSAM2 updates, whose velocity hinges are soft: an update a fraction of
-            # a percent over a limit is refused by the node's limit check (and planned in batch)
-            "velocity_limit_margin": 0.25,
         },
     )
     probe = Probe(domain)
@@ -230,7 +224,7 @@ def lonely(colcon_install, tmp_path_factory):
         h,
         "planner_node",
         domain,
-        {"log_directory": str(logs), "joint_state_timeout": 0.5, "joint_limits": VELOCITY_ONLY_LIMITS},
+        {"log_directory": str(logs), "joint_state_timeout": 0.5},
     )
     probe = Probe(domain)
     try:
@@ -628,7 +622,6 @@ def test_robot_description_topic_and_a_log_that_survives_kill_9(colcon_install, 
         params={
             "log_directory": str(tmp_path),
             "robot_description_topic": "/robot_description",
-            "joint_limits": VELOCITY_ONLY_LIMITS,
         },
     )
     node = rclpy.create_node("description_publisher", context=rclpy_context)
