@@ -110,6 +110,8 @@ REPLAN_RELATIVE_TOL = 3e-3
 ISAM2_UPDATES = 2
 #: Factor types whose weights the feasibility rounds of an update escalate (METHOD.md section 10).
 _ESCALATED_KINDS = ("start", "end_velocity", "limits", "acceleration_limits")
+#: Factor types that a pin at support k removes from the intervals before t_k (the past).
+_PAST_KINDS = ("start", "limits", "acceleration_limits", "singularity", "collision")
 #: Factor types that belong to the update iterations, not to the problem.
 _SOLVER_KINDS = ("proximal",)
 
@@ -211,6 +213,7 @@ class Replanner:
         self._types: List[str] = []  # factor type by iSAM2 index
         self._hinges: Dict[int, LinearHinge] = {}  # limit factors by iSAM2 index
         self._removed: set = set()
+        self._past: List[tuple] = []  # (factor, kind, hinge) left out before the pinned support
         self._pending = gtsam.NonlinearFactorGraph()
         self._pending_types: List[str] = []
         self._pending_hinges: List[Optional[LinearHinge]] = []
@@ -307,6 +310,7 @@ class Replanner:
         self._fixed_state = np.concatenate([q, qd])
         self._fixed_support = int(k)
         self._queue(self._fixed_prior(), "fixed_state")
+        self._set_past()
 
     def add_obstacle(self, obstacle) -> None:
         """Queue an obstacle (Box, Sphere or Cylinder) to be avoided from now on."""
@@ -339,6 +343,7 @@ class Replanner:
             self._queue(self._goal(), "goal")
             self._goal_changed = False
         steps, hit, failure = self._iterate()
+        self._states = self._extrapolate_past(self._states)
         isam2_updates, rounds = steps, 0
         if self.polish and not failure:
             polished, hit, failure, rounds = self._polish_feasible()
@@ -359,7 +364,9 @@ class Replanner:
             solve_time_s=elapsed,
             failure=failure,
         )
-        result = self.planner.make_result(self.spec, outcome, 0.0, self.sample_dt, method="isam2", limits=self._limits)
+        result = self.planner.make_result(
+            self._result_spec(), outcome, 0.0, self.sample_dt, method="isam2", limits=self._limits
+        )
         extras = dict(result.extras or {})
         extras.update(isam2_updates=isam2_updates, feasibility_rounds=rounds, limit_weight=self._limit_weight)
         self.result = replace(result, extras=extras)
@@ -428,14 +435,14 @@ class Replanner:
             iterations += out.iterations
             if not out.finite:
                 return iterations, False, out.failure or "the polish diverged", round_
-            states = values_to_states(out.values, cfg.n_support)
+            states = self._extrapolate_past(values_to_states(out.values, cfg.n_support))
             if self._problem_error(states) <= self._problem_error(self._states):
                 self._states = states
             hit, lam = out.hit_limit, out.lambda_final
             if round_ == cfg.feasibility_rounds:
                 break
             limits_bad, goal_bad, _ = _infeasible(
-                self.planner, self.spec, SimpleNamespace(values=states_to_values(self._states)), self._limits
+                self.planner, self._result_spec(), SimpleNamespace(values=states_to_values(self._states)), self._limits
             )
             if not (limits_bad or goal_bad):
                 break
@@ -457,6 +464,7 @@ class Replanner:
                 use_singularity=False,
             )
             heavier = self._builder.build(spec)
+            self._past = [entry for entry in self._past if entry[1] not in _ESCALATED_KINDS]
             hinge_of = {h.index: h for h in heavier.hinges}
             self._pending_remove.extend(
                 i for i, kind in enumerate(self._types) if kind in _ESCALATED_KINDS and i not in self._removed
@@ -549,7 +557,61 @@ class Replanner:
         if structural:
             self._error_graph = None
 
+    def _is_past(self, factor) -> bool:
+        """Whether ``factor`` only concerns the trajectory before the pinned support t_k."""
+        k = getattr(self, "_fixed_support", 0)
+        if k <= 0:
+            return False
+        indices = {gtsam.Symbol(key).index() for key in factor.keys()}
+        return max(indices) <= k and indices != {k}
+
+    def _set_past(self) -> None:
+        """Remove the limit, singularity, collision and start factors of the intervals before the
+        pinned support (restoring those a pin further back needs again); the GP priors stay."""
+        restore, self._past = self._past, []
+        for factor, kind, hinge in restore:
+            self._queue(factor, kind, hinge)  # re-filed as past when it still is
+        graph = self._isam.getFactorsUnsafe()
+        pending = set(self._pending_remove)
+        for i, kind in enumerate(self._types):
+            if kind not in _PAST_KINDS or i in self._removed or i in pending:
+                continue
+            factor = graph.at(i)
+            if factor is not None and self._is_past(factor):
+                self._pending_remove.append(i)
+                self._past.append((factor, kind, self._hinges.get(i)))
+                if i in self._collision_indices:
+                    self._collision_indices.remove(i)
+
+    def _extrapolate_past(self, states: np.ndarray) -> np.ndarray:
+        """Supports before the pinned one on the constant-velocity extrapolation back from it.
+
+        Only GP priors join them once the past factors are gone, and x_i = Phi(t_i - t_k) x_k
+        (q_i = q_k + (t_i - t_k) qd_k, qd_i = qd_k) makes each of them zero: it is the exact
+        minimizer over those states, which the solvers approach only slowly (the prior is weak).
+        """
+        k = getattr(self, "_fixed_support", 0)
+        if k <= 0 or not np.all(np.isfinite(states)):
+            return states
+        n = self.planner.robot.n_dof
+        out = states.copy()
+        q_k, qd_k = states[k, :n], states[k, n:]
+        for i in range(k):
+            out[i, :n] = q_k + (self.times[i] - self.times[k]) * qd_k
+            out[i, n:] = qd_k
+        return out
+
+    def _result_spec(self) -> GraphSpec:
+        """The spec a result is checked against: after a pin at k > 0 the start of the
+        trajectory is the GP's extrapolation back from the pinned state, not the request's."""
+        if getattr(self, "_fixed_support", 0) > 0:
+            return replace(self.spec, start_state=self._states[0].copy())
+        return self.spec
+
     def _queue(self, factor, kind: str, hinge: Optional[LinearHinge] = None) -> None:
+        if kind in _PAST_KINDS and self._is_past(factor):
+            self._past.append((factor, kind, hinge))
+            return
         self._pending.add(factor)
         self._pending_types.append(kind)
         self._pending_hinges.append(hinge)
@@ -592,6 +654,7 @@ class Replanner:
         self._pending_remove.extend(self._collision_indices)
         self._collision_indices = []
         self._drop_pending("collision")
+        self._past = [entry for entry in self._past if entry[1] != "collision"]
         if checker is None or checker.n_pairs == 0:
             return
         collision_only = self._builder.build_collision(self.spec)

@@ -241,6 +241,19 @@ def test_moved_goals_during_execution_under_acceleration_limits(shipped, seed):
         s = planner.sample(result.trajectory, 0.01, t_start=float(rp.times[k]))
         assert check_limits(robot.limits, s.joint_names, s.times, s.positions, s.velocities) is None
         np.testing.assert_allclose(result.trajectory.states[k], np.concatenate([q, qd]), atol=1e-4)
+        # the past (t < t_k) is not planned: no limit, singularity or start factor on it, and its
+        # supports lie on the constant-velocity extrapolation back from the pinned state
+        graph = rp.current_graph()
+        from manip_planner.graph import X
+
+        for i, kind in enumerate(graph.types):
+            if kind in ("start", "limits", "acceleration_limits", "singularity"):
+                keys = list(graph.graph.at(i).keys())
+                assert max(keys) > X(k) or keys == [X(k)], (kind, keys)
+        x = result.trajectory.states
+        for i in range(k):
+            np.testing.assert_allclose(x[i, 6:], x[k, 6:], atol=1e-12)
+            np.testing.assert_allclose(x[i, :6], x[k, :6] + (rp.times[i] - rp.times[k]) * x[k, 6:], atol=1e-12)
 
 
 def test_feasibility_round_escalates_limits_and_boundary_priors_in_isam2(shipped):
@@ -267,7 +280,8 @@ def test_feasibility_round_escalates_limits_and_boundary_priors_in_isam2(shipped
         np.testing.assert_allclose(inv, inv_before[key] * growth)
     # the priors' errors scale with the weight squared; the estimate stays where it was
     error_after = graph.error_by_type(rp.estimate())
-    for kind in ("start", "end_velocity", "fixed_state"):
+    assert "start" not in graph.types  # the past before the pinned support is not planned
+    for kind in ("end_velocity", "fixed_state"):
         assert error_after[kind] == pytest.approx(error_before[kind] * growth**2, rel=1e-6, abs=1e-12)
     result = rp.update()
     assert result.success and result.method == "isam2", result.message
