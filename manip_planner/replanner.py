@@ -6,7 +6,11 @@ adds only the affected factors:
 
 * :meth:`move_goal` swaps the goal factor on X(N);
 * :meth:`fix_state` pins support state k to a measured state (execution has
-  progressed to t_k); a later call replaces the earlier pin;
+  progressed to t_k); a later call replaces the earlier pin. The past is no longer
+  planned: the start prior and the limit, singularity and collision factors of the
+  states before t_k are removed (restored if a later pin lies further back), and the
+  supports before k are set to the constant-velocity extrapolation back from x_k, the
+  exact minimizer of the GP priors that remain there (METHOD.md section 6);
 * :meth:`add_obstacle` / :meth:`remove_obstacle` swap the collision factors.
 
 How an update iterates
