@@ -16,41 +16,55 @@ contributes (envelope theorem: the nearest points may slide, the first-order cha
 
 How the distance is computed
 ----------------------------
-A capsule is its core segment ``[a, b]`` swept by a ball of radius ``r``, hence, for a
-convex obstacle ``O`` that the core does not touch,
+All pairs of a state are evaluated in one call of pinocchio's ``computeDistances``
+on a ``GeometryModel`` holding the capsules (on their joints) and the obstacles (on
+the universe): coal's specialised capsule-sphere routine and its GJK for capsule-box
+and capsule-cylinder, both with bounded iteration counts (GJK at most
+``gjk_max_iterations``, EPA at most ``epa_max_iterations``), so no configuration can
+make the query loop. On separated pairs GJK agrees with the closed forms below to
+~5e-11 m (measured on random UR10 states), and its normal and nearest point give the
+Jacobian row.
+
+A pair whose coal distance is at most ``SEPARATED_TOL`` (touching or penetrating) is
+recomputed in closed form: coal's EPA penetration depths are not exact (see below) and
+FD-consistent Jacobians matter exactly there, where the hinge is active. The Jacobian
+path computes every pair in closed form (coal's GJK normals are not accurate enough
+for finite-difference-consistent Jacobians). A capsule is its core segment ``[a, b]`` swept by a ball of
+radius ``r``, hence, for a convex obstacle ``O`` that the core does not touch,
 
 .. math::
 
     d = \min_{t \in [0, 1]} \operatorname{dist}(a + t (b - a), O) - r
 
-exactly, both apart and in shallow penetration (depth < ``r``). The minimum is solved
-in closed form for spheres (nearest segment point to the centre; a sphere is its centre
-inflated by its radius, so ``d = |s - centre| - R - r`` holds at any depth) and boxes
-(a convex piecewise quadratic in ``t``: the root of its piecewise-linear derivative is
-found between consecutive breakpoints), and by Newton steps inside a bisection bracket
-for upright cylinders (the squared distance is convex and C1 in ``t``). The nearest core
-point ``s`` and obstacle point ``c`` give ``n = (s - c)/|s - c|`` and ``p = s`` (any
-point on the normal line through the contact gives the same ``n^T J_p``). These are
-exact to rounding, so the Jacobian agrees with finite differences of ``d``.
+exactly (shallow penetration, depth < ``r``). The minimum is solved in closed form for
+spheres (nearest segment point to the centre; a sphere is its centre inflated by its
+radius, so ``d = |s - centre| - R - r`` holds at any depth) and boxes (a convex piecewise
+quadratic in ``t``: the root of its piecewise-linear derivative is found between
+consecutive breakpoints), and by at most ``NEWTON_ITERATIONS`` Newton steps inside a
+bisection bracket for upright cylinders (kernels in :mod:`manip_planner.primitive_distance`).
+The nearest core point ``s`` and obstacle point ``c`` give ``n = (s - c)/|s - c|`` and ``p = s``.
 
-When the core segment itself touches or enters a box or cylinder (penetration of at
-least the capsule radius; ``|s - c| <= CORE_CONTACT_TOL``) or passes through a
-sphere's centre, there is no nearest-point pair;
-then python-fcl's signed distance (``fcl.distance`` with
-``DistanceRequest(enable_nearest_points=True, enable_signed_distance=True)``, i.e.
-GJK/EPA) gives ``d``, the arm's deepest point ``p`` and the obstacle's point ``p_o``,
-and ``n = (p - p_o)/d``: ``p - p_o = d n`` holds on both sides of contact, so the sign
-is right in penetration. Should that be degenerate too, the direction from the
-obstacle's centre to the capsule's centre is used, and a zero row as the last resort:
-the Jacobian is always finite.
+Deep penetration (the core itself touches the obstacle, ``|s - c| <= CORE_CONTACT_TOL``):
 
-Why not python-fcl for every pair: python-fcl 0.7 evaluates capsule-box and
-capsule-cylinder distances with libccd's GJK, whose results were measured here to be
-off by up to 6e-5 m in distance and 1.5e-2 rad in normal direction (its
-``gjk_solver_type`` setting made no difference), which makes ``dd/dq`` disagree with
-finite differences of ``d`` at the 1e-4 level. fcl's (unsigned) distances from a
-sphere to a box, sphere or cylinder are exact, and the analytic distances above match
-them to rounding.
+* sphere: ``d = |s - centre| - R - r`` still holds; when the core passes exactly through
+  the centre (``s = centre``, e.g. a goal at a sphere obstacle's centre), ``n`` is a fixed
+  unit vector perpendicular to the core (any such direction increases ``d`` at unit
+  rate: a valid subgradient);
+* box: the signed distance of the core segment ``S`` to the box ``B`` is
+  ``max_n [min_{x in S} n.x - max_{y in B} n.y]`` over unit ``n``; inside, the maximum is
+  attained at a facet normal of the polytope ``S - B``, i.e. one of the box axes
+  ``e_k`` or ``e_k x u / |e_k x u|`` (``u = b - a``), with both signs: twelve candidates,
+  evaluated in closed form, exact. ``p`` is the core point of the witness feature (the
+  deeper end point for a box face, the point nearest the box edge for an edge normal);
+* cylinder: the same formula over unit ``n``; the end points' nearest faces in closed
+  form and, on the great circle ``n . u = 0``, a bounded 1D search (fixed samples and
+  golden-section steps, :func:`~manip_planner.primitive_distance.cylinder_deep`). coal's
+  EPA is not used for penetration: on capsule-in-cylinder cases it was measured 1 cm
+  off (and further off with more iterations allowed).
+
+The Jacobian is always finite. python-fcl is not used: its capsule-sphere distance
+never returns for coincident centres (and holds the GIL), and its capsule-box GJK was
+measured off by up to 1.6e-4 m.
 
 Frames: obstacles are given in the robot's base frame; internally every shape is placed
 in pinocchio's world frame (obstacle poses mapped once at construction) so that the
@@ -63,22 +77,34 @@ from __future__ import annotations
 import math
 from typing import List, Optional, Sequence, Tuple
 
-import fcl
+import coal
 import numpy as np
 import pinocchio as pin
 
 from .collision_model import LinkCapsule
 from .exceptions import InvalidInputError
 from .obstacles import Box, Cylinder, Sphere
+from .primitive_distance import (
+    BOX,
+    CYLINDER,
+    SPHERE,
+    box_deep,
+    closest_on_obstacle,
+    cylinder_deep,
+    nearest_parameter,
+    perpendicular,
+)
 from .robot_model import RobotModel
 
-__all__ = ["ArmCollisionChecker", "CORE_CONTACT_TOL"]
+__all__ = ["ArmCollisionChecker", "CORE_CONTACT_TOL", "SEPARATED_TOL", "capsule_geometry_object"]
 
-#: Core-segment-to-obstacle distance (m) at or below which python-fcl's EPA is used.
+#: Core-segment-to-obstacle distance (m) at or below which the deep-penetration formulas are used.
 CORE_CONTACT_TOL = 1e-9
+#: coal distance (m) above which coal's GJK result is used as is.
+SEPARATED_TOL = 1e-6
 
-_NEWTON_ITERATIONS = 60
-_NEWTON_TOL = 1e-15
+#: coal's GJK/EPA convergence tolerance (its default 1e-6 leaves cylinder distances ~1e-6 m off).
+GJK_TOLERANCE = 1e-12
 
 
 def _rotation_z_to(axis: np.ndarray) -> np.ndarray:
@@ -91,139 +117,28 @@ def _rotation_z_to(axis: np.ndarray) -> np.ndarray:
     return np.column_stack((x, y, z))
 
 
-# ---------------------------------------------------------------------------- segment vs primitive
-# Each kernel takes one segment a + t u, t in [0, 1] (3-lists of floats, m) in the
-# obstacle's frame (origin at its centre, base-frame axes) and returns the parameter t
-# of its point nearest the obstacle. Plain floats: for the handful of pairs of an arm,
-# scalar Python is several times faster than small-array numpy.
+def capsule_geometry_object(robot: RobotModel, capsule: LinkCapsule, name: str) -> pin.GeometryObject:
+    """A pinocchio ``GeometryObject`` (coal capsule, or sphere when degenerate) for ``capsule``.
 
-
-def _t_sphere(a, u) -> float:
-    """Nearest segment point to the sphere's centre (the origin)."""
-    uu = u[0] * u[0] + u[1] * u[1] + u[2] * u[2]
-    if uu == 0.0:
-        return 0.0
-    t = -(a[0] * u[0] + a[1] * u[1] + a[2] * u[2]) / uu
-    return 0.0 if t < 0.0 else (1.0 if t > 1.0 else t)
-
-
-def _box_slope(t: float, a, u, h) -> float:
-    """f'(t)/2 of ``f(t) = sum_i max(|a_i + t u_i| - h_i, 0)^2``."""
-    g = 0.0
-    for ai, ui, hi in zip(a, u, h):
-        x = ai + t * ui
-        if x > hi:
-            g += (x - hi) * ui
-        elif x < -hi:
-            g += (x + hi) * ui
-    return g
-
-
-def _t_box(a, u, h) -> float:
-    """Minimizer of the squared segment-box distance ``f`` (box ``[-h, h]``).
-
-    ``f`` is convex and piecewise quadratic, so ``f'`` is continuous, nondecreasing and
-    linear between the breakpoints ``t = (+-h_i - a_i) / u_i``: the root of ``f'`` is
-    found exactly by walking the breakpoints and interpolating on the piece where ``f'``
-    changes sign.
+    Placed on the capsule's parent joint, its axis (z) along ``p1 - p0``.
     """
-    g0 = _box_slope(0.0, a, u, h)
-    if g0 >= 0.0:
-        return 0.0
-    if _box_slope(1.0, a, u, h) <= 0.0:
-        return 1.0
-    knots = []
-    for ai, ui, hi in zip(a, u, h):
-        if ui != 0.0:
-            for k in ((hi - ai) / ui, (-hi - ai) / ui):
-                if 0.0 < k < 1.0:
-                    knots.append(k)
-    knots.sort()
-    knots.append(1.0)
-    t0 = 0.0
-    for k in knots:
-        g1 = _box_slope(k, a, u, h)
-        if g1 >= 0.0:
-            return t0 - g0 * (k - t0) / (g1 - g0) if g1 > g0 else k
-        t0, g0 = k, g1
-    return 1.0
+    frame = robot.pin_model.frames[capsule.frame_id]
+    axis = capsule.p1 - capsule.p0
+    length = float(np.linalg.norm(axis))
+    if length > 0.0:
+        geometry, fRc = coal.Capsule(capsule.radius, length), _rotation_z_to(axis)
+    else:
+        geometry, fRc = coal.Sphere(capsule.radius), np.eye(3)
+    jMc = frame.placement * pin.SE3(fRc, 0.5 * (capsule.p0 + capsule.p1))
+    return pin.GeometryObject(name, frame.parentJoint, jMc, geometry)
 
 
-def _cylinder_slope(t: float, a, u, radius: float, half: float):
-    """f'(t)/2 and f''(t)/2 of ``f = max(rho - R, 0)^2 + max(|z| - h, 0)^2``."""
-    x = a[0] + t * u[0]
-    y = a[1] + t * u[1]
-    z = a[2] + t * u[2]
-    g1 = g2 = 0.0
-    rho = math.hypot(x, y)
-    if rho > radius:
-        drho = (x * u[0] + y * u[1]) / rho
-        phi = rho - radius
-        g1 += phi * drho
-        g2 += drho * drho + phi * (u[0] * u[0] + u[1] * u[1] - drho * drho) / rho
-    if z > half:
-        g1 += (z - half) * u[2]
-        g2 += u[2] * u[2]
-    elif z < -half:
-        g1 += (z + half) * u[2]
-        g2 += u[2] * u[2]
-    return g1, g2
-
-
-def _t_cylinder(a, u, radius: float, half: float) -> float:
-    """Minimizer of the squared segment-cylinder distance (axis z, ``|z| <= half``).
-
-    The squared distance is convex and C1 in ``t`` (the cylinder is a disk times an
-    interval), so its minimum on [0, 1] is an end point or the root of ``f'``, found by
-    Newton steps kept inside a shrinking bisection bracket.
-    """
-    if _cylinder_slope(0.0, a, u, radius, half)[0] >= 0.0:
-        return 0.0
-    if _cylinder_slope(1.0, a, u, radius, half)[0] <= 0.0:
-        return 1.0
-    lo, hi, t = 0.0, 1.0, 0.5
-    for _ in range(_NEWTON_ITERATIONS):
-        g1, g2 = _cylinder_slope(t, a, u, radius, half)
-        if g1 == 0.0:
-            return t
-        if g1 < 0.0:
-            lo = t
-        else:
-            hi = t
-        t_new = t - g1 / g2 if g2 > 0.0 else 0.5 * (lo + hi)
-        if not lo < t_new < hi:
-            t_new = 0.5 * (lo + hi)
-        if abs(t_new - t) <= _NEWTON_TOL:
-            return t_new
-        t = t_new
-    return t
-
-
-def _closest_on_obstacle(kind: int, s, params):
-    """Point of the obstacle nearest ``s`` (its own frame), as a 3-list; a sphere's centre.
-
-    A sphere is its centre inflated by its radius, so the signed distance of a capsule
-    to it is ``|s - centre| - radius - r`` whether apart or penetrating, however deep.
-    """
-    if kind == _BOX:
-        return [min(max(si, -hi), hi) for si, hi in zip(s, params)]
-    if kind == _SPHERE:
-        return [0.0, 0.0, 0.0]  # the centre: sphere distances are |s - centre| - radius
-    radius, half = params
-    rho = math.hypot(s[0], s[1])
-    scale = radius / rho if rho > radius else 1.0
-    return [s[0] * scale, s[1] * scale, min(max(s[2], -half), half)]
-
-
-_BOX, _SPHERE, _CYLINDER = 0, 1, 2
-
-
-def _nearest_parameter(kind: int, a, u, params) -> float:
-    if kind == _BOX:
-        return _t_box(a, u, params)
-    if kind == _SPHERE:
-        return _t_sphere(a, u)
-    return _t_cylinder(a, u, params[0], params[1])
+def _obstacle_geometry(obstacle) -> coal.CollisionGeometry:
+    if isinstance(obstacle, Box):
+        return coal.Box(*map(float, obstacle.size))
+    if isinstance(obstacle, Sphere):
+        return coal.Sphere(float(obstacle.radius))
+    return coal.Cylinder(float(obstacle.radius), float(obstacle.length))
 
 
 class ArmCollisionChecker:
@@ -257,8 +172,9 @@ class ArmCollisionChecker:
 
     Notes
     -----
-    The python-fcl objects used for deep penetrations are built once and moved in place,
-    so a checker (like a pinocchio ``data``) must not be shared between threads.
+    The checker holds a default coal work buffer (``GeometryData``); threads or factors
+    sharing a checker pass their own from :meth:`create_geometry_data`, as they pass
+    their own pinocchio ``data``.
     """
 
     def __init__(self, robot: RobotModel, capsules: Sequence[LinkCapsule], obstacles: Sequence):
@@ -293,8 +209,7 @@ class ArmCollisionChecker:
         for k, c in enumerate(capsules):
             self._ends_h[k, :3, 0] = c.p0
             self._ends_h[k, :3, 1] = c.p1
-        self._radius = np.array([c.radius for c in capsules], dtype=float)
-        self._radius_list = self._radius.tolist()
+        self._radius_list = [c.radius for c in capsules]
         # Column mask of each capsule: the joints supporting its link.
         mask = np.zeros((n_caps, n))
         for k, c in enumerate(capsules):
@@ -307,36 +222,30 @@ class ArmCollisionChecker:
         # base axes), plus the kernel parameters (half extents; radius; radius, half height).
         oMb = robot.oMbase
         self._R_ob = np.array(oMb.rotation)
+        self._R_list = self._R_ob.tolist()
         self._rotated = not np.allclose(self._R_ob, np.eye(3), atol=1e-15)
         self._obs_centers = np.array([oMb.act(np.array(o.center, dtype=float)) for o in obstacles]).reshape(n_obs, 3)
         self._obs_specs = []
         for o in obstacles:
             if isinstance(o, Box):
-                self._obs_specs.append((_BOX, (0.5 * o.size).tolist(), 0.0))
+                self._obs_specs.append((BOX, (0.5 * o.size).tolist(), 0.0))
             elif isinstance(o, Sphere):
-                self._obs_specs.append((_SPHERE, [o.radius], o.radius))
+                self._obs_specs.append((SPHERE, [o.radius], o.radius))
             else:
-                self._obs_specs.append((_CYLINDER, [o.radius, 0.5 * o.length], 0.0))
+                self._obs_specs.append((CYLINDER, [o.radius, 0.5 * o.length], 0.0))
         self._centers_list = self._obs_centers.tolist()
 
-        # python-fcl objects for deep penetrations (core segment touching an obstacle).
-        self._request = fcl.DistanceRequest(enable_nearest_points=True, enable_signed_distance=True)
-        self._fcl_obstacles = []
+        # coal geometry: capsules on their joints, obstacles on the universe, all pairs.
+        self._geom_model = pin.GeometryModel()
+        for k, c in enumerate(capsules):
+            self._geom_model.addGeometryObject(capsule_geometry_object(robot, c, f"capsule_{k}_{c.link}"))
         for i, o in enumerate(obstacles):
-            obj = o.fcl_object()
-            obj.setTransform(fcl.Transform(self._R_ob.copy(), self._obs_centers[i].copy()))
-            self._fcl_obstacles.append(obj)
-        self._fcl_capsules = []
-        self._fMc = []
-        for c in capsules:
-            axis = c.p1 - c.p0
-            length = float(np.linalg.norm(axis))
-            if length > 0.0:
-                geom, fRc = fcl.Capsule(c.radius, length), _rotation_z_to(axis)
-            else:
-                geom, fRc = fcl.Sphere(c.radius), np.eye(3)
-            self._fMc.append(pin.SE3(fRc, 0.5 * (c.p0 + c.p1)))
-            self._fcl_capsules.append(fcl.CollisionObject(geom, fcl.Transform()))
+            oMo = pin.SE3(self._R_ob, self._obs_centers[i])
+            self._geom_model.addGeometryObject(pin.GeometryObject(f"obstacle_{i}", 0, oMo, _obstacle_geometry(o)))
+        for ci in range(n_caps):
+            for oi in range(n_obs):
+                self._geom_model.addCollisionPair(pin.CollisionPair(ci, n_caps + oi))
+        self._geom_data = self.create_geometry_data()
 
     # ------------------------------------------------------------------ construction
     def with_obstacles(self, obstacles: Sequence) -> ArmCollisionChecker:
@@ -344,8 +253,16 @@ class ArmCollisionChecker:
         return ArmCollisionChecker(self.robot, self.capsules, obstacles)
 
     # ------------------------------------------------------------------ queries
+    def create_geometry_data(self) -> pin.GeometryData:
+        """A new coal work buffer for :meth:`signed_distances` (one per thread or factor)."""
+        gd = pin.GeometryData(self._geom_model)
+        for request in gd.distanceRequests:
+            request.gjk_tolerance = GJK_TOLERANCE
+            request.epa_tolerance = GJK_TOLERANCE
+        return gd
+
     def signed_distances(
-        self, data: pin.Data, q: np.ndarray, with_jacobian: bool = True
+        self, data: pin.Data, q: np.ndarray, with_jacobian: bool = True, geom_data: Optional[pin.GeometryData] = None
     ) -> Tuple[np.ndarray, Optional[np.ndarray]]:
         """Signed distances of all (capsule, obstacle) pairs and their Jacobian.
 
@@ -357,6 +274,8 @@ class ArmCollisionChecker:
             Shape (n,): joint configuration, rad.
         with_jacobian : bool
             Also compute ``D``.
+        geom_data : pinocchio.GeometryData, optional
+            coal work buffer from :meth:`create_geometry_data`; default the checker's own.
 
         Returns
         -------
@@ -376,10 +295,10 @@ class ArmCollisionChecker:
             q = self.robot.check_q(q)
         if self.n_pairs == 0:
             return np.zeros(0), (np.zeros((0, self._n)) if with_jacobian else None)
-        if with_jacobian:
-            self.robot.compute_joint_jacobians(data, q)
-        else:
-            self.robot.forward(data, q)
+        gd = self._geom_data if geom_data is None else geom_data
+        if not with_jacobian:
+            return self._coal_distances(data, q, gd), None
+        self.robot.compute_joint_jacobians(data, q)
         oMf = data.oMf
         ends = np.array([oMf[fid].homogeneous for fid in self._frame_ids]) @ self._ends_h  # (C, 4, 2)
         A = ends[:, :3, 0]
@@ -388,37 +307,31 @@ class ArmCollisionChecker:
         rotated = self._rotated
         if rotated:
             U_loc = (U @ self._R_ob).tolist()
-            R = self._R_ob.tolist()
+            R = self._R_list
         d = []
-        rows = [] if with_jacobian else None
+        rows = []
         for ci in range(len(A_list)):
             a_w, u_w = A_list[ci], U_list[ci]
             r = self._radius_list[ci]
             for oi, (kind, params, offset) in enumerate(self._obs_specs):
                 cx, cy, cz = self._centers_list[oi]
                 if rotated:
-                    a = (A[ci] - self._obs_centers[oi]) @ self._R_ob
-                    a = a.tolist()
+                    a = ((A[ci] - self._obs_centers[oi]) @ self._R_ob).tolist()
                     u = U_loc[ci]
                 else:
                     a = [a_w[0] - cx, a_w[1] - cy, a_w[2] - cz]
                     u = u_w
-                t = _nearest_parameter(kind, a, u, params)
+                t = nearest_parameter(kind, a, u, params)
                 sl = [a[0] + t * u[0], a[1] + t * u[1], a[2] + t * u[2]]
-                cl = _closest_on_obstacle(kind, sl, params)
+                cl = closest_on_obstacle(kind, sl, params)
                 vx, vy, vz = sl[0] - cl[0], sl[1] - cl[1], sl[2] - cl[2]
                 g = math.sqrt(vx * vx + vy * vy + vz * vz)
                 if g <= CORE_CONTACT_TOL:
-                    dk, p, nrm = self._deep(data, ci * self._n_obs + oi)
+                    dk, (px, py, pz), (nx, ny, nz) = self._deep(data, q, ci, oi, a, u, a_w, u_w, t, sl, gd)
                     d.append(dk)
-                    if with_jacobian:
-                        px, py, pz = p.tolist()
-                        nx, ny, nz = nrm.tolist()
-                        rows.append([nx, ny, nz, py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx])
+                    rows.append([nx, ny, nz, py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx])
                     continue
                 d.append(g - offset - r)
-                if not with_jacobian:
-                    continue
                 nx, ny, nz = vx / g, vy / g, vz / g
                 if rotated:
                     nx, ny, nz = (
@@ -430,29 +343,64 @@ class ArmCollisionChecker:
                 # joint Jacobian to dd/dq = n^T (Jv_o - [p]x Jw).
                 px, py, pz = a_w[0] + t * u_w[0], a_w[1] + t * u_w[1], a_w[2] + t * u_w[2]
                 rows.append([nx, ny, nz, py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx])
-        d = np.array(d)
-        if not with_jacobian:
-            return d, None
         D = np.array(rows) @ data.J
         D *= self._mask
-        return d, D
+        return np.array(d), D
 
-    def _deep(self, data: pin.Data, k: int):
-        """python-fcl signed distance of pair ``k`` (core touching the obstacle): d, p_arm, n (world)."""
-        ci, oi = divmod(k, self._n_obs)
-        oMc = data.oMf[self._frame_ids[ci]] * self._fMc[ci]
-        cap = self._fcl_capsules[ci]
-        cap.setRotation(oMc.rotation)
-        cap.setTranslation(oMc.translation)
-        result = fcl.DistanceResult()
-        dk = float(fcl.distance(cap, self._fcl_obstacles[oi], self._request, result))
-        p_arm, p_obs = (np.asarray(p, dtype=float) for p in result.nearest_points)
-        v = p_arm - p_obs
-        if float(np.linalg.norm(v)) > 1e-12 and abs(dk) > 1e-12:
-            return dk, p_arm, v / dk
-        v = oMc.translation - self._obs_centers[oi]
-        norm = float(np.linalg.norm(v))
-        return dk, p_arm, (v / norm if norm > 0.0 else np.zeros(3))
+    def _coal_distances(self, data: pin.Data, q: np.ndarray, gd: pin.GeometryData) -> np.ndarray:
+        """Distances only: one coal call for all pairs; touching or penetrating pairs in closed form."""
+        self.robot.forward(data, q)
+        pin.updateGeometryPlacements(self.robot.pin_model, data, self._geom_model, gd)
+        pin.computeDistances(self._geom_model, gd)
+        d = [r.min_distance for r in gd.distanceResults]
+        for k, dk in enumerate(d):
+            if not dk > SEPARATED_TOL:
+                ci, oi = divmod(k, self._n_obs)
+                ends = data.oMf[self._frame_ids[ci]].homogeneous @ self._ends_h[ci]
+                d[k] = self._pair_closed_form(data, q, ci, oi, ends[:3, 0], ends[:3, 1] - ends[:3, 0], gd)
+        return np.array(d)
+
+    def _pair_closed_form(self, data, q, ci: int, oi: int, a_w: np.ndarray, u_w: np.ndarray, gd) -> float:
+        """Closed-form signed distance of one pair (world end point ``a_w`` and axis ``u_w``), m."""
+        kind, params, offset = self._obs_specs[oi]
+        a = (a_w - self._obs_centers[oi]) @ self._R_ob if self._rotated else a_w - self._obs_centers[oi]
+        u = u_w @ self._R_ob if self._rotated else u_w
+        a, u = a.tolist(), u.tolist()
+        t = nearest_parameter(kind, a, u, params)
+        sl = [a[0] + t * u[0], a[1] + t * u[1], a[2] + t * u[2]]
+        cl = closest_on_obstacle(kind, sl, params)
+        g = math.sqrt(sum((x - y) ** 2 for x, y in zip(sl, cl)))
+        if g > CORE_CONTACT_TOL:
+            return g - offset - self._radius_list[ci]
+        return self._deep(data, q, ci, oi, a, u, a_w.tolist(), u_w.tolist(), t, sl, gd)[0]
+
+    def _deep(self, data, q, ci: int, oi: int, a, u, a_w, u_w, t: float, sl, gd):
+        """Deep penetration (the core touches obstacle ``oi``): d, p_arm, n (world, 3-lists).
+
+        ``a``, ``u`` and ``sl`` (the core point nearest the obstacle, parameter ``t``) are
+        in the obstacle's frame, ``a_w``, ``u_w`` in the world frame.
+        """
+        kind, params, offset = self._obs_specs[oi]
+        r = self._radius_list[ci]
+        R = self._R_list
+
+        def world(n):
+            if not self._rotated:
+                return n
+            return [R[i][0] * n[0] + R[i][1] * n[1] + R[i][2] * n[2] for i in range(3)]
+
+        def point(t):
+            return [a_w[0] + t * u_w[0], a_w[1] + t * u_w[1], a_w[2] + t * u_w[2]]
+
+        if kind == SPHERE:
+            g = math.sqrt(sl[0] * sl[0] + sl[1] * sl[1] + sl[2] * sl[2])
+            n = [sl[0] / g, sl[1] / g, sl[2] / g] if g > 0.0 else perpendicular(u)
+            return g - offset - r, point(t), world(n)
+        if kind == BOX:
+            sd, t, n = box_deep(a, u, params)
+            return sd - r, point(t), world(n)
+        sd, t, n = cylinder_deep(a, u, params[0], params[1])
+        return sd - r, point(t), world(n)
 
     def min_clearance(self, data: pin.Data, q: np.ndarray) -> Tuple[float, str, str]:
         """The smallest signed distance over all pairs.
