@@ -1,70 +1,29 @@
-r"""Incremental replanning on gtsam.ISAM2 (METHOD.md section 6, GPMP2's iGPMP2).
+r"""Incremental replanning on gtsam.ISAM2 (METHOD.md sections 6 and 9, GPMP2's iGPMP2).
 
-A :class:`Replanner` solves a request once in batch, then keeps the final graph in
-iSAM2. Changes are queued and applied by :meth:`Replanner.update`, which removes and
-adds only the affected factors:
+A :class:`Replanner` solves a request once in batch, then keeps the final graph in iSAM2.
+Changes are queued and applied by :meth:`Replanner.update`, which removes and adds only the
+affected factors: :meth:`move_goal` swaps the goal factor on X(N); :meth:`fix_state` pins
+support k to a measured state (replacing an earlier pin) and drops the past, the start
+prior and the limit, singularity and (self-)collision factors of the states before t_k,
+whose supports then lie on the constant-velocity extrapolation back from x_k (the exact
+minimizer of the GP priors left there); :meth:`add_obstacle` / :meth:`remove_obstacle`
+swap the collision factors. An update (METHOD.md section 6) runs
 
-* :meth:`move_goal` swaps the goal factor on X(N);
-* :meth:`fix_state` pins support state k to a measured state (execution has
-  progressed to t_k); a later call replaces the earlier pin. The past is no longer
-  planned: the start prior and the limit, singularity and collision factors of the
-  states before t_k are removed (restored if a later pin lies further back), and the
-  supports before k are set to the constant-velocity extrapolation back from x_k, the
-  exact minimizer of the GP priors that remain there (METHOD.md section 6);
-* :meth:`add_obstacle` / :meth:`remove_obstacle` swap the collision factors.
+1. at most ``max_update_iterations`` Levenberg-Marquardt iterations with iSAM2 as the
+   linear solver: proximal priors ``x_k ~ N(x_k^acc, sigma^2 I)`` centred on the last
+   accepted iterate damp the step, the final configuration is projected onto the goal,
+   and the true graph error accepts (sigma grows) or rejects (sigma shrinks, the
+   linearization point is kept through ``noRelinKeys``);
+2. the polish: ``chain_lm``'s exact-hinge LM on :meth:`current_graph` from the iSAM2
+   estimate (iSAM2 linearizes the limit hinges, so its steps alone end off the
+   acceleration limits, METHOD.md section 9);
+3. while the result breaks a limit, leaves its start, does not end at rest or misses the
+   goal, at most ``feasibility_rounds`` rounds that swap the limit hinges and boundary
+   priors (or the goal) in iSAM2 for heavier ones and polish again (section 10).
 
-How an update iterates
-----------------------
-iSAM2 takes Gauss-Newton steps, and on these graphs plain Gauss-Newton diverges (the
-weak GP prior, Q_c = 1e3, against the goal's sigma of 1e-4 m leaves the linear
-systems nearly indeterminate, and the joint-limit hinges only enter the linearization
-once violated). Each update therefore first runs Levenberg-Marquardt with iSAM2 as the
-linear solver: weak *proximal* priors ``x_k ~ N(x_k^acc, sigma^2 I)`` on the supports
-1..N, centred on the last accepted iterate ``x^acc``, damp the step (damping
-``1/sigma^2`` in whitened units). After each iSAM2 update the final configuration of
-the estimate is projected onto the goal position (minimum-norm change of q_N blended in
-over the free supports, two Gauss-Newton steps on the tool position), and the true
-graph error (without the proximal priors) decides:
-
-* lower: accept and loosen the damping (``sigma *= SIGMA_GROWTH``);
-* not lower: keep ``x^acc``, tighten (``sigma *= SIGMA_SHRINK``), and let the next
-  iSAM2 update keep the current linearization point (``noRelinKeys``), so that a
-  rejected estimate never becomes one.
-
-These iterations stop when an accepted step lowers the error by less than
-``relative_error_tol`` of it (or by less than ``ABSOLUTE_ERROR_TOL``), or moves no
-state by more than ``step_tolerance``, or after ``max_update_iterations`` iSAM2
-updates (:data:`ISAM2_UPDATES`, 2, with the polish).
-
-The polish (METHOD.md sections 6 and 9). A linearized hinge only sees the rows that are
-violated at the linearization point, so under acceleration limits the iSAM2 steps drive
-other accelerations through their limits, get rejected or stop short: measured on moved
-goals with the shipped 10 rad/s^2, the iSAM2 iterations alone ended 0.1-11 % over an
-acceleration limit in most updates, at errors up to 7 times the one a batch solve of
-the same graph reaches from them. Each update therefore ends with the trajectory LM of
-``chain_lm`` (exact hinge steps, goal correction) on :meth:`current_graph`, started from
-the iSAM2 estimate, at ``relative_error_tol``; then the checks of the batch feasibility
-rounds (limits of the continuous trajectory, start state, end at rest, goal) and, while
-one fails, at most ``feasibility_rounds`` rounds that swap every limit hinge and the
-start, end-at-rest and pinned-state priors (or the goal) in iSAM2 for ones
-``feasibility_penalty_growth`` times heavier and polish again. The accepted result is
-the new ``x^acc``; the next update's iSAM2 iterations start from it. The result is a
-point where the exact-hinge LM of the same graph stops, which a batch solve of that
-graph confirms (``test/test_replanner.py``).
-
-The batch solution enters iSAM2 with tight proximal priors: iSAM2's first solve is an
-undamped Gauss-Newton step, which would otherwise leave the estimate (and the next
-linearization point) tens of radians away. The kept graph carries the penalty weights
-of the batch feasibility rounds; the pinned-state prior gets the same weight as the
-start prior.
-
-Cost: re-centring the priors touches every support, and gtsam's iSAM2 re-eliminates
-from scratch, relinearizing *every* factor, whenever an update affects 65 % of the
-variables or more (``kBatchThreshold`` in ``ISAM2.cpp``). A goal move re-shapes the
-whole trajectory in any case, so each iSAM2 update costs about one batch iteration;
-what the incremental path saves over a batch re-plan is the initialization, the
-continuation on sigma_S and most iterations (``scripts/bench_replan.py`` measures both
-side by side).
+The result is a point where the exact-hinge LM of the same graph stops, which a batch solve
+of that graph confirms (``test/test_replanner.py``); ``scripts/bench_replan.py`` times the
+incremental path against batch re-plans of the same changes.
 """
 
 from __future__ import annotations
@@ -98,24 +57,20 @@ PROX_SIGMA = 0.02
 PROX_SIGMA_MIN, PROX_SIGMA_MAX = 1e-4, 3.0
 #: Factors applied to the proximal sigma after an accepted / a rejected step.
 SIGMA_GROWTH, SIGMA_SHRINK = 2.0, 0.25
-#: iSAM2 relinearizes a variable when its estimate moved this far from its
-#: linearization point (rad, rad/s).
+#: iSAM2 relinearizes a variable whose estimate moved this far from its linearization point.
 RELINEARIZE_THRESHOLD = 1e-2
-#: Project each iSAM2 estimate's final configuration onto the goal position (Gauss-Newton
-#: on the tool position, minimum-norm change of q_N) before it is evaluated.
+#: Project each iSAM2 estimate's final configuration onto the goal position before it is evaluated.
 GOAL_PROJECTION = True
 #: iSAM2 factorization (the proximal priors keep the systems well conditioned).
 FACTORIZATION = "CHOLESKY"
 #: Default relative error decrease below which an update has converged.
 REPLAN_RELATIVE_TOL = 3e-3
-#: Default number of iSAM2 updates of an update before the exact polish (measured on
-#: moved goals under the shipped UR10 acceleration limits: 1, 2, 3 or 12 updates reach the
-#: same final error after the polish; 2 keeps one accepted step when the first is rejected).
+#: Default iSAM2 updates before the polish (1, 2, 3 or 12 reached the same error after it).
 ISAM2_UPDATES = 2
 #: Factor types whose weights the feasibility rounds of an update escalate (METHOD.md section 10).
 _ESCALATED_KINDS = ("start", "end_velocity", "limits", "acceleration_limits")
 #: Factor types that a pin at support k removes from the intervals before t_k (the past).
-_PAST_KINDS = ("start", "limits", "acceleration_limits", "singularity", "collision")
+_PAST_KINDS = ("start", "limits", "acceleration_limits", "singularity", "collision", "self_collision")
 #: Factor types that belong to the update iterations, not to the problem.
 _SOLVER_KINDS = ("proximal",)
 
@@ -135,19 +90,16 @@ class Replanner:
         iSAM2 updates per :meth:`update` at most. Default :data:`ISAM2_UPDATES` with the
         polish, 12 without.
     polish : bool
-        Finish every update with the exact-hinge trajectory LM of ``chain_lm`` on the
-        current graph from the iSAM2 estimate, and the feasibility rounds (see the module
-        notes). Default True; False leaves the iSAM2 iterations alone (their linearized
-        hinges stop short of the acceleration limits: METHOD.md section 9).
+        Steps 2 and 3 of the module notes. Default True; False leaves the iSAM2
+        iterations alone (which end off the acceleration limits, METHOD.md section 9).
     step_tolerance : float
         An update stops after an accepted step that moves no state by more than this
         (rad, rad/s). Default 1e-4.
     relative_error_tol : float, optional
         The iSAM2 iterations and the polish stop after an accepted step that lowers the
         graph error by less than this fraction. Default :data:`REPLAN_RELATIVE_TOL`
-        (3e-3, tighter than the 1e-2 of a batch solve: a batch LM continued from an update's
-        result lowered its error by at most 2.4 % on moved goals under acceleration limits,
-        against up to 13 % from batch plans; 1e-3 took 15 instead of 9 polish iterations).
+        (3e-3: a batch LM continued from a result lowered its error by at most 2.4 %,
+        13 % from batch plans; 1e-3 took 15 instead of 9 polish iterations).
 
     Attributes
     ----------
@@ -421,15 +373,7 @@ class Replanner:
                 return steps, True, ""
 
     def _polish_feasible(self):
-        """The exact polish and its feasibility rounds; returns (iterations, hit_limit, failure, rounds).
-
-        The trajectory LM of ``chain_lm`` (exact hinge steps, goal correction) solves the
-        current graph from the iSAM2 estimate. While the result breaks a limit, leaves the
-        start state, does not end at rest or misses the goal (the checks of the batch
-        feasibility rounds, ``attempts``), the limit hinges and boundary priors (or the
-        goal) are swapped in iSAM2 for ones ``feasibility_penalty_growth`` times heavier and
-        the polish runs again from its own solution, at most ``feasibility_rounds`` times.
-        """
+        """Steps 2 and 3 of an update (module notes); returns (iterations, hit_limit, failure, rounds)."""
         cfg = self.config
         polish_cfg = cfg.with_changes(relative_error_tol=self.relative_error_tol)
         iterations, hit, lam, rounds = 0, False, None, 0
@@ -506,14 +450,9 @@ class Replanner:
         return values_to_states(self._isam.calculateEstimate(), self.config.n_support)
 
     def _project_goal(self, states: np.ndarray) -> np.ndarray:
-        """Move q_N by the minimum-norm change that puts the tool on the goal (Gauss-Newton).
-
-        The change dq is blended in over the free supports with the smoothstep
-        h(s) = 3s^2 - 2s^3, s from 0 at the last pinned support (or the start) to 1 at t_N:
-        q_i += h(s_i) dq, qd_i += h'(s_i) dq / (t_N - t_0). Moving q_N alone would put the
-        whole change into the last interval's acceleration (6 dq / dt^2), which the
-        acceleration hinges (METHOD.md section 9) reject.
-        """
+        """Move q_N by the minimum-norm change dq that puts the tool on the goal (Gauss-Newton),
+        blended in over the free supports with the smoothstep of METHOD.md section 9
+        (moving q_N alone puts 6 dq / dt^2 into the last interval's acceleration)."""
         robot, n = self.planner.robot, self.planner.robot.n_dof
         if not hasattr(self, "_data"):
             self._data = robot.create_data()
@@ -570,8 +509,7 @@ class Replanner:
         return max(indices) <= k and indices != {k}
 
     def _set_past(self) -> None:
-        """Remove the limit, singularity, collision and start factors of the intervals before the
-        pinned support (restoring those a pin further back needs again); the GP priors stay."""
+        """Remove the factors of the past (``_PAST_KINDS``), restoring those no longer past."""
         restore, self._past = self._past, []
         for factor, kind, hinge in restore:
             self._queue(factor, kind, hinge)  # re-filed as past when it still is
@@ -588,12 +526,8 @@ class Replanner:
                     self._collision_indices.remove(i)
 
     def _extrapolate_past(self, states: np.ndarray) -> np.ndarray:
-        """Supports before the pinned one on the constant-velocity extrapolation back from it.
-
-        Only GP priors join them once the past factors are gone, and x_i = Phi(t_i - t_k) x_k
-        (q_i = q_k + (t_i - t_k) qd_k, qd_i = qd_k) makes each of them zero: it is the exact
-        minimizer over those states, which the solvers approach only slowly (the prior is weak).
-        """
+        """x_i = Phi(t_i - t_k) x_k for i < k: zeroes the GP priors, all that joins the past states
+        (the exact minimizer over them, which the solvers approach slowly: the prior is weak)."""
         k = getattr(self, "_fixed_support", 0)
         if k <= 0 or not np.all(np.isfinite(states)):
             return states
@@ -606,8 +540,7 @@ class Replanner:
         return out
 
     def _result_spec(self) -> GraphSpec:
-        """The spec a result is checked against: after a pin at k > 0 the start of the
-        trajectory is the GP's extrapolation back from the pinned state, not the request's."""
+        """The spec a result is checked against (after a pin at k > 0, its start is the extrapolated x_0)."""
         if getattr(self, "_fixed_support", 0) > 0:
             return replace(self.spec, start_state=self._states[0].copy())
         return self.spec
