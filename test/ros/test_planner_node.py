@@ -46,6 +46,9 @@ LOGGED_TRAJECTORY_TOPIC = "/manip_planner/log" + TRAJECTORY_TOPIC  # run logs ne
 START = list(UNCONSTRAINED.start_q)
 GOAL = tuple(UNCONSTRAINED.goal_position)
 ROBOT = RobotModel.ur10()
+#: The URDF's limits without acceleration limits, used by test_fault_injection.py (whose
+#: scenarios predate acceleration-limited planning); the tests here use the shipped limits.
+VELOCITY_ONLY_LIMITS = str(Path(__file__).with_name("data") / "joint_limits_ur10_velocity_only.yaml")
 
 
 def _harness():
