@@ -42,6 +42,7 @@ from typing import List, Optional, Sequence
 import gtsam
 import numpy as np
 
+from .banded import add_pair_blocks, band_storage, solve_band, solve_block_tridiagonal
 from .exceptions import InvalidInputError
 
 __all__ = ["LinearHinge", "HingeRows", "LMSettings", "LMResult", "optimize_chain", "hinge_cost"]
@@ -193,11 +194,21 @@ class HingeRows:
         e = self.excess(z)
         return 0.5 * float(np.sum(self.w2 * e * e))
 
+    def gram(self, weight: np.ndarray, offset: np.ndarray):
+        """Normal-equation terms of the rows ``sqrt(weight) (M [d_t; d_{t+1}] + offset)``.
+
+        Returns ``G`` (N, 2D, 2D), the Gram matrix of each interval's rows, and ``r``
+        (N, 2D), ``M^T weight offset``: the rows add ``G`` to the matrix and subtract
+        ``r`` from the right-hand side.
+        """
+        G = self.Mt @ (self.M * weight[..., None])
+        r = np.einsum("tr,trk->tk", weight * offset, self.M)
+        return G, r
+
     def add_rows(self, Dg: np.ndarray, U: np.ndarray, rhs: np.ndarray, weight: np.ndarray, offset: np.ndarray) -> None:
         """Add the rows ``sqrt(weight) (M [d_t; d_{t+1}] + offset)`` to the normal equations in place."""
         D = self.D
-        G = self.Mt @ (self.M * weight[..., None])
-        r = np.einsum("tr,trk->tk", weight * offset, self.M)
+        G, r = self.gram(weight, offset)
         Dg[:-1] += G[:, :D, :D]
         Dg[1:] += G[:, D:, D:]
         U += G[:, :D, D:]
@@ -271,31 +282,13 @@ def _quad(Dg: np.ndarray, U: np.ndarray, d: np.ndarray) -> float:
 
 
 def _solve(Dg: np.ndarray, U: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-    """Solve the symmetric block-tridiagonal system (Dg, U) d = rhs; d of shape (n_blocks, D).
+    """Solve the symmetric positive definite block-tridiagonal system (Dg, U) d = rhs.
 
-    Block elimination along the chain, ``S_k = Dg_k - U_{k-1}^T S_{k-1}^-1 U_{k-1}``,
-    then back substitution: about ten small numpy calls per block, linear in N, and
-    no large BLAS call (OpenBLAS threads on a loaded machine cost far more than the
-    arithmetic of these systems).
-
-    Raises
-    ------
-    numpy.linalg.LinAlgError
-        When the system is singular.
+    Banded LAPACK Cholesky (:func:`manip_planner.banded.solve_block_tridiagonal`); the
+    systems of :func:`_damped_step` are normal equations plus damping. Raises
+    ``numpy.linalg.LinAlgError`` when the system is not numerically positive definite.
     """
-    n, D = rhs.shape
-    F = np.empty((n, D, D + 1))  # S_k^-1 [U_k | y_k]
-    S, y = Dg[0], rhs[0]
-    for k in range(n - 1):
-        F[k] = np.linalg.solve(S, np.column_stack((U[k], y)))
-        T = U[k].T @ F[k]
-        S = Dg[k + 1] - T[:, :D]
-        y = rhs[k + 1] - T[:, D]
-    d = np.empty((n, D))
-    d[n - 1] = np.linalg.solve(S, y)
-    for k in range(n - 2, -1, -1):
-        d[k] = F[k, :, D] - F[k, :, :D] @ d[k + 1]
-    return d
+    return solve_block_tridiagonal(Dg, U, rhs)
 
 
 def _damped_step(Dg, U, Atb, hinges: HingeRows, z0: np.ndarray, mu: float):
@@ -322,6 +315,7 @@ def _damped_step(Dg, U, Atb, hinges: HingeRows, z0: np.ndarray, mu: float):
     if hinges.empty:
         d = _solve(Dm, U, Atb)
         return d, float(np.sum(Atb * d)) - 0.5 * _quad(Dg, U, d)
+    ab_m = band_storage(Dm, U)  # the damped smooth system, in LAPACK band storage, once per step
     base = hinges.cost(z0)
     z = z0
     best = None
@@ -333,9 +327,13 @@ def _damped_step(Dg, U, Atb, hinges: HingeRows, z0: np.ndarray, mu: float):
             break
         seen.append(active)
         target = np.where(e > 0.0, hinges.hi, hinges.lo)
-        Da, Ua, rhs = Dm.copy(), U.copy(), Atb.copy()
-        hinges.add_rows(Da, Ua, rhs, hinges.w2 * active, np.where(active, z0 - target, 0.0))
-        d = _solve(Da, Ua, rhs)
+        G, r = hinges.gram(hinges.w2 * active, np.where(active, z0 - target, 0.0))
+        ab = ab_m.copy(order="F")
+        add_pair_blocks(ab, G)
+        rhs = Atb.copy()
+        rhs[:-1] -= r[:, :D]
+        rhs[1:] -= r[:, D:]
+        d = solve_band(ab, rhs)
         z = z0 + hinges.z(d)
         predicted = float(np.sum(Atb * d)) - 0.5 * _quad(Dg, U, d) + base - hinges.cost(z)
         damped = predicted - 0.5 * mu * float(np.sum(d * d))
@@ -395,6 +393,7 @@ def optimize_chain(
     settings: LMSettings = LMSettings(),
     goal_indices: Sequence[int] = (),
     keys: Optional[Sequence[int]] = None,
+    batched: Sequence = (),
 ) -> LMResult:
     """Levenberg-Marquardt on a chain graph, hinge rows exact (see the module notes).
 
@@ -412,6 +411,14 @@ def optimize_chain(
         Indices of unary factors that get the second-order correction (the goal).
     keys : sequence of int, optional
         gtsam keys of the supports (default ``X(0) .. X(N)``).
+    batched : sequence
+        Batched evaluations of groups of nonlinear factors of ``graph`` (e.g.
+        :class:`~manip_planner.factors.singularity.SingularityBatch`): each has
+        ``indices`` (the factors it stands in for, skipped in ``graph``),
+        ``error(states) -> float`` and ``add_normal(states, Dg, U, Atb)``, which adds
+        its whitened Gauss-Newton terms in place (raising ``FloatingPointError`` when
+        they are not finite). One kernel call per group and linearization instead of
+        one Python callback per factor.
 
     Returns
     -------
@@ -429,14 +436,16 @@ def optimize_chain(
     n_blocks, D = X0.shape
     if keys is None:
         keys = [gtsam.symbol("x", i) for i in range(n_blocks)]
-    hinge_index = {h.index for h in hinges}
+    skipped = {h.index for h in hinges}
+    for term in batched:
+        skipped.update(term.indices)
     smooth = gtsam.NonlinearFactorGraph()
     corrections = []
     offset = 0
     goal_set = set(goal_indices)
     for i in range(graph.size()):
         factor = graph.at(i)
-        if factor is None or i in hinge_index:
+        if factor is None or i in skipped:
             continue
         smooth.add(factor)
         dim = int(factor.dim())
@@ -447,6 +456,8 @@ def optimize_chain(
 
     def total_error(states: np.ndarray) -> float:
         e = float(smooth.error(_to_values(states, keys)))
+        for term in batched:
+            e += term.error(states)
         if not rows.empty:
             e += rows.cost(rows.z(states))
         return e if math.isfinite(e) else math.inf
@@ -468,7 +479,9 @@ def optimize_chain(
         try:
             lin = smooth.linearize(_to_values(X, keys))
             Dg, U, Atb, (R, rhs, kmin) = _normal_blocks(lin, n_blocks, D)
-        except RuntimeError:
+            for term in batched:
+                term.add_normal(X, Dg, U, Atb)
+        except (RuntimeError, FloatingPointError):
             finite = False
             break
         if not (np.all(np.isfinite(Dg)) and np.all(np.isfinite(Atb))):

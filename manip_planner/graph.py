@@ -119,12 +119,17 @@ class TrajectoryGraph:
     hinges : list of LinearHinge
         The joint-limit factors as linear hinge rows (their ``index`` in ``graph``),
         which the batch solver evaluates exactly (:mod:`manip_planner.chain_lm`).
+    batched : list
+        Batched evaluations of groups of factors of ``graph`` (the singularity factors
+        as one :class:`~manip_planner.factors.singularity.SingularityBatch`), which the
+        batch solver uses in their place; iSAM2 uses the gtsam factors themselves.
     """
 
     graph: gtsam.NonlinearFactorGraph = field(default_factory=gtsam.NonlinearFactorGraph)
     types: List[FactorType] = field(default_factory=list)
     goal_indices: List[int] = field(default_factory=list)
     hinges: List[LinearHinge] = field(default_factory=list)
+    batched: List[singularity_factors.SingularityBatch] = field(default_factory=list)
 
     def add(self, factor, kind: FactorType, hinge: Optional[LinearHinge] = None) -> int:
         """Append ``factor`` of type ``kind``; returns its index.
@@ -203,23 +208,51 @@ class FactorBuilder:
         return lim.lower + margin, lim.upper - margin, v_max, a_max
 
     # ---------------------------------------------------------------- factors
+    def _lazy_data(self):
+        """A callable returning one pinocchio work buffer, created on first use.
+
+        The batch solver evaluates the singularity factors through
+        :class:`~manip_planner.factors.singularity.SingularityBatch` and never calls the
+        gtsam factors' own callbacks, so their buffers are only made when iSAM2 (or an
+        error report) needs them.
+        """
+        robot, buf = self.robot, []
+
+        def data():
+            if not buf:
+                buf.append(robot.create_data())
+            return buf[0]
+
+        return data
+
     def singularity_costs(self) -> dict:
         """Keyword arguments ``cost_fn`` (q -> (h, dh/dq)) and ``cost_only_fn`` (q -> h) of a
-        singularity factor, bound to a fresh work buffer."""
-        data = self.robot.create_data()
-        return {
-            "cost_fn": partial(self.manipulability.cost_and_gradient, data),
-            "cost_only_fn": partial(self.manipulability.cost, data),
-        }
+        singularity factor, bound to its own work buffer.
+
+        Both call the batched kernel (:meth:`ManipulabilityModel.costs_and_gradients`,
+        :meth:`ManipulabilityModel.costs`) with one row, so that the gtsam factors and
+        :class:`~manip_planner.factors.singularity.SingularityBatch` share one
+        implementation of the cost.
+        """
+        data, model = self._lazy_data(), self.manipulability
+
+        def cost_fn(q):
+            h, G = model.costs_and_gradients(data(), q[None, :])
+            return float(h[0]), G[0]
+
+        def cost_only_fn(q):
+            return float(model.costs(data(), q[None, :])[0])
+
+        return {"cost_fn": cost_fn, "cost_only_fn": cost_only_fn}
 
     def batch_singularity_costs(self) -> dict:
         """Keyword arguments ``batch_cost_fn`` (Q -> (h, dh/dQ)) and ``batch_cost_only_fn``
-        (Q -> h) of an interpolated singularity factor, bound to a fresh work buffer."""
-        data = self.robot.create_data()
+        (Q -> h) of an interpolated singularity factor, bound to its own work buffer."""
+        data, model = self._lazy_data(), self.manipulability
         return {
             "cost_fn": None,
-            "batch_cost_fn": partial(self.manipulability.costs_and_gradients, data),
-            "batch_cost_only_fn": partial(self.manipulability.costs, data),
+            "batch_cost_fn": lambda Q: model.costs_and_gradients(data(), Q),
+            "batch_cost_only_fn": lambda Q: model.costs(data(), Q),
         }
 
     def distance_fns(self) -> dict:
@@ -385,19 +418,42 @@ class FactorBuilder:
         N = cfg.n_support
         huber = cfg.singularity_huber / sigma if cfg.singularity_huber > 0 else None
         first = max(1, int(cfg.singularity_skip_intervals))
+        indices, supports, intervals = [], [], []
         for i in range(first, N + 1):
-            tg.add(
-                singularity_factors.singularity_factor(X(i), sigma=sigma, huber_k=huber, **self.singularity_costs()),
-                "singularity",
-            )
-        if interp is not None:
-            for i in range(first, N):
+            indices.append(
                 tg.add(
-                    singularity_factors.interpolated_singularity_factor(
-                        X(i), X(i + 1), interp, sigma=sigma, huber_k=huber, **self.batch_singularity_costs()
+                    singularity_factors.singularity_factor(
+                        X(i), sigma=sigma, huber_k=huber, **self.singularity_costs()
                     ),
                     "singularity",
                 )
+            )
+            supports.append(i)
+        if interp is not None:
+            for i in range(first, N):
+                indices.append(
+                    tg.add(
+                        singularity_factors.interpolated_singularity_factor(
+                            X(i), X(i + 1), interp, sigma=sigma, huber_k=huber, **self.batch_singularity_costs()
+                        ),
+                        "singularity",
+                    )
+                )
+                intervals.append(i)
+        if indices:
+            costs = self.batch_singularity_costs()
+            tg.batched.append(
+                singularity_factors.SingularityBatch(
+                    indices,
+                    supports,
+                    intervals,
+                    interp,
+                    costs["batch_cost_fn"],
+                    costs["batch_cost_only_fn"],
+                    sigma,
+                    huber,
+                )
+            )
 
     def build_collision(self, spec: GraphSpec) -> TrajectoryGraph:
         """Only the collision factors of ``spec`` (empty without obstacles)."""

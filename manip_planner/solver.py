@@ -166,6 +166,7 @@ def optimize_stage(
     goal_indices: Sequence[int] = (),
     lambda_initial: Optional[float] = None,
     deadline: Optional[float] = None,
+    batched: Sequence = (),
 ) -> StageResult:
     """Run the configured optimizer once on ``graph`` from ``initial``.
 
@@ -186,6 +187,9 @@ def optimize_stage(
     deadline : float, optional
         ``time.perf_counter()`` value past which ``"lm"`` starts no further iteration
         (gtsam's optimizers run to their own end and are only checked after).
+    batched : sequence
+        Batched evaluations of factors of ``graph`` that ``"lm"`` uses in their place
+        (:attr:`TrajectoryGraph.batched`).
 
     Returns
     -------
@@ -219,7 +223,7 @@ def optimize_stage(
         lambda_initial=LAMBDA_INITIAL if lambda_initial is None else float(lambda_initial),
         deadline=deadline,
     )
-    res = optimize_chain(graph, hinges, states, settings, goal_indices=goal_indices, keys=keys)
+    res = optimize_chain(graph, hinges, states, settings, goal_indices=goal_indices, keys=keys, batched=batched)
     failure = "" if res.finite else "the linearization or the graph error became non-finite"
     return StageResult(
         states_to_values(res.states),
@@ -259,7 +263,9 @@ def optimize_graph(
     deadline: Optional[float] = None,
 ) -> StageResult:
     """:func:`optimize_stage` on a :class:`TrajectoryGraph` (its hinges and goal)."""
-    return optimize_stage(tg.graph, initial, config, tg.hinges, tg.goal_indices, lambda_initial, deadline)
+    return optimize_stage(
+        tg.graph, initial, config, tg.hinges, tg.goal_indices, lambda_initial, deadline, batched=tg.batched
+    )
 
 
 def _first_line(exc: Exception) -> str:

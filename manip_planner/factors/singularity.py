@@ -33,10 +33,11 @@ from typing import Callable, Optional, Tuple
 import gtsam
 import numpy as np
 
+from ..exceptions import InvalidInputError
 from ..gp import GPInterpolator
 from ._common import check_callable, check_distinct_keys, check_interpolator, check_key, check_positive
 
-__all__ = ["singularity_factor", "interpolated_singularity_factor"]
+__all__ = ["singularity_factor", "interpolated_singularity_factor", "SingularityBatch"]
 
 CostFn = Callable[[np.ndarray], Tuple[float, np.ndarray]]
 CostOnlyFn = Callable[[np.ndarray], float]
@@ -216,3 +217,148 @@ def interpolated_singularity_factor(
             _interpolated_error, key_i, key_j, interpolator, cost_fn, cost_only_fn, batch_cost_fn, batch_cost_only_fn
         ),
     )
+
+
+class SingularityBatch:
+    r"""All singularity factors of one graph, evaluated in one kernel call per linearization.
+
+    The batch solver (:func:`manip_planner.chain_lm.optimize_chain`) uses this object
+    in place of the gtsam factors it stands for (graph indices ``indices``): it stacks
+    the configurations of every support factor (``q_i``, rows of ``X[supports]``) and of
+    every interpolated factor (``q(tau_k) = Lambda_q(tau_k) x_t + Psi_q(tau_k) x_{t+1}``,
+    intervals ``t`` of ``intervals``) into one (K, n) array and evaluates ``h`` and
+    ``dh/dq`` with one call of ``batch_cost_fn`` (e.g.
+    :meth:`ManipulabilityModel.costs_and_gradients`, the same kernel the gtsam factors
+    call). The residuals, Jacobians and noise are those of :func:`singularity_factor`
+    and :func:`interpolated_singularity_factor`: isotropic ``sigma``, optionally the
+    Huber kernel of :func:`singularity_noise` acting on each factor's whitened norm
+    ``r`` as gtsam does (error ``r^2/2`` for ``r <= k``, else ``k r - k^2/2``;
+    linearization reweighted by ``sqrt(w)``, ``w = min(1, k / r)``).
+
+    Parameters
+    ----------
+    indices : sequence of int
+        Graph indices of the factors, support factors first (in the order of
+        ``supports``), then the interpolated ones (in the order of ``intervals``).
+    supports : sequence of int
+        Support index i of each support factor.
+    intervals : sequence of int
+        First support t of each interpolated factor (interval (t, t+1)).
+    interpolator : GPInterpolator or None
+        Interpolation of the intervals (None when ``intervals`` is empty).
+    batch_cost_fn : callable
+        ``Q (K, n) -> (h (K,), dh/dq (K, n))``.
+    batch_cost_only_fn : callable
+        ``Q (K, n) -> h (K,)``.
+    sigma : float
+        Standard deviation of ``h`` (> 0).
+    huber_k : float, optional
+        Huber threshold on each factor's whitened residual norm; None = Gaussian.
+    """
+
+    def __init__(
+        self,
+        indices,
+        supports,
+        intervals,
+        interpolator: Optional[GPInterpolator],
+        batch_cost_fn: BatchCostFn,
+        batch_cost_only_fn: BatchCostOnlyFn,
+        sigma: float,
+        huber_k: Optional[float] = None,
+    ):
+        self.supports = np.asarray(supports, dtype=np.int64)
+        self.intervals = np.asarray(intervals, dtype=np.int64)
+        self.indices = tuple(int(i) for i in indices)
+        if len(self.indices) != self.supports.size + self.intervals.size:
+            raise InvalidInputError(
+                "indices", len(self.indices), "needs one graph index per support and interval factor"
+            )
+        if self.intervals.size and interpolator is None:
+            raise InvalidInputError("interpolator", None, "interpolated factors need an interpolator")
+        check_callable("batch_cost_fn", batch_cost_fn)
+        check_callable("batch_cost_only_fn", batch_cost_only_fn)
+        self.interpolator = interpolator
+        self._cost = batch_cost_fn
+        self._cost_only = batch_cost_only_fn
+        self.inv_sigma = 1.0 / check_positive("sigma", sigma)
+        self.huber_k = None if huber_k is None else check_positive("huber_k", huber_k)
+
+    def _configurations(self, X: np.ndarray) -> np.ndarray:
+        """Stacked configurations (S + T m, n): supports, then each interval's m states."""
+        n = X.shape[1] // 2
+        Q = X[self.supports, :n]
+        if self.intervals.size:
+            ip = self.interpolator
+            Qi = np.matmul(ip.Lambdas_q, X[self.intervals][:, None, :, None])[..., 0]
+            Qi += np.matmul(ip.Psis_q, X[self.intervals + 1][:, None, :, None])[..., 0]
+            Q = np.concatenate((Q, Qi.reshape(-1, n)))
+        return Q
+
+    def _norms(self, h: np.ndarray) -> np.ndarray:
+        """Whitened residual norm of each factor: supports, then intervals."""
+        S = self.supports.size
+        r = np.abs(h[:S]) * self.inv_sigma
+        if self.intervals.size:
+            hi = h[S:].reshape(self.intervals.size, -1)
+            r = np.concatenate((r, np.sqrt(np.einsum("tm,tm->t", hi, hi)) * self.inv_sigma))
+        return r
+
+    def _loss(self, r: np.ndarray) -> float:
+        k = self.huber_k
+        if k is None:
+            return 0.5 * float(r @ r)
+        return float(np.sum(np.where(r <= k, 0.5 * r * r, k * r - 0.5 * k * k)))
+
+    def error(self, X: np.ndarray) -> float:
+        """Sum of the factors' errors at support states X (N+1, 2n), as gtsam's ``error``."""
+        if not self.indices:
+            return 0.0
+        return self._loss(self._norms(np.asarray(self._cost_only(self._configurations(X)), dtype=float)))
+
+    def add_normal(self, X: np.ndarray, Dg: np.ndarray, U: np.ndarray, Atb: np.ndarray) -> None:
+        """Add the factors' whitened Gauss-Newton terms ``A^T A`` and ``A^T b`` at X in place.
+
+        ``Dg`` (N+1, D, D), ``U`` (N, D, D), ``Atb`` (N+1, D) as in
+        :func:`manip_planner.chain_lm._normal_blocks` (error ``1/2 |A dx - b|^2``,
+        ``b = -whitened residual``).
+
+        Raises
+        ------
+        FloatingPointError
+            When a residual or Jacobian is not finite.
+        """
+        if not self.indices:
+            return
+        n = X.shape[1] // 2
+        h, G = self._cost(self._configurations(X))
+        h, G = np.asarray(h, dtype=float), np.asarray(G, dtype=float)
+        if not (np.all(np.isfinite(h)) and np.all(np.isfinite(G))):
+            raise FloatingPointError("non-finite singularity residual or Jacobian")
+        w = np.full(self.supports.size + self.intervals.size, self.inv_sigma)
+        if self.huber_k is not None:
+            r = self._norms(h)
+            big = r > self.huber_k
+            w[big] *= np.sqrt(self.huber_k / r[big])
+        S = self.supports.size
+        # Support factors: A = w [G_i, 0], b = -w h_i.
+        ws2 = w[:S] ** 2
+        Gs = G[:S]
+        np.add.at(Dg, (self.supports, slice(0, n), slice(0, n)), Gs[:, :, None] * Gs[:, None, :] * ws2[:, None, None])
+        np.add.at(Atb, (self.supports, slice(0, n)), -(ws2 * h[:S])[:, None] * Gs)
+        if not self.intervals.size:
+            return
+        ip = self.interpolator
+        T, m = self.intervals.size, ip.n_interp
+        Gi = G[S:].reshape(T, m, 1, n)
+        wt = w[S:][:, None, None]
+        A1 = np.matmul(Gi, ip.Lambdas_q)[:, :, 0, :] * wt  # (T, m, D)
+        A2 = np.matmul(Gi, ip.Psis_q)[:, :, 0, :] * wt
+        b = -(h[S:].reshape(T, m)) * w[S:][:, None]  # (T, m)
+        A1t, A2t = A1.transpose(0, 2, 1), A2.transpose(0, 2, 1)
+        t = self.intervals
+        np.add.at(Dg, t, A1t @ A1)
+        np.add.at(Dg, t + 1, A2t @ A2)
+        np.add.at(U, t, A1t @ A2)
+        np.add.at(Atb, t, np.matmul(A1t, b[:, :, None])[..., 0])
+        np.add.at(Atb, t + 1, np.matmul(A2t, b[:, :, None])[..., 0])

@@ -1,0 +1,180 @@
+r"""Symmetric positive definite block-tridiagonal solves by banded LAPACK (METHOD.md section 5).
+
+The normal equations of a trajectory graph on the support states ``X(0) .. X(N)`` are
+block tridiagonal (diagonal blocks ``Dg[k]``, super-diagonal blocks ``U[k]``, each
+D x D). As a band matrix of half-bandwidth ``kd = 2D - 1`` they are solved by one
+banded Cholesky factorization and substitution (LAPACK ``dpbsv``): ``O(N D^3)``
+arithmetic in one compiled call, where a block elimination in numpy takes about ten
+small calls per block.
+
+Threads: these systems are small (132 unknowns for N = 10 on a 6-joint arm). The
+OpenBLAS that scipy's wheels bundle parallelizes the level-2 kernels of ``dpbtrf``
+and, on a loaded machine, the synchronization costs 10-40 times the arithmetic
+(measured: 0.4-3 ms against 20-70 us for N = 10). The solve therefore asks that
+library for one thread in the calling thread only (``openblas_set_num_threads_local``,
+OpenBLAS >= 0.3.27), and restores the previous setting after the call. With another
+LAPACK (e.g. a distribution's scipy) the solve is the same, only without this limit.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import pathlib
+from functools import lru_cache
+from typing import Callable, Optional
+
+import numpy as np
+from scipy.linalg.lapack import dpbsv as _dpbsv
+
+__all__ = ["solve_block_tridiagonal", "solve_band", "band_storage", "add_pair_blocks"]
+
+
+def _find_thread_limiter() -> Optional[Callable[[int], int]]:
+    """``openblas_set_num_threads_local`` of the OpenBLAS bundled with scipy's wheel, or None."""
+    try:
+        import scipy
+
+        libdir = pathlib.Path(scipy.__file__).resolve().parent.parent / "scipy.libs"
+        for path in sorted(libdir.glob("libscipy_openblas*.so*")):
+            fn = getattr(ctypes.CDLL(str(path)), "openblas_set_num_threads_local", None)
+            if fn is not None:
+                fn.argtypes = [ctypes.c_int]
+                fn.restype = ctypes.c_int
+                return fn
+    except (OSError, AttributeError):
+        pass
+    return None
+
+
+_SET_LOCAL_THREADS = _find_thread_limiter()
+
+
+@lru_cache(maxsize=32)
+def _band_index(n: int, D: int):
+    """Where the blocks go in LAPACK's upper band storage ``ab[kd + i - j, j] = A[i, j]`` (i <= j).
+
+    Returns ``(rows, cols)`` into ab for the upper triangles of the diagonal blocks (in
+    the order of ``Dg[:, iu, ju]``), ``(rows, cols)`` for every entry of the
+    super-diagonal blocks (``U`` row-major), and ``(iu, ju)``.
+    """
+    kd = 2 * D - 1
+    iu, ju = np.triu_indices(D)
+    k = np.arange(n)[:, None]
+    gi, gj = (k * D + iu).ravel(), (k * D + ju).ravel()
+    diag = (kd + gi - gj, gj)
+    ii, jj = np.meshgrid(np.arange(D), np.arange(D), indexing="ij")
+    k = np.arange(max(n - 1, 0))[:, None]
+    gi, gj = (k * D + ii.ravel()).ravel(), ((k + 1) * D + jj.ravel()).ravel()
+    off = (kd + gi - gj, gj)
+    for a in diag + off + (iu, ju):
+        a.setflags(write=False)
+    return diag, off, (iu, ju)
+
+
+def band_storage(Dg: np.ndarray, U: np.ndarray) -> np.ndarray:
+    """Upper band storage (2D, n D), Fortran order, of the block-tridiagonal matrix (Dg, U).
+
+    Parameters
+    ----------
+    Dg : np.ndarray
+        Shape (n, D, D): symmetric diagonal blocks.
+    U : np.ndarray
+        Shape (n - 1, D, D): super-diagonal blocks (block (k, k+1)).
+    """
+    n, D, _ = Dg.shape
+    diag, off, (iu, ju) = _band_index(n, D)
+    ab = np.zeros((n * D, 2 * D)).T  # Fortran order: what LAPACK works on, no copy
+    ab[diag] = Dg[:, iu, ju].ravel()
+    if n > 1:
+        ab[off] = U.ravel()
+    return ab
+
+
+@lru_cache(maxsize=32)
+def _pair_index(n: int, D: int):
+    """Band-storage positions of the upper triangles of the 2D x 2D blocks on supports (t, t+1).
+
+    Returns ``(iu, ju)`` of the 2D x 2D upper triangle and, for the even and for the odd
+    intervals t (whose blocks do not overlap), the intervals and ``(rows, cols)`` into ab.
+    """
+    kd = 2 * D - 1
+    iu, ju = np.triu_indices(2 * D)
+    parts = []
+    for parity in (0, 1):
+        ts = np.arange(parity, n - 1, 2)
+        cols = (ts[:, None] * D + ju).ravel()
+        rows = np.broadcast_to(kd + iu - ju, (ts.size, iu.size)).ravel().copy()
+        for a in (ts, rows, cols):
+            a.setflags(write=False)
+        parts.append((ts, rows, cols))
+    return (iu, ju), parts
+
+
+def add_pair_blocks(ab: np.ndarray, G: np.ndarray) -> None:
+    """Add symmetric blocks ``G[t]`` (n-1, 2D, 2D) on the supports (t, t+1) to band storage ab in place."""
+    n_int, D2, _ = G.shape
+    D = D2 // 2
+    (iu, ju), parts = _pair_index(n_int + 1, D)
+    for ts, rows, cols in parts:
+        if ts.size:
+            ab[rows, cols] += G[ts][:, iu, ju].ravel()
+
+
+def solve_band(ab: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Solve the symmetric positive definite system in upper band storage ``ab`` (overwritten).
+
+    Parameters
+    ----------
+    ab : np.ndarray
+        Shape (kd + 1, m), Fortran order (e.g. from :func:`band_storage`); destroyed.
+    rhs : np.ndarray
+        Shape (n, D) with ``n D = m``.
+
+    Returns
+    -------
+    np.ndarray
+        Shape (n, D).
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        When the matrix is not numerically positive definite.
+    """
+    n, D = rhs.shape
+    b = np.array(rhs, dtype=float).reshape(-1, 1)
+    if _SET_LOCAL_THREADS is None:
+        _, x, info = _dpbsv(ab, b, lower=0, overwrite_ab=1, overwrite_b=1)
+    else:
+        previous = _SET_LOCAL_THREADS(1)
+        try:
+            _, x, info = _dpbsv(ab, b, lower=0, overwrite_ab=1, overwrite_b=1)
+        finally:
+            _SET_LOCAL_THREADS(previous)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"banded system not positive definite (LAPACK dpbsv info {info})")
+    return x.reshape(n, D)
+
+
+def solve_block_tridiagonal(Dg: np.ndarray, U: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Solve the symmetric positive definite block-tridiagonal system ``(Dg, U) d = rhs``.
+
+    Parameters
+    ----------
+    Dg : np.ndarray
+        Shape (n, D, D): diagonal blocks (only their upper triangles are read).
+    U : np.ndarray
+        Shape (n - 1, D, D): super-diagonal blocks.
+    rhs : np.ndarray
+        Shape (n, D).
+
+    Returns
+    -------
+    np.ndarray
+        Shape (n, D): the solution.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        When the matrix is not numerically positive definite (or not finite).
+    """
+    return solve_band(band_storage(Dg, U), rhs)
