@@ -27,9 +27,12 @@ The damping follows Nielsen's rule (shrink by ``max(1/3, 1 - (2 rho - 1)^3)`` af
 step with gain ratio ``rho``, grow by a doubling factor after a rejected one), on the
 identity of the whitened system, like gtsam's default.
 
-Cost of one iteration (N = 10, UR10): one linearization of the non-hinge factors
-(Python callbacks, about 1.3 ms), one or two error evaluations (0.3 ms each) and a
-few block-tridiagonal solves (0.1 ms each), so the time grows linearly with N.
+Cost of one iteration (N = 10, UR10, singularity-aware, no obstacles): one
+linearization (gtsam's linear factors and the goal callback, plus one batched kernel
+call for all singularity factors, :class:`~manip_planner.factors.singularity.SingularityBatch`),
+one or two error evaluations and a few banded LAPACK step solves
+(:mod:`manip_planner.banded`, tens of microseconds each), so the time grows linearly
+with N.
 """
 
 from __future__ import annotations

@@ -23,6 +23,10 @@ interpolated configurations in one call (e.g.
 * ``batch_cost_only_fn(Q) -> h`` (optional).
 
 The callables must not keep references to the ``q`` they receive beyond the call.
+
+:class:`SingularityBatch` evaluates all singularity factors of a graph in one batched
+call (the batch solver uses it in their place; iSAM2 uses the factors), with the same
+residuals, Jacobians and noise as the factors.
 """
 
 from __future__ import annotations

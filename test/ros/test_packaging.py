@@ -37,6 +37,7 @@ ROSDEP_KEYS = {
     "numpy": "python3-numpy",
     "yaml": "python3-yaml",
     "matplotlib": "python3-matplotlib",
+    "scipy": "python3-scipy",
 }
 #: Imports with no rosdep rule: installed from PyPI (requirements.txt), said so in the README.
 PIP_ONLY = {"gtsam": "gtsam", "mcap": "mcap"}
@@ -44,7 +45,6 @@ PIP_ONLY = {"gtsam": "gtsam", "mcap": "mcap"}
 OPTIONAL = {"rosidl_runtime_py"}
 TEST_KEYS = {
     "pytest": "python3-pytest",
-    "scipy": "python3-scipy",
     "rosbags": "python3-rosbags-pip",
     "catkin_pkg": "python3-catkin-pkg",
 }
@@ -153,6 +153,7 @@ def test_every_runtime_pin_is_used():
         "numpy": "numpy",
         "pyyaml": "yaml",
         "matplotlib": "matplotlib",
+        "scipy": "scipy",
     }
     for line in _requirement_lines("requirements.txt"):
         dist = line.split("==")[0].split("[")[0].lower()
