@@ -413,10 +413,28 @@ class FactorBuilder:
             self._add_singularity(out, spec.sigma_singularity, interp)
         return out
 
+    def singularity_huber_k(self, sigma: float) -> Optional[float]:
+        """Huber threshold on the whitened singularity residual at ``sigma`` (None = Gaussian)."""
+        return self.config.singularity_huber / sigma if self.config.singularity_huber > 0 else None
+
+    def reweighted_singularity(self, tg: TrajectoryGraph, sigma: float) -> TrajectoryGraph:
+        """``tg`` whose batched singularity factors use ``sigma`` (a continuation stage of the batch solver).
+
+        Shares ``tg.graph``: its gtsam singularity factors keep the sigma they were built
+        with, so the result is for :func:`manip_planner.chain_lm.optimize_chain`, which
+        uses ``batched`` in their place, not for gtsam's optimizers, iSAM2 or error reports
+        (for those, :meth:`with_sigma_singularity` rebuilds the factors).
+        """
+        huber = self.singularity_huber_k(sigma)
+        batched = [
+            b.reweighted(sigma, huber) if isinstance(b, singularity_factors.SingularityBatch) else b for b in tg.batched
+        ]
+        return replace(tg, batched=batched)
+
     def _add_singularity(self, tg: TrajectoryGraph, sigma: float, interp: Optional[GPInterpolator]) -> None:
         cfg = self.config
         N = cfg.n_support
-        huber = cfg.singularity_huber / sigma if cfg.singularity_huber > 0 else None
+        huber = self.singularity_huber_k(sigma)
         first = max(1, int(cfg.singularity_skip_intervals))
         indices, supports, intervals = [], [], []
         for i in range(first, N + 1):

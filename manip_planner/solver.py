@@ -7,8 +7,9 @@ to second order; it converges in about a third of the iterations gtsam's
 ``"gn"`` and ``"dogleg"`` are gtsam's optimizers.
 
 The singularity factors can be solved with a continuation on sigma_S (METHOD.md
-section 8): each stage of ``PlannerConfig.singularity_stages()`` rebuilds the graph
-with that sigma_S and is warm-started from the previous stage's solution (and, with
+section 8): each stage of ``PlannerConfig.singularity_stages()`` solves the graph
+with that sigma_S (``"lm"`` builds it once and re-weights the batched singularity
+factors per stage; gtsam's optimizers rebuild them) and is warm-started from the previous stage's solution (and, with
 ``"lm"``, its damping). The continuation was needed for gtsam's optimizer to converge
 at all from the nearly singular start; the exact-hinge steps do without it, so the
 stages before the last are only a warm-up: they stop after
@@ -309,9 +310,15 @@ def solve_batch(
     timed_out = False
     lam = lambda_initial if lambda_initial is not None else (None if spec.use_singularity else LAMBDA_INITIAL_PLAIN)
     tg = None
+    # "lm" builds the graph once, at the last stage's sigma_S: earlier stages only re-weight
+    # its batched singularity factors (FactorBuilder.reweighted_singularity).
+    final = builder.build(replace(spec, sigma_singularity=stages[-1])) if config.solver == "lm" else None
     for si, sigma in enumerate(stages):
         stage_spec = replace(spec, sigma_singularity=sigma)
-        tg = builder.build(stage_spec) if tg is None else builder.with_sigma_singularity(tg, stage_spec)
+        if final is not None:
+            tg = final if si == len(stages) - 1 else builder.reweighted_singularity(final, sigma)
+        else:
+            tg = builder.build(stage_spec) if tg is None else builder.with_sigma_singularity(tg, stage_spec)
         cfg = (
             config
             if si == len(stages) - 1
@@ -329,6 +336,8 @@ def solve_batch(
             break
         if stage.timed_out or (deadline is not None and time.perf_counter() >= deadline and si < len(stages) - 1):
             timed_out = True
+            if final is not None and si < len(stages) - 1:
+                tg = builder.with_sigma_singularity(final, stage_spec)  # the stage's own factors, for the report
             break
     elapsed = time.perf_counter() - t0
     if finite:

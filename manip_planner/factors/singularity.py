@@ -288,6 +288,19 @@ class SingularityBatch:
         self.inv_sigma = 1.0 / check_positive("sigma", sigma)
         self.huber_k = None if huber_k is None else check_positive("huber_k", huber_k)
 
+    def reweighted(self, sigma: float, huber_k: Optional[float]) -> SingularityBatch:
+        """The same factors with another ``sigma`` and Huber threshold (a continuation stage)."""
+        return SingularityBatch(
+            self.indices,
+            self.supports,
+            self.intervals,
+            self.interpolator,
+            self._cost,
+            self._cost_only,
+            sigma,
+            huber_k,
+        )
+
     def _configurations(self, X: np.ndarray) -> np.ndarray:
         """Stacked configurations (S + T m, n): supports, then each interval's m states."""
         n = X.shape[1] // 2

@@ -157,3 +157,22 @@ def test_non_finite_kernel_output_stops_the_solve_as_diverged(graph):
     res = optimize_chain(tg.graph, tg.hinges, base, LMSettings(max_iterations=3), tg.goal_indices, batched=[bad])
     assert not res.finite
     assert res.iterations == 0
+
+
+def test_reweighted_batch_equals_the_batch_built_at_that_sigma(planner, graph, rng):
+    tg, base = graph
+    problem = planner.prepare(PlanRequest(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal))
+    built = planner.builder.build(replace(problem.spec, sigma_singularity=0.1))
+    stage = planner.builder.reweighted_singularity(tg, 0.1)
+    assert stage.graph is tg.graph and stage.batched[0].indices == tg.batched[0].indices
+    states = _states(base, rng, 0.05)
+    assert stage.batched[0].error(states) == pytest.approx(built.batched[0].error(states), rel=1e-12)
+    assert stage.batched[0].error(states) != pytest.approx(tg.batched[0].error(states), rel=1e-3)
+    n_blocks, D = states.shape
+    terms = []
+    for b in (stage.batched[0], built.batched[0]):
+        Dg, U, Atb = np.zeros((n_blocks, D, D)), np.zeros((n_blocks - 1, D, D)), np.zeros((n_blocks, D))
+        b.add_normal(states, Dg, U, Atb)
+        terms.append((Dg, U, Atb))
+    for a, b in zip(*terms):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-14 * np.abs(b).max())
