@@ -9,6 +9,9 @@ paper
     The paper's experiments (:mod:`manip_planner.cli.paper`): table and figures.
 bench
     Timing benchmarks (:mod:`manip_planner.cli.bench`).
+random
+    Random benchmark of GPMP2, the singularity-aware planner and the NEO-style
+    controller (:mod:`manip_planner.cli.random_bench`).
 """
 
 from __future__ import annotations
@@ -100,10 +103,28 @@ def build_parser() -> argparse.ArgumentParser:
     pp.add_argument("--random", type=int, default=20, help="random nearly singular problems to test (0: none)")
     pp.add_argument("--seed", type=int, default=1)
     pp.add_argument("--markdown", default=None, help="also write the tables as Markdown to this file")
+    pp.add_argument(
+        "--neo-gains",
+        default="2:0.3,4:0.3,8:0.3,4:1,8:1",
+        help="NEO-style controller gains KP:KM,... (position gain 1/s, manipulability gain) for the equal-time table",
+    )
 
     pb = sub.add_parser("bench", help="timing benchmarks (medians over repeated runs)")
     pb.add_argument("--runs", type=int, default=20, help="runs per figure (>= 1)")
     pb.add_argument("--quick", action="store_true", help="fewer support-state sizes and runs, for smoke tests")
+
+    pr = sub.add_parser("random", help="random benchmark: GPMP2 vs singularity-aware vs NEO, with limit checks")
+    pr.add_argument("--problems", type=int, default=50, help="number of problems (>= 1), default 50")
+    pr.add_argument("--seed", type=int, default=0, help="seed of the problem generator, default 0")
+    pr.add_argument("--robots", default="ur10,panda", help="comma-separated robots (ur10, panda), default both")
+    pr.add_argument(
+        "--duration",
+        default=None,
+        help="plan duration s, or 'auto' (shortest feasible); default max(2 s, 1.5x the rest-to-rest bound)",
+    )
+    pr.add_argument("--no-neo", action="store_true", help="skip the NEO-style controller and equal-time plans")
+    pr.add_argument("--markdown", default=None, help="also write the table as Markdown to this file")
+    pr.add_argument("--verbose", action="store_true", help="one progress line per problem")
     return parser
 
 
@@ -127,6 +148,10 @@ def main(argv: Optional[List[str]] = None) -> int:
             from .paper import run_paper
 
             return run_paper(args)
+        if args.command == "random":
+            from .random_bench import run_random
+
+            return run_random(args)
         from .bench import run_bench
 
         return run_bench(args)

@@ -33,6 +33,8 @@ ROSDEP_KEYS = {
     "launch": "launch",
     "launch_ros": "launch_ros",
     "pinocchio": "pinocchio",
+    "coal": "coal",
+    "scipy": "python3-scipy",
     "fcl": "python-fcl-pip",
     "numpy": "python3-numpy",
     "yaml": "python3-yaml",
