@@ -215,52 +215,16 @@ class FactorBuilder:
         return lim.lower + margin, lim.upper - margin, v_max, a_max
 
     # ---------------------------------------------------------------- factors
-    def _lazy_data(self):
-        """A callable returning one pinocchio work buffer, created on first use.
-
-        The batch solver evaluates the singularity factors through
-        :class:`~manip_planner.factors.singularity.SingularityBatch` and never calls the
-        gtsam factors' own callbacks, so their buffers are only made when iSAM2 (or an
-        error report) needs them.
-        """
-        robot, buf = self.robot, []
-
-        def data():
-            if not buf:
-                buf.append(robot.create_data())
-            return buf[0]
-
-        return data
-
     def singularity_costs(self) -> dict:
-        """Keyword arguments ``cost_fn`` (q -> (h, dh/dq)) and ``cost_only_fn`` (q -> h) of a
-        singularity factor, bound to its own work buffer.
-
-        Both call the batched kernel (:meth:`ManipulabilityModel.costs_and_gradients`,
-        :meth:`ManipulabilityModel.costs`) with one row, so that the gtsam factors and
-        :class:`~manip_planner.factors.singularity.SingularityBatch` share one
-        implementation of the cost.
-        """
-        data, model = self._lazy_data(), self.manipulability
-
-        def cost_fn(q):
-            h, G = model.costs_and_gradients(data(), q[None, :])
-            return float(h[0]), G[0]
-
-        def cost_only_fn(q):
-            return float(model.costs(data(), q[None, :])[0])
-
-        return {"cost_fn": cost_fn, "cost_only_fn": cost_only_fn}
+        """Keyword arguments ``cost_fn`` and ``cost_only_fn`` of a singularity factor, on its own
+        work buffer (made on first use), by the batched kernel with one row
+        (:func:`~manip_planner.factors.singularity.kernel_costs`)."""
+        return singularity_factors.kernel_costs(self.manipulability)
 
     def batch_singularity_costs(self) -> dict:
-        """Keyword arguments ``batch_cost_fn`` (Q -> (h, dh/dQ)) and ``batch_cost_only_fn``
-        (Q -> h) of an interpolated singularity factor, bound to its own work buffer."""
-        data, model = self._lazy_data(), self.manipulability
-        return {
-            "cost_fn": None,
-            "batch_cost_fn": lambda Q: model.costs_and_gradients(data(), Q),
-            "batch_cost_only_fn": lambda Q: model.costs(data(), Q),
-        }
+        """Keyword arguments ``batch_cost_fn`` and ``batch_cost_only_fn`` of an interpolated
+        singularity factor (:func:`~manip_planner.factors.singularity.kernel_batch_costs`)."""
+        return singularity_factors.kernel_batch_costs(self.manipulability)
 
     def distance_fns(self) -> dict:
         """Keyword arguments ``distance_fn`` (q -> (d, dd/dq)), ``distance_only_fn`` (q -> d) and

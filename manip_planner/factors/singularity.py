@@ -41,7 +41,13 @@ from ..exceptions import InvalidInputError
 from ..gp import GPInterpolator
 from ._common import check_callable, check_distinct_keys, check_interpolator, check_key, check_positive
 
-__all__ = ["singularity_factor", "interpolated_singularity_factor", "SingularityBatch"]
+__all__ = [
+    "singularity_factor",
+    "interpolated_singularity_factor",
+    "SingularityBatch",
+    "kernel_costs",
+    "kernel_batch_costs",
+]
 
 CostFn = Callable[[np.ndarray], Tuple[float, np.ndarray]]
 CostOnlyFn = Callable[[np.ndarray], float]
@@ -221,6 +227,54 @@ def interpolated_singularity_factor(
             _interpolated_error, key_i, key_j, interpolator, cost_fn, cost_only_fn, batch_cost_fn, batch_cost_only_fn
         ),
     )
+
+
+def _lazy_buffer(model):
+    """A callable returning one pinocchio work buffer of ``model.robot``, made on first use.
+
+    The batch solver evaluates the singularity factors through :class:`SingularityBatch`
+    and never calls the gtsam factors' own callbacks, so their buffers are only made
+    when iSAM2 (or an error report) needs them.
+    """
+    robot, buf = model.robot, []
+
+    def data():
+        if not buf:
+            buf.append(robot.create_data())
+        return buf[0]
+
+    return data
+
+
+def kernel_costs(model) -> dict:
+    """``cost_fn`` and ``cost_only_fn`` of :func:`singularity_factor` for a ``ManipulabilityModel``.
+
+    Both call its batched kernel (``costs_and_gradients``, ``costs``) with one row, on a
+    work buffer of their own, so that the gtsam factors and :class:`SingularityBatch`
+    share one implementation of the cost.
+    """
+    data = _lazy_buffer(model)
+
+    def cost_fn(q):
+        h, G = model.costs_and_gradients(data(), q[None, :])
+        return float(h[0]), G[0]
+
+    def cost_only_fn(q):
+        return float(model.costs(data(), q[None, :])[0])
+
+    return {"cost_fn": cost_fn, "cost_only_fn": cost_only_fn}
+
+
+def kernel_batch_costs(model) -> dict:
+    """``cost_fn=None``, ``batch_cost_fn`` and ``batch_cost_only_fn`` for a ``ManipulabilityModel``'s
+    batched kernel, on a work buffer of their own (for :func:`interpolated_singularity_factor`
+    and :class:`SingularityBatch`)."""
+    data = _lazy_buffer(model)
+    return {
+        "cost_fn": None,
+        "batch_cost_fn": lambda Q: model.costs_and_gradients(data(), Q),
+        "batch_cost_only_fn": lambda Q: model.costs(data(), Q),
+    }
 
 
 class SingularityBatch:

@@ -39,7 +39,6 @@ ROSDEP_KEYS = {
     "numpy": "python3-numpy",
     "yaml": "python3-yaml",
     "matplotlib": "python3-matplotlib",
-    "scipy": "python3-scipy",
 }
 #: Imports with no rosdep rule: installed from PyPI (requirements.txt), said so in the README.
 PIP_ONLY = {"gtsam": "gtsam", "mcap": "mcap"}
@@ -47,6 +46,7 @@ PIP_ONLY = {"gtsam": "gtsam", "mcap": "mcap"}
 OPTIONAL = {"rosidl_runtime_py"}
 TEST_KEYS = {
     "pytest": "python3-pytest",
+    "scipy": "python3-scipy",
     "rosbags": "python3-rosbags-pip",
     "catkin_pkg": "python3-catkin-pkg",
 }
