@@ -41,7 +41,7 @@ ROSDEP_KEYS = {
     "matplotlib": "python3-matplotlib",
 }
 #: Imports with no rosdep rule: installed from PyPI (requirements.txt), said so in the README.
-PIP_ONLY = {"gtsam": "gtsam", "mcap": "mcap"}
+PIP_ONLY = {"gtsam": "gtsam", "mcap": "mcap", "qpsolvers": "qpsolvers"}
 #: Optional imports guarded by try/except ImportError (a full ROS install has them).
 OPTIONAL = {"rosidl_runtime_py"}
 TEST_KEYS = {
@@ -156,10 +156,13 @@ def test_every_runtime_pin_is_used():
         "pyyaml": "yaml",
         "matplotlib": "matplotlib",
         "scipy": "scipy",
+        "qpsolvers": "qpsolvers",
     }
     for line in _requirement_lines("requirements.txt"):
         dist = line.split("==")[0].split("[")[0].lower()
         if dist == "example-robot-data":  # data (URDFs), found by path: see the lookup test below
+            continue
+        if dist == "quadprog":  # the QP backend qpsolvers loads by name (solver="quadprog")
             continue
         assert dist in dist_to_module, f"{dist} is pinned but this test does not know what it provides"
         assert dist_to_module[dist] in imports, f"{dist} is pinned but never imported"
