@@ -121,12 +121,17 @@ class TrajectoryGraph:
     hinges : list of LinearHinge
         The joint-limit factors as linear hinge rows (their ``index`` in ``graph``),
         which the batch solver evaluates exactly (:mod:`manip_planner.chain_lm`).
+    batched : list
+        Batched evaluations of groups of factors of ``graph`` (the singularity factors
+        as one :class:`~manip_planner.factors.singularity.SingularityBatch`), which the
+        batch solver uses in their place; iSAM2 uses the gtsam factors themselves.
     """
 
     graph: gtsam.NonlinearFactorGraph = field(default_factory=gtsam.NonlinearFactorGraph)
     types: List[FactorType] = field(default_factory=list)
     goal_indices: List[int] = field(default_factory=list)
     hinges: List[LinearHinge] = field(default_factory=list)
+    batched: List[singularity_factors.SingularityBatch] = field(default_factory=list)
 
     def add(self, factor, kind: FactorType, hinge: Optional[LinearHinge] = None) -> int:
         """Append ``factor`` of type ``kind``; returns its index.
@@ -211,23 +216,15 @@ class FactorBuilder:
 
     # ---------------------------------------------------------------- factors
     def singularity_costs(self) -> dict:
-        """Keyword arguments ``cost_fn`` (q -> (h, dh/dq)) and ``cost_only_fn`` (q -> h) of a
-        singularity factor, bound to a fresh work buffer."""
-        data = self.robot.create_data()
-        return {
-            "cost_fn": partial(self.manipulability.cost_and_gradient, data),
-            "cost_only_fn": partial(self.manipulability.cost, data),
-        }
+        """Keyword arguments ``cost_fn`` and ``cost_only_fn`` of a singularity factor, on its own
+        work buffer (made on first use), by the batched kernel with one row
+        (:func:`~manip_planner.factors.singularity.kernel_costs`)."""
+        return singularity_factors.kernel_costs(self.manipulability)
 
     def batch_singularity_costs(self) -> dict:
-        """Keyword arguments ``batch_cost_fn`` (Q -> (h, dh/dQ)) and ``batch_cost_only_fn``
-        (Q -> h) of an interpolated singularity factor, bound to a fresh work buffer."""
-        data = self.robot.create_data()
-        return {
-            "cost_fn": None,
-            "batch_cost_fn": partial(self.manipulability.costs_and_gradients, data),
-            "batch_cost_only_fn": partial(self.manipulability.costs, data),
-        }
+        """Keyword arguments ``batch_cost_fn`` and ``batch_cost_only_fn`` of an interpolated
+        singularity factor (:func:`~manip_planner.factors.singularity.kernel_batch_costs`)."""
+        return singularity_factors.kernel_batch_costs(self.manipulability)
 
     def distance_fns(self) -> dict:
         """Keyword arguments ``distance_fn`` (q -> (d, dd/dq)), ``distance_only_fn`` (q -> d) and
@@ -389,24 +386,65 @@ class FactorBuilder:
             self._add_singularity(out, spec.sigma_singularity, interp)
         return out
 
+    def singularity_huber_k(self, sigma: float) -> Optional[float]:
+        """Huber threshold on the whitened singularity residual at ``sigma`` (None = Gaussian)."""
+        return self.config.singularity_huber / sigma if self.config.singularity_huber > 0 else None
+
+    def reweighted_singularity(self, tg: TrajectoryGraph, sigma: float) -> TrajectoryGraph:
+        """``tg`` whose batched singularity factors use ``sigma`` (a continuation stage of the batch solver).
+
+        Shares ``tg.graph``: its gtsam singularity factors keep the sigma they were built
+        with, so the result is for :func:`manip_planner.chain_lm.optimize_chain`, which
+        uses ``batched`` in their place, not for gtsam's optimizers, iSAM2 or error reports
+        (for those, :meth:`with_sigma_singularity` rebuilds the factors).
+        """
+        huber = self.singularity_huber_k(sigma)
+        batched = [
+            b.reweighted(sigma, huber) if isinstance(b, singularity_factors.SingularityBatch) else b for b in tg.batched
+        ]
+        return replace(tg, batched=batched)
+
     def _add_singularity(self, tg: TrajectoryGraph, sigma: float, interp: Optional[GPInterpolator]) -> None:
         cfg = self.config
         N = cfg.n_support
-        huber = cfg.singularity_huber / sigma if cfg.singularity_huber > 0 else None
+        huber = self.singularity_huber_k(sigma)
         first = max(1, int(cfg.singularity_skip_intervals))
+        indices, supports, intervals = [], [], []
         for i in range(first, N + 1):
-            tg.add(
-                singularity_factors.singularity_factor(X(i), sigma=sigma, huber_k=huber, **self.singularity_costs()),
-                "singularity",
-            )
-        if interp is not None:
-            for i in range(first, N):
+            indices.append(
                 tg.add(
-                    singularity_factors.interpolated_singularity_factor(
-                        X(i), X(i + 1), interp, sigma=sigma, huber_k=huber, **self.batch_singularity_costs()
+                    singularity_factors.singularity_factor(
+                        X(i), sigma=sigma, huber_k=huber, **self.singularity_costs()
                     ),
                     "singularity",
                 )
+            )
+            supports.append(i)
+        if interp is not None:
+            for i in range(first, N):
+                indices.append(
+                    tg.add(
+                        singularity_factors.interpolated_singularity_factor(
+                            X(i), X(i + 1), interp, sigma=sigma, huber_k=huber, **self.batch_singularity_costs()
+                        ),
+                        "singularity",
+                    )
+                )
+                intervals.append(i)
+        if indices:
+            costs = self.batch_singularity_costs()
+            tg.batched.append(
+                singularity_factors.SingularityBatch(
+                    indices,
+                    supports,
+                    intervals,
+                    interp,
+                    costs["batch_cost_fn"],
+                    costs["batch_cost_only_fn"],
+                    sigma,
+                    huber,
+                )
+            )
 
     def build_collision(self, spec: GraphSpec) -> TrajectoryGraph:
         """Only the collision factors of ``spec`` (empty without obstacles)."""

@@ -1,50 +1,29 @@
-r"""Incremental replanning on gtsam.ISAM2 (METHOD.md section 6, GPMP2's iGPMP2).
+r"""Incremental replanning on gtsam.ISAM2 (METHOD.md sections 6 and 9, GPMP2's iGPMP2).
 
-A :class:`Replanner` solves a request once in batch, then keeps the final graph in
-iSAM2. Changes are queued and applied by :meth:`Replanner.update`, which removes and
-adds only the affected factors:
+A :class:`Replanner` solves a request once in batch, then keeps the final graph in iSAM2.
+Changes are queued and applied by :meth:`Replanner.update`, which removes and adds only the
+affected factors: :meth:`move_goal` swaps the goal factor on X(N); :meth:`fix_state` pins
+support k to a measured state (replacing an earlier pin) and drops the past, the start
+prior and the limit, singularity and (self-)collision factors of the states before t_k,
+whose supports then lie on the constant-velocity extrapolation back from x_k (the exact
+minimizer of the GP priors left there); :meth:`add_obstacle` / :meth:`remove_obstacle`
+swap the collision factors. An update (METHOD.md section 6) runs
 
-* :meth:`move_goal` swaps the goal factor on X(N);
-* :meth:`fix_state` pins support state k to a measured state (execution has
-  progressed to t_k); a later call replaces the earlier pin;
-* :meth:`add_obstacle` / :meth:`remove_obstacle` swap the collision factors.
+1. at most ``max_update_iterations`` Levenberg-Marquardt iterations with iSAM2 as the
+   linear solver: proximal priors ``x_k ~ N(x_k^acc, sigma^2 I)`` centred on the last
+   accepted iterate damp the step, the final configuration is projected onto the goal,
+   and the true graph error accepts (sigma grows) or rejects (sigma shrinks, the
+   linearization point is kept through ``noRelinKeys``);
+2. the polish: ``chain_lm``'s exact-hinge LM on :meth:`current_graph` from the iSAM2
+   estimate (iSAM2 linearizes the limit hinges, so its steps alone end off the
+   acceleration limits, METHOD.md section 9);
+3. while the result breaks a limit, leaves its start, does not end at rest or misses the
+   goal, at most ``feasibility_rounds`` rounds that swap the limit hinges and boundary
+   priors (or the goal) in iSAM2 for heavier ones and polish again (section 10).
 
-How an update iterates
-----------------------
-iSAM2 takes Gauss-Newton steps, and on these graphs plain Gauss-Newton diverges (the
-weak GP prior, Q_c = 1e3, against the goal's sigma of 1e-4 m leaves the linear
-systems nearly indeterminate, and the joint-limit hinges only enter the linearization
-once violated). Each update therefore runs Levenberg-Marquardt with iSAM2 as the
-linear solver: weak *proximal* priors ``x_k ~ N(x_k^acc, sigma^2 I)`` on the supports
-1..N, centred on the last accepted iterate ``x^acc``, damp the step (damping
-``1/sigma^2`` in whitened units). After each iSAM2 update the final configuration of
-the estimate is projected onto the goal position (minimum-norm change of q_N, two
-Gauss-Newton steps on the tool position), and the true graph error (without the
-proximal priors) decides:
-
-* lower: accept and loosen the damping (``sigma *= SIGMA_GROWTH``);
-* not lower: keep ``x^acc``, tighten (``sigma *= SIGMA_SHRINK``), and let the next
-  iSAM2 update keep the current linearization point (``noRelinKeys``), so that a
-  rejected estimate never becomes one.
-
-The update stops when an accepted step lowers the error by less than
-``relative_error_tol`` of it (or by less than ``ABSOLUTE_ERROR_TOL``), or moves no
-state by more than ``step_tolerance``, or after ``max_update_iterations`` iSAM2
-updates. At a fixed point the priors are centred on the solution and contribute
-nothing, so the result is a stationary point of the graph of :meth:`current_graph`,
-which a batch solve of that graph confirms (``test/test_replanner.py``).
-
-The batch solution enters iSAM2 with tight proximal priors: iSAM2's first solve is an
-undamped Gauss-Newton step, which would otherwise leave the estimate (and the next
-linearization point) tens of radians away.
-
-Cost: re-centring the priors touches every support, and gtsam's iSAM2 re-eliminates
-from scratch, relinearizing *every* factor (Python callbacks, ~1.4 ms here), whenever
-an update affects 65 % of the variables or more (``kBatchThreshold`` in
-``ISAM2.cpp``). A 5 cm goal move re-shapes the whole trajectory (support states move
-by up to 0.25 rad, velocities by up to 3 rad/s) in any case, so each update costs
-about one batch iteration (~2.9 ms with the error evaluation); what iSAM2 saves is the
-number of iterations (3-5 instead of the 11-15 of a solve from scratch).
+The result is a point where the exact-hinge LM of the same graph stops, which a batch solve
+of that graph confirms (``test/test_replanner.py``); ``scripts/bench_replan.py`` times the
+incremental path against batch re-plans of the same changes.
 """
 
 from __future__ import annotations
@@ -58,7 +37,7 @@ from typing import Dict, List, Optional
 import gtsam
 import numpy as np
 
-from .attempts import plan_problem
+from .attempts import _infeasible, plan_problem
 from .chain_lm import LinearHinge
 from .collision import ArmCollisionChecker
 from .exceptions import InvalidInputError
@@ -67,10 +46,10 @@ from .graph import FactorBuilder, GraphSpec, TrajectoryGraph, X, states_to_value
 from .planner import Planner
 from .problem import PlanRequest
 from .results import PlanResult
-from .solver import ABSOLUTE_ERROR_TOL, SolveOutcome
+from .solver import ABSOLUTE_ERROR_TOL, SolveOutcome, optimize_graph
 from .validation import check_vector
 
-__all__ = ["Replanner", "PROX_SIGMA", "RELINEARIZE_THRESHOLD"]
+__all__ = ["Replanner", "PROX_SIGMA", "RELINEARIZE_THRESHOLD", "ISAM2_UPDATES"]
 
 #: Initial standard deviation of the proximal priors of an update (rad, rad/s).
 PROX_SIGMA = 0.02
@@ -78,16 +57,20 @@ PROX_SIGMA = 0.02
 PROX_SIGMA_MIN, PROX_SIGMA_MAX = 1e-4, 3.0
 #: Factors applied to the proximal sigma after an accepted / a rejected step.
 SIGMA_GROWTH, SIGMA_SHRINK = 2.0, 0.25
-#: iSAM2 relinearizes a variable when its estimate moved this far from its
-#: linearization point (rad, rad/s).
+#: iSAM2 relinearizes a variable whose estimate moved this far from its linearization point.
 RELINEARIZE_THRESHOLD = 1e-2
-#: Project each iSAM2 estimate's final configuration onto the goal position (Gauss-Newton
-#: on the tool position, minimum-norm change of q_N) before it is evaluated.
+#: Project each iSAM2 estimate's final configuration onto the goal position before it is evaluated.
 GOAL_PROJECTION = True
 #: iSAM2 factorization (the proximal priors keep the systems well conditioned).
 FACTORIZATION = "CHOLESKY"
 #: Default relative error decrease below which an update has converged.
-REPLAN_RELATIVE_TOL = 1e-3
+REPLAN_RELATIVE_TOL = 3e-3
+#: Default iSAM2 updates before the polish (1, 2, 3 or 12 reached the same error after it).
+ISAM2_UPDATES = 2
+#: Factor types whose weights the feasibility rounds of an update escalate (METHOD.md section 10).
+_ESCALATED_KINDS = ("start", "end_velocity", "limits", "acceleration_limits")
+#: Factor types that a pin at support k removes from the intervals before t_k (the past).
+_PAST_KINDS = ("start", "limits", "acceleration_limits", "singularity", "collision", "self_collision")
 #: Factor types that belong to the update iterations, not to the problem.
 _SOLVER_KINDS = ("proximal",)
 
@@ -103,16 +86,20 @@ class Replanner:
         The initial problem, solved in batch by the constructor.
     sample_dt : float
         Period of the samples in every returned result, s.
-    max_update_iterations : int
-        iSAM2 updates per :meth:`update` at most. Default 12.
+    max_update_iterations : int, optional
+        iSAM2 updates per :meth:`update` at most. Default :data:`ISAM2_UPDATES` with the
+        polish, 12 without.
+    polish : bool
+        Steps 2 and 3 of the module notes. Default True; False leaves the iSAM2
+        iterations alone (which end off the acceleration limits, METHOD.md section 9).
     step_tolerance : float
         An update stops after an accepted step that moves no state by more than this
         (rad, rad/s). Default 1e-4.
     relative_error_tol : float, optional
-        An update stops after an accepted step that lowers the graph error by less
-        than this fraction. Default :data:`REPLAN_RELATIVE_TOL` (3e-3: tighter than a
-        batch solve from scratch, so that the result stays within 1 % of the error a
-        batch solve of the same graph reaches).
+        The iSAM2 iterations and the polish stop after an accepted step that lowers the
+        graph error by less than this fraction. Default :data:`REPLAN_RELATIVE_TOL`
+        (3e-3: a batch LM continued from a result lowered its error by at most 2.4 %,
+        13 % from batch plans; 1e-3 took 15 instead of 9 polish iterations).
 
     Attributes
     ----------
@@ -127,13 +114,17 @@ class Replanner:
         planner: Planner,
         request: PlanRequest,
         sample_dt: float = 0.01,
-        max_update_iterations: int = 12,
+        max_update_iterations: Optional[int] = None,
         step_tolerance: float = 1e-4,
         relative_error_tol: Optional[float] = None,
+        polish: bool = True,
     ):
         self.planner = planner
         self.config = planner.config
         self.sample_dt = float(sample_dt)
+        self.polish = bool(polish)
+        if max_update_iterations is None:
+            max_update_iterations = ISAM2_UPDATES if self.polish else 12
         self.max_update_iterations = int(max_update_iterations)
         self.step_tolerance = float(step_tolerance)
         self.relative_error_tol = float(REPLAN_RELATIVE_TOL if relative_error_tol is None else relative_error_tol)
@@ -156,6 +147,17 @@ class Replanner:
             sigma_singularity=self.config.sigma_singularity,
         )
         outcome = SimpleNamespace(graph=chosen, values=states_to_values(self.result.trajectory.states))
+        # the penalty weights of the kept graph (escalated by the batch feasibility rounds,
+        # limits and boundary priors together, METHOD.md section 10)
+        self._limit_weight = max(
+            [
+                float(np.max(h.inv_sigma)) * self.config.sigma_limits
+                for h in chosen.hinges
+                if chosen.types[h.index] == "limits"
+            ]
+            or [1.0]
+        )
+        self._goal_weight = 1.0
         self.times = np.linspace(0.0, self.spec.duration, self.config.n_support + 1)
         self._builder = planner.builder
         self._obstacles = list(planner.obstacles)
@@ -167,6 +169,7 @@ class Replanner:
         self._types: List[str] = []  # factor type by iSAM2 index
         self._hinges: Dict[int, LinearHinge] = {}  # limit factors by iSAM2 index
         self._removed: set = set()
+        self._past: List[tuple] = []  # (factor, kind, hinge) left out before the pinned support
         self._pending = gtsam.NonlinearFactorGraph()
         self._pending_types: List[str] = []
         self._pending_hinges: List[Optional[LinearHinge]] = []
@@ -260,8 +263,10 @@ class Replanner:
             self._pending_remove.append(self._fixed_index)
             self._fixed_index = None
         self._drop_pending("fixed_state")
-        self._queue(self._builder.state_prior(X(int(k)), np.concatenate([q, qd])), "fixed_state")
+        self._fixed_state = np.concatenate([q, qd])
         self._fixed_support = int(k)
+        self._queue(self._fixed_prior(), "fixed_state")
+        self._set_past()
 
     def add_obstacle(self, obstacle) -> None:
         """Queue an obstacle (Box, Sphere or Cylinder) to be avoided from now on."""
@@ -283,19 +288,22 @@ class Replanner:
         Returns
         -------
         PlanResult
-            ``method="isam2"``; ``iterations`` counts iSAM2 updates.
+            ``method="isam2"``; ``iterations`` counts iSAM2 updates plus the iterations
+            of the polish and its feasibility rounds.
         """
         t0 = time.perf_counter()
         if self._goal_changed:
             self._pending_remove.extend(self._goal_indices)
             self._goal_indices = []
             self._drop_pending("goal")
-            self._queue(
-                self._builder.goal_factor(self.spec.goal_position, self.spec.goal_rotation, X(self.config.n_support)),
-                "goal",
-            )
+            self._queue(self._goal(), "goal")
             self._goal_changed = False
         steps, hit, failure = self._iterate()
+        self._states = self._extrapolate_past(self._states)
+        isam2_updates, rounds = steps, 0
+        if self.polish and not failure:
+            polished, hit, failure, rounds = self._polish_feasible()
+            steps += polished
         values = states_to_values(self._states)
         elapsed = time.perf_counter() - t0
         finite = not failure and bool(np.all(np.isfinite(self._states)))
@@ -312,9 +320,12 @@ class Replanner:
             solve_time_s=elapsed,
             failure=failure,
         )
-        self.result = self.planner.make_result(
-            self.spec, outcome, 0.0, self.sample_dt, method="isam2", limits=self._limits
+        result = self.planner.make_result(
+            self._result_spec(), outcome, 0.0, self.sample_dt, method="isam2", limits=self._limits
         )
+        extras = dict(result.extras or {})
+        extras.update(isam2_updates=isam2_updates, feasibility_rounds=rounds, limit_weight=self._limit_weight)
+        self.result = replace(result, extras=extras)
         return self.result
 
     # ------------------------------------------------------------------ internals
@@ -361,18 +372,87 @@ class Replanner:
             if steps >= self.max_update_iterations:
                 return steps, True, ""
 
+    def _polish_feasible(self):
+        """Steps 2 and 3 of an update (module notes); returns (iterations, hit_limit, failure, rounds)."""
+        cfg = self.config
+        polish_cfg = cfg.with_changes(relative_error_tol=self.relative_error_tol)
+        iterations, hit, lam, rounds = 0, False, None, 0
+        for round_ in range(cfg.feasibility_rounds + 1):
+            tg = self.current_graph()
+            out = optimize_graph(tg, states_to_values(self._states), polish_cfg, lambda_initial=lam)
+            iterations += out.iterations
+            if not out.finite:
+                return iterations, False, out.failure or "the polish diverged", round_
+            states = self._extrapolate_past(values_to_states(out.values, cfg.n_support))
+            if self._problem_error(states) <= self._problem_error(self._states):
+                self._states = states
+            hit, lam = out.hit_limit, out.lambda_final
+            if round_ == cfg.feasibility_rounds:
+                break
+            limits_bad, goal_bad, _ = _infeasible(
+                self.planner, self._result_spec(), SimpleNamespace(values=states_to_values(self._states)), self._limits
+            )
+            if not (limits_bad or goal_bad):
+                break
+            self._escalate(limits_bad, goal_bad)
+            rounds += 1
+        self._last_accepted = True
+        return iterations, hit, "", rounds
+
+    def _escalate(self, limits: bool, goal: bool) -> None:
+        """Swap the limit hinges and boundary priors (and/or the goal) for heavier ones in iSAM2."""
+        growth = self.config.feasibility_penalty_growth
+        if limits:
+            self._limit_weight *= growth
+            spec = replace(
+                self.spec,
+                limit_weight=self._limit_weight,
+                boundary_weight=self._limit_weight,
+                acceleration_hinges=True,
+                use_singularity=False,
+            )
+            heavier = self._builder.build(spec)
+            self._past = [entry for entry in self._past if entry[1] not in _ESCALATED_KINDS]
+            hinge_of = {h.index: h for h in heavier.hinges}
+            self._pending_remove.extend(
+                i for i, kind in enumerate(self._types) if kind in _ESCALATED_KINDS and i not in self._removed
+            )
+            for i, kind in enumerate(heavier.types):
+                if kind in _ESCALATED_KINDS:
+                    self._queue(heavier.graph.at(i), kind, hinge_of.get(i))
+            if self._fixed_index is not None:
+                self._pending_remove.append(self._fixed_index)
+                self._fixed_index = None
+                self._queue(self._fixed_prior(), "fixed_state")
+        if goal:
+            self._goal_weight *= growth
+            self._pending_remove.extend(self._goal_indices)
+            self._goal_indices = []
+            self._queue(self._goal(), "goal")
+        # tight proximal priors: the swap leaves the estimate where the polish put it
+        self._queue_proximal(self._states, PROX_SIGMA_MIN)
+        self._apply_pending(True)
+
+    def _goal(self):
+        return self._builder.goal_factor(
+            self.spec.goal_position,
+            self.spec.goal_rotation,
+            X(self.config.n_support),
+            sigma_scale=1.0 / self._goal_weight,
+        )
+
+    def _fixed_prior(self):
+        return linear.state_prior_factor(
+            X(self._fixed_support), self._fixed_state, self.config.sigma_start / self._limit_weight
+        )
+
     def _estimate_states(self) -> np.ndarray:
         return values_to_states(self._isam.calculateEstimate(), self.config.n_support)
 
     def _project_goal(self, states: np.ndarray) -> np.ndarray:
-        """Move q_N by the minimum-norm change that puts the tool on the goal (Gauss-Newton).
-
-        The change dq is blended in over the free supports with the smoothstep
-        h(s) = 3s^2 - 2s^3, s from 0 at the last pinned support (or the start) to 1 at t_N:
-        q_i += h(s_i) dq, qd_i += h'(s_i) dq / (t_N - t_0). Moving q_N alone would put the
-        whole change into the last interval's acceleration (6 dq / dt^2), which the
-        acceleration hinges (METHOD.md section 9) reject.
-        """
+        """Move q_N by the minimum-norm change dq that puts the tool on the goal (Gauss-Newton),
+        blended in over the free supports with the smoothstep of METHOD.md section 9
+        (moving q_N alone puts 6 dq / dt^2 into the last interval's acceleration)."""
         robot, n = self.planner.robot, self.planner.robot.n_dof
         if not hasattr(self, "_data"):
             self._data = robot.create_data()
@@ -420,7 +500,55 @@ class Replanner:
         if structural:
             self._error_graph = None
 
+    def _is_past(self, factor) -> bool:
+        """Whether ``factor`` only concerns the trajectory before the pinned support t_k."""
+        k = getattr(self, "_fixed_support", 0)
+        if k <= 0:
+            return False
+        indices = {gtsam.Symbol(key).index() for key in factor.keys()}
+        return max(indices) <= k and indices != {k}
+
+    def _set_past(self) -> None:
+        """Remove the factors of the past (``_PAST_KINDS``), restoring those no longer past."""
+        restore, self._past = self._past, []
+        for factor, kind, hinge in restore:
+            self._queue(factor, kind, hinge)  # re-filed as past when it still is
+        graph = self._isam.getFactorsUnsafe()
+        pending = set(self._pending_remove)
+        for i, kind in enumerate(self._types):
+            if kind not in _PAST_KINDS or i in self._removed or i in pending:
+                continue
+            factor = graph.at(i)
+            if factor is not None and self._is_past(factor):
+                self._pending_remove.append(i)
+                self._past.append((factor, kind, self._hinges.get(i)))
+                if i in self._collision_indices:
+                    self._collision_indices.remove(i)
+
+    def _extrapolate_past(self, states: np.ndarray) -> np.ndarray:
+        """x_i = Phi(t_i - t_k) x_k for i < k: zeroes the GP priors, all that joins the past states
+        (the exact minimizer over them, which the solvers approach slowly: the prior is weak)."""
+        k = getattr(self, "_fixed_support", 0)
+        if k <= 0 or not np.all(np.isfinite(states)):
+            return states
+        n = self.planner.robot.n_dof
+        out = states.copy()
+        q_k, qd_k = states[k, :n], states[k, n:]
+        for i in range(k):
+            out[i, :n] = q_k + (self.times[i] - self.times[k]) * qd_k
+            out[i, n:] = qd_k
+        return out
+
+    def _result_spec(self) -> GraphSpec:
+        """The spec a result is checked against (after a pin at k > 0, its start is the extrapolated x_0)."""
+        if getattr(self, "_fixed_support", 0) > 0:
+            return replace(self.spec, start_state=self._states[0].copy())
+        return self.spec
+
     def _queue(self, factor, kind: str, hinge: Optional[LinearHinge] = None) -> None:
+        if kind in _PAST_KINDS and self._is_past(factor):
+            self._past.append((factor, kind, hinge))
+            return
         self._pending.add(factor)
         self._pending_types.append(kind)
         self._pending_hinges.append(hinge)
@@ -463,6 +591,7 @@ class Replanner:
         self._pending_remove.extend(self._collision_indices)
         self._collision_indices = []
         self._drop_pending("collision")
+        self._past = [entry for entry in self._past if entry[1] != "collision"]
         if checker is None or checker.n_pairs == 0:
             return
         collision_only = self._builder.build_collision(self.spec)
