@@ -10,7 +10,7 @@ planner_node:
     robot_description: ""          # URDF XML (robot_state_publisher convention); wins over robot_urdf
     robot_urdf: ""                 # URDF path; both empty = the UR10 of example-robot-data
     robot_description_topic: ""    # read-only; e.g. /robot_description (std_msgs/String, transient local)
-    base_frame: base_link          # goals must be in this frame (or carry an empty frame_id)
+    base_frame: base_link          # planning frame; goals/obstacles also in any URDF link, world_frame or tf
     tool_frame: tool0
     joint_names: []                # [] = every 1-DOF joint on the base-to-tool chain
     joint_limits: ""               # MoveIt joint_limits.yaml merged over the URDF's; "" = config/joint_limits_<robot>.yaml
@@ -20,6 +20,12 @@ planner_node:
     #       "{type: sphere, center: [0.5, 0.2, 0.6], radius: 0.1}",
     #       "{type: cylinder, center: [0.4, -0.4, 0.3], radius: 0.05, length: 0.6}"]
     obstacles: []
+    # --- goal frames: a fixed world frame outside the URDF (tf world_frame -> base_frame) -------
+    world_frame: ""                # "" = none; must not be a link of the URDF (those come from the URDF)
+    world_to_base_translation: [0.0, 0.0, 0.0]    # m, base origin in world_frame
+    world_to_base_rotation: [0.0, 0.0, 0.0, 1.0]  # quaternion [x, y, z, w] of the base in world_frame
+    goal_pose_orientation: true    # goal_pose (PoseStamped) goals also constrain the tool orientation
+    # tf2_timeout: 0.1             # s, wait for a tf frame (only when tf2_ros is installed)
     # --- GP trajectory and factor graph (METHOD.md section 5) -----------------------------------
     n_support: 10                  # support intervals N
     n_interp: 4                    # interpolated states per interval

@@ -47,6 +47,8 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from manip_planner.config import SOLVERS, PlannerConfig
 from manip_planner.exceptions import InvalidInputError, ManipPlannerError, ObstacleSpecError
 
+from .frame_params import FrameSettings, frame_param_specs, frame_settings_from_values
+
 __all__ = [
     "ParamSpec",
     "PARAMETERS",
@@ -351,7 +353,8 @@ _NODE_SPECS = (
         "base_frame",
         "base_link",
         _T.PARAMETER_STRING,
-        "Planning frame: goals must carry this frame_id (or an empty one); markers are drawn in it.",
+        "Planning frame: plans, markers and the published trajectory's goal are in it; goals and obstacles "
+        "may also be given in any link of the URDF, world_frame, or (when tf2_ros is installed) a tf frame.",
     ),
     ParamSpec("tool_frame", "tool0", _T.PARAMETER_STRING, "Frame whose origin is driven to the goal point."),
     ParamSpec(
@@ -431,7 +434,7 @@ _NODE_SPECS = (
         "A goal arriving while a trajectory executes updates the iSAM2 graph from the measured state "
         "(true) or is planned from scratch (false).",
     ),
-)
+) + frame_param_specs()
 
 #: Every PlannerConfig field, as a parameter.
 PLANNER_FIELDS: Tuple[str, ...] = tuple(row[0] for row in _PLANNER_TABLE + _undescribed_fields())
@@ -486,6 +489,9 @@ class NodeSettings:
         s; joint states stamped further ahead are refused.
     joint_limits : str
         Path of a MoveIt-style joint_limits.yaml ("" = the default shipped for the robot).
+    frames : FrameSettings
+        World frame, goal_pose orientation, tf2 timeout
+        (:mod:`msg_adapters.frame_params`).
     """
 
     planner: PlannerConfig
@@ -506,6 +512,7 @@ class NodeSettings:
     replan_max_state_age: float = 0.03
     future_stamp_tolerance: float = 0.1
     joint_limits: str = ""
+    frames: FrameSettings = FrameSettings()
     values: Dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
@@ -679,6 +686,7 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
         replan_max_state_age=float(merged["replan_max_state_age"]),
         future_stamp_tolerance=float(merged["future_stamp_tolerance"]),
         joint_limits=str(merged["joint_limits"]).strip(),
+        frames=frame_settings_from_values(merged),
         values={k: _plain(v) for k, v in merged.items()},
     )
 

@@ -10,7 +10,8 @@ response's ``error_code``, in log lines and in the diagnostics record:
 error_code                 cause
 =========================  ================================================================
 ``invalid_goal``           NaN or inf in the goal point
-``unknown_frame``          goal frame_id neither the base frame nor empty
+``unknown_frame``          goal frame_id none of: the base frame (or empty), a link of the URDF,
+                           ``world_frame``, a tf2 frame (the message lists the known ones)
 ``invalid_joint_state``    NaN or inf in a used joint position or velocity; empty or
                            repeated names
 ``joint_state_size_mismatch``  ``position`` / ``velocity`` length differs from ``name``
@@ -36,6 +37,9 @@ error_code                 cause
                            position or velocity limit of the URDF)
 ``planner_unavailable``    the robot model could not be built from the parameters
 ``invalid_request``        any other invalid input (the message names field and value)
+``canceled``               (action) the client canceled the goal; ``preempted``: a newer goal
+                           replaced it
+``invalid_obstacle``       (obstacles topic, log only) an ObstacleArray entry that cannot be used
 ``internal_error``         an unexpected exception (a bug; the node keeps serving)
 =========================  ================================================================
 """
@@ -97,6 +101,8 @@ ERROR_CODES = (
     "planner_crashed",
     "duration_infeasible",
     "self_collision",
+    "canceled",
+    "invalid_obstacle",
 )
 
 
@@ -352,7 +358,7 @@ def error_code_for(exc: BaseException) -> str:
         return exc.code
     if code in ("timeout", "planner_crashed", "duration_infeasible", "self_collision"):
         return code
-    if code in ("goal_unreachable", "start_in_collision", "unknown_frame"):
+    if code in ("goal_unreachable", "start_in_collision", "unknown_frame", "canceled", "invalid_obstacle"):
         return code
     if code in ("invalid_robot_model", "unknown_joint"):
         return "planner_unavailable"

@@ -16,6 +16,9 @@ it dies with the node (its pipe closes, and the kernel kills it when the forkser
 Protocol (pickled tuples over a ``multiprocessing`` pipe): the worker first sends
 ``("ready", pid)``, then answers each request ``(op, seq, ...)`` with
 ``("ok", seq, payload, worker_time_s)`` or ``("error", seq, PortableError, worker_time_s)``.
+A plan asked with progress also sends ``("progress", seq, ProgressSummary)`` per optimizer
+iteration before its answer; the node's stop request of the running plan is a shared
+event the worker's :class:`~manip_planner.progress.PlanMonitor` polls.
 
 Fault injection (a test hook): when the environment variable
 ``MANIP_PLANNER_WORKER_FAULT`` is ``<kind>@<x>,<y>,<z>`` (several separated by ``;``), a
@@ -50,6 +53,8 @@ __all__ = [
     "FAULT_ENV",
 ]
 
+#: How often a call with a ``should_stop`` polls it while waiting for the worker, s.
+STOP_POLL_S = 0.002
 #: Environment variable of the fault-injection test hook (see the module docstring).
 FAULT_ENV = "MANIP_PLANNER_WORKER_FAULT"
 _PRELOAD = ("numpy", "gtsam", "pinocchio", "manip_planner.planner", "manip_planner.replanner")
@@ -222,28 +227,32 @@ class _WorkerState:
                     self.planners.pop(oldest)
         return planner
 
-    def plan(self, spec_id, spec, request, sample_dt, keep):
+    def plan(self, spec_id, spec, request, sample_dt, keep, progress=False, conn=None, seq=None, cancel=None):
+        from manip_planner.progress import monitoring
         from manip_planner.replanner import Replanner
 
         _inject(_fault_for(self.fault, request.goal_position))
         planner = self.planner(spec_id, spec)
-        if not keep:
-            return planner.plan(request, sample_dt=sample_dt), None
-        try:
-            rp = Replanner(planner, request, sample_dt=sample_dt)
-        except ManipPlannerError:
-            raise
-        except Exception as exc:  # noqa: BLE001 - iSAM2 unavailable: a batch plan without live replanning
-            result = planner.plan(request, sample_dt=sample_dt)
-            return result, ("unavailable", f"{type(exc).__name__}: {_first_line(exc)}")
+        with monitoring(_plan_monitor(planner, progress, conn, seq, cancel)):
+            if not keep:
+                return planner.plan(request, sample_dt=sample_dt), None
+            try:
+                rp = Replanner(planner, request, sample_dt=sample_dt)
+            except ManipPlannerError:
+                raise
+            except Exception as exc:  # noqa: BLE001 - iSAM2 unavailable: a batch plan without live replanning
+                result = planner.plan(request, sample_dt=sample_dt)
+                return result, ("unavailable", f"{type(exc).__name__}: {_first_line(exc)}")
         self.replanners.clear()  # only the executing trajectory's replanner is kept
         handle = next(self.handles)
         self.replanners[handle] = rp
         return rp.result, handle
 
-    def replan(self, handle, t, q, qd, goal, sample_dt):
+    def replan(self, handle, t, q, qd, goal, sample_dt, goal_rotation=None, obstacle_ops=()):
         """iSAM2 update pinning the support at execution time ``t`` to ``(q, qd)``.
 
+        ``goal_rotation`` (3, 3) or None is the goal orientation; ``obstacle_ops`` are
+        ``("add", obstacle)`` / ``("remove", name)`` changes of the live graph's obstacles.
         Returns None when ``t`` is past the last interval (nothing left to replan), else
         ``(result, sampled from t_k, k, t_k, duration)``.
         """
@@ -256,7 +265,9 @@ class _WorkerState:
             return None
         try:
             rp.fix_state(k, q, qd)
-            rp.move_goal(goal)
+            for op, arg in obstacle_ops:
+                rp.add_obstacle(arg) if op == "add" else rp.remove_obstacle(arg)
+            rp.move_goal(goal, goal_rotation)
             result = rp.update()
         except Exception:
             self.replanners.pop(handle, None)  # no longer the executing trajectory
@@ -269,7 +280,18 @@ class _WorkerState:
         return result, sampled, k, t_k, float(rp.times[-1])
 
 
-def _serve(conn, fault: str = "") -> None:
+def _plan_monitor(planner, progress: bool, conn, seq, cancel):
+    """The plan monitor of one request: progress reports ``("progress", seq, ProgressSummary)`` on
+    ``conn`` (when asked for) and the node's stop request (``cancel``, a shared event)."""
+    from manip_planner.progress import PlanMonitor, summary_monitor
+
+    should_stop = cancel.is_set if cancel is not None else None
+    if progress and conn is not None:
+        return summary_monitor(planner, lambda summary: conn.send(("progress", seq, summary)), should_stop)
+    return PlanMonitor(should_stop=should_stop) if should_stop is not None else None
+
+
+def _serve(conn, fault: str = "", cancel=None) -> None:
     """The worker's loop: answer requests until the pipe closes or ``("stop",)`` arrives."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C stops the node, which stops us
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
@@ -288,7 +310,7 @@ def _serve(conn, fault: str = "") -> None:
         t0 = time.perf_counter()
         try:
             if op == "plan":
-                payload = state.plan(*message[2:])
+                payload = state.plan(*message[2:], conn=conn, seq=seq, cancel=cancel)
             elif op == "replan":
                 payload = state.replan(*message[2:])
             elif op == "check":
@@ -413,8 +435,12 @@ class PlanWorker:
     def _spawn(self) -> None:
         ctx = _mp_context()
         parent, child = ctx.Pipe(duplex=True)
+        self._cancel = ctx.Event()  # the node's stop request of the running plan (PlanMonitor.should_stop)
         proc = ctx.Process(
-            target=_serve, args=(child, self._fault), name=f"manip_planner_{self.name}_worker", daemon=True
+            target=_serve,
+            args=(child, self._fault, self._cancel),
+            name=f"manip_planner_{self.name}_worker",
+            daemon=True,
         )
         self._started_perf = time.perf_counter()
         proc.start()
@@ -511,9 +537,20 @@ class PlanWorker:
                 self._lock.release()
 
     # ------------------------------------------------------------------ calls
-    def _call(self, op: str, args, deadline: float, what: str) -> Tuple[Any, float]:
+    def _call(
+        self,
+        op: str,
+        args,
+        deadline: float,
+        what: str,
+        on_progress: Optional[Callable[[Any], None]] = None,
+        should_stop: Optional[Callable[[], bool]] = None,
+    ) -> Tuple[Any, float]:
         """Send a request and wait for its answer until ``deadline`` (time.monotonic()).
 
+        ``on_progress(summary)`` receives the worker's progress reports of this request;
+        ``should_stop()`` is polled every :data:`STOP_POLL_S` while waiting, and once true
+        the worker is asked to stop planning (it answers with PlanningCanceledError).
         Returns ``(payload, worker_time_s)``; raises the worker's exception, or
         :class:`PlanningTimeoutError` / :class:`WorkerCrashedError` after replacing it.
         """
@@ -529,6 +566,9 @@ class PlanWorker:
             if callable(args):
                 args = args()
             paused_at_send = self._paused_so_far()
+            self._cancel.clear()
+            stop_sent = False
+            slice_s = STOP_POLL_S if should_stop is not None else 0.25
             try:
                 self._conn.send((op, seq) + args)
                 while True:
@@ -536,7 +576,10 @@ class PlanWorker:
                     remaining = extended - time.monotonic()
                     if self._paused_at is not None:
                         remaining = max(remaining, 0.05)
-                    if remaining <= 0 or not self._conn.poll(min(remaining, 0.25)):
+                    if remaining <= 0 or not self._conn.poll(min(remaining, slice_s)):
+                        if should_stop is not None and not stop_sent and should_stop():
+                            self._cancel.set()
+                            stop_sent = True
                         if time.monotonic() < deadline + (self._paused_so_far() - paused_at_send) or (
                             self._paused_at is not None
                         ):
@@ -555,6 +598,13 @@ class PlanWorker:
                             self.startup_s = self.last_restart_s
                         continue
                     if message[1] != seq:
+                        continue
+                    if message[0] == "progress":
+                        if on_progress is not None:
+                            try:
+                                on_progress(message[2])
+                            except Exception as exc:  # noqa: BLE001 - a report never fails the plan
+                                self._log("warn", f"{self.name} progress callback failed: {exc}")
                         continue
                     break
             except (EOFError, OSError, BrokenPipeError) as exc:
@@ -580,35 +630,54 @@ class PlanWorker:
             spec_id = self._spec_ids[key] = len(self._spec_ids) + 1
         return spec_id, (None if (self.generation, spec_id) in self._known_specs else spec)
 
-    def plan(self, key, spec: PlannerSpec, request, sample_dt: float, keep_replanner: bool, deadline: float):
+    def plan(
+        self,
+        key,
+        spec: PlannerSpec,
+        request,
+        sample_dt: float,
+        keep_replanner: bool,
+        deadline: float,
+        on_progress: Optional[Callable[[Any], None]] = None,
+        should_stop: Optional[Callable[[], bool]] = None,
+    ):
         """A batch plan: ``(result, handle, worker_time_s)``.
 
         ``handle`` (with ``keep_replanner``) names the iSAM2 replanner kept in the worker:
         ``(generation, id)``, or ``("unavailable", reason)`` when iSAM2 could not be built.
+        ``on_progress`` receives a :class:`~manip_planner.progress.ProgressSummary` per
+        optimizer iteration; ``should_stop`` (polled) stops the plan cooperatively
+        (:class:`~manip_planner.exceptions.PlanningCanceledError`, within one iteration).
         """
         sent_as = {}
 
         def args():
             spec_id, sent = self._spec_args(key, spec)
             sent_as.update(spec_id=spec_id, generation=self.generation)
-            return (spec_id, sent, request, float(sample_dt), bool(keep_replanner))
+            return (spec_id, sent, request, float(sample_dt), bool(keep_replanner), on_progress is not None)
 
-        (result, handle), worker_time = self._call("plan", args, deadline, "the plan")
+        (result, handle), worker_time = self._call("plan", args, deadline, "the plan", on_progress, should_stop)
         self._known_specs.add((sent_as["generation"], sent_as["spec_id"]))
         if isinstance(handle, int):
             handle = (sent_as["generation"], handle)
         return result, handle, worker_time
 
-    def replan(self, handle, t: float, q, qd, goal, sample_dt: float, deadline: float):
+    def replan(
+        self, handle, t: float, q, qd, goal, sample_dt: float, deadline: float, goal_rotation=None, obstacle_ops=()
+    ):
         """An iSAM2 update at execution time ``t`` (s on the replanner's timeline).
 
+        ``goal_rotation`` (3, 3) or None: the goal orientation; ``obstacle_ops``:
+        ``("add", obstacle)`` / ``("remove", name)`` changes of the live graph's obstacles.
         Returns ``(payload, worker_time_s)``; payload None when ``t`` is past the last
         interval, else ``(result, sampled or None, k, t_k, duration)``.
         """
         self._check_handle(handle)
         q = np.asarray(q, dtype=float)
         qd = None if qd is None else np.asarray(qd, dtype=float)
-        args = (handle[1], float(t), q, qd, np.asarray(goal, dtype=float), float(sample_dt))
+        R = None if goal_rotation is None else np.asarray(goal_rotation, dtype=float)
+        goal = np.asarray(goal, dtype=float)
+        args = (handle[1], float(t), q, qd, goal, float(sample_dt), R, tuple(obstacle_ops))
         return self._call("replan", args, deadline, "the iSAM2 replan")
 
     def check(self, key, spec: PlannerSpec, deadline: float) -> float:

@@ -4,17 +4,26 @@
 
 Interfaces (every name relative or private, so ``__ns:=/arm1`` moves them all)
 ------------------------------------------------------------------------------
-* subscribes ``joint_states`` (sensor_msgs/JointState; joints matched by name) and
-  ``goal_point`` (geometry_msgs/PointStamped in the base frame; remap it to RViz's
-  ``/clicked_point`` with ``-r goal_point:=/clicked_point``);
+* subscribes ``joint_states`` (sensor_msgs/JointState; joints matched by name),
+  ``goal_point`` (geometry_msgs/PointStamped, a position goal; remap it to RViz's
+  ``/clicked_point`` with ``-r goal_point:=/clicked_point``), ``goal_pose``
+  (geometry_msgs/PoseStamped, a pose goal; position only when ``goal_pose_orientation``
+  is false) and ``obstacles`` (manip_planner_msgs/ObstacleArray: obstacles added or
+  removed at runtime, see :mod:`msg_adapters.obstacle_msgs`). Goals and obstacles may be
+  given in the base frame, any link of the URDF (a link the arm moves is placed at the
+  latest joint state), the ``world_frame`` parameter's frame, or a tf frame when tf2_ros
+  is installed (:mod:`manip_planner.frames`);
 * publishes the plan on ``trajectory_topic`` (trajectory_msgs/JointTrajectory, default
   ``joint_trajectory_controller/joint_trajectory``), the tool path colored by
   manipulability on ``~/markers`` (visualization_msgs/MarkerArray) and one record per
   plan on ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, the ecosystem's aggregated
   topic; records are named after the node's full name, see
   :mod:`msg_adapters.diagnostics`);
-* serves ``~/plan`` (manip_planner_msgs/srv/PlanTrajectory); error codes in
-  :mod:`msg_adapters.plan_service`;
+* serves ``~/plan`` (manip_planner_msgs/srv/PlanTrajectory; its point goal in any of
+  those frames) and the action ``~/plan_trajectory``
+  (manip_planner_msgs/action/PlanTrajectory: a pose or point goal, feedback per
+  optimizer iteration, cancel, a newer goal preempting; :mod:`manip_planner.ros.plan_action`);
+  error codes in :mod:`msg_adapters.plan_service`;
 * parameters in :mod:`msg_adapters.params` (validated on set exactly as at start-up;
   applied to the next plan).
 
@@ -58,6 +67,12 @@ the trajectory from t_k on is published (starting "now"). When the state is olde
 incremental solve fails or nothing executes, the goal is planned in batch from the
 measured state (which must be younger than ``joint_state_timeout``).
 
+Runtime obstacles that changed since the executing trajectory was planned are added to /
+removed from its live graph in the same update (collision factors swapped). An
+``obstacles`` message that changes the runtime set while a trajectory executes re-plans
+the executing goal that way at once (unless a goal is already waiting); plans that start
+afterwards include the new set.
+
 Duplicates
 ----------
 Every :data:`DUPLICATE_CHECK_PERIOD_S` the node looks for other nodes serving its
@@ -87,7 +102,7 @@ from typing import Any, Dict, Optional, Tuple
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped
+from geometry_msgs.msg import PointStamped, PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -99,13 +114,15 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from manip_planner.exceptions import ManipPlannerError
+from manip_planner.exceptions import ManipPlannerError, PlanningCanceledError
 from manip_planner.msg_adapters.diagnostics import duplicate_diagnostics, duplicate_findings, plan_diagnostics
-from manip_planner.msg_adapters.goal import point_stamped_to_goal
+from manip_planner.msg_adapters.frame_params import FRAME_PARAMETER_NAMES, goal_frames
 from manip_planner.msg_adapters.joint_state import joint_state_to_arrays
 from manip_planner.msg_adapters.markers import plan_markers, tool_path
+from manip_planner.msg_adapters.obstacle_msgs import obstacle_array_to_update
 from manip_planner.msg_adapters.params import (
     PLANNER_PARAMETERS,
+    ROBOT_PARAMETERS,
     NodeSettings,
     capsules_from_settings,
     declare_planner_parameters,
@@ -114,6 +131,7 @@ from manip_planner.msg_adapters.params import (
     settings_from_values,
     validate_changes,
 )
+from manip_planner.msg_adapters.plan_goal import action_goal_inputs, service_goal_inputs
 from manip_planner.msg_adapters.plan_service import (
     PlanInputError,
     check_start_state,
@@ -125,12 +143,22 @@ from manip_planner.msg_adapters.plan_service import (
     make_plan_request,
     no_joint_state_error,
     published_violation,
-    request_inputs,
 )
 from manip_planner.msg_adapters.plan_service import has_start as _has_start
+from manip_planner.msg_adapters.pose_goal import (
+    goal_to_pose_stamped,
+    make_tf2_buffer,
+    point_stamped_to_pose_goal,
+    pose_stamped_to_goal,
+    tf2_frame_lookup,
+)
 from manip_planner.msg_adapters.trajectory import sampled_to_joint_trajectory
+from manip_planner.ros.plan_action import PlanActionServer
 from manip_planner.ros.plan_worker import PlannerSpec, PlanningTimeoutError, PlanWorker, spec_of
 from manip_planner.ros.run_log import RunLog as _RunLog
+from manip_planner.ros.runtime_obstacles import RuntimeObstacles, obstacle_ops
+from manip_planner_msgs.action import PlanTrajectory as PlanTrajectoryAction
+from manip_planner_msgs.msg import ObstacleArray
 from manip_planner_msgs.srv import PlanTrajectory
 
 __all__ = ["PlannerNode", "GoalMailbox", "main"]
@@ -138,6 +166,11 @@ __all__ = ["PlannerNode", "GoalMailbox", "main"]
 NODE_NAME = "planner_node"
 JOINT_STATES_TOPIC = "joint_states"
 GOAL_TOPIC = "goal_point"
+GOAL_POSE_TOPIC = "goal_pose"
+OBSTACLES_TOPIC = "obstacles"
+ACTION_NAME = "~/plan_trajectory"
+#: Mailbox item: re-plan the executing trajectory's goal because the runtime obstacles changed.
+OBSTACLES_CHANGED = "obstacles_changed"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 #: Time a plan may overrun its allowed_planning_time before its worker is killed, s.
 PLANNING_GRACE_S = 0.2
@@ -191,6 +224,16 @@ class GoalMailbox:
             self.received += 1
             self._cond.notify()
 
+    def put_if_empty(self, item) -> bool:
+        """Store ``item`` unless an item waits (which then wins); True when stored."""
+        with self._cond:
+            if self._item is not None:
+                return False
+            self._item = item
+            self.received += 1
+            self._cond.notify()
+            return True
+
     def take(self, timeout: Optional[float] = None):
         """The stored item (then empty), or None on timeout or after :meth:`close`."""
         with self._cond:
@@ -222,6 +265,8 @@ class _Execution:
     duration: float
     planner_key: tuple
     generation: int
+    obstacles: tuple = ()  # the runtime obstacles in the live iSAM2 graph
+    goal: Any = None  # (position (3,), rotation (3, 3) or None), base frame
 
     def time_at(self, now_ns: int) -> float:
         return (now_ns - self.t0_ns) * 1e-9
@@ -246,6 +291,11 @@ class PlannerNode(Node):
         self._robot_revision = 0
         self._specs: Dict[tuple, PlannerSpec] = {}
         self._build_robot(self.settings)  # fail at start-up on a bad robot model, as on set
+        self._frames_lock = threading.Lock()
+        self._frames: Dict[tuple, Any] = {}
+        self._tf2 = make_tf2_buffer(self)  # None without tf2_ros: frames outside the URDF need world_frame
+        self._goal_frames(self.settings, self._build_robot(self.settings)[0])  # world_frame checked at start-up
+        self._runtime_obstacles = RuntimeObstacles()
         self._js_lock = threading.Lock()
         self._latest_js: Optional[Tuple[JointState, int]] = None
         self._exec_lock = threading.Lock()
@@ -276,11 +326,21 @@ class PlannerNode(Node):
             JointState, JOINT_STATES_TOPIC, self._on_joint_state, qos_profile_sensor_data
         )
         self._goal_sub = self.create_subscription(PointStamped, GOAL_TOPIC, self._on_goal, _RELIABLE)
+        self._pose_sub = self.create_subscription(PoseStamped, GOAL_POSE_TOPIC, self._on_goal, _RELIABLE)
+        self._obstacles_sub = self.create_subscription(ObstacleArray, OBSTACLES_TOPIC, self._on_obstacles, _RELIABLE)
         # The service's own callback group: rclpy holds a callback group for as long as a
         # coroutine callback of it runs, so in the default group a plan being awaited would
         # block the parameter services and the topic callbacks.
         self._srv = self.create_service(
             PlanTrajectory, "~/plan", self._on_plan_request, callback_group=MutuallyExclusiveCallbackGroup()
+        )
+        # the action in its own group too (its goal, cancel and result requests never wait on other callbacks)
+        self._action = PlanActionServer(
+            self,
+            self._plan_action_goal,
+            ACTION_NAME,
+            error_code_fn=error_code_for,
+            callback_group=MutuallyExclusiveCallbackGroup(),
         )
         self._service_name = self.resolve_service_name("~/plan")
         self._description_sub = None
@@ -310,8 +370,11 @@ class PlannerNode(Node):
             f"{robot.tool_frame!r}; joint limits {self.settings.joint_limits or '(shipped default)'}, "
             f"acceleration limits {'on' if limits.has_acceleration_limits else 'off'}; "
             f"joint states on {self._js_sub.topic_name}, goals on "
-            f"{self._goal_sub.topic_name}, trajectories on {self._traj_pub.topic_name}, service "
-            f"{self._service_name}; planning workers {[w.pid for w in self._workers.values()]}; run log: "
+            f"{self._goal_sub.topic_name} and {self._pose_sub.topic_name}, obstacles on "
+            f"{self._obstacles_sub.topic_name}, trajectories on {self._traj_pub.topic_name}, service "
+            f"{self._service_name}, action {self.resolve_topic_name(ACTION_NAME)}; tf2 "
+            f"{'on' if self._tf2 is not None else 'not installed'}; planning workers "
+            f"{[w.pid for w in self._workers.values()]}; run log: "
             f"{self.run_log.path or self.run_log.error or 'disabled'}"
         )
 
@@ -325,6 +388,11 @@ class PlannerNode(Node):
             reason = self._check_planner(settings)
             if reason:
                 result = SetParametersResult(successful=False, reason=f"rejected: {reason}")
+        if result.successful and any(p.name in FRAME_PARAMETER_NAMES + ROBOT_PARAMETERS for p in params):
+            try:  # world_frame may not name a link of the (new) URDF
+                self._goal_frames(settings, self._build_robot(settings)[0])
+            except ManipPlannerError as exc:
+                result = SetParametersResult(successful=False, reason=f"rejected: {exc}")
         if not result.successful:
             self.get_logger().warn(f"[invalid_parameter] {result.reason}")
         return result
@@ -406,22 +474,60 @@ class PlannerNode(Node):
         return entry
 
     def _spec(self, settings: NodeSettings) -> Tuple[tuple, Any, PlannerSpec]:
-        """``(planner key, robot, PlannerSpec)`` of ``settings`` for the planning workers."""
+        """``(planner key, robot, PlannerSpec)`` of ``settings`` for the planning workers.
+
+        The spec's obstacles are the configured ones and the current runtime obstacles; the
+        key's last entry is the runtime set's revision (:func:`_static_key` drops it).
+        """
         try:
             robot, capsules, revision = self._build_robot(settings)
         except ManipPlannerError as exc:
             raise PlanInputError(
                 "planner_unavailable", f"the robot model cannot be built from the parameters: {exc}"
             ) from None
-        key = settings.planner_key() + (revision,)
+        runtime_revision, runtime = self._runtime_obstacles.snapshot()
+        key = settings.planner_key() + (revision, ("runtime_obstacles", runtime_revision))
         with self._robot_lock:
             spec = self._specs.get(key)
             if spec is None:
-                spec = spec_of(robot, settings.planner, settings.obstacles, capsules)
+                spec = spec_of(robot, settings.planner, tuple(settings.obstacles) + runtime, capsules)
                 if len(self._specs) >= 8:
                     self._specs.pop(next(iter(self._specs)))
                 self._specs[key] = spec
         return key, robot, spec
+
+    def _goal_frames(self, settings: NodeSettings, robot):
+        """The :class:`~manip_planner.frames.GoalFrames` of ``robot`` with the frame parameters (cached).
+
+        Raises
+        ------
+        InvalidInputError
+            ``world_frame`` naming a link of the robot's URDF.
+        """
+        key = (settings.robot_key, settings.frames)
+        with self._frames_lock:
+            entry = self._frames.get(key)
+        if entry is None or entry[0] is not robot:
+            lookup = None
+            if self._tf2 is not None:
+                lookup = tf2_frame_lookup(self._tf2[0], robot.base_frame, settings.frames.tf2_timeout)
+            entry = (robot, goal_frames(robot, settings.frames, lookup))
+            with self._frames_lock:
+                if len(self._frames) >= 8 and key not in self._frames:
+                    self._frames.pop(next(iter(self._frames)))
+                self._frames[key] = entry
+        return entry[1]
+
+    def _measured_q(self, robot):
+        """The latest joint state's positions of ``robot``'s joints, or None (none or unusable)."""
+        with self._js_lock:
+            item = self._latest_js
+        if item is None:
+            return None
+        try:
+            return joint_state_to_arrays(item[0], robot.joint_names, field="joint_state")[0]
+        except ManipPlannerError:
+            return None
 
     def _worker_log(self, level: str, text: str) -> None:
         getattr(self.get_logger(), {"warn": "warn", "error": "error"}.get(level, "info"))(f"[worker] {text}")
@@ -437,8 +543,40 @@ class PlannerNode(Node):
         with self._js_lock:
             self._latest_js = (msg, now)
 
-    def _on_goal(self, msg: PointStamped) -> None:
+    def _on_goal(self, msg) -> None:
+        """A PointStamped (goal_point) or PoseStamped (goal_pose) goal: to the mailbox."""
         self._mailbox.put((msg, self.get_clock().now().nanoseconds, time.perf_counter()))
+
+    def _on_obstacles(self, msg: ObstacleArray) -> None:
+        """Apply a runtime obstacle update (all of it or, on error, nothing); an executing
+        trajectory is replanned on its live iSAM2 graph with the new set."""
+        settings = self.settings
+        topic = self._obstacles_sub.topic_name
+        now_ns = self.get_clock().now().nanoseconds
+        self._reports.put((self.run_log.write_many, ([(topic, msg, now_ns)],)))  # every update, also refused ones
+        try:
+            robot = self._build_robot(settings)[0]
+            frames = self._goal_frames(settings, robot)
+            update = obstacle_array_to_update(msg, frames, q=self._measured_q(robot))
+            change = self._runtime_obstacles.apply(update, [o.name for o in settings.obstacles])
+        except Exception as exc:  # noqa: BLE001 - a bad message never stops the node
+            code = getattr(exc, "code", None) or "internal_error"
+            self.get_logger().error(f"[{code}] obstacles on {topic}: {exc}; the runtime obstacles are unchanged")
+            return
+        if not change.changed:
+            return
+        self.get_logger().info(f"runtime obstacles from {topic}: {change.summary()}")
+        with self._exec_lock:
+            execution = self._execution
+        if execution is not None and execution.goal is not None and execution.time_at(now_ns) < execution.duration:
+            self._mailbox.put_if_empty((OBSTACLES_CHANGED, now_ns, time.perf_counter()))
+
+    def _topic_goal(self, goal_msg, settings: NodeSettings):
+        """``(PoseGoal in its frame, goal topic)`` of a topic goal message."""
+        if isinstance(goal_msg, PoseStamped):
+            pose_goal = pose_stamped_to_goal(goal_msg, settings.frames.goal_pose_orientation, field="goal")
+            return pose_goal, self._pose_sub.topic_name
+        return point_stamped_to_pose_goal(goal_msg, field="goal"), self._goal_sub.topic_name
 
     def _latest_joint_state(self) -> Tuple[JointState, int]:
         """The latest joint state and its receive time (ns), or ``no_joint_state``."""
@@ -525,10 +663,20 @@ class PlannerNode(Node):
                     f"[internal_error] topic goal: {type(exc).__name__}: {exc}\n{traceback.format_exc()}"
                 )
 
-    def _plan_topic_goal(self, goal_msg: PointStamped, received_ns: int, received_perf: float) -> None:
+    def _plan_topic_goal(self, goal_msg, received_ns: int, received_perf: float) -> None:
+        """Plan a goal_point / goal_pose goal, or (``OBSTACLES_CHANGED``) re-plan the executing goal."""
         taken_perf = time.perf_counter()
-        plan_id = self._next_plan_id()
         settings = self.settings
+        replan_goal = None
+        if isinstance(goal_msg, str) and goal_msg == OBSTACLES_CHANGED:
+            with self._exec_lock:
+                execution = self._execution
+            now_ns = self.get_clock().now().nanoseconds
+            if execution is None or execution.goal is None or execution.time_at(now_ns) >= execution.duration:
+                return  # finished meanwhile: the next plan has the new obstacles anyway
+            replan_goal = execution.goal
+            goal_msg = goal_to_pose_stamped(replan_goal[0], replan_goal[1], settings.base_frame)
+        plan_id = self._next_plan_id()
         start_ns = self.get_clock().now().nanoseconds
         context: Dict[str, Any] = {
             "plan_id": plan_id,
@@ -539,27 +687,30 @@ class PlannerNode(Node):
             "use_singularity_avoidance": True,
         }
         js_msg, js_ns, robot = None, 0, None
+        goal_topic = self.resolve_topic_name("~/obstacle_replan/goal") if replan_goal else self._goal_sub.topic_name
         try:
             key, robot, spec = self._spec(settings)
-            goal = point_stamped_to_goal(goal_msg, settings.base_frame, field="goal")
-            context.update(goal_x=float(goal[0]), goal_y=float(goal[1]), goal_z=float(goal[2]))
+            if replan_goal is None:
+                pose_goal, goal_topic = self._topic_goal(goal_msg, settings)
             js_msg, js_ns = self._latest_joint_state()
             age = self._state_age(settings, js_msg, js_ns, "joint_state")
             q, qd = joint_state_to_arrays(js_msg, robot.joint_names, field="joint_state")
             check_start_state(robot, q, qd, field="joint_state")
+            if replan_goal is None:  # a goal in a moving link is placed at the measured configuration
+                goal, rotation = pose_goal.in_base(self._goal_frames(settings, robot), q=q)
+            else:
+                goal, rotation = replan_goal
+            context.update(goal_x=float(goal[0]), goal_y=float(goal[1]), goal_z=float(goal[2]))
+            context["goal_orientation"] = rotation is not None
         except Exception as exc:  # noqa: BLE001
             self._reject(
                 "topic",
                 exc,
                 context,
-                self._inputs_logged(
-                    self._js_sub.topic_name, js_msg, js_ns, self._goal_sub.topic_name, goal_msg, start_ns
-                ),
+                self._inputs_logged(self._js_sub.topic_name, js_msg, js_ns, goal_topic, goal_msg, start_ns),
             )
             return
-        inputs_logged = self._inputs_logged(
-            self._js_sub.topic_name, js_msg, js_ns, self._goal_sub.topic_name, goal_msg, start_ns
-        )
+        inputs_logged = self._inputs_logged(self._js_sub.topic_name, js_msg, js_ns, goal_topic, goal_msg, start_ns)
         context["joint_state_age_s"] = age
         allowed = settings.allowed_planning_time
         deadline = time.monotonic() + allowed + PLANNING_GRACE_S
@@ -570,7 +721,7 @@ class PlannerNode(Node):
             t_plan = time.perf_counter()
             try:
                 result, sampled, t_k, worker, handle, info = self._replan_or_plan(
-                    key, spec, settings, execution, q, qd, goal, age, allowed, deadline
+                    key, spec, settings, execution, q, qd, goal, age, allowed, deadline, rotation
                 )
             except Exception as exc:  # noqa: BLE001 - unreachable goal, start out of limits, timeout ...
                 context["planning_time_s"] = time.perf_counter() - t_plan
@@ -610,8 +761,10 @@ class PlannerNode(Node):
                         handle,
                         now_ns - int(round(t_k * 1e9)),
                         float(result.trajectory.times[-1]),
-                        key,
+                        _static_key(key),
                         self._generation,
+                        obstacles=tuple(spec.obstacles),
+                        goal=(goal, rotation),
                     )
                 published = True
                 context["latency_s"] = time.perf_counter() - received_perf
@@ -635,13 +788,15 @@ class PlannerNode(Node):
             inputs_logged + ([(self._traj_pub.topic_name, traj_msg, publish_ns)] if published else []),
         )
 
-    def _replan_or_plan(self, key, spec, settings, execution, q, qd, goal, age, allowed, deadline):
+    def _replan_or_plan(self, key, spec, settings, execution, q, qd, goal, age, allowed, deadline, rotation=None):
         """Incremental replan on the executing trajectory when possible, else batch.
 
         iSAM2 pins the measured state into the executing trajectory only when that state
         is fresh (``age <= replan_max_state_age``); otherwise the goal is planned in batch
-        from it. Returns ``(result, sampled to publish, t_k, worker, replanner handle,
-        diagnostics values)``.
+        from it. Runtime obstacles added or removed since the executing trajectory was
+        planned are added to / removed from its live graph. ``rotation`` (3, 3) or None is
+        the goal orientation. Returns ``(result, sampled to publish, t_k, worker, replanner
+        handle, diagnostics values)``.
         """
         info: Dict[str, Any] = {}
         now_ns = self.get_clock().now().nanoseconds
@@ -650,7 +805,7 @@ class PlannerNode(Node):
             and isinstance(execution.handle, tuple)
             and isinstance(execution.handle[0], int)
             and settings.replan_during_execution
-            and execution.planner_key == key
+            and execution.planner_key == _static_key(key)
         ):
             t_exec = execution.time_at(now_ns)
             if t_exec < execution.duration and age > settings.replan_max_state_age:
@@ -664,8 +819,19 @@ class PlannerNode(Node):
                 worker = execution.worker
                 t_isam2 = time.perf_counter()
                 try:
+                    ops = obstacle_ops(execution.obstacles, spec.obstacles)
+                    if ops:
+                        info["isam2_obstacle_changes"] = len(ops)
                     payload, worker_time = worker.replan(
-                        execution.handle, t_exec, q, qd, goal, settings.sample_dt, deadline
+                        execution.handle,
+                        t_exec,
+                        q,
+                        qd,
+                        goal,
+                        settings.sample_dt,
+                        deadline,
+                        goal_rotation=rotation,
+                        obstacle_ops=ops,
                     )
                     info["isam2_time_s"] = time.perf_counter() - t_isam2
                     info["worker_time_s"] = worker_time
@@ -693,7 +859,9 @@ class PlannerNode(Node):
                         execution.handle = None
                 for name in ("fixed_index", "t_fixed_s"):
                     info.pop(name, None)
-        request = make_plan_request(start_q=q, start_qd=qd, goal_position=goal, allowed_planning_time=allowed)
+        request = make_plan_request(
+            start_q=q, start_qd=qd, goal_position=goal, goal_rotation=rotation, allowed_planning_time=allowed
+        )
         worker = self._workers["topic"]
         result, handle, worker_time = worker.plan(key, spec, request, settings.sample_dt, True, deadline)
         info["worker_time_s"] = worker_time
@@ -732,13 +900,19 @@ class PlannerNode(Node):
             return fill_error(response, "planner_unavailable", "the node is shutting down", 0.0)
         return await done
 
-    def _serve_plan(self, request, response, received: float):
-        """Serve one request; topic planning and reporting yield meanwhile (see :meth:`_yield_to_service`)."""
+    def _serve_plan(self, request, response, received: float, job=None):
+        """Serve one request (or, with ``job``, one action goal); topic planning and reporting
+        yield meanwhile (see :meth:`_yield_to_service`)."""
         self._yield_to_service(True)
         try:
-            return self._plan_for_service(request, response, received)
+            return self._plan_for_service(request, response, received, job)
         finally:
             self._yield_to_service(False)
+
+    def _plan_action_goal(self, job):
+        """The action's plan function (in the action's planning thread): as a service request,
+        with feedback per optimizer iteration and the goal's cancel / preemption."""
+        return self._serve_plan(job.goal, PlanTrajectoryAction.Result(), time.monotonic(), job)
 
     def _yield_to_service(self, starting: bool) -> None:
         """Topic goals yield to the service: the topic worker is paused (SIGSTOP, its deadline
@@ -764,7 +938,8 @@ class PlannerNode(Node):
                 return
             time.sleep(0.002)
 
-    def _plan_for_service(self, request, response, received: float):
+    def _plan_for_service(self, request, response, received: float, job=None):
+        source = "service" if job is None else "action"
         plan_id = self._next_plan_id()
         t_start = time.perf_counter()
         start_ns = self.get_clock().now().nanoseconds
@@ -776,14 +951,15 @@ class PlannerNode(Node):
             "use_singularity_avoidance": bool(request.use_singularity_avoidance),
             "queued_s": time.monotonic() - received,
         }
-        start_topic = self.resolve_topic_name("~/plan/start")
-        goal_topic = self.resolve_topic_name("~/plan/goal")
+        prefix = "~/plan" if job is None else ACTION_NAME
+        start_topic = self.resolve_topic_name(f"{prefix}/start")
+        goal_topic = self.resolve_topic_name(f"{prefix}/goal")
         js_msg, js_ns = (request.start, start_ns) if _has_start(request.start) else (None, 0)
         robot = None
         try:
             key, robot, spec = self._spec(settings)
-            inputs = request_inputs(request, robot.joint_names, settings.base_frame, limits=settings.request_limits)
-            context.update(goal_x=float(inputs.goal[0]), goal_y=float(inputs.goal[1]), goal_z=float(inputs.goal[2]))
+            convert = service_goal_inputs if job is None else action_goal_inputs
+            inputs = convert(request, robot.joint_names, limits=settings.request_limits)
             if inputs.start is None:
                 context["start_source"] = "joint_states"
                 js_msg, js_ns = self._latest_joint_state()
@@ -797,13 +973,18 @@ class PlannerNode(Node):
                 )  # an explicit start may be old, never from the future
                 q, qd = inputs.start
                 check_start_state(robot, q, qd, field="start")
+            # a goal in a link the arm moves is placed at the start configuration
+            goal, rotation = inputs.goal.in_base(self._goal_frames(settings, robot), q=q)
+            context.update(goal_x=float(goal[0]), goal_y=float(goal[1]), goal_z=float(goal[2]))
+            context["goal_orientation"] = rotation is not None
             allowed = inputs.allowed_planning_time or settings.allowed_planning_time
             context["allowed_planning_time_s"] = allowed
             deadline = received + allowed + PLANNING_GRACE_S
             plan_request = make_plan_request(
                 start_q=q,
                 start_qd=qd,
-                goal_position=inputs.goal,
+                goal_position=goal,
+                goal_rotation=rotation,
                 duration=inputs.duration,
                 use_singularity=inputs.use_singularity,
                 allowed_planning_time=max(1e-3, allowed - (time.monotonic() - received)),
@@ -812,18 +993,27 @@ class PlannerNode(Node):
             t_plan = time.perf_counter()
             worker = self._workers["service"]
             result, handle, worker_time = worker.plan(
-                key, spec, plan_request, settings.sample_dt, bool(inputs.execute), deadline
+                key,
+                spec,
+                plan_request,
+                settings.sample_dt,
+                bool(inputs.execute),
+                deadline,
+                on_progress=None if job is None else job.publish,
+                should_stop=None if job is None else job.should_stop,
             )
             self._note_handle(handle)
             planning_time = time.perf_counter() - t_plan
             context["worker_time_s"] = worker_time
         except Exception as exc:  # noqa: BLE001 - every failure is an answer, never a crash
             code, message = self._reject(
-                "service",
+                source,
                 exc,
                 context,
                 self._inputs_logged(start_topic, js_msg, js_ns, goal_topic, request.goal, start_ns),
             )
+            if job is not None and isinstance(exc, PlanningCanceledError):
+                raise  # the action ends the goal as canceled / preempted
             return fill_error(response, code, message, time.perf_counter() - t_start)
 
         context.update(
@@ -858,23 +1048,32 @@ class PlannerNode(Node):
                 publish_ns = self.get_clock().now().nanoseconds
                 self._generation += 1
                 self._execution = _Execution(
-                    worker, handle, publish_ns, float(result.trajectory.duration), key, self._generation
+                    worker,
+                    handle,
+                    publish_ns,
+                    float(result.trajectory.duration),
+                    _static_key(key),
+                    self._generation,
+                    obstacles=tuple(spec.obstacles),
+                    goal=(goal, rotation),
                 )
             executed = True
         context["executed"] = executed
         context["in_node_s"] = time.monotonic() - received  # request taken -> response ready
         if error:
-            self.get_logger().warn(f"[{error}] service plan to {inputs.goal.tolist()}: {response.message}")
-        extra = [(self.resolve_topic_name("~/plan/trajectory"), traj_msg, publish_ns)] if traj_msg is not None else []
+            self.get_logger().warn(f"[{error}] {source} plan to {goal.tolist()}: {response.message}")
+        extra = []
+        if traj_msg is not None:
+            extra.append((self.resolve_topic_name(f"{prefix}/trajectory"), traj_msg, publish_ns))
         if executed:
             extra.append((self._traj_pub.topic_name, traj_msg, publish_ns))
         self._finish(
-            "service",
+            source,
             settings,
             robot,
             result,
             result.sampled if traj_msg is not None else None,
-            inputs.goal,
+            goal,
             error,
             context,
             self._inputs_logged(start_topic, js_msg, js_ns, goal_topic, request.goal, start_ns) + extra,
@@ -997,6 +1196,7 @@ class PlannerNode(Node):
         """Stop the planning workers and the goal thread, close the run log, destroy the node."""
         self._stop.set()
         self._mailbox.close()
+        self._action.destroy()
         for worker in self._workers.values():
             worker.close()  # unblocks any thread waiting on a plan
         self._service_pool.shutdown(wait=False, cancel_futures=True)
@@ -1007,6 +1207,11 @@ class PlannerNode(Node):
             self._reporter.join(timeout=10.0)
         self.run_log.close()
         return super().destroy_node()
+
+
+def _static_key(key: tuple) -> tuple:
+    """A planner key without its runtime-obstacle revision (what a live iSAM2 graph must match)."""
+    return key[:-1]
 
 
 def _node_path(namespace: str, name: str) -> str:

@@ -361,7 +361,7 @@ def test_goal_flood_is_coalesced_and_the_service_stays_responsive(system):
     [
         (dict(goal=(math.nan, 0.0, 0.5)), "invalid_goal", "nan"),
         (dict(goal=(0.5, math.inf, 0.5)), "invalid_goal", "inf"),
-        (dict(frame="world"), "unknown_frame", "'world'"),
+        (dict(frame="camera_link"), "unknown_frame", "'camera_link'"),  # not the UR10's `world` link
         (dict(goal=(3.0, 0.0, 0.5)), "goal_unreachable", "reach"),
         (dict(start=[0.0, -1.2, math.nan, -1.2, 0.0, 0.0]), "invalid_joint_state", "elbow_joint"),
         (dict(start=[0.0, -1.2, 0.1, -1.2, 0.0]), "joint_state_size_mismatch", "5 entries"),
