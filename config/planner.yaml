@@ -51,6 +51,7 @@ planner_node:
     # lambda_floor: 0.000001
     # relative_error_tol: 0.01
     # goal_tolerance: 0.001          # m
+    # goal_orientation_tolerance: 0.01  # rad
     # allowed_planning_time: 5.0    # s, planning deadline (status timeout past it)
     # sigma_acceleration_limits: 0.1   # rad/s^2
     # acceleration_limit_margin: 0.02

@@ -67,7 +67,7 @@ def _infeasible(planner, spec: GraphSpec, outcome: SolveOutcome, limits) -> Tupl
     traj = _trajectory(planner, outcome.values, spec.duration)
     limits_bad = check_trajectory_limits(traj, limits) is not None or boundary_violation(traj, spec) != ""
     q_end = traj.positions[-1]
-    goal_err = float(np.linalg.norm(planner.robot.tool_position(planner._data, q_end) - spec.goal_position))
+    goal_err, orientation_err = planner.goal_errors(q_end, spec)
     collision = False
     positions = None
     if planner.checker is not None and planner.checker.n_pairs:
@@ -78,7 +78,8 @@ def _infeasible(planner, spec: GraphSpec, outcome: SolveOutcome, limits) -> Tupl
         if positions is None:
             positions = traj.sample(COLLISION_CHECK_DT, knots=True).positions
         collision = self_checker.min_clearance_along(planner._data, positions)[0] < 0.0
-    return limits_bad, goal_err > planner.config.goal_tolerance, collision
+    missed = goal_err > planner.config.goal_tolerance or orientation_err > planner.config.goal_orientation_tolerance
+    return limits_bad, missed, collision
 
 
 def boundary_violation(traj: Trajectory, spec: GraphSpec) -> str:

@@ -109,6 +109,9 @@ class PlannerConfig:
         Relative decrease of the graph error below which a stage has converged. Default 1e-2.
     goal_tolerance : float
         Goal position error above which a plan fails with ``goal_not_reached``, m. Default 1e-3.
+    goal_orientation_tolerance : float
+        Goal orientation error (angle of R_goal^T R_tool) above which a plan with an
+        orientation goal fails with ``goal_not_reached``, rad. Default 1e-2.
     allowed_planning_time : float
         Planning deadline of one plan, s (MoveIt's ``allowed_planning_time``), checked
         between optimizer iterations and between attempts; when it passes the plan ends
@@ -150,6 +153,7 @@ class PlannerConfig:
     max_iterations: int = 30
     relative_error_tol: float = 1e-2
     goal_tolerance: float = 1e-3
+    goal_orientation_tolerance: float = 1e-2
     allowed_planning_time: float = 5.0
     self_collision: bool = True
     self_collision_margin: float = 0.01
@@ -190,6 +194,7 @@ class PlannerConfig:
             "lambda_floor",
             "relative_error_tol",
             "goal_tolerance",
+            "goal_orientation_tolerance",
             "velocity_limit_scale",
             "allowed_planning_time",
         ):

@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import threading
 import time
-from typing import Optional, Sequence
+from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
@@ -274,9 +274,7 @@ class Planner:
         trajectory = Trajectory(times=times, states=states, qc=cfg.qc, joint_names=self.robot.joint_names)
         sampled = self.sample(trajectory, sample_dt)
         lam = sampled.manipulability
-        goal_error = float(
-            np.linalg.norm(self.robot.tool_position(self._data, trajectory.positions[-1]) - spec.goal_position)
-        )
+        goal_error, orientation_error = self.goal_errors(trajectory.positions[-1], spec)
         min_clearance = self._min_clearance(sampled.positions)
         self_clearance = (
             self.self_checker.min_clearance_along(self._data, sampled.positions)
@@ -309,6 +307,12 @@ class Planner:
         elif goal_error > cfg.goal_tolerance:
             status = PlanStatus.GOAL_NOT_REACHED
             message = f"goal missed by {goal_error:.4f} m (tolerance {cfg.goal_tolerance} m)"
+        elif orientation_error > cfg.goal_orientation_tolerance:
+            status = PlanStatus.GOAL_NOT_REACHED
+            message = (
+                f"goal orientation missed by {orientation_error:.4f} rad "
+                f"(tolerance {cfg.goal_orientation_tolerance} rad)"
+            )
         elif outcome.hit_iteration_limit:
             status = PlanStatus.ITERATION_LIMIT
             message = f"iteration limit {cfg.max_iterations} reached; goal error {goal_error:.2e} m"
@@ -336,6 +340,19 @@ class Planner:
             duration=float(spec.duration),
             min_self_clearance_m=self_clearance[0] if self.self_checker is not None else None,
         )
+
+    def goal_errors(self, q_end: np.ndarray, spec: GraphSpec) -> Tuple[float, float]:
+        """``(position error m, orientation error rad)`` of the final configuration ``q_end``.
+
+        The orientation error is the angle of ``R_goal^T R_tool``; 0 without an orientation goal.
+        """
+        oMtool = self.robot.tool_placement(self._data, q_end)
+        position_error = float(np.linalg.norm(oMtool.translation - spec.goal_position))
+        if spec.goal_rotation is None:
+            return position_error, 0.0
+        R = np.asarray(spec.goal_rotation).T @ oMtool.rotation
+        cos_angle = float(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))
+        return position_error, float(np.arccos(cos_angle))
 
     def sample(
         self, trajectory: Trajectory, dt: float, t_start: Optional[float] = None, knots: bool = True

@@ -239,6 +239,12 @@ _PLANNER_TABLE = (
         (1e-9, 1.0),
     ),
     (
+        "goal_orientation_tolerance",
+        _T.PARAMETER_DOUBLE,
+        "Goal orientation error above which a plan with an orientation goal fails (goal_not_reached), rad.",
+        (1e-9, 3.2),
+    ),
+    (
         "allowed_planning_time",
         _T.PARAMETER_DOUBLE,
         "Planning deadline of one plan, s (MoveIt's allowed_planning_time; a service request may ask for "

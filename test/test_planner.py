@@ -178,3 +178,45 @@ def test_speeds_above_the_urdf_limits_are_a_failure(planner, ur10):
     assert np.max(np.abs(bad.sampled.velocities) / ur10.limits.velocity) > 1.0
     assert bad.status == PlanStatus.LIMIT_VIOLATION and not bad.success
     assert "rad/s" in bad.message and "above its limit" in bad.message
+
+
+def _pose_goals(robot, count, seed):
+    rng = np.random.default_rng(seed)
+    data = robot.create_data()
+    for _ in range(count):
+        q0 = np.array([0.0, -1.4, 1.2, -1.4, -1.5, 0.0]) + rng.uniform(-0.3, 0.3, robot.n_dof)
+        q1 = np.clip(q0 + rng.uniform(-0.4, 0.4, robot.n_dof), robot.limits.lower, robot.limits.upper)
+        oMgoal = robot.tool_placement(data, q1)
+        yield q0, oMgoal.translation.copy(), oMgoal.rotation.copy()
+
+
+def test_an_ok_pose_plan_reaches_the_goal_orientation(ur10):
+    planner = Planner(ur10, PlannerConfig(duration=3.0))
+    checked = 0
+    for q0, p, R in _pose_goals(ur10, 4, seed=7):
+        request = PlanRequest(start_q=q0, goal_position=p, goal_rotation=R)
+        result = planner.plan(request)
+        if not result.status.success:
+            continue
+        checked += 1
+        position_error, angle = planner.goal_errors(result.trajectory.positions[-1], planner.prepare(request).spec)
+        assert position_error <= planner.config.goal_tolerance
+        assert angle <= planner.config.goal_orientation_tolerance, result.message
+    assert checked >= 2
+
+
+def test_a_missed_goal_orientation_is_not_a_success(ur10):
+    # a loose orientation residual (1 rad), which the singularity factors pull away from
+    cfg = PlannerConfig(duration=3.0, sigma_goal_orientation=1.0, goal_orientation_tolerance=1e-3, feasibility_rounds=0)
+    planner = Planner(ur10, cfg)
+    q0, p, R = next(_pose_goals(ur10, 1, seed=7))
+    result = planner.plan(PlanRequest(start_q=q0, goal_position=p, goal_rotation=R))
+    first = result.attempts[0]
+    assert first.name == "singularity-aware" and first.status is PlanStatus.GOAL_NOT_REACHED, result.attempts
+    if result.status.success:  # returned by a fallback attempt, which must then reach the orientation
+        _, angle = planner.goal_errors(result.trajectory.positions[-1], planner.prepare(result_request(q0, p, R)).spec)
+        assert angle <= cfg.goal_orientation_tolerance
+
+
+def result_request(q0, p, R):
+    return PlanRequest(start_q=q0, goal_position=p, goal_rotation=R)
