@@ -2,9 +2,9 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 8443247162
+    nanoseconds: 9178679553
   starting_time:
-    nanoseconds_since_epoch: 1797272747349272096
+    nanoseconds_since_epoch: 1797331242806149736
   message_count: 25
   topics_with_message_count:
   - topic_metadata:
@@ -78,8 +78,8 @@ rosbag2_bagfile_information:
       type: diagnostic_msgs/msg/DiagnosticArray
       serialization_format: cdr
       offered_qos_profiles:
-      - history: keep_last
-        depth: 10
+      - history: unknown
+        depth: 0
         reliability: reliable
         durability: volatile
         deadline:
@@ -100,9 +100,9 @@ rosbag2_bagfile_information:
       type: sensor_msgs/msg/JointState
       serialization_format: cdr
       offered_qos_profiles:
-      - history: keep_last
-        depth: 5
-        reliability: best_effort
+      - history: unknown
+        depth: 0
+        reliability: reliable
         durability: volatile
         deadline:
           sec: 9223372036
@@ -122,8 +122,8 @@ rosbag2_bagfile_information:
       type: geometry_msgs/msg/PointStamped
       serialization_format: cdr
       offered_qos_profiles:
-      - history: keep_last
-        depth: 10
+      - history: unknown
+        depth: 0
         reliability: reliable
         durability: volatile
         deadline:
@@ -140,12 +140,12 @@ rosbag2_bagfile_information:
       type_description_hash: RIHS01_4c0296af86e01e562e9e0405d138a01537247580076c58ea38d7923ac1045897
     message_count: 4
   - topic_metadata:
-      name: /joint_trajectory_controller/joint_trajectory
+      name: /manip_planner/log/joint_trajectory_controller/joint_trajectory
       type: trajectory_msgs/msg/JointTrajectory
       serialization_format: cdr
       offered_qos_profiles:
-      - history: keep_last
-        depth: 10
+      - history: unknown
+        depth: 0
         reliability: reliable
         durability: volatile
         deadline:
@@ -186,13 +186,13 @@ rosbag2_bagfile_information:
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
-  - planner_node_2026_12_14-18_25_47_0.mcap
+  - planner_node_2026_12_15-10_40_42_0.mcap
   files:
-  - path: planner_node_2026_12_14-18_25_47_0.mcap
+  - path: planner_node_2026_12_15-10_40_42_0.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797272747349272096
+      nanoseconds_since_epoch: 1797331242806149736
     duration:
-      nanoseconds: 8443247162
+      nanoseconds: 9178679553
     message_count: 25
   custom_data: null
   ros_distro: jazzy

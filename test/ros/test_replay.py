@@ -12,6 +12,7 @@ import pytest
 from manip_planner.ros.bag import read_bag
 from manip_planner.ros.replay import main as replay_main
 from manip_planner.ros.replay import replay_bag
+from manip_planner.ros.run_log import LOG_PREFIX
 
 REPO = Path(__file__).resolve().parents[2]
 BAGS = sorted(p for p in (REPO / "bags").iterdir() if (p / "metadata.yaml").is_file())
@@ -105,7 +106,7 @@ def _write_foreign_bag(source: Path, target: Path) -> int:
     names = {
         "/joint_states": ("/arm/joint_states", "sensor_msgs/msg/JointState"),
         "/goal_point": ("/clicked_point", "geometry_msgs/msg/PointStamped"),
-        "/joint_trajectory_controller/joint_trajectory": (
+        LOG_PREFIX + "/joint_trajectory_controller/joint_trajectory": (  # the run log's name of the command
             "/arm_controller/joint_trajectory",
             "trajectory_msgs/msg/JointTrajectory",
         ),
@@ -169,7 +170,6 @@ def _copy_bag(source: Path, target: Path, rename=None, only=None, transform=None
 
 
 def test_run_logs_with_the_command_topic_under_the_log_prefix_replay_the_same(tmp_path):
-    from manip_planner.ros.run_log import LOG_PREFIX
 
     old = "/joint_trajectory_controller/joint_trajectory"
     bag = tmp_path / "new_names"
@@ -274,14 +274,13 @@ def test_a_truncated_bag_replays_with_one_warning(tmp_path, capsys, caplog):
 
 
 def test_a_run_log_of_a_namespaced_node_replays_like_the_original(tmp_path):
-    from manip_planner.ros.run_log import LOG_PREFIX
 
     source = REPO / "bags" / "ur10_goal_sequence"
     command = "/joint_trajectory_controller/joint_trajectory"
     rename = {
         "/joint_states": "/arm/joint_states",
         "/goal_point": "/arm/goal_point",
-        command: LOG_PREFIX + "/arm" + command,
+        LOG_PREFIX + command: LOG_PREFIX + "/arm" + command,
         "/diagnostics": "/arm/diagnostics",
         "/planner_node/settings": "/arm/planner_node/settings",
         "/planner_node/plan/start": "/arm/planner_node/plan/start",
