@@ -210,7 +210,7 @@ def _drive(args, domain: int, out: Path) -> int:
     from manip_planner.msg_adapters.diagnostics import diagnostics_to_dicts
     from manip_planner.msg_adapters.goal import goal_to_point_stamped
     from manip_planner.msg_adapters.joint_state import arrays_to_joint_state, joint_state_to_arrays
-    from manip_planner.msg_adapters.trajectory import joint_trajectory_to_arrays
+    from manip_planner.msg_adapters.trajectory import duration_to_seconds, joint_trajectory_to_arrays
     from manip_planner.robot_model import RobotModel
     from manip_planner_msgs.srv import PlanTrajectory
 
@@ -289,6 +289,8 @@ def _drive(args, domain: int, out: Path) -> int:
         request.start = arrays_to_joint_state(robot.joint_names, args.start)
         request.goal = goal_to_point_stamped(goal, robot.base_frame)
         request.use_singularity_avoidance = False
+        # the same duration as the executed plan (0 would ask for the shortest feasible one)
+        request.duration = duration_to_seconds(state["traj"].points[-1].time_from_start)
         future = client.call_async(request)
         if not spin_until(future.done, "the plain GPMP2 plan"):
             return 1
