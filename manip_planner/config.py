@@ -10,8 +10,8 @@ import math
 from dataclasses import dataclass, fields, replace
 from typing import Tuple
 
-from .exceptions import InvalidInputError
-from .validation import check_positive
+from manip_planner.exceptions import InvalidInputError
+from manip_planner.validation import check_positive
 
 __all__ = ["PlannerConfig", "SOLVERS"]
 
@@ -41,7 +41,7 @@ class PlannerConfig:
     singularity_continuation : tuple of float
         sigma_S values solved in turn, each stage warm-started from the last, ending
         with ``sigma_singularity``. Default (1.0, 0.1). With ``solver="lm"`` the stages
-        before the last are a short warm-up (see :mod:`manip_planner.solver`); ``()``
+        before the last are a short warm-up (see :mod:`manip_planner.solvers.batch`); ``()``
         solves the final stage directly.
     singularity_huber : float
         Threshold on h = ln(lambda_max/lambda) above which the singularity cost grows
@@ -99,12 +99,12 @@ class PlannerConfig:
         Floor lambda_f of the smooth clamp lambda_eff = sqrt(lambda^2 + lambda_f^2) that
         keeps the singularity cost finite at an exact singularity. Default 1e-6.
     solver : str
-        ``"lm"`` (the trajectory Levenberg-Marquardt of :mod:`manip_planner.chain_lm`, default),
+        ``"lm"`` (the trajectory Levenberg-Marquardt of :mod:`manip_planner.solvers.chain_lm`, default),
         ``"gn"`` (gtsam Gauss-Newton), ``"dogleg"`` (gtsam Dogleg) or ``"gtsam_lm"`` (gtsam
         Levenberg-Marquardt).
     max_iterations : int
         Iteration limit per optimization stage (the final one; earlier continuation
-        stages stop sooner, see :mod:`manip_planner.solver`). Default 30.
+        stages stop sooner, see :mod:`manip_planner.solvers.batch`). Default 30.
     relative_error_tol : float
         Relative decrease of the graph error below which a stage has converged. Default 1e-2.
     goal_tolerance : float

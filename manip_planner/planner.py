@@ -2,7 +2,7 @@
 
 Example
 -------
->>> from manip_planner.robot_model import RobotModel
+>>> from manip_planner.kinematics.robot_model import RobotModel
 >>> from manip_planner.planner import Planner
 >>> from manip_planner.problem import PlanRequest
 >>> planner = Planner(RobotModel.ur10())
@@ -19,24 +19,29 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from . import progress
-from .attempts import boundary_violation, plan_problem
-from .collision import ArmCollisionChecker
-from .collision_model import LinkCapsule, derive_link_capsules
-from .config import PlannerConfig
-from .duration import minimum_duration
-from .exceptions import InfeasibleDurationError, InvalidInputError, StartInCollisionError, StartInSelfCollisionError
-from .graph import FactorBuilder, GraphSpec, straight_line_values, values_to_states
-from .ik import check_goal_reachable, solve_position_ik
-from .initialization import manipulability_ascent
-from .limit_check import LIMIT_TOLERANCE, check_limits, check_trajectory_limits
-from .manipulability import ManipulabilityModel
-from .problem import PlanRequest
-from .results import Attempt, PlanResult, PlanStatus
-from .robot_model import JointLimits, RobotModel
-from .self_collision import SelfCollisionChecker
-from .solver import SolveOutcome
-from .trajectory import SampledTrajectory, Trajectory
+from manip_planner.collision.arm import ArmCollisionChecker
+from manip_planner.collision.capsules import LinkCapsule, derive_link_capsules
+from manip_planner.collision.self_collision import SelfCollisionChecker
+from manip_planner.config import PlannerConfig
+from manip_planner.exceptions import (
+    InfeasibleDurationError,
+    InvalidInputError,
+    StartInCollisionError,
+    StartInSelfCollisionError,
+)
+from manip_planner.kinematics.ik import check_goal_reachable, solve_position_ik
+from manip_planner.kinematics.manipulability import ManipulabilityModel
+from manip_planner.kinematics.robot_model import JointLimits, RobotModel
+from manip_planner.problem import PlanRequest
+from manip_planner.results import Attempt, PlanResult, PlanStatus
+from manip_planner.solvers import progress
+from manip_planner.solvers.attempts import boundary_violation, plan_problem
+from manip_planner.solvers.batch import SolveOutcome
+from manip_planner.solvers.graph import FactorBuilder, GraphSpec, straight_line_values, values_to_states
+from manip_planner.trajectory.curve import SampledTrajectory, Trajectory
+from manip_planner.trajectory.duration import minimum_duration
+from manip_planner.trajectory.initialization import manipulability_ascent
+from manip_planner.trajectory.limit_check import LIMIT_TOLERANCE, check_limits, check_trajectory_limits
 
 __all__ = ["Planner", "PreparedProblem", "LIMIT_TOLERANCE"]
 
@@ -53,13 +58,13 @@ class PreparedProblem:
     q_ik : np.ndarray
         Shape (n,): the IK solution used as the initial end configuration, rad (for
         singularity-aware requests with a position goal, moved towards higher
-        manipulability by :func:`~manip_planner.initialization.manipulability_ascent`).
+        manipulability by :func:`~manip_planner.trajectory.initialization.manipulability_ascent`).
     init_time_s : float
         Wall time of validation and IK, s.
     limits : JointLimits
         The limits of this request (the robot's, with the request's scaling factors).
     minimum_duration : float
-        Lower bound of the feasible durations (:func:`~manip_planner.duration.minimum_duration`), s.
+        Lower bound of the feasible durations (:func:`~manip_planner.trajectory.duration.minimum_duration`), s.
     q_ik_plain : np.ndarray
         Shape (n,): the IK solution itself (before the manipulability ascent), rad: the
         end of the plain GPMP2 initialization.
@@ -92,7 +97,7 @@ class Planner:
     srdf_xml : str, optional
         SRDF text (MoveIt's ``robot_description_semantic``, not a path) whose
         ``disable_collisions`` pairs are not checked for self-collision; without it, see
-        :func:`~manip_planner.self_collision.self_collision_pairs`.
+        :func:`~manip_planner.collision.self_collision.self_collision_pairs`.
 
     Notes
     -----
@@ -263,7 +268,7 @@ class Planner:
         """Turn a solver outcome into a :class:`PlanResult` (status, metrics, samples).
 
         ``limits`` (default the robot's) are checked on the continuous trajectory and on
-        the samples with :func:`~manip_planner.limit_check.check_limits`.
+        the samples with :func:`~manip_planner.trajectory.limit_check.check_limits`.
         """
         cfg = self.config
         limits = self.robot.limits if limits is None else limits
@@ -367,7 +372,7 @@ class Planner:
     def limit_violation(self, trajectory: Trajectory, sampled: SampledTrajectory, limits: JointLimits) -> str:
         """The message of the worst limit violation of the continuous trajectory or its samples, or "".
 
-        Both go through the one check, :func:`~manip_planner.limit_check.check_limits`
+        Both go through the one check, :func:`~manip_planner.trajectory.limit_check.check_limits`
         (METHOD.md section 11): the GP trajectory exactly, and the cubic Hermite curve a
         controller follows through the samples.
         """

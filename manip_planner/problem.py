@@ -7,8 +7,8 @@ from typing import Optional
 
 import numpy as np
 
-from .exceptions import InvalidInputError
-from .validation import check_positive, check_vector
+from manip_planner.exceptions import InvalidInputError
+from manip_planner.validation import check_positive, check_vector
 
 __all__ = ["PlanRequest"]
 

@@ -6,7 +6,7 @@ import enum
 from dataclasses import dataclass, field
 from typing import Any, Dict, Optional, Tuple
 
-from .trajectory import SampledTrajectory, Trajectory
+from manip_planner.trajectory.curve import SampledTrajectory, Trajectory
 
 __all__ = ["PlanStatus", "PlanResult", "Attempt"]
 

@@ -14,7 +14,7 @@ from typing import Dict, Tuple
 
 import numpy as np
 
-from .obstacles import Box
+from manip_planner.collision.obstacles import Box
 
 __all__ = ["Scenario", "UNCONSTRAINED", "TABLE", "SCENARIOS"]
 

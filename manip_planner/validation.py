@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from .exceptions import InvalidInputError
+from manip_planner.exceptions import InvalidInputError
 
 __all__ = ["check_vector", "check_positive", "check_array"]
 

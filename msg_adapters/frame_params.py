@@ -30,7 +30,7 @@ from typing import Any, Mapping, Optional, Tuple
 from rcl_interfaces.msg import ParameterType
 
 from manip_planner.exceptions import InvalidInputError
-from manip_planner.frames import FrameLookup, GoalFrames, rotation_from_quaternion
+from manip_planner.kinematics.frames import FrameLookup, GoalFrames, rotation_from_quaternion
 from manip_planner.validation import check_vector
 
 __all__ = [

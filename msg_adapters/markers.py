@@ -65,7 +65,7 @@ def obstacle_marker(obstacle, marker_id: int, frame_id: str, stamp) -> Optional[
     """A Marker for a Box (``size``), Sphere (``radius``) or Cylinder (``radius``, ``length``).
 
     Boxes are axis-aligned and cylinders upright (axis along the base z axis), as in
-    :mod:`manip_planner.obstacles`. Returns None for an unknown shape.
+    :mod:`manip_planner.collision.obstacles`. Returns None for an unknown shape.
     """
     kind = str(getattr(obstacle, "kind", type(obstacle).__name__)).lower()
     m = Marker(ns="obstacles", id=marker_id, action=Marker.ADD)

@@ -2,7 +2,7 @@
 
 Each :class:`manip_planner_msgs.msg.Obstacle` adds (or replaces, by name) or removes one
 obstacle; its ``shape_msgs/SolidPrimitive`` and ``geometry_msgs/Pose`` (in the array's
-``header.frame_id``, placed by :class:`~manip_planner.frames.GoalFrames`) become one of
+``header.frame_id``, placed by :class:`~manip_planner.kinematics.frames.GoalFrames`) become one of
 the core's shapes in the base frame:
 
 =============  ============================================  ===========================
@@ -34,9 +34,9 @@ from typing import Dict, Mapping, Optional, Tuple
 import numpy as np
 from shape_msgs.msg import SolidPrimitive
 
+from manip_planner.collision.obstacles import Box, Cylinder, Obstacle, Sphere
 from manip_planner.exceptions import ObstacleSpecError
-from manip_planner.frames import GoalFrames
-from manip_planner.obstacles import Box, Cylinder, Obstacle, Sphere
+from manip_planner.kinematics.frames import GoalFrames
 from manip_planner_msgs.msg import Obstacle as ObstacleMsg
 from manip_planner_msgs.msg import ObstacleArray
 

@@ -589,7 +589,7 @@ def parse_obstacles(entries: Sequence[str]) -> tuple:
         Naming ``obstacles[i]`` and the entry, when an entry is not a mapping, has an
         unknown type or bad dimensions, or two obstacles share a name.
     """
-    from manip_planner.obstacles import obstacle_from_dict, parse_obstacle_spec
+    from manip_planner.collision.obstacles import obstacle_from_dict, parse_obstacle_spec
 
     out, names = [], set()
     for i, entry in enumerate(entries):
@@ -701,7 +701,7 @@ def parse_link_capsules(text: str) -> Dict[str, Dict[str, Any]]:
     """Parse the ``link_capsules`` parameter: a YAML mapping ``link -> mapping`` ("" = none).
 
     Only the syntax is checked here; link names and values are checked against the robot
-    model by :func:`~manip_planner.collision_model.derive_link_capsules`.
+    model by :func:`~manip_planner.collision.capsules.derive_link_capsules`.
 
     Raises
     ------
@@ -727,7 +727,7 @@ def capsules_from_settings(robot, settings: NodeSettings):
     UnknownFrameError, InvalidInputError
         When an override names an unknown link or holds an invalid value.
     """
-    from manip_planner.collision_model import derive_link_capsules
+    from manip_planner.collision.capsules import derive_link_capsules
 
     try:
         return derive_link_capsules(robot, overrides=settings.capsule_overrides or None)
@@ -739,7 +739,7 @@ def capsules_from_settings(robot, settings: NodeSettings):
 
 
 def robot_from_settings(settings: NodeSettings):
-    """The :class:`~manip_planner.robot_model.RobotModel` the settings describe.
+    """The :class:`~manip_planner.kinematics.robot_model.RobotModel` the settings describe.
 
     ``robot_description`` (XML) wins over ``robot_urdf`` (path); with both empty the
     example-robot-data UR10 is loaded. The ``joint_limits`` file (or the default shipped
@@ -751,7 +751,7 @@ def robot_from_settings(settings: NodeSettings):
         Naming the parameter (``robot_urdf``, ``base_frame``, ...) and the value; a bad
         joint-limits file names the joint and key (``joint_limits.<joint>.<key>``).
     """
-    from manip_planner.robot_model import RobotModel
+    from manip_planner.kinematics.robot_model import RobotModel
 
     kwargs = dict(
         base_frame=settings.base_frame, tool_frame=settings.tool_frame, joint_names=list(settings.joint_names) or None

@@ -96,7 +96,7 @@ def service_goal_inputs(request, joint_names: Sequence[str], limits: Optional[Re
     """Convert a ``PlanTrajectory`` service request with its point goal in any frame (position only).
 
     As :func:`~msg_adapters.plan_service.request_inputs`, except that ``goal.header.frame_id``
-    may be any frame :class:`~manip_planner.frames.GoalFrames` places (resolve the goal with
+    may be any frame :class:`~manip_planner.kinematics.frames.GoalFrames` places (resolve the goal with
     :meth:`PoseGoal.in_base`).
     """
     return _with_goal(request, point_stamped_to_pose_goal(request.goal, field="goal"), joint_names, limits)
@@ -128,7 +128,7 @@ def _with_goal(request, pose_goal: PoseGoal, joint_names, limits) -> ActionInput
 
 
 def fill_feedback(feedback, summary):
-    """Fill a ``PlanTrajectory.Feedback`` from a :class:`~manip_planner.progress.ProgressSummary`; returns it."""
+    """Fill a ``PlanTrajectory.Feedback`` from a :class:`~manip_planner.solvers.progress.ProgressSummary`."""
     feedback.stage = str(summary.stage)
     feedback.iteration = int(summary.iteration)
     feedback.cost = float(summary.cost)

@@ -397,7 +397,7 @@ def error_code_for(exc: BaseException) -> str:
 
 def limit_violation(sampled, limits) -> Optional[str]:
     """Why ``sampled`` leaves a joint limit, or None: the core check
-    :func:`manip_planner.limit_check.check_limits` on its points and on the cubic Hermite
+    :func:`manip_planner.trajectory.limit_check.check_limits` on its points and on the cubic Hermite
     curve a controller follows between them.
 
     Parameters
@@ -413,7 +413,7 @@ def limit_violation(sampled, limits) -> Optional[str]:
     str or None
         The worst violation, naming the joint, the time, the value and the limit.
     """
-    from manip_planner.limit_check import check_limits
+    from manip_planner.trajectory.limit_check import check_limits
 
     violation = check_limits(
         limits,
@@ -429,11 +429,11 @@ def limit_violation(sampled, limits) -> Optional[str]:
 def published_violation(msg, limits) -> Optional[str]:
     """Why a ``JointTrajectory`` about to be published leaves a joint limit, or None.
 
-    The core check (:func:`manip_planner.limit_check.check_limits`) on exactly what the
+    The core check (:func:`manip_planner.trajectory.limit_check.check_limits`) on exactly what the
     controller receives: the points' positions and velocities and the cubic Hermite curve
     between them.
     """
-    from manip_planner.limit_check import check_limits
+    from manip_planner.trajectory.limit_check import check_limits
 
     from .trajectory import joint_trajectory_to_arrays
 

@@ -2,7 +2,7 @@
 
 A goal message becomes a :class:`PoseGoal`: a position and an optional orientation of
 the tool, both in the message's ``header.frame_id``; :meth:`PoseGoal.in_base` expresses
-it in the robot's base frame through :class:`~manip_planner.frames.GoalFrames` (base
+it in the robot's base frame through :class:`~manip_planner.kinematics.frames.GoalFrames` (base
 frame, any link of the URDF, the configured world frame, tf2 when available).
 
 Orientation is optional per request:
@@ -33,7 +33,7 @@ import numpy as np
 from geometry_msgs.msg import PointStamped, PoseStamped
 
 from manip_planner.exceptions import InvalidInputError
-from manip_planner.frames import FrameLookup, GoalFrames, quaternion_from_rotation, rotation_from_quaternion
+from manip_planner.kinematics.frames import FrameLookup, GoalFrames, quaternion_from_rotation, rotation_from_quaternion
 from manip_planner.validation import check_vector
 
 from .joint_state import stamp_to_time_msg
@@ -161,7 +161,7 @@ def transform_to_arrays(transform, field: str = "transform") -> Tuple[np.ndarray
 
 
 def tf2_frame_lookup(buffer, base_frame: str, timeout_s: float = 0.1) -> FrameLookup:
-    """A :data:`~manip_planner.frames.FrameLookup` backed by a tf2 buffer.
+    """A :data:`~manip_planner.kinematics.frames.FrameLookup` backed by a tf2 buffer.
 
     Parameters
     ----------

@@ -65,7 +65,7 @@ def sampled_to_joint_trajectory(
 
     Parameters
     ----------
-    trajectory : manip_planner.trajectory.SampledTrajectory or duck-typed equivalent
+    trajectory : manip_planner.trajectory.curve.SampledTrajectory or duck-typed equivalent
         Anything with ``times`` (K,) s, ``positions`` (K, n) rad, ``velocities``
         (K, n) rad/s and ``joint_names`` (n,); other attributes are ignored.
     final_velocity_tol : float or None

@@ -21,17 +21,17 @@ import time
 import numpy as np
 
 from manip_planner.cli.mesh_check import mesh_self_collision
-from manip_planner.collision import ArmCollisionChecker
-from manip_planner.collision_model import derive_link_capsules
+from manip_planner.collision.arm import ArmCollisionChecker
+from manip_planner.collision.capsules import derive_link_capsules
+from manip_planner.collision.obstacles import Box, Cylinder, Sphere
+from manip_planner.collision.self_collision import SelfCollisionChecker
 from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import ManipPlannerError
 from manip_planner.io.srdf_file import load_srdf
-from manip_planner.obstacles import Box, Cylinder, Sphere
+from manip_planner.kinematics.robot_model import RobotModel
 from manip_planner.planner import Planner
 from manip_planner.problem import PlanRequest
-from manip_planner.robot_model import RobotModel
 from manip_planner.scenarios import TABLE, UNCONSTRAINED
-from manip_planner.self_collision import SelfCollisionChecker
 
 
 def _best_us(fn, items, reps=3):

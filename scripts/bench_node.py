@@ -187,7 +187,7 @@ class Probe:
 
 def goal_set(n: int, seed: int, spread: float = 0.35):
     """Reachable goals: tool positions of configurations near START (rad)."""
-    from manip_planner.robot_model import RobotModel
+    from manip_planner.kinematics.robot_model import RobotModel
 
     robot = RobotModel.ur10()
     data = robot.create_data()
@@ -201,11 +201,11 @@ def goal_set(n: int, seed: int, spread: float = 0.35):
 
 def bench_worker(n_plans: int = 20, n_restarts: int = 5) -> None:
     """Section 0: worker overhead and restart time (see the module docstring)."""
-    from manip_planner.collision_model import derive_link_capsules
+    from manip_planner.collision.capsules import derive_link_capsules
     from manip_planner.config import PlannerConfig
+    from manip_planner.kinematics.robot_model import RobotModel
     from manip_planner.planner import Planner
     from manip_planner.problem import PlanRequest
-    from manip_planner.robot_model import RobotModel
     from manip_planner.ros.plan_worker import PlanningTimeoutError, PlanWorker, spec_of
 
     robot = RobotModel.ur10()

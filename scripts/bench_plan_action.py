@@ -37,15 +37,15 @@ def bench_cancel(n: int, seed: int) -> None:
     from rclpy.executors import SingleThreadedExecutor
 
     from manip_planner.config import PlannerConfig
+    from manip_planner.kinematics.robot_model import RobotModel
     from manip_planner.msg_adapters.joint_state import arrays_to_joint_state
     from manip_planner.msg_adapters.plan_service import fill_response
     from manip_planner.msg_adapters.trajectory import sampled_to_joint_trajectory
     from manip_planner.planner import Planner
     from manip_planner.problem import PlanRequest
-    from manip_planner.progress import monitoring
-    from manip_planner.robot_model import RobotModel
     from manip_planner.ros.plan_action import PlanActionServer
     from manip_planner.scenarios import TABLE
+    from manip_planner.solvers.progress import monitoring
     from manip_planner_msgs.action import PlanTrajectory
 
     robot = RobotModel.ur10()
@@ -123,10 +123,10 @@ def bench_cancel(n: int, seed: int) -> None:
 
 def bench_pose_goals(n: int, seed: int) -> None:
     from manip_planner.config import PlannerConfig
-    from manip_planner.frames import GoalFrames
+    from manip_planner.kinematics.frames import GoalFrames
+    from manip_planner.kinematics.robot_model import RobotModel
     from manip_planner.planner import Planner
     from manip_planner.problem import PlanRequest
-    from manip_planner.robot_model import RobotModel
 
     robot = RobotModel.ur10()
     frames = GoalFrames(robot)

@@ -5,7 +5,7 @@
 For each of ``--problems`` random UR10 goals (tool positions of random configurations near
 the node benchmark's start, as ``scripts/bench_node.py`` draws them), a batch plan with the
 shipped acceleration limits (``config/joint_limits_ur10.yaml``, 10 rad/s^2) is kept in a
-:class:`~manip_planner.replanner.Replanner`; then, as the node does during execution, the
+:class:`~manip_planner.solvers.replanner.Replanner`; then, as the node does during execution, the
 goal moves ``--moves`` times by ``--move`` m (in a new direction each time) while execution
 advances 0.15 s per move: the support at the execution time is pinned to the trajectory's
 state there and the replanner updates. Three ways of making the same change are timed side
@@ -36,12 +36,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_node import START, goal_set  # noqa: E402
 
 from manip_planner.io.joint_limits_file import load_joint_limits  # noqa: E402
-from manip_planner.limit_check import check_limits  # noqa: E402
+from manip_planner.kinematics.robot_model import RobotModel  # noqa: E402
 from manip_planner.planner import Planner  # noqa: E402
 from manip_planner.problem import PlanRequest  # noqa: E402
-from manip_planner.replanner import Replanner  # noqa: E402
-from manip_planner.robot_model import RobotModel  # noqa: E402
 from manip_planner.scenarios import UNCONSTRAINED  # noqa: E402
+from manip_planner.solvers.replanner import Replanner  # noqa: E402
+from manip_planner.trajectory.limit_check import check_limits  # noqa: E402
 
 
 def taken(planner, rp, result, k) -> bool:

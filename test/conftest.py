@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from manip_planner.robot_model import RobotModel
+from manip_planner.kinematics.robot_model import RobotModel
 
 
 @pytest.fixture(scope="session")

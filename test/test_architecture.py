@@ -6,9 +6,8 @@ import pathlib
 import pytest
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
-CORE = sorted(p for p in (ROOT / "manip_planner").glob("*.py")) + sorted(
-    (ROOT / "manip_planner" / "factors").glob("*.py")
-)
+CORE_PACKAGES = ("", "kinematics", "collision", "trajectory", "solvers", "factors")
+CORE = [p for sub in CORE_PACKAGES for p in sorted((ROOT / "manip_planner" / sub).glob("*.py"))]
 FORBIDDEN = (
     "rclpy",
     "matplotlib",
@@ -38,16 +37,16 @@ def _imports(path):
 
 def test_core_modules_exist():
     names = {p.stem for p in CORE}
-    assert {"robot_model", "manipulability", "gp", "trajectory", "planner", "replanner", "linear"} <= names
+    assert {"robot_model", "manipulability", "gp", "curve", "planner", "replanner", "linear", "capsules"} <= names
 
 
-@pytest.mark.parametrize("path", CORE, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", CORE, ids=lambda p: str(p.relative_to(ROOT)))
 def test_core_has_no_edge_imports(path):
     bad = [m for m in _imports(path) if m.split(".")[0] in FORBIDDEN]
     assert bad == [], f"{path.name} imports {bad}"
 
 
-@pytest.mark.parametrize("path", CORE, ids=lambda p: p.name)
+@pytest.mark.parametrize("path", CORE, ids=lambda p: str(p.relative_to(ROOT)))
 def test_core_modules_stay_small(path):
     assert len(path.read_text().splitlines()) < 600
 

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from manip_planner.collision.obstacles import Box
 from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import InvalidInputError, StartInCollisionError, UnreachableGoalError
-from manip_planner.obstacles import Box
 from manip_planner.planner import Planner
 from manip_planner.problem import PlanRequest
 from manip_planner.results import PlanStatus
@@ -92,8 +92,8 @@ def test_table_scenario_is_collision_free(table):
 def test_table_initialization_passes_through_the_table(table):
     p = table[0]
     problem = p.prepare(PlanRequest(start_q=TABLE.start, goal_position=TABLE.goal))
-    from manip_planner.graph import values_to_states
-    from manip_planner.trajectory import Trajectory
+    from manip_planner.solvers.graph import values_to_states
+    from manip_planner.trajectory.curve import Trajectory
 
     states = values_to_states(problem.initial, p.config.n_support)
     init = Trajectory(
@@ -171,7 +171,7 @@ def test_speeds_above_the_urdf_limits_are_a_failure(planner, ur10):
     assert np.max(np.abs(result.sampled.velocities) / ur10.limits.velocity) <= 1.0 + 1e-6
     # the primary solve alone, reported through the same check
     problem = loose.prepare(PlanRequest(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal))
-    from manip_planner.solver import solve_batch
+    from manip_planner.solvers.batch import solve_batch
 
     outcome = solve_batch(loose.builder, problem.spec, problem.initial)
     bad = loose.make_result(problem.spec, outcome, 0.0, 0.01, "batch-lm")

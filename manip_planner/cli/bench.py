@@ -14,14 +14,14 @@ from typing import Callable, List
 
 import numpy as np
 
-from ..config import PlannerConfig
-from ..io.joint_limits_file import load_joint_limits
-from ..planner import Planner
-from ..problem import PlanRequest
-from ..replanner import Replanner
-from ..robot_model import RobotModel
-from ..scenarios import SCENARIOS
-from .main import EXIT_OK
+from manip_planner.cli.main import EXIT_OK
+from manip_planner.config import PlannerConfig
+from manip_planner.io.joint_limits_file import load_joint_limits
+from manip_planner.kinematics.robot_model import RobotModel
+from manip_planner.planner import Planner
+from manip_planner.problem import PlanRequest
+from manip_planner.scenarios import SCENARIOS
+from manip_planner.solvers.replanner import Replanner
 
 __all__ = ["run_bench"]
 

@@ -22,7 +22,7 @@ import math
 import sys
 from typing import List, Optional
 
-from ..exceptions import InvalidInputError, ManipPlannerError
+from manip_planner.exceptions import InvalidInputError, ManipPlannerError
 
 EXIT_OK, EXIT_FAILURE, EXIT_INVALID = 0, 1, 2
 
@@ -141,18 +141,18 @@ def main(argv: Optional[List[str]] = None) -> int:
         return int(exc.code or 0)
     try:
         if args.command == "plan":
-            from .plan_cmd import run_plan
+            from manip_planner.cli.plan_cmd import run_plan
 
             return run_plan(args)
         if args.command == "paper":
-            from .paper import run_paper
+            from manip_planner.cli.paper import run_paper
 
             return run_paper(args)
         if args.command == "random":
-            from .random_bench import run_random
+            from manip_planner.cli.random_bench import run_random
 
             return run_random(args)
-        from .bench import run_bench
+        from manip_planner.cli.bench import run_bench
 
         return run_bench(args)
     except InvalidInputError as exc:

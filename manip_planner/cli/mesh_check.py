@@ -12,7 +12,7 @@ the capsules the planner optimizes with:
 * :func:`fit_link_capsules`: the smallest capsule containing all vertices of each link's
   collision meshes (and primitives). A capsule is convex, so containing the vertices
   means containing the mesh: capsule-free implies mesh-free. This generated the per-robot
-  tables :data:`manip_planner.collision_model.ROBOT_LINK_CAPSULES`
+  tables :data:`manip_planner.collision.capsules.ROBOT_LINK_CAPSULES`
   (``python -m manip_planner.cli.mesh_check fit ur10``).
 
 Mesh files are found with ``package_dirs`` (default: the folder holding the
@@ -21,7 +21,7 @@ of its robots resolve).
 
 Example
 -------
->>> from manip_planner.robot_model import RobotModel
+>>> from manip_planner.kinematics.robot_model import RobotModel
 >>> from manip_planner.cli.mesh_check import mesh_self_collision
 >>> robot = RobotModel.ur10()
 >>> free, d_min, pair = mesh_self_collision(robot, [[0, -1.2, 1.0, -1.4, -1.5, 0]])  # doctest: +SKIP
@@ -38,8 +38,8 @@ from typing import List, Optional, Sequence, Tuple
 import numpy as np
 import pinocchio as pin
 
-from ..exceptions import InvalidInputError, RobotModelError
-from ..robot_model import RobotModel, default_ur10_urdf_path
+from manip_planner.exceptions import InvalidInputError, RobotModelError
+from manip_planner.kinematics.robot_model import RobotModel, default_ur10_urdf_path
 
 __all__ = [
     "MeshCollisionChecker",
@@ -59,7 +59,7 @@ def default_package_dirs() -> List[str]:
 
 def default_srdf_path(robot: RobotModel) -> Optional[str]:
     """The SRDF shipped with this package for ``robot`` (by URDF robot name), or None."""
-    from ..io.srdf_file import shipped_srdf_path
+    from manip_planner.io.srdf_file import shipped_srdf_path
 
     return shipped_srdf_path(robot)
 
@@ -477,7 +477,7 @@ def _main(argv: Sequence[str]) -> int:
     if len(argv) != 2 or argv[0] not in ("fit", "srdf"):
         print("usage: python -m manip_planner.cli.mesh_check {fit|srdf} {ur10|panda}", file=sys.stderr)
         return 2
-    from ..collision_model import _urdf_collisions, collision_digest
+    from manip_planner.collision.capsules import _urdf_collisions, collision_digest
 
     name = argv[1]
     robot = RobotModel.ur10() if name == "ur10" else _panda()

@@ -7,9 +7,9 @@ from typing import Optional
 
 import numpy as np
 
-from ..limit_check import LimitViolation, check_limits
-from ..results import PlanResult
-from ..robot_model import RobotModel
+from manip_planner.kinematics.robot_model import RobotModel
+from manip_planner.results import PlanResult
+from manip_planner.trajectory.limit_check import LimitViolation, check_limits
 
 __all__ = [
     "TrajectoryMetrics",

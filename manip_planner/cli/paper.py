@@ -17,18 +17,18 @@ from typing import Dict, List
 
 import numpy as np
 
-from ..config import PlannerConfig
-from ..exceptions import InvalidInputError
-from ..ik import solve_position_ik
-from ..planner import Planner
-from ..problem import PlanRequest
-from ..robot_model import RobotModel
-from ..scenarios import SCENARIOS, Scenario
-from ..solver import SolveOutcome
-from .main import EXIT_FAILURE, EXIT_OK
-from .metrics import NEARLY_SINGULAR_FRACTION, TrajectoryMetrics, metrics_of
-from .random_bench import check_samples, load_bench_robot
-from .reactive import NeoSettings, effective_limits, run_neo
+from manip_planner.cli.main import EXIT_FAILURE, EXIT_OK
+from manip_planner.cli.metrics import NEARLY_SINGULAR_FRACTION, TrajectoryMetrics, metrics_of
+from manip_planner.cli.random_bench import check_samples, load_bench_robot
+from manip_planner.cli.reactive import NeoSettings, effective_limits, run_neo
+from manip_planner.config import PlannerConfig
+from manip_planner.exceptions import InvalidInputError
+from manip_planner.kinematics.ik import solve_position_ik
+from manip_planner.kinematics.robot_model import RobotModel
+from manip_planner.planner import Planner
+from manip_planner.problem import PlanRequest
+from manip_planner.scenarios import SCENARIOS, Scenario
+from manip_planner.solvers.batch import SolveOutcome
 
 __all__ = [
     "run_paper",
@@ -228,7 +228,7 @@ HEADER = (
 
 def run_paper(args) -> int:
     """Run the experiments; prints Markdown tables, writes figures to ``args.out``."""
-    from . import plots
+    from manip_planner.cli import plots
 
     gains = parse_gains(getattr(args, "neo_gains", None))
     robot = load_bench_robot("ur10")  # URDF limits with the shipped joint_limits (accelerations)

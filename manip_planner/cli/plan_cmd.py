@@ -5,15 +5,15 @@ from __future__ import annotations
 import os
 from typing import List
 
-from ..collision_model import derive_link_capsules
-from ..config import PlannerConfig
-from ..exceptions import InvalidInputError
-from ..io.joint_limits_file import load_joint_limits
-from ..obstacles import obstacle_from_dict, parse_obstacle_spec
-from ..planner import Planner
-from ..problem import PlanRequest
-from ..robot_model import RobotModel
-from .main import EXIT_FAILURE, EXIT_OK, _emit
+from manip_planner.cli.main import EXIT_FAILURE, EXIT_OK, _emit
+from manip_planner.collision.capsules import derive_link_capsules
+from manip_planner.collision.obstacles import obstacle_from_dict, parse_obstacle_spec
+from manip_planner.config import PlannerConfig
+from manip_planner.exceptions import InvalidInputError
+from manip_planner.io.joint_limits_file import load_joint_limits
+from manip_planner.kinematics.robot_model import RobotModel
+from manip_planner.planner import Planner
+from manip_planner.problem import PlanRequest
 
 __all__ = ["run_plan", "parse_floats", "load_config_file", "load_robot", "parse_duration"]
 
@@ -43,7 +43,7 @@ def load_config_file(path: str):
     obstacles : list
     capsules : dict
         ``link_capsules`` overrides of the collision capsules (link frame, m), as
-        :func:`~manip_planner.collision_model.derive_link_capsules` takes them.
+        :func:`~manip_planner.collision.capsules.derive_link_capsules` takes them.
     """
     import yaml
 

@@ -45,20 +45,20 @@ from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 
-from ..config import PlannerConfig
-from ..duration import minimum_duration
-from ..exceptions import InvalidInputError, ManipPlannerError
-from ..ik import reach_radius, solve_position_ik
-from ..manipulability import ManipulabilityModel
-from ..obstacles import Sphere
-from ..planner import Planner
-from ..problem import PlanRequest
-from ..results import PlanResult
-from ..robot_data import example_robot_data_path
-from ..robot_model import RobotModel
-from .main import EXIT_FAILURE, EXIT_OK
-from .metrics import SampleCheck, check_samples, hermite_accelerations
-from .reactive import DEFAULT_NEO_SETTINGS, NeoSettings, ReactiveResult, run_neo
+from manip_planner.cli.main import EXIT_FAILURE, EXIT_OK
+from manip_planner.cli.metrics import SampleCheck, check_samples, hermite_accelerations
+from manip_planner.cli.reactive import DEFAULT_NEO_SETTINGS, NeoSettings, ReactiveResult, run_neo
+from manip_planner.collision.obstacles import Sphere
+from manip_planner.config import PlannerConfig
+from manip_planner.exceptions import InvalidInputError, ManipPlannerError
+from manip_planner.kinematics.ik import reach_radius, solve_position_ik
+from manip_planner.kinematics.manipulability import ManipulabilityModel
+from manip_planner.kinematics.robot_data import example_robot_data_path
+from manip_planner.kinematics.robot_model import RobotModel
+from manip_planner.planner import Planner
+from manip_planner.problem import PlanRequest
+from manip_planner.results import PlanResult
+from manip_planner.trajectory.duration import minimum_duration
 
 __all__ = [
     "BenchProblem",
@@ -163,7 +163,7 @@ CHECK_SRDF = {
 
 def load_bench_robot(name: str) -> RobotModel:
     """The named robot ("ur10" or "panda") with its shipped joint limits (speeds, accelerations)."""
-    from ..io.joint_limits_file import load_joint_limits
+    from manip_planner.io.joint_limits_file import load_joint_limits
 
     if name not in BENCH_ROBOTS:
         raise InvalidInputError("robot", name, f"must be one of {BENCH_ROBOTS}")
@@ -280,7 +280,7 @@ class MeshSphereClearance:
         import coal
         import pinocchio as pin
 
-        from .mesh_check import default_package_dirs
+        from manip_planner.cli.mesh_check import default_package_dirs
 
         self._coal, self._pin = coal, pin
         self.robot = robot
@@ -337,7 +337,7 @@ DURATION_MARGIN = 1.5
 def problem_duration(planner: Planner, problem: BenchProblem, base: float = BASE_DURATION) -> float:
     """The benchmark's duration of a problem, s: ``max(base, 1.5 T_min)`` rounded up to 0.1 s.
 
-    ``T_min`` is the planner's own lower bound (:func:`~manip_planner.duration.minimum_duration`)
+    ``T_min`` is the planner's own lower bound (:func:`~manip_planner.trajectory.duration.minimum_duration`)
     of the rest-to-rest motion to the IK solution of the goal, so that the same duration
     is feasible for both planners and long goals are not refused as too short.
     """
@@ -584,7 +584,7 @@ def independent_mesh_checker(robot: RobotModel):
     UR10: ``ur_description/srdf/ur5.srdf`` (its link names match the UR10's); Panda:
     ``panda_description/srdf/panda.srdf``; other robots: no SRDF (adjacent links skipped).
     """
-    from .mesh_check import MeshCollisionChecker
+    from manip_planner.cli.mesh_check import MeshCollisionChecker
 
     parts = CHECK_SRDF.get(robot.name)
     srdf = None if parts is None else example_robot_data_path(robot.name, *parts)

@@ -31,14 +31,14 @@ Expeditious Optimisation Algorithm for Reactive Motion Control of Manipulators"
   ``limit - rho_s``), needed once accelerations are limited. Where a position bound
   asks for more deceleration than the acceleration limit allows, the acceleration
   limit wins and the joint brakes as hard as allowed.
-* Obstacles (optional, an :class:`~manip_planner.collision.ArmCollisionChecker`) are
+* Obstacles (optional, an :class:`~manip_planner.collision.arm.ArmCollisionChecker`) are
   NEO's collision velocity dampers: for every capsule-obstacle pair closer than
   ``d_i``, its signed distance ``d`` may shrink at most at
   ``xi_c (d - d_s) / (d_i - d_s)``, i.e. ``-D(q_k) qd <= xi_c (d - d_s) / (d_i - d_s)``
   with ``D = dd/dq``. As the acceleration limit can make these rows unsatisfiable, they
   share one slack ``sigma >= 0`` (``-D qd - sigma <= ...``) weighted ``w_sigma``, so the
   QP always has a solution; steps with ``sigma`` > 1 mm/s are counted. Self-collision (an
-  optional :class:`~manip_planner.self_collision.SelfCollisionChecker`, the planner's
+  optional :class:`~manip_planner.collision.self_collision.SelfCollisionChecker`, the planner's
   capsule pairs) adds the same damper rows for the arm's own link pairs.
 
 Between control instants the velocity ramps linearly from ``qd_k`` to ``qd_{k+1}``
@@ -61,9 +61,9 @@ from typing import Optional
 import numpy as np
 import qpsolvers
 
-from ..exceptions import InvalidInputError
-from ..manipulability import ManipulabilityModel
-from ..robot_model import JointLimits, RobotModel
+from manip_planner.exceptions import InvalidInputError
+from manip_planner.kinematics.manipulability import ManipulabilityModel
+from manip_planner.kinematics.robot_model import JointLimits, RobotModel
 
 __all__ = ["DEFAULT_NEO_SETTINGS", "NeoSettings", "ReactiveResult", "run_neo", "step_bounds", "effective_limits"]
 

@@ -17,11 +17,16 @@ rad/s, under the key ``gtsam.symbol('x', i)``.
 | collision | x_i / (x_i, x_j) interpolated | max(0, eps - d) | :mod:`.collision` |
 """
 
-from .collision import collision_factor, interpolated_collision_factor
-from .goal import goal_pose_factor, goal_position_factor
-from .limits import interpolated_limit_factor, limit_factor
-from .linear import end_velocity_factor, gp_prior_factor, linear_container_factor, state_prior_factor
-from .singularity import interpolated_singularity_factor, singularity_factor
+from manip_planner.factors.collision import collision_factor, interpolated_collision_factor
+from manip_planner.factors.goal import goal_pose_factor, goal_position_factor
+from manip_planner.factors.limits import interpolated_limit_factor, limit_factor
+from manip_planner.factors.linear import (
+    end_velocity_factor,
+    gp_prior_factor,
+    linear_container_factor,
+    state_prior_factor,
+)
+from manip_planner.factors.singularity import interpolated_singularity_factor, singularity_factor
 
 __all__ = [
     "gp_prior_factor",

@@ -5,9 +5,9 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 
-from ..exceptions import InvalidInputError
-from ..gp import GPInterpolator
-from ..validation import check_positive  # noqa: F401  (re-exported for the factor modules)
+from manip_planner.exceptions import InvalidInputError
+from manip_planner.trajectory.gp import GPInterpolator
+from manip_planner.validation import check_positive  # noqa: F401  (re-exported for the factor modules)
 
 _KEY_LIMIT = 2**64
 
@@ -56,7 +56,7 @@ def check_callable(field: str, fn, optional: bool = False):
 
 def check_interpolator(interpolator) -> GPInterpolator:
     if not isinstance(interpolator, GPInterpolator):
-        raise InvalidInputError("interpolator", interpolator, "must be a manip_planner.gp.GPInterpolator")
+        raise InvalidInputError("interpolator", interpolator, "must be a manip_planner.trajectory.gp.GPInterpolator")
     return interpolator
 
 

@@ -20,7 +20,7 @@ list in ``linearize()``), to skip the Jacobian computation.
 
 The interpolated factor also takes batched callables, which evaluate all interpolated
 states of the interval in one call (one vectorized pass over states and pairs, as
-:meth:`~manip_planner.self_collision.SelfCollisionChecker.signed_distances_batch`)::
+:meth:`~manip_planner.collision.self_collision.SelfCollisionChecker.signed_distances_batch`)::
 
     batch_distance_fn(Q) -> (d (m, P), D (m, P, n)),   batch_distance_only_fn(Q) -> d (m, P)
 
@@ -48,9 +48,16 @@ from typing import Callable, Optional, Tuple
 import gtsam
 import numpy as np
 
-from ..exceptions import InvalidInputError
-from ..gp import GPInterpolator
-from ._common import check_callable, check_distinct_keys, check_interpolator, check_key, check_sigmas, noise_model
+from manip_planner.exceptions import InvalidInputError
+from manip_planner.factors._common import (
+    check_callable,
+    check_distinct_keys,
+    check_interpolator,
+    check_key,
+    check_sigmas,
+    noise_model,
+)
+from manip_planner.trajectory.gp import GPInterpolator
 
 __all__ = ["collision_factor", "interpolated_collision_factor", "TrajectoryDistances"]
 

@@ -1,6 +1,6 @@
 r"""Goal factors on the final support state: tool position, optionally orientation (METHOD.md section 5).
 
-Both use the :class:`~manip_planner.robot_model.RobotModel` kinematics in the base
+Both use the :class:`~manip_planner.kinematics.robot_model.RobotModel` kinematics in the base
 frame: ``robot.tool_position`` (m), ``robot.tool_placement`` and the
 LOCAL_WORLD_ALIGNED ``robot.tool_jacobian`` with rows ``[J_v; J_w]`` in base axes.
 ``data`` is a work buffer from ``robot.create_data()`` reserved for the factor (it is
@@ -15,17 +15,17 @@ import gtsam
 import numpy as np
 import pinocchio as pin
 
-from ..exceptions import InvalidInputError
-from ..robot_model import RobotModel
-from ..validation import check_vector
-from ._common import check_key, check_positive, noise_model
+from manip_planner.exceptions import InvalidInputError
+from manip_planner.factors._common import check_key, check_positive, noise_model
+from manip_planner.kinematics.robot_model import RobotModel
+from manip_planner.validation import check_vector
 
 __all__ = ["goal_position_factor", "goal_pose_factor"]
 
 
 def _check_robot(robot) -> RobotModel:
     if not isinstance(robot, RobotModel):
-        raise InvalidInputError("robot", robot, "must be a manip_planner.robot_model.RobotModel")
+        raise InvalidInputError("robot", robot, "must be a manip_planner.kinematics.robot_model.RobotModel")
     return robot
 
 

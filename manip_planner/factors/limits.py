@@ -33,9 +33,9 @@ from typing import Tuple
 import gtsam
 import numpy as np
 
-from ..exceptions import InvalidInputError
-from ..gp import GPInterpolator
-from ._common import check_distinct_keys, check_interpolator, check_key, check_sigmas, noise_model
+from manip_planner.exceptions import InvalidInputError
+from manip_planner.factors._common import check_distinct_keys, check_interpolator, check_key, check_sigmas, noise_model
+from manip_planner.trajectory.gp import GPInterpolator
 
 __all__ = ["limit_factor", "interpolated_limit_factor", "acceleration_rows", "acceleration_limit_factor"]
 

@@ -26,9 +26,9 @@ from typing import Sequence, Tuple
 import gtsam
 import numpy as np
 
-from ..exceptions import InvalidInputError
-from ..gp import check_qc, transition_matrix, whitening_matrix
-from ._common import check_distinct_keys, check_key, check_n, check_sigmas
+from manip_planner.exceptions import InvalidInputError
+from manip_planner.factors._common import check_distinct_keys, check_key, check_n, check_sigmas
+from manip_planner.trajectory.gp import check_qc, transition_matrix, whitening_matrix
 
 __all__ = ["gp_prior_factor", "state_prior_factor", "end_velocity_factor", "linear_container_factor"]
 

@@ -37,9 +37,15 @@ from typing import Callable, Optional, Tuple
 import gtsam
 import numpy as np
 
-from ..exceptions import InvalidInputError
-from ..gp import GPInterpolator
-from ._common import check_callable, check_distinct_keys, check_interpolator, check_key, check_positive
+from manip_planner.exceptions import InvalidInputError
+from manip_planner.factors._common import (
+    check_callable,
+    check_distinct_keys,
+    check_interpolator,
+    check_key,
+    check_positive,
+)
+from manip_planner.trajectory.gp import GPInterpolator
 
 __all__ = [
     "singularity_factor",
@@ -280,7 +286,7 @@ def kernel_batch_costs(model) -> dict:
 class SingularityBatch:
     r"""All singularity factors of one graph, evaluated in one kernel call per linearization.
 
-    The batch solver (:func:`manip_planner.chain_lm.optimize_chain`) uses this object
+    The batch solver (:func:`manip_planner.solvers.chain_lm.optimize_chain`) uses this object
     in place of the gtsam factors it stands for (graph indices ``indices``): it stacks
     the configurations of every support factor (``q_i``, rows of ``X[supports]``) and of
     every interpolated factor (``q(tau_k) = Lambda_q(tau_k) x_t + Psi_q(tau_k) x_{t+1}``,
@@ -391,7 +397,7 @@ class SingularityBatch:
         """Add the factors' whitened Gauss-Newton terms ``A^T A`` and ``A^T b`` at X in place.
 
         ``Dg`` (N+1, D, D), ``U`` (N, D, D), ``Atb`` (N+1, D) as in
-        :func:`manip_planner.chain_lm._normal_blocks` (error ``1/2 |A dx - b|^2``,
+        :func:`manip_planner.solvers.chain_lm._normal_blocks` (error ``1/2 |A dx - b|^2``,
         ``b = -whitened residual``).
 
         Raises

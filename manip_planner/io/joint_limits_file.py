@@ -1,7 +1,7 @@
 """Read a MoveIt-style ``joint_limits.yaml`` and merge it over a robot's limits (METHOD.md section 9).
 
 ``load_joint_limits(path, robot)`` reads the file and hands the parsed mapping to
-:func:`manip_planner.joint_limits.merge_joint_limits`. ``path = ""`` selects the
+:func:`manip_planner.kinematics.joint_limits.merge_joint_limits`. ``path = ""`` selects the
 default shipped for the robot (``config/joint_limits_<robot.name>.yaml``: ``ur10`` and
 ``panda``), found in the source tree, in the ament share directory
 ``share/manip_planner/config`` of an installed package, or under ``sys.prefix``.
@@ -16,9 +16,9 @@ from typing import List, Optional
 
 import yaml
 
-from ..exceptions import InvalidInputError
-from ..joint_limits import merge_joint_limits
-from ..robot_model import RobotModel
+from manip_planner.exceptions import InvalidInputError
+from manip_planner.kinematics.joint_limits import merge_joint_limits
+from manip_planner.kinematics.robot_model import RobotModel
 
 __all__ = ["load_joint_limits", "default_joint_limits_path", "read_joint_limits_yaml"]
 
@@ -93,7 +93,7 @@ def load_joint_limits(path: str, robot: RobotModel) -> RobotModel:
     ------
     InvalidInputError
         Unreadable or non-YAML file (field ``joint_limits``), and every error of
-        :func:`~manip_planner.joint_limits.merge_joint_limits` (field
+        :func:`~manip_planner.kinematics.joint_limits.merge_joint_limits` (field
         ``joint_limits.<joint>.<key>``).
     """
     if not path:

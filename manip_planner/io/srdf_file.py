@@ -2,7 +2,7 @@
 
 ``load_srdf(path, robot)`` returns the SRDF text that
 :class:`~manip_planner.planner.Planner` (``srdf_xml``) and
-:func:`~manip_planner.self_collision.self_collision_pairs` take. ``path = ""`` selects
+:func:`~manip_planner.collision.self_collision.self_collision_pairs` take. ``path = ""`` selects
 the SRDF shipped for the robot (by ``robot.name``):
 
 =========  ==================================================================
@@ -20,7 +20,7 @@ robot      SRDF
 
 A robot without a shipped SRDF gets ``None`` (the planner then checks every
 non-adjacent pair except those in contact at the zero configuration or always in
-contact, see :mod:`manip_planner.self_collision`). ``path = "none"`` also gives
+contact, see :mod:`manip_planner.collision.self_collision`). ``path = "none"`` also gives
 ``None``: no SRDF.
 """
 
@@ -29,8 +29,8 @@ from __future__ import annotations
 import os
 from typing import Optional
 
-from ..exceptions import InvalidInputError
-from ..robot_model import RobotModel
+from manip_planner.exceptions import InvalidInputError
+from manip_planner.kinematics.robot_model import RobotModel
 
 __all__ = ["load_srdf", "shipped_srdf_path", "SHIPPED_SRDF"]
 
@@ -44,8 +44,8 @@ SHIPPED_SRDF = {
 
 def shipped_srdf_path(robot: RobotModel) -> Optional[str]:
     """Path of the SRDF shipped for ``robot`` (by ``robot.name``), or None."""
-    from ..robot_data import example_robot_data_path
-    from .joint_limits_file import _candidate_dirs
+    from manip_planner.io.joint_limits_file import _candidate_dirs
+    from manip_planner.kinematics.robot_data import example_robot_data_path
 
     entry = SHIPPED_SRDF.get(getattr(robot, "name", ""))
     if entry is None:

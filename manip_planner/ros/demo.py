@@ -207,11 +207,11 @@ def _drive(args, domain: int, out: Path) -> int:
     from sensor_msgs.msg import JointState
     from trajectory_msgs.msg import JointTrajectory
 
+    from manip_planner.kinematics.robot_model import RobotModel
     from manip_planner.msg_adapters.diagnostics import diagnostics_to_dicts
     from manip_planner.msg_adapters.goal import goal_to_point_stamped
     from manip_planner.msg_adapters.joint_state import arrays_to_joint_state, joint_state_to_arrays
     from manip_planner.msg_adapters.trajectory import duration_to_seconds, joint_trajectory_to_arrays
-    from manip_planner.robot_model import RobotModel
     from manip_planner_msgs.srv import PlanTrajectory
 
     robot = RobotModel.ur10()

@@ -11,11 +11,11 @@ joint states and parameters while a plan runs:
 * one goal plans at a time: an accepted goal **preempts** the active one, which stops
   at its next check and ends ABORTED with ``error_code`` ``preempted``;
 * cancel callback: accepted while the goal plans; it sets the job's stop flag, which the
-  planner polls through :class:`~manip_planner.progress.PlanMonitor` (each optimizer
+  planner polls through :class:`~manip_planner.solvers.progress.PlanMonitor` (each optimizer
   iteration and trial step), so planning stops within one linearization; the goal
   ends CANCELED with ``error_code`` ``canceled``;
 * feedback: ``plan_fn`` reports through :meth:`PlanJob.publish` (a
-  :class:`~manip_planner.progress.ProgressSummary`), at least once per optimizer
+  :class:`~manip_planner.solvers.progress.ProgressSummary`), at least once per optimizer
   iteration when it plans with :meth:`PlanJob.monitor`.
 
 The execute callback is a coroutine that waits for the planning thread's rclpy
@@ -35,7 +35,7 @@ from rclpy.task import Future
 from manip_planner.exceptions import PlanningCanceledError
 from manip_planner.msg_adapters.plan_goal import fill_feedback
 from manip_planner.msg_adapters.plan_service import fill_error
-from manip_planner.progress import PlanMonitor, ProgressSummary, summary_monitor
+from manip_planner.solvers.progress import PlanMonitor, ProgressSummary, summary_monitor
 from manip_planner_msgs.action import PlanTrajectory
 
 __all__ = ["PlanJob", "PlanActionServer", "DEFAULT_ACTION_NAME"]

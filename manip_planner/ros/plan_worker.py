@@ -5,7 +5,7 @@ holding the GIL (python-fcl's degenerate distance cases, a gtsam or pinocchio fa
 would otherwise freeze its executor, its parameter services and its shutdown. A
 :class:`PlanWorker` owns one child process holding the
 :class:`~manip_planner.planner.Planner` objects and the iSAM2
-:class:`~manip_planner.replanner.Replanner` of the executing trajectory; every call has a
+:class:`~manip_planner.solvers.replanner.Replanner` of the executing trajectory; every call has a
 hard deadline, and a worker that misses it is killed (SIGKILL) and replaced at once.
 
 Processes come from a ``forkserver`` that has imported numpy, gtsam, pinocchio and the
@@ -18,7 +18,7 @@ Protocol (pickled tuples over a ``multiprocessing`` pipe): the worker first send
 ``("ok", seq, payload, worker_time_s)`` or ``("error", seq, PortableError, worker_time_s)``.
 A plan asked with progress also sends ``("progress", seq, ProgressSummary)`` per optimizer
 iteration before its answer; the node's stop request of the running plan is a shared
-event the worker's :class:`~manip_planner.progress.PlanMonitor` polls.
+event the worker's :class:`~manip_planner.solvers.progress.PlanMonitor` polls.
 
 Fault injection (a test hook): when the environment variable
 ``MANIP_PLANNER_WORKER_FAULT`` is ``<kind>@<x>,<y>,<z>`` (several separated by ``;``), a
@@ -57,7 +57,7 @@ __all__ = [
 STOP_POLL_S = 0.002
 #: Environment variable of the fault-injection test hook (see the module docstring).
 FAULT_ENV = "MANIP_PLANNER_WORKER_FAULT"
-_PRELOAD = ("numpy", "gtsam", "pinocchio", "manip_planner.planner", "manip_planner.replanner")
+_PRELOAD = ("numpy", "gtsam", "pinocchio", "manip_planner.planner", "manip_planner.solvers.replanner")
 _context_lock = threading.Lock()
 _context = None
 
@@ -228,8 +228,8 @@ class _WorkerState:
         return planner
 
     def plan(self, spec_id, spec, request, sample_dt, keep, progress=False, conn=None, seq=None, cancel=None):
-        from manip_planner.progress import monitoring
-        from manip_planner.replanner import Replanner
+        from manip_planner.solvers.progress import monitoring
+        from manip_planner.solvers.replanner import Replanner
 
         _inject(_fault_for(self.fault, request.goal_position))
         planner = self.planner(spec_id, spec)
@@ -283,7 +283,7 @@ class _WorkerState:
 def _plan_monitor(planner, progress: bool, conn, seq, cancel):
     """The plan monitor of one request: progress reports ``("progress", seq, ProgressSummary)`` on
     ``conn`` (when asked for) and the node's stop request (``cancel``, a shared event)."""
-    from manip_planner.progress import PlanMonitor, summary_monitor
+    from manip_planner.solvers.progress import PlanMonitor, summary_monitor
 
     should_stop = cancel.is_set if cancel is not None else None
     if progress and conn is not None:
@@ -645,7 +645,7 @@ class PlanWorker:
 
         ``handle`` (with ``keep_replanner``) names the iSAM2 replanner kept in the worker:
         ``(generation, id)``, or ``("unavailable", reason)`` when iSAM2 could not be built.
-        ``on_progress`` receives a :class:`~manip_planner.progress.ProgressSummary` per
+        ``on_progress`` receives a :class:`~manip_planner.solvers.progress.ProgressSummary` per
         optimizer iteration; ``should_stop`` (polled) stops the plan cooperatively
         (:class:`~manip_planner.exceptions.PlanningCanceledError`, within one iteration).
         """

@@ -12,7 +12,7 @@ Interfaces (every name relative or private, so ``__ns:=/arm1`` moves them all)
   removed at runtime, see :mod:`msg_adapters.obstacle_msgs`). Goals and obstacles may be
   given in the base frame, any link of the URDF (a link the arm moves is placed at the
   latest joint state), the ``world_frame`` parameter's frame, or a tf frame when tf2_ros
-  is installed (:mod:`manip_planner.frames`);
+  is installed (:mod:`manip_planner.kinematics.frames`);
 * publishes the plan on ``trajectory_topic`` (trajectory_msgs/JointTrajectory, default
   ``joint_trajectory_controller/joint_trajectory``), the tool path colored by
   manipulability on ``~/markers`` (visualization_msgs/MarkerArray) and one record per
@@ -47,7 +47,7 @@ in a throw-away worker, exactly as the first plan would (a value that crashes or
 the planner is refused instead of failing every plan).
 
 What is published is checked as the controller will follow it: the core limit check
-(:func:`manip_planner.limit_check.check_limits`) on the planner's samples and on the
+(:func:`manip_planner.trajectory.limit_check.check_limits`) on the planner's samples and on the
 JointTrajectory message itself (points and the cubic Hermite curve between them), with
 the request's scaling factors; a plan that fails it is answered ``invalid_trajectory``
 and never sent.
@@ -497,7 +497,7 @@ class PlannerNode(Node):
         return key, robot, spec
 
     def _goal_frames(self, settings: NodeSettings, robot):
-        """The :class:`~manip_planner.frames.GoalFrames` of ``robot`` with the frame parameters (cached).
+        """The :class:`~manip_planner.kinematics.frames.GoalFrames` of ``robot`` with the frame parameters (cached).
 
         Raises
         ------

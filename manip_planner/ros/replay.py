@@ -503,7 +503,7 @@ def _split(
 class _Replayer:
     """Plans the episodes in time order the way the node did.
 
-    A plan the node executed is kept in a :class:`~manip_planner.replanner.Replanner`;
+    A plan the node executed is kept in a :class:`~manip_planner.solvers.replanner.Replanner`;
     an iSAM2 replan is repeated on it (pin support k to the logged joint state, move
     the goal, update). Without that history (a foreign bag, or the first plan of the
     chain missing) an iSAM2 replan is planned as the equivalent batch problem: from the
@@ -520,7 +520,7 @@ class _Replayer:
         """``(result, t_offset)``: the new plan and the time of its timeline where the
         recorded trajectory starts (t_k for an iSAM2 replan, else 0)."""
         from manip_planner.msg_adapters.plan_service import no_joint_state_error
-        from manip_planner.replanner import Replanner
+        from manip_planner.solvers.replanner import Replanner
 
         planner, settings = self.planner, self.settings
         goal = point_stamped_to_goal(raw["goal"], settings.base_frame, field="goal")

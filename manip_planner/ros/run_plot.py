@@ -94,8 +94,8 @@ def plot_run(bag: str, out_png: str, robot=None, title: Optional[str] = None) ->
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from manip_planner.manipulability import ManipulabilityModel
-    from manip_planner.robot_model import RobotModel
+    from manip_planner.kinematics.manipulability import ManipulabilityModel
+    from manip_planner.kinematics.robot_model import RobotModel
 
     robot = robot if robot is not None else RobotModel.ur10()
     model = ManipulabilityModel(robot)

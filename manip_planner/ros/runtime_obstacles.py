@@ -4,7 +4,7 @@
 frame) for the node: each converted ``ObstacleArray``
 (:class:`~msg_adapters.obstacle_msgs.ObstacleUpdate`) is applied atomically and returns
 an :class:`ObstacleChange` saying what changed and which add/remove operations bring a
-live iSAM2 graph (:class:`~manip_planner.replanner.Replanner`) from the old set to the
+live iSAM2 graph (:class:`~manip_planner.solvers.replanner.Replanner`) from the old set to the
 new one. The static obstacles (the ``obstacles`` parameter) cannot be replaced or
 removed through the topic: an update naming one is refused whole.
 

@@ -8,7 +8,7 @@ and ``joint_trajectory_controller``) in demos and tests:
   ``publish_rate``;
 * subscribes to ``trajectory_topic`` (``trajectory_msgs/JointTrajectory``) and follows an
   accepted trajectory exactly, by cubic Hermite interpolation of the points' positions and
-  velocities (:class:`manip_planner.hermite.HermiteSpline`; piecewise linear when the
+  velocities (:class:`manip_planner.trajectory.hermite.HermiteSpline`; piecewise linear when the
   points carry no velocities). As the controller does, the arm moves from its current
   state to the first point when that point's ``time_from_start`` is positive, a new
   trajectory replaces the one being followed, ``header.stamp`` zero starts on receipt
@@ -18,7 +18,7 @@ and ``joint_trajectory_controller``) in demos and tests:
   number of values, NaN or inf, a negative or non-increasing ``time_from_start``, or a
   motion leaving a position, velocity or acceleration limit (the URDF's, with the
   ``joint_limits`` file merged over them) at a point or on the curve between points,
-  checked by the planner's own :func:`manip_planner.limit_check.check_limits` (the same
+  checked by the planner's own :func:`manip_planner.trajectory.limit_check.check_limits` (the same
   check and tolerance). A trajectory without velocities moves piecewise linearly: its
   positions and speeds are checked, and it is refused when the joints have acceleration
   limits (its accelerations at the points are unbounded);
@@ -64,11 +64,11 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from manip_planner.exceptions import InvalidInputError, ManipPlannerError, UnknownJointError
-from manip_planner.hermite import HermiteSpline
-from manip_planner.limit_check import LIMIT_TOLERANCE, check_limits
+from manip_planner.kinematics.robot_model import RobotModel, default_ur10_urdf_path
 from manip_planner.msg_adapters.joint_state import arrays_to_joint_state
 from manip_planner.msg_adapters.trajectory import joint_trajectory_to_arrays
-from manip_planner.robot_model import RobotModel, default_ur10_urdf_path
+from manip_planner.trajectory.hermite import HermiteSpline
+from manip_planner.trajectory.limit_check import LIMIT_TOLERANCE, check_limits
 
 __all__ = ["SimArm", "main", "UR10_JOINTS", "SPEED_TOLERANCE"]
 
@@ -274,7 +274,7 @@ class SimArm(Node):
 
 
 def _limits(urdf: str, limits_file: str, joint_names):
-    """The :class:`~manip_planner.robot_model.JointLimits` of ``joint_names``: the URDF's, with
+    """The :class:`~manip_planner.kinematics.robot_model.JointLimits` of ``joint_names``: the URDF's, with
     the joint-limits file (or the default shipped for the robot) merged over them."""
     if not urdf:
         raise InvalidInputError("robot_urdf", urdf, "no URDF given and the default UR10 URDF is not installed")

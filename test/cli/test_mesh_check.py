@@ -10,13 +10,13 @@ from manip_planner.cli.mesh_check import (
     generate_srdf,
     mesh_self_collision,
 )
-from manip_planner.collision_model import ROBOT_LINK_CAPSULES, derive_link_capsules
+from manip_planner.collision.capsules import ROBOT_LINK_CAPSULES, derive_link_capsules
+from manip_planner.collision.self_collision import SelfCollisionChecker, srdf_disabled_pairs
 from manip_planner.exceptions import InvalidInputError
 from manip_planner.io.srdf_file import load_srdf
+from manip_planner.kinematics.robot_model import RobotModel
 from manip_planner.planner import Planner
 from manip_planner.problem import PlanRequest
-from manip_planner.robot_model import RobotModel
-from manip_planner.self_collision import SelfCollisionChecker, srdf_disabled_pairs
 
 
 @pytest.fixture(scope="module")
@@ -94,7 +94,7 @@ def test_srdf_pairs_are_removed_and_adjacent_never_checked(panda):
 
 def test_planned_trajectory_is_mesh_free_where_its_initialization_is_not(panda):
     """An ok plan has no self-collision on its dense trajectory, by the independent mesh check."""
-    from manip_planner.graph import values_to_states
+    from manip_planner.solvers.graph import values_to_states
 
     planner = Planner(panda, srdf_xml=load_srdf("", panda))
     request = PlanRequest(

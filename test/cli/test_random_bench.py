@@ -7,7 +7,7 @@ import pytest
 
 from manip_planner.cli import random_bench as rb
 from manip_planner.cli.main import main
-from manip_planner.manipulability import ManipulabilityModel
+from manip_planner.kinematics.manipulability import ManipulabilityModel
 from manip_planner.planner import Planner
 
 

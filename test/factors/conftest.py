@@ -6,7 +6,7 @@ import gtsam
 import numpy as np
 import pytest
 
-from manip_planner.graph import X
+from manip_planner.solvers.graph import X
 
 FD_EPS = 1e-6
 
@@ -87,7 +87,7 @@ def fd():
 
 @pytest.fixture(scope="session")
 def ur10_robot():
-    from manip_planner.robot_model import RobotModel
+    from manip_planner.kinematics.robot_model import RobotModel
 
     return RobotModel.ur10()
 

@@ -8,7 +8,7 @@ import pytest
 
 from manip_planner.exceptions import InvalidInputError
 from manip_planner.factors.collision import collision_factor, interpolated_collision_factor
-from manip_planner.gp import GPInterpolator
+from manip_planner.trajectory.gp import GPInterpolator
 
 N_DOF = 3
 CENTERS = np.array([[1.2, 0.3], [-0.5, 1.0], [0.4, -1.1], [1.9, 0.0]])

@@ -5,12 +5,12 @@ from functools import partial
 import numpy as np
 import pytest
 
+from manip_planner.collision.self_collision import SelfCollisionChecker
 from manip_planner.factors.collision import collision_factor, interpolated_collision_factor
-from manip_planner.gp import GPInterpolator
-from manip_planner.graph import _batch_distances_only, _distances_only
 from manip_planner.io.srdf_file import load_srdf
-from manip_planner.robot_model import RobotModel
-from manip_planner.self_collision import SelfCollisionChecker
+from manip_planner.kinematics.robot_model import RobotModel
+from manip_planner.solvers.graph import _batch_distances_only, _distances_only
+from manip_planner.trajectory.gp import GPInterpolator
 
 
 @pytest.fixture(scope="module")

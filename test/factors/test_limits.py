@@ -5,7 +5,7 @@ import pytest
 
 from manip_planner.exceptions import InvalidInputError
 from manip_planner.factors.limits import interpolated_limit_factor, limit_factor
-from manip_planner.gp import GPInterpolator
+from manip_planner.trajectory.gp import GPInterpolator
 
 N_DOF = 3
 LOWER = np.array([-1.0, -2.0, -0.5])
@@ -119,7 +119,7 @@ def test_interpolated_invalid_inputs(fd):
 
 def test_acceleration_rows_are_the_gp_acceleration(rng):
     from manip_planner.factors.limits import acceleration_rows
-    from manip_planner.trajectory import Trajectory
+    from manip_planner.trajectory.curve import Trajectory
 
     dt = 0.37
     A_i, A_j = acceleration_rows(dt, N_DOF)

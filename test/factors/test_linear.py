@@ -4,7 +4,6 @@ import gtsam
 import numpy as np
 import pytest
 
-from manip_planner import gp
 from manip_planner.exceptions import InvalidInputError
 from manip_planner.factors.linear import (
     end_velocity_factor,
@@ -12,7 +11,8 @@ from manip_planner.factors.linear import (
     linear_container_factor,
     state_prior_factor,
 )
-from manip_planner.graph import X
+from manip_planner.solvers.graph import X
+from manip_planner.trajectory import gp
 
 
 def make_values(states):

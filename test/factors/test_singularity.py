@@ -8,7 +8,7 @@ import pytest
 
 from manip_planner.exceptions import InvalidInputError
 from manip_planner.factors.singularity import interpolated_singularity_factor, singularity_factor
-from manip_planner.gp import GPInterpolator, interpolation_matrices
+from manip_planner.trajectory.gp import GPInterpolator, interpolation_matrices
 
 N_DOF = 4
 A = np.array([0.7, -1.3, 0.4, 2.0])

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from manip_planner.factors.singularity import interpolated_singularity_factor
-from manip_planner.gp import GPInterpolator
-from manip_planner.manipulability import ManipulabilityModel
+from manip_planner.kinematics.manipulability import ManipulabilityModel
+from manip_planner.trajectory.gp import GPInterpolator
 
 
 def _pair(model, data, interp, X, huber_k):

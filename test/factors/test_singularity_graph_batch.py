@@ -6,15 +6,15 @@ import gtsam
 import numpy as np
 import pytest
 
-from manip_planner.chain_lm import LMSettings, optimize_chain
 from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import InvalidInputError
 from manip_planner.factors.singularity import SingularityBatch
-from manip_planner.graph import X, states_to_values, values_to_states
-from manip_planner.manipulability import ManipulabilityModel
+from manip_planner.kinematics.manipulability import ManipulabilityModel
 from manip_planner.planner import Planner
 from manip_planner.problem import PlanRequest
 from manip_planner.scenarios import UNCONSTRAINED
+from manip_planner.solvers.chain_lm import LMSettings, optimize_chain
+from manip_planner.solvers.graph import X, states_to_values, values_to_states
 
 
 @pytest.fixture(scope="module", params=[0.3, 0.0], ids=["huber", "gaussian"])

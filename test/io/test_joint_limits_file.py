@@ -5,7 +5,7 @@ import pytest
 
 from manip_planner.exceptions import InvalidInputError
 from manip_planner.io.joint_limits_file import default_joint_limits_path, load_joint_limits
-from manip_planner.robot_model import RobotModel
+from manip_planner.kinematics.robot_model import RobotModel
 
 FRANKA_ACCELERATIONS = [15.0, 7.5, 10.0, 12.5, 15.0, 20.0, 20.0]  # rad/s^2, datasheet
 

@@ -5,9 +5,9 @@ import pytest
 from builtin_interfaces.msg import Time
 from visualization_msgs.msg import Marker
 
+from manip_planner.collision.obstacles import Box, Cylinder, Sphere
+from manip_planner.kinematics.robot_model import RobotModel
 from manip_planner.msg_adapters.markers import manipulability_color, obstacle_marker, plan_markers, tool_path
-from manip_planner.obstacles import Box, Cylinder, Sphere
-from manip_planner.robot_model import RobotModel
 
 
 def test_color_scale_red_to_green():

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from shape_msgs.msg import SolidPrimitive
 
+from manip_planner.collision.obstacles import Box, Cylinder, Sphere
 from manip_planner.exceptions import InvalidInputError, ObstacleSpecError, UnknownGoalFrameError
-from manip_planner.frames import GoalFrames
+from manip_planner.kinematics.frames import GoalFrames
 from manip_planner.msg_adapters.obstacle_msgs import obstacle_array_to_update, obstacles_to_array
-from manip_planner.obstacles import Box, Cylinder, Sphere
 from manip_planner_msgs.msg import Obstacle, ObstacleArray
 
 Q = np.array([0.3, -1.1, 0.9, -1.4, 0.6, 0.2])

@@ -9,6 +9,7 @@ import rclpy
 from rcl_interfaces.msg import ParameterType
 from rclpy.parameter import Parameter
 
+from manip_planner.collision.obstacles import Box, Cylinder, Sphere
 from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import InvalidInputError, ObstacleSpecError
 from manip_planner.msg_adapters.params import (
@@ -23,7 +24,6 @@ from manip_planner.msg_adapters.params import (
     settings_from_values,
     validate_changes,
 )
-from manip_planner.obstacles import Box, Cylinder, Sphere
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 CONFIG = os.path.join(ROOT, "config", "planner.yaml")

@@ -9,7 +9,7 @@ from manip_planner.exceptions import InvalidInputError
 from manip_planner.msg_adapters.joint_state import arrays_to_joint_state
 from manip_planner.msg_adapters.plan_goal import action_goal_inputs, fill_feedback
 from manip_planner.msg_adapters.plan_service import error_code_for
-from manip_planner.progress import ProgressSummary
+from manip_planner.solvers.progress import ProgressSummary
 from manip_planner_msgs.action import PlanTrajectory
 
 JOINTS = ["a", "b", "c"]

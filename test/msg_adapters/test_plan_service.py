@@ -19,7 +19,7 @@ from manip_planner.msg_adapters.plan_service import (
 )
 from manip_planner.msg_adapters.trajectory import sampled_to_joint_trajectory
 from manip_planner.results import PlanResult, PlanStatus
-from manip_planner.trajectory import Trajectory
+from manip_planner.trajectory.curve import Trajectory
 from manip_planner_msgs.srv import PlanTrajectory
 
 JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
@@ -155,7 +155,7 @@ def test_fill_error():
 
 
 def test_limit_violation_names_joint_time_and_value():
-    from manip_planner.robot_model import JointLimits
+    from manip_planner.kinematics.robot_model import JointLimits
 
     sampled = _result().sampled
     limits = JointLimits(lower=np.full(6, -1.0), upper=np.full(6, 1.0), velocity=np.full(6, 1.0))
@@ -204,8 +204,8 @@ def test_a_start_with_only_velocities_is_refused():
 
 
 def test_state_age_and_start_velocity_checks():
+    from manip_planner.kinematics.robot_model import RobotModel
     from manip_planner.msg_adapters.plan_service import PlanInputError, check_start_state, check_state_age
-    from manip_planner.robot_model import RobotModel
 
     check_state_age(0.5, 1.0, 0.1, "/joint_states", "joint_state")
     check_state_age(-0.05, 1.0, 0.1, "/joint_states", "joint_state")  # within the tolerance

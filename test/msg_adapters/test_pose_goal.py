@@ -8,7 +8,7 @@ import pytest
 from geometry_msgs.msg import PointStamped, PoseStamped, TransformStamped
 
 from manip_planner.exceptions import InvalidInputError, UnknownGoalFrameError
-from manip_planner.frames import GoalFrames
+from manip_planner.kinematics.frames import GoalFrames
 from manip_planner.msg_adapters.pose_goal import (
     goal_to_pose_stamped,
     make_tf2_buffer,

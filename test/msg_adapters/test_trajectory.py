@@ -55,7 +55,7 @@ def test_controller_format():
 
 
 def test_real_sampled_trajectory_if_available():
-    trajectory = pytest.importorskip("manip_planner.trajectory")
+    trajectory = pytest.importorskip("manip_planner.trajectory.curve")
     base = _sampled()
     real = trajectory.SampledTrajectory(
         times=base.times, positions=base.positions, velocities=base.velocities, joint_names=NAMES

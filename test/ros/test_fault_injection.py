@@ -20,11 +20,11 @@ import numpy as np
 import pytest
 
 from manip_planner.io.joint_limits_file import load_joint_limits
-from manip_planner.limit_check import check_limits
+from manip_planner.kinematics.robot_model import RobotModel
 from manip_planner.msg_adapters.plan_service import ERROR_CODES
 from manip_planner.msg_adapters.trajectory import duration_to_seconds
-from manip_planner.robot_model import RobotModel
 from manip_planner.ros.plan_worker import FAULT_ENV
+from manip_planner.trajectory.limit_check import check_limits
 
 from .test_planner_node import (
     GOAL,

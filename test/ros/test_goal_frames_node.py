@@ -36,11 +36,11 @@ from sensor_msgs.msg import JointState
 from shape_msgs.msg import SolidPrimitive
 from trajectory_msgs.msg import JointTrajectory
 
-from manip_planner.frames import quaternion_from_rotation
+from manip_planner.collision.obstacles import Sphere
+from manip_planner.kinematics.frames import quaternion_from_rotation
+from manip_planner.kinematics.robot_model import RobotModel
 from manip_planner.msg_adapters.diagnostics import diagnostics_to_dicts
-from manip_planner.obstacles import Sphere
 from manip_planner.planner import Planner
-from manip_planner.robot_model import RobotModel
 from manip_planner_msgs.action import PlanTrajectory as PlanAction
 from manip_planner_msgs.msg import Obstacle, ObstacleArray
 from manip_planner_msgs.srv import PlanTrajectory

@@ -275,7 +275,7 @@ def test_a_fresh_workspace_builds_with_plain_colcon_build(tmp_path):
 
 
 def test_default_ur10_urdf_found_in_a_ros_install_prefix(tmp_path, monkeypatch):
-    from manip_planner.robot_model import default_ur10_urdf_path
+    from manip_planner.kinematics.robot_model import default_ur10_urdf_path
 
     wheel_file = Path(default_ur10_urdf_path())
     prefix = tmp_path / "opt_ros"

@@ -17,16 +17,16 @@ from rclpy.action import ActionClient
 from rclpy.executors import SingleThreadedExecutor
 
 from manip_planner.config import PlannerConfig
-from manip_planner.frames import GoalFrames, quaternion_from_rotation
+from manip_planner.kinematics.frames import GoalFrames, quaternion_from_rotation
 from manip_planner.msg_adapters.joint_state import arrays_to_joint_state
 from manip_planner.msg_adapters.plan_goal import action_goal_inputs
 from manip_planner.msg_adapters.plan_service import error_code_for, fill_response
 from manip_planner.msg_adapters.trajectory import sampled_to_joint_trajectory
 from manip_planner.planner import Planner
 from manip_planner.problem import PlanRequest
-from manip_planner.progress import monitoring
 from manip_planner.ros.plan_action import PlanActionServer
 from manip_planner.scenarios import TABLE
+from manip_planner.solvers.progress import monitoring
 from manip_planner_msgs.action import PlanTrajectory
 
 START = np.array([0.3, -1.1, 0.9, -1.4, 0.6, 0.2])

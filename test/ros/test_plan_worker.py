@@ -7,11 +7,11 @@ import time
 import numpy as np
 import pytest
 
-from manip_planner.collision_model import derive_link_capsules
+from manip_planner.collision.capsules import derive_link_capsules
 from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import InvalidInputError, UnreachableGoalError
+from manip_planner.kinematics.robot_model import RobotModel
 from manip_planner.problem import PlanRequest
-from manip_planner.robot_model import RobotModel
 from manip_planner.ros.plan_worker import (
     FAULT_ENV,
     PlanningTimeoutError,

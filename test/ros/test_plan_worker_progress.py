@@ -9,12 +9,12 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from manip_planner.collision_model import derive_link_capsules
+from manip_planner.collision.capsules import derive_link_capsules
+from manip_planner.collision.obstacles import Sphere
 from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import PlanningCanceledError
-from manip_planner.obstacles import Sphere
+from manip_planner.kinematics.robot_model import RobotModel
 from manip_planner.problem import PlanRequest
-from manip_planner.robot_model import RobotModel
 from manip_planner.ros.plan_worker import PlanWorker, spec_of
 from manip_planner.scenarios import TABLE
 

@@ -34,9 +34,9 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import Marker, MarkerArray
 
+from manip_planner.kinematics.robot_model import RobotModel
 from manip_planner.msg_adapters.diagnostics import diagnostics_to_dicts
 from manip_planner.msg_adapters.trajectory import duration_to_seconds
-from manip_planner.robot_model import RobotModel
 from manip_planner.scenarios import UNCONSTRAINED
 from manip_planner_msgs.srv import PlanTrajectory
 

@@ -3,13 +3,13 @@
 import numpy as np
 import pytest
 
+from manip_planner.collision.obstacles import Box, Sphere
 from manip_planner.exceptions import ObstacleSpecError
 from manip_planner.msg_adapters.obstacle_msgs import ObstacleOp, ObstacleUpdate
-from manip_planner.obstacles import Box, Sphere
 from manip_planner.planner import Planner
 from manip_planner.problem import PlanRequest
-from manip_planner.replanner import Replanner
 from manip_planner.ros.runtime_obstacles import RuntimeObstacles, obstacle_ops
+from manip_planner.solvers.replanner import Replanner
 
 BALL = Sphere(center=[0.5, 0.5, 0.5], radius=0.1, name="ball")
 BOX = Box(center=[0.8, 0.0, 0.3], size=[0.2, 0.2, 0.2], name="box")

@@ -12,8 +12,8 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from manip_planner.kinematics.robot_model import RobotModel
 from manip_planner.msg_adapters.trajectory import seconds_to_duration
-from manip_planner.robot_model import RobotModel
 
 JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
 HOME = [0.0, -1.57, 1.57, -1.57, -1.57, 0.0]

@@ -24,13 +24,13 @@ Example
 /joint_states JointState 1
 """
 
-from .cdr import serialize_cdr
-from .errors import BagLogError
-from .qos import offered_qos_profiles, qos_profiles_yaml
-from .reader import bag_topics, check_storage, read_bag
-from .reindex import reindex_bag
-from .schema import message_definition, type_description_hash
-from .writer import DEFAULT_CHUNK_SIZE, BagLogger
+from manip_planner.ros.bag.cdr import serialize_cdr
+from manip_planner.ros.bag.errors import BagLogError
+from manip_planner.ros.bag.qos import offered_qos_profiles, qos_profiles_yaml
+from manip_planner.ros.bag.reader import bag_topics, check_storage, read_bag
+from manip_planner.ros.bag.reindex import reindex_bag
+from manip_planner.ros.bag.schema import message_definition, type_description_hash
+from manip_planner.ros.bag.writer import DEFAULT_CHUNK_SIZE, BagLogger
 
 __all__ = [
     "BagLogError",

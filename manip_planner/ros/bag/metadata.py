@@ -10,8 +10,8 @@ from typing import List, Sequence
 
 import yaml
 
-from .errors import BagLogError
-from .mcap_file import IndexState
+from manip_planner.ros.bag.errors import BagLogError
+from manip_planner.ros.bag.mcap_file import IndexState
 
 __all__ = ["METADATA_VERSION", "bag_metadata", "metadata_text", "write_metadata_yaml"]
 

@@ -22,9 +22,9 @@ from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from rclpy.serialization import deserialize_message
 
-from .errors import BagLogError
-from .mcap_file import MCAP_MAGIC
-from .schema import message_class
+from manip_planner.ros.bag.errors import BagLogError
+from manip_planner.ros.bag.mcap_file import MCAP_MAGIC
+from manip_planner.ros.bag.schema import message_class
 
 __all__ = ["read_bag", "bag_topics", "bag_files", "check_storage"]
 

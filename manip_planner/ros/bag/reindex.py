@@ -32,11 +32,11 @@ from mcap.reader import SeekingReader
 from mcap.records import Attachment, Channel, Chunk, Header, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk
 
-from .errors import BagLogError
-from .mcap_file import MCAP_MAGIC, IndexState, LiveMcapWriter
-from .metadata import bag_metadata, metadata_text, write_metadata_yaml
-from .reader import check_storage
-from .writer import DEFAULT_CHUNK_SIZE
+from manip_planner.ros.bag.errors import BagLogError
+from manip_planner.ros.bag.mcap_file import MCAP_MAGIC, IndexState, LiveMcapWriter
+from manip_planner.ros.bag.metadata import bag_metadata, metadata_text, write_metadata_yaml
+from manip_planner.ros.bag.reader import check_storage
+from manip_planner.ros.bag.writer import DEFAULT_CHUNK_SIZE
 
 __all__ = ["FileReport", "reindex_bag"]
 

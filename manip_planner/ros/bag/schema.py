@@ -18,8 +18,7 @@ from pathlib import Path
 from typing import List, Optional, Tuple
 
 from manip_planner.exceptions import InvalidInputError
-
-from .errors import BagLogError
+from manip_planner.ros.bag.errors import BagLogError
 
 __all__ = ["message_definition", "type_description_hash", "message_type_name", "message_class", "split_type"]
 

@@ -34,13 +34,12 @@ from rclpy.qos import QoSProfile
 
 from manip_planner import __version__
 from manip_planner.exceptions import InvalidInputError
-
-from .cdr import serialize_cdr
-from .errors import BagLogError
-from .mcap_file import LiveMcapWriter
-from .metadata import bag_metadata, metadata_text, write_metadata_yaml
-from .qos import qos_profiles_yaml
-from .schema import message_definition, message_type_name, type_description_hash
+from manip_planner.ros.bag.cdr import serialize_cdr
+from manip_planner.ros.bag.errors import BagLogError
+from manip_planner.ros.bag.mcap_file import LiveMcapWriter
+from manip_planner.ros.bag.metadata import bag_metadata, metadata_text, write_metadata_yaml
+from manip_planner.ros.bag.qos import qos_profiles_yaml
+from manip_planner.ros.bag.schema import message_definition, message_type_name, type_description_hash
 
 __all__ = ["BagLogger", "DEFAULT_CHUNK_SIZE", "DEFAULT_MAX_FILE_CHUNKS"]
 

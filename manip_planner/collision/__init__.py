@@ -1,0 +1,1 @@
+"""Collision: obstacles, the arm's capsules and exact distances, self-collision."""

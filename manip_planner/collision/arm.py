@@ -1,0 +1,435 @@
+r"""Signed distances between the arm's collision capsules and static obstacles, with Jacobians.
+
+For every pair (capsule c, obstacle o) the checker returns the signed distance
+``d(q)`` (m; positive when apart, negative when penetrating) and its Jacobian
+
+.. math::
+
+    \frac{\partial d}{\partial q} = n^T J_p(q)
+
+where ``p`` is the arm's nearest point (a point rigidly attached to the capsule's
+link), ``n`` the unit normal from the obstacle's nearest point towards the arm's, and
+``J_p`` (3 x n) the Jacobian of ``p`` (the quantity of
+:meth:`RobotModel.frame_point_jacobian`). Obstacles are static, so only the arm point
+contributes (envelope theorem: the nearest points may slide, the first-order change of
+``d`` does not see it).
+
+How the distance is computed
+----------------------------
+All pairs of a state are evaluated in one call of pinocchio's ``computeDistances``
+on a ``GeometryModel`` holding the capsules (on their joints) and the obstacles (on
+the universe): coal's specialised capsule-sphere routine and its GJK for capsule-box
+and capsule-cylinder, both with bounded iteration counts (GJK at most
+``gjk_max_iterations``, EPA at most ``epa_max_iterations``), so no configuration can
+make the query loop. On separated pairs GJK agrees with the closed forms below to
+~5e-11 m (measured on random UR10 states), and its normal and nearest point give the
+Jacobian row.
+
+A pair whose coal distance is at most ``SEPARATED_TOL`` (touching or penetrating) is
+recomputed in closed form: coal's EPA penetration depths are not exact (see below) and
+FD-consistent Jacobians matter exactly there, where the hinge is active. The Jacobian
+path computes every pair in closed form (coal's GJK normals are not accurate enough
+for finite-difference-consistent Jacobians). A capsule is its core segment ``[a, b]`` swept by a ball of
+radius ``r``, hence, for a convex obstacle ``O`` that the core does not touch,
+
+.. math::
+
+    d = \min_{t \in [0, 1]} \operatorname{dist}(a + t (b - a), O) - r
+
+exactly (shallow penetration, depth < ``r``). The minimum is solved in closed form for
+spheres (nearest segment point to the centre; a sphere is its centre inflated by its
+radius, so ``d = |s - centre| - R - r`` holds at any depth) and boxes (a convex piecewise
+quadratic in ``t``: the root of its piecewise-linear derivative is found between
+consecutive breakpoints), and by at most ``NEWTON_ITERATIONS`` Newton steps inside a
+bisection bracket for upright cylinders (kernels in :mod:`manip_planner.collision.primitive_distance`).
+The nearest core point ``s`` and obstacle point ``c`` give ``n = (s - c)/|s - c|`` and ``p = s``.
+
+Deep penetration (the core itself touches the obstacle, ``|s - c| <= CORE_CONTACT_TOL``):
+
+* sphere: ``d = |s - centre| - R - r`` still holds; when the core passes exactly through
+  the centre (``s = centre``, e.g. a goal at a sphere obstacle's centre), ``n`` is a fixed
+  unit vector perpendicular to the core (any such direction increases ``d`` at unit
+  rate: a valid subgradient);
+* box: the signed distance of the core segment ``S`` to the box ``B`` is
+  ``max_n [min_{x in S} n.x - max_{y in B} n.y]`` over unit ``n``; inside, the maximum is
+  attained at a facet normal of the polytope ``S - B``, i.e. one of the box axes
+  ``e_k`` or ``e_k x u / |e_k x u|`` (``u = b - a``), with both signs: twelve candidates,
+  evaluated in closed form, exact. ``p`` is the core point of the witness feature (the
+  deeper end point for a box face, the point nearest the box edge for an edge normal);
+* cylinder: the same formula over unit ``n``; the end points' nearest faces in closed
+  form and, on the great circle ``n . u = 0``, a bounded 1D search (fixed samples and
+  golden-section steps, :func:`~manip_planner.collision.primitive_distance.cylinder_deep`). coal's
+  EPA is not used for penetration: on capsule-in-cylinder cases it was measured 1 cm
+  off (and further off with more iterations allowed).
+
+The Jacobian is always finite. python-fcl is not used: its capsule-sphere distance
+never returns for coincident centres (and holds the GIL), and its capsule-box GJK was
+measured off by up to 1.6e-4 m.
+
+Frames: obstacles are given in the robot's base frame; internally every shape is placed
+in pinocchio's world frame (obstacle poses mapped once at construction) so that the
+joint Jacobians ``data.J`` (WORLD convention) apply directly; distances and Jacobians
+do not depend on the frame.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import List, Optional, Sequence, Tuple
+
+import coal
+import numpy as np
+import pinocchio as pin
+
+from manip_planner.collision.capsules import LinkCapsule
+from manip_planner.collision.obstacles import Box, Cylinder, Sphere
+from manip_planner.collision.primitive_distance import (
+    BOX,
+    CYLINDER,
+    SPHERE,
+    box_deep,
+    closest_on_obstacle,
+    cylinder_deep,
+    nearest_parameter,
+    perpendicular,
+)
+from manip_planner.exceptions import InvalidInputError
+from manip_planner.kinematics.robot_model import RobotModel
+
+__all__ = ["ArmCollisionChecker", "CORE_CONTACT_TOL", "SEPARATED_TOL", "capsule_geometry_object"]
+
+#: Core-segment-to-obstacle distance (m) at or below which the deep-penetration formulas are used.
+CORE_CONTACT_TOL = 1e-9
+#: coal distance (m) above which coal's GJK result is used as is.
+SEPARATED_TOL = 1e-6
+
+#: coal's GJK/EPA convergence tolerance (its default 1e-6 leaves cylinder distances ~1e-6 m off).
+GJK_TOLERANCE = 1e-12
+
+
+def _rotation_z_to(axis: np.ndarray) -> np.ndarray:
+    """A rotation matrix whose third column is the unit vector along ``axis``."""
+    z = axis / np.linalg.norm(axis)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = helper - (helper @ z) * z
+    x /= np.linalg.norm(x)
+    y = np.array([z[1] * x[2] - z[2] * x[1], z[2] * x[0] - z[0] * x[2], z[0] * x[1] - z[1] * x[0]])
+    return np.column_stack((x, y, z))
+
+
+def capsule_geometry_object(robot: RobotModel, capsule: LinkCapsule, name: str) -> pin.GeometryObject:
+    """A pinocchio ``GeometryObject`` (coal capsule, or sphere when degenerate) for ``capsule``.
+
+    Placed on the capsule's parent joint, its axis (z) along ``p1 - p0``.
+    """
+    frame = robot.pin_model.frames[capsule.frame_id]
+    axis = capsule.p1 - capsule.p0
+    length = float(np.linalg.norm(axis))
+    if length > 0.0:
+        geometry, fRc = coal.Capsule(capsule.radius, length), _rotation_z_to(axis)
+    else:
+        geometry, fRc = coal.Sphere(capsule.radius), np.eye(3)
+    jMc = frame.placement * pin.SE3(fRc, 0.5 * (capsule.p0 + capsule.p1))
+    return pin.GeometryObject(name, frame.parentJoint, jMc, geometry)
+
+
+def _obstacle_geometry(obstacle) -> coal.CollisionGeometry:
+    if isinstance(obstacle, Box):
+        return coal.Box(*map(float, obstacle.size))
+    if isinstance(obstacle, Sphere):
+        return coal.Sphere(float(obstacle.radius))
+    return coal.Cylinder(float(obstacle.radius), float(obstacle.length))
+
+
+class ArmCollisionChecker:
+    """Signed distances of arm capsules to obstacles and their Jacobians.
+
+    Parameters
+    ----------
+    robot : RobotModel
+        The arm.
+    capsules : sequence of LinkCapsule
+        Arm shapes (e.g. from :func:`derive_link_capsules`); their ``frame_id`` must be
+        frames of ``robot`` moved by a planned joint.
+    obstacles : sequence of Box, Sphere or Cylinder
+        Static obstacles in the base frame.
+
+    Attributes
+    ----------
+    robot : RobotModel
+    capsules : tuple of LinkCapsule
+    obstacles : tuple
+    pair_names : list of (str, str)
+        ``(link, obstacle name)`` of each pair, capsule-major: pair ``k`` is capsule
+        ``k // len(obstacles)`` against obstacle ``k % len(obstacles)``.
+    n_pairs : int
+        ``P = len(capsules) * len(obstacles)``.
+
+    Raises
+    ------
+    InvalidInputError
+        On capsules that do not belong to ``robot`` or objects that are not obstacles.
+
+    Notes
+    -----
+    The checker holds a default coal work buffer (``GeometryData``); threads or factors
+    sharing a checker pass their own from :meth:`create_geometry_data`, as they pass
+    their own pinocchio ``data``.
+    """
+
+    def __init__(self, robot: RobotModel, capsules: Sequence[LinkCapsule], obstacles: Sequence):
+        if not isinstance(robot, RobotModel):
+            raise InvalidInputError("robot", robot, "must be a RobotModel")
+        capsules = tuple(capsules)
+        obstacles = tuple(obstacles)
+        model = robot.pin_model
+        for c in capsules:
+            if not isinstance(c, LinkCapsule):
+                raise InvalidInputError("capsules", c, "must be LinkCapsule instances")
+            if c.frame_id >= model.nframes or model.frames[c.frame_id].name != c.link:
+                raise InvalidInputError("capsules", c, "frame_id does not name the link in this robot model")
+            if model.frames[c.frame_id].parentJoint == 0:
+                raise InvalidInputError("capsules", c, "is not moved by any planned joint")
+        for o in obstacles:
+            if not isinstance(o, (Box, Sphere, Cylinder)):
+                raise InvalidInputError("obstacles", o, "must be Box, Sphere or Cylinder instances")
+        self.robot = robot
+        self.capsules = capsules
+        self.obstacles = obstacles
+        self.pair_names: List[Tuple[str, str]] = [(c.link, o.name) for c in capsules for o in obstacles]
+        self.n_pairs = len(self.pair_names)
+        n = robot.n_dof
+        self._n = n
+        n_caps, n_obs = len(capsules), len(obstacles)
+        self._n_obs = n_obs
+
+        # Capsules: frame ids, end points as homogeneous columns (C, 4, 2), radii.
+        self._frame_ids = [c.frame_id for c in capsules]
+        self._ends_h = np.ones((n_caps, 4, 2))
+        for k, c in enumerate(capsules):
+            self._ends_h[k, :3, 0] = c.p0
+            self._ends_h[k, :3, 1] = c.p1
+        self._radius_list = [c.radius for c in capsules]
+        # Column mask of each capsule: the joints supporting its link.
+        mask = np.zeros((n_caps, n))
+        for k, c in enumerate(capsules):
+            for j in model.supports[model.frames[c.frame_id].parentJoint]:
+                if j > 0:
+                    mask[k, model.joints[j].idx_v] = 1.0
+        self._mask = np.repeat(mask, n_obs, axis=0)
+
+        # Obstacles in the world frame: centre and rotation world <- obstacle axes (the
+        # base axes), plus the kernel parameters (half extents; radius; radius, half height).
+        oMb = robot.oMbase
+        self._R_ob = np.array(oMb.rotation)
+        self._R_list = self._R_ob.tolist()
+        self._rotated = not np.allclose(self._R_ob, np.eye(3), atol=1e-15)
+        self._obs_centers = np.array([oMb.act(np.array(o.center, dtype=float)) for o in obstacles]).reshape(n_obs, 3)
+        self._obs_specs = []
+        for o in obstacles:
+            if isinstance(o, Box):
+                self._obs_specs.append((BOX, (0.5 * o.size).tolist(), 0.0))
+            elif isinstance(o, Sphere):
+                self._obs_specs.append((SPHERE, [o.radius], o.radius))
+            else:
+                self._obs_specs.append((CYLINDER, [o.radius, 0.5 * o.length], 0.0))
+        self._centers_list = self._obs_centers.tolist()
+
+        # coal geometry: capsules on their joints, obstacles on the universe, all pairs.
+        self._geom_model = pin.GeometryModel()
+        for k, c in enumerate(capsules):
+            self._geom_model.addGeometryObject(capsule_geometry_object(robot, c, f"capsule_{k}_{c.link}"))
+        for i, o in enumerate(obstacles):
+            oMo = pin.SE3(self._R_ob, self._obs_centers[i])
+            self._geom_model.addGeometryObject(pin.GeometryObject(f"obstacle_{i}", 0, oMo, _obstacle_geometry(o)))
+        for ci in range(n_caps):
+            for oi in range(n_obs):
+                self._geom_model.addCollisionPair(pin.CollisionPair(ci, n_caps + oi))
+        self._geom_data = self.create_geometry_data()
+
+    # ------------------------------------------------------------------ construction
+    def with_obstacles(self, obstacles: Sequence) -> ArmCollisionChecker:
+        """A new checker with the same robot and capsules and other obstacles."""
+        return ArmCollisionChecker(self.robot, self.capsules, obstacles)
+
+    # ------------------------------------------------------------------ queries
+    def create_geometry_data(self) -> pin.GeometryData:
+        """A new coal work buffer for :meth:`signed_distances` (one per thread or factor)."""
+        gd = pin.GeometryData(self._geom_model)
+        for request in gd.distanceRequests:
+            request.gjk_tolerance = GJK_TOLERANCE
+            request.epa_tolerance = GJK_TOLERANCE
+        return gd
+
+    def signed_distances(
+        self, data: pin.Data, q: np.ndarray, with_jacobian: bool = True, geom_data: Optional[pin.GeometryData] = None
+    ) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+        """Signed distances of all (capsule, obstacle) pairs and their Jacobian.
+
+        Parameters
+        ----------
+        data : pinocchio.Data
+            Work buffer from ``robot.create_data()`` (its placements are updated).
+        q : np.ndarray
+            Shape (n,): joint configuration, rad.
+        with_jacobian : bool
+            Also compute ``D``.
+        geom_data : pinocchio.GeometryData, optional
+            coal work buffer from :meth:`create_geometry_data`; default the checker's own.
+
+        Returns
+        -------
+        d : np.ndarray
+            Shape (P,): signed distances, m (negative in penetration), ordered as
+            :attr:`pair_names`.
+        D : np.ndarray or None
+            Shape (P, n): ``dd/dq``, m/rad; ``None`` when ``with_jacobian`` is False.
+
+        Raises
+        ------
+        InvalidInputError
+            When ``q`` has the wrong length or a non-finite entry.
+        """
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self._n,) or not math.isfinite(q.sum()):
+            q = self.robot.check_q(q)
+        if self.n_pairs == 0:
+            return np.zeros(0), (np.zeros((0, self._n)) if with_jacobian else None)
+        gd = self._geom_data if geom_data is None else geom_data
+        if not with_jacobian:
+            return self._coal_distances(data, q, gd), None
+        self.robot.compute_joint_jacobians(data, q)
+        oMf = data.oMf
+        ends = np.array([oMf[fid].homogeneous for fid in self._frame_ids]) @ self._ends_h  # (C, 4, 2)
+        A = ends[:, :3, 0]
+        U = ends[:, :3, 1] - A
+        A_list, U_list = A.tolist(), U.tolist()
+        rotated = self._rotated
+        if rotated:
+            U_loc = (U @ self._R_ob).tolist()
+            R = self._R_list
+        d = []
+        rows = []
+        for ci in range(len(A_list)):
+            a_w, u_w = A_list[ci], U_list[ci]
+            r = self._radius_list[ci]
+            for oi, (kind, params, offset) in enumerate(self._obs_specs):
+                cx, cy, cz = self._centers_list[oi]
+                if rotated:
+                    a = ((A[ci] - self._obs_centers[oi]) @ self._R_ob).tolist()
+                    u = U_loc[ci]
+                else:
+                    a = [a_w[0] - cx, a_w[1] - cy, a_w[2] - cz]
+                    u = u_w
+                t = nearest_parameter(kind, a, u, params)
+                sl = [a[0] + t * u[0], a[1] + t * u[1], a[2] + t * u[2]]
+                cl = closest_on_obstacle(kind, sl, params)
+                vx, vy, vz = sl[0] - cl[0], sl[1] - cl[1], sl[2] - cl[2]
+                g = math.sqrt(vx * vx + vy * vy + vz * vz)
+                if g <= CORE_CONTACT_TOL:
+                    dk, (px, py, pz), (nx, ny, nz) = self._deep(data, q, ci, oi, a, u, a_w, u_w, t, sl, gd)
+                    d.append(dk)
+                    rows.append([nx, ny, nz, py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx])
+                    continue
+                d.append(g - offset - r)
+                nx, ny, nz = vx / g, vy / g, vz / g
+                if rotated:
+                    nx, ny, nz = (
+                        R[0][0] * nx + R[0][1] * ny + R[0][2] * nz,
+                        R[1][0] * nx + R[1][1] * ny + R[1][2] * nz,
+                        R[2][0] * nx + R[2][1] * ny + R[2][2] * nz,
+                    )
+                # Arm point p = s (world) on the core; row [n; p x n] maps the WORLD
+                # joint Jacobian to dd/dq = n^T (Jv_o - [p]x Jw).
+                px, py, pz = a_w[0] + t * u_w[0], a_w[1] + t * u_w[1], a_w[2] + t * u_w[2]
+                rows.append([nx, ny, nz, py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx])
+        D = np.array(rows) @ data.J
+        D *= self._mask
+        return np.array(d), D
+
+    def _coal_distances(self, data: pin.Data, q: np.ndarray, gd: pin.GeometryData) -> np.ndarray:
+        """Distances only: one coal call for all pairs; touching or penetrating pairs in closed form."""
+        self.robot.forward(data, q)
+        pin.updateGeometryPlacements(self.robot.pin_model, data, self._geom_model, gd)
+        pin.computeDistances(self._geom_model, gd)
+        d = [r.min_distance for r in gd.distanceResults]
+        for k, dk in enumerate(d):
+            if not dk > SEPARATED_TOL:
+                ci, oi = divmod(k, self._n_obs)
+                ends = data.oMf[self._frame_ids[ci]].homogeneous @ self._ends_h[ci]
+                d[k] = self._pair_closed_form(data, q, ci, oi, ends[:3, 0], ends[:3, 1] - ends[:3, 0], gd)
+        return np.array(d)
+
+    def _pair_closed_form(self, data, q, ci: int, oi: int, a_w: np.ndarray, u_w: np.ndarray, gd) -> float:
+        """Closed-form signed distance of one pair (world end point ``a_w`` and axis ``u_w``), m."""
+        kind, params, offset = self._obs_specs[oi]
+        a = (a_w - self._obs_centers[oi]) @ self._R_ob if self._rotated else a_w - self._obs_centers[oi]
+        u = u_w @ self._R_ob if self._rotated else u_w
+        a, u = a.tolist(), u.tolist()
+        t = nearest_parameter(kind, a, u, params)
+        sl = [a[0] + t * u[0], a[1] + t * u[1], a[2] + t * u[2]]
+        cl = closest_on_obstacle(kind, sl, params)
+        g = math.sqrt(sum((x - y) ** 2 for x, y in zip(sl, cl)))
+        if g > CORE_CONTACT_TOL:
+            return g - offset - self._radius_list[ci]
+        return self._deep(data, q, ci, oi, a, u, a_w.tolist(), u_w.tolist(), t, sl, gd)[0]
+
+    def _deep(self, data, q, ci: int, oi: int, a, u, a_w, u_w, t: float, sl, gd):
+        """Deep penetration (the core touches obstacle ``oi``): d, p_arm, n (world, 3-lists).
+
+        ``a``, ``u`` and ``sl`` (the core point nearest the obstacle, parameter ``t``) are
+        in the obstacle's frame, ``a_w``, ``u_w`` in the world frame.
+        """
+        kind, params, offset = self._obs_specs[oi]
+        r = self._radius_list[ci]
+        R = self._R_list
+
+        def world(n):
+            if not self._rotated:
+                return n
+            return [R[i][0] * n[0] + R[i][1] * n[1] + R[i][2] * n[2] for i in range(3)]
+
+        def point(t):
+            return [a_w[0] + t * u_w[0], a_w[1] + t * u_w[1], a_w[2] + t * u_w[2]]
+
+        if kind == SPHERE:
+            g = math.sqrt(sl[0] * sl[0] + sl[1] * sl[1] + sl[2] * sl[2])
+            n = [sl[0] / g, sl[1] / g, sl[2] / g] if g > 0.0 else perpendicular(u)
+            return g - offset - r, point(t), world(n)
+        if kind == BOX:
+            sd, t, n = box_deep(a, u, params)
+            return sd - r, point(t), world(n)
+        sd, t, n = cylinder_deep(a, u, params[0], params[1])
+        return sd - r, point(t), world(n)
+
+    def min_clearance(self, data: pin.Data, q: np.ndarray) -> Tuple[float, str, str]:
+        """The smallest signed distance over all pairs.
+
+        Parameters
+        ----------
+        data : pinocchio.Data
+            Work buffer from ``robot.create_data()``.
+        q : np.ndarray
+            Shape (n,): joint configuration, rad.
+
+        Returns
+        -------
+        clearance : float
+            Smallest signed distance, m (negative in penetration); ``inf`` without pairs.
+        link, obstacle : str
+            Names of the closest pair (empty strings without pairs).
+
+        Raises
+        ------
+        InvalidInputError
+            When ``q`` has the wrong length or a non-finite entry.
+        """
+        d, _ = self.signed_distances(data, q, with_jacobian=False)
+        if d.size == 0:
+            return math.inf, "", ""
+        k = int(np.argmin(d))
+        link, obstacle = self.pair_names[k]
+        return float(d[k]), link, obstacle
+
+    def __repr__(self) -> str:
+        return f"ArmCollisionChecker(capsules={len(self.capsules)}, obstacles={len(self.obstacles)})"

@@ -1,0 +1,597 @@
+r"""Self-collision: signed distances between capsules of non-adjacent links, with Jacobians.
+
+The arm's links are the capsules of :func:`~manip_planner.collision.capsules.derive_link_capsules`
+(with ``include_fixed=True``: the base link takes part). For a pair of capsules
+``A = S_1 + B(r_1)`` and ``B = S_2 + B(r_2)`` on two links, with core segments
+``S_k = [a_k, a_k + u_k]``,
+
+.. math::
+
+    d = |s_1 - s_2| - r_1 - r_2, \qquad
+    \frac{\partial d}{\partial q} = n^T \left(J_{s_1}(q) - J_{s_2}(q)\right),
+    \quad n = \frac{s_1 - s_2}{|s_1 - s_2|}
+
+where ``s_1, s_2`` are the closest points of the two segments (envelope theorem: their
+sliding does not change ``d`` to first order). This is the exact signed distance at any
+depth: the Minkowski difference of two segments is a flat parallelogram, so two cores
+that cross have penetration depth 0 and the capsules' depth is ``r_1 + r_2`` minus the
+core distance.
+
+Closest points of two segments (closed form, vectorized over all pairs and states):
+minimize ``|a_1 + s u_1 - a_2 - t u_2|^2`` over ``[0, 1]^2``; the unconstrained
+``s`` is clamped, ``t`` follows and is clamped, and ``s`` is recomputed for a clamped
+``t``. Degenerate cases have fixed answers, never an iteration: a zero-length segment
+(a sphere) takes parameter 0; parallel segments (``|u_1 x u_2|^2 <= 1e-12 |u_1|^2
+|u_2|^2``) take ``s = 0``; crossing cores (``|s_1 - s_2| <= CORE_CONTACT_TOL``) take
+``n = u_1 x u_2 / |u_1 x u_2|`` (the parallelogram's normal), or a fixed perpendicular
+of ``u_1`` when that vanishes, oriented from the second capsule's centre towards the
+first's: a valid subgradient, so the Jacobian is always finite.
+
+Which pairs are checked (:func:`self_collision_pairs`)
+------------------------------------------------------
+Never: two capsules on the same rigid body (same parent joint) or on adjacent bodies
+(one joint apart: their capsules overlap at the joint by construction). With an SRDF
+(text, as MoveIt's ``robot_description_semantic``), its ``<disable_collisions link1
+link2>`` pairs are not checked either, whatever their ``reason``. The rules of MoveIt's
+setup assistant are applied to the capsules themselves, over ``PAIR_SAMPLES`` seeded
+random configurations within the limits: with or without an SRDF, pairs in contact at
+the zero configuration (clipped into the limits; "Default") or in every sample
+("Always") are not checked (capsules are larger than the meshes, so such a pair would
+mark the rest pose as self-colliding); without an SRDF, pairs in contact in no sample
+("Never") are not checked either. On the UR10 with its shipped SRDF the "Default" rule
+drops forearm-wrist_2 (capsules 2 mm into each other at zero, meshes apart), whose
+meshes can still touch (0.8 % of random configurations): the one pair the independent
+mesh check sees and the factors do not.
+
+Cost (METHOD.md section 15): hinge ``max(0, eps_self - d)`` per pair, on the support states
+and the GP-interpolated states, as the obstacle factors (:mod:`manip_planner.factors.collision`),
+all pairs of a state (or of all interpolated states of an interval) in one evaluation.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+from typing import FrozenSet, List, Optional, Sequence, Tuple
+
+import numpy as np
+import pinocchio as pin
+
+from manip_planner.collision.capsules import LinkCapsule
+from manip_planner.exceptions import InvalidInputError
+from manip_planner.kinematics.robot_model import RobotModel
+
+__all__ = [
+    "SelfCollisionChecker",
+    "self_collision_pairs",
+    "srdf_disabled_pairs",
+    "segment_distances",
+    "ChainKinematics",
+    "PAIR_SAMPLES",
+    "CORE_CONTACT_TOL",
+]
+
+#: Seeded random configurations that classify capsule pairs as "Always" / "Never" in contact.
+PAIR_SAMPLES = 1000
+#: Distance of two core segments (m) at or below which they count as crossing.
+CORE_CONTACT_TOL = 1e-12
+_PARALLEL_TOL = 1e-12
+
+
+def srdf_disabled_pairs(srdf_xml: str) -> FrozenSet[FrozenSet[str]]:
+    """The ``disable_collisions`` link pairs of an SRDF document.
+
+    Raises
+    ------
+    InvalidInputError
+        Field ``srdf``: not parseable XML, no ``<robot>`` root, or a
+        ``disable_collisions`` element without ``link1``/``link2``.
+    """
+    if not isinstance(srdf_xml, str):
+        raise InvalidInputError("srdf", type(srdf_xml).__name__, "must be the SRDF text")
+    try:
+        root = ET.fromstring(srdf_xml)
+    except ET.ParseError as exc:
+        raise InvalidInputError("srdf", srdf_xml[:80], f"cannot be parsed: {exc}") from None
+    if root.tag != "robot":
+        raise InvalidInputError("srdf", root.tag, "not an SRDF document (root element must be <robot>)")
+    pairs = set()
+    for k, elem in enumerate(root.iter("disable_collisions")):
+        a, b = elem.get("link1"), elem.get("link2")
+        if not a or not b:
+            raise InvalidInputError(f"srdf.disable_collisions[{k}]", dict(elem.attrib), "needs link1 and link2")
+        pairs.add(frozenset((a, b)))
+    return frozenset(pairs)
+
+
+def segment_distances(A1, U1, A2, U2):
+    """Closest points of segment pairs ``[a1, a1 + u1]``, ``[a2, a2 + u2]``, vectorized.
+
+    Parameters
+    ----------
+    A1, U1, A2, U2 : np.ndarray
+        Shape (K, 3): start points and axes, m.
+
+    Returns
+    -------
+    dist : np.ndarray
+        Shape (K,): distance of the segments, m.
+    P1, P2 : np.ndarray
+        Shape (K, 3): closest points on each segment.
+    """
+    W = np.stack((U1, U2, A1 - A2))  # (3, K, 3)
+    G = np.einsum("aki,bki->kab", W, W)  # Gram matrix per pair
+    a, b, c, e, f = G[:, 0, 0], G[:, 0, 1], G[:, 0, 2], G[:, 1, 1], G[:, 1, 2]
+    denom = a * e - b * b
+    a_ok, e_ok = a > 0.0, e > 0.0
+    a_safe = np.where(a_ok, a, 1.0)
+    e_safe = np.where(e_ok, e, 1.0)
+    general = denom > _PARALLEL_TOL * a * e
+    # s: unconstrained minimizer (general), 0 for parallel segments or a point, the
+    # nearest parameter to the second segment's point when that one is a point
+    s = np.where(general, (b * f - c * e) / np.where(general, denom, 1.0), 0.0)
+    s = np.where(e_ok, s, -c / a_safe)
+    s = np.clip(np.where(a_ok, s, 0.0), 0.0, 1.0)
+    t = (b * s + f) / e_safe
+    t_clipped = np.clip(np.where(e_ok, t, 0.0), 0.0, 1.0)
+    # a clamped t moves s to the point nearest the clamped end
+    s = np.where(a_ok & (t != t_clipped) & e_ok, np.clip((b * t_clipped - c) / a_safe, 0.0, 1.0), s)
+    P1 = A1 + s[:, None] * U1
+    P2 = A2 + t_clipped[:, None] * U2
+    V = P1 - P2
+    return np.sqrt(np.einsum("ki,ki->k", V, V)), P1, P2
+
+
+def _contact_normals(V, dist, U1, U2, M12):
+    """Unit normals from the second capsule to the first; fixed directions for crossing cores."""
+    N = V / np.where(dist > CORE_CONTACT_TOL, dist, 1.0)[:, None]
+    if dist.min() <= CORE_CONTACT_TOL:
+        for k in np.flatnonzero(dist <= CORE_CONTACT_TOL):
+            c = np.cross(U1[k], U2[k])
+            nc = float(np.linalg.norm(c))
+            if nc <= _PARALLEL_TOL * max(float(np.linalg.norm(U1[k]) * np.linalg.norm(U2[k])), 1e-300):
+                u = U1[k] if np.any(U1[k]) else U2[k]
+                c = _perpendicular(u)
+                nc = 1.0
+            n = c / nc
+            if n @ M12[k] < 0.0:
+                n = -n
+            N[k] = n
+    return N
+
+
+_AXES = {"X": 0, "Y": 1, "Z": 2}
+
+
+class ChainKinematics:
+    """Forward kinematics of many configurations at once, in numpy (vectorized over states).
+
+    For models whose joints are all 1-DOF revolute or prismatic joints about a frame axis
+    (pinocchio's ``JointModelR{X,Y,Z}``, ``JointModelP{X,Y,Z}``: the UR10 and the Panda):
+    ``oMi[j] = oMi[parent(j)] * jointPlacement[j] * exp(axis q_j)`` for every state in a
+    few array operations, instead of one pinocchio call and one placement read per state
+    and frame (which dominate the cost of a trajectory's worth of self-collision queries).
+    Checked against pinocchio in the tests. ``supported`` is False for other models, whose
+    callers use pinocchio state by state.
+
+    Attributes
+    ----------
+    supported : bool
+    """
+
+    def __init__(self, model: pin.Model):
+        self.njoints = model.njoints
+        self.parents = [int(model.parents[j]) for j in range(model.njoints)]
+        self.placements = [np.array(model.jointPlacements[j].homogeneous) for j in range(model.njoints)]
+        self.kinds, self.axes, self.idx_q, self.idx_v = [None], [None], [None], [None]
+        self.supported = True
+        for j in range(1, model.njoints):
+            joint = model.joints[j]
+            name = joint.shortname()
+            kind, axis = name[10:11], name[11:12]
+            ok = joint.nq == 1 and joint.nv == 1 and name.startswith("JointModel") and len(name) == 12
+            if not (ok and kind in "RP" and axis in _AXES):
+                self.supported = False
+                break
+            self.kinds.append(kind)
+            self.axes.append(_AXES[axis])
+            self.idx_q.append(joint.idx_q)
+            self.idx_v.append(joint.idx_v)
+
+    def placements_of(self, Q: np.ndarray) -> np.ndarray:
+        """World placements ``oMi`` of every joint, shape (S, njoints, 4, 4), for states Q (S, nq)."""
+        S = Q.shape[0]
+        T = np.empty((S, self.njoints, 4, 4))
+        T[:, 0] = self.placements[0]
+        for j in range(1, self.njoints):
+            q = Q[:, self.idx_q[j]]
+            local = np.zeros((S, 4, 4))
+            local[:, 3, 3] = 1.0
+            a = self.axes[j]
+            if self.kinds[j] == "R":
+                b, c = (a + 1) % 3, (a + 2) % 3
+                cq, sq = np.cos(q), np.sin(q)
+                local[:, a, a] = 1.0
+                local[:, b, b] = cq
+                local[:, c, c] = cq
+                local[:, b, c] = -sq
+                local[:, c, b] = sq
+            else:
+                local[:, 0, 0] = local[:, 1, 1] = local[:, 2, 2] = 1.0
+                local[:, a, 3] = q
+            T[:, j] = np.matmul(T[:, self.parents[j]] @ self.placements[j], local)
+        return T
+
+    def world_jacobians(self, T: np.ndarray, nv: int) -> np.ndarray:
+        """pinocchio's WORLD joint Jacobians ``data.J`` for placements ``T``, shape (S, 6, nv).
+
+        Column of joint j: ``[o_j x w_j; w_j]`` (revolute, ``w_j`` its axis in the world)
+        or ``[z_j; 0]`` (prismatic): the twist at the world origin.
+        """
+        S = T.shape[0]
+        J = np.zeros((S, 6, nv))
+        for j in range(1, self.njoints):
+            axis = T[:, j, :3, self.axes[j]]
+            v = self.idx_v[j]
+            if self.kinds[j] == "R":
+                o = T[:, j, :3, 3]
+                J[:, :3, v] = _cross(o, axis)
+                J[:, 3:, v] = axis
+            else:
+                J[:, :3, v] = axis
+        return J
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of (K, 3) arrays (cheaper than ``np.cross`` on small arrays)."""
+    return a[:, _ROLL1] * b[:, _ROLL2] - a[:, _ROLL2] * b[:, _ROLL1]
+
+
+_ROLL1 = [1, 2, 0]
+_ROLL2 = [2, 0, 1]
+
+
+def _perpendicular(u: np.ndarray) -> np.ndarray:
+    if not np.any(u):
+        return np.array([0.0, 0.0, 1.0])
+    e = np.zeros(3)
+    e[int(np.argmin(np.abs(u)))] = 1.0
+    v = np.cross(u, e)
+    return v / np.linalg.norm(v)
+
+
+class SelfCollisionChecker:
+    """Signed distances between capsules of the arm's links and their Jacobians.
+
+    Parameters
+    ----------
+    robot : RobotModel
+    capsules : sequence of LinkCapsule
+        Link shapes, e.g. ``derive_link_capsules(robot, include_fixed=True)``.
+    pairs : sequence of (int, int), optional
+        Indices into ``capsules`` of the checked pairs; default
+        ``self_collision_pairs(robot, capsules, srdf_xml)``.
+    srdf_xml : str, optional
+        SRDF text whose ``disable_collisions`` pairs are not checked.
+
+    Attributes
+    ----------
+    pairs : tuple of (int, int)
+    pair_names : list of (str, str)
+        Link names of each pair.
+    n_pairs : int
+        P.
+
+    Raises
+    ------
+    InvalidInputError
+        On capsules that do not belong to ``robot``, invalid pair indices or SRDF text.
+
+    Notes
+    -----
+    Stateless apart from the caller's pinocchio ``data``: safe to share between factors.
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        capsules: Sequence[LinkCapsule],
+        pairs: Optional[Sequence[Tuple[int, int]]] = None,
+        srdf_xml: Optional[str] = None,
+    ):
+        if not isinstance(robot, RobotModel):
+            raise InvalidInputError("robot", robot, "must be a RobotModel")
+        capsules = tuple(capsules)
+        model = robot.pin_model
+        for c in capsules:
+            if not isinstance(c, LinkCapsule):
+                raise InvalidInputError("capsules", c, "must be LinkCapsule instances")
+            if c.frame_id >= model.nframes or model.frames[c.frame_id].name != c.link:
+                raise InvalidInputError("capsules", c, "frame_id does not name the link in this robot model")
+        self.robot = robot
+        self.capsules = capsules
+        n = robot.n_dof
+        self._n = n
+        C = len(capsules)
+        self._frame_ids = [c.frame_id for c in capsules]
+        self._ends_h = np.ones((C, 4, 2))  # end points as homogeneous columns
+        for k, c in enumerate(capsules):
+            self._ends_h[k, :3, 0] = c.p0
+            self._ends_h[k, :3, 1] = c.p1
+        self._radius = np.array([c.radius for c in capsules], dtype=float)
+        if pairs is None:
+            pairs = self_collision_pairs(robot, capsules, srdf_xml)
+        checked = []
+        for p in pairs:
+            try:
+                i, j = (int(v) for v in p)
+            except (TypeError, ValueError):
+                raise InvalidInputError("pairs", p, "must be pairs of capsule indices") from None
+            if not (0 <= i < C and 0 <= j < C) or i == j:
+                raise InvalidInputError("pairs", p, f"capsule indices must be distinct and in [0, {C})")
+            checked.append((i, j))
+        self.pairs = tuple(checked)
+        self.pair_names: List[Tuple[str, str]] = [(capsules[i].link, capsules[j].link) for i, j in self.pairs]
+        self.n_pairs = len(self.pairs)
+        self._I = np.array([i for i, _ in self.pairs], dtype=int)
+        self._J = np.array([j for _, j in self.pairs], dtype=int)
+        self._rsum = self._radius[self._I] + self._radius[self._J] if self.n_pairs else np.zeros(0)
+        mask = np.zeros((C, n))
+        for k, c in enumerate(capsules):
+            for jt in model.supports[model.frames[c.frame_id].parentJoint]:
+                if jt > 0:
+                    mask[k, model.joints[jt].idx_v] = 1.0
+        self._mask1 = mask[self._I] if self.n_pairs else np.zeros((0, n))
+        self._mask2 = mask[self._J] if self.n_pairs else np.zeros((0, n))
+        self._mask12 = self._mask1 - self._mask2
+        # Vectorized kinematics: capsule end points in their parent joint's frame.
+        self._kin = ChainKinematics(model)
+        self._cap_joint = np.array([model.frames[c.frame_id].parentJoint for c in capsules], dtype=int)
+        self._joint_ends = np.array(
+            [np.array(model.frames[c.frame_id].placement.homogeneous) @ self._ends_h[k] for k, c in enumerate(capsules)]
+        ).reshape(C, 4, 2)
+
+    @classmethod
+    def for_robot(
+        cls, robot: RobotModel, capsules: Optional[Sequence[LinkCapsule]] = None, srdf_xml: Optional[str] = None
+    ) -> SelfCollisionChecker:
+        """The checker of a planner: ``capsules`` (default derived from the URDF) plus the
+        derived capsules of links fixed to the base, pairs by :func:`self_collision_pairs`."""
+        from manip_planner.collision.capsules import derive_link_capsules
+
+        derived = derive_link_capsules(robot, include_fixed=True)
+        if capsules is None:
+            shapes = derived
+        else:
+            given = tuple(capsules)
+            model = robot.pin_model
+            base = tuple(c for c in derived if model.frames[c.frame_id].parentJoint == 0)
+            shapes = base + tuple(c for c in given if c.link not in {b.link for b in base})
+        return cls(robot, shapes, srdf_xml=srdf_xml)
+
+    # ------------------------------------------------------------------ kinematics
+    def _world_segments(self, data: pin.Data):
+        """Capsule start points and axes in the world frame, shape (C, 3) each, from ``data.oMf``."""
+        oMf = data.oMf
+        E = np.array([oMf[f].homogeneous for f in self._frame_ids]) @ self._ends_h  # (C, 4, 2)
+        A = E[:, :3, 0]
+        return A, E[:, :3, 1] - A
+
+    def _pair_geometry(self, A, U):
+        """d (K,), P1, P2, N (K, 3) for stacked capsule segments A, U of shape (S, C, 3)."""
+        A1, U1 = A[:, self._I].reshape(-1, 3), U[:, self._I].reshape(-1, 3)
+        A2, U2 = A[:, self._J].reshape(-1, 3), U[:, self._J].reshape(-1, 3)
+        dist, P1, P2 = segment_distances(A1, U1, A2, U2)
+        if dist.min() <= CORE_CONTACT_TOL:
+            N = _contact_normals(P1 - P2, dist, U1, U2, (A1 + 0.5 * U1) - (A2 + 0.5 * U2))
+        else:
+            N = (P1 - P2) / dist[:, None]
+        d = dist - np.tile(self._rsum, A.shape[0])
+        return d, P1, P2, N
+
+    def _jacobian(self, P1, P2, N, J):
+        """``n^T (J_p1 - J_p2)`` of every pair, from WORLD joint Jacobians ``J`` (S, 6, n).
+
+        ``J_p = Jv - [p]x Jw`` for a point on a capsule's body, so the row is
+        ``n^T Jv + (p x n)^T Jw``, masked by the joints that move each capsule.
+        """
+        S = J.shape[0]
+        P = self.n_pairs
+        X = np.concatenate((_cross(P1, N).reshape(S, P, 3), _cross(P2, N).reshape(S, P, 3)), axis=1)
+        NJ = np.matmul(N.reshape(S, P, 3), J[:, :3])  # (S, P, n)
+        XJ = np.matmul(X, J[:, 3:])  # (S, 2P, n)
+        return NJ * self._mask12 + XJ[:, :P] * self._mask1 - XJ[:, P:] * self._mask2
+
+    # ------------------------------------------------------------------ queries
+    def signed_distances(
+        self, data: pin.Data, q: np.ndarray, with_jacobian: bool = True
+    ) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+        """Signed distances of all checked pairs and their Jacobian.
+
+        Parameters
+        ----------
+        data : pinocchio.Data
+            Work buffer from ``robot.create_data()``.
+        q : np.ndarray
+            Shape (n,): joint configuration, rad.
+        with_jacobian : bool
+            Also compute ``D``.
+
+        Returns
+        -------
+        d : np.ndarray
+            Shape (P,): signed distances, m (negative in penetration), ordered as
+            :attr:`pair_names`.
+        D : np.ndarray or None
+            Shape (P, n): ``dd/dq``, m/rad.
+
+        Raises
+        ------
+        InvalidInputError
+            When ``q`` has the wrong length or a non-finite entry.
+        """
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self._n,) or not math.isfinite(q.sum()):
+            q = self.robot.check_q(q)
+        if self.n_pairs == 0:
+            return np.zeros(0), (np.zeros((0, self._n)) if with_jacobian else None)
+        if with_jacobian:
+            self.robot.compute_joint_jacobians(data, q)
+        else:
+            self.robot.forward(data, q)
+        A, U = self._world_segments(data)
+        d, P1, P2, N = self._pair_geometry(A[None], U[None])
+        if not with_jacobian:
+            return d, None
+        return d, self._jacobian(P1, P2, N, data.J[None])[0]
+
+    def signed_distances_batch(
+        self, data: pin.Data, Q: np.ndarray, with_jacobian: bool = True
+    ) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+        """:meth:`signed_distances` of several configurations in one vectorized pass.
+
+        Parameters
+        ----------
+        Q : np.ndarray
+            Shape (m, n): configurations, rad.
+
+        Returns
+        -------
+        d : np.ndarray
+            Shape (m, P), m.
+        D : np.ndarray or None
+            Shape (m, P, n), m/rad.
+        """
+        Q = np.asarray(Q, dtype=float)
+        if Q.ndim != 2 or Q.shape[1] != self._n or not np.all(np.isfinite(Q)):
+            raise InvalidInputError("Q", Q.shape, f"must be finite, shape (m, {self._n})")
+        m = Q.shape[0]
+        P = self.n_pairs
+        if P == 0:
+            return np.zeros((m, 0)), (np.zeros((m, 0, self._n)) if with_jacobian else None)
+        C = len(self.capsules)
+        if self._kin.supported:
+            T = self._kin.placements_of(Q)
+            E = np.matmul(T[:, self._cap_joint], self._joint_ends)  # (m, C, 4, 2)
+            A = E[:, :, :3, 0]
+            U = E[:, :, :3, 1] - A
+            d, P1, P2, N = self._pair_geometry(A, U)
+            d = d.reshape(m, P)
+            if not with_jacobian:
+                return d, None
+            return d, self._jacobian(P1, P2, N, self._kin.world_jacobians(T, self._n))
+        H = []
+        Js = np.empty((m, 6, self._n)) if with_jacobian else None
+        for k in range(m):
+            if with_jacobian:
+                self.robot.compute_joint_jacobians(data, Q[k])
+                Js[k] = data.J
+            else:
+                self.robot.forward(data, Q[k])
+            oMf = data.oMf
+            H.extend(oMf[f].homogeneous for f in self._frame_ids)
+        E = np.array(H).reshape(m, C, 4, 4) @ self._ends_h
+        A = E[:, :, :3, 0]
+        U = E[:, :, :3, 1] - A
+        d, P1, P2, N = self._pair_geometry(A, U)
+        d = d.reshape(m, P)
+        if not with_jacobian:
+            return d, None
+        return d, self._jacobian(P1, P2, N, Js)
+
+    def min_clearance(self, data: pin.Data, q: np.ndarray) -> Tuple[float, str, str]:
+        """The smallest signed distance over the checked pairs: (m, link, link); ``inf`` without pairs."""
+        d, _ = self.signed_distances(data, q, with_jacobian=False)
+        if d.size == 0:
+            return math.inf, "", ""
+        k = int(np.argmin(d))
+        return float(d[k]), self.pair_names[k][0], self.pair_names[k][1]
+
+    def min_clearance_along(self, data: pin.Data, positions: np.ndarray) -> Tuple[float, str, str, int]:
+        """Smallest signed distance over configurations ``positions`` (K, n): (m, link, link, index)."""
+        positions = np.asarray(positions, dtype=float)
+        if self.n_pairs == 0 or positions.shape[0] == 0:
+            return math.inf, "", "", -1
+        d, _ = self.signed_distances_batch(data, positions, with_jacobian=False)
+        k, p = np.unravel_index(int(np.argmin(d)), d.shape)
+        return float(d[k, p]), self.pair_names[p][0], self.pair_names[p][1], int(k)
+
+    def __repr__(self) -> str:
+        return f"SelfCollisionChecker(capsules={len(self.capsules)}, pairs={self.n_pairs})"
+
+
+def self_collision_pairs(
+    robot: RobotModel, capsules: Sequence[LinkCapsule], srdf_xml: Optional[str] = None
+) -> Tuple[Tuple[int, int], ...]:
+    """Capsule index pairs checked for self-collision (rule in the module docstring).
+
+    Parameters
+    ----------
+    robot : RobotModel
+    capsules : sequence of LinkCapsule
+    srdf_xml : str, optional
+        SRDF text (not a path); its ``disable_collisions`` pairs are excluded.
+
+    Returns
+    -------
+    tuple of (int, int)
+        ``(i, j)`` with ``i < j``, indices into ``capsules``.
+
+    Raises
+    ------
+    InvalidInputError
+        Invalid SRDF text, or an SRDF naming none of the capsules' links (another robot's).
+    """
+    model = robot.pin_model
+    capsules = tuple(capsules)
+    disabled = srdf_disabled_pairs(srdf_xml) if srdf_xml is not None else None
+    if disabled is not None and disabled:
+        links = {c.link for c in capsules}
+        named = {name for pair in disabled for name in pair}
+        if not links & named:
+            raise InvalidInputError(
+                "srdf", sorted(named)[:6], f"names none of the robot's links {sorted(links)}: another robot's SRDF?"
+            )
+    candidates = []
+    for i in range(len(capsules)):
+        for j in range(i + 1, len(capsules)):
+            ci, cj = capsules[i], capsules[j]
+            ji = model.frames[ci.frame_id].parentJoint
+            jj = model.frames[cj.frame_id].parentJoint
+            if ci.link == cj.link or ji == jj or model.parents[ji] == jj or model.parents[jj] == ji:
+                continue
+            if disabled is not None and frozenset((ci.link, cj.link)) in disabled:
+                continue
+            candidates.append((i, j))
+    if not candidates:
+        return ()
+    d_zero, ever, always = _sampled_contacts(robot, capsules, tuple(candidates))
+    keep = (d_zero >= 0.0) & ~always
+    if disabled is None:
+        keep &= ever
+    return tuple(p for k, p in enumerate(candidates) if keep[k])
+
+
+_CONTACT_CACHE: dict = {}
+
+
+def _sampled_contacts(robot: RobotModel, capsules: Tuple[LinkCapsule, ...], pairs: Tuple[Tuple[int, int], ...]):
+    """Per pair: capsule distance at the zero configuration, and whether the capsules touch in
+    any / every one of ``PAIR_SAMPLES`` seeded random configurations (cached per robot and shapes)."""
+    key = (id(robot), capsules, pairs)
+    hit = _CONTACT_CACHE.get(key)
+    if hit is not None and hit[0] is robot:
+        return hit[1]
+    checker = SelfCollisionChecker(robot, capsules, pairs=pairs)
+    data = robot.create_data()
+    lim = robot.limits
+    q_zero = np.clip(np.zeros(robot.n_dof), lim.lower, lim.upper)
+    rng = np.random.default_rng(0)
+    samples = rng.uniform(lim.lower, lim.upper, size=(PAIR_SAMPLES, robot.n_dof))
+    d_zero, _ = checker.signed_distances(data, q_zero, with_jacobian=False)
+    d_samples, _ = checker.signed_distances_batch(data, samples, with_jacobian=False)
+    out = (d_zero, np.any(d_samples < 0.0, axis=0), np.all(d_samples < 0.0, axis=0))
+    if len(_CONTACT_CACHE) > 32:
+        _CONTACT_CACHE.clear()
+    _CONTACT_CACHE[key] = (robot, out)
+    return out

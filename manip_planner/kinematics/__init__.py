@@ -1,0 +1,1 @@
+"""Kinematics: the robot model, its limits, frames, manipulability and IK."""

@@ -1,0 +1,1 @@
+"""Solvers: the factor graph, batch Levenberg-Marquardt, iSAM2 replanning, attempts."""

@@ -1,0 +1,530 @@
+r"""Levenberg-Marquardt for trajectory graphs, with exact steps through linear hinges.
+
+The batch solver of :mod:`manip_planner.solvers.batch` (METHOD.md section 5). It optimizes a
+:class:`~manip_planner.solvers.graph.TrajectoryGraph` on the support states ``X(0) .. X(N)``
+(each a vector of dimension D = 2n) whose factors are unary or join consecutive
+supports, so that every linear system is block tridiagonal. gtsam linearizes the
+factors; the steps are computed here.
+
+Why not gtsam's own optimizer: on the singularity-aware problems it needs tens of
+iterations, because two kinds of factor make the Gauss-Newton model of a long step
+wrong (measured by comparing predicted and actual error changes factor by factor):
+
+* the joint-limit hinges ``max(0, z - hi) + max(0, lo - z)`` of states that are
+  linear in the support states (GP interpolation, METHOD.md section 4). A
+  linearization only sees the rows that are violated *now*, so a step that drives
+  other velocities through their limits is predicted to be free and turns out to
+  cost thousands. Here these hinges are :class:`LinearHinge` rows evaluated exactly:
+  each step minimizes the Gauss-Newton model of the other factors plus the exact
+  piecewise-quadratic hinge cost, by a semismooth Newton (active-set) iteration
+  (:func:`_damped_step`);
+* the goal, a position residual with sigma 1e-4 m: its curvature over a step of a
+  tenth of a radian is worth hundreds of sigmas. A second-order correction moves the
+  final configuration by the minimum-norm change that cancels the residual the
+  linear model did not predict (:func:`_goal_correction`).
+
+The damping follows Nielsen's rule (shrink by ``max(1/3, 1 - (2 rho - 1)^3)`` after a
+step with gain ratio ``rho``, grow by a doubling factor after a rejected one), on the
+identity of the whitened system, like gtsam's default.
+
+Cost of one iteration (N = 10, UR10, singularity-aware, no obstacles): one
+linearization (gtsam's linear factors and the goal callback, plus one batched kernel
+call for all singularity factors, :class:`~manip_planner.factors.singularity.SingularityBatch`),
+one or two error evaluations and a few banded LAPACK step solves
+(:mod:`manip_planner.solvers.banded`, tens of microseconds each), so the time grows linearly
+with N.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import List, Optional, Sequence
+
+import gtsam
+import numpy as np
+
+from manip_planner.exceptions import InvalidInputError
+from manip_planner.solvers import progress
+from manip_planner.solvers.banded import add_pair_blocks, band_storage, solve_band, solve_block_tridiagonal
+
+__all__ = ["LinearHinge", "HingeRows", "LMSettings", "LMResult", "optimize_chain", "hinge_cost"]
+
+#: Semismooth Newton solves per trial step at most (see ``_damped_step``).
+MAX_ACTIVE_SET_ITERATIONS = 4
+#: Gain ratio below which a step is rejected.
+MIN_GAIN_RATIO = 1e-3
+#: A run stops after this many consecutive accepted steps that each lower the error by
+#: less than the tolerances (one such step is often a heavily damped one, not the end).
+STOP_AFTER = 2
+
+
+@dataclass(frozen=True)
+class LinearHinge:
+    """Hinge rows of a state that is linear in two consecutive supports (a limit factor).
+
+    The factor at graph index ``index`` has the residual ``w * (max(0, z - upper) +
+    max(0, lower - z))`` with ``z = A_first x_t + A_second x_{t+1}``, ``t = first``.
+
+    Attributes
+    ----------
+    index : int
+        Index of the factor in its :class:`~manip_planner.solvers.graph.TrajectoryGraph`.
+    first : int
+        Support index t of the first state (0 <= t < N).
+    A_first, A_second : np.ndarray
+        Shape (m, D) each: the rows of z on x_t and x_{t+1} (units of z per unit of x).
+    lower, upper : np.ndarray
+        Shape (m,): bounds of z (rad, rad/s); +-inf disables a side.
+    inv_sigma : np.ndarray
+        Shape (m,): 1 / sigma of each row.
+    """
+
+    index: int
+    first: int
+    A_first: np.ndarray
+    A_second: np.ndarray
+    lower: np.ndarray
+    upper: np.ndarray
+    inv_sigma: np.ndarray
+
+
+@dataclass(frozen=True)
+class LMSettings:
+    """Stopping and damping settings of :func:`optimize_chain`.
+
+    Attributes
+    ----------
+    max_iterations : int
+        Accepted steps at most.
+    relative_error_tol : float
+        Stop after an accepted step that lowers the error by less than this fraction.
+    absolute_error_tol : float
+        Stop after an accepted step that lowers the error by less than this.
+    lambda_initial : float
+        Initial damping (whitened units, like gtsam's ``lambdaInitial``).
+    lambda_max : float
+        Give up when the damping exceeds this.
+    deadline : float, optional
+        ``time.perf_counter()`` value after which no further iteration starts
+        (METHOD.md section 14); None = no deadline.
+    """
+
+    max_iterations: int = 30
+    relative_error_tol: float = 1e-2
+    absolute_error_tol: float = 1e-3
+    lambda_initial: float = 1e2
+    lambda_max: float = 1e12
+    deadline: Optional[float] = None
+
+
+@dataclass(frozen=True)
+class LMResult:
+    """Outcome of :func:`optimize_chain`.
+
+    Attributes
+    ----------
+    states : np.ndarray
+        Shape (N+1, D): the optimized support states.
+    iterations : int
+        Accepted steps.
+    hit_limit : bool
+        True when ``max_iterations`` steps were taken without meeting a tolerance.
+    lambda_final : float
+        Damping at the end (a warm start for a following stage).
+    error : float
+        Graph error at ``states`` (inf when it is not finite).
+    finite : bool
+        False when the linearization or the error stopped being finite.
+    timed_out : bool
+        True when the deadline stopped the run (``states`` is the best so far).
+    """
+
+    states: np.ndarray
+    iterations: int
+    hit_limit: bool
+    lambda_final: float
+    error: float
+    finite: bool
+    timed_out: bool = False
+
+
+class HingeRows:
+    """All :class:`LinearHinge` rows of a graph, padded per interval for vectorized evaluation.
+
+    Row r of interval t has coefficients ``M[t, r]`` (2D,) on ``[x_t; x_{t+1}]``;
+    padding rows have zero coefficients and infinite bounds.
+    """
+
+    def __init__(self, hinges: Sequence[LinearHinge], n_blocks: int, D: int):
+        self.empty = len(hinges) == 0
+        if self.empty:
+            return
+        n_int = max(n_blocks - 1, 1)
+        per = [[] for _ in range(n_int)]
+        for h in hinges:
+            if not 0 <= h.first < n_int:
+                raise InvalidInputError("hinges", h.first, f"interval index must lie in [0, {n_int - 1}]")
+            per[h.first].append(h)
+        size = max(sum(h.lower.size for h in group) for group in per)
+        self.M = np.zeros((n_int, size, 2 * D))
+        self.lo = np.full((n_int, size), -np.inf)
+        self.hi = np.full((n_int, size), np.inf)
+        self.w2 = np.zeros((n_int, size))
+        for t, group in enumerate(per):
+            r = 0
+            for h in group:
+                m = h.lower.size
+                self.M[t, r : r + m, :D] = h.A_first
+                self.M[t, r : r + m, D:] = h.A_second
+                self.lo[t, r : r + m], self.hi[t, r : r + m] = h.lower, h.upper
+                self.w2[t, r : r + m] = h.inv_sigma**2
+                r += m
+        self.Mt = self.M.transpose(0, 2, 1)
+        self.D = D
+
+    def z(self, X: np.ndarray) -> np.ndarray:
+        """Hinge arguments at support states (or a step) X (N+1, D), shape (N, rows)."""
+        pairs = np.concatenate((X[:-1], X[1:]), axis=1)
+        return np.matmul(self.M, pairs[:, :, None])[..., 0]
+
+    def excess(self, z: np.ndarray) -> np.ndarray:
+        """Signed violation z - clip(z, lo, hi)."""
+        return z - np.clip(z, self.lo, self.hi)
+
+    def cost(self, z: np.ndarray) -> float:
+        """0.5 * sum w^2 hinge(z)^2."""
+        e = self.excess(z)
+        return 0.5 * float(np.sum(self.w2 * e * e))
+
+    def gram(self, weight: np.ndarray, offset: np.ndarray):
+        """Normal-equation terms of the rows ``sqrt(weight) (M [d_t; d_{t+1}] + offset)``.
+
+        Returns ``G`` (N, 2D, 2D), the Gram matrix of each interval's rows, and ``r``
+        (N, 2D), ``M^T weight offset``: the rows add ``G`` to the matrix and subtract
+        ``r`` from the right-hand side.
+        """
+        G = self.Mt @ (self.M * weight[..., None])
+        r = np.einsum("tr,trk->tk", weight * offset, self.M)
+        return G, r
+
+    def add_rows(self, Dg: np.ndarray, U: np.ndarray, rhs: np.ndarray, weight: np.ndarray, offset: np.ndarray) -> None:
+        """Add the rows ``sqrt(weight) (M [d_t; d_{t+1}] + offset)`` to the normal equations in place."""
+        D = self.D
+        G, r = self.gram(weight, offset)
+        Dg[:-1] += G[:, :D, :D]
+        Dg[1:] += G[:, D:, D:]
+        U += G[:, :D, D:]
+        rhs[:-1] -= r[:, :D]
+        rhs[1:] -= r[:, D:]
+
+
+def hinge_cost(hinges: Sequence[LinearHinge], states: np.ndarray) -> float:
+    """Error of the hinge factors at support states of shape (N+1, D) (as gtsam computes it)."""
+    states = np.asarray(states, dtype=float)
+    h = HingeRows(hinges, states.shape[0], states.shape[1])
+    return 0.0 if h.empty else h.cost(h.z(states))
+
+
+# ----------------------------------------------------------------------------- linear algebra
+def _normal_blocks(lin: gtsam.GaussianFactorGraph, n_blocks: int, D: int):
+    """Block-tridiagonal normal equations of a linearized chain graph.
+
+    The linear graph's error is ``1/2 ||A dx - b||^2``. Returns the diagonal blocks
+    ``Dg`` (n_blocks, D, D) and the super-diagonal blocks ``U`` (n_blocks-1, D, D) of
+    ``A^T A``, the vector ``A^T b`` (n_blocks, D), and the row data ``(R, rhs, kmin)``
+    (each row's coefficients on its first block and the next, its right-hand side and
+    its first block), used to read single factors back.
+    """
+    S = lin.sparseJacobian_()
+    nv = n_blocks * D
+    rows = S[0].astype(np.int64) - 1
+    cols = S[1].astype(np.int64) - 1
+    vals = S[2]
+    n_rows = int(rows.max()) + 1 if rows.size else 0
+    if cols.size and int(cols.max()) > nv:
+        raise InvalidInputError("graph", int(cols.max()), f"expects {n_blocks} vector values of dimension {D}")
+    is_rhs = cols == nv
+    rhs = np.zeros(n_rows)
+    rhs[rows[is_rhs]] = vals[is_rhs]
+    rows, cols, vals = rows[~is_rhs], cols[~is_rhs], vals[~is_rhs]
+    block = cols // D
+    kmin = np.full(n_rows, n_blocks - 1, dtype=np.int64)
+    np.minimum.at(kmin, rows, block)
+    local = cols - D * kmin[rows]
+    if local.size and int(local.max()) >= 2 * D:
+        raise InvalidInputError("graph", "factor keys", "a factor joins supports that are not consecutive")
+    R = np.zeros((n_rows, 2 * D))
+    R[rows, local] = vals
+    # Pad the rows of each first block into one array and form R_k^T R_k for all k at once.
+    order = np.argsort(kmin, kind="stable")
+    counts = np.bincount(kmin, minlength=n_blocks)
+    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
+    ks = kmin[order]
+    pos = np.arange(n_rows) - starts[ks]
+    P = np.zeros((n_blocks, int(counts.max()) if n_rows else 1, 2 * D))
+    P[ks, pos] = R[order]
+    Pb = np.zeros(P.shape[:2])
+    Pb[ks, pos] = rhs[order]
+    Pt = P.transpose(0, 2, 1)
+    G = Pt @ P  # (n_blocks, 2D, 2D)
+    h = np.einsum("kij,kj->ki", Pt, Pb)  # (n_blocks, 2D)
+    Dg = G[:, :D, :D].copy()
+    Dg[1:] += G[:-1, D:, D:]
+    U = G[:-1, :D, D:].copy()
+    Atb = h[:, :D].copy()
+    Atb[1:] += h[:-1, D:]
+    return Dg, U, Atb, (R, rhs, kmin)
+
+
+def _quad(Dg: np.ndarray, U: np.ndarray, d: np.ndarray) -> float:
+    """d^T H d for the block-tridiagonal H = (Dg, U), d of shape (n_blocks, D)."""
+    diag = np.einsum("ki,kij,kj->", d, Dg, d)
+    off = np.einsum("ki,kij,kj->", d[:-1], U, d[1:])
+    return float(diag + 2.0 * off)
+
+
+def _solve(Dg: np.ndarray, U: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """Solve the symmetric positive definite block-tridiagonal system (Dg, U) d = rhs.
+
+    Banded LAPACK Cholesky (:func:`manip_planner.solvers.banded.solve_block_tridiagonal`); the
+    systems of :func:`_damped_step` are normal equations plus damping. Raises
+    ``numpy.linalg.LinAlgError`` when the system is not numerically positive definite.
+    """
+    return solve_block_tridiagonal(Dg, U, rhs)
+
+
+def _damped_step(Dg, U, Atb, hinges: HingeRows, z0: np.ndarray, mu: float):
+    """Approximately minimize the Gauss-Newton model plus the exact hinge cost plus ``mu/2 |d|^2``.
+
+    The objective ``phi(d) = -Atb.d + 1/2 d^T (H + mu I) d + hinge cost(z0 + M d)`` is a
+    strictly convex piecewise quadratic. Semismooth Newton (an active-set iteration):
+    with the rows violated at the current iterate, each against the bound it violates
+    there, ``phi`` is quadratic; its minimizer is the next iterate. It stops when the
+    active set repeats, or after ``MAX_ACTIVE_SET_ITERATIONS`` solves (the pure
+    iteration can cycle when the damping is small); the iterate with the lowest
+    ``phi`` is returned, and the acceptance test of the caller uses its exact model
+    decrease, so an inexact step is only less efficient, never wrong.
+
+    Returns
+    -------
+    d : np.ndarray
+        Shape (n_blocks, D): the step.
+    predicted : float
+        Decrease of the undamped model (smooth quadratic plus exact hinges) at d.
+    """
+    D = Atb.shape[1]
+    Dm = Dg + mu * np.eye(D)
+    if hinges.empty:
+        d = _solve(Dm, U, Atb)
+        return d, float(np.sum(Atb * d)) - 0.5 * _quad(Dg, U, d)
+    ab_m = band_storage(Dm, U)  # the damped smooth system, in LAPACK band storage, once per step
+    base = hinges.cost(z0)
+    z = z0
+    best = None
+    seen: List[np.ndarray] = []
+    for _ in range(MAX_ACTIVE_SET_ITERATIONS):
+        e = hinges.excess(z)
+        active = e != 0.0
+        if any(np.array_equal(active, a) for a in seen):
+            break
+        seen.append(active)
+        target = np.where(e > 0.0, hinges.hi, hinges.lo)
+        G, r = hinges.gram(hinges.w2 * active, np.where(active, z0 - target, 0.0))
+        ab = ab_m.copy(order="F")
+        add_pair_blocks(ab, G)
+        rhs = Atb.copy()
+        rhs[:-1] -= r[:, :D]
+        rhs[1:] -= r[:, D:]
+        d = solve_band(ab, rhs)
+        z = z0 + hinges.z(d)
+        predicted = float(np.sum(Atb * d)) - 0.5 * _quad(Dg, U, d) + base - hinges.cost(z)
+        damped = predicted - 0.5 * mu * float(np.sum(d * d))
+        if best is None or damped > best[2]:
+            best = (d, predicted, damped)
+    return best[0], best[1]
+
+
+# ----------------------------------------------------------------------------- the optimizer
+def _to_values(states: np.ndarray, keys: Sequence[int]) -> gtsam.Values:
+    values = gtsam.Values()
+    for key, x in zip(keys, states):
+        values.insert(key, x)
+    return values
+
+
+class _GoalCorrection:
+    """Second-order correction of a unary equality-like factor (the goal).
+
+    After a step ``d`` the factor's whitened residual differs from the linear
+    prediction ``r + A d`` by ``delta``; the minimum-norm change of its state that
+    removes ``delta`` to first order is ``-A^T (A A^T)^-1 delta``.
+    """
+
+    def __init__(self, factor, rows: slice):
+        self.factor = factor
+        self.rows = rows
+        self.key_block = None
+        self.A = None
+        self.r = None
+
+    def prepare(self, R: np.ndarray, rhs: np.ndarray, kmin: np.ndarray, D: int) -> None:
+        self.key_block = int(kmin[self.rows.start])
+        self.A = R[self.rows, :D]
+        self.r = -rhs[self.rows]
+
+    def apply(self, states: np.ndarray, d: np.ndarray, keys: Sequence[int]) -> None:
+        """Correct ``states`` (= x + d, modified in place) at the factor's support."""
+        k = self.key_block
+        values = gtsam.Values()
+        values.insert(keys[k], states[k])
+        actual = np.asarray(self.factor.whitenedError(values), dtype=float)
+        delta = actual - (self.r + self.A @ d[k])
+        if not np.all(np.isfinite(delta)):
+            return
+        AAt = self.A @ self.A.T
+        try:
+            states[k] -= self.A.T @ np.linalg.solve(AAt, delta)
+        except np.linalg.LinAlgError:
+            states[k] -= self.A.T @ np.linalg.lstsq(AAt, delta, rcond=None)[0]
+
+
+def optimize_chain(
+    graph: gtsam.NonlinearFactorGraph,
+    hinges: Sequence[LinearHinge],
+    initial: np.ndarray,
+    settings: LMSettings = LMSettings(),
+    goal_indices: Sequence[int] = (),
+    keys: Optional[Sequence[int]] = None,
+    batched: Sequence = (),
+) -> LMResult:
+    """Levenberg-Marquardt on a chain graph, hinge rows exact (see the module notes).
+
+    Parameters
+    ----------
+    graph : gtsam.NonlinearFactorGraph
+        All factors, including the hinge factors (skipped here: ``hinges`` stands in for
+        them). Each factor is unary or joins consecutive supports.
+    hinges : sequence of LinearHinge
+        The hinge factors of ``graph`` (by index), evaluated exactly in numpy.
+    initial : np.ndarray
+        Shape (N+1, D): initial support states.
+    settings : LMSettings
+    goal_indices : sequence of int
+        Indices of unary factors that get the second-order correction (the goal).
+    keys : sequence of int, optional
+        gtsam keys of the supports (default ``X(0) .. X(N)``).
+    batched : sequence
+        Batched evaluations of groups of nonlinear factors of ``graph`` (e.g.
+        :class:`~manip_planner.factors.singularity.SingularityBatch`): each has
+        ``indices`` (the factors it stands in for, skipped in ``graph``),
+        ``error(states) -> float`` and ``add_normal(states, Dg, U, Atb)``, which adds
+        its whitened Gauss-Newton terms in place (raising ``FloatingPointError`` when
+        they are not finite). One kernel call per group and linearization instead of
+        one Python callback per factor.
+
+    Returns
+    -------
+    LMResult
+
+    Raises
+    ------
+    InvalidInputError
+        When a factor joins supports that are not consecutive, or the states do not
+        match the graph.
+    """
+    X0 = np.array(initial, dtype=float)
+    if X0.ndim != 2:
+        raise InvalidInputError("initial", X0.shape, "must be support states of shape (N+1, D)")
+    n_blocks, D = X0.shape
+    if keys is None:
+        keys = [gtsam.symbol("x", i) for i in range(n_blocks)]
+    skipped = {h.index for h in hinges}
+    for term in batched:
+        skipped.update(term.indices)
+    smooth = gtsam.NonlinearFactorGraph()
+    corrections = []
+    offset = 0
+    goal_set = set(goal_indices)
+    for i in range(graph.size()):
+        factor = graph.at(i)
+        if factor is None or i in skipped:
+            continue
+        smooth.add(factor)
+        dim = int(factor.dim())
+        if i in goal_set and len(factor.keys()) == 1:
+            corrections.append(_GoalCorrection(factor, slice(offset, offset + dim)))
+        offset += dim
+    rows = HingeRows(hinges, n_blocks, D)
+
+    def total_error(states: np.ndarray) -> float:
+        e = float(smooth.error(_to_values(states, keys)))
+        for term in batched:
+            e += term.error(states)
+        if not rows.empty:
+            e += rows.cost(rows.z(states))
+        return e if math.isfinite(e) else math.inf
+
+    X = X0
+    err = total_error(X)
+    if not math.isfinite(err):
+        return LMResult(X, 0, False, settings.lambda_initial, math.inf, False)
+    mu, nu = float(settings.lambda_initial), 2.0
+    iterations = 0
+    converged = False
+    finite = True
+    small_steps = 0
+    timed_out = False
+    while iterations < settings.max_iterations and not converged:
+        progress.check_stop("optimizer")
+        if settings.deadline is not None and time.perf_counter() >= settings.deadline:
+            timed_out = True
+            break
+        try:
+            lin = smooth.linearize(_to_values(X, keys))
+            Dg, U, Atb, (R, rhs, kmin) = _normal_blocks(lin, n_blocks, D)
+            for term in batched:
+                term.add_normal(X, Dg, U, Atb)
+        except (RuntimeError, FloatingPointError):
+            finite = False
+            break
+        if not (np.all(np.isfinite(Dg)) and np.all(np.isfinite(Atb))):
+            finite = False
+            break
+        for c in corrections:
+            c.prepare(R, rhs, kmin, D)
+        z0 = None if rows.empty else rows.z(X)
+        while True:
+            progress.check_stop("optimizer")
+            try:
+                d, predicted = _damped_step(Dg, U, Atb, rows, z0, mu)
+            except np.linalg.LinAlgError:
+                d, predicted = None, -1.0
+            gain = -math.inf
+            if d is not None and predicted > 0.0 and np.all(np.isfinite(d)):
+                trial = X + d
+                for c in corrections:
+                    c.apply(trial, d, keys)
+                trial_err = total_error(trial)
+                gain = (err - trial_err) / predicted
+            if gain > MIN_GAIN_RATIO:
+                mu *= max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3)
+                nu = 2.0
+                break
+            mu *= nu
+            nu *= 2.0
+            if mu > settings.lambda_max:
+                # No step lowers the error: a (local) minimum within rounding.
+                return LMResult(X, iterations, False, mu, err, finite)
+            if settings.deadline is not None and time.perf_counter() >= settings.deadline:
+                return LMResult(X, iterations, False, mu, err, finite, timed_out=True)
+        iterations += 1
+        decrease = err - trial_err
+        small = decrease < settings.absolute_error_tol or decrease < settings.relative_error_tol * err
+        small_steps = small_steps + 1 if small else 0
+        converged = small_steps >= STOP_AFTER
+        X, err = trial, trial_err
+        progress.iteration_done(err, X)
+    hit = iterations >= settings.max_iterations and not converged and not timed_out
+    return LMResult(X, iterations, hit and finite, mu, err if finite else math.inf, finite, timed_out)

@@ -1,0 +1,570 @@
+"""Factor-graph construction for one planning problem (METHOD.md section 5).
+
+:class:`TrajectoryGraph` assembles the factors of a request on the support states
+``X(0) .. X(N)`` and remembers, for every factor, its type and its index in the
+graph, so that solvers can report the error per factor type and the iSAM2 replanner
+can swap a goal or pin a measured state.
+
+Factor placement (the remedies of METHOD.md section 8 are applied here):
+
+* start prior on X(0); GP prior between consecutive supports; goal and end-at-rest
+  on X(N);
+* joint position and velocity limit hinges on X(1..N) and on the interpolated states
+  of every interval; acceleration limit hinges on both ends of every interval (exact
+  for the continuous trajectory, METHOD.md section 9), when the limits have any;
+* singularity factors on X(1..N) (never on the pinned start) and on the interpolated
+  states of intervals 1..N-1 (none in the first interval, whose interpolated states
+  sit next to the pinned, possibly singular start);
+* collision factors on X(1..N) and on the interpolated states of every interval.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from functools import partial
+from typing import Dict, List, Optional
+
+import gtsam
+import numpy as np
+
+from manip_planner.collision.arm import ArmCollisionChecker
+from manip_planner.collision.self_collision import SelfCollisionChecker
+from manip_planner.config import PlannerConfig
+from manip_planner.factors import collision as collision_factors
+from manip_planner.factors import goal as goal_factors
+from manip_planner.factors import limits as limit_factors
+from manip_planner.factors import linear
+from manip_planner.factors import singularity as singularity_factors
+from manip_planner.kinematics.manipulability import ManipulabilityModel
+from manip_planner.kinematics.robot_model import JointLimits, RobotModel
+from manip_planner.solvers.chain_lm import LinearHinge
+from manip_planner.trajectory.gp import GPInterpolator
+
+__all__ = ["X", "FactorType", "TrajectoryGraph", "GraphSpec"]
+
+FactorType = str  # one of FACTOR_TYPES
+FACTOR_TYPES = (
+    "start",
+    "gp_prior",
+    "goal",
+    "end_velocity",
+    "limits",
+    "acceleration_limits",
+    "singularity",
+    "collision",
+    "fixed_state",
+    "self_collision",
+)
+
+
+def X(i: int) -> int:
+    """gtsam key of support state i."""
+    return gtsam.symbol("x", i)
+
+
+@dataclass(frozen=True)
+class GraphSpec:
+    """Everything that defines the graph of one problem.
+
+    Attributes
+    ----------
+    start_state : np.ndarray
+        Shape (2n,): x_0 = [q_0; qd_0], rad and rad/s.
+    goal_position : np.ndarray
+        Shape (3,), base frame, m.
+    goal_rotation : np.ndarray or None
+        Shape (3, 3), optional goal orientation.
+    duration : float
+        Trajectory duration T, s.
+    use_singularity : bool
+        Whether singularity factors are added.
+    sigma_singularity : float
+        sigma_S of this stage (dimensionless).
+    limits : JointLimits, optional
+        Limits of this problem (scaled ones are used); default the robot's.
+    limit_weight : float
+        Multiplier of the weights (1/sigma) of every limit hinge: the penalty of the
+        feasibility rounds (METHOD.md section 10). Default 1.
+    goal_weight : float
+        Multiplier of the goal factor's weight (1/sigma). Default 1.
+    acceleration_hinges : bool
+        Add the acceleration limit hinges (when the limits have any). Default True.
+    boundary_weight : float
+        Multiplier of the weights of the start prior and the end-at-rest prior (escalated
+        with the limits, so that they are not traded against them). Default 1.
+    """
+
+    start_state: np.ndarray
+    goal_position: np.ndarray
+    goal_rotation: Optional[np.ndarray]
+    duration: float
+    use_singularity: bool
+    sigma_singularity: float
+    limits: Optional[JointLimits] = None
+    limit_weight: float = 1.0
+    goal_weight: float = 1.0
+    acceleration_hinges: bool = True
+    boundary_weight: float = 1.0
+
+
+@dataclass
+class TrajectoryGraph:
+    """A factor graph plus the bookkeeping of which factor is which.
+
+    Attributes
+    ----------
+    graph : gtsam.NonlinearFactorGraph
+    types : list of str
+        ``types[i]`` is the factor type of ``graph.at(i)``.
+    goal_indices : list of int
+        Indices of the goal factor(s) in ``graph``.
+    hinges : list of LinearHinge
+        The joint-limit factors as linear hinge rows (their ``index`` in ``graph``),
+        which the batch solver evaluates exactly (:mod:`manip_planner.solvers.chain_lm`).
+    batched : list
+        Batched evaluations of groups of factors of ``graph`` (the singularity factors
+        as one :class:`~manip_planner.factors.singularity.SingularityBatch`), which the
+        batch solver uses in their place; iSAM2 uses the gtsam factors themselves.
+    """
+
+    graph: gtsam.NonlinearFactorGraph = field(default_factory=gtsam.NonlinearFactorGraph)
+    types: List[FactorType] = field(default_factory=list)
+    goal_indices: List[int] = field(default_factory=list)
+    hinges: List[LinearHinge] = field(default_factory=list)
+    batched: List[singularity_factors.SingularityBatch] = field(default_factory=list)
+
+    def add(self, factor, kind: FactorType, hinge: Optional[LinearHinge] = None) -> int:
+        """Append ``factor`` of type ``kind``; returns its index.
+
+        ``hinge`` describes the factor as linear hinge rows (its ``index`` is replaced
+        by the factor's index here).
+        """
+        self.graph.add(factor)
+        self.types.append(kind)
+        index = len(self.types) - 1
+        if hinge is not None:
+            self.hinges.append(replace(hinge, index=index))
+        return index
+
+    def error_by_type(self, values: gtsam.Values) -> Dict[str, float]:
+        """Graph error 0.5 * ||whitened residual||^2 summed per factor type."""
+        out: Dict[str, float] = {}
+        for i, kind in enumerate(self.types):
+            factor = self.graph.at(i)
+            if factor is None:
+                continue
+            out[kind] = out.get(kind, 0.0) + float(factor.error(values))
+        return out
+
+
+class FactorBuilder:
+    """Creates the factors of a problem for one robot, configuration and obstacle set.
+
+    Parameters
+    ----------
+    robot : RobotModel
+    config : PlannerConfig
+    manipulability : ManipulabilityModel
+    checker : ArmCollisionChecker or None
+        None when there are no obstacles.
+    self_checker : SelfCollisionChecker or None
+        Self-collision pairs; None (or ``config.self_collision`` False) adds no
+        self-collision factors.
+
+    Notes
+    -----
+    Every nonlinear factor gets its own pinocchio work buffer, so factors never share
+    scratch space even if gtsam linearizes them in parallel.
+    """
+
+    def __init__(
+        self,
+        robot: RobotModel,
+        config: PlannerConfig,
+        manipulability: ManipulabilityModel,
+        checker: Optional[ArmCollisionChecker],
+        self_checker: Optional[SelfCollisionChecker] = None,
+    ):
+        self.robot = robot
+        self.config = config
+        self.manipulability = manipulability
+        self.checker = checker
+        self.self_checker = self_checker
+        n = robot.n_dof
+        self.q_lower, self.q_upper, self.v_max, self.a_max = self.bounds(robot.limits)
+        self.n = n
+
+    def bounds(self, limits: Optional[JointLimits]):
+        """Hinge bounds of ``limits`` (default the robot's), shrunk by the configured margins.
+
+        Returns
+        -------
+        q_lower, q_upper : np.ndarray
+            Shape (n,): position limits moved inwards by ``joint_limit_margin`` (at most
+            a quarter of the range), rad.
+        v_max : np.ndarray
+            ``velocity_limit_scale * max_velocity * (1 - velocity_limit_margin)``, rad/s.
+        a_max : np.ndarray
+            ``max_acceleration * (1 - acceleration_limit_margin)``, rad/s^2 (inf = none).
+        """
+        cfg = self.config
+        lim = self.robot.limits if limits is None else limits
+        margin = np.minimum(cfg.joint_limit_margin, 0.25 * (lim.upper - lim.lower))
+        v_max = lim.max_velocity * cfg.velocity_limit_scale * (1.0 - cfg.velocity_limit_margin)
+        a_max = lim.max_acceleration * (1.0 - cfg.acceleration_limit_margin)
+        return lim.lower + margin, lim.upper - margin, v_max, a_max
+
+    # ---------------------------------------------------------------- factors
+    def singularity_costs(self) -> dict:
+        """Keyword arguments ``cost_fn`` and ``cost_only_fn`` of a singularity factor, on its own
+        work buffer (made on first use), by the batched kernel with one row
+        (:func:`~manip_planner.factors.singularity.kernel_costs`)."""
+        return singularity_factors.kernel_costs(self.manipulability)
+
+    def batch_singularity_costs(self) -> dict:
+        """Keyword arguments ``batch_cost_fn`` and ``batch_cost_only_fn`` of an interpolated
+        singularity factor (:func:`~manip_planner.factors.singularity.kernel_batch_costs`)."""
+        return singularity_factors.kernel_batch_costs(self.manipulability)
+
+    def distance_fns(self) -> dict:
+        """Keyword arguments ``distance_fn`` (q -> (d, dd/dq)), ``distance_only_fn`` (q -> d) and
+        ``n_pairs`` of a collision factor, bound to a fresh work buffer."""
+        data = self.robot.create_data()
+        checker = self.checker
+        geom_data = checker.create_geometry_data()
+
+        def distance_only(q):
+            return checker.signed_distances(data, q, with_jacobian=False, geom_data=geom_data)[0]
+
+        return {
+            "distance_fn": partial(checker.signed_distances, data, geom_data=geom_data),
+            "distance_only_fn": distance_only,
+            "n_pairs": checker.n_pairs,
+        }
+
+    def goal_factor(
+        self, goal_position: np.ndarray, goal_rotation: Optional[np.ndarray], key: int, sigma_scale: float = 1.0
+    ):
+        """Goal factor on ``key``; ``sigma_scale`` multiplies the configured goal sigmas."""
+        cfg = self.config
+        if goal_rotation is None:
+            return goal_factors.goal_position_factor(
+                key, self.robot, self.robot.create_data(), goal_position, cfg.sigma_goal * sigma_scale
+            )
+        return goal_factors.goal_pose_factor(
+            key,
+            self.robot,
+            self.robot.create_data(),
+            goal_position,
+            goal_rotation,
+            cfg.sigma_goal * sigma_scale,
+            cfg.sigma_goal_orientation * sigma_scale,
+        )
+
+    def limit_hinge(
+        self, first: int, interp: Optional[GPInterpolator], second: bool = False, bounds=None, weight: float = 1.0
+    ) -> LinearHinge:
+        """The hinge rows of a limit factor (see :class:`~manip_planner.solvers.chain_lm.LinearHinge`).
+
+        Parameters
+        ----------
+        first : int
+            Support index t of the interval (t, t+1) the rows are expressed on.
+        interp : GPInterpolator or None
+            Interpolated states of the interval; None for the support state itself,
+            ``x_{t+1}`` when ``second`` else ``x_t``.
+        bounds : tuple, optional
+            ``(q_lower, q_upper, v_max, a_max)`` of :meth:`bounds`; default the robot's.
+        weight : float
+            Multiplier of ``1 / sigma_limits``.
+        """
+        D = 2 * self.n
+        q_lower, q_upper, v_max, _ = self.bounds(None) if bounds is None else bounds
+        lo = np.concatenate([q_lower, -v_max])
+        hi = np.concatenate([q_upper, v_max])
+        if interp is None:
+            eye, zero = np.eye(D), np.zeros((D, D))
+            A_first, A_second = (zero, eye) if second else (eye, zero)
+            reps = 1
+        else:
+            A_first = interp.Lambdas.reshape(-1, D)
+            A_second = interp.Psis.reshape(-1, D)
+            reps = interp.n_interp
+        inv_sigma = np.full(D * reps, weight / self.config.sigma_limits)
+        return LinearHinge(
+            index=-1,
+            first=int(first),
+            A_first=A_first,
+            A_second=A_second,
+            lower=np.tile(lo, reps),
+            upper=np.tile(hi, reps),
+            inv_sigma=inv_sigma,
+        )
+
+    def acceleration_hinge(self, first: int, dt: float, a_max: np.ndarray, weight: float = 1.0) -> LinearHinge:
+        """Hinge rows of the acceleration limits of interval (first, first+1) (METHOD.md section 9)."""
+        A_first, A_second = limit_factors.acceleration_rows(dt, self.n)
+        hi = np.concatenate([a_max, a_max])
+        return LinearHinge(
+            index=-1,
+            first=int(first),
+            A_first=A_first,
+            A_second=A_second,
+            lower=-hi,
+            upper=hi,
+            inv_sigma=np.full(2 * self.n, weight / self.config.sigma_acceleration_limits),
+        )
+
+    def state_prior(self, key: int, state: np.ndarray):
+        return linear.state_prior_factor(key, state, self.config.sigma_start)
+
+    def build(self, spec: GraphSpec) -> TrajectoryGraph:
+        """The whole graph of ``spec``."""
+        cfg = self.config
+        N, n = cfg.n_support, self.n
+        dt = spec.duration / N
+        interp = GPInterpolator(dt, cfg.qc, n, cfg.n_interp) if cfg.n_interp > 0 else None
+        tg = TrajectoryGraph()
+        bw = float(spec.boundary_weight)
+        tg.add(linear.state_prior_factor(X(0), spec.start_state, cfg.sigma_start / bw), "start")
+        for i in range(N):
+            tg.add(linear.gp_prior_factor(X(i), X(i + 1), dt, cfg.qc, n), "gp_prior")
+        goal = self.goal_factor(spec.goal_position, spec.goal_rotation, X(N), sigma_scale=1.0 / spec.goal_weight)
+        tg.goal_indices.append(tg.add(goal, "goal"))
+        tg.add(linear.end_velocity_factor(X(N), n, cfg.sigma_end_velocity / bw), "end_velocity")
+        bounds = self.bounds(spec.limits)
+        q_lower, q_upper, v_max, a_max = bounds
+        w = float(spec.limit_weight)
+        sigma = cfg.sigma_limits / w
+        for i in range(1, N + 1):
+            tg.add(
+                limit_factors.limit_factor(X(i), q_lower, q_upper, v_max, sigma),
+                "limits",
+                self.limit_hinge(i - 1, None, second=True, bounds=bounds, weight=w),
+            )
+        if interp is not None:
+            for i in range(N):
+                tg.add(
+                    limit_factors.interpolated_limit_factor(X(i), X(i + 1), interp, q_lower, q_upper, v_max, sigma),
+                    "limits",
+                    self.limit_hinge(i, interp, bounds=bounds, weight=w),
+                )
+        if spec.acceleration_hinges and np.any(np.isfinite(a_max)):
+            sigma_a = cfg.sigma_acceleration_limits / w
+            for i in range(N):
+                tg.add(
+                    limit_factors.acceleration_limit_factor(X(i), X(i + 1), dt, a_max, sigma_a),
+                    "acceleration_limits",
+                    self.acceleration_hinge(i, dt, a_max, weight=w),
+                )
+        if spec.use_singularity:
+            self._add_singularity(tg, spec.sigma_singularity, interp)
+        self._add_collision(tg, interp)
+        self._add_self_collision(tg, interp)
+        return tg
+
+    def with_sigma_singularity(self, tg: TrajectoryGraph, spec: GraphSpec) -> TrajectoryGraph:
+        """``build(spec)`` for a graph ``tg`` built from a spec that differs only in sigma_S.
+
+        Shares every other factor of ``tg`` (a continuation stage rebuilds only its
+        singularity factors); the factor order, and so ``hinges`` and
+        ``goal_indices``, may differ from ``build``'s.
+        """
+        cfg = self.config
+        interp = (
+            GPInterpolator(spec.duration / cfg.n_support, cfg.qc, self.n, cfg.n_interp) if cfg.n_interp > 0 else None
+        )
+        hinge_of = {h.index: h for h in tg.hinges}
+        out = TrajectoryGraph()
+        for i, kind in enumerate(tg.types):
+            if kind == "singularity":
+                continue
+            index = out.add(tg.graph.at(i), kind, hinge_of.get(i))
+            if i in tg.goal_indices:
+                out.goal_indices.append(index)
+        if spec.use_singularity:
+            self._add_singularity(out, spec.sigma_singularity, interp)
+        return out
+
+    def singularity_huber_k(self, sigma: float) -> Optional[float]:
+        """Huber threshold on the whitened singularity residual at ``sigma`` (None = Gaussian)."""
+        return self.config.singularity_huber / sigma if self.config.singularity_huber > 0 else None
+
+    def reweighted_singularity(self, tg: TrajectoryGraph, sigma: float) -> TrajectoryGraph:
+        """``tg`` whose batched singularity factors use ``sigma`` (a continuation stage of the batch solver).
+
+        Shares ``tg.graph``: its gtsam singularity factors keep the sigma they were built
+        with, so the result is for :func:`manip_planner.solvers.chain_lm.optimize_chain`, which
+        uses ``batched`` in their place, not for gtsam's optimizers, iSAM2 or error reports
+        (for those, :meth:`with_sigma_singularity` rebuilds the factors).
+        """
+        huber = self.singularity_huber_k(sigma)
+        batched = [
+            b.reweighted(sigma, huber) if isinstance(b, singularity_factors.SingularityBatch) else b for b in tg.batched
+        ]
+        return replace(tg, batched=batched)
+
+    def _add_singularity(self, tg: TrajectoryGraph, sigma: float, interp: Optional[GPInterpolator]) -> None:
+        cfg = self.config
+        N = cfg.n_support
+        huber = self.singularity_huber_k(sigma)
+        first = max(1, int(cfg.singularity_skip_intervals))
+        indices, supports, intervals = [], [], []
+        for i in range(first, N + 1):
+            indices.append(
+                tg.add(
+                    singularity_factors.singularity_factor(
+                        X(i), sigma=sigma, huber_k=huber, **self.singularity_costs()
+                    ),
+                    "singularity",
+                )
+            )
+            supports.append(i)
+        if interp is not None:
+            for i in range(first, N):
+                indices.append(
+                    tg.add(
+                        singularity_factors.interpolated_singularity_factor(
+                            X(i), X(i + 1), interp, sigma=sigma, huber_k=huber, **self.batch_singularity_costs()
+                        ),
+                        "singularity",
+                    )
+                )
+                intervals.append(i)
+        if indices:
+            costs = self.batch_singularity_costs()
+            tg.batched.append(
+                singularity_factors.SingularityBatch(
+                    indices,
+                    supports,
+                    intervals,
+                    interp,
+                    costs["batch_cost_fn"],
+                    costs["batch_cost_only_fn"],
+                    sigma,
+                    huber,
+                )
+            )
+
+    def build_collision(self, spec: GraphSpec) -> TrajectoryGraph:
+        """Only the collision factors of ``spec`` (empty without obstacles)."""
+        cfg = self.config
+        interp = (
+            GPInterpolator(spec.duration / cfg.n_support, cfg.qc, self.n, cfg.n_interp) if cfg.n_interp > 0 else None
+        )
+        tg = TrajectoryGraph()
+        self._add_collision(tg, interp)
+        return tg
+
+    def _add_collision(self, tg: TrajectoryGraph, interp: Optional[GPInterpolator]) -> None:
+        if self.checker is None or self.checker.n_pairs == 0:
+            return
+        cfg = self.config
+        N = cfg.n_support
+        for i in range(1, N + 1):
+            tg.add(
+                collision_factors.collision_factor(
+                    X(i), epsilon=cfg.epsilon, sigma=cfg.sigma_obstacle, **self.distance_fns()
+                ),
+                "collision",
+            )
+        if interp is not None:
+            for i in range(N):
+                tg.add(
+                    collision_factors.interpolated_collision_factor(
+                        X(i), X(i + 1), interp, epsilon=cfg.epsilon, sigma=cfg.sigma_obstacle, **self.distance_fns()
+                    ),
+                    "collision",
+                )
+
+    def _add_self_collision(self, tg: TrajectoryGraph, interp: Optional[GPInterpolator]) -> None:
+        """Self-collision hinges (METHOD.md section 15): one factor per support state and one per
+        interval, each over all checked link pairs; all states of the trajectory are evaluated
+        in one batched call per linearization (:class:`~manip_planner.factors.collision.TrajectoryDistances`)."""
+        sc = self.self_checker
+        if sc is None or sc.n_pairs == 0 or not self.config.self_collision:
+            return
+        cfg = self.config
+        N = cfg.n_support
+        eps, sigma = cfg.self_collision_margin, cfg.sigma_obstacle
+        batch_data = self.robot.create_data()
+        trajectory = collision_factors.TrajectoryDistances(
+            [X(i) for i in range(N + 1)],
+            interp,
+            partial(sc.signed_distances_batch, batch_data),
+            partial(_batch_distances_only, sc, batch_data),
+        )
+        # one work buffer for the fallbacks of this graph's self-collision factors (they are
+        # evaluated one after the other, like the shared trajectory batch)
+        data = self.robot.create_data()
+        for i in range(1, N + 1):
+            tg.add(
+                collision_factors.collision_factor(
+                    X(i),
+                    partial(sc.signed_distances, data),
+                    epsilon=eps,
+                    sigma=sigma,
+                    n_pairs=sc.n_pairs,
+                    distance_only_fn=partial(_distances_only, sc, data),
+                    trajectory=trajectory,
+                    index=i,
+                ),
+                "self_collision",
+            )
+        if interp is not None:
+            for i in range(N):
+                tg.add(
+                    collision_factors.interpolated_collision_factor(
+                        X(i),
+                        X(i + 1),
+                        interp,
+                        None,
+                        epsilon=eps,
+                        sigma=sigma,
+                        n_pairs=sc.n_pairs,
+                        batch_distance_fn=partial(sc.signed_distances_batch, data),
+                        batch_distance_only_fn=partial(_batch_distances_only, sc, data),
+                        trajectory=trajectory,
+                        index=i,
+                    ),
+                    "self_collision",
+                )
+
+
+def _distances_only(checker, data, q):
+    return checker.signed_distances(data, q, with_jacobian=False)[0]
+
+
+def _batch_distances_only(checker, data, Q):
+    return checker.signed_distances_batch(data, Q, with_jacobian=False)[0]
+
+
+def straight_line_values(
+    q_start: np.ndarray, qd_start: np.ndarray, q_goal: np.ndarray, n_support: int, duration: float
+) -> gtsam.Values:
+    """Initial values: the straight line in joint space from start to goal at constant speed.
+
+    The start keeps its measured velocity; the other supports move at
+    (q_goal - q_start) / T, except the last, which is at rest.
+    """
+    values = gtsam.Values()
+    v = (q_goal - q_start) / duration
+    for i in range(n_support + 1):
+        s = i / n_support
+        q = (1.0 - s) * q_start + s * q_goal
+        qd = qd_start if i == 0 else (np.zeros_like(v) if i == n_support else v)
+        values.insert(X(i), np.concatenate([q, qd]))
+    return values
+
+
+def values_to_states(values: gtsam.Values, n_support: int) -> np.ndarray:
+    """Support states as an array of shape (N+1, 2n)."""
+    return np.stack([values.atVector(X(i)) for i in range(n_support + 1)])
+
+
+def states_to_values(states: np.ndarray) -> gtsam.Values:
+    """gtsam.Values from an array of support states of shape (N+1, 2n)."""
+    values = gtsam.Values()
+    for i, x in enumerate(states):
+        values.insert(X(i), np.asarray(x, dtype=float))
+    return values

@@ -1,0 +1,599 @@
+r"""Incremental replanning on gtsam.ISAM2 (METHOD.md sections 6 and 9, GPMP2's iGPMP2).
+
+A :class:`Replanner` solves a request once in batch, then keeps the final graph in iSAM2.
+Changes are queued and applied by :meth:`Replanner.update`, which removes and adds only the
+affected factors: :meth:`move_goal` swaps the goal factor on X(N); :meth:`fix_state` pins
+support k to a measured state (replacing an earlier pin) and drops the past, the start
+prior and the limit, singularity and (self-)collision factors of the states before t_k,
+whose supports then lie on the constant-velocity extrapolation back from x_k (the exact
+minimizer of the GP priors left there); :meth:`add_obstacle` / :meth:`remove_obstacle`
+swap the collision factors. An update (METHOD.md section 6) runs
+
+1. at most ``max_update_iterations`` Levenberg-Marquardt iterations with iSAM2 as the
+   linear solver: proximal priors ``x_k ~ N(x_k^acc, sigma^2 I)`` centred on the last
+   accepted iterate damp the step, the final configuration is projected onto the goal,
+   and the true graph error accepts (sigma grows) or rejects (sigma shrinks, the
+   linearization point is kept through ``noRelinKeys``);
+2. the polish: ``chain_lm``'s exact-hinge LM on :meth:`current_graph` from the iSAM2
+   estimate (iSAM2 linearizes the limit hinges, so its steps alone end off the
+   acceleration limits, METHOD.md section 9);
+3. while the result breaks a limit, leaves its start, does not end at rest or misses the
+   goal, at most ``feasibility_rounds`` rounds that swap the limit hinges and boundary
+   priors (or the goal) in iSAM2 for heavier ones and polish again (section 10).
+
+The result is a point where the exact-hinge LM of the same graph stops, which a batch solve
+of that graph confirms (``test/test_replanner.py``); ``scripts/bench_replan.py`` times the
+incremental path against batch re-plans of the same changes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+from types import SimpleNamespace
+from typing import Dict, List, Optional
+
+import gtsam
+import numpy as np
+
+from manip_planner.collision.arm import ArmCollisionChecker
+from manip_planner.exceptions import InvalidInputError
+from manip_planner.factors import linear
+from manip_planner.planner import Planner
+from manip_planner.problem import PlanRequest
+from manip_planner.results import PlanResult
+from manip_planner.solvers.attempts import _infeasible, plan_problem
+from manip_planner.solvers.batch import ABSOLUTE_ERROR_TOL, SolveOutcome, optimize_graph
+from manip_planner.solvers.chain_lm import LinearHinge
+from manip_planner.solvers.graph import FactorBuilder, GraphSpec, TrajectoryGraph, X, states_to_values, values_to_states
+from manip_planner.validation import check_vector
+
+__all__ = ["Replanner", "PROX_SIGMA", "RELINEARIZE_THRESHOLD", "ISAM2_UPDATES"]
+
+#: Initial standard deviation of the proximal priors of an update (rad, rad/s).
+PROX_SIGMA = 0.02
+#: Bounds of the proximal sigma during an update.
+PROX_SIGMA_MIN, PROX_SIGMA_MAX = 1e-4, 3.0
+#: Factors applied to the proximal sigma after an accepted / a rejected step.
+SIGMA_GROWTH, SIGMA_SHRINK = 2.0, 0.25
+#: iSAM2 relinearizes a variable whose estimate moved this far from its linearization point.
+RELINEARIZE_THRESHOLD = 1e-2
+#: Project each iSAM2 estimate's final configuration onto the goal position before it is evaluated.
+GOAL_PROJECTION = True
+#: iSAM2 factorization (the proximal priors keep the systems well conditioned).
+FACTORIZATION = "CHOLESKY"
+#: Default relative error decrease below which an update has converged.
+REPLAN_RELATIVE_TOL = 3e-3
+#: Default iSAM2 updates before the polish (1, 2, 3 or 12 reached the same error after it).
+ISAM2_UPDATES = 2
+#: Factor types whose weights the feasibility rounds of an update escalate (METHOD.md section 10).
+_ESCALATED_KINDS = ("start", "end_velocity", "limits", "acceleration_limits")
+#: Factor types that a pin at support k removes from the intervals before t_k (the past).
+_PAST_KINDS = ("start", "limits", "acceleration_limits", "singularity", "collision", "self_collision")
+#: Factor types that belong to the update iterations, not to the problem.
+_SOLVER_KINDS = ("proximal",)
+
+
+class Replanner:
+    """A trajectory kept in iSAM2 and updated incrementally.
+
+    Parameters
+    ----------
+    planner : Planner
+        Robot, configuration and obstacles (not modified).
+    request : PlanRequest
+        The initial problem, solved in batch by the constructor.
+    sample_dt : float
+        Period of the samples in every returned result, s.
+    max_update_iterations : int, optional
+        iSAM2 updates per :meth:`update` at most. Default :data:`ISAM2_UPDATES` with the
+        polish, 12 without.
+    polish : bool
+        Steps 2 and 3 of the module notes. Default True; False leaves the iSAM2
+        iterations alone (which end off the acceleration limits, METHOD.md section 9).
+    step_tolerance : float
+        An update stops after an accepted step that moves no state by more than this
+        (rad, rad/s). Default 1e-4.
+    relative_error_tol : float, optional
+        The iSAM2 iterations and the polish stop after an accepted step that lowers the
+        graph error by less than this fraction. Default :data:`REPLAN_RELATIVE_TOL`
+        (3e-3: a batch LM continued from a result lowered its error by at most 2.4 %,
+        13 % from batch plans; 1e-3 took 15 instead of 9 polish iterations).
+
+    Attributes
+    ----------
+    result : PlanResult
+        The latest result (batch for the initial solve, ``method="isam2"`` after).
+    times : np.ndarray
+        Support times, shape (N+1,), s.
+    """
+
+    def __init__(
+        self,
+        planner: Planner,
+        request: PlanRequest,
+        sample_dt: float = 0.01,
+        max_update_iterations: Optional[int] = None,
+        step_tolerance: float = 1e-4,
+        relative_error_tol: Optional[float] = None,
+        polish: bool = True,
+    ):
+        self.planner = planner
+        self.config = planner.config
+        self.sample_dt = float(sample_dt)
+        self.polish = bool(polish)
+        if max_update_iterations is None:
+            max_update_iterations = ISAM2_UPDATES if self.polish else 12
+        self.max_update_iterations = int(max_update_iterations)
+        self.step_tolerance = float(step_tolerance)
+        self.relative_error_tol = float(REPLAN_RELATIVE_TOL if relative_error_tol is None else relative_error_tol)
+        # the batch plan as Planner.plan makes it (feasibility rounds, fallbacks, shortest
+        # duration, deadline: METHOD.md sections 10-14); iSAM2 then keeps the graph of the
+        # solve that produced it, escalated weights included
+        with planner._lock:
+            t0 = time.perf_counter()
+            budget = request.allowed_planning_time
+            deadline = t0 + (budget if budget is not None else planner.config.allowed_planning_time)
+            problem = planner.prepare(request)
+            self.result = plan_problem(planner, problem, self.sample_dt, deadline)
+        self._limits = problem.limits
+        self.request = request
+        chosen = self.result.graph if self.result.graph is not None else planner.builder.build(problem.spec)
+        self.spec: GraphSpec = replace(
+            problem.spec,
+            duration=float(self.result.duration),
+            use_singularity=any(k == "singularity" for k in chosen.types),
+            sigma_singularity=self.config.sigma_singularity,
+        )
+        outcome = SimpleNamespace(graph=chosen, values=states_to_values(self.result.trajectory.states))
+        # the penalty weights of the kept graph (escalated by the batch feasibility rounds,
+        # limits and boundary priors together, METHOD.md section 10)
+        self._limit_weight = max(
+            [
+                float(np.max(h.inv_sigma)) * self.config.sigma_limits
+                for h in chosen.hinges
+                if chosen.types[h.index] == "limits"
+            ]
+            or [1.0]
+        )
+        self._goal_weight = 1.0
+        self.times = np.linspace(0.0, self.spec.duration, self.config.n_support + 1)
+        self._builder = planner.builder
+        self._obstacles = list(planner.obstacles)
+        params = gtsam.ISAM2Params()
+        params.setRelinearizeThreshold(RELINEARIZE_THRESHOLD)
+        params.relinearizeSkip = 1
+        params.setFactorization(FACTORIZATION)
+        self._isam = gtsam.ISAM2(params)
+        self._types: List[str] = []  # factor type by iSAM2 index
+        self._hinges: Dict[int, LinearHinge] = {}  # limit factors by iSAM2 index
+        self._removed: set = set()
+        self._past: List[tuple] = []  # (factor, kind, hinge) left out before the pinned support
+        self._pending = gtsam.NonlinearFactorGraph()
+        self._pending_types: List[str] = []
+        self._pending_hinges: List[Optional[LinearHinge]] = []
+        self._pending_remove: List[int] = []
+        self._fixed_index: Optional[int] = None
+        self._goal_indices: List[int] = []
+        self._collision_indices: List[int] = []
+        self._prox_indices: List[int] = []
+        self._all_keys = gtsam.KeyList()
+        for i in range(self.config.n_support + 1):
+            self._all_keys.push_back(X(i))
+        self._goal_changed = False
+        self._error_graph: Optional[gtsam.NonlinearFactorGraph] = None
+        self._states = values_to_states(outcome.values, self.config.n_support)
+        # The batch solution enters with tight proximal priors: iSAM2's first solve is an
+        # undamped Gauss-Newton step, which would otherwise leave the estimate (and the
+        # next linearization point) far from the solution.
+        hinge_of = {h.index: h for h in outcome.graph.hinges}
+        for i, kind in enumerate(outcome.graph.types):
+            self._queue(outcome.graph.graph.at(i), kind, hinge_of.get(i))
+        self._queue_proximal(self._states, PROX_SIGMA_MIN)
+        res = self._isam.update(self._pending, outcome.values)
+        self._register(res, self._pending_types, self._pending_hinges)
+        self._pending = gtsam.NonlinearFactorGraph()
+        self._pending_types, self._pending_hinges = [], []
+        self._last_accepted = True
+
+    # ------------------------------------------------------------------ queries
+    def support_index_at(self, t: float) -> int:
+        """Smallest support index k with t_k >= t (t in s from the trajectory start)."""
+        t = float(t)
+        if not np.isfinite(t):
+            raise InvalidInputError("t", t, "must be finite")
+        k = int(np.searchsorted(self.times, t - 1e-9, side="left"))
+        return min(max(k, 0), self.config.n_support)
+
+    def current_graph(self) -> TrajectoryGraph:
+        """The problem's active factors as a batch graph (after the last :meth:`update`).
+
+        The proximal priors of the update iterations are not part of the problem and
+        are left out; the limit factors keep their hinge rows (``hinges``), so a batch
+        solve of this graph is the same problem the update solved.
+        """
+        graph = self._isam.getFactorsUnsafe()
+        tg = TrajectoryGraph()
+        for i, kind in enumerate(self._types):
+            if i in self._removed or kind in ("",) + _SOLVER_KINDS:
+                continue
+            factor = graph.at(i)
+            if factor is None:
+                continue
+            index = tg.add(factor, kind, self._hinges.get(i))
+            if kind == "goal":
+                tg.goal_indices.append(index)
+        return tg
+
+    def estimate(self) -> gtsam.Values:
+        """The current estimate of the support states: the last accepted iSAM2 solution."""
+        return states_to_values(self._states)
+
+    # ------------------------------------------------------------------ changes
+    def move_goal(self, goal_position, goal_rotation=None) -> None:
+        """Queue a new goal position (base frame, m) and optional rotation (3, 3)."""
+        goal = check_vector("goal_position", goal_position, 3)
+        request = replace(self.request, goal_position=goal, goal_rotation=goal_rotation)
+        self.request = request
+        self.spec = replace(self.spec, goal_position=request.goal_position, goal_rotation=request.goal_rotation)
+        self._goal_changed = True
+
+    def fix_state(self, k: int, q, qd=None) -> None:
+        """Queue a tight prior pinning support state k to a measured state.
+
+        Parameters
+        ----------
+        k : int
+            Support index in [0, N].
+        q, qd : array_like
+            Shape (n,): measured positions (rad) and velocities (rad/s; default zeros).
+
+        Raises
+        ------
+        InvalidInputError
+            When k is not a support index or q, qd have the wrong length or NaN/inf.
+        """
+        n = self.planner.robot.n_dof
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or not 0 <= int(k) <= self.config.n_support:
+            raise InvalidInputError("k", k, f"must be a support index in [0, {self.config.n_support}]")
+        q = check_vector("q", q, n)
+        qd = np.zeros(n) if qd is None else check_vector("qd", qd, n)
+        if self._fixed_index is not None:
+            self._pending_remove.append(self._fixed_index)
+            self._fixed_index = None
+        self._drop_pending("fixed_state")
+        self._fixed_state = np.concatenate([q, qd])
+        self._fixed_support = int(k)
+        self._queue(self._fixed_prior(), "fixed_state")
+        self._set_past()
+
+    def add_obstacle(self, obstacle) -> None:
+        """Queue an obstacle (Box, Sphere or Cylinder) to be avoided from now on."""
+        names = [o.name for o in self._obstacles]
+        if obstacle.name in names:
+            raise InvalidInputError("obstacle.name", obstacle.name, "an obstacle of that name exists already")
+        self._set_obstacles(self._obstacles + [obstacle])
+
+    def remove_obstacle(self, name: str) -> None:
+        """Queue the removal of the obstacle called ``name``."""
+        names = [o.name for o in self._obstacles]
+        if name not in names:
+            raise InvalidInputError("name", name, f"no such obstacle; obstacles: {names}")
+        self._set_obstacles([o for o in self._obstacles if o.name != name])
+
+    def update(self) -> PlanResult:
+        """Apply the queued changes and re-solve incrementally (see the module notes).
+
+        Returns
+        -------
+        PlanResult
+            ``method="isam2"``; ``iterations`` counts iSAM2 updates plus the iterations
+            of the polish and its feasibility rounds.
+        """
+        t0 = time.perf_counter()
+        if self._goal_changed:
+            self._pending_remove.extend(self._goal_indices)
+            self._goal_indices = []
+            self._drop_pending("goal")
+            self._queue(self._goal(), "goal")
+            self._goal_changed = False
+        steps, hit, failure = self._iterate()
+        self._states = self._extrapolate_past(self._states)
+        isam2_updates, rounds = steps, 0
+        if self.polish and not failure:
+            polished, hit, failure, rounds = self._polish_feasible()
+            steps += polished
+        values = states_to_values(self._states)
+        elapsed = time.perf_counter() - t0
+        finite = not failure and bool(np.all(np.isfinite(self._states)))
+        tg = self.current_graph()
+        final_error = float(tg.graph.error(values)) if finite else float("nan")
+        outcome = SolveOutcome(
+            values=values,
+            graph=tg,
+            iterations=steps,
+            hit_iteration_limit=hit,
+            final_error=final_error,
+            error_by_factor=tg.error_by_type(values) if finite else {},
+            finite=finite,
+            solve_time_s=elapsed,
+            failure=failure,
+        )
+        result = self.planner.make_result(
+            self._result_spec(), outcome, 0.0, self.sample_dt, method="isam2", limits=self._limits
+        )
+        extras = dict(result.extras or {})
+        extras.update(isam2_updates=isam2_updates, feasibility_rounds=rounds, limit_weight=self._limit_weight)
+        self.result = replace(result, extras=extras)
+        return self.result
+
+    # ------------------------------------------------------------------ internals
+    def _iterate(self):
+        """Levenberg-Marquardt with iSAM2 steps; returns (updates, hit_limit, failure)."""
+        X_acc = self._states
+        sigma = PROX_SIGMA
+        steps = 0
+        err = None
+        relinearize = self._last_accepted
+        while True:
+            self._queue_proximal(X_acc, sigma)
+            try:
+                self._apply_pending(relinearize)
+                if err is None:
+                    err = self._problem_error(X_acc)
+                    if not math.isfinite(err):
+                        return steps + 1, False, "the graph error at the current trajectory is not finite"
+                X_new = self._estimate_states()
+            except RuntimeError as exc:
+                text = str(exc).strip()
+                return steps + 1, False, f"iSAM2: {text.splitlines()[0] if text else type(exc).__name__}"
+            steps += 1
+            if GOAL_PROJECTION and self.spec.goal_rotation is None and np.all(np.isfinite(X_new)):
+                X_new = self._project_goal(X_new)
+            err_new = self._problem_error(X_new) if np.all(np.isfinite(X_new)) else math.inf
+            if err_new < err:
+                moved = float(np.max(np.abs(X_new - X_acc)))
+                converged = (
+                    err - err_new < max(self.relative_error_tol * err, ABSOLUTE_ERROR_TOL)
+                    or moved < self.step_tolerance
+                )
+                X_acc, err = X_new, err_new
+                sigma = min(sigma * SIGMA_GROWTH, PROX_SIGMA_MAX)
+                relinearize = True
+            else:
+                sigma *= SIGMA_SHRINK
+                converged = sigma < PROX_SIGMA_MIN
+                relinearize = False
+            self._states = X_acc
+            self._last_accepted = relinearize
+            if converged:
+                return steps, False, ""
+            if steps >= self.max_update_iterations:
+                return steps, True, ""
+
+    def _polish_feasible(self):
+        """Steps 2 and 3 of an update (module notes); returns (iterations, hit_limit, failure, rounds)."""
+        cfg = self.config
+        polish_cfg = cfg.with_changes(relative_error_tol=self.relative_error_tol)
+        iterations, hit, lam, rounds = 0, False, None, 0
+        for round_ in range(cfg.feasibility_rounds + 1):
+            tg = self.current_graph()
+            out = optimize_graph(tg, states_to_values(self._states), polish_cfg, lambda_initial=lam)
+            iterations += out.iterations
+            if not out.finite:
+                return iterations, False, out.failure or "the polish diverged", round_
+            states = self._extrapolate_past(values_to_states(out.values, cfg.n_support))
+            if self._problem_error(states) <= self._problem_error(self._states):
+                self._states = states
+            hit, lam = out.hit_limit, out.lambda_final
+            if round_ == cfg.feasibility_rounds:
+                break
+            limits_bad, goal_bad, _ = _infeasible(
+                self.planner, self._result_spec(), SimpleNamespace(values=states_to_values(self._states)), self._limits
+            )
+            if not (limits_bad or goal_bad):
+                break
+            self._escalate(limits_bad, goal_bad)
+            rounds += 1
+        self._last_accepted = True
+        return iterations, hit, "", rounds
+
+    def _escalate(self, limits: bool, goal: bool) -> None:
+        """Swap the limit hinges and boundary priors (and/or the goal) for heavier ones in iSAM2."""
+        growth = self.config.feasibility_penalty_growth
+        if limits:
+            self._limit_weight *= growth
+            spec = replace(
+                self.spec,
+                limit_weight=self._limit_weight,
+                boundary_weight=self._limit_weight,
+                acceleration_hinges=True,
+                use_singularity=False,
+            )
+            heavier = self._builder.build(spec)
+            self._past = [entry for entry in self._past if entry[1] not in _ESCALATED_KINDS]
+            hinge_of = {h.index: h for h in heavier.hinges}
+            self._pending_remove.extend(
+                i for i, kind in enumerate(self._types) if kind in _ESCALATED_KINDS and i not in self._removed
+            )
+            for i, kind in enumerate(heavier.types):
+                if kind in _ESCALATED_KINDS:
+                    self._queue(heavier.graph.at(i), kind, hinge_of.get(i))
+            if self._fixed_index is not None:
+                self._pending_remove.append(self._fixed_index)
+                self._fixed_index = None
+                self._queue(self._fixed_prior(), "fixed_state")
+        if goal:
+            self._goal_weight *= growth
+            self._pending_remove.extend(self._goal_indices)
+            self._goal_indices = []
+            self._queue(self._goal(), "goal")
+        # tight proximal priors: the swap leaves the estimate where the polish put it
+        self._queue_proximal(self._states, PROX_SIGMA_MIN)
+        self._apply_pending(True)
+
+    def _goal(self):
+        return self._builder.goal_factor(
+            self.spec.goal_position,
+            self.spec.goal_rotation,
+            X(self.config.n_support),
+            sigma_scale=1.0 / self._goal_weight,
+        )
+
+    def _fixed_prior(self):
+        return linear.state_prior_factor(
+            X(self._fixed_support), self._fixed_state, self.config.sigma_start / self._limit_weight
+        )
+
+    def _estimate_states(self) -> np.ndarray:
+        return values_to_states(self._isam.calculateEstimate(), self.config.n_support)
+
+    def _project_goal(self, states: np.ndarray) -> np.ndarray:
+        """Move q_N by the minimum-norm change dq that puts the tool on the goal (Gauss-Newton),
+        blended in over the free supports with the smoothstep of METHOD.md section 9
+        (moving q_N alone puts 6 dq / dt^2 into the last interval's acceleration)."""
+        robot, n = self.planner.robot, self.planner.robot.n_dof
+        if not hasattr(self, "_data"):
+            self._data = robot.create_data()
+        out = states.copy()
+        q = out[-1, :n].copy()
+        for _ in range(2):
+            e = robot.tool_position(self._data, q) - self.spec.goal_position
+            J = robot.tool_jacobian(self._data, q)[:3]
+            q = q - J.T @ np.linalg.solve(J @ J.T + 1e-12 * np.eye(3), e)
+        dq = q - out[-1, :n]
+        k0 = getattr(self, "_fixed_support", 0)
+        t0, tN = self.times[k0], self.times[-1]
+        span = max(tN - t0, 1e-12)
+        for i in range(k0 + 1, self.config.n_support + 1):
+            u = (self.times[i] - t0) / span
+            out[i, :n] += (3 * u * u - 2 * u**3) * dq
+            out[i, n:] += (6 * u - 6 * u * u) / span * dq
+        out[-1, :n] = q
+        return out
+
+    def _problem_error(self, states: np.ndarray) -> float:
+        if self._error_graph is None:
+            self._error_graph = self.current_graph().graph
+        e = float(self._error_graph.error(states_to_values(states)))
+        return e if math.isfinite(e) else math.inf
+
+    def _queue_proximal(self, states: np.ndarray, sigma: float) -> None:
+        self._pending_remove.extend(self._prox_indices)
+        self._prox_indices = []
+        for k in range(1, self.config.n_support + 1):
+            self._queue(linear.state_prior_factor(X(k), states[k], sigma), "proximal")
+
+    def _apply_pending(self, relinearize: bool = True) -> None:
+        structural = any(kind not in _SOLVER_KINDS for kind in self._pending_types) or any(
+            self._types[i] not in _SOLVER_KINDS for i in self._pending_remove
+        )
+        if relinearize:
+            res = self._isam.update(self._pending, gtsam.Values(), self._pending_remove)
+        else:
+            res = self._isam.update(self._pending, gtsam.Values(), self._pending_remove, None, self._all_keys)
+        self._removed.update(self._pending_remove)
+        self._register(res, self._pending_types, self._pending_hinges)
+        self._pending = gtsam.NonlinearFactorGraph()
+        self._pending_types, self._pending_hinges, self._pending_remove = [], [], []
+        if structural:
+            self._error_graph = None
+
+    def _is_past(self, factor) -> bool:
+        """Whether ``factor`` only concerns the trajectory before the pinned support t_k."""
+        k = getattr(self, "_fixed_support", 0)
+        if k <= 0:
+            return False
+        indices = {gtsam.Symbol(key).index() for key in factor.keys()}
+        return max(indices) <= k and indices != {k}
+
+    def _set_past(self) -> None:
+        """Remove the factors of the past (``_PAST_KINDS``), restoring those no longer past."""
+        restore, self._past = self._past, []
+        for factor, kind, hinge in restore:
+            self._queue(factor, kind, hinge)  # re-filed as past when it still is
+        graph = self._isam.getFactorsUnsafe()
+        pending = set(self._pending_remove)
+        for i, kind in enumerate(self._types):
+            if kind not in _PAST_KINDS or i in self._removed or i in pending:
+                continue
+            factor = graph.at(i)
+            if factor is not None and self._is_past(factor):
+                self._pending_remove.append(i)
+                self._past.append((factor, kind, self._hinges.get(i)))
+                if i in self._collision_indices:
+                    self._collision_indices.remove(i)
+
+    def _extrapolate_past(self, states: np.ndarray) -> np.ndarray:
+        """x_i = Phi(t_i - t_k) x_k for i < k: zeroes the GP priors, all that joins the past states
+        (the exact minimizer over them, which the solvers approach slowly: the prior is weak)."""
+        k = getattr(self, "_fixed_support", 0)
+        if k <= 0 or not np.all(np.isfinite(states)):
+            return states
+        n = self.planner.robot.n_dof
+        out = states.copy()
+        q_k, qd_k = states[k, :n], states[k, n:]
+        for i in range(k):
+            out[i, :n] = q_k + (self.times[i] - self.times[k]) * qd_k
+            out[i, n:] = qd_k
+        return out
+
+    def _result_spec(self) -> GraphSpec:
+        """The spec a result is checked against (after a pin at k > 0, its start is the extrapolated x_0)."""
+        if getattr(self, "_fixed_support", 0) > 0:
+            return replace(self.spec, start_state=self._states[0].copy())
+        return self.spec
+
+    def _queue(self, factor, kind: str, hinge: Optional[LinearHinge] = None) -> None:
+        if kind in _PAST_KINDS and self._is_past(factor):
+            self._past.append((factor, kind, hinge))
+            return
+        self._pending.add(factor)
+        self._pending_types.append(kind)
+        self._pending_hinges.append(hinge)
+
+    def _drop_pending(self, kind: str) -> None:
+        """Forget queued factors of one type (a newer change replaces them)."""
+        keep = [i for i, k in enumerate(self._pending_types) if k != kind]
+        if len(keep) == len(self._pending_types):
+            return
+        graph = gtsam.NonlinearFactorGraph()
+        for i in keep:
+            graph.add(self._pending.at(i))
+        self._pending = graph
+        self._pending_types = [self._pending_types[i] for i in keep]
+        self._pending_hinges = [self._pending_hinges[i] for i in keep]
+
+    def _register(self, res, kinds: List[str], hinges: List[Optional[LinearHinge]]) -> None:
+        indices = list(res.getNewFactorsIndices())
+        for index, kind, hinge in zip(indices, kinds, hinges):
+            while len(self._types) <= index:
+                self._types.append("")
+            self._types[index] = kind
+            if hinge is not None:
+                self._hinges[index] = hinge
+            if kind == "goal":
+                self._goal_indices.append(index)
+            elif kind == "fixed_state":
+                self._fixed_index = index
+            elif kind == "collision":
+                self._collision_indices.append(index)
+            elif kind == "proximal":
+                self._prox_indices.append(index)
+
+    def _set_obstacles(self, obstacles) -> None:
+        planner = self.planner
+        self._obstacles = list(obstacles)
+        checker = ArmCollisionChecker(planner.robot, planner.capsules, self._obstacles) if self._obstacles else None
+        self._builder = FactorBuilder(planner.robot, self.config, planner.manipulability, checker, planner.self_checker)
+        self.planner = planner.with_obstacles(self._obstacles)
+        self._pending_remove.extend(self._collision_indices)
+        self._collision_indices = []
+        self._drop_pending("collision")
+        self._past = [entry for entry in self._past if entry[1] != "collision"]
+        if checker is None or checker.n_pairs == 0:
+            return
+        collision_only = self._builder.build_collision(self.spec)
+        for factor_index in range(collision_only.graph.size()):
+            self._queue(collision_only.graph.at(factor_index), "collision")

@@ -1,0 +1,1 @@
+"""Trajectories: the GP prior and interpolation, the continuous trajectory, limits over time."""

@@ -1,0 +1,273 @@
+r"""The one joint-limit check of the package: planner, node and simulated arm use it (METHOD.md section 11).
+
+A trajectory is executable when neither its points nor the curve a controller follows
+between them leave a position, velocity or acceleration limit. Between two points
+``(t_k, q_k, qd_k)`` and ``(t_{k+1}, q_{k+1}, qd_{k+1})``, ``h = t_{k+1} - t_k``, a
+trajectory controller given positions and velocities follows the cubic Hermite curve
+(:mod:`manip_planner.trajectory.hermite`); in the normalized time ``s = (t - t_k)/h`` in [0, 1]::
+
+    q(s)   = a s^3 + b s^2 + c s + d
+    a = 2 q_k + h qd_k - 2 q_{k+1} + h qd_{k+1},   b = -3 q_k - 2 h qd_k + 3 q_{k+1} - h qd_{k+1}
+    c = h qd_k,                                     d = q_k
+    qd(s)  = (3 a s^2 + 2 b s + c) / h
+    qdd(s) = (6 a s + 2 b) / h^2
+
+so each segment's extreme position is at its ends or at a root of ``qd(s) = 0`` in
+(0, 1), its extreme velocity at its ends or at ``s* = -b / (3a)``, and its extreme
+acceleration at one of its ends (``qdd`` is linear in s). :func:`check_limits` checks
+all of these exactly, joint by joint, so nothing between two samples escapes it, however
+short the segment (a 2-point plan over 1 ms implying 1554 rad/s fails here).
+
+The planner's continuous trajectory (the constant-velocity GP mean) *is* the cubic
+Hermite curve through its support states (METHOD.md section 4), so
+:func:`check_trajectory_limits` checks it exactly with the same routine on the
+supports.
+
+Limits checked are the scaled ones, ``JointLimits.max_velocity`` and
+``JointLimits.max_acceleration`` (scaling 1.0 gives the hardware limits); an infinite
+limit is not checked. Tolerance: :data:`LIMIT_TOLERANCE`, absolute in rad for
+positions, relative for velocities and accelerations.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional, Sequence
+
+import numpy as np
+
+from manip_planner.exceptions import InvalidInputError
+from manip_planner.validation import check_array
+
+__all__ = ["LIMIT_TOLERANCE", "LimitViolation", "check_limits", "check_trajectory_limits", "KINDS"]
+
+#: Slack of the check: rad for positions; a fraction of the limit for velocities and
+#: accelerations.
+LIMIT_TOLERANCE = 1e-6
+
+#: Kinds of limit, in the order they are reported when several are violated.
+KINDS = ("position", "velocity", "acceleration")
+
+_UNITS = {"position": "rad", "velocity": "rad/s", "acceleration": "rad/s^2"}
+
+
+@dataclass(frozen=True)
+class LimitViolation:
+    """The worst violation of one kind of limit.
+
+    Attributes
+    ----------
+    joint : str
+        Joint name.
+    kind : str
+        ``"position"``, ``"velocity"`` or ``"acceleration"``.
+    value : float
+        The offending value (rad, rad/s or rad/s^2; signed).
+    limit : float
+        The bound it crosses (the lower or upper position limit; the signed speed or
+        acceleration limit on the side of ``value``).
+    time_s : float
+        When, s (on the curve between points when the worst value lies there).
+    """
+
+    joint: str
+    kind: str
+    value: float
+    limit: float
+    time_s: float
+
+    @property
+    def message(self) -> str:
+        """One line naming joint, time, value and limit."""
+        unit = _UNITS.get(self.kind, "")
+        if self.kind == "position":
+            side = "above its upper" if self.value > self.limit else "below its lower"
+            return (
+                f"joint {self.joint!r} position {self.value:.4f} {unit} at t = {self.time_s:.4f} s is "
+                f"{side} limit {self.limit:.4f} {unit}"
+            )
+        return (
+            f"joint {self.joint!r} {self.kind} {abs(self.value):.4g} {unit} at t = {self.time_s:.4f} s is "
+            f"above its limit {abs(self.limit):.4g} {unit}"
+        )
+
+    def __str__(self) -> str:
+        return self.message
+
+
+def _segment_coefficients(times, Q, QD):
+    h = np.diff(times)[:, None]
+    q0, q1, v0, v1 = Q[:-1], Q[1:], QD[:-1], QD[1:]
+    a = 2.0 * q0 + h * v0 - 2.0 * q1 + h * v1
+    b = -3.0 * q0 - 2.0 * h * v0 + 3.0 * q1 - h * v1
+    c = h * v0
+    return h, a, b, c, q0
+
+
+def _cubic(a, b, c, d, s):
+    return ((a * s + b) * s + c) * s + d
+
+
+def _position_candidates(times, Q, QD):
+    """Values and times of the extreme positions of every segment, shape (K, n) each, plus the points."""
+    vals, ts = [Q], [np.broadcast_to(times[:, None], Q.shape)]
+    if times.size < 2:
+        return vals, ts
+    h, a, b, c, d = _segment_coefficients(times, Q, QD)
+    A, B, C = 3.0 * a, 2.0 * b, c
+    with np.errstate(divide="ignore", invalid="ignore"):
+        disc = B * B - 4.0 * A * C
+        sq = np.sqrt(np.maximum(disc, 0.0))
+        quad = np.abs(A) > 1e-14 * (np.abs(B) + np.abs(C) + 1e-300)
+        r1 = np.where(quad, (-B + sq) / (2.0 * A), np.where(B != 0, -C / B, -1.0))
+        r2 = np.where(quad, (-B - sq) / (2.0 * A), -1.0)
+        ok_disc = disc >= 0.0
+    for r in (r1, r2):
+        inside = ok_disc & np.isfinite(r) & (r > 0.0) & (r < 1.0)
+        s = np.where(inside, r, 0.0)
+        vals.append(np.where(inside, _cubic(a, b, c, d, s), d))
+        ts.append(times[:-1, None] + s * h)
+    return vals, ts
+
+
+def _velocity_candidates(times, Q, QD):
+    vals, ts = [QD], [np.broadcast_to(times[:, None], QD.shape)]
+    if times.size < 2:
+        return vals, ts
+    h, a, b, c, _ = _segment_coefficients(times, Q, QD)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(a != 0.0, -b / (3.0 * a), -1.0)
+    inside = np.isfinite(s) & (s > 0.0) & (s < 1.0)
+    s = np.where(inside, s, 0.0)
+    vals.append(np.where(inside, (3.0 * a * s * s + 2.0 * b * s + c) / h, QD[:-1]))
+    ts.append(times[:-1, None] + s * h)
+    return vals, ts
+
+
+def _acceleration_candidates(times, Q, QD, QDD):
+    vals, ts = [], []
+    if QDD is not None:
+        vals.append(QDD)
+        ts.append(np.broadcast_to(times[:, None], QDD.shape))
+    if times.size >= 2:
+        h, a, b, _, _ = _segment_coefficients(times, Q, QD)
+        vals += [2.0 * b / (h * h), (6.0 * a + 2.0 * b) / (h * h)]
+        ts += [np.broadcast_to(times[:-1, None], a.shape), np.broadcast_to(times[1:, None], a.shape)]
+    return vals, ts
+
+
+def _worst_symmetric(vals, ts, limit, tolerance):
+    """Worst relative excess of |value| over a symmetric limit (inf = unchecked)."""
+    best = None
+    finite = np.isfinite(limit)
+    if not np.any(finite):
+        return None
+    lim = np.where(finite, limit, 1.0)
+    for v, t in zip(vals, ts):
+        ratio = np.where(finite[None, :], np.abs(v) / lim[None, :], 0.0)
+        k, j = np.unravel_index(int(np.argmax(ratio)), ratio.shape)
+        if ratio[k, j] > 1.0 + tolerance and (best is None or ratio[k, j] > best[0]):
+            best = (float(ratio[k, j]), float(v[k, j]), float(np.copysign(limit[j], v[k, j])), float(t[k, j]), int(j))
+    return best
+
+
+def check_limits(
+    limits,
+    joint_names: Sequence[str],
+    times,
+    positions,
+    velocities,
+    accelerations=None,
+    tolerance: float = LIMIT_TOLERANCE,
+) -> Optional[LimitViolation]:
+    """The worst limit violation of sampled points and of the cubic Hermite curve between them.
+
+    Parameters
+    ----------
+    limits : JointLimits
+        Position limits, and the scaled velocity and acceleration limits
+        (``max_velocity``, ``max_acceleration``) that are checked.
+    joint_names : sequence of str
+        Length n, names used in the report.
+    times : array_like
+        Shape (K,), strictly increasing, s (K >= 1).
+    positions, velocities : array_like
+        Shape (K, n), rad and rad/s.
+    accelerations : array_like, optional
+        Shape (K, n), rad/s^2: the points' own accelerations (e.g. published ones),
+        checked in addition to the curve's.
+    tolerance : float
+        See :data:`LIMIT_TOLERANCE`.
+
+    Returns
+    -------
+    LimitViolation or None
+        None when everything is within the limits; else the worst violation of the
+        first kind violated in the order of :data:`KINDS`.
+
+    Raises
+    ------
+    InvalidInputError
+        On shapes that disagree, NaN or inf, or times not strictly increasing.
+    """
+    t = check_array("times", times, 1)
+    Q = check_array("positions", positions, 2)
+    QD = check_array("velocities", velocities, 2)
+    n = Q.shape[1]
+    if t.size < 1 or Q.shape[0] != t.size or QD.shape != Q.shape:
+        raise InvalidInputError("positions", Q.shape, f"expected shape ({t.size}, n) like velocities {QD.shape}")
+    if not np.all(np.diff(t) > 0.0):
+        raise InvalidInputError("times", t.tolist()[:10], "must be strictly increasing")
+    QDD = None
+    if accelerations is not None:
+        QDD = check_array("accelerations", accelerations, 2)
+        if QDD.shape != Q.shape:
+            raise InvalidInputError("accelerations", QDD.shape, f"expected shape {Q.shape}")
+    names = tuple(joint_names)
+    if len(names) != n or limits.lower.size != n:
+        raise InvalidInputError("joint_names", names, f"expected {n} names matching limits of {limits.lower.size}")
+    # positions
+    vals, ts = _position_candidates(t, Q, QD)
+    best = None
+    for v, tt in zip(vals, ts):
+        excess = np.maximum(limits.lower[None, :] - v, v - limits.upper[None, :])
+        k, j = np.unravel_index(int(np.argmax(excess)), excess.shape)
+        if excess[k, j] > tolerance and (best is None or excess[k, j] > best[0]):
+            bound = limits.upper[j] if v[k, j] > limits.upper[j] else limits.lower[j]
+            best = (float(excess[k, j]), float(v[k, j]), float(bound), float(tt[k, j]), int(j))
+    if best is not None:
+        return LimitViolation(names[best[4]], "position", best[1], best[2], best[3])
+    vals, ts = _velocity_candidates(t, Q, QD)
+    best = _worst_symmetric(vals, ts, np.asarray(limits.max_velocity, dtype=float), tolerance)
+    if best is not None:
+        return LimitViolation(names[best[4]], "velocity", best[1], best[2], best[3])
+    vals, ts = _acceleration_candidates(t, Q, QD, QDD)
+    if vals:
+        best = _worst_symmetric(vals, ts, np.asarray(limits.max_acceleration, dtype=float), tolerance)
+        if best is not None:
+            return LimitViolation(names[best[4]], "acceleration", best[1], best[2], best[3])
+    return None
+
+
+def check_trajectory_limits(trajectory, limits, tolerance: float = LIMIT_TOLERANCE) -> Optional[LimitViolation]:
+    """The worst limit violation of the continuous GP trajectory (exact, METHOD.md section 11).
+
+    Parameters
+    ----------
+    trajectory : Trajectory
+        Support states; between them the GP mean is the cubic Hermite curve of the
+        supports, so this is :func:`check_limits` on the supports.
+    limits : JointLimits
+
+    Returns
+    -------
+    LimitViolation or None
+    """
+    return check_limits(
+        limits,
+        trajectory.joint_names,
+        trajectory.times,
+        trajectory.positions,
+        trajectory.velocities,
+        tolerance=tolerance,
+    )
