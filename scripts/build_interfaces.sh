@@ -1,7 +1,9 @@
 #!/usr/bin/env bash
-# Build the manip_planner_msgs interfaces package (ament_cmake + rosidl) into a venv.
+# Build an interfaces package (ament_cmake + rosidl) into a venv: manip_planner_msgs by default.
 #
-# Usage: bash scripts/build_interfaces.sh VENV
+# Usage: bash scripts/build_interfaces.sh VENV [PACKAGE_DIR]
+#   PACKAGE_DIR  default <repo>/manip_planner_msgs; scripts/setup_env.sh also passes
+#                <repo>/third_party/control_msgs when no control_msgs is importable.
 #
 # The venv is the ament prefix (the PyPI ROS 2 wheels install into <venv>/share, <venv>/lib
 # and site-packages), so the package is configured, built and installed with plain cmake:
@@ -9,8 +11,9 @@
 #         -DCMAKE_PREFIX_PATH=VENV -DCMAKE_INSTALL_PREFIX=VENV -DPython3_EXECUTABLE=VENV/bin/python
 # The build packages (requirements-build.txt) must already be installed in the venv.
 #
-# Idempotent: skipped when the hash of srv/, CMakeLists.txt and package.xml equals the one
-# recorded at the last successful build (VENV/.msgs_stamp) and the generated module imports.
+# Idempotent: skipped when the hash of srv/, msg/, action/, CMakeLists.txt and package.xml
+# equals the one recorded at the last successful build (VENV/.msgs_stamp for
+# manip_planner_msgs, VENV/.<package>_stamp for another) and the generated modules import.
 #
 # The wheels' CMake export files hard-code the paths of the machine that built them
 # (/opt/python/cp311-cp311/include/python3.11 and .../lib/python3.11/site-packages, for
@@ -18,16 +21,17 @@
 # site-packages before configuring (also idempotent).
 set -euo pipefail
 
-if [ $# -ne 1 ]; then
-  echo "usage: $0 VENV" >&2
+if [ $# -lt 1 ] || [ $# -gt 2 ]; then
+  echo "usage: $0 VENV [PACKAGE_DIR]" >&2
   exit 2
 fi
 VENV="$(cd "$1" && pwd)"
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-PKG="$ROOT/manip_planner_msgs"
-BUILD="$ROOT/build/manip_planner_msgs"
+PKG="$(cd "${2:-$ROOT/manip_planner_msgs}" && pwd)"
+NAME="$(basename "$PKG")"
+BUILD="$ROOT/build/$NAME"
 PY="$VENV/bin/python"
-STAMP_FILE="$VENV/.msgs_stamp"
+if [ "$NAME" = manip_planner_msgs ]; then STAMP_FILE="$VENV/.msgs_stamp"; else STAMP_FILE="$VENV/.${NAME}_stamp"; fi
 
 log() { echo "[build_interfaces] $*"; }
 die() { echo "[build_interfaces] error: $*" >&2; exit 1; }
@@ -47,16 +51,27 @@ msgs_hash() {
   ) | sha256sum | cut -c1-16
 }
 
-# The generated module must import from outside the source tree (the source folder would
-# otherwise shadow it as a namespace package), and a request must be constructible.
+# The generated modules must import from outside the source tree (the source folder would
+# otherwise shadow it as a namespace package), and one interface of each kind must be
+# constructible (its type support loads).
 module_imports() {
-  (cd / && "$PY" -c "from manip_planner_msgs.srv import PlanTrajectory; PlanTrajectory.Request()" \
-     >/dev/null 2>&1)
+  local code="" kind file type
+  for kind in msg srv action; do
+    file="$(find "$PKG/$kind" -maxdepth 1 -name "*.$kind" 2>/dev/null | LC_ALL=C sort | head -n 1)"
+    [ -n "$file" ] || continue
+    type="$(basename "$file" ".$kind")"
+    case "$kind" in
+      msg) code="$code; from $NAME.msg import $type; $type()" ;;
+      srv) code="$code; from $NAME.srv import $type; $type.Request()" ;;
+      action) code="$code; from $NAME.action import $type; $type.Goal()" ;;
+    esac
+  done
+  (cd / && "$PY" -c "${code#; }" >/dev/null 2>&1)
 }
 
 HASH="$(msgs_hash)"
 if [ "$(cat "$STAMP_FILE" 2>/dev/null)" = "$HASH" ] && module_imports; then
-  log "manip_planner_msgs up to date ($HASH)"
+  log "$NAME up to date ($HASH)"
   exit 0
 fi
 
@@ -88,7 +103,7 @@ if grep -l -E "$WHEEL_ROOT" "$VENV"/share/*/cmake/*.cmake >/dev/null 2>&1; then
   die "unexpected /opt/python/... paths remain in $VENV/share/*/cmake/*.cmake (grep -lE '$WHEEL_ROOT')"
 fi
 
-log "building manip_planner_msgs into $VENV"
+log "building $NAME into $VENV"
 rm -rf "$BUILD"
 mkdir -p "$BUILD"
 BUILD_LOG="$BUILD/build.log"
@@ -107,6 +122,6 @@ if ! {
   die "cmake build failed; full log: $BUILD_LOG"
 fi
 
-module_imports || die "manip_planner_msgs was installed but does not import; see $BUILD_LOG"
+module_imports || die "$NAME was installed but does not import; see $BUILD_LOG"
 echo "$HASH" > "$STAMP_FILE"
-log "manip_planner_msgs installed ($HASH)"
+log "$NAME installed ($HASH)"

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # Idempotent set-up: creates .venv, installs the pinned wheels from PyPI, builds the
-# manip_planner_msgs interfaces into the venv and the ROS packages with colcon.
+# manip_planner_msgs interfaces (and, when no control_msgs is importable, the
+# FollowJointTrajectory subset of control_msgs in third_party/) into the venv and the ROS
+# packages with colcon.
 # Re-running is cheap: each step is skipped when its inputs have not changed.
 #
 # Usage: bash scripts/setup_env.sh [--colcon-only]
@@ -41,6 +43,15 @@ fi
 
 if [ -x scripts/build_interfaces.sh ]; then
   bash scripts/build_interfaces.sh "$VENV"
+  # control_msgs (FollowJointTrajectory) is not a wheel: build the upstream definitions of
+  # third_party/control_msgs into the venv, unless a control_msgs (e.g. a ROS installation's)
+  # is importable already. Ours is recognised by the README it installs.
+  if [ -f "$VENV/share/control_msgs/README.md" ] \
+     || ! (cd / && "$VENV/bin/python" -c "import control_msgs.action" >/dev/null 2>&1); then
+    bash scripts/build_interfaces.sh "$VENV" third_party/control_msgs
+  else
+    echo "[setup] control_msgs importable: third_party/control_msgs not built"
+  fi
 fi
 
 PKG_STAMP="$(stamp setup.py setup.cfg package.xml)"
