@@ -68,3 +68,13 @@ planner_node:
     replan_max_state_age: 0.03     # s; an older joint state is not pinned into an iSAM2 replan (batch instead)
     future_stamp_tolerance: 0.1    # s; a joint state stamped further ahead of the clock is refused
     allowed_planning_time: 5.0     # s; a plan still running 0.2 s later is stopped ('timeout'); per request too
+    # --- execution (msg_adapters/execution_params.py) --------------------------------------------
+    execution_mode: auto           # auto (FollowJointTrajectory when its server is discovered, else the topic) | action | topic
+    follow_joint_trajectory_action: joint_trajectory_controller/follow_joint_trajectory   # read-only; relative
+    execution_path_tolerance: 0.1  # rad, joint error from the trajectory while it runs (also the goal's path_tolerance)
+    execution_goal_tolerance: 0.01  # rad, joint error from the last point at the end (also the goal's goal_tolerance)
+    execution_goal_time_tolerance: 0.5   # s the goal may be reached late (also the goal's goal_time_tolerance)
+    execution_stall_window: 0.5    # s; moving less than execution_stall_motion over it while the plan moves = stalled
+    execution_stall_motion: 0.001  # rad
+    execution_feedback_timeout: 0.5   # s without joint states while a trajectory runs = no_feedback
+    execution_cancel_on_error: true   # cancel the action goal on tracking_error / stalled / goal_not_reached / no_feedback

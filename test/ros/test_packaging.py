@@ -32,6 +32,7 @@ ROSDEP_KEYS = {
     "shape_msgs": "shape_msgs",
     "tf2_ros": "tf2_ros",  # imported only when installed (goal frames outside the URDF); a full ROS install has it
     "manip_planner_msgs": "manip_planner_msgs",
+    "control_msgs": "control_msgs",  # FollowJointTrajectory; the venv gets third_party/control_msgs
     "launch": "launch",
     "launch_ros": "launch_ros",
     "pinocchio": "pinocchio",

@@ -264,3 +264,146 @@ def test_stamped_start_in_process(rclpy_context):
             arm._accept(late, now)
     finally:
         arm.destroy_node()
+
+
+# ---------------------------------------------------------------------- FollowJointTrajectory
+ACTION = "/joint_trajectory_controller/follow_joint_trajectory"
+
+
+class ActionProbe:
+    """Test-process FollowJointTrajectory client (on the probe's node)."""
+
+    def __init__(self, probe):
+        from rclpy.action import ActionClient
+
+        from manip_planner.msg_adapters import follow_joint_trajectory as fjt
+
+        self.fjt = fjt
+        self.probe = probe
+        self.client = ActionClient(probe.node, fjt.FollowJointTrajectory, ACTION)
+        self.feedback = []
+
+    def wait_server(self, timeout=15.0):
+        assert self.probe.spin_until(self.client.server_is_ready, timeout), "no FollowJointTrajectory server"
+
+    def send(self, trajectory, path_tolerance=0.0, goal_tolerance=0.0, goal_time=0.0):
+        goal = self.fjt.FollowJointTrajectory.Goal()
+        goal.trajectory = trajectory
+        if path_tolerance:
+            goal.path_tolerance = self.fjt._tolerances(trajectory.joint_names, path_tolerance)
+        if goal_tolerance:
+            goal.goal_tolerance = self.fjt._tolerances(trajectory.joint_names, goal_tolerance)
+        goal.goal_time_tolerance = seconds_to_duration(goal_time)
+        future = self.client.send_goal_async(goal, feedback_callback=lambda m: self.feedback.append(m.feedback))
+        assert self.probe.spin_until(future.done, 5.0), "no goal response"
+        return future.result()
+
+    def result(self, handle, timeout=10.0):
+        future = handle.get_result_async()
+        assert self.probe.spin_until(future.done, timeout), "no result"
+        return future.result()
+
+
+@pytest.fixture
+def action_probe(probe):
+    pytest.importorskip("control_msgs.action")
+    client = ActionProbe(probe)
+    yield client
+    client.client.destroy()
+
+
+def test_follow_joint_trajectory_goal_succeeds_with_feedback(ros_process, probe, action_probe):
+    from action_msgs.msg import GoalStatus
+
+    arm = ros_process("manip_planner", "sim_arm", params={"initial_positions": HOME})
+    arm.wait_for_line(r"sim_arm ready: .* and the FollowJointTrajectory action " + ACTION)
+    probe.wait_ready()
+    action_probe.wait_server()
+    handle = action_probe.send(smooth_trajectory(HOME, GOAL, 1.0), path_tolerance=0.01, goal_tolerance=1e-6)
+    assert handle.accepted
+    response = action_probe.result(handle)
+    assert response.status == GoalStatus.STATUS_SUCCEEDED
+    assert response.result.error_code == 0
+    np.testing.assert_allclose(probe.position(), GOAL, atol=1e-9)
+    fb = action_probe.feedback
+    assert len(fb) >= 50, f"{len(fb)} feedback messages over 1 s at 100 Hz"
+    assert list(fb[0].joint_names) == JOINTS
+    for m in fb:  # the kinematic arm follows exactly: error = desired - actual = 0
+        assert np.max(np.abs(m.error.positions)) < 1e-9
+        np.testing.assert_allclose(np.array(m.desired.positions) - m.actual.positions, m.error.positions)
+    times = [m.desired.time_from_start.sec + 1e-9 * m.desired.time_from_start.nanosec for m in fb]
+    assert times == sorted(times) and times[-1] >= 1.0
+    assert arm.stop() == 0
+
+
+def test_follow_joint_trajectory_rejects_invalid_goals(ros_process, probe, action_probe):
+    arm = ros_process("manip_planner", "sim_arm", params={"initial_positions": HOME})
+    probe.wait_ready()
+    action_probe.wait_server()
+    for label, msg, reason in _bad_trajectories():
+        start = len(arm.lines())
+        handle = action_probe.send(msg)
+        assert not handle.accepted, label
+        line = arm.wait_for_line(r"rejected goal", start=start, timeout=5.0)
+        assert re.search(reason, line), f"{label}: {line}"
+    # a tolerance naming a joint the arm does not have
+    goal_msg = smooth_trajectory(HOME, GOAL, 1.0)
+    start = len(arm.lines())
+    goal = action_probe.fjt.FollowJointTrajectory.Goal(trajectory=goal_msg)
+    goal.path_tolerance = action_probe.fjt._tolerances(["gripper_joint"], 0.1)
+    future = action_probe.client.send_goal_async(goal)
+    assert probe.spin_until(future.done, 5.0) and not future.result().accepted
+    assert "gripper_joint" in arm.wait_for_line(r"rejected goal: goal\.path_tolerance\[0\]\.name", start=start)
+    probe.spin_for(0.2)
+    assert list(probe.position()) == HOME
+    assert arm.stop() == 0
+
+
+def test_follow_joint_trajectory_cancel_and_preemption(ros_process, probe, action_probe):
+    from action_msgs.msg import GoalStatus
+
+    arm = ros_process("manip_planner", "sim_arm", params={"initial_positions": HOME})
+    probe.wait_ready()
+    action_probe.wait_server()
+    first = action_probe.send(smooth_trajectory(HOME, GOAL, 3.0))
+    assert first.accepted
+    probe.spin_for(0.5)
+    second = action_probe.send(smooth_trajectory(GOAL, GOAL, 3.0, n_points=2, t_first=1.0))  # preempts
+    response = action_probe.result(first)
+    assert response.status == GoalStatus.STATUS_ABORTED
+    assert response.result.error_code == action_probe.fjt.FollowJointTrajectory.Result.INVALID_GOAL
+    assert "new incoming action" in response.result.error_string
+    probe.spin_for(0.3)
+    cancel = second.cancel_goal_async()
+    assert probe.spin_until(cancel.done, 5.0)
+    response = action_probe.result(second)
+    assert response.status == GoalStatus.STATUS_CANCELED
+    held = probe.position()
+    assert not np.allclose(held, GOAL, atol=1e-3)
+    probe.spin_for(0.3)
+    np.testing.assert_allclose(probe.position(), held, atol=1e-12)  # holding position after the cancel
+    assert arm.stop() == 0
+
+
+def test_faults_violate_the_path_and_goal_tolerances(ros_process, probe, action_probe):
+    """A slow arm leaves the path tolerance; a stuck arm misses the goal: the goal aborts with the code."""
+    arm = ros_process("manip_planner", "sim_arm", params={"initial_positions": HOME, "speed_factor": 0.5})
+    arm.wait_for_line("faults: speed_factor 0.5")
+    probe.wait_ready()
+    action_probe.wait_server()
+    Result = action_probe.fjt.FollowJointTrajectory.Result
+    handle = action_probe.send(smooth_trajectory(HOME, GOAL, 1.0), path_tolerance=0.05)
+    response = action_probe.result(handle)
+    assert response.result.error_code == Result.PATH_TOLERANCE_VIOLATED, response.result.error_string
+    assert "path tolerance 0.05" in response.result.error_string
+    assert arm.stop() == 0
+
+    arm = ros_process("manip_planner", "sim_arm", params={"initial_positions": HOME, "stall_after": 0.5})
+    probe.states.clear()
+    probe.wait_ready()
+    action_probe.wait_server()
+    handle = action_probe.send(smooth_trajectory(HOME, GOAL, 1.0), goal_tolerance=0.01, goal_time=0.3)
+    response = action_probe.result(handle)
+    assert response.result.error_code == Result.GOAL_TOLERANCE_VIOLATED, response.result.error_string
+    assert "goal time tolerance 0.3 s" in response.result.error_string
+    assert arm.stop() == 0
