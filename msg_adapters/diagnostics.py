@@ -27,6 +27,33 @@ fixed_index, t_fixed_s            iSAM2 replans: support index pinned to the mea
                                   state and its time, s; the published part starts there
 coalesced_goals                   goals superseded before they could be planned
 ================================  =====================================================
+
+Every execution event (:mod:`manip_planner.ros.trajectory_execution`) is one more record,
+``<node name>: execution`` (:func:`execution_diagnostics`), level OK (``sent``,
+``accepted``, ``succeeded``), WARN (``preempted``, ``canceled``) or ERROR (``rejected``,
+``aborted``, ``tracking_error``, ``stalled``, ``goal_not_reached``, ``no_feedback``,
+``no_controller``, ``send_failed``):
+
+================================  =====================================================
+key                               value
+================================  =====================================================
+execution_id, plan_id             running number of the execution; the plan it runs
+outcome                           the event (see above)
+path                              ``action`` (FollowJointTrajectory) or ``topic``
+controller                        the action or topic name the trajectory went to
+error_code, error_code_name       the controller's FollowJointTrajectory result code
+                                  (0 ``SUCCESSFUL``, -4 ``PATH_TOLERANCE_VIOLATED``, ...)
+error_string                      the controller's text
+latency_s                         event time minus send time, s
+duration_s                        the trajectory's end time, s
+monitor                           the joint-state monitor's verdict (``executing``,
+                                  ``succeeded``, ``tracking_error``, ...)
+max_error_rad, max_error_joint    largest joint error from the trajectory so far, rad,
+max_error_time_s                  its joint and time since the start, s
+final_error_rad                   latest error from the last point, rad
+lateness_s                        goal reached minus end time, s (succeeded only)
+n_measurements                    joint states judged
+================================  =====================================================
 """
 
 from __future__ import annotations
@@ -38,6 +65,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 __all__ = [
     "plan_diagnostics",
+    "execution_diagnostics",
+    "EXECUTION_LEVELS",
     "duplicate_findings",
     "duplicate_diagnostics",
     "status_to_dict",
@@ -142,6 +171,47 @@ def plan_diagnostics(
     status = DiagnosticStatus(
         level=level,
         name=f"{node_name}: plan",
+        message=message,
+        hardware_id=hardware_id,
+        values=[KeyValue(key=str(k), value=format_value(v)) for k, v in kv.items()],
+    )
+    msg = DiagnosticArray()
+    msg.header.stamp = stamp
+    msg.status = [status]
+    return msg
+
+
+#: DiagnosticStatus level of each execution event.
+EXECUTION_LEVELS = {
+    "sent": DiagnosticStatus.OK,
+    "accepted": DiagnosticStatus.OK,
+    "succeeded": DiagnosticStatus.OK,
+    "preempted": DiagnosticStatus.WARN,
+    "canceled": DiagnosticStatus.WARN,
+}
+
+
+def execution_diagnostics(
+    stamp, node_name: str, outcome: str, message: str, values: Mapping[str, Any], hardware_id: str = "manip_planner"
+) -> DiagnosticArray:
+    """One execution event's record (see the module's second table).
+
+    Parameters
+    ----------
+    stamp : builtin_interfaces.msg.Time
+    node_name : str
+    outcome : str
+        The event; its level is :data:`EXECUTION_LEVELS` (ERROR when not listed).
+    message : str
+        Human-readable sentence.
+    values : mapping
+        Further keys.
+    """
+    kv: Dict[str, Any] = {"outcome": outcome}
+    kv.update(values)
+    status = DiagnosticStatus(
+        level=EXECUTION_LEVELS.get(outcome, DiagnosticStatus.ERROR),
+        name=f"{node_name}: execution",
         message=message,
         hardware_id=hardware_id,
         values=[KeyValue(key=str(k), value=format_value(v)) for k, v in kv.items()],

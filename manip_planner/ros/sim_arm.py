@@ -377,8 +377,11 @@ class SimArm(Node):
         goal, self._goal = self._goal, None
         if goal is not None and not goal.done.done():
             goal.done.set_result((state, fjt.make_result(code, text)))
-            log = self.get_logger().info if state == "succeeded" else self.get_logger().warn
-            log(f"goal {state}: {fjt.result_code_name(code)} {text}".rstrip())
+            line = f"goal {state}: {fjt.result_code_name(code)} {text}".rstrip()
+            if state == "succeeded":  # one logging call per severity (rclpy refuses a call site changing it)
+                self.get_logger().info(line)
+            else:
+                self.get_logger().warn(line)
 
     def _preempt_goal(self) -> None:
         if self._goal is not None:
