@@ -157,6 +157,7 @@ from manip_planner.ros.plan_action import PlanActionServer
 from manip_planner.ros.plan_worker import PlannerSpec, PlanningTimeoutError, PlanWorker, spec_of
 from manip_planner.ros.run_log import RunLog as _RunLog
 from manip_planner.ros.runtime_obstacles import RuntimeObstacles, obstacle_ops
+from manip_planner.ros.trajectory_execution import TrajectoryExecution
 from manip_planner_msgs.action import PlanTrajectory as PlanTrajectoryAction
 from manip_planner_msgs.msg import ObstacleArray
 from manip_planner_msgs.srv import PlanTrajectory
@@ -354,6 +355,10 @@ class PlannerNode(Node):
 
         self.run_log = _RunLog(self)
         self.run_log.settings_changed()
+        # trajectories go out through FollowJointTrajectory or the topic, monitored (ros/trajectory_execution.py)
+        self._trajectory_execution = TrajectoryExecution(
+            self, self._traj_pub, lambda: self.settings.execution, JOINT_STATES_TOPIC, self._diag_pub, self.run_log
+        )
         self._mailbox = GoalMailbox()
         self._stop = threading.Event()
         self._reports: queue.Queue = queue.Queue()
@@ -752,7 +757,7 @@ class PlannerNode(Node):
                 with self._exec_lock:
                     if self._execution is not execution:
                         continue  # a service plan took over the arm meanwhile: plan against it
-                    self._traj_pub.publish(traj_msg)
+                    self._trajectory_execution.send(traj_msg, plan_id=context.get("plan_id"))
                     now_ns = publish_ns = self.get_clock().now().nanoseconds
                     context["published_ns"] = publish_ns
                     self._generation += 1
@@ -1044,7 +1049,7 @@ class PlannerNode(Node):
         publish_ns = self.get_clock().now().nanoseconds
         if inputs.execute and not error and traj_msg is not None:
             with self._exec_lock:
-                self._traj_pub.publish(traj_msg)
+                self._trajectory_execution.send(traj_msg, plan_id=context.get("plan_id"))
                 publish_ns = self.get_clock().now().nanoseconds
                 self._generation += 1
                 self._execution = _Execution(
@@ -1205,6 +1210,7 @@ class PlannerNode(Node):
         self._reports.put(None)
         if self._reporter.is_alive():
             self._reporter.join(timeout=10.0)
+        self._trajectory_execution.destroy()
         self.run_log.close()
         return super().destroy_node()
 

@@ -21,10 +21,13 @@
   is canceled (``execution_cancel_on_error``; the controller then holds position);
 * a trajectory sent while another one executes ends the older one as ``preempted``.
 
-Every event is one ``<node>: execution`` record on the node's diagnostics topic and in its
-run log (:func:`manip_planner.msg_adapters.diagnostics.execution_diagnostics`), one log
-line ``[execution] <outcome> ...``, and the latest ones are kept in :attr:`TrajectoryExecution.events`.
-The run log is written by a thread of this class's own (executor callbacks never wait on I/O).
+Every event is one ``<node>: execution`` record
+(:func:`manip_planner.msg_adapters.diagnostics.execution_diagnostics`) published on the node's
+diagnostics topic and on ``~/execution`` (``diagnostic_msgs/DiagnosticArray``, only these
+records), recorded in the run log under ``~/execution`` (so a reader of the log's
+``/diagnostics`` finds plan records only), one log line ``[execution] <outcome> ...``, and the
+latest ones are kept in :attr:`TrajectoryExecution.events`. The run log is written by a thread
+of this class's own (executor callbacks never wait on I/O).
 """
 
 from __future__ import annotations
@@ -38,9 +41,10 @@ import time
 from typing import Any, Callable, Deque, Dict, Optional
 
 from action_msgs.msg import GoalStatus
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.action import ActionClient
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.qos import qos_profile_sensor_data
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.time import Time
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -53,10 +57,18 @@ from manip_planner.msg_adapters.joint_state import joint_state_to_arrays
 from manip_planner.msg_adapters.trajectory import joint_trajectory_to_arrays
 from manip_planner.tracking import TrackingMonitor, TrackingOutcome, TrackingStatus
 
-__all__ = ["TrajectoryExecution", "ExecutionEvent", "MONITOR_PERIOD_S"]
+__all__ = ["TrajectoryExecution", "ExecutionEvent", "MONITOR_PERIOD_S", "RECORDS_TOPIC"]
 
 #: Period of the check for missing joint states and a missed goal time, s.
 MONITOR_PERIOD_S = 0.05
+#: Private topic of the execution records (also their name in the run log).
+RECORDS_TOPIC = "~/execution"
+_RECORDS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 _EVENTS_KEPT = 100
 
 
@@ -117,7 +129,8 @@ class TrajectoryExecution:
     joint_states_topic : str
         Joint states to monitor against (relative names resolve in the node's namespace).
     diagnostics : rclpy.publisher.Publisher, optional
-        ``DiagnosticArray`` publisher for the execution records.
+        The node's ``DiagnosticArray`` publisher (``/diagnostics``); the records also go to
+        ``~/execution`` (:data:`RECORDS_TOPIC`).
     run_log : optional
         Object with ``write_many([(topic, msg, stamp_ns), ...])`` (the node's RunLog).
     on_event : callable, optional
@@ -156,6 +169,7 @@ class TrajectoryExecution:
             JointState, joint_states_topic, self._on_joint_state, qos_profile_sensor_data, callback_group=self._group
         )
         self._timer = node.create_timer(MONITOR_PERIOD_S, self._on_timer, callback_group=self._group)
+        self._records = node.create_publisher(DiagnosticArray, RECORDS_TOPIC, _RECORDS_QOS)
         self._writes: queue.Queue = queue.Queue()
         self._writer = threading.Thread(target=self._write_loop, name="trajectory_execution_log", daemon=True)
         self._writer.start()
@@ -169,7 +183,19 @@ class TrajectoryExecution:
     def send(self, msg: JointTrajectory, plan_id: Optional[int] = None) -> str:
         """Send ``msg`` to the controller; returns the path: ``action``, ``topic`` or ``none``
         (``execution_mode: action`` without a discovered server: nothing sent, reported as
-        ``no_controller``). Never raises for a controller problem (they are reported)."""
+        ``no_controller``). Never raises: controller problems are reported, and a failure of
+        this class itself publishes ``msg`` on the topic unmonitored (logged)."""
+        try:
+            return self._send(msg, plan_id)
+        except Exception as exc:  # noqa: BLE001 - the node must keep commanding the arm
+            self._node.get_logger().error(
+                "[execution] internal error, trajectory published on the topic unmonitored: "
+                f"{type(exc).__name__}: {exc}"
+            )
+            self._publisher.publish(msg)
+            return "topic"
+
+    def _send(self, msg: JointTrajectory, plan_id: Optional[int]) -> str:
         t_send = time.monotonic()
         settings = self._settings()
         if settings.mode == "topic":
@@ -374,8 +400,9 @@ class TrajectoryExecution:
         diag = execution_diagnostics(stamp.to_msg(), self._node.get_fully_qualified_name(), outcome, message, values)
         if self._diagnostics is not None:
             self._diagnostics.publish(diag)
-            if self._run_log is not None:
-                self._writes.put([(self._diagnostics.topic_name, diag, stamp.nanoseconds)])
+        self._records.publish(diag)
+        if self._run_log is not None:
+            self._writes.put([(self._records.topic_name, diag, stamp.nanoseconds)])
         if self._on_event is not None:
             self._on_event(event)
 
@@ -397,3 +424,4 @@ class TrajectoryExecution:
             self._client.destroy()
         self._node.destroy_subscription(self._joint_states)
         self._node.destroy_timer(self._timer)
+        self._node.destroy_publisher(self._records)
