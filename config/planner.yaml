@@ -72,6 +72,7 @@ planner_node:
     execution_mode: auto           # auto (FollowJointTrajectory when its server is discovered, else the topic) | action | topic
     follow_joint_trajectory_action: joint_trajectory_controller/follow_joint_trajectory   # read-only; relative
     execution_path_tolerance: 0.1  # rad, joint error from the trajectory while it runs (also the goal's path_tolerance)
+    execution_latency_tolerance: 0.1   # s the controller may start late (delivery) before that counts as tracking error
     execution_goal_tolerance: 0.01  # rad, joint error from the last point at the end (also the goal's goal_tolerance)
     execution_goal_time_tolerance: 0.5   # s the goal may be reached late (also the goal's goal_time_tolerance)
     execution_stall_window: 0.5    # s; moving less than execution_stall_motion over it while the plan moves = stalled

@@ -16,8 +16,12 @@ point after its end time ``T``. Each measurement ``(t, q, qd)`` is judged, in th
     ``stall_ratio`` times that much. Catches an arm that does not start or stops early
     before the error reaches the path tolerance.
 ``tracking_error``
-    while ``t <= T``: ``max_j |q_j - q_ref,j(t)| > path_tolerance`` (as
-    joint_trajectory_controller's path tolerance, one value for every joint).
+    while ``t <= T``: the error ``e(t) = min over tau in [t - latency_tolerance, t] of
+    max_j |q_j - q_ref,j(tau)|`` exceeds ``path_tolerance`` (as joint_trajectory_controller's
+    path tolerance, one value for every joint). The window forgives a controller that
+    started the trajectory up to ``latency_tolerance`` s after the monitor's time 0 (the
+    command's delivery: a trajectory on the topic starts on receipt), never an offset
+    the delay cannot explain.
 ``succeeded``
     at ``t >= T``: ``max_j |q_j - q_j(T)| <= goal_tolerance`` and, when velocities are
     measured, ``max_j |qd_j| <= stopped_velocity``, no later than ``T + goal_time_tolerance``.
@@ -49,6 +53,9 @@ from manip_planner.validation import check_array, check_vector
 
 __all__ = ["TrackingOutcome", "TrackingTolerances", "TrackingStatus", "TrackingMonitor"]
 
+#: Delays tried in ``[0, latency_tolerance]`` (evenly spaced, both ends included).
+_LATENCY_SAMPLES = 21
+
 
 class TrackingOutcome(str, enum.Enum):
     """What the joint states say about an execution."""
@@ -74,6 +81,9 @@ class TrackingTolerances:
     ----------
     path_tolerance : float
         Largest allowed ``|q - q_ref(t)|`` of any joint during the motion, rad (> 0).
+    latency_tolerance : float
+        How much later than time 0 the controller may have started, s (>= 0; see the
+        module docstring).
     goal_tolerance : float
         Largest allowed ``|q - q(T)|`` of any joint at the end, rad (> 0).
     stopped_velocity : float
@@ -93,6 +103,7 @@ class TrackingTolerances:
     """
 
     path_tolerance: float = 0.1
+    latency_tolerance: float = 0.1
     goal_tolerance: float = 0.01
     stopped_velocity: float = 0.05
     goal_time_tolerance: float = 0.5
@@ -107,9 +118,10 @@ class TrackingTolerances:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise InvalidInputError(name, value, "must be a finite number > 0")
-        value = self.goal_time_tolerance
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-            raise InvalidInputError("goal_time_tolerance", value, "must be a finite number >= 0 (s)")
+        for name in ("goal_time_tolerance", "latency_tolerance"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise InvalidInputError(name, value, "must be a finite number >= 0 (s)")
         value = self.stall_ratio
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 1):
             raise InvalidInputError("stall_ratio", value, "must be a finite number >= 1")
@@ -128,7 +140,7 @@ class TrackingStatus:
     message : str
         One sentence naming the joint and the figures ("" while executing).
     max_error : float
-        Largest ``|q - q_ref(t)|`` over joints and measurements up to ``T``, rad (0 before any).
+        Largest error ``e(t)`` (module docstring) over the measurements up to ``T``, rad (0 before any).
     max_error_joint : str
         Its joint ("" before any measurement).
     max_error_time : float
@@ -269,7 +281,7 @@ class TrackingMonitor:
         fig.final_error = float(np.max(np.abs(q - self._final)))
 
         if self._t_first <= t <= self.end_time:
-            error = np.abs(q - self.expected(t))
+            error = self._path_error(t, q)
             j = int(np.argmax(error))
             if error[j] > fig.max_error:
                 fig.max_error, fig.max_error_joint, fig.max_error_time = float(error[j]), self.joint_names[j], t
@@ -319,6 +331,15 @@ class TrackingMonitor:
         return self._status
 
     # ------------------------------------------------------------------ internals
+    def _path_error(self, t: float, q: np.ndarray) -> np.ndarray:
+        """Per-joint error to ``q_ref`` at the delay in ``[0, latency_tolerance]`` that fits best, rad."""
+        latency = self.tolerances.latency_tolerance
+        if latency <= 0.0 or self._spline is None:
+            return np.abs(q - self.expected(t))
+        taus = np.clip(t - np.linspace(0.0, latency, _LATENCY_SAMPLES), self._spline.start_time, self.end_time)
+        errors = np.abs(q[None, :] - self._spline.evaluate_many(taus)[0])
+        return errors[int(np.argmin(errors.max(axis=1)))]
+
     def _stall(self, t: float, q: np.ndarray) -> Optional[str]:
         tol = self.tolerances
         history = self._figures.history

@@ -16,6 +16,9 @@ validated on set the same way (a bad value is refused with the reason); used by
 ``execution_path_tolerance`` (double, rad, default 0.1)
     Largest error of any joint from the trajectory while it runs; also sent to the
     controller as every joint's ``path_tolerance``.
+``execution_latency_tolerance`` (double, s, default 0.1)
+    How much later than the send the controller may start the trajectory (its delivery)
+    before the delay counts as tracking error (:mod:`manip_planner.tracking`).
 ``execution_goal_tolerance`` (double, rad, default 0.01)
     Largest error of any joint from the last point at the end; sent as ``goal_tolerance``.
 ``execution_goal_time_tolerance`` (double, s, default 0.5)
@@ -83,6 +86,15 @@ EXECUTION_PARAMETER_ROWS = (
         _T.PARAMETER_DOUBLE,
         "Largest joint error from the trajectory while it runs, rad (monitor and the goal's path_tolerance).",
         (1e-6, 10.0),
+        False,
+    ),
+    (
+        "execution_latency_tolerance",
+        0.1,
+        _T.PARAMETER_DOUBLE,
+        "How much later than the send the controller may start the trajectory before the delay counts as "
+        "tracking error, s.",
+        (0.0, 1.0),
         False,
     ),
     (
@@ -206,6 +218,7 @@ def execution_settings_from_values(values: Mapping[str, Any]) -> ExecutionSettin
         raise InvalidInputError("execution_cancel_on_error", cancel, "must be true or false")
     tolerances = TrackingTolerances(
         path_tolerance=numbers["execution_path_tolerance"],
+        latency_tolerance=numbers["execution_latency_tolerance"],
         goal_tolerance=numbers["execution_goal_tolerance"],
         goal_time_tolerance=numbers["execution_goal_time_tolerance"],
         stall_window=numbers["execution_stall_window"],

@@ -65,7 +65,7 @@ def test_perfect_tracking_succeeds_at_the_end_time():
 
 def test_offset_beyond_the_path_tolerance_is_a_tracking_error_naming_the_joint():
     t, q, qd = _trajectory()
-    monitor = TrackingMonitor(t, q, qd, JOINTS, TrackingTolerances(path_tolerance=0.05))
+    monitor = TrackingMonitor(t, q, qd, JOINTS, TrackingTolerances(path_tolerance=0.05, latency_tolerance=0.0))
 
     def measure(tau):
         out = monitor.expected(tau)
@@ -78,6 +78,21 @@ def test_offset_beyond_the_path_tolerance_is_a_tracking_error_naming_the_joint()
     assert status.time == pytest.approx(1.0, abs=0.011)
     assert "b is 0.06 rad" in status.message and "path tolerance 0.05" in status.message
     assert status.max_error_joint == "b" and status.max_error == pytest.approx(0.06)
+
+
+def test_a_late_start_within_the_latency_tolerance_is_no_error():
+    t, q, qd = _trajectory()
+    for latency, outcome in [(0.1, TrackingOutcome.SUCCEEDED), (0.0, TrackingOutcome.TRACKING_ERROR)]:
+        tol = TrackingTolerances(path_tolerance=0.02, latency_tolerance=latency)
+        monitor = TrackingMonitor(t, q, qd, JOINTS, tol)
+        status = _run(monitor, lambda tau, m=monitor: m.expected(tau - 0.08))  # the controller started 80 ms late
+        assert status.outcome is outcome, status
+    # a delay explains nothing when the arm is off the path: a constant offset of a joint at rest
+    q_rest = q.copy()
+    q_rest[:, 2] = 0.3
+    monitor = TrackingMonitor(t, q_rest, None, JOINTS, TrackingTolerances(path_tolerance=0.05))
+    status = _run(monitor, lambda tau: monitor.expected(tau) + np.array([0.0, 0.0, 0.06]))
+    assert status.outcome is TrackingOutcome.TRACKING_ERROR and status.max_error_joint == "c"
 
 
 def test_an_arm_that_does_not_move_is_stalled_before_the_error_reaches_the_path_tolerance():
@@ -218,6 +233,7 @@ def test_invalid_measurements_and_tolerances_are_refused():
         ("path_tolerance", 0.0),
         ("goal_tolerance", -1.0),
         ("goal_time_tolerance", -0.1),
+        ("latency_tolerance", -0.01),
         ("stall_ratio", 0.5),
         ("feedback_timeout", math.inf),
     ]:
