@@ -25,6 +25,7 @@
   <exec_depend>tf2_ros</exec_depend>
   <exec_depend>manip_planner_msgs</exec_depend>
   <exec_depend>control_msgs</exec_depend>
+  <exec_depend>action_msgs</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
   <exec_depend>pinocchio</exec_depend>

@@ -33,6 +33,7 @@ ROSDEP_KEYS = {
     "tf2_ros": "tf2_ros",  # imported only when installed (goal frames outside the URDF); a full ROS install has it
     "manip_planner_msgs": "manip_planner_msgs",
     "control_msgs": "control_msgs",  # FollowJointTrajectory; the venv gets third_party/control_msgs
+    "action_msgs": "action_msgs",  # GoalStatus of FollowJointTrajectory results
     "launch": "launch",
     "launch_ros": "launch_ros",
     "pinocchio": "pinocchio",
