@@ -30,7 +30,7 @@ coalesced_goals                   goals superseded before they could be planned
 
 Every execution event (:mod:`manip_planner.ros.trajectory_execution`) is one more record,
 ``<node name>: execution`` (:func:`execution_diagnostics`), level OK (``sent``,
-``accepted``, ``succeeded``), WARN (``preempted``, ``canceled``) or ERROR (``rejected``,
+``accepted``, ``succeeded``, ``preempted``), WARN (``canceled``) or ERROR (``rejected``,
 ``aborted``, ``tracking_error``, ``stalled``, ``goal_not_reached``, ``no_feedback``,
 ``no_controller``, ``send_failed``):
 
@@ -186,7 +186,7 @@ EXECUTION_LEVELS = {
     "sent": DiagnosticStatus.OK,
     "accepted": DiagnosticStatus.OK,
     "succeeded": DiagnosticStatus.OK,
-    "preempted": DiagnosticStatus.WARN,
+    "preempted": DiagnosticStatus.OK,  # a newer plan (e.g. a live replan) took over: normal operation
     "canceled": DiagnosticStatus.WARN,
 }
 

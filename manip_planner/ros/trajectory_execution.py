@@ -16,7 +16,8 @@
   FollowJointTrajectory error code and text, ``canceled``);
 * monitors the execution against ``joint_states`` in both cases with the ROS-free
   :class:`~manip_planner.tracking.TrackingMonitor` (the node's execution tolerances):
-  ``succeeded`` (for the action: once the controller succeeded too), ``tracking_error``,
+  ``succeeded`` (for the action: once the controller succeeded too, or
+  :data:`CONTROLLER_RESULT_GRACE_S` after the goal time without its result), ``tracking_error``,
   ``stalled``, ``goal_not_reached``, ``no_feedback``; on a monitor failure the action goal
   is canceled (``execution_cancel_on_error``; the controller then holds position);
 * a trajectory sent while another one executes ends the older one as ``preempted``.
@@ -61,6 +62,9 @@ __all__ = ["TrajectoryExecution", "ExecutionEvent", "MONITOR_PERIOD_S", "RECORDS
 
 #: Period of the check for missing joint states and a missed goal time, s.
 MONITOR_PERIOD_S = 0.05
+#: How long after the goal time a controller's missing result is waited for once the joint
+#: states show the goal reached, s (then ``succeeded`` is reported, saying so).
+CONTROLLER_RESULT_GRACE_S = 1.0
 #: Private topic of the execution records (also their name in the run log).
 RECORDS_TOPIC = "~/execution"
 _RECORDS_QOS = QoSProfile(
@@ -334,7 +338,16 @@ class TrajectoryExecution:
             if execution is None or execution.finished:
                 return
             now_ns = self._node.get_clock().now().nanoseconds
-            self._judge_locked(execution, execution.monitor.check((now_ns - execution.start_ns) * 1e-9))
+            t = (now_ns - execution.start_ns) * 1e-9
+            self._judge_locked(execution, execution.monitor.check(t))
+            limit = execution.duration + execution.monitor.tolerances.goal_time_tolerance + CONTROLLER_RESULT_GRACE_S
+            if execution.monitor_succeeded and not execution.finished and t > limit:
+                self._finish_locked(
+                    execution,
+                    "succeeded",
+                    self._success_text(execution)
+                    + f"; no result from {execution.controller} {CONTROLLER_RESULT_GRACE_S:g} s after the goal time",
+                )
 
     def _judge_locked(self, execution: _Execution, status: TrackingStatus) -> None:
         if not status.outcome.terminal or execution.monitor_succeeded:
@@ -391,9 +404,9 @@ class TrajectoryExecution:
         self.events.append(event)
         stamp = self._node.get_clock().now()
         line = f"[execution] {outcome}: plan {execution.plan_id} via {execution.path}: {message}"
-        if outcome in ("sent", "accepted", "succeeded"):
+        if outcome in ("sent", "accepted", "succeeded", "preempted"):
             self._node.get_logger().info(line)
-        elif outcome in ("preempted", "canceled"):
+        elif outcome == "canceled":
             self._node.get_logger().warn(line)
         else:
             self._node.get_logger().error(line)

@@ -82,7 +82,8 @@ class Rig:
         return node
 
     def sim_arm(self, **params):
-        values = dict(initial_positions=HOME, **params)
+        values = dict(initial_positions=HOME, action_name="joint_trajectory_controller/follow_joint_trajectory")
+        values.update(params)
         return self.add(
             SimArm(context=self.context, parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])
         )
@@ -232,13 +233,18 @@ def test_no_joint_states_is_no_feedback(rig_factory):
 
 def test_a_newer_trajectory_preempts(rig_factory):
     rig = rig_factory()
-    rig.sim_arm()
+    arm = rig.sim_arm()
     assert rig.spin_until(lambda: rig.execution.server_ready, 10.0)
     rig.execution.send(trajectory(duration=2.0), plan_id=1)
     rig.wait_outcome("accepted")
-    rig.execution.send(trajectory(GOAL, GOAL, duration=0.5), plan_id=2)  # hold where the first was going
+    rig.spin_until(lambda: False, 0.3)
+    here = arm.state_at(arm.get_clock().now().nanoseconds)[0]
+    rig.execution.send(trajectory(here, HOME, duration=1.5), plan_id=2)  # a replan: back home from here
     rig.wait_outcome("preempted")
-    assert rig.spin_until(lambda: rig.outcomes().count("accepted") == 2)
-    assert rig.spin_until(lambda: "succeeded" in rig.outcomes() or "tracking_error" in rig.outcomes(), 5.0)
+    assert rig.spin_until(lambda: rig.outcomes().count("accepted") == 2), rig.outcomes()
+    assert rig.spin_until(lambda: "succeeded" in rig.outcomes(), 5.0), rig.outcomes()
     first = [e for e in rig.execution.events if e.values["plan_id"] == 1]
     assert [e.outcome for e in first] == ["accepted", "preempted"]
+    second = [e for e in rig.execution.events if e.values["plan_id"] == 2]
+    assert [e.outcome for e in second] == ["accepted", "succeeded"]
+    assert rig.spin_until(lambda: np.allclose(arm.state_at(arm.get_clock().now().nanoseconds)[0], HOME), 2.0)
