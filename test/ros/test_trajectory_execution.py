@@ -53,10 +53,10 @@ def trajectory(q0=HOME, q1=GOAL, duration=1.0, n_points=11):
 class Rig:
     """A client node with a TrajectoryExecution, optional controller nodes, one executor."""
 
-    def __init__(self, context, spin_until, **settings):
+    def __init__(self, context, spin_until, namespace="", **settings):
         self.context = context
         self._spin_until = spin_until
-        self.node = rclpy.create_node("planner_probe", context=context)
+        self.node = rclpy.create_node("planner_probe", namespace=namespace, context=context)
         self.settings = execution_settings_from_values(settings)
         self.publisher = self.node.create_publisher(JointTrajectory, TOPIC, QoSProfile(depth=10))
         self.diag_pub = self.node.create_publisher(DiagnosticArray, "/diagnostics", QoSProfile(depth=50))
@@ -81,12 +81,11 @@ class Rig:
         self.executor.add_node(node)
         return node
 
-    def sim_arm(self, **params):
+    def sim_arm(self, namespace="", **params):
         values = dict(initial_positions=HOME, action_name="joint_trajectory_controller/follow_joint_trajectory")
         values.update(params)
-        return self.add(
-            SimArm(context=self.context, parameter_overrides=[Parameter(k, value=v) for k, v in values.items()])
-        )
+        overrides = [Parameter(k, value=v) for k, v in values.items()]
+        return self.add(SimArm(context=self.context, namespace=namespace, parameter_overrides=overrides))
 
     def spin_until(self, predicate, timeout=5.0):
         return self._spin_until(self.executor, predicate, timeout, 0.005)
@@ -110,8 +109,8 @@ class Rig:
 def rig_factory(rclpy_context, ros_harness):
     rigs = []
 
-    def make(**settings):
-        rig = Rig(rclpy_context, ros_harness.spin_until, **settings)
+    def make(namespace="", **settings):
+        rig = Rig(rclpy_context, ros_harness.spin_until, namespace, **settings)
         rigs.append(rig)
         return rig
 
@@ -248,3 +247,18 @@ def test_a_newer_trajectory_preempts(rig_factory):
     second = [e for e in rig.execution.events if e.values["plan_id"] == 2]
     assert [e.outcome for e in second] == ["accepted", "succeeded"]
     assert rig.spin_until(lambda: np.allclose(arm.state_at(arm.get_clock().now().nanoseconds)[0], HOME), 2.0)
+
+
+def test_namespaced_planner_and_arms_do_not_cross_talk(rig_factory):
+    """Relative names: /arm1's planner reaches /arm1's controller and monitors /arm1's joint states only."""
+    rig = rig_factory(namespace="/arm1")
+    arm1 = rig.sim_arm(namespace="/arm1")
+    arm2 = rig.sim_arm(namespace="/arm2")
+    assert rig.spin_until(lambda: rig.execution.server_ready, 10.0)
+    assert rig.execution.send(trajectory()) == "action"
+    accepted = rig.wait_outcome("accepted")
+    rig.wait_outcome("succeeded")
+    assert accepted.values["controller"] == "/arm1/joint_trajectory_controller/follow_joint_trajectory"
+    now = arm1.get_clock().now().nanoseconds
+    np.testing.assert_allclose(arm1.state_at(now)[0], GOAL, atol=1e-9)
+    np.testing.assert_allclose(arm2.state_at(now)[0], HOME, atol=0)
