@@ -9,7 +9,7 @@ sim_arm:
     initial_positions: [0.0, -1.2, 0.001, -1.2, 0.001, 0.0]
     publish_rate: 100.0            # Hz, /joint_states
     trajectory_topic: joint_trajectory_controller/joint_trajectory   # relative: in the node's namespace
-    action_name: joint_trajectory_controller/follow_joint_trajectory   # FollowJointTrajectory server; "" = none
+    # action_name: joint_trajectory_controller/follow_joint_trajectory   # serve FollowJointTrajectory; "" (default) = topic only
     # speed_factor: 1.0            # fault: fraction of the commanded speed (< 1: a lagging arm)
     # stall_after: -1.0            # fault: s into each trajectory after which the arm stops (-1: never)
     # robot_urdf: /path/to/robot.urdf   # default: the UR10 of example-robot-data (joint limits)

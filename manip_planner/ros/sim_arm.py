@@ -58,8 +58,10 @@ joint_limits : string
     MoveIt-style joint_limits.yaml merged over the URDF's limits (accelerations); "" =
     the file shipped for the robot, as the planner node.
 action_name : string
-    FollowJointTrajectory action served; default
-    ``joint_trajectory_controller/follow_joint_trajectory`` (relative); "" = none.
+    FollowJointTrajectory action served (relative), e.g.
+    ``joint_trajectory_controller/follow_joint_trajectory`` (joint_trajectory_controller's name);
+    default "" = none, the topic only (a planner in ``execution_mode: auto`` then publishes on
+    the topic, as the node's process tests and the demo observe it).
 speed_factor : double
     Fraction of the commanded speed the arm moves at, in (0, 10]; default 1 (a fault when < 1).
 stall_after : double
@@ -93,7 +95,6 @@ from trajectory_msgs.msg import JointTrajectory
 from manip_planner.exceptions import InvalidInputError, ManipPlannerError, UnknownJointError
 from manip_planner.kinematics.robot_model import RobotModel, default_ur10_urdf_path
 from manip_planner.msg_adapters import follow_joint_trajectory as fjt
-from manip_planner.msg_adapters.execution_params import DEFAULT_ACTION_NAME
 from manip_planner.msg_adapters.joint_state import arrays_to_joint_state
 from manip_planner.msg_adapters.trajectory import joint_trajectory_to_arrays
 from manip_planner.trajectory.hermite import HermiteSpline
@@ -172,7 +173,7 @@ class SimArm(Node):
 
         action_name = self.declare_parameter(
             "action_name",
-            DEFAULT_ACTION_NAME,
+            "",
             ParameterDescriptor(
                 type=ParameterType.PARAMETER_STRING,
                 description="FollowJointTrajectory action served (relative); empty = none",

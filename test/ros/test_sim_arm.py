@@ -97,7 +97,8 @@ def test_executable_resolved_like_ros2_run(colcon_install, ros_harness):
 
 def test_publishes_initial_state(ros_process, probe):
     arm = ros_process("manip_planner", "sim_arm", params={"initial_positions": HOME})
-    arm.wait_for_line("sim_arm ready")
+    line = arm.wait_for_line("sim_arm ready")
+    assert "FollowJointTrajectory" not in line  # the topic only unless action_name is set
     probe.wait_ready()
     assert probe.spin_until(lambda: len(probe.states) >= 25, timeout=5.0)
     last = probe.states[-1]
@@ -315,7 +316,7 @@ def action_probe(probe):
 def test_follow_joint_trajectory_goal_succeeds_with_feedback(ros_process, probe, action_probe):
     from action_msgs.msg import GoalStatus
 
-    arm = ros_process("manip_planner", "sim_arm", params={"initial_positions": HOME})
+    arm = ros_process("manip_planner", "sim_arm", params={"initial_positions": HOME, "action_name": ACTION})
     arm.wait_for_line(r"sim_arm ready: .* and the FollowJointTrajectory action " + ACTION)
     probe.wait_ready()
     action_probe.wait_server()
@@ -337,7 +338,7 @@ def test_follow_joint_trajectory_goal_succeeds_with_feedback(ros_process, probe,
 
 
 def test_follow_joint_trajectory_rejects_invalid_goals(ros_process, probe, action_probe):
-    arm = ros_process("manip_planner", "sim_arm", params={"initial_positions": HOME})
+    arm = ros_process("manip_planner", "sim_arm", params={"initial_positions": HOME, "action_name": ACTION})
     probe.wait_ready()
     action_probe.wait_server()
     for label, msg, reason in _bad_trajectories():
@@ -362,7 +363,7 @@ def test_follow_joint_trajectory_rejects_invalid_goals(ros_process, probe, actio
 def test_follow_joint_trajectory_cancel_and_preemption(ros_process, probe, action_probe):
     from action_msgs.msg import GoalStatus
 
-    arm = ros_process("manip_planner", "sim_arm", params={"initial_positions": HOME})
+    arm = ros_process("manip_planner", "sim_arm", params={"initial_positions": HOME, "action_name": ACTION})
     probe.wait_ready()
     action_probe.wait_server()
     first = action_probe.send(smooth_trajectory(HOME, GOAL, 3.0))
@@ -387,7 +388,9 @@ def test_follow_joint_trajectory_cancel_and_preemption(ros_process, probe, actio
 
 def test_faults_violate_the_path_and_goal_tolerances(ros_process, probe, action_probe):
     """A slow arm leaves the path tolerance; a stuck arm misses the goal: the goal aborts with the code."""
-    arm = ros_process("manip_planner", "sim_arm", params={"initial_positions": HOME, "speed_factor": 0.5})
+    arm = ros_process(
+        "manip_planner", "sim_arm", params={"initial_positions": HOME, "action_name": ACTION, "speed_factor": 0.5}
+    )
     arm.wait_for_line("faults: speed_factor 0.5")
     probe.wait_ready()
     action_probe.wait_server()
@@ -398,7 +401,9 @@ def test_faults_violate_the_path_and_goal_tolerances(ros_process, probe, action_
     assert "path tolerance 0.05" in response.result.error_string
     assert arm.stop() == 0
 
-    arm = ros_process("manip_planner", "sim_arm", params={"initial_positions": HOME, "stall_after": 0.5})
+    arm = ros_process(
+        "manip_planner", "sim_arm", params={"initial_positions": HOME, "action_name": ACTION, "stall_after": 0.5}
+    )
     probe.states.clear()
     probe.wait_ready()
     action_probe.wait_server()
