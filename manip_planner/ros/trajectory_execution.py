@@ -214,7 +214,8 @@ class TrajectoryExecution:
         stamp_ns = Time.from_msg(msg.header.stamp).nanoseconds
         controller = self.action_name if path == "action" else self._publisher.topic_name
         with self._lock:
-            self._preempt_locked()
+            if path != "none":  # nothing sent: the running trajectory goes on
+                self._preempt_locked()
             execution = _Execution(
                 next(self._ids),
                 plan_id,

@@ -72,9 +72,9 @@ class Probe:
             future = self.client.call_async(req)
             assert self.spin_until(future.done, timeout), "no service response"
             response = future.result()
-            if response.error_code != "no_joint_state" or time.monotonic() > deadline:
+            if response.error_code not in ("no_joint_state", "stale_joint_state") or time.monotonic() > deadline:
                 break
-            self.spin_until(lambda: False, 0.1)  # the node has not received sim_arm's joint states yet
+            self.spin_until(lambda: False, 0.1)  # the node has not received the (new) sim_arm's joint states yet
         assert response.success, response.message
         return response
 

@@ -56,7 +56,10 @@ def test_kill_9_mid_run_keeps_every_completed_plan_readable_by_rosbags(
     node = rclpy.create_node("run_log_probe", context=rclpy_context)
     records = []
     node.create_subscription(
-        DiagnosticArray, "/diagnostics", lambda m: records.extend(d for d in diagnostics_to_dicts(m)), 10
+        DiagnosticArray,
+        "/diagnostics",
+        lambda m: records.extend(d for d in diagnostics_to_dicts(m) if d["name"].endswith(": plan")),  # plan records
+        10,
     )
     goals = node.create_publisher(PointStamped, "/goal_point", 10)
     client = node.create_client(PlanTrajectory, "/planner_node/plan")
