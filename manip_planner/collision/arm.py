@@ -81,8 +81,16 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from manip_planner.collision.capsule_batch import CapsuleKinematics, ObstacleDistances
 from manip_planner.collision.capsules import LinkCapsule
 from manip_planner.collision.obstacles import Box, Cylinder, Sphere
+from manip_planner.collision.primitive_batch import (
+    box_parameters,
+    closest_on_boxes,
+    closest_on_cylinders,
+    cylinder_parameters,
+    sphere_parameters,
+)
 from manip_planner.collision.primitive_distance import (
     BOX,
     CYLINDER,
@@ -210,13 +218,8 @@ class ArmCollisionChecker:
             self._ends_h[k, :3, 0] = c.p0
             self._ends_h[k, :3, 1] = c.p1
         self._radius_list = [c.radius for c in capsules]
-        # Column mask of each capsule: the joints supporting its link.
-        mask = np.zeros((n_caps, n))
-        for k, c in enumerate(capsules):
-            for j in model.supports[model.frames[c.frame_id].parentJoint]:
-                if j > 0:
-                    mask[k, model.joints[j].idx_v] = 1.0
-        self._mask = np.repeat(mask, n_obs, axis=0)
+        self._kin = CapsuleKinematics(robot, capsules)
+        self._radius = np.array(self._radius_list, dtype=float)
 
         # Obstacles in the world frame: centre and rotation world <- obstacle axes (the
         # base axes), plus the kernel parameters (half extents; radius; radius, half height).
@@ -233,7 +236,14 @@ class ArmCollisionChecker:
                 self._obs_specs.append((SPHERE, [o.radius], o.radius))
             else:
                 self._obs_specs.append((CYLINDER, [o.radius, 0.5 * o.length], 0.0))
-        self._centers_list = self._obs_centers.tolist()
+        # Obstacles grouped by kind for the batched kernels: indices and per-obstacle parameters.
+        self._groups = []
+        for kind in (SPHERE, BOX, CYLINDER):
+            idx = [i for i, spec in enumerate(self._obs_specs) if spec[0] == kind]
+            if idx:
+                params = np.array([self._obs_specs[i][1] for i in idx], dtype=float)
+                offsets = np.array([self._obs_specs[i][2] for i in idx], dtype=float)
+                self._groups.append((kind, np.array(idx), self._obs_centers[idx], params, offsets))
 
         # coal geometry: capsules on their joints, obstacles on the universe, all pairs.
         self._geom_model = pin.GeometryModel()
@@ -295,57 +305,118 @@ class ArmCollisionChecker:
             q = self.robot.check_q(q)
         if self.n_pairs == 0:
             return np.zeros(0), (np.zeros((0, self._n)) if with_jacobian else None)
-        gd = self._geom_data if geom_data is None else geom_data
         if not with_jacobian:
+            gd = self._geom_data if geom_data is None else geom_data
             return self._coal_distances(data, q, gd), None
-        self.robot.compute_joint_jacobians(data, q)
-        oMf = data.oMf
-        ends = np.array([oMf[fid].homogeneous for fid in self._frame_ids]) @ self._ends_h  # (C, 4, 2)
-        A = ends[:, :3, 0]
-        U = ends[:, :3, 1] - A
-        A_list, U_list = A.tolist(), U.tolist()
-        rotated = self._rotated
-        if rotated:
-            U_loc = (U @ self._R_ob).tolist()
-            R = self._R_list
-        d = []
-        rows = []
-        for ci in range(len(A_list)):
-            a_w, u_w = A_list[ci], U_list[ci]
-            r = self._radius_list[ci]
-            for oi, (kind, params, offset) in enumerate(self._obs_specs):
-                cx, cy, cz = self._centers_list[oi]
-                if rotated:
-                    a = ((A[ci] - self._obs_centers[oi]) @ self._R_ob).tolist()
-                    u = U_loc[ci]
-                else:
-                    a = [a_w[0] - cx, a_w[1] - cy, a_w[2] - cz]
-                    u = u_w
-                t = nearest_parameter(kind, a, u, params)
-                sl = [a[0] + t * u[0], a[1] + t * u[1], a[2] + t * u[2]]
-                cl = closest_on_obstacle(kind, sl, params)
-                vx, vy, vz = sl[0] - cl[0], sl[1] - cl[1], sl[2] - cl[2]
-                g = math.sqrt(vx * vx + vy * vy + vz * vz)
-                if g <= CORE_CONTACT_TOL:
-                    dk, (px, py, pz), (nx, ny, nz) = self._deep(data, q, ci, oi, a, u, a_w, u_w, t, sl, gd)
-                    d.append(dk)
-                    rows.append([nx, ny, nz, py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx])
-                    continue
-                d.append(g - offset - r)
-                nx, ny, nz = vx / g, vy / g, vz / g
-                if rotated:
-                    nx, ny, nz = (
-                        R[0][0] * nx + R[0][1] * ny + R[0][2] * nz,
-                        R[1][0] * nx + R[1][1] * ny + R[1][2] * nz,
-                        R[2][0] * nx + R[2][1] * ny + R[2][2] * nz,
-                    )
-                # Arm point p = s (world) on the core; row [n; p x n] maps the WORLD
-                # joint Jacobian to dd/dq = n^T (Jv_o - [p]x Jw).
-                px, py, pz = a_w[0] + t * u_w[0], a_w[1] + t * u_w[1], a_w[2] + t * u_w[2]
-                rows.append([nx, ny, nz, py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx])
-        D = np.array(rows) @ data.J
-        D *= self._mask
-        return np.array(d), D
+        d, D = self.distances_and_jacobians(q[None, :])
+        return d[0], D[0]
+
+    # ------------------------------------------------------------------ batched kernel
+    def evaluate(self, Q: np.ndarray) -> ObstacleDistances:
+        """Signed distances of all pairs at K configurations in one vectorized pass (METHOD.md section 17).
+
+        Parameters
+        ----------
+        Q : np.ndarray
+            Shape (K, n): configurations, rad (finite; not checked here, see
+            :meth:`signed_distances_batch`).
+
+        Returns
+        -------
+        ObstacleDistances
+            ``d`` (K, P), m, ordered as :attr:`pair_names`, plus the nearest points and
+            normals that :meth:`jacobian_rows` needs.
+        """
+        K, C, O = Q.shape[0], len(self.capsules), self._n_obs
+        T = self._kin.placements(Q)
+        A, U = self._kin.segments(T)  # (K, C, 3), world
+        d = np.empty((K, C, O))
+        points = np.empty((K, C, O, 3))
+        normals = np.empty((K, C, O, 3))
+        R = self._R_ob
+        for kind, idx, centers, params, offsets in self._groups:
+            Og = idx.size
+            a = A[:, :, None, :] - centers  # (K, C, Og, 3)
+            u = np.broadcast_to(U[:, :, None, :], a.shape)
+            if self._rotated:
+                a, u = a @ R, u @ R
+            a, u = a.reshape(-1, 3), np.ascontiguousarray(u).reshape(-1, 3)
+            prm = np.broadcast_to(params, (K, C, Og, params.shape[1])).reshape(-1, params.shape[1])
+            if kind == SPHERE:
+                t = sphere_parameters(a, u)
+                s = a + t[:, None] * u
+                v = s
+            elif kind == BOX:
+                t = box_parameters(a, u, prm)
+                s = a + t[:, None] * u
+                v = s - closest_on_boxes(s, prm)
+            else:
+                t = cylinder_parameters(a, u, prm[:, 0], prm[:, 1])
+                s = a + t[:, None] * u
+                v = s - closest_on_cylinders(s, prm[:, 0], prm[:, 1])
+            g = np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1] + v[:, 2] * v[:, 2])
+            off = np.broadcast_to(offsets, (K, C, Og)).reshape(-1)
+            dg = g - off - np.broadcast_to(self._radius[None, :, None], (K, C, Og)).reshape(-1)
+            deep = g <= CORE_CONTACT_TOL
+            n_loc = v / np.where(deep, 1.0, g)[:, None]
+            n_w = n_loc @ R.T if self._rotated else n_loc
+            tw = t.reshape(K, C, Og)
+            p_w = A[:, :, None, :] + tw[..., None] * U[:, :, None, :]
+            dg, n_w = dg.reshape(K, C, Og), n_w.reshape(K, C, Og, 3)
+            for r in np.flatnonzero(deep):  # the core touches the obstacle: exact formulas, row by row
+                k, c, j = np.unravel_index(r, (K, C, Og))
+                dk, pk, nk = self._deep(
+                    None,
+                    None,
+                    c,
+                    int(idx[j]),
+                    a[r].tolist(),
+                    u[r].tolist(),
+                    A[k, c].tolist(),
+                    U[k, c].tolist(),
+                    float(t[r]),
+                    s[r].tolist(),
+                    None,
+                )
+                dg[k, c, j], p_w[k, c, j], n_w[k, c, j] = dk, pk, nk
+            d[:, :, idx], points[:, :, idx], normals[:, :, idx] = dg, p_w, n_w
+        P = C * O
+        return ObstacleDistances(Q, T, d.reshape(K, P), points.reshape(K, P, 3), normals.reshape(K, P, 3))
+
+    def jacobian_rows(self, geometry: ObstacleDistances, states: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+        """``dd/dq`` (R, n), m/rad, of the pairs ``pairs`` (R,) at the states ``states`` (R,) of ``geometry``."""
+        states, pairs = np.asarray(states, dtype=np.int64), np.asarray(pairs, dtype=np.int64)
+        if states.size == 0:
+            return np.zeros((0, self._n))
+        J, local = geometry.joint_jacobians(self._kin, states)
+        return self._kin.point_rows(
+            J, local, pairs // self._n_obs, geometry.points[states, pairs], geometry.normals[states, pairs]
+        )
+
+    def distances_and_jacobians(self, Q: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """All distances ``d`` (K, P), m, and their Jacobians ``D`` (K, P, n), m/rad, at Q (K, n)."""
+        Q = np.asarray(Q, dtype=float)
+        geometry = self.evaluate(Q)
+        K, P = geometry.d.shape
+        states, pairs = np.divmod(np.arange(K * P), P)
+        return geometry.d, self.jacobian_rows(geometry, states, pairs).reshape(K, P, self._n)
+
+    def signed_distances_batch(
+        self, data: Optional[pin.Data], Q: np.ndarray, with_jacobian: bool = True
+    ) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+        """:meth:`signed_distances` of K configurations ``Q`` (K, n) in one pass: d (K, P), D (K, P, n).
+
+        ``data`` is unused (the batched kernel has its own buffers); kept for symmetry
+        with :meth:`SelfCollisionChecker.signed_distances_batch`.
+        """
+        Q = np.asarray(Q, dtype=float)
+        if Q.ndim != 2 or Q.shape[1] != self._n or not np.all(np.isfinite(Q)):
+            raise InvalidInputError("Q", Q.shape, f"must be finite, shape (K, {self._n})")
+        if self.n_pairs == 0:
+            return np.zeros((Q.shape[0], 0)), (np.zeros((Q.shape[0], 0, self._n)) if with_jacobian else None)
+        if not with_jacobian:
+            return self.evaluate(Q).d, None
+        return self.distances_and_jacobians(Q)
 
     def _coal_distances(self, data: pin.Data, q: np.ndarray, gd: pin.GeometryData) -> np.ndarray:
         """Distances only: one coal call for all pairs; touching or penetrating pairs in closed form."""

@@ -57,6 +57,7 @@ from typing import FrozenSet, List, Optional, Sequence, Tuple
 import numpy as np
 import pinocchio as pin
 
+from manip_planner.collision.capsule_batch import CapsuleKinematics, ChainKinematics, SelfDistances
 from manip_planner.collision.capsules import LinkCapsule
 from manip_planner.exceptions import InvalidInputError
 from manip_planner.kinematics.robot_model import RobotModel
@@ -160,97 +161,6 @@ def _contact_normals(V, dist, U1, U2, M12):
     return N
 
 
-_AXES = {"X": 0, "Y": 1, "Z": 2}
-
-
-class ChainKinematics:
-    """Forward kinematics of many configurations at once, in numpy (vectorized over states).
-
-    For models whose joints are all 1-DOF revolute or prismatic joints about a frame axis
-    (pinocchio's ``JointModelR{X,Y,Z}``, ``JointModelP{X,Y,Z}``: the UR10 and the Panda):
-    ``oMi[j] = oMi[parent(j)] * jointPlacement[j] * exp(axis q_j)`` for every state in a
-    few array operations, instead of one pinocchio call and one placement read per state
-    and frame (which dominate the cost of a trajectory's worth of self-collision queries).
-    Checked against pinocchio in the tests. ``supported`` is False for other models, whose
-    callers use pinocchio state by state.
-
-    Attributes
-    ----------
-    supported : bool
-    """
-
-    def __init__(self, model: pin.Model):
-        self.njoints = model.njoints
-        self.parents = [int(model.parents[j]) for j in range(model.njoints)]
-        self.placements = [np.array(model.jointPlacements[j].homogeneous) for j in range(model.njoints)]
-        self.kinds, self.axes, self.idx_q, self.idx_v = [None], [None], [None], [None]
-        self.supported = True
-        for j in range(1, model.njoints):
-            joint = model.joints[j]
-            name = joint.shortname()
-            kind, axis = name[10:11], name[11:12]
-            ok = joint.nq == 1 and joint.nv == 1 and name.startswith("JointModel") and len(name) == 12
-            if not (ok and kind in "RP" and axis in _AXES):
-                self.supported = False
-                break
-            self.kinds.append(kind)
-            self.axes.append(_AXES[axis])
-            self.idx_q.append(joint.idx_q)
-            self.idx_v.append(joint.idx_v)
-
-    def placements_of(self, Q: np.ndarray) -> np.ndarray:
-        """World placements ``oMi`` of every joint, shape (S, njoints, 4, 4), for states Q (S, nq)."""
-        S = Q.shape[0]
-        T = np.empty((S, self.njoints, 4, 4))
-        T[:, 0] = self.placements[0]
-        for j in range(1, self.njoints):
-            q = Q[:, self.idx_q[j]]
-            local = np.zeros((S, 4, 4))
-            local[:, 3, 3] = 1.0
-            a = self.axes[j]
-            if self.kinds[j] == "R":
-                b, c = (a + 1) % 3, (a + 2) % 3
-                cq, sq = np.cos(q), np.sin(q)
-                local[:, a, a] = 1.0
-                local[:, b, b] = cq
-                local[:, c, c] = cq
-                local[:, b, c] = -sq
-                local[:, c, b] = sq
-            else:
-                local[:, 0, 0] = local[:, 1, 1] = local[:, 2, 2] = 1.0
-                local[:, a, 3] = q
-            T[:, j] = np.matmul(T[:, self.parents[j]] @ self.placements[j], local)
-        return T
-
-    def world_jacobians(self, T: np.ndarray, nv: int) -> np.ndarray:
-        """pinocchio's WORLD joint Jacobians ``data.J`` for placements ``T``, shape (S, 6, nv).
-
-        Column of joint j: ``[o_j x w_j; w_j]`` (revolute, ``w_j`` its axis in the world)
-        or ``[z_j; 0]`` (prismatic): the twist at the world origin.
-        """
-        S = T.shape[0]
-        J = np.zeros((S, 6, nv))
-        for j in range(1, self.njoints):
-            axis = T[:, j, :3, self.axes[j]]
-            v = self.idx_v[j]
-            if self.kinds[j] == "R":
-                o = T[:, j, :3, 3]
-                J[:, :3, v] = _cross(o, axis)
-                J[:, 3:, v] = axis
-            else:
-                J[:, :3, v] = axis
-        return J
-
-
-def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Row-wise cross products of (K, 3) arrays (cheaper than ``np.cross`` on small arrays)."""
-    return a[:, _ROLL1] * b[:, _ROLL2] - a[:, _ROLL2] * b[:, _ROLL1]
-
-
-_ROLL1 = [1, 2, 0]
-_ROLL2 = [2, 0, 1]
-
-
 def _perpendicular(u: np.ndarray) -> np.ndarray:
     if not np.any(u):
         return np.array([0.0, 0.0, 1.0])
@@ -313,11 +223,6 @@ class SelfCollisionChecker:
         n = robot.n_dof
         self._n = n
         C = len(capsules)
-        self._frame_ids = [c.frame_id for c in capsules]
-        self._ends_h = np.ones((C, 4, 2))  # end points as homogeneous columns
-        for k, c in enumerate(capsules):
-            self._ends_h[k, :3, 0] = c.p0
-            self._ends_h[k, :3, 1] = c.p1
         self._radius = np.array([c.radius for c in capsules], dtype=float)
         if pairs is None:
             pairs = self_collision_pairs(robot, capsules, srdf_xml)
@@ -336,20 +241,7 @@ class SelfCollisionChecker:
         self._I = np.array([i for i, _ in self.pairs], dtype=int)
         self._J = np.array([j for _, j in self.pairs], dtype=int)
         self._rsum = self._radius[self._I] + self._radius[self._J] if self.n_pairs else np.zeros(0)
-        mask = np.zeros((C, n))
-        for k, c in enumerate(capsules):
-            for jt in model.supports[model.frames[c.frame_id].parentJoint]:
-                if jt > 0:
-                    mask[k, model.joints[jt].idx_v] = 1.0
-        self._mask1 = mask[self._I] if self.n_pairs else np.zeros((0, n))
-        self._mask2 = mask[self._J] if self.n_pairs else np.zeros((0, n))
-        self._mask12 = self._mask1 - self._mask2
-        # Vectorized kinematics: capsule end points in their parent joint's frame.
-        self._kin = ChainKinematics(model)
-        self._cap_joint = np.array([model.frames[c.frame_id].parentJoint for c in capsules], dtype=int)
-        self._joint_ends = np.array(
-            [np.array(model.frames[c.frame_id].placement.homogeneous) @ self._ends_h[k] for k, c in enumerate(capsules)]
-        ).reshape(C, 4, 2)
+        self._kin = CapsuleKinematics(robot, capsules)
 
     @classmethod
     def for_robot(
@@ -369,14 +261,7 @@ class SelfCollisionChecker:
             shapes = base + tuple(c for c in given if c.link not in {b.link for b in base})
         return cls(robot, shapes, srdf_xml=srdf_xml)
 
-    # ------------------------------------------------------------------ kinematics
-    def _world_segments(self, data: pin.Data):
-        """Capsule start points and axes in the world frame, shape (C, 3) each, from ``data.oMf``."""
-        oMf = data.oMf
-        E = np.array([oMf[f].homogeneous for f in self._frame_ids]) @ self._ends_h  # (C, 4, 2)
-        A = E[:, :3, 0]
-        return A, E[:, :3, 1] - A
-
+    # ------------------------------------------------------------------ batched kernel
     def _pair_geometry(self, A, U):
         """d (K,), P1, P2, N (K, 3) for stacked capsule segments A, U of shape (S, C, 3)."""
         A1, U1 = A[:, self._I].reshape(-1, 3), U[:, self._I].reshape(-1, 3)
@@ -389,29 +274,57 @@ class SelfCollisionChecker:
         d = dist - np.tile(self._rsum, A.shape[0])
         return d, P1, P2, N
 
-    def _jacobian(self, P1, P2, N, J):
-        """``n^T (J_p1 - J_p2)`` of every pair, from WORLD joint Jacobians ``J`` (S, 6, n).
+    def evaluate(self, Q: np.ndarray) -> SelfDistances:
+        """Signed distances of all checked pairs at K configurations in one vectorized pass
+        (METHOD.md section 17).
 
-        ``J_p = Jv - [p]x Jw`` for a point on a capsule's body, so the row is
-        ``n^T Jv + (p x n)^T Jw``, masked by the joints that move each capsule.
+        Parameters
+        ----------
+        Q : np.ndarray
+            Shape (K, n): configurations, rad (finite; not checked here, see
+            :meth:`signed_distances_batch`).
+
+        Returns
+        -------
+        SelfDistances
+            ``d`` (K, P), m, ordered as :attr:`pair_names`, plus the nearest core points
+            and normals that :meth:`jacobian_rows` needs.
         """
-        S = J.shape[0]
-        P = self.n_pairs
-        X = np.concatenate((_cross(P1, N).reshape(S, P, 3), _cross(P2, N).reshape(S, P, 3)), axis=1)
-        NJ = np.matmul(N.reshape(S, P, 3), J[:, :3])  # (S, P, n)
-        XJ = np.matmul(X, J[:, 3:])  # (S, 2P, n)
-        return NJ * self._mask12 + XJ[:, :P] * self._mask1 - XJ[:, P:] * self._mask2
+        K, P = Q.shape[0], self.n_pairs
+        T = self._kin.placements(Q)
+        A, U = self._kin.segments(T)
+        d, P1, P2, N = self._pair_geometry(A, U)
+        return SelfDistances(Q, T, d.reshape(K, P), P1.reshape(K, P, 3), P2.reshape(K, P, 3), N.reshape(K, P, 3))
+
+    def jacobian_rows(self, geometry: SelfDistances, states: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+        """``dd/dq`` (R, n), m/rad, of the pairs ``pairs`` (R,) at the states ``states`` (R,) of ``geometry``:
+        ``n^T (J_p1 - J_p2)``, each point's Jacobian masked by the joints that move its capsule."""
+        states, pairs = np.asarray(states, dtype=np.int64), np.asarray(pairs, dtype=np.int64)
+        if states.size == 0:
+            return np.zeros((0, self._n))
+        J, local = geometry.joint_jacobians(self._kin, states)
+        N = geometry.N[states, pairs]
+        rows1 = self._kin.point_rows(J, local, self._I[pairs], geometry.P1[states, pairs], N)
+        return rows1 - self._kin.point_rows(J, local, self._J[pairs], geometry.P2[states, pairs], N)
+
+    def distances_and_jacobians(self, Q: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """All distances ``d`` (K, P), m, and their Jacobians ``D`` (K, P, n), m/rad, at Q (K, n)."""
+        geometry = self.evaluate(np.asarray(Q, dtype=float))
+        K, P = geometry.d.shape
+        states, pairs = np.divmod(np.arange(K * P), P)
+        return geometry.d, self.jacobian_rows(geometry, states, pairs).reshape(K, P, self._n)
 
     # ------------------------------------------------------------------ queries
     def signed_distances(
-        self, data: pin.Data, q: np.ndarray, with_jacobian: bool = True
+        self, data: Optional[pin.Data], q: np.ndarray, with_jacobian: bool = True
     ) -> Tuple[np.ndarray, Optional[np.ndarray]]:
         """Signed distances of all checked pairs and their Jacobian.
 
         Parameters
         ----------
-        data : pinocchio.Data
-            Work buffer from ``robot.create_data()``.
+        data : pinocchio.Data or None
+            Unused (the batched kernel has its own buffers); kept for symmetry with
+            :meth:`ArmCollisionChecker.signed_distances`.
         q : np.ndarray
             Shape (n,): joint configuration, rad.
         with_jacobian : bool
@@ -433,25 +346,18 @@ class SelfCollisionChecker:
         q = np.asarray(q, dtype=float)
         if q.shape != (self._n,) or not math.isfinite(q.sum()):
             q = self.robot.check_q(q)
-        if self.n_pairs == 0:
-            return np.zeros(0), (np.zeros((0, self._n)) if with_jacobian else None)
-        if with_jacobian:
-            self.robot.compute_joint_jacobians(data, q)
-        else:
-            self.robot.forward(data, q)
-        A, U = self._world_segments(data)
-        d, P1, P2, N = self._pair_geometry(A[None], U[None])
-        if not with_jacobian:
-            return d, None
-        return d, self._jacobian(P1, P2, N, data.J[None])[0]
+        d, D = self.signed_distances_batch(data, q[None, :], with_jacobian)
+        return d[0], (D[0] if with_jacobian else None)
 
     def signed_distances_batch(
-        self, data: pin.Data, Q: np.ndarray, with_jacobian: bool = True
+        self, data: Optional[pin.Data], Q: np.ndarray, with_jacobian: bool = True
     ) -> Tuple[np.ndarray, Optional[np.ndarray]]:
         """:meth:`signed_distances` of several configurations in one vectorized pass.
 
         Parameters
         ----------
+        data : pinocchio.Data or None
+            Unused (see :meth:`signed_distances`).
         Q : np.ndarray
             Shape (m, n): configurations, rad.
 
@@ -466,38 +372,11 @@ class SelfCollisionChecker:
         if Q.ndim != 2 or Q.shape[1] != self._n or not np.all(np.isfinite(Q)):
             raise InvalidInputError("Q", Q.shape, f"must be finite, shape (m, {self._n})")
         m = Q.shape[0]
-        P = self.n_pairs
-        if P == 0:
+        if self.n_pairs == 0:
             return np.zeros((m, 0)), (np.zeros((m, 0, self._n)) if with_jacobian else None)
-        C = len(self.capsules)
-        if self._kin.supported:
-            T = self._kin.placements_of(Q)
-            E = np.matmul(T[:, self._cap_joint], self._joint_ends)  # (m, C, 4, 2)
-            A = E[:, :, :3, 0]
-            U = E[:, :, :3, 1] - A
-            d, P1, P2, N = self._pair_geometry(A, U)
-            d = d.reshape(m, P)
-            if not with_jacobian:
-                return d, None
-            return d, self._jacobian(P1, P2, N, self._kin.world_jacobians(T, self._n))
-        H = []
-        Js = np.empty((m, 6, self._n)) if with_jacobian else None
-        for k in range(m):
-            if with_jacobian:
-                self.robot.compute_joint_jacobians(data, Q[k])
-                Js[k] = data.J
-            else:
-                self.robot.forward(data, Q[k])
-            oMf = data.oMf
-            H.extend(oMf[f].homogeneous for f in self._frame_ids)
-        E = np.array(H).reshape(m, C, 4, 4) @ self._ends_h
-        A = E[:, :, :3, 0]
-        U = E[:, :, :3, 1] - A
-        d, P1, P2, N = self._pair_geometry(A, U)
-        d = d.reshape(m, P)
         if not with_jacobian:
-            return d, None
-        return d, self._jacobian(P1, P2, N, Js)
+            return self.evaluate(Q).d, None
+        return self.distances_and_jacobians(Q)
 
     def min_clearance(self, data: pin.Data, q: np.ndarray) -> Tuple[float, str, str]:
         """The smallest signed distance over the checked pairs: (m, link, link); ``inf`` without pairs."""

@@ -27,14 +27,16 @@ states of the interval in one call (one vectorized pass over states and pairs, a
 The same residuals serve the obstacle pairs (arm, obstacle) and the self-collision
 pairs (link, link) (METHOD.md section 15).
 
-Trajectory batches: a :class:`TrajectoryDistances` evaluates the distances of every
-support state and every GP-interpolated state of the trajectory in ONE batched call and
-keeps the last result, keyed by the exact bytes of all support states. Factors built
-with ``trajectory=`` (and their support or interval ``index``) read their rows from it:
-the first factor linearized (or evaluated) at a given ``gtsam.Values`` pays for the
-whole trajectory, the others reuse it; a factor whose ``values`` lack a support key
-(e.g. a single factor in a test) falls back to its own callables. Same residuals and
-Jacobians either way.
+Trajectory batches (METHOD.md section 17): a :class:`CollisionBatch` holds all hinge
+factors of one distance kernel (the arm-obstacle pairs of an
+:class:`~manip_planner.collision.arm.ArmCollisionChecker`, or the link pairs of a
+:class:`~manip_planner.collision.self_collision.SelfCollisionChecker`) on every support
+state and every GP-interpolated state of a trajectory: one kernel call evaluates all
+K x P distances, a second one the Jacobian rows of the active pairs only. The batch
+solver uses its :meth:`~CollisionBatch.error` and :meth:`~CollisionBatch.add_normal`;
+the gtsam factors of :meth:`~CollisionBatch.factors` (iSAM2, gtsam's optimizers) read
+their rows from the same evaluation (keyed by the support states), so there is one
+implementation of the cost.
 
 Residual per pair: the hinge ``e_p = max(0, eps_p - d_p)`` (m), zero when the pair is
 at least ``eps_p`` apart; Jacobian ``-D[p]`` where active (``d_p < eps_p``), else 0.
@@ -43,7 +45,7 @@ at least ``eps_p`` apart; Jacobian ``-D[p]`` where active (``d_p < eps_p``), els
 from __future__ import annotations
 
 from functools import partial
-from typing import Callable, Optional, Tuple
+from typing import Callable, List, Optional, Tuple
 
 import gtsam
 import numpy as np
@@ -59,7 +61,7 @@ from manip_planner.factors._common import (
 )
 from manip_planner.trajectory.gp import GPInterpolator
 
-__all__ = ["collision_factor", "interpolated_collision_factor", "TrajectoryDistances"]
+__all__ = ["collision_factor", "interpolated_collision_factor", "CollisionBatch"]
 
 DistanceFn = Callable[[np.ndarray], Tuple[np.ndarray, np.ndarray]]
 
@@ -135,79 +137,6 @@ def _distances_only(distance_fn: DistanceFn, distance_only_fn, q: np.ndarray, P:
     return d
 
 
-class TrajectoryDistances:
-    """Signed distances of all support and interpolated states of a trajectory, one batch per ``Values``.
-
-    Parameters
-    ----------
-    keys : sequence of int
-        Keys of the support states ``x_0 .. x_N``, shape (2n,) each.
-    interpolator : GPInterpolator or None
-        Interpolation of every interval (None: support states only).
-    batch_distance_fn : callable
-        ``Q (m, n) -> (d (m, P), D (m, P, n))``.
-    batch_distance_only_fn : callable
-        ``Q (m, n) -> d (m, P)`` (kept for callers; the batch is always evaluated with
-        Jacobians, see :meth:`_evaluate`).
-
-    Notes
-    -----
-    Holds the last result (like a pinocchio ``data``): one instance per graph and thread.
-    """
-
-    def __init__(self, keys, interpolator: Optional[GPInterpolator], batch_distance_fn, batch_distance_only_fn):
-        self.keys = tuple(int(k) for k in keys)
-        self.interpolator = interpolator
-        self._fn = check_callable("batch_distance_fn", batch_distance_fn)
-        self._only_fn = check_callable("batch_distance_only_fn", batch_distance_only_fn)
-        self._rows = None
-        self._d = self._D = None
-        self.batches = 0  # batched evaluations so far (diagnostics)
-
-    def _evaluate(self, values: gtsam.Values, with_jacobian: bool, own: Tuple[int, ...]) -> bool:
-        """Make the cache hold ``values``' result for the supports ``own``; False without a whole trajectory.
-
-        A factor's rows depend only on its own support states, so the cached batch serves
-        it exactly when those states are unchanged (cheap check); otherwise the whole
-        trajectory is evaluated again from ``values``.
-        """
-        rows = self._rows
-        if rows is not None and all(values.atVector(self.keys[i]).tobytes() == rows[i] for i in own):
-            return True
-        try:
-            S = np.stack([values.atVector(k) for k in self.keys])
-        except RuntimeError:  # a support key is missing: not a whole trajectory
-            return False
-        n = S.shape[1] // 2
-        Q = [S[1:, :n]]
-        if self.interpolator is not None:
-            interp = self.interpolator
-            Qi = np.matmul(interp.Lambdas_q, S[:-1].T) + np.matmul(interp.Psis_q, S[1:].T)  # (m, n, N)
-            Q.append(Qi.transpose(2, 0, 1).reshape(-1, n))
-        Q = np.concatenate(Q)
-        # Always with Jacobians: an error evaluation at a trial point is usually followed
-        # by a linearization at the same point (accepted step); one batch serves both.
-        self._d, self._D = self._fn(Q)
-        self._rows = [x.tobytes() for x in S]
-        self.batches += 1
-        return True
-
-    def support(self, values: gtsam.Values, index: int, with_jacobian: bool):
-        """(d (P,), D (P, n) or None) of support state ``index`` (1..N), or None without a whole trajectory."""
-        if not self._evaluate(values, with_jacobian, (index,)):
-            return None
-        k = index - 1
-        return self._d[k], (self._D[k] if with_jacobian else None)
-
-    def interval(self, values: gtsam.Values, index: int, with_jacobian: bool):
-        """(d (m, P), D (m, P, n) or None) of the interpolated states of interval ``index`` (0..N-1)."""
-        if not self._evaluate(values, with_jacobian, (index, index + 1)):
-            return None
-        m = self.interpolator.n_interp
-        k = len(self.keys) - 1 + index * m
-        return self._d[k : k + m], (self._D[k : k + m] if with_jacobian else None)
-
-
 def _support_error(
     key: int,
     distance_fn: DistanceFn,
@@ -216,16 +145,12 @@ def _support_error(
     this: gtsam.CustomFactor,
     values: gtsam.Values,
     H,
-    trajectory: Optional[TrajectoryDistances] = None,
-    index: int = 0,
 ) -> np.ndarray:
     x = values.atVector(key)
     n = x.size // 2
-    shared = trajectory.support(values, index, H is not None) if trajectory is not None else None
     if H is None:
-        d = shared[0] if shared is not None else _distances_only(distance_fn, distance_only_fn, x[:n], eps.size, n)
-        return np.maximum(eps - d, 0.0)
-    d, D = shared if shared is not None else _distances(distance_fn, x[:n], eps.size, n)
+        return np.maximum(eps - _distances_only(distance_fn, distance_only_fn, x[:n], eps.size, n), 0.0)
+    d, D = _distances(distance_fn, x[:n], eps.size, n)
     gap = eps - d
     e = np.maximum(gap, 0.0)
     Hx = np.zeros((eps.size, 2 * n))
@@ -241,8 +166,6 @@ def collision_factor(
     sigma,
     n_pairs: Optional[int] = None,
     distance_only_fn: Optional[Callable[[np.ndarray], np.ndarray]] = None,
-    trajectory: Optional[TrajectoryDistances] = None,
-    index: int = 0,
 ) -> gtsam.CustomFactor:
     r"""Collision hinge at one support state (METHOD.md section 5).
 
@@ -263,10 +186,6 @@ def collision_factor(
         P; see the module notes for the other ways to give it.
     distance_only_fn : callable, optional
         ``distance_only_fn(q) -> d (P,)``, used when no Jacobian is requested.
-    trajectory : TrajectoryDistances, optional
-        Shared trajectory batch; ``key`` must be its support ``index`` (1..N).
-    index : int
-        Support index of ``key`` in ``trajectory``.
 
     Returns
     -------
@@ -282,7 +201,7 @@ def collision_factor(
     return gtsam.CustomFactor(
         noise,
         [key],
-        partial(_support_error, key, distance_fn, distance_only_fn, eps, trajectory=trajectory, index=int(index)),
+        partial(_support_error, key, distance_fn, distance_only_fn, eps),
     )
 
 
@@ -297,13 +216,7 @@ def _interpolated_error(
     values: gtsam.Values,
     H,
     batch=None,
-    trajectory: Optional[TrajectoryDistances] = None,
-    index: int = 0,
 ) -> np.ndarray:
-    if trajectory is not None:
-        shared = trajectory.interval(values, index, H is not None)
-        if shared is not None:
-            return _interpolated_hinge(interpolator, eps, shared[0], shared[1], H)
     Q = interpolator.interpolate_positions(values.atVector(key_i), values.atVector(key_j))
     m, n = Q.shape
     P = eps.size
@@ -369,8 +282,6 @@ def interpolated_collision_factor(
     distance_only_fn: Optional[Callable[[np.ndarray], np.ndarray]] = None,
     batch_distance_fn: Optional[Callable] = None,
     batch_distance_only_fn: Optional[Callable] = None,
-    trajectory: Optional[TrajectoryDistances] = None,
-    index: int = 0,
 ) -> gtsam.CustomFactor:
     r"""Collision hinge at the GP-interpolated states of one interval (METHOD.md sections 4, 5).
 
@@ -392,12 +303,6 @@ def interpolated_collision_factor(
         used instead of ``distance_fn``.
     batch_distance_only_fn : callable, optional
         ``Q (m, n) -> d (m, P)``, used when no Jacobian is requested.
-    trajectory : TrajectoryDistances, optional
-        Shared trajectory batch (same interpolator); this is its interval ``index``
-        (0..N-1, between supports ``index`` and ``index + 1``).
-    index : int
-        Interval index in ``trajectory``.
-
     Returns
     -------
     gtsam.CustomFactor
@@ -428,7 +333,268 @@ def interpolated_collision_factor(
             distance_only_fn,
             eps,
             batch=batch,
-            trajectory=trajectory,
-            index=int(index),
         ),
     )
+
+
+class CollisionBatch:
+    r"""All hinge factors of one distance kernel in one graph, evaluated in one kernel call (METHOD.md section 17).
+
+    One group per cost (arm-obstacle or self-collision): it stacks the configurations of
+    every support factor (``q_i``, support indices ``supports``) and every interpolated
+    factor (``q(tau_k) = Lambda_q(tau_k) x_t + Psi_q(tau_k) x_{t+1}``, intervals
+    ``intervals``) into one (K, n) array, evaluates all K x P signed distances with one
+    ``kernel.evaluate`` call, and the Jacobian rows of the active pairs only (``d_p <
+    eps_p``) with one ``kernel.jacobian_rows`` call: the hinge is zero elsewhere. The
+    batch solver (:func:`~manip_planner.solvers.chain_lm.optimize_chain`) uses
+    :meth:`error` and :meth:`add_normal` in place of the factors; the gtsam factors of
+    :meth:`factors` (for iSAM2 and gtsam's optimizers) read their rows from the same
+    evaluation, so both are one implementation.
+
+    Residual of pair p at a state: ``e_p = max(0, eps_p - d_p)``, m, noise ``sigma_p``;
+    Jacobian ``-dd_p/dq`` where active, on the position part of the support state (and
+    through ``Lambda_q``, ``Psi_q`` for interpolated states). Support factors have
+    dimension P, interpolated ones n_interp * P (rows ``k P + p``).
+
+    Parameters
+    ----------
+    keys : sequence of int
+        gtsam keys of all support states ``x_0 .. x_N``, shape (2n,) each.
+    supports : sequence of int
+        Support index i (1..N) of each support factor.
+    intervals : sequence of int
+        First support t of each interpolated factor (interval (t, t+1)).
+    interpolator : GPInterpolator or None
+        Interpolation of the intervals (None when ``intervals`` is empty).
+    kernel : object
+        ``n_pairs`` (P), ``evaluate(Q (K, n)) -> geometry`` with ``geometry.d`` (K, P) in
+        m, and ``jacobian_rows(geometry, states (R,), pairs (R,)) -> (R, n)`` in m/rad
+        (:class:`~manip_planner.collision.arm.ArmCollisionChecker`,
+        :class:`~manip_planner.collision.self_collision.SelfCollisionChecker`).
+    epsilon : float or array_like
+        Safety distance, m (>= 0), scalar or shape (P,).
+    sigma : float or array_like
+        Standard deviation, m (> 0), scalar or shape (P,).
+
+    Attributes
+    ----------
+    indices : tuple of int
+        Graph indices of the factors this group stands for (set by :meth:`set_indices`),
+        support factors first, then the interpolated ones, in the order of :meth:`factors`.
+    evaluations : int
+        Kernel evaluations so far (diagnostics).
+
+    Notes
+    -----
+    Holds the last evaluation (like a pinocchio ``data``): one instance per graph and thread.
+    """
+
+    def __init__(self, keys, supports, intervals, interpolator, kernel, epsilon, sigma):
+        self.keys = tuple(check_key("keys", k) for k in keys)
+        self.supports = np.asarray(supports, dtype=np.int64).reshape(-1)
+        self.intervals = np.asarray(intervals, dtype=np.int64).reshape(-1)
+        n_keys = len(self.keys)
+        if self.supports.size and (self.supports.min() < 0 or self.supports.max() >= n_keys):
+            raise InvalidInputError("supports", self.supports.tolist(), f"must lie in [0, {n_keys - 1}]")
+        if self.intervals.size and (self.intervals.min() < 0 or self.intervals.max() >= n_keys - 1):
+            raise InvalidInputError("intervals", self.intervals.tolist(), f"must lie in [0, {n_keys - 2}]")
+        if self.intervals.size:
+            check_interpolator(interpolator)
+        for name in ("evaluate", "jacobian_rows"):
+            check_callable(f"kernel.{name}", getattr(kernel, name, None))
+        self.interpolator = interpolator
+        self.kernel = kernel
+        P = _pair_count(None, epsilon, sigma, getattr(kernel, "n_pairs", None))
+        self.eps = _epsilons(epsilon, P)
+        self.sigmas = check_sigmas("sigma", sigma, P)
+        self.inv_sigma = 1.0 / self.sigmas
+        self.n_pairs = P
+        self.indices: Tuple[int, ...] = ()
+        self.evaluations = 0
+        self._X = None
+        self._cache = None
+
+    def set_indices(self, indices) -> None:
+        """Graph indices of :meth:`factors`, in their order (support factors, then interpolated)."""
+        indices = tuple(int(i) for i in indices)
+        if len(indices) != self.supports.size + self.intervals.size:
+            raise InvalidInputError("indices", len(indices), "needs one graph index per support and interval factor")
+        self.indices = indices
+
+    # ------------------------------------------------------------------ evaluation
+    def _configurations(self, X: np.ndarray) -> np.ndarray:
+        """Stacked configurations (S + T m, n): supports, then each interval's m states."""
+        n = X.shape[1] // 2
+        Q = X[self.supports, :n]
+        if self.intervals.size:
+            ip = self.interpolator
+            Qi = np.matmul(ip.Lambdas_q, X[self.intervals][:, None, :, None])[..., 0]
+            Qi += np.matmul(ip.Psis_q, X[self.intervals + 1][:, None, :, None])[..., 0]
+            Q = np.concatenate((Q, Qi.reshape(-1, n)))
+        return Q
+
+    def _evaluate(self, X: np.ndarray, with_jacobian: bool):
+        """(e (K, P), active rows (states, pairs, -D rows (R, n)) or None) at support states X, cached."""
+        if self._X is None or self._X.shape != X.shape or not np.array_equal(self._X, X):
+            Q = self._configurations(X)
+            if Q.shape[0] and not np.all(np.isfinite(Q)):
+                raise FloatingPointError("non-finite configuration in a collision batch")
+            geometry = self.kernel.evaluate(Q)
+            e = np.maximum(self.eps - geometry.d, 0.0)
+            self._X = np.array(X, dtype=float)
+            self._cache = [geometry, e, None]
+            self.evaluations += 1
+        geometry, e, rows = self._cache
+        if with_jacobian and rows is None:
+            states, pairs = np.nonzero(e > 0.0)
+            rows = (states, pairs, -self.kernel.jacobian_rows(geometry, states, pairs))
+            self._cache[2] = rows
+        return e, rows
+
+    def error(self, X: np.ndarray) -> float:
+        """Sum of the factors' errors ``1/2 sum (e_p / sigma_p)^2`` at support states X (N+1, 2n)."""
+        if not self.indices:
+            return 0.0
+        e, _ = self._evaluate(np.asarray(X, dtype=float), False)
+        w = e * self.inv_sigma
+        return 0.5 * float(np.sum(w * w))
+
+    def add_normal(self, X: np.ndarray, Dg: np.ndarray, U: np.ndarray, Atb: np.ndarray) -> None:
+        """Add the factors' whitened Gauss-Newton terms ``A^T A`` and ``A^T b`` at X in place.
+
+        ``Dg`` (N+1, D, D), ``U`` (N, D, D), ``Atb`` (N+1, D) as in
+        :func:`manip_planner.solvers.chain_lm._normal_blocks` (error ``1/2 |A dx - b|^2``,
+        ``b = -whitened residual``). Only active rows contribute.
+
+        Raises
+        ------
+        FloatingPointError
+            When a residual or Jacobian is not finite.
+        """
+        if not self.indices:
+            return
+        X = np.asarray(X, dtype=float)
+        n = X.shape[1] // 2
+        e, (states, pairs, H) = self._evaluate(X, True)
+        if states.size == 0:
+            return
+        w = self.inv_sigma[pairs]
+        A = H * w[:, None]  # (R, n): whitened rows on q
+        b = -e[states, pairs] * w  # (R,)
+        if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
+            raise FloatingPointError("non-finite collision residual or Jacobian")
+        S = self.supports.size
+        sup = states < S
+        if np.any(sup):
+            blocks = self.supports[states[sup]]
+            As = A[sup]
+            np.add.at(Dg, (blocks, slice(0, n), slice(0, n)), As[:, :, None] * As[:, None, :])
+            np.add.at(Atb, (blocks, slice(0, n)), As * b[sup, None])
+        if np.all(sup):
+            return
+        ip = self.interpolator
+        j = states[~sup] - S
+        t = self.intervals[j // ip.n_interp]
+        k = j % ip.n_interp
+        Ai = A[~sup][:, None, :]
+        A1 = np.matmul(Ai, ip.Lambdas_q[k])[:, 0, :]  # (R', D)
+        A2 = np.matmul(Ai, ip.Psis_q[k])[:, 0, :]
+        bi = b[~sup]
+        np.add.at(Dg, t, A1[:, :, None] * A1[:, None, :])
+        np.add.at(Dg, t + 1, A2[:, :, None] * A2[:, None, :])
+        np.add.at(U, t, A1[:, :, None] * A2[:, None, :])
+        np.add.at(Atb, t, A1 * bi[:, None])
+        np.add.at(Atb, t + 1, A2 * bi[:, None])
+
+    # ------------------------------------------------------------------ gtsam factors
+    def factors(self) -> List[gtsam.CustomFactor]:
+        """The gtsam factors of the group (support factors, then interpolated), reading this batch."""
+        out = []
+        noise = noise_model(self.sigmas)
+        for slot, i in enumerate(self.supports):
+            out.append(gtsam.CustomFactor(noise, [self.keys[int(i)]], partial(_batch_factor_error, self, slot)))
+        if self.intervals.size:
+            noise_i = noise_model(np.tile(self.sigmas, self.interpolator.n_interp))
+            S = self.supports.size
+            for slot, t in enumerate(self.intervals):
+                keys = [self.keys[int(t)], self.keys[int(t) + 1]]
+                out.append(gtsam.CustomFactor(noise_i, keys, partial(_batch_factor_error, self, S + slot)))
+        return out
+
+    def _rows_of(self, slot: int) -> np.ndarray:
+        """Stacked-state rows of factor ``slot``."""
+        S = self.supports.size
+        if slot < S:
+            return np.array([slot])
+        m = self.interpolator.n_interp
+        return S + (slot - S) * m + np.arange(m)
+
+    def _own_supports(self, slot: int) -> Tuple[int, ...]:
+        S = self.supports.size
+        if slot < S:
+            return (int(self.supports[slot]),)
+        t = int(self.intervals[slot - S])
+        return (t, t + 1)
+
+    def factor_error(self, slot: int, values: gtsam.Values, H) -> np.ndarray:
+        """Residual of factor ``slot`` at ``values`` and, into ``H``, its Jacobian blocks (gtsam's protocol).
+
+        Reads the batch evaluation of the whole trajectory when ``values`` holds every
+        support (evaluated again only when this factor's own supports changed), else
+        evaluates the kernel on the factor's own states.
+        """
+        own = self._own_supports(slot)
+        states = [values.atVector(self.keys[i]) for i in own]
+        cached = self._X is not None and all(np.array_equal(self._X[i], x) for i, x in zip(own, states))
+        if cached:
+            e, rows = self._evaluate(self._X, H is not None)
+            sel = self._rows_of(slot)
+            base = int(sel[0])
+        else:
+            try:
+                X = np.stack([values.atVector(k) for k in self.keys])
+            except RuntimeError:  # not a whole trajectory: this factor's own states only
+                return self._alone(slot, states, H)
+            e, rows = self._evaluate(X, H is not None)
+            sel = self._rows_of(slot)
+            base = int(sel[0])
+        E = e[sel]
+        if H is not None:
+            st, pr, D = rows
+            mine = (st >= base) & (st < base + sel.size)
+            self._fill(slot, st[mine] - base, pr[mine], D[mine], states[0].size, H)
+        return E.reshape(-1)
+
+    def _alone(self, slot: int, states, H) -> np.ndarray:
+        n = states[0].size // 2
+        S = self.supports.size
+        if slot < S:
+            Q = states[0][None, :n]
+        else:
+            Q = self.interpolator.interpolate_positions(states[0], states[1])
+        geometry = self.kernel.evaluate(Q)
+        e = np.maximum(self.eps - geometry.d, 0.0)
+        if H is not None:
+            st, pr = np.nonzero(e > 0.0)
+            self._fill(slot, st, pr, -self.kernel.jacobian_rows(geometry, st, pr), 2 * n, H)
+        return e.reshape(-1)
+
+    def _fill(self, slot: int, local: np.ndarray, pairs: np.ndarray, D: np.ndarray, dim: int, H) -> None:
+        """Jacobian blocks of factor ``slot`` from its active rows (local state, pair, -dd/dq)."""
+        n, P = dim // 2, self.n_pairs
+        if slot < self.supports.size:
+            Hx = np.zeros((P, dim))
+            Hx[pairs, :n] = D
+            H[0] = Hx
+            return
+        ip = self.interpolator
+        m = ip.n_interp
+        H0, H1 = np.zeros((m * P, dim)), np.zeros((m * P, dim))
+        r = local * P + pairs
+        H0[r] = np.matmul(D[:, None, :], ip.Lambdas_q[local])[:, 0, :]
+        H1[r] = np.matmul(D[:, None, :], ip.Psis_q[local])[:, 0, :]
+        H[0], H[1] = H0, H1
+
+
+def _batch_factor_error(batch: CollisionBatch, slot: int, this, values, H) -> np.ndarray:
+    return batch.factor_error(slot, values, H)

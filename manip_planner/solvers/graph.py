@@ -21,7 +21,6 @@ Factor placement (the remedies of METHOD.md section 8 are applied here):
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
-from functools import partial
 from typing import Dict, List, Optional
 
 import gtsam
@@ -123,15 +122,17 @@ class TrajectoryGraph:
         which the batch solver evaluates exactly (:mod:`manip_planner.solvers.chain_lm`).
     batched : list
         Batched evaluations of groups of factors of ``graph`` (the singularity factors
-        as one :class:`~manip_planner.factors.singularity.SingularityBatch`), which the
-        batch solver uses in their place; iSAM2 uses the gtsam factors themselves.
+        as one :class:`~manip_planner.factors.singularity.SingularityBatch`, the obstacle
+        and the self-collision hinges as one
+        :class:`~manip_planner.factors.collision.CollisionBatch` each), which the batch
+        solver uses in their place; iSAM2 uses the gtsam factors themselves.
     """
 
     graph: gtsam.NonlinearFactorGraph = field(default_factory=gtsam.NonlinearFactorGraph)
     types: List[FactorType] = field(default_factory=list)
     goal_indices: List[int] = field(default_factory=list)
     hinges: List[LinearHinge] = field(default_factory=list)
-    batched: List[singularity_factors.SingularityBatch] = field(default_factory=list)
+    batched: List = field(default_factory=list)
 
     def add(self, factor, kind: FactorType, hinge: Optional[LinearHinge] = None) -> int:
         """Append ``factor`` of type ``kind``; returns its index.
@@ -225,22 +226,6 @@ class FactorBuilder:
         """Keyword arguments ``batch_cost_fn`` and ``batch_cost_only_fn`` of an interpolated
         singularity factor (:func:`~manip_planner.factors.singularity.kernel_batch_costs`)."""
         return singularity_factors.kernel_batch_costs(self.manipulability)
-
-    def distance_fns(self) -> dict:
-        """Keyword arguments ``distance_fn`` (q -> (d, dd/dq)), ``distance_only_fn`` (q -> d) and
-        ``n_pairs`` of a collision factor, bound to a fresh work buffer."""
-        data = self.robot.create_data()
-        checker = self.checker
-        geom_data = checker.create_geometry_data()
-
-        def distance_only(q):
-            return checker.signed_distances(data, q, with_jacobian=False, geom_data=geom_data)[0]
-
-        return {
-            "distance_fn": partial(checker.signed_distances, data, geom_data=geom_data),
-            "distance_only_fn": distance_only,
-            "n_pairs": checker.n_pairs,
-        }
 
     def goal_factor(
         self, goal_position: np.ndarray, goal_rotation: Optional[np.ndarray], key: int, sigma_scale: float = 1.0
@@ -457,86 +442,35 @@ class FactorBuilder:
         return tg
 
     def _add_collision(self, tg: TrajectoryGraph, interp: Optional[GPInterpolator]) -> None:
+        """Obstacle hinges (METHOD.md sections 5, 17): one factor per support state X(1..N) and one
+        per interval, all pairs of the checker, evaluated as one :class:`CollisionBatch`."""
         if self.checker is None or self.checker.n_pairs == 0:
             return
         cfg = self.config
-        N = cfg.n_support
-        for i in range(1, N + 1):
-            tg.add(
-                collision_factors.collision_factor(
-                    X(i), epsilon=cfg.epsilon, sigma=cfg.sigma_obstacle, **self.distance_fns()
-                ),
-                "collision",
-            )
-        if interp is not None:
-            for i in range(N):
-                tg.add(
-                    collision_factors.interpolated_collision_factor(
-                        X(i), X(i + 1), interp, epsilon=cfg.epsilon, sigma=cfg.sigma_obstacle, **self.distance_fns()
-                    ),
-                    "collision",
-                )
+        self._add_collision_batch(tg, interp, self.checker, cfg.epsilon, cfg.sigma_obstacle, "collision")
 
     def _add_self_collision(self, tg: TrajectoryGraph, interp: Optional[GPInterpolator]) -> None:
-        """Self-collision hinges (METHOD.md section 15): one factor per support state and one per
-        interval, each over all checked link pairs; all states of the trajectory are evaluated
-        in one batched call per linearization (:class:`~manip_planner.factors.collision.TrajectoryDistances`)."""
+        """Self-collision hinges (METHOD.md sections 15, 17): placed like the obstacle hinges, over all
+        checked link pairs, evaluated as one :class:`CollisionBatch`."""
         sc = self.self_checker
         if sc is None or sc.n_pairs == 0 or not self.config.self_collision:
             return
         cfg = self.config
-        N = cfg.n_support
-        eps, sigma = cfg.self_collision_margin, cfg.sigma_obstacle
-        batch_data = self.robot.create_data()
-        trajectory = collision_factors.TrajectoryDistances(
+        self._add_collision_batch(tg, interp, sc, cfg.self_collision_margin, cfg.sigma_obstacle, "self_collision")
+
+    def _add_collision_batch(self, tg: TrajectoryGraph, interp, kernel, epsilon, sigma, kind: FactorType) -> None:
+        N = self.config.n_support
+        batch = collision_factors.CollisionBatch(
             [X(i) for i in range(N + 1)],
+            range(1, N + 1),
+            range(N) if interp is not None else (),
             interp,
-            partial(sc.signed_distances_batch, batch_data),
-            partial(_batch_distances_only, sc, batch_data),
+            kernel,
+            epsilon,
+            sigma,
         )
-        # one work buffer for the fallbacks of this graph's self-collision factors (they are
-        # evaluated one after the other, like the shared trajectory batch)
-        data = self.robot.create_data()
-        for i in range(1, N + 1):
-            tg.add(
-                collision_factors.collision_factor(
-                    X(i),
-                    partial(sc.signed_distances, data),
-                    epsilon=eps,
-                    sigma=sigma,
-                    n_pairs=sc.n_pairs,
-                    distance_only_fn=partial(_distances_only, sc, data),
-                    trajectory=trajectory,
-                    index=i,
-                ),
-                "self_collision",
-            )
-        if interp is not None:
-            for i in range(N):
-                tg.add(
-                    collision_factors.interpolated_collision_factor(
-                        X(i),
-                        X(i + 1),
-                        interp,
-                        None,
-                        epsilon=eps,
-                        sigma=sigma,
-                        n_pairs=sc.n_pairs,
-                        batch_distance_fn=partial(sc.signed_distances_batch, data),
-                        batch_distance_only_fn=partial(_batch_distances_only, sc, data),
-                        trajectory=trajectory,
-                        index=i,
-                    ),
-                    "self_collision",
-                )
-
-
-def _distances_only(checker, data, q):
-    return checker.signed_distances(data, q, with_jacobian=False)[0]
-
-
-def _batch_distances_only(checker, data, Q):
-    return checker.signed_distances_batch(data, Q, with_jacobian=False)[0]
+        batch.set_indices([tg.add(f, kind) for f in batch.factors()])
+        tg.batched.append(batch)
 
 
 def straight_line_values(

@@ -9,8 +9,15 @@ from manip_planner.collision.self_collision import SelfCollisionChecker
 from manip_planner.factors.collision import collision_factor, interpolated_collision_factor
 from manip_planner.io.srdf_file import load_srdf
 from manip_planner.kinematics.robot_model import RobotModel
-from manip_planner.solvers.graph import _batch_distances_only, _distances_only
 from manip_planner.trajectory.gp import GPInterpolator
+
+
+def _distances_only(checker, data, q):
+    return checker.signed_distances(data, q, with_jacobian=False)[0]
+
+
+def _batch_distances_only(checker, data, Q):
+    return checker.signed_distances_batch(data, Q, with_jacobian=False)[0]
 
 
 @pytest.fixture(scope="module")
@@ -116,73 +123,3 @@ def test_batched_and_per_state_interpolated_factors_agree(fd, ur10, rng):
     (A1, _), (A2, _) = fd.linearized_jacobians(batched, values), fd.linearized_jacobians(per_state, values)
     for a, b in zip(A1, A2):
         np.testing.assert_allclose(a, b, atol=1e-12)
-
-
-def test_trajectory_batch_gives_the_same_factors(fd, panda, rng):
-    """Factors reading a shared trajectory batch equal the per-factor ones, values and Jacobians."""
-    from manip_planner.factors.collision import TrajectoryDistances
-
-    checker = SelfCollisionChecker.for_robot(panda, srdf_xml=load_srdf("", panda))
-    n = panda.n_dof
-    interp = GPInterpolator(0.2, 1e3, n, 4)
-    keys = [fd.X(i) for i in range(4)]
-    traj = TrajectoryDistances(
-        keys,
-        interp,
-        partial(checker.signed_distances_batch, panda.create_data()),
-        partial(_batch_distances_only, checker, panda.create_data()),
-    )
-    eps = 0.25
-    shared = [
-        collision_factor(
-            fd.X(2), partial(checker.signed_distances, panda.create_data()), eps, 0.03, trajectory=traj, index=2
-        ),
-        interpolated_collision_factor(
-            fd.X(1),
-            fd.X(2),
-            interp,
-            None,
-            eps,
-            0.03,
-            n_pairs=checker.n_pairs,
-            batch_distance_fn=partial(checker.signed_distances_batch, panda.create_data()),
-            trajectory=traj,
-            index=1,
-        ),
-    ]
-    alone = [
-        collision_factor(fd.X(2), partial(checker.signed_distances, panda.create_data()), eps, 0.03),
-        interpolated_collision_factor(
-            fd.X(1),
-            fd.X(2),
-            interp,
-            None,
-            eps,
-            0.03,
-            n_pairs=checker.n_pairs,
-            batch_distance_fn=partial(checker.signed_distances_batch, panda.create_data()),
-        ),
-    ]
-    tested = 0
-    while tested < 3:
-        states = {k: np.concatenate([panda.random_configuration(rng), rng.normal(scale=0.5, size=n)]) for k in keys}
-        values = fd.make_values(states)
-        Q = np.vstack([interp.interpolate_positions(states[keys[1]], states[keys[2]]), states[keys[2]][:n]])
-        if not _away_from_kinks(checker, panda, Q, eps):
-            continue
-        before = traj.batches
-        for f_shared, f_alone in zip(shared, alone):
-            np.testing.assert_allclose(f_shared.unwhitenedError(values), f_alone.unwhitenedError(values), atol=1e-12)
-            A_s, _ = fd.linearized_jacobians(f_shared, values)
-            A_a, _ = fd.linearized_jacobians(f_alone, values)
-            for a, b in zip(A_s, A_a):
-                np.testing.assert_allclose(a, b, atol=1e-10)
-            fd.check(f_shared, values, atol=2e-6, rtol=1e-6)
-        assert traj.batches > before
-        tested += 1
-    # without the other support keys the shared factors fall back to their own callables
-    partial_values = fd.make_values({keys[1]: states[keys[1]], keys[2]: states[keys[2]]})
-    for f_shared, f_alone in zip(shared, alone):
-        np.testing.assert_allclose(
-            f_shared.unwhitenedError(partial_values), f_alone.unwhitenedError(partial_values), atol=1e-12
-        )

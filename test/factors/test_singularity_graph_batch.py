@@ -45,7 +45,7 @@ def _singularity_only(tg, batch):
 
 def test_graph_has_one_batch_standing_for_every_singularity_factor(graph):
     tg, _ = graph
-    assert len(tg.batched) == 1
+    assert [type(b) for b in tg.batched].count(SingularityBatch) == 1  # other groups: collision costs
     assert sorted(tg.batched[0].indices) == [i for i, k in enumerate(tg.types) if k == "singularity"]
 
 

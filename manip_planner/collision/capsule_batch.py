@@ -1,0 +1,249 @@
+r"""Capsule core segments and point Jacobians for many configurations at once (METHOD.md section 17).
+
+The batched distance kernels (:meth:`ArmCollisionChecker.evaluate
+<manip_planner.collision.arm.ArmCollisionChecker.evaluate>`, :meth:`SelfCollisionChecker.evaluate
+<manip_planner.collision.self_collision.SelfCollisionChecker.evaluate>`) need, for K
+configurations ``Q`` (K, n):
+
+* the world placements ``oMi`` of every joint, (K, njoints, 4, 4);
+* each capsule's core segment ``[a, a + u]`` in the world frame, (K, C, 3) each;
+* for a few (state, capsule, point, normal) rows, the row ``n^T J_p(q)`` (m/rad), with
+  ``J_p = Jv - [p]_x Jw`` the Jacobian of a point ``p`` rigidly attached to the
+  capsule's link and ``J = [Jv; Jw]`` pinocchio's WORLD joint Jacobian, masked by the
+  joints that move the capsule: ``n^T Jv + (p x n)^T Jw``.
+
+:class:`ChainKinematics` computes placements and Jacobians in numpy, vectorized over
+states, for chains of revolute or prismatic joints about a frame axis (the UR10, the
+Panda); other models go through pinocchio state by state (same results to rounding).
+"""
+
+from __future__ import annotations
+
+from typing import Optional, Sequence
+
+import numpy as np
+import pinocchio as pin
+
+from manip_planner.collision.capsules import LinkCapsule
+from manip_planner.kinematics.robot_model import RobotModel
+
+__all__ = ["ChainKinematics", "CapsuleKinematics", "BatchGeometry", "ObstacleDistances", "SelfDistances", "cross_rows"]
+
+_AXES = {"X": 0, "Y": 1, "Z": 2}
+_ROLL1 = [1, 2, 0]
+_ROLL2 = [2, 0, 1]
+
+
+def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Row-wise cross products of (..., 3) arrays (cheaper than ``np.cross`` on small arrays)."""
+    return a[..., _ROLL1] * b[..., _ROLL2] - a[..., _ROLL2] * b[..., _ROLL1]
+
+
+class ChainKinematics:
+    """Forward kinematics of many configurations at once, in numpy (vectorized over states).
+
+    For models whose joints are all 1-DOF revolute or prismatic joints about a frame axis
+    (pinocchio's ``JointModelR{X,Y,Z}``, ``JointModelP{X,Y,Z}``: the UR10 and the Panda):
+    ``oMi[j] = oMi[parent(j)] * jointPlacement[j] * exp(axis q_j)`` for every state in a
+    few array operations, instead of one pinocchio call and one placement read per state
+    and frame. Checked against pinocchio in the tests. ``supported`` is False for other
+    models, whose callers use pinocchio state by state.
+
+    Attributes
+    ----------
+    supported : bool
+    """
+
+    def __init__(self, model: pin.Model):
+        self.njoints = model.njoints
+        self.parents = [int(model.parents[j]) for j in range(model.njoints)]
+        self.placements = [np.array(model.jointPlacements[j].homogeneous) for j in range(model.njoints)]
+        self.kinds, self.axes, self.idx_q, self.idx_v = [None], [None], [None], [None]
+        self.supported = True
+        for j in range(1, model.njoints):
+            joint = model.joints[j]
+            name = joint.shortname()
+            kind, axis = name[10:11], name[11:12]
+            ok = joint.nq == 1 and joint.nv == 1 and name.startswith("JointModel") and len(name) == 12
+            if not (ok and kind in "RP" and axis in _AXES):
+                self.supported = False
+                break
+            self.kinds.append(kind)
+            self.axes.append(_AXES[axis])
+            self.idx_q.append(joint.idx_q)
+            self.idx_v.append(joint.idx_v)
+
+    def placements_of(self, Q: np.ndarray) -> np.ndarray:
+        """World placements ``oMi`` of every joint, shape (S, njoints, 4, 4), for states Q (S, nq)."""
+        S = Q.shape[0]
+        T = np.empty((S, self.njoints, 4, 4))
+        T[:, 0] = self.placements[0]
+        for j in range(1, self.njoints):
+            q = Q[:, self.idx_q[j]]
+            local = np.zeros((S, 4, 4))
+            local[:, 3, 3] = 1.0
+            a = self.axes[j]
+            if self.kinds[j] == "R":
+                b, c = (a + 1) % 3, (a + 2) % 3
+                cq, sq = np.cos(q), np.sin(q)
+                local[:, a, a] = 1.0
+                local[:, b, b] = cq
+                local[:, c, c] = cq
+                local[:, b, c] = -sq
+                local[:, c, b] = sq
+            else:
+                local[:, 0, 0] = local[:, 1, 1] = local[:, 2, 2] = 1.0
+                local[:, a, 3] = q
+            T[:, j] = np.matmul(T[:, self.parents[j]] @ self.placements[j], local)
+        return T
+
+    def world_jacobians(self, T: np.ndarray, nv: int) -> np.ndarray:
+        """pinocchio's WORLD joint Jacobians ``data.J`` for placements ``T``, shape (S, 6, nv).
+
+        Column of joint j: ``[o_j x w_j; w_j]`` (revolute, ``w_j`` its axis in the world)
+        or ``[z_j; 0]`` (prismatic): the twist at the world origin.
+        """
+        S = T.shape[0]
+        J = np.zeros((S, 6, nv))
+        for j in range(1, self.njoints):
+            axis = T[:, j, :3, self.axes[j]]
+            v = self.idx_v[j]
+            if self.kinds[j] == "R":
+                o = T[:, j, :3, 3]
+                J[:, :3, v] = cross_rows(o, axis)
+                J[:, 3:, v] = axis
+            else:
+                J[:, :3, v] = axis
+        return J
+
+
+class CapsuleKinematics:
+    """World core segments of a set of capsules, and point-Jacobian rows, for K configurations.
+
+    Parameters
+    ----------
+    robot : RobotModel
+    capsules : sequence of LinkCapsule
+        Shapes on frames of ``robot`` (capsules fixed to the base are allowed).
+
+    Attributes
+    ----------
+    mask : np.ndarray
+        Shape (C, n): 1 where joint (velocity index) moves capsule c, else 0.
+    """
+
+    def __init__(self, robot: RobotModel, capsules: Sequence[LinkCapsule]):
+        model = robot.pin_model
+        self.robot = robot
+        self.n = robot.n_dof
+        capsules = tuple(capsules)
+        C = len(capsules)
+        self._kin = ChainKinematics(model)
+        self._cap_joint = np.array([model.frames[c.frame_id].parentJoint for c in capsules], dtype=int)
+        ends = np.ones((C, 4, 2))
+        for k, c in enumerate(capsules):
+            ends[k, :3, 0] = c.p0
+            ends[k, :3, 1] = c.p1
+        self._joint_ends = np.array(
+            [np.array(model.frames[c.frame_id].placement.homogeneous) @ ends[k] for k, c in enumerate(capsules)]
+        ).reshape(C, 4, 2)
+        self.mask = np.zeros((C, self.n))
+        for k, c in enumerate(capsules):
+            for jt in model.supports[model.frames[c.frame_id].parentJoint]:
+                if jt > 0:
+                    self.mask[k, model.joints[jt].idx_v] = 1.0
+        self._data: Optional[pin.Data] = None
+
+    def _buffer(self) -> pin.Data:
+        if self._data is None:
+            self._data = self.robot.create_data()
+        return self._data
+
+    def placements(self, Q: np.ndarray) -> np.ndarray:
+        """Joint placements ``oMi`` (K, njoints, 4, 4) at configurations Q (K, n), rad."""
+        if self._kin.supported:
+            return self._kin.placements_of(Q)
+        data, model = self._buffer(), self.robot.pin_model
+        T = np.empty((Q.shape[0], model.njoints, 4, 4))
+        for k in range(Q.shape[0]):
+            pin.forwardKinematics(model, data, Q[k])
+            for j in range(model.njoints):
+                T[k, j] = data.oMi[j].homogeneous
+        return T
+
+    def segments(self, T: np.ndarray):
+        """Core segments of every capsule: start points A and axes U, (K, C, 3) each, m, world frame."""
+        E = np.matmul(T[:, self._cap_joint], self._joint_ends)  # (K, C, 4, 2)
+        A = E[:, :, :3, 0]
+        return A, E[:, :, :3, 1] - A
+
+    def joint_jacobians(self, T: np.ndarray, Q: np.ndarray) -> np.ndarray:
+        """WORLD joint Jacobians (K, 6, n) at placements ``T`` of configurations ``Q``."""
+        if self._kin.supported:
+            return self._kin.world_jacobians(T, self.n)
+        data, model = self._buffer(), self.robot.pin_model
+        J = np.empty((Q.shape[0], 6, self.n))
+        for k in range(Q.shape[0]):
+            pin.computeJointJacobians(model, data, Q[k])
+            J[k] = data.J
+        return J
+
+    def point_rows(
+        self, J: np.ndarray, states: np.ndarray, caps: np.ndarray, points: np.ndarray, normals: np.ndarray
+    ) -> np.ndarray:
+        """Rows ``n^T J_p`` (R, n), m/rad, of points ``p`` (R, 3) attached to capsules ``caps`` (R,).
+
+        ``J`` (K', 6, n) are joint Jacobians; row r uses ``J[states[r]]``; ``normals`` (R, 3)
+        are unit vectors (world frame).
+        """
+        Js = J[states]  # (R, 6, n)
+        row = np.einsum("ri,rij->rj", normals, Js[:, :3]) + np.einsum(
+            "ri,rij->rj", cross_rows(points, normals), Js[:, 3:]
+        )
+        return row * self.mask[caps]
+
+
+class BatchGeometry:
+    """What one batched distance evaluation leaves for its Jacobian rows (like a pinocchio ``data``).
+
+    Attributes
+    ----------
+    Q : np.ndarray
+        (K, n) configurations, rad.
+    T : np.ndarray
+        (K, njoints, 4, 4) joint placements.
+    d : np.ndarray
+        (K, P) signed distances, m.
+    """
+
+    def __init__(self, Q: np.ndarray, T: np.ndarray, d: np.ndarray):
+        self.Q, self.T, self.d = Q, T, d
+
+    def joint_jacobians(self, kin: CapsuleKinematics, states: np.ndarray):
+        """Joint Jacobians of the states ``states`` (R,) only: ``(J (K', 6, n), local (R,))``, with
+        ``J[local[r]]`` the Jacobian of state ``states[r]``."""
+        unique, local = np.unique(states, return_inverse=True)
+        if unique.size == self.Q.shape[0]:
+            return kin.joint_jacobians(self.T, self.Q), states
+        return kin.joint_jacobians(self.T[unique], self.Q[unique]), local
+
+
+class ObstacleDistances(BatchGeometry):
+    """:class:`BatchGeometry` of arm-obstacle pairs: ``points`` and ``normals`` (K, P, 3), world frame.
+
+    ``points[k, p]`` is the arm's nearest core point, ``normals[k, p]`` the unit normal
+    from the obstacle towards it (the Jacobian row is ``n^T J_p``).
+    """
+
+    def __init__(self, Q, T, d, points, normals):
+        super().__init__(Q, T, d)
+        self.points, self.normals = points, normals
+
+
+class SelfDistances(BatchGeometry):
+    """:class:`BatchGeometry` of link pairs: nearest core points ``P1``, ``P2`` and the unit
+    normal ``N`` from the second capsule to the first, (K, P, 3) each, world frame."""
+
+    def __init__(self, Q, T, d, P1, P2, N):
+        super().__init__(Q, T, d)
+        self.P1, self.P2, self.N = P1, P2, N
