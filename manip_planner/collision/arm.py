@@ -243,7 +243,13 @@ class ArmCollisionChecker:
             if idx:
                 params = np.array([self._obs_specs[i][1] for i in idx], dtype=float)
                 offsets = np.array([self._obs_specs[i][2] for i in idx], dtype=float)
-                self._groups.append((kind, np.array(idx), self._obs_centers[idx], params, offsets))
+                if kind == BOX:
+                    extents = params
+                elif kind == CYLINDER:
+                    extents = params[:, [0, 0, 1]]
+                else:
+                    extents = np.repeat(params[:, :1], 3, axis=1)
+                self._groups.append((kind, np.array(idx), self._obs_centers[idx], params, offsets, extents))
 
         # coal geometry: capsules on their joints, obstacles on the universe, all pairs.
         self._geom_model = pin.GeometryModel()
@@ -312,7 +318,7 @@ class ArmCollisionChecker:
         return d[0], D[0]
 
     # ------------------------------------------------------------------ batched kernel
-    def evaluate(self, Q: np.ndarray) -> ObstacleDistances:
+    def evaluate(self, Q: np.ndarray, cutoff: Optional[float] = None) -> ObstacleDistances:
         """Signed distances of all pairs at K configurations in one vectorized pass (METHOD.md section 17).
 
         Parameters
@@ -320,6 +326,12 @@ class ArmCollisionChecker:
         Q : np.ndarray
             Shape (K, n): configurations, rad (finite; not checked here, see
             :meth:`signed_distances_batch`).
+        cutoff : float, optional
+            Distance, m, beyond which a pair's exact value is not needed (a hinge's
+            largest margin): a box or cylinder pair whose exact lower bound (the distance
+            between the axis-aligned boxes of the core segment and of the obstacle, in the
+            obstacle's frame, minus the capsule radius) is at least ``cutoff`` gets that
+            bound as ``d`` and no nearest points (NaN). None: every pair exact.
 
         Returns
         -------
@@ -330,57 +342,69 @@ class ArmCollisionChecker:
         K, C, O = Q.shape[0], len(self.capsules), self._n_obs
         T = self._kin.placements(Q)
         A, U = self._kin.segments(T)  # (K, C, 3), world
-        d = np.empty((K, C, O))
-        points = np.empty((K, C, O, 3))
-        normals = np.empty((K, C, O, 3))
+        KC, P = K * C, C * O
+        A, U = A.reshape(KC, 3), U.reshape(KC, 3)
+        d = np.empty(K * P)
+        points = np.full((K * P, 3), np.nan)
+        normals = np.full((K * P, 3), np.nan)
         R = self._R_ob
-        for kind, idx, centers, params, offsets in self._groups:
+        radius = np.tile(self._radius, K)  # (KC,)
+        for kind, idx, centers, params, offsets, extents in self._groups:
             Og = idx.size
-            a = A[:, :, None, :] - centers  # (K, C, Og, 3)
-            u = np.broadcast_to(U[:, :, None, :], a.shape)
+            kc = np.repeat(np.arange(KC), Og)
+            jj = np.tile(np.arange(Og), KC)
+            dest = kc * O + idx[jj]
+            a = (A[:, None, :] - centers).reshape(-1, 3)
+            u = U[kc] if Og > 1 else U
             if self._rotated:
                 a, u = a @ R, u @ R
-            a, u = a.reshape(-1, 3), np.ascontiguousarray(u).reshape(-1, 3)
-            prm = np.broadcast_to(params, (K, C, Og, params.shape[1])).reshape(-1, params.shape[1])
+            r = radius[kc]
+            if cutoff is not None and kind != SPHERE:
+                e = extents[jj]
+                b = a + u
+                gap = np.maximum(np.maximum(np.minimum(a, b) - e, -e - np.maximum(a, b)), 0.0)
+                lb = np.sqrt(gap[:, 0] * gap[:, 0] + gap[:, 1] * gap[:, 1] + gap[:, 2] * gap[:, 2]) - r
+                far = lb >= cutoff
+                d[dest[far]] = lb[far]
+                near = np.flatnonzero(~far)
+                a, u, r, kc, jj, dest = a[near], u[near], r[near], kc[near], jj[near], dest[near]
+                if near.size == 0:
+                    continue
+            prm = params[jj]
             if kind == SPHERE:
                 t = sphere_parameters(a, u)
-                s = a + t[:, None] * u
-                v = s
+                v = a + t[:, None] * u
             elif kind == BOX:
                 t = box_parameters(a, u, prm)
-                s = a + t[:, None] * u
-                v = s - closest_on_boxes(s, prm)
+                v = a + t[:, None] * u
+                v = v - closest_on_boxes(v, prm)
             else:
                 t = cylinder_parameters(a, u, prm[:, 0], prm[:, 1])
-                s = a + t[:, None] * u
-                v = s - closest_on_cylinders(s, prm[:, 0], prm[:, 1])
+                v = a + t[:, None] * u
+                v = v - closest_on_cylinders(v, prm[:, 0], prm[:, 1])
             g = np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1] + v[:, 2] * v[:, 2])
-            off = np.broadcast_to(offsets, (K, C, Og)).reshape(-1)
-            dg = g - off - np.broadcast_to(self._radius[None, :, None], (K, C, Og)).reshape(-1)
+            dg = g - offsets[jj] - r
             deep = g <= CORE_CONTACT_TOL
-            n_loc = v / np.where(deep, 1.0, g)[:, None]
-            n_w = n_loc @ R.T if self._rotated else n_loc
-            tw = t.reshape(K, C, Og)
-            p_w = A[:, :, None, :] + tw[..., None] * U[:, :, None, :]
-            dg, n_w = dg.reshape(K, C, Og), n_w.reshape(K, C, Og, 3)
-            for r in np.flatnonzero(deep):  # the core touches the obstacle: exact formulas, row by row
-                k, c, j = np.unravel_index(r, (K, C, Og))
-                dk, pk, nk = self._deep(
+            n_w = v / np.where(deep, 1.0, g)[:, None]
+            if self._rotated:
+                n_w = n_w @ R.T
+            p_w = A[kc] + t[:, None] * U[kc]
+            for row in np.flatnonzero(deep):  # the core touches the obstacle: exact formulas, row by row
+                s_row = (a[row] + t[row] * u[row]).tolist()
+                dg[row], p_w[row], n_w[row] = self._deep(
                     None,
                     None,
-                    c,
-                    int(idx[j]),
-                    a[r].tolist(),
-                    u[r].tolist(),
-                    A[k, c].tolist(),
-                    U[k, c].tolist(),
-                    float(t[r]),
-                    s[r].tolist(),
+                    int(kc[row] % C),
+                    int(idx[jj[row]]),
+                    a[row].tolist(),
+                    u[row].tolist(),
+                    A[kc[row]].tolist(),
+                    U[kc[row]].tolist(),
+                    float(t[row]),
+                    s_row,
                     None,
                 )
-                dg[k, c, j], p_w[k, c, j], n_w[k, c, j] = dk, pk, nk
-            d[:, :, idx], points[:, :, idx], normals[:, :, idx] = dg, p_w, n_w
-        P = C * O
+            d[dest], points[dest], normals[dest] = dg, p_w, n_w
         return ObstacleDistances(Q, T, d.reshape(K, P), points.reshape(K, P, 3), normals.reshape(K, P, 3))
 
     def jacobian_rows(self, geometry: ObstacleDistances, states: np.ndarray, pairs: np.ndarray) -> np.ndarray:

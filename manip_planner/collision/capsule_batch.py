@@ -19,6 +19,7 @@ Panda); other models go through pinocchio state by state (same results to roundi
 
 from __future__ import annotations
 
+import weakref
 from typing import Optional, Sequence
 
 import numpy as np
@@ -30,13 +31,17 @@ from manip_planner.kinematics.robot_model import RobotModel
 __all__ = ["ChainKinematics", "CapsuleKinematics", "BatchGeometry", "ObstacleDistances", "SelfDistances", "cross_rows"]
 
 _AXES = {"X": 0, "Y": 1, "Z": 2}
-_ROLL1 = [1, 2, 0]
-_ROLL2 = [2, 0, 1]
 
 
 def cross_rows(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Row-wise cross products of (..., 3) arrays (cheaper than ``np.cross`` on small arrays)."""
-    return a[..., _ROLL1] * b[..., _ROLL2] - a[..., _ROLL2] * b[..., _ROLL1]
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
 
 
 class ChainKinematics:
@@ -74,27 +79,31 @@ class ChainKinematics:
             self.idx_v.append(joint.idx_v)
 
     def placements_of(self, Q: np.ndarray) -> np.ndarray:
-        """World placements ``oMi`` of every joint, shape (S, njoints, 4, 4), for states Q (S, nq)."""
+        """World placements ``oMi`` of every joint, shape (S, njoints, 4, 4), for states Q (S, nq).
+
+        ``oMi[j] = oMi[parent] jointPlacement[j] exp(axis q_j)``: the joint motion only
+        mixes two rotation columns (revolute) or shifts the translation (prismatic), so it
+        is applied to the columns of ``oMi[parent] jointPlacement[j]`` directly.
+        """
         S = Q.shape[0]
         T = np.empty((S, self.njoints, 4, 4))
         T[:, 0] = self.placements[0]
         for j in range(1, self.njoints):
+            M = T[:, self.parents[j]] @ self.placements[j]  # (S, 4, 4)
             q = Q[:, self.idx_q[j]]
-            local = np.zeros((S, 4, 4))
-            local[:, 3, 3] = 1.0
             a = self.axes[j]
             if self.kinds[j] == "R":
                 b, c = (a + 1) % 3, (a + 2) % 3
-                cq, sq = np.cos(q), np.sin(q)
-                local[:, a, a] = 1.0
-                local[:, b, b] = cq
-                local[:, c, c] = cq
-                local[:, b, c] = -sq
-                local[:, c, b] = sq
+                cq, sq = np.cos(q)[:, None], np.sin(q)[:, None]
+                Mb, Mc = M[:, :, b], M[:, :, c]
+                out = T[:, j]
+                out[:, :, a] = M[:, :, a]
+                out[:, :, b] = Mb * cq + Mc * sq
+                out[:, :, c] = Mc * cq - Mb * sq
+                out[:, :, 3] = M[:, :, 3]
             else:
-                local[:, 0, 0] = local[:, 1, 1] = local[:, 2, 2] = 1.0
-                local[:, a, 3] = q
-            T[:, j] = np.matmul(T[:, self.parents[j]] @ self.placements[j], local)
+                M[:, :, 3] += M[:, :, a] * q[:, None]
+                T[:, j] = M
         return T
 
     def world_jacobians(self, T: np.ndarray, nv: int) -> np.ndarray:
@@ -115,6 +124,40 @@ class ChainKinematics:
             else:
                 J[:, :3, v] = axis
         return J
+
+
+_SHARED_KINEMATICS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+class _Placements:
+    """The placements of one robot, shared by its checkers, remembering the last batch of states.
+
+    The obstacle and self-collision groups of a graph evaluate the same stacked
+    configurations one after the other; the second reuses the first's placements. The
+    memo is one ``(bytes, T)`` tuple replaced atomically, so concurrent callers at worst
+    recompute.
+    """
+
+    def __init__(self, robot: RobotModel):
+        self.chain = ChainKinematics(robot.pin_model)
+        self._memo = None
+
+    def of(self, Q: np.ndarray) -> np.ndarray:
+        key = Q.tobytes()
+        memo = self._memo
+        if memo is not None and memo[0] == key and memo[1].shape[0] == Q.shape[0]:
+            return memo[1]
+        T = self.chain.placements_of(Q)
+        T.setflags(write=False)
+        self._memo = (key, T)
+        return T
+
+
+def _shared_placements(robot: RobotModel) -> _Placements:
+    shared = _SHARED_KINEMATICS.get(robot)
+    if shared is None:
+        shared = _SHARED_KINEMATICS[robot] = _Placements(robot)
+    return shared
 
 
 class CapsuleKinematics:
@@ -138,7 +181,8 @@ class CapsuleKinematics:
         self.n = robot.n_dof
         capsules = tuple(capsules)
         C = len(capsules)
-        self._kin = ChainKinematics(model)
+        self._shared = _shared_placements(robot)
+        self._kin = self._shared.chain
         self._cap_joint = np.array([model.frames[c.frame_id].parentJoint for c in capsules], dtype=int)
         ends = np.ones((C, 4, 2))
         for k, c in enumerate(capsules):
@@ -162,7 +206,7 @@ class CapsuleKinematics:
     def placements(self, Q: np.ndarray) -> np.ndarray:
         """Joint placements ``oMi`` (K, njoints, 4, 4) at configurations Q (K, n), rad."""
         if self._kin.supported:
-            return self._kin.placements_of(Q)
+            return self._shared.of(Q)
         data, model = self._buffer(), self.robot.pin_model
         T = np.empty((Q.shape[0], model.njoints, 4, 4))
         for k in range(Q.shape[0]):
@@ -173,9 +217,10 @@ class CapsuleKinematics:
 
     def segments(self, T: np.ndarray):
         """Core segments of every capsule: start points A and axes U, (K, C, 3) each, m, world frame."""
-        E = np.matmul(T[:, self._cap_joint], self._joint_ends)  # (K, C, 4, 2)
-        A = E[:, :, :3, 0]
-        return A, E[:, :, :3, 1] - A
+        Tc = T[:, self._cap_joint, :3]  # (K, C, 3, 4)
+        A = np.einsum("kcij,cj->kci", Tc, self._joint_ends[:, :, 0])
+        B = np.einsum("kcij,cj->kci", Tc, self._joint_ends[:, :, 1])
+        return A, B - A
 
     def joint_jacobians(self, T: np.ndarray, Q: np.ndarray) -> np.ndarray:
         """WORLD joint Jacobians (K, 6, n) at placements ``T`` of configurations ``Q``."""

@@ -5,7 +5,7 @@ The array versions of the scalar kernels of :mod:`manip_planner.collision.primit
 ``a + t u``, ``t in [0, 1]`` (arrays of shape (M, 3), m) in their obstacle's own frame
 (origin at its centre) and returns the parameter ``t`` (M,) of the point nearest the
 obstacle, or the obstacle point nearest a given point. Every loop is bounded: the box
-kernel evaluates its at most six breakpoints at once; the cylinder kernel runs at most
+kernel evaluates the slope at its at most six breakpoints at once; the cylinder kernel runs at most
 :data:`~manip_planner.collision.primitive_distance.NEWTON_ITERATIONS` safeguarded Newton
 steps, on the rows that have not converged. The deep-penetration cases (the core
 touches the obstacle) are left to the scalar exact formulas, row by row (they are rare
@@ -37,8 +37,7 @@ def _box_slopes(t: np.ndarray, a: np.ndarray, u: np.ndarray, h: np.ndarray) -> n
     """f'(t)/2 of ``f(t) = sum_i max(|a_i + t u_i| - h_i, 0)^2`` for t (M, L): shape (M, L)."""
     x = a[:, None, :] + t[..., None] * u[:, None, :]
     hh = h[:, None, :]
-    ex = np.where(x > hh, x - hh, np.where(x < -hh, x + hh, 0.0))
-    g = ex * u[:, None, :]
+    g = (x - np.minimum(np.maximum(x, -hh), hh)) * u[:, None, :]
     return g[..., 0] + g[..., 1] + g[..., 2]
 
 
@@ -46,28 +45,29 @@ def box_parameters(a: np.ndarray, u: np.ndarray, h: np.ndarray) -> np.ndarray:
     """Minimizers (M,) of the squared segment-box distance (boxes ``[-h, h]``, h (M, 3)).
 
     ``f`` is convex and piecewise quadratic, so ``f'`` is continuous, nondecreasing and
-    linear between its breakpoints ``t = (+-h_i - a_i) / u_i``: the root is interpolated
-    on the first piece where ``f'`` becomes >= 0 (all breakpoints evaluated at once).
+    linear between its breakpoints ``t = (+-h_i - a_i) / u_i``. With ``f'`` evaluated at
+    ``t = 0``, ``t = 1`` and every breakpoint inside (0, 1) at once, the root lies
+    between the largest of these points with ``f' < 0`` and the smallest with
+    ``f' >= 0``, consecutive breakpoints, where it is interpolated exactly.
     """
     M = a.shape[0]
-    ends = _box_slopes(np.tile([0.0, 1.0], (M, 1)), a, u, h)
-    g0, g1 = ends[:, 0], ends[:, 1]
     nz = u != 0.0
     us = np.where(nz, u, 1.0)
-    knots = np.concatenate(((h - a) / us, (-h - a) / us), axis=1)  # (M, 6)
-    valid = np.concatenate((nz, nz), axis=1) & (knots > 0.0) & (knots < 1.0)
-    knots = np.sort(np.where(valid, knots, 1.0), axis=1)
-    knots = np.concatenate((knots, np.ones((M, 1))), axis=1)  # (M, 7), the last is t = 1
-    slopes = _box_slopes(knots, a, u, h)
-    first = np.argmax(slopes >= 0.0, axis=1)  # exists wherever g(1) > 0
+    k1, k2 = (h - a) / us, (-h - a) / us
+    inside = np.concatenate((nz & (k1 > 0.0) & (k1 < 1.0), nz & (k2 > 0.0) & (k2 < 1.0)), axis=1)
+    knots = np.empty((M, 8))
+    knots[:, 0], knots[:, 1] = 0.0, 1.0
+    knots[:, 2:] = np.where(inside, np.concatenate((k1, k2), axis=1), 1.0)
+    g = _box_slopes(knots, a, u, h)
+    neg = g < 0.0
     rows = np.arange(M)
-    k, gk = knots[rows, first], slopes[rows, first]
-    prev = np.maximum(first - 1, 0)
-    t0 = np.where(first > 0, knots[rows, prev], 0.0)
-    gp = np.where(first > 0, slopes[rows, prev], g0)
-    rising = gk > gp
-    t = np.where(rising, t0 - gp * (k - t0) / np.where(rising, gk - gp, 1.0), k)
-    return np.where(g0 >= 0.0, 0.0, np.where(g1 <= 0.0, 1.0, t))
+    i_lo = np.argmax(np.where(neg, knots, -1.0), axis=1)
+    i_hi = np.argmin(np.where(neg, 2.0, knots), axis=1)
+    t0, g0 = knots[rows, i_lo], g[rows, i_lo]
+    t1, g1 = knots[rows, i_hi], g[rows, i_hi]
+    rising = g1 > g0
+    t = np.where(rising, t0 - g0 * (t1 - t0) / np.where(rising, g1 - g0, 1.0), t1)
+    return np.where(g[:, 0] >= 0.0, 0.0, np.where(g[:, 1] <= 0.0, 1.0, t))
 
 
 def _cylinder_slopes(t, a, u, radius, half):

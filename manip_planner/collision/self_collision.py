@@ -262,19 +262,42 @@ class SelfCollisionChecker:
         return cls(robot, shapes, srdf_xml=srdf_xml)
 
     # ------------------------------------------------------------------ batched kernel
-    def _pair_geometry(self, A, U):
-        """d (K,), P1, P2, N (K, 3) for stacked capsule segments A, U of shape (S, C, 3)."""
+    def _pair_geometry(self, A, U, cutoff: Optional[float] = None):
+        """d (K,), P1, P2, N (K, 3) for stacked capsule segments A, U of shape (S, C, 3).
+
+        With ``cutoff``, pairs whose lower bound (distance of the segments' axis-aligned
+        boxes minus both radii) is at least ``cutoff`` get that bound and NaN points.
+        """
         A1, U1 = A[:, self._I].reshape(-1, 3), U[:, self._I].reshape(-1, 3)
         A2, U2 = A[:, self._J].reshape(-1, 3), U[:, self._J].reshape(-1, 3)
-        dist, P1, P2 = segment_distances(A1, U1, A2, U2)
-        if dist.min() <= CORE_CONTACT_TOL:
-            N = _contact_normals(P1 - P2, dist, U1, U2, (A1 + 0.5 * U1) - (A2 + 0.5 * U2))
+        rsum = np.tile(self._rsum, A.shape[0])
+        if cutoff is None:
+            near = None
         else:
-            N = (P1 - P2) / dist[:, None]
-        d = dist - np.tile(self._rsum, A.shape[0])
+            B1, B2 = A1 + U1, A2 + U2
+            gap = np.maximum(
+                np.maximum(np.minimum(A2, B2) - np.maximum(A1, B1), np.minimum(A1, B1) - np.maximum(A2, B2)), 0.0
+            )
+            lb = np.sqrt(gap[:, 0] * gap[:, 0] + gap[:, 1] * gap[:, 1] + gap[:, 2] * gap[:, 2]) - rsum
+            near = np.flatnonzero(lb < cutoff)
+            if near.size == lb.size:
+                near = None
+            else:
+                d, P1, P2, N = lb, np.full(A1.shape, np.nan), np.full(A1.shape, np.nan), np.full(A1.shape, np.nan)
+                if near.size == 0:
+                    return d, P1, P2, N
+                A1, U1, A2, U2, rsum = A1[near], U1[near], A2[near], U2[near], rsum[near]
+        dist, Q1, Q2 = segment_distances(A1, U1, A2, U2)
+        if dist.min() <= CORE_CONTACT_TOL:
+            M = _contact_normals(Q1 - Q2, dist, U1, U2, (A1 + 0.5 * U1) - (A2 + 0.5 * U2))
+        else:
+            M = (Q1 - Q2) / dist[:, None]
+        if near is None:
+            return dist - rsum, Q1, Q2, M
+        d[near], P1[near], P2[near], N[near] = dist - rsum, Q1, Q2, M
         return d, P1, P2, N
 
-    def evaluate(self, Q: np.ndarray) -> SelfDistances:
+    def evaluate(self, Q: np.ndarray, cutoff: Optional[float] = None) -> SelfDistances:
         """Signed distances of all checked pairs at K configurations in one vectorized pass
         (METHOD.md section 17).
 
@@ -283,6 +306,11 @@ class SelfCollisionChecker:
         Q : np.ndarray
             Shape (K, n): configurations, rad (finite; not checked here, see
             :meth:`signed_distances_batch`).
+        cutoff : float, optional
+            Distance, m, beyond which a pair's exact value is not needed: a pair whose
+            exact lower bound (distance between the axis-aligned boxes of the two core
+            segments, minus both radii) is at least ``cutoff`` gets that bound as ``d``
+            and NaN nearest points. None: every pair exact.
 
         Returns
         -------
@@ -293,7 +321,7 @@ class SelfCollisionChecker:
         K, P = Q.shape[0], self.n_pairs
         T = self._kin.placements(Q)
         A, U = self._kin.segments(T)
-        d, P1, P2, N = self._pair_geometry(A, U)
+        d, P1, P2, N = self._pair_geometry(A, U, cutoff)
         return SelfDistances(Q, T, d.reshape(K, P), P1.reshape(K, P, 3), P2.reshape(K, P, 3), N.reshape(K, P, 3))
 
     def jacobian_rows(self, geometry: SelfDistances, states: np.ndarray, pairs: np.ndarray) -> np.ndarray:

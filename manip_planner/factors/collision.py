@@ -367,8 +367,9 @@ class CollisionBatch:
     interpolator : GPInterpolator or None
         Interpolation of the intervals (None when ``intervals`` is empty).
     kernel : object
-        ``n_pairs`` (P), ``evaluate(Q (K, n)) -> geometry`` with ``geometry.d`` (K, P) in
-        m, and ``jacobian_rows(geometry, states (R,), pairs (R,)) -> (R, n)`` in m/rad
+        ``n_pairs`` (P), ``evaluate(Q (K, n), cutoff) -> geometry`` with ``geometry.d``
+        (K, P) in m, exact where below ``cutoff`` (m; the largest ``eps_p``) and at least
+        ``cutoff`` elsewhere, and ``jacobian_rows(geometry, states (R,), pairs (R,)) -> (R, n)`` in m/rad
         (:class:`~manip_planner.collision.arm.ArmCollisionChecker`,
         :class:`~manip_planner.collision.self_collision.SelfCollisionChecker`).
     epsilon : float or array_like
@@ -403,12 +404,16 @@ class CollisionBatch:
         for name in ("evaluate", "jacobian_rows"):
             check_callable(f"kernel.{name}", getattr(kernel, name, None))
         self.interpolator = interpolator
+        if self.intervals.size:
+            m, n, D = interpolator.Lambdas_q.shape
+            self._LP = np.concatenate((interpolator.Lambdas_q, interpolator.Psis_q), axis=2).reshape(m * n, 2 * D)
         self.kernel = kernel
         P = _pair_count(None, epsilon, sigma, getattr(kernel, "n_pairs", None))
         self.eps = _epsilons(epsilon, P)
         self.sigmas = check_sigmas("sigma", sigma, P)
         self.inv_sigma = 1.0 / self.sigmas
         self.n_pairs = P
+        self._cutoff = float(self.eps.max()) if P else 0.0
         self.indices: Tuple[int, ...] = ()
         self.evaluations = 0
         self._X = None
@@ -427,9 +432,9 @@ class CollisionBatch:
         n = X.shape[1] // 2
         Q = X[self.supports, :n]
         if self.intervals.size:
-            ip = self.interpolator
-            Qi = np.matmul(ip.Lambdas_q, X[self.intervals][:, None, :, None])[..., 0]
-            Qi += np.matmul(ip.Psis_q, X[self.intervals + 1][:, None, :, None])[..., 0]
+            # rows (t, k) of Lambda_q(tau_k) x_t + Psi_q(tau_k) x_{t+1}, as one product
+            XX = np.concatenate((X[self.intervals], X[self.intervals + 1]), axis=1)  # (T, 2D)
+            Qi = XX @ self._LP.T  # (T, m n)
             Q = np.concatenate((Q, Qi.reshape(-1, n)))
         return Q
 
@@ -439,7 +444,7 @@ class CollisionBatch:
             Q = self._configurations(X)
             if Q.shape[0] and not np.all(np.isfinite(Q)):
                 raise FloatingPointError("non-finite configuration in a collision batch")
-            geometry = self.kernel.evaluate(Q)
+            geometry = self.kernel.evaluate(Q, cutoff=self._cutoff)
             e = np.maximum(self.eps - geometry.d, 0.0)
             self._X = np.array(X, dtype=float)
             self._cache = [geometry, e, None]
@@ -572,7 +577,7 @@ class CollisionBatch:
             Q = states[0][None, :n]
         else:
             Q = self.interpolator.interpolate_positions(states[0], states[1])
-        geometry = self.kernel.evaluate(Q)
+        geometry = self.kernel.evaluate(Q, cutoff=self._cutoff)
         e = np.maximum(self.eps - geometry.d, 0.0)
         if H is not None:
             st, pr = np.nonzero(e > 0.0)
