@@ -384,7 +384,7 @@ class Planner:
     def _min_clearance(self, positions: np.ndarray) -> Optional[float]:
         if self.checker is None or self.checker.n_pairs == 0:
             return None
-        return float(min(self.checker.min_clearance(self._data, q)[0] for q in positions))
+        return self.checker.min_clearance_along(self._data, positions)[0]
 
 
 def _check_dt(dt) -> float:

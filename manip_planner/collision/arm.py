@@ -526,5 +526,19 @@ class ArmCollisionChecker:
         link, obstacle = self.pair_names[k]
         return float(d[k]), link, obstacle
 
+    def min_clearance_along(self, data: Optional[pin.Data], positions: np.ndarray) -> Tuple[float, str, str, int]:
+        """Smallest signed distance over configurations ``positions`` (K, n), in one batched pass.
+
+        Returns ``(clearance m, link, obstacle, index of the configuration)``; ``(inf, "", "", -1)``
+        without pairs or configurations. Exact closed forms (:meth:`evaluate`), the dense
+        check of a planned trajectory. ``data`` is unused.
+        """
+        positions = np.asarray(positions, dtype=float)
+        if self.n_pairs == 0 or positions.shape[0] == 0:
+            return math.inf, "", "", -1
+        d, _ = self.signed_distances_batch(data, positions, with_jacobian=False)
+        k, p = np.unravel_index(int(np.argmin(d)), d.shape)
+        return float(d[k, p]), self.pair_names[p][0], self.pair_names[p][1], int(k)
+
     def __repr__(self) -> str:
         return f"ArmCollisionChecker(capsules={len(self.capsules)}, obstacles={len(self.obstacles)})"

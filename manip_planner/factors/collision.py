@@ -404,9 +404,14 @@ class CollisionBatch:
         for name in ("evaluate", "jacobian_rows"):
             check_callable(f"kernel.{name}", getattr(kernel, name, None))
         self.interpolator = interpolator
+        if n_keys < 2:
+            raise InvalidInputError("keys", n_keys, "a trajectory needs at least two support states")
         if self.intervals.size:
             m, n, D = interpolator.Lambdas_q.shape
-            self._LP = np.concatenate((interpolator.Lambdas_q, interpolator.Psis_q), axis=2).reshape(m * n, 2 * D)
+            LP = np.concatenate((interpolator.Lambdas_q, interpolator.Psis_q), axis=2)  # (m, n, 2D)
+            self._LP = LP.reshape(m * n, 2 * D)
+        self._LPq = LP if self.intervals.size else None
+        self._coef = self._pair_of = None
         self.kernel = kernel
         P = _pair_count(None, epsilon, sigma, getattr(kernel, "n_pairs", None))
         self.eps = _epsilons(epsilon, P)
@@ -464,6 +469,23 @@ class CollisionBatch:
         w = e * self.inv_sigma
         return 0.5 * float(np.sum(w * w))
 
+    def _pair_rows(self, D: int):
+        """Per stacked state: its coefficients (K, n, 2D) on ``[x_t; x_{t+1}]`` and its interval t (K,)."""
+        if self._coef is None or self._coef.shape[2] != 2 * D:
+            n, S = D // 2, self.supports.size
+            m = self.interpolator.n_interp if self.intervals.size else 0
+            coef = np.zeros((S + self.intervals.size * m, n, 2 * D))
+            pair = np.empty(coef.shape[0], dtype=np.int64)
+            for row, i in enumerate(self.supports):
+                pair[row] = max(int(i) - 1, 0)
+                first = 0 if i == 0 else D  # x_i is the second state of interval i - 1 (the first of 0)
+                coef[row, :, first : first + n] = np.eye(n)
+            if m:
+                pair[S:] = np.repeat(self.intervals, m)
+                coef[S:] = np.tile(self._LPq, (self.intervals.size, 1, 1))
+            self._coef, self._pair_of = coef, pair
+        return self._coef, self._pair_of
+
     def add_normal(self, X: np.ndarray, Dg: np.ndarray, U: np.ndarray, Atb: np.ndarray) -> None:
         """Add the factors' whitened Gauss-Newton terms ``A^T A`` and ``A^T b`` at X in place.
 
@@ -479,7 +501,7 @@ class CollisionBatch:
         if not self.indices:
             return
         X = np.asarray(X, dtype=float)
-        n = X.shape[1] // 2
+        D = X.shape[1]
         e, (states, pairs, H) = self._evaluate(X, True)
         if states.size == 0:
             return
@@ -488,28 +510,17 @@ class CollisionBatch:
         b = -e[states, pairs] * w  # (R,)
         if not (np.all(np.isfinite(A)) and np.all(np.isfinite(b))):
             raise FloatingPointError("non-finite collision residual or Jacobian")
-        S = self.supports.size
-        sup = states < S
-        if np.any(sup):
-            blocks = self.supports[states[sup]]
-            As = A[sup]
-            np.add.at(Dg, (blocks, slice(0, n), slice(0, n)), As[:, :, None] * As[:, None, :])
-            np.add.at(Atb, (blocks, slice(0, n)), As * b[sup, None])
-        if np.all(sup):
-            return
-        ip = self.interpolator
-        j = states[~sup] - S
-        t = self.intervals[j // ip.n_interp]
-        k = j % ip.n_interp
-        Ai = A[~sup][:, None, :]
-        A1 = np.matmul(Ai, ip.Lambdas_q[k])[:, 0, :]  # (R', D)
-        A2 = np.matmul(Ai, ip.Psis_q[k])[:, 0, :]
-        bi = b[~sup]
-        np.add.at(Dg, t, A1[:, :, None] * A1[:, None, :])
-        np.add.at(Dg, t + 1, A2[:, :, None] * A2[:, None, :])
-        np.add.at(U, t, A1[:, :, None] * A2[:, None, :])
-        np.add.at(Atb, t, A1 * bi[:, None])
-        np.add.at(Atb, t + 1, A2 * bi[:, None])
+        coef, pair_of = self._pair_rows(D)
+        t = pair_of[states]
+        A2 = np.einsum("rn,rnj->rj", A, coef[states])  # rows on [x_t; x_{t+1}], (R, 2D)
+        Ab = np.concatenate((A2, b[:, None]), axis=1)
+        G = np.zeros((U.shape[0], 2 * D + 1, 2 * D + 1))
+        np.add.at(G, t, Ab[:, :, None] * Ab[:, None, :])
+        Dg[:-1] += G[:, :D, :D]
+        Dg[1:] += G[:, D : 2 * D, D : 2 * D]
+        U += G[:, :D, D : 2 * D]
+        Atb[:-1] += G[:, :D, 2 * D]
+        Atb[1:] += G[:, D : 2 * D, 2 * D]
 
     # ------------------------------------------------------------------ gtsam factors
     def factors(self) -> List[gtsam.CustomFactor]:
@@ -526,20 +537,14 @@ class CollisionBatch:
                 out.append(gtsam.CustomFactor(noise_i, keys, partial(_batch_factor_error, self, S + slot)))
         return out
 
-    def _rows_of(self, slot: int) -> np.ndarray:
-        """Stacked-state rows of factor ``slot``."""
+    def _slot(self, slot: int) -> Tuple[Tuple[int, ...], int, int]:
+        """(own support indices, first stacked-state row, number of rows) of factor ``slot``."""
         S = self.supports.size
         if slot < S:
-            return np.array([slot])
-        m = self.interpolator.n_interp
-        return S + (slot - S) * m + np.arange(m)
-
-    def _own_supports(self, slot: int) -> Tuple[int, ...]:
-        S = self.supports.size
-        if slot < S:
-            return (int(self.supports[slot]),)
+            return (int(self.supports[slot]),), slot, 1
         t = int(self.intervals[slot - S])
-        return (t, t + 1)
+        m = self.interpolator.n_interp
+        return (t, t + 1), S + (slot - S) * m, m
 
     def factor_error(self, slot: int, values: gtsam.Values, H) -> np.ndarray:
         """Residual of factor ``slot`` at ``values`` and, into ``H``, its Jacobian blocks (gtsam's protocol).
@@ -548,27 +553,20 @@ class CollisionBatch:
         support (evaluated again only when this factor's own supports changed), else
         evaluates the kernel on the factor's own states.
         """
-        own = self._own_supports(slot)
+        own, base, count = self._slot(slot)
         states = [values.atVector(self.keys[i]) for i in own]
-        cached = self._X is not None and all(np.array_equal(self._X[i], x) for i, x in zip(own, states))
-        if cached:
-            e, rows = self._evaluate(self._X, H is not None)
-            sel = self._rows_of(slot)
-            base = int(sel[0])
-        else:
+        X = self._X
+        if X is None or not all(X[i].tobytes() == x.tobytes() for i, x in zip(own, states)):
             try:
                 X = np.stack([values.atVector(k) for k in self.keys])
             except RuntimeError:  # not a whole trajectory: this factor's own states only
                 return self._alone(slot, states, H)
-            e, rows = self._evaluate(X, H is not None)
-            sel = self._rows_of(slot)
-            base = int(sel[0])
-        E = e[sel]
+        e, rows = self._evaluate(X, H is not None)
         if H is not None:
             st, pr, D = rows
-            mine = (st >= base) & (st < base + sel.size)
+            mine = (st >= base) & (st < base + count)
             self._fill(slot, st[mine] - base, pr[mine], D[mine], states[0].size, H)
-        return E.reshape(-1)
+        return e[base : base + count].reshape(-1)
 
     def _alone(self, slot: int, states, H) -> np.ndarray:
         n = states[0].size // 2

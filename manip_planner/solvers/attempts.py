@@ -78,7 +78,7 @@ def _infeasible(planner, spec: GraphSpec, outcome: SolveOutcome, limits) -> Tupl
     positions = None
     if planner.checker is not None and planner.checker.n_pairs:
         positions = traj.sample(COLLISION_CHECK_DT, knots=True).positions
-        collision = min(planner.checker.min_clearance(planner._data, q)[0] for q in positions) < 0.0
+        collision = planner.checker.min_clearance_along(planner._data, positions)[0] < 0.0
     self_checker = getattr(planner, "self_checker", None)
     if not collision and self_checker is not None and self_checker.n_pairs:  # self-collision: same hinge sigma
         if positions is None:

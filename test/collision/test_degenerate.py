@@ -21,6 +21,7 @@ from manip_planner.collision.obstacles import Box, Cylinder, Sphere
 Q = np.array([0.2, -1.1, 1.4, -1.9, -1.5, 0.3])
 DEADLINE_S = 20.0
 EPS = 1e-6
+CUTOFF = 0.05  # m, a hinge margin
 
 
 def _in_child(fn, *args):
@@ -66,6 +67,15 @@ def _query(robot, capsule, obstacle):
         dq = np.zeros_like(Q)
         dq[k] = EPS
         fd.append((checker.signed_distances(data, Q + dq)[0][0] - checker.signed_distances(data, Q - dq)[0][0]) / 2e-6)
+    # the batched kernel of the collision groups: with the hinge cutoff, and two states at once
+    geometry = checker.evaluate(np.stack((Q, Q)), cutoff=CUTOFF)
+    assert np.array_equal(geometry.d[0], geometry.d[1])
+    if d[0] < CUTOFF:  # exact, with the Jacobian row of the per-state query
+        rows = checker.jacobian_rows(geometry, np.array([0, 1]), np.array([0, 0]))
+        assert geometry.d[0, 0] == d[0] and np.array_equal(rows[0], rows[1])
+        np.testing.assert_array_equal(rows[0], D[0])
+    else:  # beyond the cutoff: a lower bound
+        assert d[0] >= geometry.d[0, 0] >= CUTOFF
     return float(d[0]), D[0], float(d_only[0]), np.array(fd)
 
 
