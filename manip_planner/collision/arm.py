@@ -85,6 +85,7 @@ from manip_planner.collision.capsule_batch import CapsuleKinematics, ObstacleDis
 from manip_planner.collision.capsules import LinkCapsule
 from manip_planner.collision.obstacles import Box, Cylinder, Sphere
 from manip_planner.collision.primitive_batch import (
+    box_deep_batch,
     box_parameters,
     closest_on_boxes,
     closest_on_cylinders,
@@ -389,7 +390,14 @@ class ArmCollisionChecker:
             if self._rotated:
                 n_w = n_w @ R.T
             p_w = A[kc] + t[:, None] * U[kc]
-            for row in np.flatnonzero(deep):  # the core touches the obstacle: exact formulas, row by row
+            deep_rows = np.flatnonzero(deep)
+            if kind == BOX and deep_rows.size:  # the core inside a box: the exact formula, vectorized
+                sd, td, nd = box_deep_batch(a[deep_rows], u[deep_rows], prm[deep_rows])
+                dg[deep_rows] = sd - r[deep_rows]
+                p_w[deep_rows] = A[kc[deep_rows]] + td[:, None] * U[kc[deep_rows]]
+                n_w[deep_rows] = nd @ R.T if self._rotated else nd
+                deep_rows = deep_rows[:0]
+            for row in deep_rows:  # the core touches a sphere's centre or a cylinder: exact formulas, row by row
                 s_row = (a[row] + t[row] * u[row]).tolist()
                 dg[row], p_w[row], n_w[row] = self._deep(
                     None,

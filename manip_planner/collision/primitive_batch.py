@@ -135,3 +135,48 @@ def closest_on_cylinders(s: np.ndarray, radius: np.ndarray, half: np.ndarray) ->
     out = rho > radius
     scale = np.where(out, radius / np.where(out, rho, 1.0), 1.0)
     return np.stack((s[:, 0] * scale, s[:, 1] * scale, np.minimum(np.maximum(s[:, 2], -half), half)), axis=1)
+
+
+def box_deep_batch(a: np.ndarray, u: np.ndarray, h: np.ndarray):
+    """:func:`~manip_planner.collision.primitive_distance.box_deep` of M segments that intersect their boxes.
+
+    Returns ``(sd (M,), t (M,), n (M, 3))``: the exact signed distance (<= 0, m), the
+    witness parameter and the unit normal from the box towards the segment, in the box's
+    frame. The twelve candidate normals (faces ``+-e_k``, edges ``+-e_k x u / |e_k x u|``)
+    in the scalar kernel's order, the first best one kept, as there.
+    """
+    M = a.shape[0]
+    b = a + u
+    uu = _dot(u, u)
+    values = np.full((M, 12), -np.inf)
+    ts = np.zeros((M, 12))
+    normals = np.zeros((M, 12, 3))
+    rows = np.arange(M)
+    for k in range(3):
+        for s_i, sign in enumerate((1.0, -1.0)):
+            col = 4 * k + s_i
+            pa, pb = sign * a[:, k], sign * b[:, k]
+            values[:, col] = np.minimum(pa, pb) - h[:, k]
+            normals[:, col, k] = sign
+            ts[:, col] = np.where(pa < pb, 0.0, np.where(pb < pa, 1.0, 0.5))
+        ek = np.zeros(3)
+        ek[k] = 1.0
+        c = np.cross(ek, u)  # (M, 3)
+        cn = np.sqrt(_dot(c, c))
+        ok = cn > 1e-12 * np.sqrt(uu)
+        others = [i for i in range(3) if i != k]
+        den = u[:, others[0]] * u[:, others[0]] + u[:, others[1]] * u[:, others[1]]
+        for s_i, sign in enumerate((1.0, -1.0)):
+            col = 4 * k + 2 + s_i
+            n = sign * c / np.where(ok, cn, 1.0)[:, None]
+            value = _dot(n, a) - (np.abs(n[:, 0]) * h[:, 0] + np.abs(n[:, 1]) * h[:, 1] + np.abs(n[:, 2]) * h[:, 2])
+            values[:, col] = np.where(ok, value, -np.inf)
+            normals[:, col] = n
+            # witness: the segment point nearest the box edge along e_k through the support point
+            e0 = np.where(np.arange(3) == k, 0.0, np.copysign(h, n))
+            w = a - e0
+            num = -(w[:, others[0]] * u[:, others[0]] + w[:, others[1]] * u[:, others[1]])
+            t = np.where(den > 0.0, num / np.where(den > 0.0, den, 1.0), 0.5)
+            ts[:, col] = np.clip(t, 0.0, 1.0)
+    best = np.argmax(values, axis=1)
+    return values[rows, best], ts[rows, best], normals[rows, best]
