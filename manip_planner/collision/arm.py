@@ -331,8 +331,9 @@ class ArmCollisionChecker:
             Distance, m, beyond which a pair's exact value is not needed (a hinge's
             largest margin): a box or cylinder pair whose exact lower bound (the distance
             between the axis-aligned boxes of the core segment and of the obstacle, in the
-            obstacle's frame, minus the capsule radius) is at least ``cutoff`` gets that
-            bound as ``d`` and no nearest points (NaN). None: every pair exact.
+            obstacle's frame, minus the capsule radius; none when the boxes overlap) is at
+            least ``cutoff`` gets that bound as ``d`` and no nearest points (NaN). None:
+            every pair exact.
 
         Returns
         -------
@@ -364,7 +365,9 @@ class ArmCollisionChecker:
                 e = extents[jj]
                 b = a + u
                 gap = np.maximum(np.maximum(np.minimum(a, b) - e, -e - np.maximum(a, b)), 0.0)
-                lb = np.sqrt(gap[:, 0] * gap[:, 0] + gap[:, 1] * gap[:, 1] + gap[:, 2] * gap[:, 2]) - r
+                gap2 = gap[:, 0] * gap[:, 0] + gap[:, 1] * gap[:, 1] + gap[:, 2] * gap[:, 2]
+                # overlapping boxes bound nothing: the core may be inside the obstacle (d < -r)
+                lb = np.where(gap2 > 0.0, np.sqrt(gap2) - r, -np.inf)
                 far = lb >= cutoff
                 d[dest[far]] = lb[far]
                 near = np.flatnonzero(~far)
@@ -420,9 +423,8 @@ class ArmCollisionChecker:
         states, pairs = np.asarray(states, dtype=np.int64), np.asarray(pairs, dtype=np.int64)
         if states.size == 0:
             return np.zeros((0, self._n))
-        J, local = geometry.joint_jacobians(self._kin, states)
-        return self._kin.point_rows(
-            J, local, pairs // self._n_obs, geometry.points[states, pairs], geometry.normals[states, pairs]
+        return self._kin.rows_at(
+            geometry, states, pairs // self._n_obs, geometry.points[states, pairs], geometry.normals[states, pairs]
         )
 
     def distances_and_jacobians(self, Q: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
@@ -540,11 +542,18 @@ class ArmCollisionChecker:
         Returns ``(clearance m, link, obstacle, index of the configuration)``; ``(inf, "", "", -1)``
         without pairs or configurations. Exact closed forms (:meth:`evaluate`), the dense
         check of a planned trajectory. ``data`` is unused.
+
+        Two passes: the exact minimum ``c`` over every 16th configuration bounds the
+        answer from above, so pairs whose lower bound is beyond ``c`` cannot hold it and
+        are not computed exactly (``evaluate(positions, cutoff=c + 1e-6)``).
         """
         positions = np.asarray(positions, dtype=float)
         if self.n_pairs == 0 or positions.shape[0] == 0:
             return math.inf, "", "", -1
-        d, _ = self.signed_distances_batch(data, positions, with_jacobian=False)
+        if positions.ndim != 2 or positions.shape[1] != self._n or not np.all(np.isfinite(positions)):
+            raise InvalidInputError("positions", positions.shape, f"must be finite, shape (K, {self._n})")
+        bound = float(self.evaluate(positions[:: max(1, positions.shape[0] // 16)]).d.min())
+        d = self.evaluate(positions, cutoff=bound + 1e-6).d
         k, p = np.unravel_index(int(np.argmin(d)), d.shape)
         return float(d[k, p]), self.pair_names[p][0], self.pair_names[p][1], int(k)
 

@@ -197,6 +197,7 @@ class CapsuleKinematics:
                 if jt > 0:
                     self.mask[k, model.joints[jt].idx_v] = 1.0
         self._data: Optional[pin.Data] = None
+        self._w_index = self._o_index = self._prismatic = None
 
     def _buffer(self) -> pin.Data:
         if self._data is None:
@@ -232,6 +233,38 @@ class CapsuleKinematics:
             pin.computeJointJacobians(model, data, Q[k])
             J[k] = data.J
         return J
+
+    def rows_at(self, geometry: BatchGeometry, states, caps, points, normals) -> np.ndarray:
+        """Rows ``n^T J_p`` (R, n), m/rad, at the states ``states`` (R,) of a batched evaluation.
+
+        ``points`` (R, 3) are attached to capsules ``caps`` (R,), ``normals`` (R, 3) unit
+        vectors, world frame. With :class:`ChainKinematics`, straight from the placements:
+        ``w_j . ((p - o_j) x n)`` for a revolute joint of axis ``w_j`` through ``o_j``,
+        ``w_j . n`` for a prismatic one (the WORLD Jacobian columns, never formed);
+        otherwise through pinocchio's joint Jacobians of the states involved.
+        """
+        if not self._kin.supported:
+            J, local = geometry.joint_jacobians(self, states)
+            return self.point_rows(J, local, caps, points, normals)
+        if self._w_index is None:
+            self._chain_indices(geometry.T.shape[1])
+        Tf = geometry.T.reshape(geometry.T.shape[0], -1)[states]  # (R, 16 njoints)
+        W = Tf[:, self._w_index]  # (R, n, 3) joint axes
+        O = Tf[:, self._o_index]  # (R, n, 3) joint origins
+        lever = cross_rows(points[:, None, :] - O, normals[:, None, :])
+        lever[:, self._prismatic] = normals[:, None, :]
+        return np.einsum("rji,rji->rj", lever, W) * self.mask[caps]
+
+    def _chain_indices(self, njoints: int) -> None:
+        kin = self._kin
+        joint_of_v = np.zeros(self.n, dtype=np.int64)
+        for j in range(1, njoints):
+            joint_of_v[kin.idx_v[j]] = j
+        rows = np.arange(3)
+        axes = np.array([kin.axes[j] for j in joint_of_v])
+        self._w_index = joint_of_v[:, None] * 16 + rows[None, :] * 4 + axes[:, None]
+        self._o_index = joint_of_v[:, None] * 16 + rows[None, :] * 4 + 3
+        self._prismatic = np.array([kin.kinds[j] == "P" for j in joint_of_v])
 
     def point_rows(
         self, J: np.ndarray, states: np.ndarray, caps: np.ndarray, points: np.ndarray, normals: np.ndarray

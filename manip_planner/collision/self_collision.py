@@ -330,10 +330,16 @@ class SelfCollisionChecker:
         states, pairs = np.asarray(states, dtype=np.int64), np.asarray(pairs, dtype=np.int64)
         if states.size == 0:
             return np.zeros((0, self._n))
-        J, local = geometry.joint_jacobians(self._kin, states)
         N = geometry.N[states, pairs]
-        rows1 = self._kin.point_rows(J, local, self._I[pairs], geometry.P1[states, pairs], N)
-        return rows1 - self._kin.point_rows(J, local, self._J[pairs], geometry.P2[states, pairs], N)
+        R = states.size
+        rows = self._kin.rows_at(
+            geometry,
+            np.concatenate((states, states)),
+            np.concatenate((self._I[pairs], self._J[pairs])),
+            np.concatenate((geometry.P1[states, pairs], geometry.P2[states, pairs])),
+            np.concatenate((N, N)),
+        )
+        return rows[:R] - rows[R:]
 
     def distances_and_jacobians(self, Q: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
         """All distances ``d`` (K, P), m, and their Jacobians ``D`` (K, P, n), m/rad, at Q (K, n)."""

@@ -226,3 +226,19 @@ def test_kinematics_fall_back_to_pinocchio_for_other_joints(ur10, rng):
         d1, D1 = checker.signed_distances(data, Q[k])
         np.testing.assert_allclose(d[k], d1, atol=1e-15)
         np.testing.assert_allclose(D[k], D1, atol=1e-15)
+
+
+def test_min_clearance_along_is_the_exact_minimum(ur10, arm, rng):
+    data = ur10.create_data()
+    q0, q1 = ur10.random_configuration(rng), ur10.random_configuration(rng)
+    for positions in (
+        np.linspace(q0, q1, 97),
+        np.array([ur10.random_configuration(rng) for _ in range(40)]),
+        np.linspace(q0, q0, 3),
+    ):
+        clearance, link, obstacle, k = arm.min_clearance_along(data, positions)
+        d = arm.evaluate(positions).d
+        assert clearance == d.min()
+        p = int(np.argmin(d[k]))
+        assert (link, obstacle) == arm.pair_names[p] and d[k, p] == clearance
+    assert arm.min_clearance_along(data, np.zeros((0, ur10.n_dof)))[0] == np.inf

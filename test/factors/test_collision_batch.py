@@ -202,6 +202,11 @@ def test_cutoff_keeps_the_hinge_exact(case, rng):
     np.testing.assert_array_equal(cut.d[near], exact[near])
     assert np.all(cut.d[~near] >= eps) and np.all(cut.d[~near] <= exact[~near] + 1e-15)
     np.testing.assert_array_equal(np.maximum(eps - cut.d, 0.0), np.maximum(eps - exact, 0.0))
+    for cutoff in (-0.05, 0.0, 0.3):  # a lower bound at every cutoff, penetrating pairs included
+        cut = kernel.evaluate(Q, cutoff=cutoff)
+        near = exact < cutoff
+        np.testing.assert_array_equal(cut.d[near], exact[near])
+        assert np.all(cut.d <= exact + 1e-15) and np.all(cut.d[~near] >= cutoff)
 
 
 def test_invalid_batches_are_refused(ur10):
