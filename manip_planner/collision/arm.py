@@ -251,6 +251,7 @@ class ArmCollisionChecker:
                 else:
                     extents = np.repeat(params[:, :1], 3, axis=1)
                 self._groups.append((kind, np.array(idx), self._obs_centers[idx], params, offsets, extents))
+        self._row_cache: dict = {}
 
         # coal geometry: capsules on their joints, obstacles on the universe, all pairs.
         self._geom_model = pin.GeometryModel()
@@ -350,30 +351,24 @@ class ArmCollisionChecker:
         points = np.full((K * P, 3), np.nan)
         normals = np.full((K * P, 3), np.nan)
         R = self._R_ob
-        radius = np.tile(self._radius, K)  # (KC,)
-        for kind, idx, centers, params, offsets, extents in self._groups:
-            Og = idx.size
-            kc = np.repeat(np.arange(KC), Og)
-            jj = np.tile(np.arange(Og), KC)
-            dest = kc * O + idx[jj]
+        for (kind, idx, centers, params, offsets, _), rows in zip(self._groups, self._rows(K)):
+            kc, jj, dest, r, e, ne = rows
             a = (A[:, None, :] - centers).reshape(-1, 3)
-            u = U[kc] if Og > 1 else U
+            u = U[kc] if idx.size > 1 else U
             if self._rotated:
                 a, u = a @ R, u @ R
-            r = radius[kc]
             if cutoff is not None and kind != SPHERE:
-                e = extents[jj]
                 b = a + u
-                gap = np.maximum(np.maximum(np.minimum(a, b) - e, -e - np.maximum(a, b)), 0.0)
-                gap2 = gap[:, 0] * gap[:, 0] + gap[:, 1] * gap[:, 1] + gap[:, 2] * gap[:, 2]
+                gap = np.maximum(np.maximum(np.minimum(a, b) - e, ne - np.maximum(a, b)), 0.0)
+                gap2 = np.einsum("ij,ij->i", gap, gap)
                 # overlapping boxes bound nothing: the core may be inside the obstacle (d < -r)
                 lb = np.where(gap2 > 0.0, np.sqrt(gap2) - r, -np.inf)
-                far = lb >= cutoff
-                d[dest[far]] = lb[far]
-                near = np.flatnonzero(~far)
-                a, u, r, kc, jj, dest = a[near], u[near], r[near], kc[near], jj[near], dest[near]
+                d[dest] = lb
+                near = np.flatnonzero(lb < cutoff)
                 if near.size == 0:
                     continue
+                if near.size < lb.size:
+                    a, u, r, kc, jj, dest = a[near], u[near], r[near], kc[near], jj[near], dest[near]
             prm = params[jj]
             if kind == SPHERE:
                 t = sphere_parameters(a, u)
@@ -417,6 +412,24 @@ class ArmCollisionChecker:
                 )
             d[dest], points[dest], normals[dest] = dg, p_w, n_w
         return ObstacleDistances(Q, T, d.reshape(K, P), points.reshape(K, P, 3), normals.reshape(K, P, 3))
+
+    def _rows(self, K: int):
+        """Per obstacle group, for K states: (capsule-state row, obstacle in group, pair slot, capsule
+        radius, obstacle half extents, their negatives) of every pair row; cached per K."""
+        cached = self._row_cache.get(K)
+        if cached is None:
+            C, O = len(self.capsules), self._n_obs
+            radius = np.tile(self._radius, K)
+            cached = []
+            for _, idx, _, _, _, extents in self._groups:
+                kc = np.repeat(np.arange(K * C), idx.size)
+                jj = np.tile(np.arange(idx.size), K * C)
+                e = extents[jj]
+                cached.append((kc, jj, kc * O + idx[jj], radius[kc], e, -e))
+            if len(self._row_cache) > 16:
+                self._row_cache.clear()
+            self._row_cache[K] = cached
+        return cached
 
     def jacobian_rows(self, geometry: ObstacleDistances, states: np.ndarray, pairs: np.ndarray) -> np.ndarray:
         """``dd/dq`` (R, n), m/rad, of the pairs ``pairs`` (R,) at the states ``states`` (R,) of ``geometry``."""

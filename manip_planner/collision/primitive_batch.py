@@ -51,13 +51,10 @@ def box_parameters(a: np.ndarray, u: np.ndarray, h: np.ndarray) -> np.ndarray:
     ``f' >= 0``, consecutive breakpoints, where it is interpolated exactly.
     """
     M = a.shape[0]
-    nz = u != 0.0
-    us = np.where(nz, u, 1.0)
-    k1, k2 = (h - a) / us, (-h - a) / us
-    inside = np.concatenate((nz & (k1 > 0.0) & (k1 < 1.0), nz & (k2 > 0.0) & (k2 < 1.0)), axis=1)
-    knots = np.empty((M, 8))
-    knots[:, 0], knots[:, 1] = 0.0, 1.0
-    knots[:, 2:] = np.where(inside, np.concatenate((k1, k2), axis=1), 1.0)
+    us = np.where(u != 0.0, u, np.inf)  # a zero axis has no breakpoint: +-0 below, excluded
+    k = np.concatenate((np.zeros((M, 1)), np.ones((M, 1)), (h - a) / us, (-h - a) / us), axis=1)  # (M, 8)
+    knots = np.where((k > 0.0) & (k < 1.0), k, 1.0)
+    knots[:, 0] = 0.0
     g = _box_slopes(knots, a, u, h)
     neg = g < 0.0
     rows = np.arange(M)
@@ -67,7 +64,7 @@ def box_parameters(a: np.ndarray, u: np.ndarray, h: np.ndarray) -> np.ndarray:
     t1, g1 = knots[rows, i_hi], g[rows, i_hi]
     rising = g1 > g0
     t = np.where(rising, t0 - g0 * (t1 - t0) / np.where(rising, g1 - g0, 1.0), t1)
-    return np.where(g[:, 0] >= 0.0, 0.0, np.where(g[:, 1] <= 0.0, 1.0, t))
+    return np.where(neg[:, 0], np.where(neg[:, 1] | (g[:, 1] == 0.0), 1.0, t), 0.0)
 
 
 def _cylinder_slopes(t, a, u, radius, half):

@@ -242,6 +242,7 @@ class SelfCollisionChecker:
         self._J = np.array([j for _, j in self.pairs], dtype=int)
         self._rsum = self._radius[self._I] + self._radius[self._J] if self.n_pairs else np.zeros(0)
         self._kin = CapsuleKinematics(robot, capsules)
+        self._row_cache: dict = {}
 
     @classmethod
     def for_robot(
@@ -265,28 +266,28 @@ class SelfCollisionChecker:
     def _pair_geometry(self, A, U, cutoff: Optional[float] = None):
         """d (K,), P1, P2, N (K, 3) for stacked capsule segments A, U of shape (S, C, 3).
 
-        With ``cutoff``, pairs whose lower bound (distance of the segments' axis-aligned
-        boxes minus both radii) is at least ``cutoff`` get that bound and NaN points.
+        With ``cutoff``, pairs whose lower bound (distance of the capsules' bounding balls,
+        centred mid-core with radius ``|u|/2 + r``) is at least ``cutoff`` get that bound
+        and NaN points.
         """
-        A1, U1 = A[:, self._I].reshape(-1, 3), U[:, self._I].reshape(-1, 3)
-        A2, U2 = A[:, self._J].reshape(-1, 3), U[:, self._J].reshape(-1, 3)
-        rsum = np.tile(self._rsum, A.shape[0])
-        if cutoff is None:
-            near = None
-        else:
-            B1, B2 = A1 + U1, A2 + U2
-            gap = np.maximum(
-                np.maximum(np.minimum(A2, B2) - np.maximum(A1, B1), np.minimum(A1, B1) - np.maximum(A2, B2)), 0.0
-            )
-            lb = np.sqrt(gap[:, 0] * gap[:, 0] + gap[:, 1] * gap[:, 1] + gap[:, 2] * gap[:, 2]) - rsum
+        S, C = A.shape[0], A.shape[1]
+        i1, i2, rsum = self._pair_rows(S, C)
+        Af, Uf = A.reshape(-1, 3), U.reshape(-1, 3)
+        near = None
+        if cutoff is not None:
+            centre = Af + 0.5 * Uf
+            rho = 0.5 * np.sqrt(np.einsum("ij,ij->i", Uf, Uf)) + self._radius_rows(S)
+            gap = centre[i1] - centre[i2]
+            lb = np.sqrt(np.einsum("ij,ij->i", gap, gap)) - rho[i1] - rho[i2]
             near = np.flatnonzero(lb < cutoff)
             if near.size == lb.size:
                 near = None
             else:
-                d, P1, P2, N = lb, np.full(A1.shape, np.nan), np.full(A1.shape, np.nan), np.full(A1.shape, np.nan)
+                d, P1, P2, N = lb, np.full(gap.shape, np.nan), np.full(gap.shape, np.nan), np.full(gap.shape, np.nan)
                 if near.size == 0:
                     return d, P1, P2, N
-                A1, U1, A2, U2, rsum = A1[near], U1[near], A2[near], U2[near], rsum[near]
+                i1, i2, rsum = i1[near], i2[near], rsum[near]
+        A1, U1, A2, U2 = Af[i1], Uf[i1], Af[i2], Uf[i2]
         dist, Q1, Q2 = segment_distances(A1, U1, A2, U2)
         if dist.min() <= CORE_CONTACT_TOL:
             M = _contact_normals(Q1 - Q2, dist, U1, U2, (A1 + 0.5 * U1) - (A2 + 0.5 * U2))
@@ -296,6 +297,21 @@ class SelfCollisionChecker:
             return dist - rsum, Q1, Q2, M
         d[near], P1[near], P2[near], N[near] = dist - rsum, Q1, Q2, M
         return d, P1, P2, N
+
+    def _pair_rows(self, S: int, C: int):
+        """Rows of the first and second capsule of every (state, pair) in the (S C, 3) stacks, and
+        the radius sums; cached per S."""
+        cached = self._row_cache.get(S)
+        if cached is None:
+            base = (np.arange(S) * C)[:, None]
+            cached = ((base + self._I).reshape(-1), (base + self._J).reshape(-1), np.tile(self._rsum, S))
+            if len(self._row_cache) > 16:
+                self._row_cache.clear()
+            self._row_cache[S] = cached
+        return cached
+
+    def _radius_rows(self, S: int) -> np.ndarray:
+        return np.tile(self._radius, S)
 
     def evaluate(self, Q: np.ndarray, cutoff: Optional[float] = None) -> SelfDistances:
         """Signed distances of all checked pairs at K configurations in one vectorized pass
