@@ -3,6 +3,10 @@
 Usage (from the repository root, with the project's venv)::
 
     .venv/bin/python scripts/bench_collision.py distances          # us per state, obstacle and self pairs
+    .venv/bin/python scripts/bench_collision.py kernels [--cases 300] [--seed 0]
+                                                 # batched closed forms vs pinocchio+coal vs python-fcl on
+                                                 # random obstacle sets and configurations: CPU us per state,
+                                                 # largest distance difference on separated pairs
     .venv/bin/python scripts/bench_collision.py plans [--runs 7]    # plan time without / with self-collision
     .venv/bin/python scripts/bench_collision.py random [--n 20] [--seed 1]
                                                  # random UR10/Panda problems: self-collision of ok plans,
@@ -10,7 +14,8 @@ Usage (from the repository root, with the project's venv)::
                                                  # checked on the collision meshes
 
 Timings are medians (or best of repeats for the per-state figures) measured in one
-process, interleaved, so ratios are side by side; absolute values depend on the load.
+process, interleaved, so ratios are side by side; absolute values depend on the load
+(``kernels`` reports process CPU time, less sensitive to other processes).
 """
 
 from __future__ import annotations
@@ -76,6 +81,118 @@ def distances() -> None:
         b4 = _best_us(lambda k, c=sc, w=d, X=Qr: c.signed_distances_batch(w, X[k : k + 4]), range(0, 500, 4)) / 4
         b50 = _best_us(lambda k, c=sc, w=d, X=Qr: c.signed_distances_batch(w, X[k : k + 50]), range(0, 500, 50)) / 50
         print(f"| {r.name} | {sc.n_pairs} | {single:.1f} us | {b4:.1f} us | {b50:.1f} us |")
+
+
+def _cpu_us(fn, reps: int = 5, number: int = 3) -> float:
+    """Best process CPU time of ``number`` calls of ``fn`` over ``reps`` repeats, us per call."""
+    best = float("inf")
+    for _ in range(reps):
+        t = time.process_time()
+        for _ in range(number):
+            fn()
+        best = min(best, (time.process_time() - t) / number)
+    return best * 1e6
+
+
+def _random_obstacles(rng, count: int):
+    """Obstacles of random kind, size and place in the UR10's reach (base frame)."""
+    out = []
+    for k in range(count):
+        c = rng.uniform([-0.9, -0.9, -0.1], [0.9, 0.9, 1.2])
+        kind = k % 3
+        if kind == 0:
+            out.append(Box(c, rng.uniform(0.05, 0.6, size=3), name=f"box{k}"))
+        elif kind == 1:
+            out.append(Sphere(c, rng.uniform(0.05, 0.3), name=f"sphere{k}"))
+        else:
+            out.append(Cylinder(c, rng.uniform(0.05, 0.25), rng.uniform(0.1, 0.9), name=f"cylinder{k}"))
+    return out
+
+
+def _fcl_distances(robot, data, caps, obstacles, q):
+    """python-fcl distances (capsule GJK) of every (capsule, obstacle) pair at q, capsule-major."""
+    import fcl
+
+    robot.forward(data, q)
+    out = []
+    objs = [o.fcl_object() for o in obstacles]
+    for c in caps:
+        bMf = robot.bMframe(data, c.frame_id)
+        a, b = bMf.act(np.asarray(c.p0, dtype=float)), bMf.act(np.asarray(c.p1, dtype=float))
+        length = float(np.linalg.norm(b - a))
+        if length > 0.0:
+            z = (b - a) / length
+            x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+            x /= np.linalg.norm(x)
+            R = np.column_stack((x, np.cross(z, x), z))
+            geom = fcl.Capsule(c.radius, length)
+        else:
+            R, geom = np.eye(3), fcl.Sphere(c.radius)
+        cap = fcl.CollisionObject(geom, fcl.Transform(R, 0.5 * (a + b)))
+        for o in objs:
+            out.append(fcl.distance(cap, o, fcl.DistanceRequest(), fcl.DistanceResult()))
+    return np.array(out)
+
+
+def _obstacle_row(robot, caps, data, obstacles, Q) -> str:
+    checker = ArmCollisionChecker(robot, caps, obstacles)
+    Q50 = Q[:50]
+    exact = checker.evaluate(Q).d
+    coal_d = np.array([checker.signed_distances(data, q, with_jacobian=False)[0] for q in Q])
+    n_fcl = min(Q.shape[0], 60)
+    fcl_d = np.array([_fcl_distances(robot, data, caps, obstacles, q) for q in Q[:n_fcl]])
+    sep, sep_f = exact > 1e-3, exact[:n_fcl] > 1e-3
+    cells = [
+        _cpu_us(lambda: checker.evaluate(Q50)) / 50,
+        _cpu_us(lambda: checker.evaluate(Q50, cutoff=0.05)) / 50,
+        _cpu_us(lambda: checker.distances_and_jacobians(Q50)) / 50,
+        _cpu_us(lambda: [checker.signed_distances(data, q) for q in Q50], 3, 1) / 50,
+        _cpu_us(lambda: [checker.signed_distances(data, q, with_jacobian=False) for q in Q50], 3, 1) / 50,
+        _cpu_us(lambda: [_fcl_distances(robot, data, caps, obstacles, q) for q in Q50[:10]], 3, 1) / 10,
+    ]
+    diff_coal = np.abs(exact - coal_d)[sep].max()
+    diff_fcl = np.abs(exact[:n_fcl] - fcl_d)[sep_f].max()
+    times = " | ".join(f"{c:.1f}" for c in cells)
+    return f"| {len(obstacles)} random | {checker.n_pairs} | {times} | {diff_coal:.1e} m | {diff_fcl:.1e} m |"
+
+
+def _self_row(robot, rng) -> str:
+    sc = SelfCollisionChecker.for_robot(robot, srdf_xml=load_srdf("", robot))
+    Q = np.array([robot.random_configuration(rng) for _ in range(50)])
+    data = robot.create_data()
+    cells = [
+        _cpu_us(lambda: sc.evaluate(Q)) / 50,
+        _cpu_us(lambda: sc.evaluate(Q, cutoff=0.01)) / 50,
+        _cpu_us(lambda: [sc.signed_distances(data, q) for q in Q], 3, 1) / 50,
+    ]
+    return f"| {robot.name} | {sc.n_pairs} | " + " | ".join(f"{c:.1f}" for c in cells) + " |"
+
+
+def kernels(cases: int, seed: int) -> None:
+    """Batched closed forms against pinocchio + coal and python-fcl on random cases."""
+    robot = RobotModel.ur10()
+    caps = derive_link_capsules(robot)
+    data = robot.create_data()
+    rng = np.random.default_rng(seed)
+    print(f"UR10, {len(caps)} capsules; {cases} random configurations per obstacle set; CPU us per state")
+    print()
+    print(
+        "| obstacles | pairs | batched, 50 states (d) | batched, 50 states (d, hinge cutoff 5 cm) | "
+        "batched, 50 states (d + all Jacobian rows) | one state (d + Jacobian) | pinocchio+coal computeDistances "
+        "(d, one state) | python-fcl (d, one state) | max abs diff vs coal, separated pairs | vs python-fcl |"
+    )
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for count in (1, 3, 6):
+        obstacles = _random_obstacles(rng, count)
+        Q = np.array([robot.random_configuration(rng) for _ in range(cases)])
+        print(_obstacle_row(robot, caps, data, obstacles, Q))
+    print()
+    print(
+        "| self-collision | pairs | batched, 50 states (d) | batched, 50 states (d, cutoff 1 cm) | one state (d + J) |"
+    )
+    print("|---|---|---|---|---|")
+    for r in (robot, RobotModel.panda()):
+        print(_self_row(r, rng))
 
 
 def plans(runs: int) -> None:
@@ -145,6 +262,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="what", required=True)
     sub.add_parser("distances")
+    k = sub.add_parser("kernels")
+    k.add_argument("--cases", type=int, default=300)
+    k.add_argument("--seed", type=int, default=0)
     p = sub.add_parser("plans")
     p.add_argument("--runs", type=int, default=7)
     r = sub.add_parser("random")
@@ -153,6 +273,8 @@ def main() -> None:
     args = parser.parse_args()
     if args.what == "distances":
         distances()
+    elif args.what == "kernels":
+        kernels(args.cases, args.seed)
     elif args.what == "plans":
         plans(args.runs)
     else:
