@@ -16,20 +16,19 @@ contributes (envelope theorem: the nearest points may slide, the first-order cha
 
 How the distance is computed
 ----------------------------
-All pairs of a state are evaluated in one call of pinocchio's ``computeDistances``
-on a ``GeometryModel`` holding the capsules (on their joints) and the obstacles (on
-the universe): coal's specialised capsule-sphere routine and its GJK for capsule-box
-and capsule-cylinder, both with bounded iteration counts (GJK at most
-``gjk_max_iterations``, EPA at most ``epa_max_iterations``), so no configuration can
-make the query loop. On separated pairs GJK agrees with the closed forms below to
-~5e-11 m (measured on random UR10 states), and its normal and nearest point give the
-Jacobian row.
-
-A pair whose coal distance is at most ``SEPARATED_TOL`` (touching or penetrating) is
-recomputed in closed form: coal's EPA penetration depths are not exact (see below) and
-FD-consistent Jacobians matter exactly there, where the hinge is active. The Jacobian
-path computes every pair in closed form (coal's GJK normals are not accurate enough
-for finite-difference-consistent Jacobians). A capsule is its core segment ``[a, b]`` swept by a ball of
+:meth:`ArmCollisionChecker.evaluate` computes the closed forms below for many states at
+once (vectorized over states, capsules and obstacles, METHOD.md section 17); it serves
+the batched collision cost of the planner
+(:class:`~manip_planner.factors.collision.CollisionBatch`), the dense clearance check
+(:meth:`ArmCollisionChecker.min_clearance_along`) and the per-state query with
+Jacobian (:meth:`ArmCollisionChecker.signed_distances`). The per-state distance-only
+query uses pinocchio's ``computeDistances`` on a ``GeometryModel`` holding the capsules
+(on their joints) and the obstacles (on the universe): coal's capsule-sphere routine and
+its GJK (bounded iterations), which agrees with the closed forms to ~5e-11 m on
+separated pairs; a pair whose coal distance is at most ``SEPARATED_TOL`` (touching or
+penetrating) is recomputed in closed form, as coal's EPA depths are not exact (see
+below), and coal's normals are never used for Jacobians (not accurate enough for
+finite-difference-consistent rows). A capsule is its core segment ``[a, b]`` swept by a ball of
 radius ``r``, hence, for a convex obstacle ``O`` that the core does not touch,
 
 .. math::

@@ -45,7 +45,7 @@ mesh check sees and the factors do not.
 
 Cost (METHOD.md section 15): hinge ``max(0, eps_self - d)`` per pair, on the support states
 and the GP-interpolated states, as the obstacle factors (:mod:`manip_planner.factors.collision`),
-all pairs of a state (or of all interpolated states of an interval) in one evaluation.
+all pairs of all states of a trajectory in one evaluation (METHOD.md section 17).
 """
 
 from __future__ import annotations
@@ -199,7 +199,10 @@ class SelfCollisionChecker:
 
     Notes
     -----
-    Stateless apart from the caller's pinocchio ``data``: safe to share between factors.
+    Keeps only caches (index rows per batch size; the placements of the last batch,
+    shared with the robot's other checkers, replaced atomically; for models outside
+    :class:`ChainKinematics`, one pinocchio work buffer, so use one checker per thread
+    there).
     """
 
     def __init__(

@@ -15,6 +15,7 @@ rad/s, under the key ``gtsam.symbol('x', i)``.
 | goal | x_N | p_tool - p_goal (and log(R_goal^T R_tool)) | :mod:`.goal` |
 | joint limits | x_i / (x_i, x_j) interpolated | hinge outside [lo, hi] | :mod:`.limits` |
 | collision | x_i / (x_i, x_j) interpolated | max(0, eps - d) | :mod:`.collision` |
+| collision, batched | all of a trajectory | the same, one kernel call | :mod:`.collision_batch` |
 """
 
 from manip_planner.factors.collision import collision_factor, interpolated_collision_factor

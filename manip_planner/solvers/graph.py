@@ -29,11 +29,11 @@ import numpy as np
 from manip_planner.collision.arm import ArmCollisionChecker
 from manip_planner.collision.self_collision import SelfCollisionChecker
 from manip_planner.config import PlannerConfig
-from manip_planner.factors import collision as collision_factors
 from manip_planner.factors import goal as goal_factors
 from manip_planner.factors import limits as limit_factors
 from manip_planner.factors import linear
 from manip_planner.factors import singularity as singularity_factors
+from manip_planner.factors.collision_batch import CollisionBatch
 from manip_planner.kinematics.manipulability import ManipulabilityModel
 from manip_planner.kinematics.robot_model import JointLimits, RobotModel
 from manip_planner.solvers.chain_lm import LinearHinge
@@ -124,7 +124,7 @@ class TrajectoryGraph:
         Batched evaluations of groups of factors of ``graph`` (the singularity factors
         as one :class:`~manip_planner.factors.singularity.SingularityBatch`, the obstacle
         and the self-collision hinges as one
-        :class:`~manip_planner.factors.collision.CollisionBatch` each), which the batch
+        :class:`~manip_planner.factors.collision_batch.CollisionBatch` each), which the batch
         solver uses in their place; iSAM2 uses the gtsam factors themselves.
     """
 
@@ -460,7 +460,7 @@ class FactorBuilder:
 
     def _add_collision_batch(self, tg: TrajectoryGraph, interp, kernel, epsilon, sigma, kind: FactorType) -> None:
         N = self.config.n_support
-        batch = collision_factors.CollisionBatch(
+        batch = CollisionBatch(
             [X(i) for i in range(N + 1)],
             range(1, N + 1),
             range(N) if interp is not None else (),

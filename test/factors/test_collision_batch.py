@@ -18,7 +18,8 @@ from manip_planner.collision.capsules import derive_link_capsules
 from manip_planner.collision.obstacles import Box, Cylinder, Sphere
 from manip_planner.collision.self_collision import SelfCollisionChecker
 from manip_planner.exceptions import InvalidInputError
-from manip_planner.factors.collision import CollisionBatch, collision_factor, interpolated_collision_factor
+from manip_planner.factors.collision import collision_factor, interpolated_collision_factor
+from manip_planner.factors.collision_batch import CollisionBatch
 from manip_planner.io.srdf_file import load_srdf
 from manip_planner.kinematics.robot_model import RobotModel
 from manip_planner.solvers.chain_lm import LMSettings, _normal_blocks, optimize_chain
