@@ -9,6 +9,7 @@ read the same evaluation.
 
 from __future__ import annotations
 
+import math
 from functools import partial
 from typing import List, Tuple
 
@@ -147,10 +148,14 @@ class CollisionBatch:
         return e, rows
 
     def error(self, X: np.ndarray) -> float:
-        """Sum of the factors' errors ``1/2 sum (e_p / sigma_p)^2`` at support states X (N+1, 2n)."""
+        """Sum of the factors' errors ``1/2 sum (e_p / sigma_p)^2`` at support states X (N+1, 2n); inf
+        when a stacked configuration is not finite."""
         if not self.indices:
             return 0.0
-        e, _ = self._evaluate(np.asarray(X, dtype=float), False)
+        try:
+            e, _ = self._evaluate(np.asarray(X, dtype=float), False)
+        except FloatingPointError:  # a non-finite state: no finite error (the solver rejects the step)
+            return math.inf
         w = e * self.inv_sigma
         return 0.5 * float(np.sum(w * w))
 

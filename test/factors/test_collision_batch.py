@@ -229,8 +229,34 @@ def test_invalid_batches_are_refused(ur10):
     batch = CollisionBatch(keys, [1, 2], [0], interp, kernel, 0.05, 0.03)
     with pytest.raises(InvalidInputError):
         batch.set_indices([0, 1])  # three factors
-    with pytest.raises(FloatingPointError):
-        bad = np.zeros((3, 2 * ur10.n_dof))
-        bad[1, 0] = np.nan
-        batch.set_indices([0, 1, 2])
-        batch.error(bad)
+    bad = np.zeros((3, 2 * ur10.n_dof))
+    bad[1, 0] = np.nan
+    batch.set_indices([0, 1, 2])
+    assert batch.error(bad) == np.inf  # the solver rejects such a step
+    with pytest.raises(FloatingPointError):  # optimize_chain reports the linearization as not finite
+        batch.add_normal(bad, np.zeros((3, 12, 12)), np.zeros((2, 12, 12)), np.zeros((3, 12)))
+
+
+def test_planner_graph_has_one_group_per_collision_cost(ur10):
+    from dataclasses import replace
+
+    from manip_planner.config import PlannerConfig
+    from manip_planner.planner import Planner
+    from manip_planner.problem import PlanRequest
+    from manip_planner.scenarios import TABLE
+    from manip_planner.solvers.graph import values_to_states
+
+    planner = Planner(ur10, PlannerConfig().with_changes(**TABLE.config), TABLE.obstacles)
+    problem = planner.prepare(PlanRequest(start_q=TABLE.start, goal_position=TABLE.goal))
+    tg = planner.builder.build(replace(problem.spec, sigma_singularity=0.1))
+    groups = {b.kernel.__class__.__name__: b for b in tg.batched if isinstance(b, CollisionBatch)}
+    assert set(groups) == {"ArmCollisionChecker", "SelfCollisionChecker"}
+    for kind, name in (("collision", "ArmCollisionChecker"), ("self_collision", "SelfCollisionChecker")):
+        assert sorted(groups[name].indices) == [i for i, k in enumerate(tg.types) if k == kind]
+    # the group's error is the error of the gtsam factors it stands for (the straight line crosses the table)
+    states = values_to_states(problem.initial, planner.config.n_support)
+    values = states_to_values(states)
+    for kind, name in (("collision", "ArmCollisionChecker"), ("self_collision", "SelfCollisionChecker")):
+        expected = sum(float(tg.graph.at(i).error(values)) for i, k in enumerate(tg.types) if k == kind)
+        assert groups[name].error(states) == pytest.approx(expected, rel=1e-12, abs=1e-300)
+    assert groups["ArmCollisionChecker"].error(states) > 0.0
