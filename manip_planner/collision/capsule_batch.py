@@ -19,8 +19,9 @@ Panda); other models go through pinocchio state by state (same results to roundi
 
 from __future__ import annotations
 
+import threading
 import weakref
-from typing import Optional, Sequence
+from typing import Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -196,13 +197,15 @@ class CapsuleKinematics:
             for jt in model.supports[model.frames[c.frame_id].parentJoint]:
                 if jt > 0:
                     self.mask[k, model.joints[jt].idx_v] = 1.0
-        self._data: Optional[pin.Data] = None
+        self._local = threading.local()
         self._w_index = self._o_index = self._prismatic = None
 
     def _buffer(self) -> pin.Data:
-        if self._data is None:
-            self._data = self.robot.create_data()
-        return self._data
+        """A pinocchio work buffer of the calling thread (models outside ChainKinematics)."""
+        data = getattr(self._local, "data", None)
+        if data is None:
+            data = self._local.data = self.robot.create_data()
+        return data
 
     def placements(self, Q: np.ndarray) -> np.ndarray:
         """Joint placements ``oMi`` (K, njoints, 4, 4) at configurations Q (K, n), rad."""

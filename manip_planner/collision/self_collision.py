@@ -201,8 +201,8 @@ class SelfCollisionChecker:
     -----
     Keeps only caches (index rows per batch size; the placements of the last batch,
     shared with the robot's other checkers, replaced atomically; for models outside
-    :class:`ChainKinematics`, one pinocchio work buffer, so use one checker per thread
-    there).
+    :class:`ChainKinematics`, a pinocchio work buffer per thread): safe to share between
+    factors and threads.
     """
 
     def __init__(
