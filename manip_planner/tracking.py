@@ -1,4 +1,4 @@
-r"""Execution monitoring: does the arm follow the trajectory it was sent? (METHOD.md section 17)
+r"""Execution monitoring: does the arm follow the trajectory it was sent? (METHOD.md section 18)
 
 A ROS-free check of measured joint states against the trajectory a controller was given,
 used by the node for every trajectory it sends (through ``FollowJointTrajectory`` or the
