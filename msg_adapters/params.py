@@ -336,120 +336,113 @@ def _planner_specs() -> Tuple[ParamSpec, ...]:
 
 
 _NODE_SPECS = (
-    (
-        ParamSpec(
-            "robot_description",
-            "",
-            _T.PARAMETER_STRING,
-            "URDF XML of the robot (robot_state_publisher convention); takes precedence over robot_urdf.",
-        ),
-        ParamSpec(
-            "robot_urdf",
-            "",
-            _T.PARAMETER_STRING,
-            "Path of the robot's URDF file; empty with an empty robot_description = the example-robot-data UR10.",
-        ),
-        ParamSpec(
-            "robot_description_topic",
-            "",
-            _T.PARAMETER_STRING,
-            "std_msgs/String topic (transient local) carrying the URDF, e.g. /robot_description; "
-            "each message sets robot_description. Empty = not subscribed.",
-            read_only=True,
-        ),
-        ParamSpec(
-            "base_frame",
-            "base_link",
-            _T.PARAMETER_STRING,
-            "Planning frame: plans, markers and the published trajectory's goal are in it; goals and obstacles "
-            "may also be given in any link of the URDF, world_frame, or (when tf2_ros is installed) a tf frame.",
-        ),
-        ParamSpec("tool_frame", "tool0", _T.PARAMETER_STRING, "Frame whose origin is driven to the goal point."),
-        ParamSpec(
-            "joint_names",
-            [],
-            _T.PARAMETER_STRING_ARRAY,
-            "Planned joints from base to tool; empty = every 1-DOF joint on the base-to-tool chain.",
-        ),
-        ParamSpec(
-            "obstacles",
-            [],
-            _T.PARAMETER_STRING_ARRAY,
-            "Static obstacles in the base frame, one YAML/JSON mapping per entry, e.g. "
-            "'{type: box, name: table, center: [0.75, -0.15, 0.85], size: [0.6, 1.0, 0.05]}' or "
-            "'{type: sphere, center: [x, y, z], radius: r}' (m). Empty entries are ignored.",
-        ),
-        ParamSpec(
-            "sample_rate",
-            100.0,
-            _T.PARAMETER_DOUBLE,
-            "Rate of the published trajectory points, Hz.",
-            range=(1.0, 1000.0),
-        ),
-        ParamSpec(
-            "log_directory",
-            DEFAULT_LOG_DIRECTORY,
-            _T.PARAMETER_STRING,
-            "Directory of the MCAP run logs (one bag per node run); empty = no logs; default "
-            "$ROS_HOME/manip_planner/logs (ROS_HOME defaults to ~/.ros).",
-        ),
-        ParamSpec(
-            "joint_state_timeout",
-            1.0,
-            _T.PARAMETER_DOUBLE,
-            "A /joint_states message older than this is stale and not planned from, s; 0 = never stale.",
-            range=(0.0, 1e6),
-        ),
-        ParamSpec(
-            "trajectory_topic",
-            "joint_trajectory_controller/joint_trajectory",
-            _T.PARAMETER_STRING,
-            "Topic of the published trajectory_msgs/JointTrajectory (the controller's command topic; "
-            "relative names resolve in the node's namespace).",
-            read_only=True,
-        ),
-        ParamSpec(
-            "replan_max_state_age",
-            0.03,
-            _T.PARAMETER_DOUBLE,
-            "A joint state older than this is not pinned into a live iSAM2 replan (the goal is planned in "
-            "batch from it instead), s; default 3 periods of a 100 Hz joint_states stream.",
-            range=(0.0, 10.0),
-        ),
-        ParamSpec(
-            "future_stamp_tolerance",
-            0.1,
-            _T.PARAMETER_DOUBLE,
-            "A joint state stamped more than this ahead of the node's clock is refused, s.",
-            range=(0.0, 60.0),
-        ),
-        ParamSpec(
-            "link_capsules",
-            "",
-            _T.PARAMETER_STRING,
-            "Overrides of the arm's collision capsules, a YAML mapping link -> {radius: m, p0: [x, y, z], "
-            "p1: [x, y, z]} (link frame, m; a subset keeps the derived rest) or link -> {disabled: true}; "
-            "empty = every capsule derived from the URDF.",
-        ),
-        ParamSpec(
-            "joint_limits",
-            "",
-            _T.PARAMETER_STRING,
-            "Path of a MoveIt-style joint_limits.yaml (max_velocity, max_acceleration, position limits, default "
-            "scaling factors) merged over the URDF's limits; empty = the file shipped for the robot "
-            "(config/joint_limits_ur10.yaml, config/joint_limits_panda.yaml), else the URDF's limits.",
-        ),
-        ParamSpec(
-            "replan_during_execution",
-            True,
-            _T.PARAMETER_BOOL,
-            "A goal arriving while a trajectory executes updates the iSAM2 graph from the measured state "
-            "(true) or is planned from scratch (false).",
-        ),
-    )
-    + frame_param_specs()
-    + execution_param_specs()
-)
+    ParamSpec(
+        "robot_description",
+        "",
+        _T.PARAMETER_STRING,
+        "URDF XML of the robot (robot_state_publisher convention); takes precedence over robot_urdf.",
+    ),
+    ParamSpec(
+        "robot_urdf",
+        "",
+        _T.PARAMETER_STRING,
+        "Path of the robot's URDF file; empty with an empty robot_description = the example-robot-data UR10.",
+    ),
+    ParamSpec(
+        "robot_description_topic",
+        "",
+        _T.PARAMETER_STRING,
+        "std_msgs/String topic (transient local) carrying the URDF, e.g. /robot_description; "
+        "each message sets robot_description. Empty = not subscribed.",
+        read_only=True,
+    ),
+    ParamSpec(
+        "base_frame",
+        "base_link",
+        _T.PARAMETER_STRING,
+        "Planning frame: plans, markers and the published trajectory's goal are in it; goals and obstacles "
+        "may also be given in any link of the URDF, world_frame, or (when tf2_ros is installed) a tf frame.",
+    ),
+    ParamSpec("tool_frame", "tool0", _T.PARAMETER_STRING, "Frame whose origin is driven to the goal point."),
+    ParamSpec(
+        "joint_names",
+        [],
+        _T.PARAMETER_STRING_ARRAY,
+        "Planned joints from base to tool; empty = every 1-DOF joint on the base-to-tool chain.",
+    ),
+    ParamSpec(
+        "obstacles",
+        [],
+        _T.PARAMETER_STRING_ARRAY,
+        "Static obstacles in the base frame, one YAML/JSON mapping per entry, e.g. "
+        "'{type: box, name: table, center: [0.75, -0.15, 0.85], size: [0.6, 1.0, 0.05]}' or "
+        "'{type: sphere, center: [x, y, z], radius: r}' (m). Empty entries are ignored.",
+    ),
+    ParamSpec(
+        "sample_rate", 100.0, _T.PARAMETER_DOUBLE, "Rate of the published trajectory points, Hz.", range=(1.0, 1000.0)
+    ),
+    ParamSpec(
+        "log_directory",
+        DEFAULT_LOG_DIRECTORY,
+        _T.PARAMETER_STRING,
+        "Directory of the MCAP run logs (one bag per node run); empty = no logs; default "
+        "$ROS_HOME/manip_planner/logs (ROS_HOME defaults to ~/.ros).",
+    ),
+    ParamSpec(
+        "joint_state_timeout",
+        1.0,
+        _T.PARAMETER_DOUBLE,
+        "A /joint_states message older than this is stale and not planned from, s; 0 = never stale.",
+        range=(0.0, 1e6),
+    ),
+    ParamSpec(
+        "trajectory_topic",
+        "joint_trajectory_controller/joint_trajectory",
+        _T.PARAMETER_STRING,
+        "Topic of the published trajectory_msgs/JointTrajectory (the controller's command topic; "
+        "relative names resolve in the node's namespace).",
+        read_only=True,
+    ),
+    ParamSpec(
+        "replan_max_state_age",
+        0.03,
+        _T.PARAMETER_DOUBLE,
+        "A joint state older than this is not pinned into a live iSAM2 replan (the goal is planned in "
+        "batch from it instead), s; default 3 periods of a 100 Hz joint_states stream.",
+        range=(0.0, 10.0),
+    ),
+    ParamSpec(
+        "future_stamp_tolerance",
+        0.1,
+        _T.PARAMETER_DOUBLE,
+        "A joint state stamped more than this ahead of the node's clock is refused, s.",
+        range=(0.0, 60.0),
+    ),
+    ParamSpec(
+        "link_capsules",
+        "",
+        _T.PARAMETER_STRING,
+        "Overrides of the arm's collision capsules, a YAML mapping link -> {radius: m, p0: [x, y, z], "
+        "p1: [x, y, z]} (link frame, m; a subset keeps the derived rest) or link -> {disabled: true}; "
+        "empty = every capsule derived from the URDF.",
+    ),
+    ParamSpec(
+        "joint_limits",
+        "",
+        _T.PARAMETER_STRING,
+        "Path of a MoveIt-style joint_limits.yaml (max_velocity, max_acceleration, position limits, default "
+        "scaling factors) merged over the URDF's limits; empty = the file shipped for the robot "
+        "(config/joint_limits_ur10.yaml, config/joint_limits_panda.yaml), else the URDF's limits.",
+    ),
+    ParamSpec(
+        "replan_during_execution",
+        True,
+        _T.PARAMETER_BOOL,
+        "A goal arriving while a trajectory executes updates the iSAM2 graph from the measured state "
+        "(true) or is planned from scratch (false).",
+    ),
+) + frame_param_specs()
+_NODE_SPECS += execution_param_specs()  # msg_adapters/execution_params.py
 
 #: Every PlannerConfig field, as a parameter.
 PLANNER_FIELDS: Tuple[str, ...] = tuple(row[0] for row in _PLANNER_TABLE + _undescribed_fields())
