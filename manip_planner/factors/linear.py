@@ -30,7 +30,15 @@ from manip_planner.exceptions import InvalidInputError
 from manip_planner.factors._common import check_distinct_keys, check_key, check_n, check_sigmas
 from manip_planner.trajectory.gp import check_qc, transition_matrix, whitening_matrix
 
-__all__ = ["gp_prior_factor", "state_prior_factor", "end_velocity_factor", "linear_container_factor"]
+__all__ = [
+    "gp_prior_factor",
+    "state_prior_factor",
+    "end_velocity_factor",
+    "linear_container_factor",
+    "gp_prior_rows",
+    "state_prior_rows",
+    "end_velocity_rows",
+]
 
 
 def linear_container_factor(terms: Sequence[Tuple[int, np.ndarray]], b: np.ndarray) -> gtsam.LinearContainerFactor:
@@ -95,11 +103,21 @@ def gp_prior_factor(key_i: int, key_j: int, dt: float, qc, n: int) -> gtsam.Line
     """
     key_i, key_j = check_key("key_i", key_i), check_key("key_j", key_j)
     check_distinct_keys(key_i, key_j)
+    A_i, A_j, b = gp_prior_rows(dt, qc, n)
+    return linear_container_factor([(key_i, A_i), (key_j, A_j)], b)
+
+
+def gp_prior_rows(dt: float, qc, n: int) -> Tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Whitened rows of :func:`gp_prior_factor`: ``(W Phi, -W, 0)``, shapes (2n, 2n), (2n, 2n), (2n,).
+
+    The one definition of the GP prior's residual, shared by the gtsam factor and the
+    batch solver's :class:`~manip_planner.solvers.chain_lm.LinearRows`.
+    """
     n = check_n(n)
     check_qc(qc, n)
     W = whitening_matrix(dt, qc, n)
     Phi = transition_matrix(dt, n)
-    return linear_container_factor([(key_i, W @ Phi), (key_j, -W)], np.zeros(2 * n))
+    return W @ Phi, -W, np.zeros(2 * n)
 
 
 def state_prior_factor(key: int, x, sigma) -> gtsam.LinearContainerFactor:
@@ -122,6 +140,12 @@ def state_prior_factor(key: int, x, sigma) -> gtsam.LinearContainerFactor:
         Whitened Jacobian ``diag(1/sigma)`` (2n x 2n).
     """
     key = check_key("key", key)
+    A, b = state_prior_rows(x, sigma)
+    return linear_container_factor([(key, A)], b)
+
+
+def state_prior_rows(x, sigma) -> Tuple[np.ndarray, np.ndarray]:
+    """Whitened rows ``(diag(1/sigma), x / sigma)`` of :func:`state_prior_factor` (validated)."""
     try:
         target = np.asarray(x, dtype=float).reshape(-1)
     except (TypeError, ValueError):
@@ -129,7 +153,7 @@ def state_prior_factor(key: int, x, sigma) -> gtsam.LinearContainerFactor:
     if target.size < 2 or target.size % 2 or not np.all(np.isfinite(target)):
         raise InvalidInputError("x", x, "must be a finite vector [q; qd] of even length 2n >= 2")
     inv_sigma = 1.0 / check_sigmas("sigma", sigma, target.size)
-    return linear_container_factor([(key, np.diag(inv_sigma))], inv_sigma * target)
+    return np.diag(inv_sigma), inv_sigma * target
 
 
 def end_velocity_factor(key: int, n: int, sigma) -> gtsam.LinearContainerFactor:
@@ -152,8 +176,14 @@ def end_velocity_factor(key: int, n: int, sigma) -> gtsam.LinearContainerFactor:
         Whitened Jacobian ``[0, diag(1/sigma)]`` (n x 2n).
     """
     key = check_key("key", key)
+    A, b = end_velocity_rows(n, sigma)
+    return linear_container_factor([(key, A)], b)
+
+
+def end_velocity_rows(n: int, sigma) -> Tuple[np.ndarray, np.ndarray]:
+    """Whitened rows ``([0, diag(1/sigma)], 0)`` of :func:`end_velocity_factor`, shapes (n, 2n), (n,)."""
     n = check_n(n)
     inv_sigma = 1.0 / check_sigmas("sigma", sigma, n)
     A = np.zeros((n, 2 * n))
     A[:, n:] = np.diag(inv_sigma)
-    return linear_container_factor([(key, A)], np.zeros(n))
+    return A, np.zeros(n)

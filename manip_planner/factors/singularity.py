@@ -320,6 +320,8 @@ class SingularityBatch:
         Huber threshold on each factor's whitened residual norm; None = Gaussian.
     """
 
+    kind = "singularity"
+
     def __init__(
         self,
         indices,
@@ -338,6 +340,8 @@ class SingularityBatch:
             raise InvalidInputError(
                 "indices", len(self.indices), "needs one graph index per support and interval factor"
             )
+        if np.unique(self.supports).size != self.supports.size or np.unique(self.intervals).size != self.intervals.size:
+            raise InvalidInputError("supports", (supports, intervals), "supports and intervals must not repeat")
         if self.intervals.size and interpolator is None:
             raise InvalidInputError("interpolator", None, "interpolated factors need an interpolator")
         check_callable("batch_cost_fn", batch_cost_fn)
@@ -418,11 +422,13 @@ class SingularityBatch:
             big = r > self.huber_k
             w[big] *= np.sqrt(self.huber_k / r[big])
         S = self.supports.size
-        # Support factors: A = w [G_i, 0], b = -w h_i.
+        # Support factors: A = w [G_i, 0], b = -w h_i. (Supports and intervals are distinct
+        # indices, so plain fancy-index additions accumulate correctly.)
         ws2 = w[:S] ** 2
         Gs = G[:S]
-        np.add.at(Dg, (self.supports, slice(0, n), slice(0, n)), Gs[:, :, None] * Gs[:, None, :] * ws2[:, None, None])
-        np.add.at(Atb, (self.supports, slice(0, n)), -(ws2 * h[:S])[:, None] * Gs)
+        s = self.supports
+        Dg[s, :n, :n] += Gs[:, :, None] * Gs[:, None, :] * ws2[:, None, None]
+        Atb[s, :n] -= (ws2 * h[:S])[:, None] * Gs
         if not self.intervals.size:
             return
         ip = self.interpolator
@@ -434,8 +440,8 @@ class SingularityBatch:
         b = -(h[S:].reshape(T, m)) * w[S:][:, None]  # (T, m)
         A1t, A2t = A1.transpose(0, 2, 1), A2.transpose(0, 2, 1)
         t = self.intervals
-        np.add.at(Dg, t, A1t @ A1)
-        np.add.at(Dg, t + 1, A2t @ A2)
-        np.add.at(U, t, A1t @ A2)
-        np.add.at(Atb, t, np.matmul(A1t, b[:, :, None])[..., 0])
-        np.add.at(Atb, t + 1, np.matmul(A2t, b[:, :, None])[..., 0])
+        Dg[t] += A1t @ A1
+        Dg[t + 1] += A2t @ A2
+        U[t] += A1t @ A2
+        Atb[t] += np.matmul(A1t, b[:, :, None])[..., 0]
+        Atb[t + 1] += np.matmul(A2t, b[:, :, None])[..., 0]

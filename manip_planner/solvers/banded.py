@@ -110,14 +110,44 @@ def _pair_index(n: int, D: int):
     return (iu, ju), parts
 
 
-def add_pair_blocks(ab: np.ndarray, G: np.ndarray) -> None:
-    """Add symmetric blocks ``G[t]`` (n-1, 2D, 2D) on the supports (t, t+1) to band storage ab in place."""
-    n_int, D2, _ = G.shape
+def add_pair_blocks(ab: np.ndarray, G: np.ndarray, ts: Optional[np.ndarray] = None) -> None:
+    """Add symmetric blocks ``G[k]`` (2D x 2D) on the supports (t, t+1) to band storage ab in place.
+
+    Parameters
+    ----------
+    ab : np.ndarray
+        Upper band storage (2D, n D) of :func:`band_storage`.
+    G : np.ndarray
+        Shape (k, 2D, 2D).
+    ts : np.ndarray, optional
+        Shape (k,): increasing interval indices t of the blocks; default ``0 .. n-2`` (then
+        k = n - 1).
+    """
+    k, D2, _ = G.shape
     D = D2 // 2
-    (iu, ju), parts = _pair_index(n_int + 1, D)
-    for ts, rows, cols in parts:
-        if ts.size:
-            ab[rows, cols] += G[ts][:, iu, ju].ravel()
+    if ts is None:
+        (iu, ju), parts = _pair_index(k + 1, D)
+        for tsp, rows, cols in parts:
+            if tsp.size:
+                ab[rows, cols] += G[tsp][:, iu, ju].ravel()
+        return
+    kd = 2 * D - 1
+    iu, ju = _triu(D2)
+    ts = np.asarray(ts, dtype=np.int64)
+    even = ts % 2 == 0
+    for sel in (even, ~even):  # blocks of intervals t and t+1 overlap: add them in two passes
+        if np.any(sel):
+            cols = (ts[sel][:, None] * D + ju).ravel()
+            rows = np.broadcast_to(kd + iu - ju, (int(sel.sum()), iu.size)).ravel()
+            ab[rows, cols] += G[sel][:, iu, ju].ravel()
+
+
+@lru_cache(maxsize=8)
+def _triu(m: int):
+    iu, ju = np.triu_indices(m)
+    iu.setflags(write=False)
+    ju.setflags(write=False)
+    return iu, ju
 
 
 def solve_band(ab: np.ndarray, rhs: np.ndarray) -> np.ndarray:

@@ -36,7 +36,7 @@ import numpy as np
 
 from manip_planner.config import PlannerConfig
 from manip_planner.solvers import progress
-from manip_planner.solvers.chain_lm import LinearHinge, LMSettings, optimize_chain
+from manip_planner.solvers.chain_lm import LinearHinge, LMSettings, optimize_chain, optimize_problem
 from manip_planner.solvers.graph import FactorBuilder, GraphSpec, TrajectoryGraph, X, states_to_values, values_to_states
 
 __all__ = [
@@ -305,6 +305,8 @@ def solve_batch(
     stages = config.singularity_stages() if spec.use_singularity else (config.sigma_singularity,)
     if not continuation:
         stages = stages[-1:]
+    if config.solver == "lm":
+        return _solve_batch_lm(builder, spec, initial, stages, deadline, lambda_initial)
     t0 = time.perf_counter()
     values = initial
     total = 0
@@ -313,24 +315,11 @@ def solve_batch(
     timed_out = False
     lam = lambda_initial if lambda_initial is not None else (None if spec.use_singularity else LAMBDA_INITIAL_PLAIN)
     tg = None
-    # "lm" builds the graph once, at the last stage's sigma_S: earlier stages only re-weight
-    # its batched singularity factors (FactorBuilder.reweighted_singularity).
-    final = builder.build(replace(spec, sigma_singularity=stages[-1])) if config.solver == "lm" else None
     for si, sigma in enumerate(stages):
         progress.begin_stage(f"sigma_S={sigma:g}")
         stage_spec = replace(spec, sigma_singularity=sigma)
-        if final is not None:
-            tg = final if si == len(stages) - 1 else builder.reweighted_singularity(final, sigma)
-        else:
-            tg = builder.build(stage_spec) if tg is None else builder.with_sigma_singularity(tg, stage_spec)
-        cfg = (
-            config
-            if si == len(stages) - 1
-            else config.with_changes(
-                relative_error_tol=max(config.relative_error_tol, INTERMEDIATE_STAGE_TOL),
-                max_iterations=min(config.max_iterations, INTERMEDIATE_STAGE_ITERATIONS),
-            )
-        )
+        tg = builder.build(stage_spec) if tg is None else builder.with_sigma_singularity(tg, stage_spec)
+        cfg = _stage_config(config, si == len(stages) - 1)
         stage = optimize_graph(tg, values, cfg, lambda_initial=lam, deadline=deadline)
         values, hit = stage.values, stage.hit_limit
         lam = None if stage.lambda_final is None else min(max(stage.lambda_final, 1e-3), 1e6)
@@ -340,8 +329,6 @@ def solve_batch(
             break
         if stage.timed_out or (deadline is not None and time.perf_counter() >= deadline and si < len(stages) - 1):
             timed_out = True
-            if final is not None and si < len(stages) - 1:
-                tg = builder.with_sigma_singularity(final, stage_spec)  # the stage's own factors, for the report
             break
     elapsed = time.perf_counter() - t0
     if finite:
@@ -356,6 +343,65 @@ def solve_batch(
         hit_iteration_limit=hit,
         final_error=final_error,
         error_by_factor=by_type,
+        finite=finite,
+        solve_time_s=elapsed,
+        failure=failure,
+        timed_out=timed_out,
+        lambda_final=lam,
+    )
+
+
+def _stage_config(config: PlannerConfig, last: bool) -> PlannerConfig:
+    """The configuration of a continuation stage (the warm-up stages stop early)."""
+    if last:
+        return config
+    return config.with_changes(
+        relative_error_tol=max(config.relative_error_tol, INTERMEDIATE_STAGE_TOL),
+        max_iterations=min(config.max_iterations, INTERMEDIATE_STAGE_ITERATIONS),
+    )
+
+
+def _solve_batch_lm(builder, spec, initial, stages, deadline, lambda_initial) -> SolveOutcome:
+    """:func:`solve_batch` with ``solver="lm"``: every stage on the problem's cached terms
+    (:meth:`FactorBuilder.chain_problem`, re-weighted per stage, no gtsam factor built);
+    the outcome's graph is created only when used (:meth:`TrajectoryGraph.deferred`)."""
+    config = builder.config
+    t0 = time.perf_counter()
+    states = values_to_states(initial, initial.size() - 1)
+    total, hit, finite, failure, timed_out = 0, False, True, "", False
+    lam = lambda_initial if lambda_initial is not None else (None if spec.use_singularity else LAMBDA_INITIAL_PLAIN)
+    res = None
+    stage_spec = spec
+    for si, sigma in enumerate(stages):
+        progress.begin_stage(f"sigma_S={sigma:g}")
+        stage_spec = replace(spec, sigma_singularity=sigma)
+        cfg = _stage_config(config, si == len(stages) - 1)
+        settings = LMSettings(
+            max_iterations=cfg.max_iterations,
+            relative_error_tol=cfg.relative_error_tol,
+            absolute_error_tol=ABSOLUTE_ERROR_TOL,
+            lambda_initial=LAMBDA_INITIAL if lam is None else float(lam),
+            deadline=deadline,
+        )
+        res = optimize_problem(builder.chain_problem(stage_spec), states, settings)
+        states, hit = res.states, res.hit_limit
+        lam = min(max(res.lambda_final, 1e-3), 1e6)
+        total += res.iterations
+        if not res.finite:
+            finite, failure = False, "the linearization or the graph error became non-finite"
+            break
+        if res.timed_out or (deadline is not None and time.perf_counter() >= deadline and si < len(stages) - 1):
+            timed_out = True
+            break
+    elapsed = time.perf_counter() - t0
+    graph_spec = stage_spec
+    return SolveOutcome(
+        values=states_to_values(states),
+        graph=TrajectoryGraph.deferred(lambda: builder.build(graph_spec)),
+        iterations=total,
+        hit_iteration_limit=hit,
+        final_error=res.error if finite else float("nan"),
+        error_by_factor=dict(res.error_by_type) if finite else {},
         finite=finite,
         solve_time_s=elapsed,
         failure=failure,

@@ -37,10 +37,11 @@ with N.
 
 from __future__ import annotations
 
+import copy
 import math
 import time
 from dataclasses import dataclass
-from typing import List, Optional, Sequence
+from typing import Dict, List, Optional, Sequence
 
 import gtsam
 import numpy as np
@@ -48,8 +49,15 @@ import numpy as np
 from manip_planner.exceptions import InvalidInputError
 from manip_planner.solvers import progress
 from manip_planner.solvers.banded import add_pair_blocks, band_storage, solve_band, solve_block_tridiagonal
+from manip_planner.solvers.chain_terms import (
+    ChainProblem,
+    GtsamTerms,
+    _GoalCorrection,
+    _normal_blocks,  # noqa: F401  (re-exported: the chain normal equations)
+    term_errors_by_type,
+)
 
-__all__ = ["LinearHinge", "HingeRows", "LMSettings", "LMResult", "optimize_chain", "hinge_cost"]
+__all__ = ["LinearHinge", "HingeRows", "LMSettings", "LMResult", "optimize_chain", "optimize_problem", "hinge_cost"]
 
 #: Semismooth Newton solves per trial step at most (see ``_damped_step``).
 MAX_ACTIVE_SET_ITERATIONS = 4
@@ -79,6 +87,8 @@ class LinearHinge:
         Shape (m,): bounds of z (rad, rad/s); +-inf disables a side.
     inv_sigma : np.ndarray
         Shape (m,): 1 / sigma of each row.
+    kind : str
+        Factor type (``"limits"`` or ``"acceleration_limits"``), for reports and re-weighting.
     """
 
     index: int
@@ -88,6 +98,7 @@ class LinearHinge:
     lower: np.ndarray
     upper: np.ndarray
     inv_sigma: np.ndarray
+    kind: str = "limits"
 
 
 @dataclass(frozen=True)
@@ -139,6 +150,8 @@ class LMResult:
         False when the linearization or the error stopped being finite.
     timed_out : bool
         True when the deadline stopped the run (``states`` is the best so far).
+    error_by_type : dict
+        ``error`` split per factor type (empty when not finite).
     """
 
     states: np.ndarray
@@ -148,6 +161,7 @@ class LMResult:
     error: float
     finite: bool
     timed_out: bool = False
+    error_by_type: Dict[str, float] = None
 
 
 class HingeRows:
@@ -159,6 +173,7 @@ class HingeRows:
 
     def __init__(self, hinges: Sequence[LinearHinge], n_blocks: int, D: int):
         self.empty = len(hinges) == 0
+        self.kinds: Dict[str, np.ndarray] = {}  # factor type -> mask (N, rows)
         if self.empty:
             return
         n_int = max(n_blocks - 1, 1)
@@ -180,9 +195,33 @@ class HingeRows:
                 self.M[t, r : r + m, D:] = h.A_second
                 self.lo[t, r : r + m], self.hi[t, r : r + m] = h.lower, h.upper
                 self.w2[t, r : r + m] = h.inv_sigma**2
+                mask = self.kinds.setdefault(h.kind, np.zeros((n_int, size), dtype=bool))
+                mask[t, r : r + m] = True
                 r += m
         self.Mt = self.M.transpose(0, 2, 1)
         self.D = D
+
+    def reweighted(self, weights: Dict[str, float]) -> HingeRows:
+        """The same rows with the weights (1/sigma) of each factor type multiplied by ``weights[kind]``
+        (types not named keep theirs; a weight 0 switches rows off)."""
+        out = copy.copy(self)
+        if self.empty:
+            return out
+        w2 = self.w2.copy()
+        for kind, w in weights.items():
+            mask = self.kinds.get(kind)
+            if mask is not None and w != 1.0:
+                w2[mask] *= float(w) ** 2
+        out.w2 = w2
+        return out
+
+    def cost_by_type(self, z: np.ndarray) -> Dict[str, float]:
+        """:meth:`cost` split per factor type (types whose rows are all switched off are left out)."""
+        if self.empty:
+            return {}
+        e = self.excess(z)
+        c = 0.5 * self.w2 * e * e
+        return {kind: float(np.sum(c[mask])) for kind, mask in self.kinds.items() if np.any(self.w2[mask] > 0.0)}
 
     def z(self, X: np.ndarray) -> np.ndarray:
         """Hinge arguments at support states (or a step) X (N+1, D), shape (N, rows)."""
@@ -198,15 +237,18 @@ class HingeRows:
         e = self.excess(z)
         return 0.5 * float(np.sum(self.w2 * e * e))
 
-    def gram(self, weight: np.ndarray, offset: np.ndarray):
+    def gram(self, weight: np.ndarray, offset: np.ndarray, ts: Optional[np.ndarray] = None):
         """Normal-equation terms of the rows ``sqrt(weight) (M [d_t; d_{t+1}] + offset)``.
 
         Returns ``G`` (N, 2D, 2D), the Gram matrix of each interval's rows, and ``r``
         (N, 2D), ``M^T weight offset``: the rows add ``G`` to the matrix and subtract
-        ``r`` from the right-hand side.
+        ``r`` from the right-hand side. With ``ts`` (k,), only those intervals: ``weight``
+        and ``offset`` are then their rows, shape (k, rows), and G, r have k entries.
         """
-        G = self.Mt @ (self.M * weight[..., None])
-        r = np.einsum("tr,trk->tk", weight * offset, self.M)
+        M = self.M if ts is None else self.M[ts]
+        Mt = self.Mt if ts is None else M.transpose(0, 2, 1)
+        G = Mt @ (M * weight[..., None])
+        r = np.matmul(Mt, (weight * offset)[..., None])[..., 0]
         return G, r
 
     def add_rows(self, Dg: np.ndarray, U: np.ndarray, rhs: np.ndarray, weight: np.ndarray, offset: np.ndarray) -> None:
@@ -228,56 +270,6 @@ def hinge_cost(hinges: Sequence[LinearHinge], states: np.ndarray) -> float:
 
 
 # ----------------------------------------------------------------------------- linear algebra
-def _normal_blocks(lin: gtsam.GaussianFactorGraph, n_blocks: int, D: int):
-    """Block-tridiagonal normal equations of a linearized chain graph.
-
-    The linear graph's error is ``1/2 ||A dx - b||^2``. Returns the diagonal blocks
-    ``Dg`` (n_blocks, D, D) and the super-diagonal blocks ``U`` (n_blocks-1, D, D) of
-    ``A^T A``, the vector ``A^T b`` (n_blocks, D), and the row data ``(R, rhs, kmin)``
-    (each row's coefficients on its first block and the next, its right-hand side and
-    its first block), used to read single factors back.
-    """
-    S = lin.sparseJacobian_()
-    nv = n_blocks * D
-    rows = S[0].astype(np.int64) - 1
-    cols = S[1].astype(np.int64) - 1
-    vals = S[2]
-    n_rows = int(rows.max()) + 1 if rows.size else 0
-    if cols.size and int(cols.max()) > nv:
-        raise InvalidInputError("graph", int(cols.max()), f"expects {n_blocks} vector values of dimension {D}")
-    is_rhs = cols == nv
-    rhs = np.zeros(n_rows)
-    rhs[rows[is_rhs]] = vals[is_rhs]
-    rows, cols, vals = rows[~is_rhs], cols[~is_rhs], vals[~is_rhs]
-    block = cols // D
-    kmin = np.full(n_rows, n_blocks - 1, dtype=np.int64)
-    np.minimum.at(kmin, rows, block)
-    local = cols - D * kmin[rows]
-    if local.size and int(local.max()) >= 2 * D:
-        raise InvalidInputError("graph", "factor keys", "a factor joins supports that are not consecutive")
-    R = np.zeros((n_rows, 2 * D))
-    R[rows, local] = vals
-    # Pad the rows of each first block into one array and form R_k^T R_k for all k at once.
-    order = np.argsort(kmin, kind="stable")
-    counts = np.bincount(kmin, minlength=n_blocks)
-    starts = np.concatenate(([0], np.cumsum(counts)[:-1]))
-    ks = kmin[order]
-    pos = np.arange(n_rows) - starts[ks]
-    P = np.zeros((n_blocks, int(counts.max()) if n_rows else 1, 2 * D))
-    P[ks, pos] = R[order]
-    Pb = np.zeros(P.shape[:2])
-    Pb[ks, pos] = rhs[order]
-    Pt = P.transpose(0, 2, 1)
-    G = Pt @ P  # (n_blocks, 2D, 2D)
-    h = np.einsum("kij,kj->ki", Pt, Pb)  # (n_blocks, 2D)
-    Dg = G[:, :D, :D].copy()
-    Dg[1:] += G[:-1, D:, D:]
-    U = G[:-1, :D, D:].copy()
-    Atb = h[:, :D].copy()
-    Atb[1:] += h[:-1, D:]
-    return Dg, U, Atb, (R, rhs, kmin)
-
-
 def _quad(Dg: np.ndarray, U: np.ndarray, d: np.ndarray) -> float:
     """d^T H d for the block-tridiagonal H = (Dg, U), d of shape (n_blocks, D)."""
     diag = np.einsum("ki,kij,kj->", d, Dg, d)
@@ -331,12 +323,14 @@ def _damped_step(Dg, U, Atb, hinges: HingeRows, z0: np.ndarray, mu: float):
             break
         seen.append(active)
         target = np.where(e > 0.0, hinges.hi, hinges.lo)
-        G, r = hinges.gram(hinges.w2 * active, np.where(active, z0 - target, 0.0))
         ab = ab_m.copy(order="F")
-        add_pair_blocks(ab, G)
         rhs = Atb.copy()
-        rhs[:-1] -= r[:, :D]
-        rhs[1:] -= r[:, D:]
+        ts = np.flatnonzero(active.any(axis=1))  # only intervals with violated rows add terms
+        if ts.size:
+            G, r = hinges.gram((hinges.w2 * active)[ts], np.where(active, z0 - target, 0.0)[ts], ts)
+            add_pair_blocks(ab, G, ts)
+            rhs[ts] -= r[:, :D]
+            rhs[ts + 1] -= r[:, D:]
         d = solve_band(ab, rhs)
         z = z0 + hinges.z(d)
         predicted = float(np.sum(Atb * d)) - 0.5 * _quad(Dg, U, d) + base - hinges.cost(z)
@@ -347,49 +341,6 @@ def _damped_step(Dg, U, Atb, hinges: HingeRows, z0: np.ndarray, mu: float):
 
 
 # ----------------------------------------------------------------------------- the optimizer
-def _to_values(states: np.ndarray, keys: Sequence[int]) -> gtsam.Values:
-    values = gtsam.Values()
-    for key, x in zip(keys, states):
-        values.insert(key, x)
-    return values
-
-
-class _GoalCorrection:
-    """Second-order correction of a unary equality-like factor (the goal).
-
-    After a step ``d`` the factor's whitened residual differs from the linear
-    prediction ``r + A d`` by ``delta``; the minimum-norm change of its state that
-    removes ``delta`` to first order is ``-A^T (A A^T)^-1 delta``.
-    """
-
-    def __init__(self, factor, rows: slice):
-        self.factor = factor
-        self.rows = rows
-        self.key_block = None
-        self.A = None
-        self.r = None
-
-    def prepare(self, R: np.ndarray, rhs: np.ndarray, kmin: np.ndarray, D: int) -> None:
-        self.key_block = int(kmin[self.rows.start])
-        self.A = R[self.rows, :D]
-        self.r = -rhs[self.rows]
-
-    def apply(self, states: np.ndarray, d: np.ndarray, keys: Sequence[int]) -> None:
-        """Correct ``states`` (= x + d, modified in place) at the factor's support."""
-        k = self.key_block
-        values = gtsam.Values()
-        values.insert(keys[k], states[k])
-        actual = np.asarray(self.factor.whitenedError(values), dtype=float)
-        delta = actual - (self.r + self.A @ d[k])
-        if not np.all(np.isfinite(delta)):
-            return
-        AAt = self.A @ self.A.T
-        try:
-            states[k] -= self.A.T @ np.linalg.solve(AAt, delta)
-        except np.linalg.LinAlgError:
-            states[k] -= self.A.T @ np.linalg.lstsq(AAt, delta, rcond=None)[0]
-
-
 def optimize_chain(
     graph: gtsam.NonlinearFactorGraph,
     hinges: Sequence[LinearHinge],
@@ -433,6 +384,13 @@ def optimize_chain(
     InvalidInputError
         When a factor joins supports that are not consecutive, or the states do not
         match the graph.
+
+    Notes
+    -----
+    The remaining factors of ``graph`` are linearized by gtsam at every iteration
+    (:class:`~manip_planner.solvers.chain_terms.GtsamTerms`); the planner's batch solver
+    uses :func:`optimize_problem` on a :class:`~manip_planner.solvers.chain_terms.ChainProblem`
+    instead, which has direct kernels for them. Both run the same iteration.
     """
     X0 = np.array(initial, dtype=float)
     if X0.ndim != 2:
@@ -443,7 +401,7 @@ def optimize_chain(
     skipped = {h.index for h in hinges}
     for term in batched:
         skipped.update(term.indices)
-    smooth = gtsam.NonlinearFactorGraph()
+    leftover = []
     corrections = []
     offset = 0
     goal_set = set(goal_indices)
@@ -451,40 +409,95 @@ def optimize_chain(
         factor = graph.at(i)
         if factor is None or i in skipped:
             continue
-        smooth.add(factor)
+        leftover.append((factor, "factor"))
         dim = int(factor.dim())
         if i in goal_set and len(factor.keys()) == 1:
             corrections.append(_GoalCorrection(factor, slice(offset, offset + dim)))
         offset += dim
-    rows = HingeRows(hinges, n_blocks, D)
+    smooth = GtsamTerms(leftover, keys)
+    smooth.corrections = corrections
+    problem = ChainProblem([smooth, *batched], HingeRows(hinges, n_blocks, D), n_blocks, D)
+    return optimize_problem(problem, X0, settings)
 
-    def total_error(states: np.ndarray) -> float:
-        e = float(smooth.error(_to_values(states, keys)))
-        for term in batched:
-            e += term.error(states)
+
+def optimize_problem(problem, initial: np.ndarray, settings: LMSettings = LMSettings()) -> LMResult:
+    """Levenberg-Marquardt on a :class:`~manip_planner.solvers.chain_terms.ChainProblem` (see the module notes).
+
+    Each iteration adds every term's Gauss-Newton terms to the block-tridiagonal normal
+    equations (``add_normal``), computes the damped step with the exact hinges
+    (:func:`_damped_step`), applies the terms' second-order corrections (``correct``)
+    and evaluates the error once per trial step; the error per factor type is kept from
+    the evaluations of the accepted steps (no extra evaluation at the end).
+
+    Parameters
+    ----------
+    problem : ChainProblem
+    initial : np.ndarray
+        Shape (N+1, D): initial support states.
+    settings : LMSettings
+
+    Returns
+    -------
+    LMResult
+    """
+    X0 = np.array(initial, dtype=float)
+    if X0.ndim != 2 or X0.shape != (problem.n_blocks, problem.D):
+        raise InvalidInputError("initial", X0.shape, f"must be support states of shape {(problem.n_blocks, problem.D)}")
+    n_blocks, D = X0.shape
+    terms = [t for t in problem.terms if not getattr(t, "empty", False)]
+    rows = problem.hinges
+    correcting = [t for t in terms if hasattr(t, "correct")]
+
+    def total_error(states: np.ndarray):
+        parts = [term.error(states) for term in terms]
+        e = float(sum(parts))
         if not rows.empty:
             e += rows.cost(rows.z(states))
-        return e if math.isfinite(e) else math.inf
+        return (e if math.isfinite(e) else math.inf), parts
+
+    def by_type(states: np.ndarray, parts) -> Dict[str, float]:
+        out: Dict[str, float] = {}
+        for term, value in zip(terms, parts):
+            for kind, v in term_errors_by_type(term, states, value).items():
+                out[kind] = out.get(kind, 0.0) + v
+        if not rows.empty:
+            for kind, v in rows.cost_by_type(rows.z(states)).items():
+                out[kind] = out.get(kind, 0.0) + v
+        return out
 
     X = X0
-    err = total_error(X)
+    err, parts = total_error(X)
     if not math.isfinite(err):
-        return LMResult(X, 0, False, settings.lambda_initial, math.inf, False)
+        return LMResult(X, 0, False, settings.lambda_initial, math.inf, False, error_by_type={})
     mu, nu = float(settings.lambda_initial), 2.0
     iterations = 0
     converged = False
     finite = True
     small_steps = 0
     timed_out = False
+
+    def result(hit=False, timed=False) -> LMResult:
+        return LMResult(
+            X,
+            iterations,
+            hit,
+            mu,
+            err if finite else math.inf,
+            finite,
+            timed,
+            error_by_type=by_type(X, parts) if finite else {},
+        )
+
     while iterations < settings.max_iterations and not converged:
         progress.check_stop("optimizer")
         if settings.deadline is not None and time.perf_counter() >= settings.deadline:
             timed_out = True
             break
+        Dg = np.zeros((n_blocks, D, D))
+        U = np.zeros((n_blocks - 1, D, D))
+        Atb = np.zeros((n_blocks, D))
         try:
-            lin = smooth.linearize(_to_values(X, keys))
-            Dg, U, Atb, (R, rhs, kmin) = _normal_blocks(lin, n_blocks, D)
-            for term in batched:
+            for term in terms:
                 term.add_normal(X, Dg, U, Atb)
         except (RuntimeError, FloatingPointError):
             finite = False
@@ -492,8 +505,6 @@ def optimize_chain(
         if not (np.all(np.isfinite(Dg)) and np.all(np.isfinite(Atb))):
             finite = False
             break
-        for c in corrections:
-            c.prepare(R, rhs, kmin, D)
         z0 = None if rows.empty else rows.z(X)
         while True:
             progress.check_stop("optimizer")
@@ -504,9 +515,9 @@ def optimize_chain(
             gain = -math.inf
             if d is not None and predicted > 0.0 and np.all(np.isfinite(d)):
                 trial = X + d
-                for c in corrections:
-                    c.apply(trial, d, keys)
-                trial_err = total_error(trial)
+                for term in correcting:
+                    term.correct(trial, d)
+                trial_err, trial_parts = total_error(trial)
                 gain = (err - trial_err) / predicted
             if gain > MIN_GAIN_RATIO:
                 mu *= max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3)
@@ -516,15 +527,15 @@ def optimize_chain(
             nu *= 2.0
             if mu > settings.lambda_max:
                 # No step lowers the error: a (local) minimum within rounding.
-                return LMResult(X, iterations, False, mu, err, finite)
+                return result()
             if settings.deadline is not None and time.perf_counter() >= settings.deadline:
-                return LMResult(X, iterations, False, mu, err, finite, timed_out=True)
+                return result(timed=True)
         iterations += 1
         decrease = err - trial_err
         small = decrease < settings.absolute_error_tol or decrease < settings.relative_error_tol * err
         small_steps = small_steps + 1 if small else 0
         converged = small_steps >= STOP_AFTER
-        X, err = trial, trial_err
+        X, err, parts = trial, trial_err, trial_parts
         progress.iteration_done(err, X)
     hit = iterations >= settings.max_iterations and not converged and not timed_out
-    return LMResult(X, iterations, hit and finite, mu, err if finite else math.inf, finite, timed_out)
+    return result(hit and finite, timed_out)

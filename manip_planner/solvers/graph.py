@@ -20,9 +20,11 @@ Factor placement (the remedies of METHOD.md section 8 are applied here):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+import copy
+from collections import OrderedDict
+from dataclasses import dataclass
 from functools import partial
-from typing import Dict, List, Optional
+from typing import Optional
 
 import gtsam
 import numpy as np
@@ -38,11 +40,11 @@ from manip_planner.factors import singularity as singularity_factors
 from manip_planner.kinematics.manipulability import ManipulabilityModel
 from manip_planner.kinematics.robot_model import JointLimits, RobotModel
 from manip_planner.solvers.chain_lm import LinearHinge
+from manip_planner.solvers.trajectory_graph import FactorType, TrajectoryGraph
 from manip_planner.trajectory.gp import GPInterpolator
 
 __all__ = ["X", "FactorType", "TrajectoryGraph", "GraphSpec"]
 
-FactorType = str  # one of FACTOR_TYPES
 FACTOR_TYPES = (
     "start",
     "gp_prior",
@@ -55,6 +57,10 @@ FACTOR_TYPES = (
     "fixed_state",
     "self_collision",
 )
+
+
+#: Graph structures kept by :meth:`FactorBuilder.chain_problem` (durations of a shortest-duration search).
+CHAIN_CACHE_SIZE = 8
 
 
 def X(i: int) -> int:
@@ -107,56 +113,6 @@ class GraphSpec:
     boundary_weight: float = 1.0
 
 
-@dataclass
-class TrajectoryGraph:
-    """A factor graph plus the bookkeeping of which factor is which.
-
-    Attributes
-    ----------
-    graph : gtsam.NonlinearFactorGraph
-    types : list of str
-        ``types[i]`` is the factor type of ``graph.at(i)``.
-    goal_indices : list of int
-        Indices of the goal factor(s) in ``graph``.
-    hinges : list of LinearHinge
-        The joint-limit factors as linear hinge rows (their ``index`` in ``graph``),
-        which the batch solver evaluates exactly (:mod:`manip_planner.solvers.chain_lm`).
-    batched : list
-        Batched evaluations of groups of factors of ``graph`` (the singularity factors
-        as one :class:`~manip_planner.factors.singularity.SingularityBatch`), which the
-        batch solver uses in their place; iSAM2 uses the gtsam factors themselves.
-    """
-
-    graph: gtsam.NonlinearFactorGraph = field(default_factory=gtsam.NonlinearFactorGraph)
-    types: List[FactorType] = field(default_factory=list)
-    goal_indices: List[int] = field(default_factory=list)
-    hinges: List[LinearHinge] = field(default_factory=list)
-    batched: List[singularity_factors.SingularityBatch] = field(default_factory=list)
-
-    def add(self, factor, kind: FactorType, hinge: Optional[LinearHinge] = None) -> int:
-        """Append ``factor`` of type ``kind``; returns its index.
-
-        ``hinge`` describes the factor as linear hinge rows (its ``index`` is replaced
-        by the factor's index here).
-        """
-        self.graph.add(factor)
-        self.types.append(kind)
-        index = len(self.types) - 1
-        if hinge is not None:
-            self.hinges.append(replace(hinge, index=index))
-        return index
-
-    def error_by_type(self, values: gtsam.Values) -> Dict[str, float]:
-        """Graph error 0.5 * ||whitened residual||^2 summed per factor type."""
-        out: Dict[str, float] = {}
-        for i, kind in enumerate(self.types):
-            factor = self.graph.at(i)
-            if factor is None:
-                continue
-            out[kind] = out.get(kind, 0.0) + float(factor.error(values))
-        return out
-
-
 class FactorBuilder:
     """Creates the factors of a problem for one robot, configuration and obstacle set.
 
@@ -193,6 +149,7 @@ class FactorBuilder:
         n = robot.n_dof
         self.q_lower, self.q_upper, self.v_max, self.a_max = self.bounds(robot.limits)
         self.n = n
+        self._chains = OrderedDict()  # structure key -> ChainStructure (chain_problem)
 
     def bounds(self, limits: Optional[JointLimits]):
         """Hinge bounds of ``limits`` (default the robot's), shrunk by the configured margins.
@@ -299,6 +256,7 @@ class FactorBuilder:
             lower=np.tile(lo, reps),
             upper=np.tile(hi, reps),
             inv_sigma=inv_sigma,
+            kind="limits",
         )
 
     def acceleration_hinge(self, first: int, dt: float, a_max: np.ndarray, weight: float = 1.0) -> LinearHinge:
@@ -313,7 +271,30 @@ class FactorBuilder:
             lower=-hi,
             upper=hi,
             inv_sigma=np.full(2 * self.n, weight / self.config.sigma_acceleration_limits),
+            kind="acceleration_limits",
         )
+
+    def chain_problem(self, spec: GraphSpec):
+        """The graph of ``spec`` as the batch solver's terms (:class:`~manip_planner.solvers.chain_terms.ChainProblem`).
+
+        The structure (GP prior rows and their normal blocks, hinge rows, interpolators,
+        singularity and collision groups) is built once per duration, limits and factor
+        set and kept (the last :data:`CHAIN_CACHE_SIZE`); a spec that differs only in its
+        start, goal, weights or sigma_S re-targets and re-weights it (METHOD.md section 18).
+        Not for concurrent use from several threads (the planner serializes its plans).
+        """
+        from manip_planner.solvers.chain_graph import ChainStructure, structure_key
+
+        key = structure_key(self, spec)
+        structure = self._chains.get(key)
+        if structure is None:
+            structure = ChainStructure(self, spec)
+            self._chains[key] = structure
+            while len(self._chains) > CHAIN_CACHE_SIZE:
+                self._chains.popitem(last=False)
+        else:
+            self._chains.move_to_end(key)
+        return structure.problem(spec)
 
     def state_prior(self, key: int, state: np.ndarray):
         return linear.state_prior_factor(key, state, self.config.sigma_start)
@@ -399,10 +380,12 @@ class FactorBuilder:
         (for those, :meth:`with_sigma_singularity` rebuilds the factors).
         """
         huber = self.singularity_huber_k(sigma)
-        batched = [
+        tg._ensure()
+        out = copy.copy(tg)
+        out.batched = [
             b.reweighted(sigma, huber) if isinstance(b, singularity_factors.SingularityBatch) else b for b in tg.batched
         ]
-        return replace(tg, batched=batched)
+        return out
 
     def _add_singularity(self, tg: TrajectoryGraph, sigma: float, interp: Optional[GPInterpolator]) -> None:
         cfg = self.config
