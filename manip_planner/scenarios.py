@@ -16,7 +16,7 @@ import numpy as np
 
 from manip_planner.collision.obstacles import Box
 
-__all__ = ["Scenario", "UNCONSTRAINED", "TABLE", "SCENARIOS"]
+__all__ = ["Scenario", "UNCONSTRAINED", "TABLE", "SINGULAR_FAR", "SCENARIOS", "BENCH_SCENARIOS"]
 
 
 @dataclass(frozen=True)
@@ -75,4 +75,17 @@ TABLE = Scenario(
     config={"sigma_singularity": 0.1, "qc": 1e3, "sigma_obstacle": float(np.sqrt(1e-3))},
 )
 
+#: A harder singular start for the benchmarks (not one of the paper's experiments): elbow
+#: straight and wrist singular (both at 5e-4 rad, lambda(start) ~ 2.5e-8), other joints away
+#: from the paper's start, goal 1.38 m from the start's tool position (0.375, 0.087, 1.371).
+SINGULAR_FAR = Scenario(
+    name="singular_far",
+    start_q=(-0.5, -1.4, 0.0005, -0.9, 0.0005, 1.0),
+    goal_position=(0.9, -0.6, 0.3),
+    config={"sigma_singularity": 1e-2, "qc": 1e3},
+)
+
+#: The paper's experiments.
 SCENARIOS = {s.name: s for s in (UNCONSTRAINED, TABLE)}
+#: What ``manip-plan bench`` times: the paper's experiments and the harder singular start.
+BENCH_SCENARIOS = {s.name: s for s in (UNCONSTRAINED, SINGULAR_FAR, TABLE)}

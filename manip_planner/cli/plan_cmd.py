@@ -11,6 +11,7 @@ from manip_planner.collision.obstacles import obstacle_from_dict, parse_obstacle
 from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import InvalidInputError
 from manip_planner.io.joint_limits_file import load_joint_limits
+from manip_planner.io.lambda_cache import load_or_estimate
 from manip_planner.kinematics.robot_model import RobotModel
 from manip_planner.planner import Planner
 from manip_planner.problem import PlanRequest
@@ -148,7 +149,14 @@ def run_plan(args) -> int:
         raise InvalidInputError(
             "--start", args.start, f"expected {robot.n_dof} values for joints {list(robot.joint_names)}"
         )
-    planner = Planner(robot, config, obstacles, capsules=derive_link_capsules(robot, overrides=capsules or None))
+    lambda_max = load_or_estimate(robot, config.manipulability)  # cached across processes (io/lambda_cache.py)
+    planner = Planner(
+        robot,
+        config,
+        obstacles,
+        capsules=derive_link_capsules(robot, overrides=capsules or None),
+        lambda_max=lambda_max,
+    )
     result = planner.plan(request, sample_dt=args.sample_dt)
     request_limits = planner.request_limits(request)
     status = "ok" if result.success else result.status.value

@@ -340,7 +340,10 @@ class SingularityBatch:
             raise InvalidInputError(
                 "indices", len(self.indices), "needs one graph index per support and interval factor"
             )
-        if np.unique(self.supports).size != self.supports.size or np.unique(self.intervals).size != self.intervals.size:
+        if (
+            len(set(self.supports.tolist())) != self.supports.size
+            or len(set(self.intervals.tolist())) != self.intervals.size
+        ):
             raise InvalidInputError("supports", (supports, intervals), "supports and intervals must not repeat")
         if self.intervals.size and interpolator is None:
             raise InvalidInputError("interpolator", None, "interpolated factors need an interpolator")

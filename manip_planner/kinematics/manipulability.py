@@ -58,26 +58,38 @@ m^3/rad^3), found in about 15 ms.
 
 from __future__ import annotations
 
-import hashlib
 import math
-from typing import Dict, Optional, Tuple
+from typing import Optional, Tuple
 
 import numpy as np
 import pinocchio as pin
 
 from manip_planner.exceptions import InvalidInputError
+from manip_planner.kinematics.lambda_max_cache import (
+    _ESTIMATE_SETTINGS,
+    _LAMBDA_MAX_CACHE,
+    KINDS,
+    _kinematic_key,
+    clear_lambda_max_cache,
+    lambda_max_key,
+    remember_lambda_max,
+)
 from manip_planner.kinematics.robot_model import RobotModel
 from manip_planner.kinematics.spatial_jacobian import log_det_gradients, spatial_jacobians, strict_ancestor_mask
 from manip_planner.validation import check_positive
 
-__all__ = ["yoshikawa", "ManipulabilityModel", "estimate_lambda_max", "clear_lambda_max_cache", "KINDS"]
-
-KINDS = ("full", "translation")
+__all__ = [
+    "yoshikawa",
+    "ManipulabilityModel",
+    "estimate_lambda_max",
+    "clear_lambda_max_cache",
+    "lambda_max_key",
+    "remember_lambda_max",
+    "KINDS",
+]
 
 #: Use the LU inverse of a square J while the bound |J|_F^m / lambda on cond(J) is below this.
 _INVERSE_COND_MAX = 1e8
-
-_LAMBDA_MAX_CACHE: Dict[tuple, Tuple[float, np.ndarray]] = {}
 
 
 def yoshikawa(J: np.ndarray) -> float:
@@ -120,22 +132,6 @@ def _cofactor3(A: np.ndarray):
         [[c00, c01, c02], [c * h - b * i, a * i - c * g, b * g - a * h], [b * f - c * e, c * d - a * f, a * e - b * d]]
     )
     return cof, a * c00 + b * c01 + c * c02
-
-
-def _kinematic_key(robot: RobotModel, kind: str) -> tuple:
-    """Cache key of lambda_max: URDF hash, frames, joints, kind and a kinematic fingerprint."""
-    model = robot.pin_model
-    urdf_hash = hashlib.sha256(robot.urdf_xml.encode("utf-8")).hexdigest() if robot.urdf_xml else None
-    parts = [np.asarray(model.jointPlacements[j].homogeneous).ravel() for j in range(1, model.njoints)]
-    parts.append(np.asarray(model.frames[robot.tool_frame_id].placement.homogeneous).ravel())
-    parts += [robot.limits.lower, robot.limits.upper]
-    fingerprint = hashlib.sha256(np.round(np.concatenate(parts), 12).tobytes()).hexdigest()
-    return (urdf_hash, robot.base_frame, robot.tool_frame, tuple(robot.joint_names), kind, fingerprint)
-
-
-def clear_lambda_max_cache() -> None:
-    """Forget every cached lambda_max estimate (e.g. in tests)."""
-    _LAMBDA_MAX_CACHE.clear()
 
 
 class ManipulabilityModel:
@@ -201,7 +197,7 @@ class ManipulabilityModel:
         if lambda_max is None:
             key = _kinematic_key(robot, kind)
             if key not in _LAMBDA_MAX_CACHE:
-                lam, q_star = estimate_lambda_max(robot, kind=kind)
+                lam, q_star = estimate_lambda_max(robot, kind=kind, **_ESTIMATE_SETTINGS)
                 q_star.setflags(write=False)
                 _LAMBDA_MAX_CACHE[key] = (lam, q_star)
             self.lambda_max, self.lambda_max_configuration = _LAMBDA_MAX_CACHE[key]

@@ -217,7 +217,12 @@ class _WorkerState:
                 spec.config.lambda_floor,
             )
             base = self.bases.get(base_key)
-            lam = None if base is None else base.lambda_max
+            if base is None:  # lambda_max from the user cache, estimated and stored once per robot
+                from manip_planner.io.lambda_cache import load_or_estimate
+
+                lam = load_or_estimate(robot, spec.config.manipulability)
+            else:
+                lam = base.lambda_max
             planner = Planner(spec.robot, spec.config, spec.obstacles, spec.capsules, lambda_max=lam)
             self.bases.setdefault(base_key, planner)
             self.planners[spec_id] = planner

@@ -7,13 +7,17 @@ banded Cholesky factorization and substitution (LAPACK ``dpbsv``): ``O(N D^3)``
 arithmetic in one compiled call, where a block elimination in numpy takes about ten
 small calls per block.
 
-Threads: these systems are small (132 unknowns for N = 10 on a 6-joint arm). The
-OpenBLAS that scipy's wheels bundle parallelizes the level-2 kernels of ``dpbtrf``
-and, on a loaded machine, the synchronization costs 10-40 times the arithmetic
-(measured: 0.4-3 ms against 20-70 us for N = 10). The solve therefore asks that
-library for one thread in the calling thread only (``openblas_set_num_threads_local``,
-OpenBLAS >= 0.3.27), and restores the previous setting after the call. With another
-LAPACK (e.g. a distribution's scipy) the solve is the same, only without this limit.
+LAPACK: ``dpbsv`` of the OpenBLAS that numpy's wheel bundles, called through ctypes
+(numpy has loaded it already; importing ``scipy.linalg`` for its wrapper would add
+0.1-0.2 s to a one-shot ``manip-plan plan``). Without that library (e.g. a
+distribution's numpy) scipy's ``dpbsv`` is used, imported on first use.
+
+Threads: these systems are small (132 unknowns for N = 10 on a 6-joint arm). OpenBLAS
+parallelizes the level-2 kernels of ``dpbtrf`` and, on a loaded machine, the
+synchronization costs 10-40 times the arithmetic (measured: 0.4-3 ms against 20-70 us
+for N = 10). The solve therefore asks the library for one thread in the calling thread
+only (``openblas_set_num_threads_local``, OpenBLAS >= 0.3.27), and restores the previous
+setting after the call. With another LAPACK the solve is the same, only without this limit.
 """
 
 from __future__ import annotations
@@ -24,9 +28,34 @@ from functools import lru_cache
 from typing import Callable, Optional
 
 import numpy as np
-from scipy.linalg.lapack import dpbsv as _dpbsv
 
 __all__ = ["solve_block_tridiagonal", "solve_band", "band_storage", "add_pair_blocks"]
+
+_I64 = ctypes.POINTER(ctypes.c_int64)
+_F64 = ctypes.POINTER(ctypes.c_double)
+
+
+def _find_lapack():
+    """``(dpbsv, openblas_set_num_threads_local)`` of the OpenBLAS that numpy's wheel bundles (ILP64,
+    already loaded with numpy), or ``(None, None)``: then scipy's ``dpbsv`` is used (imported on
+    first use; importing ``scipy.linalg`` costs ~0.1-0.2 s of a one-shot process)."""
+    try:
+        libdir = pathlib.Path(np.__file__).resolve().parent.parent / "numpy.libs"
+        for path in sorted(libdir.glob("libscipy_openblas64_*.so*")):
+            lib = ctypes.CDLL(str(path))
+            fn = getattr(lib, "scipy_dpbsv_64_", None)
+            if fn is None:
+                continue
+            fn.argtypes = [ctypes.c_char_p, _I64, _I64, _I64, _F64, _I64, _F64, _I64, _I64, ctypes.c_size_t]
+            fn.restype = None
+            limit = getattr(lib, "openblas_set_num_threads_local", None)
+            if limit is not None:
+                limit.argtypes = [ctypes.c_int]
+                limit.restype = ctypes.c_int
+            return fn, limit
+    except (OSError, AttributeError):
+        pass
+    return None, None
 
 
 def _find_thread_limiter() -> Optional[Callable[[int], int]]:
@@ -41,12 +70,57 @@ def _find_thread_limiter() -> Optional[Callable[[int], int]]:
                 fn.argtypes = [ctypes.c_int]
                 fn.restype = ctypes.c_int
                 return fn
-    except (OSError, AttributeError):
+    except (OSError, AttributeError, ImportError):
         pass
     return None
 
 
-_SET_LOCAL_THREADS = _find_thread_limiter()
+_DPBSV, _NUMPY_THREADS_LOCAL = _find_lapack()
+_SCIPY = []  # (scipy dpbsv, its thread limiter), filled on first use without _DPBSV
+
+
+def _scipy_dpbsv():
+    if not _SCIPY:
+        from scipy.linalg.lapack import dpbsv
+
+        _SCIPY.append((dpbsv, _find_thread_limiter()))
+    return _SCIPY[0]
+
+
+def _pbsv(ab: np.ndarray, b: np.ndarray) -> int:
+    """LAPACK ``dpbsv`` (upper) on Fortran-ordered ``ab`` (kd+1, m) and ``b`` (m,), both overwritten;
+    returns LAPACK's info. One BLAS thread in the calling thread during the call (module notes)."""
+    kd1, m = ab.shape
+    if _DPBSV is not None:
+        n, kd, nrhs, ldab, ldb = (ctypes.c_int64(v) for v in (m, kd1 - 1, 1, kd1, m))
+        info = ctypes.c_int64(0)
+        previous = _NUMPY_THREADS_LOCAL(1) if _NUMPY_THREADS_LOCAL is not None else None
+        try:
+            _DPBSV(
+                b"U",
+                ctypes.byref(n),
+                ctypes.byref(kd),
+                ctypes.byref(nrhs),
+                ab.ctypes.data_as(_F64),
+                ctypes.byref(ldab),
+                b.ctypes.data_as(_F64),
+                ctypes.byref(ldb),
+                ctypes.byref(info),
+                1,
+            )
+        finally:
+            if previous is not None:
+                _NUMPY_THREADS_LOCAL(previous)
+        return int(info.value)
+    dpbsv, limit = _scipy_dpbsv()
+    previous = limit(1) if limit is not None else None
+    try:
+        _, x, info = dpbsv(ab, b.reshape(-1, 1), lower=0, overwrite_ab=1, overwrite_b=1)
+    finally:
+        if previous is not None:
+            limit(previous)
+    b[:] = x.reshape(-1)
+    return int(info)
 
 
 @lru_cache(maxsize=32)
@@ -171,18 +245,13 @@ def solve_band(ab: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         When the matrix is not numerically positive definite.
     """
     n, D = rhs.shape
-    b = np.array(rhs, dtype=float).reshape(-1, 1)
-    if _SET_LOCAL_THREADS is None:
-        _, x, info = _dpbsv(ab, b, lower=0, overwrite_ab=1, overwrite_b=1)
-    else:
-        previous = _SET_LOCAL_THREADS(1)
-        try:
-            _, x, info = _dpbsv(ab, b, lower=0, overwrite_ab=1, overwrite_b=1)
-        finally:
-            _SET_LOCAL_THREADS(previous)
+    b = np.array(rhs, dtype=float).reshape(-1)  # a fresh contiguous copy, overwritten by the solution
+    if not ab.flags.f_contiguous or ab.dtype != np.float64:
+        ab = np.asfortranarray(ab, dtype=np.float64)
+    info = _pbsv(ab, b)
     if info != 0:
         raise np.linalg.LinAlgError(f"banded system not positive definite (LAPACK dpbsv info {info})")
-    return x.reshape(n, D)
+    return b.reshape(n, D)
 
 
 def solve_block_tridiagonal(Dg: np.ndarray, U: np.ndarray, rhs: np.ndarray) -> np.ndarray:

@@ -59,11 +59,41 @@ def test_indefinite_system_raises_linalg_error():
 
 
 def test_thread_limit_is_restored_after_a_solve(rng):
-    if banded._SET_LOCAL_THREADS is None:
-        pytest.skip("scipy's LAPACK is not the bundled OpenBLAS")
-    before = banded._SET_LOCAL_THREADS(0)  # 0 = back to the library default; returns the current count
-    banded._SET_LOCAL_THREADS(before)
+    limit = banded._NUMPY_THREADS_LOCAL if banded._DPBSV is not None else banded._scipy_dpbsv()[1]
+    if limit is None:
+        pytest.skip("the LAPACK in use is not a bundled OpenBLAS")
+    before = limit(0)  # 0 = back to the library default; returns the current count
+    limit(before)
     H, Dg, U = _system(rng, 4, 3)
     banded.solve_block_tridiagonal(Dg, U, rng.normal(size=(4, 3)))
-    after = banded._SET_LOCAL_THREADS(before)
+    after = limit(before)
     assert after == before
+
+
+@pytest.mark.parametrize("n, D", [(1, 2), (4, 3), (11, 12)])
+def test_direct_lapack_call_equals_scipys_dpbsv(rng, n, D, monkeypatch):
+    if banded._DPBSV is None:
+        pytest.skip("numpy's bundled OpenBLAS not found: scipy's dpbsv is the only path")
+    H, Dg, U = _system(rng, n, D)
+    rhs = rng.normal(size=(n, D))
+    direct = banded.solve_block_tridiagonal(Dg, U, rhs)
+    monkeypatch.setattr(banded, "_DPBSV", None)
+    via_scipy = banded.solve_block_tridiagonal(Dg, U, rhs)
+    np.testing.assert_allclose(direct, via_scipy, rtol=1e-12, atol=1e-14)
+    with pytest.raises(np.linalg.LinAlgError):  # the fallback reports LAPACK's info too
+        banded.solve_block_tridiagonal(np.stack([np.eye(2), -np.eye(2)]), np.zeros((1, 2, 2)), np.ones((2, 2)))
+
+
+def test_pair_blocks_of_some_intervals(rng):
+    n, D = 7, 3
+    H, Dg, U = _system(rng, n, D)
+    ts = np.array([0, 1, 2, 5])  # neighbours 0-1-2 share diagonal blocks
+    G = rng.normal(size=(ts.size, 2 * D, 2 * D))
+    G = G @ G.transpose(0, 2, 1)
+    H2 = H.copy()
+    for k, t in enumerate(ts):
+        H2[t * D : (t + 2) * D, t * D : (t + 2) * D] += G[k]
+    ab = banded.band_storage(Dg, U)
+    banded.add_pair_blocks(ab, G, ts)
+    rhs = rng.normal(size=(n, D))
+    np.testing.assert_allclose(banded.solve_band(ab, rhs).ravel(), np.linalg.solve(H2, rhs.ravel()), rtol=1e-9)
