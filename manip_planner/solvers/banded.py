@@ -32,7 +32,6 @@ import numpy as np
 __all__ = ["solve_block_tridiagonal", "solve_band", "band_storage", "add_pair_blocks"]
 
 _I64 = ctypes.POINTER(ctypes.c_int64)
-_F64 = ctypes.POINTER(ctypes.c_double)
 
 
 def _find_lapack():
@@ -46,7 +45,18 @@ def _find_lapack():
             fn = getattr(lib, "scipy_dpbsv_64_", None)
             if fn is None:
                 continue
-            fn.argtypes = [ctypes.c_char_p, _I64, _I64, _I64, _F64, _I64, _F64, _I64, _I64, ctypes.c_size_t]
+            fn.argtypes = [
+                ctypes.c_char_p,
+                _I64,
+                _I64,
+                _I64,
+                ctypes.c_void_p,
+                _I64,
+                ctypes.c_void_p,
+                _I64,
+                _I64,
+                ctypes.c_size_t,
+            ]
             fn.restype = None
             limit = getattr(lib, "openblas_set_num_threads_local", None)
             if limit is not None:
@@ -87,31 +97,26 @@ def _scipy_dpbsv():
     return _SCIPY[0]
 
 
+@lru_cache(maxsize=32)
+def _lapack_args(m: int, kd1: int):
+    """By-reference integer arguments (n, kd, nrhs, ldab, ldb, info) of one system size."""
+    return tuple(ctypes.byref(ctypes.c_int64(v)) for v in (m, kd1 - 1, 1, kd1, m, 0))
+
+
 def _pbsv(ab: np.ndarray, b: np.ndarray) -> int:
     """LAPACK ``dpbsv`` (upper) on Fortran-ordered ``ab`` (kd+1, m) and ``b`` (m,), both overwritten;
     returns LAPACK's info. One BLAS thread in the calling thread during the call (module notes)."""
     kd1, m = ab.shape
     if _DPBSV is not None:
-        n, kd, nrhs, ldab, ldb = (ctypes.c_int64(v) for v in (m, kd1 - 1, 1, kd1, m))
-        info = ctypes.c_int64(0)
+        args = _lapack_args(m, kd1)
+        args[-1]._obj.value = 0  # info
         previous = _NUMPY_THREADS_LOCAL(1) if _NUMPY_THREADS_LOCAL is not None else None
         try:
-            _DPBSV(
-                b"U",
-                ctypes.byref(n),
-                ctypes.byref(kd),
-                ctypes.byref(nrhs),
-                ab.ctypes.data_as(_F64),
-                ctypes.byref(ldab),
-                b.ctypes.data_as(_F64),
-                ctypes.byref(ldb),
-                ctypes.byref(info),
-                1,
-            )
+            _DPBSV(b"U", args[0], args[1], args[2], ab.ctypes.data, args[3], b.ctypes.data, args[4], args[5], 1)
         finally:
             if previous is not None:
                 _NUMPY_THREADS_LOCAL(previous)
-        return int(info.value)
+        return int(args[5]._obj.value)
     dpbsv, limit = _scipy_dpbsv()
     previous = limit(1) if limit is not None else None
     try:
@@ -125,24 +130,21 @@ def _pbsv(ab: np.ndarray, b: np.ndarray) -> int:
 
 @lru_cache(maxsize=32)
 def _band_index(n: int, D: int):
-    """Where the blocks go in LAPACK's upper band storage ``ab[kd + i - j, j] = A[i, j]`` (i <= j).
-
-    Returns ``(rows, cols)`` into ab for the upper triangles of the diagonal blocks (in
-    the order of ``Dg[:, iu, ju]``), ``(rows, cols)`` for every entry of the
-    super-diagonal blocks (``U`` row-major), and ``(iu, ju)``.
-    """
+    """Flat positions (Fortran order) in upper band storage ``ab[kd + i - j, j] = A[i, j]`` (i <= j)
+    of the upper triangles of the diagonal blocks (``Dg.reshape(n, D * D)[:, in_diag]``) and of
+    every entry of the super-diagonal blocks (``U`` row-major)."""
     kd = 2 * D - 1
     iu, ju = np.triu_indices(D)
+    in_diag = iu * D + ju
     k = np.arange(n)[:, None]
-    gi, gj = (k * D + iu).ravel(), (k * D + ju).ravel()
-    diag = (kd + gi - gj, gj)
+    diag = ((k * D + ju) * (kd + 1) + kd + iu - ju).ravel()
     ii, jj = np.meshgrid(np.arange(D), np.arange(D), indexing="ij")
     k = np.arange(max(n - 1, 0))[:, None]
     gi, gj = (k * D + ii.ravel()).ravel(), ((k + 1) * D + jj.ravel()).ravel()
-    off = (kd + gi - gj, gj)
-    for a in diag + off + (iu, ju):
+    off = gj * (kd + 1) + kd + gi - gj
+    for a in (in_diag, diag, off):
         a.setflags(write=False)
-    return diag, off, (iu, ju)
+    return in_diag, diag, off
 
 
 def band_storage(Dg: np.ndarray, U: np.ndarray) -> np.ndarray:
@@ -156,32 +158,31 @@ def band_storage(Dg: np.ndarray, U: np.ndarray) -> np.ndarray:
         Shape (n - 1, D, D): super-diagonal blocks (block (k, k+1)).
     """
     n, D, _ = Dg.shape
-    diag, off, (iu, ju) = _band_index(n, D)
+    in_diag, diag, off = _band_index(n, D)
     ab = np.zeros((n * D, 2 * D)).T  # Fortran order: what LAPACK works on, no copy
-    ab[diag] = Dg[:, iu, ju].ravel()
+    flat = ab.reshape(-1, order="F")  # a view
+    flat[diag] = Dg.reshape(n, D * D)[:, in_diag].ravel()
     if n > 1:
-        ab[off] = U.ravel()
+        flat[off] = U.ravel()
     return ab
 
 
 @lru_cache(maxsize=32)
-def _pair_index(n: int, D: int):
-    """Band-storage positions of the upper triangles of the 2D x 2D blocks on supports (t, t+1).
+def _pair_pattern(D: int):
+    """Flat positions of a 2D x 2D block's upper triangle: in the block (row-major) and in band
+    storage (Fortran order, relative to the block's first column).
 
-    Returns ``(iu, ju)`` of the 2D x 2D upper triangle and, for the even and for the odd
-    intervals t (whose blocks do not overlap), the intervals and ``(rows, cols)`` into ab.
+    In upper band storage ``ab[kd + i - j, j]`` (kd = 2D - 1) the entry (a, b), a <= b, of the
+    block of interval t sits at flat index ``(t D + b) (kd + 1) + kd + a - b``: the same pattern
+    shifted by ``t D (kd + 1)`` for every interval.
     """
     kd = 2 * D - 1
     iu, ju = np.triu_indices(2 * D)
-    parts = []
-    for parity in (0, 1):
-        ts = np.arange(parity, n - 1, 2)
-        cols = (ts[:, None] * D + ju).ravel()
-        rows = np.broadcast_to(kd + iu - ju, (ts.size, iu.size)).ravel().copy()
-        for a in (ts, rows, cols):
-            a.setflags(write=False)
-        parts.append((ts, rows, cols))
-    return (iu, ju), parts
+    in_block = iu * (2 * D) + ju
+    in_band = ju * (kd + 1) + kd + iu - ju
+    for a in (in_block, in_band):
+        a.setflags(write=False)
+    return in_block, in_band
 
 
 def add_pair_blocks(ab: np.ndarray, G: np.ndarray, ts: Optional[np.ndarray] = None) -> None:
@@ -190,38 +191,25 @@ def add_pair_blocks(ab: np.ndarray, G: np.ndarray, ts: Optional[np.ndarray] = No
     Parameters
     ----------
     ab : np.ndarray
-        Upper band storage (2D, n D) of :func:`band_storage`.
+        Upper band storage (2D, n D) of :func:`band_storage` (Fortran order).
     G : np.ndarray
         Shape (k, 2D, 2D).
     ts : np.ndarray, optional
-        Shape (k,): increasing interval indices t of the blocks; default ``0 .. n-2`` (then
-        k = n - 1).
+        Shape (k,): distinct interval indices t of the blocks; default ``0 .. k-1``.
     """
     k, D2, _ = G.shape
-    D = D2 // 2
-    if ts is None:
-        (iu, ju), parts = _pair_index(k + 1, D)
-        for tsp, rows, cols in parts:
-            if tsp.size:
-                ab[rows, cols] += G[tsp][:, iu, ju].ravel()
+    if k == 0:
         return
-    kd = 2 * D - 1
-    iu, ju = _triu(D2)
-    ts = np.asarray(ts, dtype=np.int64)
-    even = ts % 2 == 0
-    for sel in (even, ~even):  # blocks of intervals t and t+1 overlap: add them in two passes
-        if np.any(sel):
-            cols = (ts[sel][:, None] * D + ju).ravel()
-            rows = np.broadcast_to(kd + iu - ju, (int(sel.sum()), iu.size)).ravel()
-            ab[rows, cols] += G[sel][:, iu, ju].ravel()
-
-
-@lru_cache(maxsize=8)
-def _triu(m: int):
-    iu, ju = np.triu_indices(m)
-    iu.setflags(write=False)
-    ju.setflags(write=False)
-    return iu, ju
+    D = D2 // 2
+    ts = np.arange(k) if ts is None else np.asarray(ts, dtype=np.int64)
+    in_block, in_band = _pair_pattern(D)
+    flat = ab.reshape(-1, order="F")  # a view of Fortran-ordered ab
+    if not np.shares_memory(flat, ab):
+        raise ValueError("band storage must be Fortran-ordered")
+    positions = (ts[:, None] * (D * D2) + in_band).ravel()
+    values = G.reshape(k, D2 * D2)[:, in_block].ravel()
+    # neighbouring intervals share a diagonal block: bincount accumulates the repeated positions
+    flat += np.bincount(positions, weights=values, minlength=flat.size)
 
 
 def solve_band(ab: np.ndarray, rhs: np.ndarray) -> np.ndarray:

@@ -251,6 +251,13 @@ class HingeRows:
         r = np.matmul(Mt, (weight * offset)[..., None])[..., 0]
         return G, r
 
+    def active_terms(self, active: np.ndarray, offset: np.ndarray):
+        """:meth:`gram` of the rows ``active`` (N, rows) only, with weights ``w2``: the intervals ``ts``
+        (k,) that have such rows, their Gram matrices ``G`` (k, 2D, 2D) and ``r`` (k, 2D)."""
+        ts = np.flatnonzero(active.any(axis=1))
+        G, r = self.gram((self.w2 * active)[ts], np.where(active, offset, 0.0)[ts], ts)
+        return ts, G, r
+
     def add_rows(self, Dg: np.ndarray, U: np.ndarray, rhs: np.ndarray, weight: np.ndarray, offset: np.ndarray) -> None:
         """Add the rows ``sqrt(weight) (M [d_t; d_{t+1}] + offset)`` to the normal equations in place."""
         D = self.D
@@ -325,9 +332,8 @@ def _damped_step(Dg, U, Atb, hinges: HingeRows, z0: np.ndarray, mu: float):
         target = np.where(e > 0.0, hinges.hi, hinges.lo)
         ab = ab_m.copy(order="F")
         rhs = Atb.copy()
-        ts = np.flatnonzero(active.any(axis=1))  # only intervals with violated rows add terms
+        ts, G, r = hinges.active_terms(active, z0 - target)  # only the violated rows add terms
         if ts.size:
-            G, r = hinges.gram((hinges.w2 * active)[ts], np.where(active, z0 - target, 0.0)[ts], ts)
             add_pair_blocks(ab, G, ts)
             rhs[ts] -= r[:, :D]
             rhs[ts + 1] -= r[:, D:]
