@@ -319,12 +319,11 @@ def _damped_step(Dg, U, Atb, hinges: HingeRows, z0: np.ndarray, mu: float):
         d = _solve(Dm, U, Atb)
         return d, float(np.sum(Atb * d)) - 0.5 * _quad(Dg, U, d)
     ab_m = band_storage(Dm, U)  # the damped smooth system, in LAPACK band storage, once per step
-    base = hinges.cost(z0)
-    z = z0
+    e = hinges.excess(z0)
+    base = 0.5 * float(np.sum(hinges.w2 * e * e))  # hinges.cost(z0)
     best = None
     seen: List[np.ndarray] = []
     for _ in range(MAX_ACTIVE_SET_ITERATIONS):
-        e = hinges.excess(z)
         active = e != 0.0
         if any(np.array_equal(active, a) for a in seen):
             break
@@ -339,7 +338,8 @@ def _damped_step(Dg, U, Atb, hinges: HingeRows, z0: np.ndarray, mu: float):
             rhs[ts + 1] -= r[:, D:]
         d = solve_band(ab, rhs)
         z = z0 + hinges.z(d)
-        predicted = float(np.sum(Atb * d)) - 0.5 * _quad(Dg, U, d) + base - hinges.cost(z)
+        e = hinges.excess(z)  # also the next iteration's active set
+        predicted = float(np.sum(Atb * d)) - 0.5 * _quad(Dg, U, d) + base - 0.5 * float(np.sum(hinges.w2 * e * e))
         damped = predicted - 0.5 * mu * float(np.sum(d * d))
         if best is None or damped > best[2]:
             best = (d, predicted, damped)

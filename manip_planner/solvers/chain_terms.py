@@ -93,7 +93,7 @@ class LinearSystem:
     :mod:`~manip_planner.factors.linear` factors gives, without relinearizing them.
     """
 
-    kind = "linear"
+    kind = None  # several factor types: see error_by_type
     indices = ()
 
     def __init__(self, groups: Sequence[LinearRows], n_blocks: int):
@@ -241,6 +241,12 @@ class GtsamTerms:
     def empty(self) -> bool:
         return not self.kinds
 
+    @property
+    def kind(self):
+        """The factor type of every factor, or None when they have several (see :meth:`error_by_type`)."""
+        kinds = set(self.kinds)
+        return kinds.pop() if len(kinds) == 1 else None
+
     def values(self, X: np.ndarray) -> gtsam.Values:
         values = gtsam.Values()
         for key, x in zip(self.keys, X):
@@ -274,11 +280,15 @@ class GtsamTerms:
 
 
 def term_errors_by_type(term, X: np.ndarray, value: float) -> Dict[str, float]:
-    """A term's error per factor type: its ``error_by_type(X)`` or ``{kind: value}``."""
+    """A term's error per factor type: ``{term.kind: value}`` (``value`` = its error at X) when it
+    has one type, else its ``error_by_type(X)``; a term with neither is reported under its class name."""
+    kind = getattr(term, "kind", None)
+    if kind is not None:
+        return {kind: value}
     by_type = getattr(term, "error_by_type", None)
     if by_type is not None:
         return by_type(X)
-    return {getattr(term, "kind", type(term).__name__): value}
+    return {type(term).__name__: value}
 
 
 @dataclass
