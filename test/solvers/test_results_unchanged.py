@@ -55,7 +55,13 @@ def test_results_unchanged(robot, case):
     name, kind = case.split("/")
     sc = BENCH_SCENARIOS[name]
     planner = Planner(robot, PlannerConfig().with_changes(**sc.config), sc.obstacles)
-    result = planner.plan(PlanRequest(start_q=sc.start, goal_position=sc.goal, use_singularity=kind == "singularity"))
+    request = PlanRequest(
+        start_q=sc.start,
+        goal_position=sc.goal,
+        use_singularity=kind == "singularity",
+        allowed_planning_time=120.0,  # no deadline on a loaded machine: the results, not the time, are tested
+    )
+    result = planner.plan(request)
     status, iterations, mean_lam, final_lam, clearance, self_clearance = RECORDED[case]
     rel = 1e-8 if case == "singular_far/gpmp2" else 1e-9
     assert result.status.value == status
