@@ -8,9 +8,11 @@ to second order; it converges in about a third of the iterations gtsam's
 
 The singularity factors can be solved with a continuation on sigma_S (METHOD.md
 section 8): each stage of ``PlannerConfig.singularity_stages()`` solves the graph
-with that sigma_S (``"lm"`` builds it once and re-weights the batched singularity
-factors per stage; gtsam's optimizers rebuild them) and is warm-started from the previous stage's solution (and, with
-``"lm"``, its damping). The continuation was needed for gtsam's optimizer to converge
+with that sigma_S and is warm-started from the previous stage's solution (and, with
+``"lm"``, its damping). ``"lm"`` solves the cached terms of the problem
+(:meth:`FactorBuilder.chain_problem`, METHOD.md section 18): the stages and the feasibility
+rounds re-weight them, no gtsam factor is built; gtsam's optimizers rebuild the
+singularity factors per stage. The continuation was needed for gtsam's optimizer to converge
 at all from the nearly singular start; the exact-hinge steps do without it, so the
 stages before the last are only a warm-up: they stop after
 ``INTERMEDIATE_STAGE_ITERATIONS`` iterations or a step that lowers their error by less

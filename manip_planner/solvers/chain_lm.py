@@ -3,8 +3,7 @@ r"""Levenberg-Marquardt for trajectory graphs, with exact steps through linear h
 The batch solver of :mod:`manip_planner.solvers.batch` (METHOD.md section 5). It optimizes a
 :class:`~manip_planner.solvers.graph.TrajectoryGraph` on the support states ``X(0) .. X(N)``
 (each a vector of dimension D = 2n) whose factors are unary or join consecutive
-supports, so that every linear system is block tridiagonal. gtsam linearizes the
-factors; the steps are computed here.
+supports, so that every linear system is block tridiagonal. The steps are computed here.
 
 Why not gtsam's own optimizer: on the singularity-aware problems it needs tens of
 iterations, because two kinds of factor make the Gauss-Newton model of a long step
@@ -27,12 +26,14 @@ The damping follows Nielsen's rule (shrink by ``max(1/3, 1 - (2 rho - 1)^3)`` af
 step with gain ratio ``rho``, grow by a doubling factor after a rejected one), on the
 identity of the whitened system, like gtsam's default.
 
-Cost of one iteration (N = 10, UR10, singularity-aware, no obstacles): one
-linearization (gtsam's linear factors and the goal callback, plus one batched kernel
-call for all singularity factors, :class:`~manip_planner.factors.singularity.SingularityBatch`),
-one or two error evaluations and a few banded LAPACK step solves
+Cost of one iteration: the terms of a :class:`~manip_planner.solvers.chain_terms.ChainProblem`
+add their Gauss-Newton terms directly (the linear factors' constant normal blocks, the goal
+kernel, one batched kernel call for all singularity factors,
+:class:`~manip_planner.factors.singularity.SingularityBatch`, METHOD.md section 18), one
+error evaluation per trial step and a few banded LAPACK step solves
 (:mod:`manip_planner.solvers.banded`, tens of microseconds each), so the time grows linearly
-with N.
+with N. :func:`optimize_chain` runs the same iteration on a gtsam graph, linearizing the
+factors without a direct kernel through gtsam.
 """
 
 from __future__ import annotations
