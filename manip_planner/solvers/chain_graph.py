@@ -25,6 +25,29 @@ from manip_planner.trajectory.gp import GPInterpolator
 __all__ = ["ChainStructure", "structure_key"]
 
 
+class _KindedTerm:
+    """A batched term of the graph reported under the factor type of the factors it stands for."""
+
+    def __init__(self, term, kind: str):
+        self.term, self.kind, self.indices = term, kind, term.indices
+        if hasattr(term, "correct"):
+            self.correct = term.correct
+
+    def error(self, X):
+        return self.term.error(X)
+
+    def add_normal(self, X, Dg, U, Atb):
+        self.term.add_normal(X, Dg, U, Atb)
+
+
+def _with_kind(term, kinds: set):
+    """``term`` itself when it names its factor type (``kind`` or ``error_by_type``), else wrapped
+    with the one type of its factors in the graph."""
+    if getattr(term, "kind", None) is not None or hasattr(term, "error_by_type") or len(kinds) != 1:
+        return term
+    return _KindedTerm(term, next(iter(kinds)))
+
+
 def structure_key(builder, spec) -> tuple:
     """What decides the structure of ``spec``'s graph (everything but start, goal, weights, sigma_S)."""
     bounds = builder.bounds(spec.limits)
@@ -86,10 +109,12 @@ class ChainStructure:
         builder._add_collision(tg, interp)
         builder._add_self_collision(tg, interp)
         grouped = set()
+        batched = []
         for term in tg.batched:
             grouped.update(term.indices)
+            batched.append(_with_kind(term, {tg.types[i] for i in term.indices}))
         leftover = [(tg.graph.at(i), kind) for i, kind in enumerate(tg.types) if i not in grouped]
-        self.collision_terms = [*tg.batched, GtsamTerms(leftover, [X(i) for i in range(N + 1)])]
+        self.collision_terms = [*batched, GtsamTerms(leftover, [X(i) for i in range(N + 1)])]
         robot, buf = builder.robot, []
 
         def goal_data():
