@@ -60,7 +60,8 @@ def cli_wall_times(runs: int, scenario_name: str = "unconstrained") -> List[floa
 
 
 def run_bench(args) -> int:
-    """Print the benchmark table."""
+    """Print the benchmark table (plans have a 60 s deadline: a loaded machine slows them, it
+    does not change them)."""
     runs = max(1, int(args.runs))
     robot = load_joint_limits("", RobotModel.ur10())  # shipped limits: 10 rad/s^2 on every joint
     lam_max = load_or_estimate(robot, PlannerConfig().manipulability)
@@ -90,7 +91,7 @@ def run_bench(args) -> int:
     for name in BENCH_SCENARIOS:
         sc, planner = planner_for(name)
         for label, use in (("GPMP2", False), ("singularity-aware", True)):
-            req = PlanRequest(start_q=sc.start, goal_position=sc.goal, use_singularity=use)
+            req = PlanRequest(start_q=sc.start, goal_position=sc.goal, use_singularity=use, allowed_planning_time=60.0)
             result = planner.plan(req)  # warm-up (first plan of a planner builds its graph structure)
             total = _median_ms(plan_timer(planner, req), runs)
             per_iter[(name, label)] = 1e3 * result.solve_time_s / max(result.iterations, 1)
@@ -103,7 +104,7 @@ def run_bench(args) -> int:
     # The first plan of a new planner builds its graph structure (later plans of the same
     # duration and limits re-target it): measured on fresh planners (construction not timed).
     sc = BENCH_SCENARIOS["unconstrained"]
-    req = PlanRequest(start_q=sc.start, goal_position=sc.goal)
+    req = PlanRequest(start_q=sc.start, goal_position=sc.goal, allowed_planning_time=60.0)
     cold = []
     for _ in range(runs):
         planner = planner_for("unconstrained")[1]
@@ -137,7 +138,7 @@ def run_bench(args) -> int:
     sizes = (10, 20) if args.quick else (10, 20, 40, 80)
     for N in sizes:
         sc, planner = planner_for("unconstrained", n_support=N)
-        req = PlanRequest(start_q=sc.start, goal_position=sc.goal)
+        req = PlanRequest(start_q=sc.start, goal_position=sc.goal, allowed_planning_time=60.0)
         planner.plan(req)  # warm-up
         total = _median_ms(plan_timer(planner, req), max(1, runs // 4) if N >= 40 else runs)
         lines.append(f"| plan time, N = {N} support intervals | {total:.1f} ms ({total / N:.2f} ms per interval) |")

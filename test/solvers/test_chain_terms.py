@@ -198,3 +198,26 @@ def test_hinge_rows_reweighting_and_split(rng):
     assert heavier.cost_by_type(z)["acceleration_limits"] == pytest.approx(9.0 * split["acceleration_limits"])
     assert heavier.cost_by_type(z)["limits"] == pytest.approx(split["limits"])
     assert rows.cost_by_type(z) == split  # the original is unchanged
+
+
+def test_batched_terms_without_a_type_are_reported_under_their_factors_type():
+    from manip_planner.solvers.chain_graph import _with_kind
+    from manip_planner.solvers.chain_terms import term_errors_by_type
+
+    class Bare:
+        indices = (3, 4)
+
+        def error(self, X):
+            return 2.5
+
+        def add_normal(self, X, Dg, U, Atb):
+            Dg += 1.0
+
+    wrapped = _with_kind(Bare(), {"collision"})
+    X = np.zeros((3, 2))
+    assert term_errors_by_type(wrapped, X, wrapped.error(X)) == {"collision": 2.5}
+    Dg = np.zeros((3, 2, 2))
+    wrapped.add_normal(X, Dg, np.zeros((2, 2, 2)), np.zeros((3, 2)))
+    assert np.all(Dg == 1.0)
+    mixed = Bare()
+    assert _with_kind(mixed, {"collision", "self_collision"}) is mixed
