@@ -99,8 +99,8 @@ def _scipy_dpbsv():
 
 @lru_cache(maxsize=32)
 def _lapack_args(m: int, kd1: int):
-    """By-reference integer arguments (n, kd, nrhs, ldab, ldb, info) of one system size."""
-    return tuple(ctypes.byref(ctypes.c_int64(v)) for v in (m, kd1 - 1, 1, kd1, m, 0))
+    """By-reference integer arguments (n, kd, nrhs, ldab, ldb) of one system size (LAPACK only reads them)."""
+    return tuple(ctypes.byref(ctypes.c_int64(v)) for v in (m, kd1 - 1, 1, kd1, m))
 
 
 def _pbsv(ab: np.ndarray, b: np.ndarray) -> int:
@@ -108,15 +108,15 @@ def _pbsv(ab: np.ndarray, b: np.ndarray) -> int:
     returns LAPACK's info. One BLAS thread in the calling thread during the call (module notes)."""
     kd1, m = ab.shape
     if _DPBSV is not None:
-        args = _lapack_args(m, kd1)
-        args[-1]._obj.value = 0  # info
+        n, kd, nrhs, ldab, ldb = _lapack_args(m, kd1)  # read-only for LAPACK: shared
+        info = ctypes.c_int64(0)  # written by LAPACK: one per call (thread safe)
         previous = _NUMPY_THREADS_LOCAL(1) if _NUMPY_THREADS_LOCAL is not None else None
         try:
-            _DPBSV(b"U", args[0], args[1], args[2], ab.ctypes.data, args[3], b.ctypes.data, args[4], args[5], 1)
+            _DPBSV(b"U", n, kd, nrhs, ab.ctypes.data, ldab, b.ctypes.data, ldb, ctypes.byref(info), 1)
         finally:
             if previous is not None:
                 _NUMPY_THREADS_LOCAL(previous)
-        return int(args[5]._obj.value)
+        return int(info.value)
     dpbsv, limit = _scipy_dpbsv()
     previous = limit(1) if limit is not None else None
     try:
