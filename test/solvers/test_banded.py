@@ -97,3 +97,25 @@ def test_pair_blocks_of_some_intervals(rng):
     banded.add_pair_blocks(ab, G, ts)
     rhs = rng.normal(size=(n, D))
     np.testing.assert_allclose(banded.solve_band(ab, rhs).ravel(), np.linalg.solve(H2, rhs.ravel()), rtol=1e-9)
+
+
+def test_concurrent_solves_give_the_serial_results(rng):
+    import threading
+
+    systems = [_system(rng, 6, 4) for _ in range(4)]
+    rhss = [rng.normal(size=(6, 4)) for _ in systems]
+    serial = [banded.solve_block_tridiagonal(Dg, U, r) for (_, Dg, U), r in zip(systems, rhss)]
+    results = {}
+
+    def work(i):
+        (_, Dg, U), r = systems[i % 4], rhss[i % 4]
+        results[i] = [banded.solve_block_tridiagonal(Dg, U, r) for _ in range(50)]
+
+    threads = [threading.Thread(target=work, args=(i,)) for i in range(8)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    for i, out in results.items():
+        for d in out:
+            np.testing.assert_array_equal(d, serial[i % 4])
