@@ -1,6 +1,7 @@
 """``manip-plan bench``: timing benchmarks on this machine, medians over repeated runs.
 
-All figures are measured side by side in one run: full plan times (init + solve, both
+All figures are measured side by side in one run (wall-time medians; plan figures also
+give the median process CPU time, which a shared machine inflates less): full plan times (init + solve, both
 planners) of the paper's scenarios and of a harder singular start
 (:data:`~manip_planner.scenarios.BENCH_SCENARIOS`), time per optimizer iteration,
 iSAM2 replanning after a 5 cm goal move against a batch re-solve of the same change,
@@ -78,14 +79,23 @@ def run_bench(args) -> int:
         cfg = PlannerConfig().with_changes(**{**sc.config, **changes})
         return sc, Planner(robot, cfg, sc.obstacles, lambda_max=lam_max)
 
+    cpu: List[float] = []  # process CPU time of the plans of the last timing (a shared machine's fairer figure)
+
     def plan_timer(planner, request, what="total"):
         def run():
+            c0 = time.process_time()
             result = planner.plan(request)
+            cpu.append(time.process_time() - c0)
             if not result.success:
                 raise RuntimeError(f"benchmark plan failed: {result.message}")
             return result.total_time_s if what == "total" else result.solve_time_s
 
         return run
+
+    def timed(fn, n) -> str:
+        cpu.clear()
+        wall = _median_ms(fn, n)
+        return f"{wall:.1f} ms (CPU {1e3 * median(cpu):.1f} ms)"
 
     per_iter = {}
     for name in BENCH_SCENARIOS:
@@ -93,11 +103,9 @@ def run_bench(args) -> int:
         for label, use in (("GPMP2", False), ("singularity-aware", True)):
             req = PlanRequest(start_q=sc.start, goal_position=sc.goal, use_singularity=use, allowed_planning_time=60.0)
             result = planner.plan(req)  # warm-up (first plan of a planner builds its graph structure)
-            total = _median_ms(plan_timer(planner, req), runs)
+            total = timed(plan_timer(planner, req), runs)
             per_iter[(name, label)] = 1e3 * result.solve_time_s / max(result.iterations, 1)
-            lines.append(
-                f"| {name}, {label}: full plan (init + solve) | {total:.1f} ms ({result.iterations} iterations) |"
-            )
+            lines.append(f"| {name}, {label}: full plan (init + solve) | {total}, {result.iterations} iterations |")
     for (name, label), ms in per_iter.items():
         lines.append(f"| {name}, {label}: time per iteration | {ms:.2f} ms |")
 
@@ -106,10 +114,14 @@ def run_bench(args) -> int:
     sc = BENCH_SCENARIOS["unconstrained"]
     req = PlanRequest(start_q=sc.start, goal_position=sc.goal, allowed_planning_time=60.0)
     cold = []
+    cpu.clear()
     for _ in range(runs):
         planner = planner_for("unconstrained")[1]
         cold.append(plan_timer(planner, req)())
-    lines.append(f"| unconstrained, singularity-aware: first plan of a new planner | {1e3 * median(cold):.1f} ms |")
+    lines.append(
+        f"| unconstrained, singularity-aware: first plan of a new planner | {1e3 * median(cold):.1f} ms "
+        f"(CPU {1e3 * median(cpu):.1f} ms) |"
+    )
 
     # iSAM2 replan after a 5 cm goal move vs batch re-solve of the same change.
     sc, planner = planner_for("unconstrained")
@@ -140,8 +152,8 @@ def run_bench(args) -> int:
         sc, planner = planner_for("unconstrained", n_support=N)
         req = PlanRequest(start_q=sc.start, goal_position=sc.goal, allowed_planning_time=60.0)
         planner.plan(req)  # warm-up
-        total = _median_ms(plan_timer(planner, req), max(1, runs // 4) if N >= 40 else runs)
-        lines.append(f"| plan time, N = {N} support intervals | {total:.1f} ms ({total / N:.2f} ms per interval) |")
+        total = timed(plan_timer(planner, req), max(1, runs // 4) if N >= 40 else runs)
+        lines.append(f"| plan time, N = {N} support intervals | {total} |")
 
     # One-shot command line: a fresh process per plan (imports, robot, lambda_max from the cache).
     cli_runs = 2 if args.quick else min(runs, 5)
