@@ -34,8 +34,10 @@ class TrajectoryGraph:
         which the batch solver evaluates exactly (:mod:`manip_planner.solvers.chain_lm`).
     batched : list
         Batched evaluations of groups of factors of ``graph`` (the singularity factors
-        as one :class:`~manip_planner.factors.singularity.SingularityBatch`), which the
-        batch solver uses in their place; iSAM2 uses the gtsam factors themselves.
+        as one :class:`~manip_planner.factors.singularity.SingularityBatch`, the obstacle
+        and the self-collision hinges as one
+        :class:`~manip_planner.factors.collision_batch.CollisionBatch` each), which the batch
+        solver uses in their place; iSAM2 uses the gtsam factors themselves.
 
     Notes
     -----
