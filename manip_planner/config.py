@@ -123,6 +123,17 @@ class PlannerConfig:
     self_collision_margin : float
         Safety distance eps_self of the self-collision hinge max(0, eps_self - d), m
         (the capsules already bound the collision meshes, +2 mm). Default 0.01.
+    initializations : int
+        Singularity-aware solves of a position goal from different end configurations
+        (METHOD.md section 17): the ascended IK solution nearest the start, then up to
+        ``initializations - 1`` other IK branches, most manipulable first; the ok plan with
+        the highest time-mean manipulability is returned, every solve is an attempt.
+        1 disables the search. Default 2.
+    initialization_seeds : int
+        IK seeds of the search for other end configurations. Default 8.
+    initialization_gain : float
+        Another end configuration is solved only when its manipulability is at least this
+        multiple of the nearest one's (>= 1). Default 1.25.
     """
 
     n_support: int = 10
@@ -157,9 +168,20 @@ class PlannerConfig:
     allowed_planning_time: float = 5.0
     self_collision: bool = True
     self_collision_margin: float = 0.01
+    initializations: int = 2
+    initialization_seeds: int = 8
+    initialization_gain: float = 1.25
 
     def __post_init__(self):
-        for name in ("n_support", "n_interp", "max_iterations", "singularity_skip_intervals", "feasibility_rounds"):
+        for name in (
+            "n_support",
+            "n_interp",
+            "max_iterations",
+            "singularity_skip_intervals",
+            "feasibility_rounds",
+            "initializations",
+            "initialization_seeds",
+        ):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int):
                 if isinstance(value, float) and value.is_integer():
@@ -178,6 +200,14 @@ class PlannerConfig:
             raise InvalidInputError("n_interp", self.n_interp, "must be >= 0")
         if self.max_iterations < 1:
             raise InvalidInputError("max_iterations", self.max_iterations, "must be >= 1")
+        if self.initializations < 1:
+            raise InvalidInputError("initializations", self.initializations, "must be >= 1")
+        if self.initialization_seeds < 0:
+            raise InvalidInputError("initialization_seeds", self.initialization_seeds, "must be >= 0")
+        gain = check_positive("initialization_gain", self.initialization_gain)
+        if gain < 1.0:
+            raise InvalidInputError("initialization_gain", gain, "must be >= 1")
+        object.__setattr__(self, "initialization_gain", gain)
         if self.feasibility_rounds < 0:
             raise InvalidInputError("feasibility_rounds", self.feasibility_rounds, "must be >= 0")
         for name in (

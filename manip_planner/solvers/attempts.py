@@ -43,6 +43,8 @@ from manip_planner.solvers.graph import (
     values_to_states,
 )
 from manip_planner.trajectory.curve import Trajectory
+from manip_planner.trajectory.initialization import DISTINCT as DISTINCT_END
+from manip_planner.trajectory.initialization import end_configuration_candidates, line_manipulability
 from manip_planner.trajectory.limit_check import check_trajectory_limits
 
 __all__ = ["plan_problem", "plan_at", "plan_shortest", "solve_feasible", "boundary_violation", "DURATION_RTOL"]
@@ -59,6 +61,8 @@ DURATION_RTOL = 0.03
 #: at least this many seconds).
 DURATION_SEARCH_FACTOR = 8.0
 DURATION_SEARCH_MIN_S = 10.0
+#: Other end configurations must be reachable (rest-to-rest bound) within this fraction of the duration.
+END_REACH_FRACTION = 0.8
 
 
 def _trajectory(planner, values, duration: float) -> Trajectory:
@@ -214,6 +218,8 @@ def plan_at(planner, problem, duration: float, sample_dt: float, deadline, attem
     label = "singularity-aware" if req.use_singularity else "GPMP2"
     primary, rec = _attempt(planner, problem, label, spec, initial, sample_dt, deadline)
     attempts.append(rec)
+    if req.use_singularity and primary.status != PlanStatus.TIMEOUT:
+        primary = _other_end_configurations(planner, problem, spec, primary, sample_dt, deadline, attempts)
     if primary.success or not req.use_singularity or primary.status == PlanStatus.TIMEOUT:
         return _finish(primary, attempts)
     if _expired(deadline):
@@ -234,6 +240,55 @@ def plan_at(planner, problem, duration: float, sample_dt: float, deadline, attem
     if warm_res.success and warm_res.mean_manipulability >= gpmp2.mean_manipulability:
         return _finish(warm_res, attempts)
     return _finish(gpmp2, attempts, method="gpmp2-fallback")
+
+
+def _other_end_configurations(planner, problem, spec, primary: PlanResult, sample_dt, deadline, attempts) -> PlanResult:
+    """Solve from the most manipulable other IK branches of a position goal (METHOD.md section 17).
+
+    Candidates come from :func:`~manip_planner.trajectory.initialization.end_configuration_candidates`
+    (reachable within ``END_REACH_FRACTION`` of the duration, distinct from the primary end
+    configuration ``problem.q_ik``); one is solved when its manipulability is at least
+    ``PlannerConfig.initialization_gain`` times that of ``problem.q_ik``, at most
+    ``PlannerConfig.initializations - 1`` of them. Returns the ok plan with the highest
+    time-mean manipulability (``primary`` when none beats it), every solve appended to ``attempts``.
+    """
+    cfg = planner.config
+    req = problem.request
+    if cfg.initializations < 2 or req.goal_rotation is not None or _expired(deadline):
+        return primary
+    data = planner._data
+    model = planner.manipulability
+    score = line_manipulability(model, data, req.start_q, problem.q_ik)
+    candidates = end_configuration_candidates(
+        model,
+        data,
+        req.goal_position,
+        req.start_q,
+        req.start_qd,
+        problem.limits,
+        END_REACH_FRACTION * spec.duration,
+        seeds=cfg.initialization_seeds,
+    )
+    candidates = [
+        c
+        for c in candidates
+        if c.line_manipulability >= cfg.initialization_gain * score
+        and np.max(np.abs(c.q - problem.q_ik)) >= DISTINCT_END
+    ]
+    best = primary
+    for k, cand in enumerate(candidates[: cfg.initializations - 1]):
+        if _expired(deadline):
+            break
+        initial = straight_line_values(req.start_q, req.start_qd, cand.q, cfg.n_support, spec.duration)
+        name = (
+            f"singularity-aware, end configuration {k + 2} (lambda {cand.manipulability:.3g}, "
+            f"on the initial line {cand.line_manipulability:.3g} against {score:.3g})"
+        )
+        res, rec = _attempt(planner, problem, name, spec, initial, sample_dt, deadline)
+        attempts.append(rec)
+        if res.success and (not best.success or res.mean_manipulability > best.mean_manipulability):
+            best = res
+    return best
 
 
 def _limit_ratio(result: PlanResult, limits) -> float:

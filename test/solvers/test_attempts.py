@@ -153,3 +153,23 @@ def test_a_plan_that_leaves_its_start_or_does_not_stop_is_not_ok(ur10_limited):
     shifted = traj.states.copy()
     shifted[0, 0] += 1e-3
     assert "leaves the start state" in boundary_violation(dc_replace(traj, states=shifted), problem.spec)
+
+
+def test_other_end_configurations_are_attempts_and_the_best_is_returned(panda_limited):
+    """A Panda goal whose nearest IK branch is poorly manipulable: another branch is solved as well."""
+    req = PlanRequest(
+        start_q=[0.1327, 0.9265, 1.0844, -0.3478, -0.9435, 0.1039, -1.0469],
+        goal_position=[-0.1275, -0.4356, 0.7009],
+        duration=2.0,
+    )
+    res = panda_limited.plan(req)
+    assert res.success
+    names = [a.name for a in res.attempts]
+    assert names[0] == "singularity-aware"
+    assert any(n.startswith("singularity-aware, end configuration 2") for n in names)
+    ok = [a for a in res.attempts if a.status.success]
+    assert res.mean_manipulability == pytest.approx(max(a.mean_manipulability for a in ok))
+    assert res.mean_manipulability > res.attempts[0].mean_manipulability
+    one = panda_limited.with_config(panda_limited.config.with_changes(initializations=1)).plan(req)
+    assert [a.name for a in one.attempts] == ["singularity-aware"]
+    assert res.mean_manipulability >= one.mean_manipulability
