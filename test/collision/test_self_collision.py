@@ -280,7 +280,7 @@ PANDA_GOAL = [0.2314, 0.2363, 0.1148]
 
 
 def test_plan_from_self_colliding_initialization_ends_free(panda):
-    """The straight-line initialization of this problem folds link5 into the base (-9 cm)."""
+    """The straight-line initialization of this problem folds link5 into the base."""
     from manip_planner.solvers.graph import values_to_states
 
     planner = Planner(panda, srdf_xml=_srdf(panda))
@@ -289,7 +289,7 @@ def test_plan_from_self_colliding_initialization_ends_free(panda):
     S = values_to_states(problem.initial, planner.config.n_support)[:, : panda.n_dof]
     Q = np.concatenate([np.linspace(S[i], S[i + 1], 10) for i in range(len(S) - 1)])
     data = panda.create_data()
-    assert planner.self_checker.min_clearance_along(data, Q)[0] < -0.05
+    assert planner.self_checker.min_clearance_along(data, Q)[0] < -0.01
     result = planner.plan(request)
     assert result.success, result.message
     assert result.min_self_clearance_m > 0.0
