@@ -50,7 +50,7 @@ from manip_planner.cli.metrics import SampleCheck, check_samples, hermite_accele
 from manip_planner.cli.reactive import DEFAULT_NEO_SETTINGS, NeoSettings, ReactiveResult, run_neo
 from manip_planner.collision.obstacles import Sphere
 from manip_planner.config import PlannerConfig
-from manip_planner.exceptions import InvalidInputError, ManipPlannerError
+from manip_planner.exceptions import InvalidInputError, ManipPlannerError, StartInSelfCollisionError
 from manip_planner.kinematics.ik import reach_radius, solve_position_ik
 from manip_planner.kinematics.manipulability import ManipulabilityModel
 from manip_planner.kinematics.robot_data import example_robot_data_path
@@ -348,6 +348,31 @@ def problem_duration(planner: Planner, problem: BenchProblem, base: float = BASE
     return max(base, math.ceil(DURATION_MARGIN * t_min * 10.0) / 10.0)
 
 
+def pair_mesh_distance(robot: RobotModel, q: np.ndarray, link_a: str, link_b: str) -> str:
+    """The collision meshes' distance of one link pair at ``q`` (every geometry pair of the two
+    links, no SRDF), as a sentence for the failure list of a refused start."""
+    import pinocchio as pin
+
+    from manip_planner.cli.mesh_check import MeshCollisionChecker
+
+    checker = _ALL_PAIRS.get(robot.name)
+    if checker is None:
+        checker = _ALL_PAIRS[robot.name] = MeshCollisionChecker(robot, srdf_path=None)
+    pin.computeDistances(robot.pin_model, checker._data, checker._geom, checker._gdata, np.asarray(q, dtype=float))
+    d = [
+        r.min_distance
+        for pair, r in zip(checker.pairs, checker._gdata.distanceResults)
+        if set(pair) == {link_a, link_b}
+    ]
+    if not d:
+        return f"the meshes of {link_a} and {link_b} are not a checked pair"
+    return f"their collision meshes are {1e3 * min(d):.1f} mm apart"
+
+
+#: Mesh checkers of every non-adjacent pair (no SRDF), per robot name, for refused starts.
+_ALL_PAIRS: Dict[str, object] = {}
+
+
 def _plan(planner: Planner, problem: BenchProblem, use_singularity: bool, duration, mesh) -> PlanRecord:
     request = PlanRequest(
         start_q=problem.start, goal_position=problem.goal, use_singularity=use_singularity, duration=duration
@@ -356,9 +381,12 @@ def _plan(planner: Planner, problem: BenchProblem, use_singularity: bool, durati
     try:
         result = planner.plan(request, sample_dt=0.01)
     except ManipPlannerError as exc:
+        message = str(exc)
+        if isinstance(exc, StartInSelfCollisionError):
+            message += f"; {pair_mesh_distance(planner.robot, problem.start, exc.link_a, exc.link_b)}"
         return PlanRecord(
             status=exc.code,
-            message=str(exc),
+            message=message,
             ok=False,
             mean_lambda=math.nan,
             plan_time_s=time.perf_counter() - t0,
@@ -431,6 +459,22 @@ def _count(flags: Sequence[bool]) -> str:
     return f"{sum(flags)}/{len(flags)}"
 
 
+def _percentiles(values: Sequence[float]) -> str:
+    v = np.asarray([x for x in values if np.isfinite(x)], dtype=float)
+    if v.size == 0:
+        return "-"
+    return " / ".join(f"{x:.2f}" for x in np.percentile(v, [10, 25, 50, 75, 90]))
+
+
+def _from_other_end(result: Optional[PlanResult]) -> bool:
+    """The plan is the solve from another end configuration (METHOD.md section 17)."""
+    if result is None:
+        return False
+    ok = [a for a in result.attempts if a.status.success]
+    best = max(ok, key=lambda a: a.mean_manipulability, default=None)
+    return best is not None and "end configuration" in best.name and result.method != "gpmp2-fallback"
+
+
 def _kinds(records: Sequence[PlanRecord]) -> str:
     """'a/n, b/n, c/n': plans whose limit check finds no position / speed / acceleration violation."""
     return ", ".join(
@@ -448,6 +492,7 @@ def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
     eq = [o for o in arrived if o.neo_plan is not None and o.neo_plan.ok]
     eq_ratio = [o.neo_plan.mean_lambda / o.neo.mean_manipulability for o in eq]
     kinds = [o.problem.start_kind for o in outcomes]
+    ratios = [o.aware.mean_lambda / max(o.gpmp2.mean_lambda, 1e-12) for o in both]
     return {
         "problems (near-singular / generic / with an obstacle)": (
             f"{len(outcomes)} ({kinds.count('near-singular')} / {kinds.count('generic')} / "
@@ -480,9 +525,17 @@ def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
         "max acceleration / limit, ok plans (both planners)": _spread(
             [p.check.max_acceleration_ratio for p in ok_plans], ".2f"
         ),
-        "mean-lambda ratio singularity-aware / GPMP2 (both ok)": _spread(
-            [o.aware.mean_lambda / max(o.gpmp2.mean_lambda, 1e-12) for o in both], ".2f"
+        "mean-lambda ratio singularity-aware / GPMP2 (both ok)": _spread(ratios, ".2f"),
+        "same ratio: 10th / 25th / 50th / 75th / 90th percentile": _percentiles(ratios),
+        "same ratio, near-singular starts / generic starts": (
+            f"{_spread([r for r, o in zip(ratios, both) if o.problem.start_kind == 'near-singular'], '.2f')} / "
+            f"{_spread([r for r, o in zip(ratios, both) if o.problem.start_kind == 'generic'], '.2f')}"
         ),
+        "problems with the ratio >= 3 (both ok)": _count([r >= 3.0 for r in ratios]),
+        "largest possible ratio, lambda_max / GPMP2 mean lambda (both ok)": _spread(
+            [o.lambda_max / max(o.gpmp2.mean_lambda, 1e-12) for o in both], ".2f"
+        ),
+        "mean lambda / lambda_max, GPMP2 ok": _spread([o.gpmp2.mean_lambda / o.lambda_max for o in ok_g], ".2f"),
         "mean lambda / lambda_max, singularity-aware ok": _spread(
             [o.aware.mean_lambda / o.lambda_max for o in ok_s], ".2f"
         ),
@@ -491,6 +544,12 @@ def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
         ),
         "plan time singularity-aware (planned problems), s": _spread(
             [o.aware.plan_time_s for o in outcomes if o.aware.result is not None], ".3f"
+        ),
+        "singularity-aware solves per plan (attempts)": _spread(
+            [len(o.aware.result.attempts) for o in outcomes if o.aware.result is not None], ".0f"
+        ),
+        "singularity-aware ok plans from another end configuration": _count(
+            [_from_other_end(o.aware.result) for o in ok_s]
         ),
         "problems refused before planning (both planners)": _count(
             [o.gpmp2.result is None and o.aware.result is None for o in outcomes]

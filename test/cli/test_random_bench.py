@@ -188,3 +188,30 @@ def test_the_mesh_check_agrees_with_mesh_distances(robots, meshes, rng):
         assert mesh.in_collision(q) == (d <= 0.0), d
         found += d <= 0.0
     assert found >= 5
+
+
+def test_ratio_distribution_rows_are_consistent(outcomes):
+    text = rb.summary_markdown(outcomes, seed=7)
+    both = [o for o in outcomes if o.gpmp2.ok and o.aware.ok]
+    ratios = [o.aware.mean_lambda / o.gpmp2.mean_lambda for o in both]
+    cells = _line(text, "same ratio: 10th / 25th / 50th / 75th / 90th percentile").split("|")[-2].strip()
+    assert [float(x) for x in cells.split(" / ")] == pytest.approx(
+        np.percentile(ratios, [10, 25, 50, 75, 90]), abs=6e-3
+    )
+    assert _line(text, "problems with the ratio >= 3 (both ok)").split("|")[-2].strip() == (
+        f"{sum(r >= 3 for r in ratios)}/{len(ratios)}"
+    )
+    ceiling = _line(text, "largest possible ratio, lambda_max / GPMP2 mean lambda (both ok)").split("|")[-2]
+    assert float(ceiling.split()[0]) >= float(
+        _line(text, "mean-lambda ratio singularity-aware / GPMP2 (both ok)").split("|")[-2].split()[0]
+    )
+    assert "singularity-aware ok plans from another end configuration" in text
+
+
+def test_a_refused_start_names_the_mesh_distance_of_its_pair(robots):
+    robot = robots["ur10"]
+    q = np.array([0.0, -1.57, 1.57, -1.57, -1.57, 0.0])
+    text = rb.pair_mesh_distance(robot, q, "forearm_link", "wrist_3_link")
+    assert text.startswith("their collision meshes are ") and text.endswith(" mm apart")
+    assert float(text.split()[4]) > 0.0
+    assert "not a checked pair" in rb.pair_mesh_distance(robot, q, "forearm_link", "no_such_link")
