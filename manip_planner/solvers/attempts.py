@@ -251,11 +251,13 @@ def _other_end_configurations(planner, problem, spec, primary: PlanResult, sampl
     ``PlannerConfig.initialization_gain`` times that of ``problem.q_ik``, at most
     ``PlannerConfig.initializations - 1`` of them. Returns the ok plan with the highest
     time-mean manipulability (``primary`` when none beats it), every solve appended to ``attempts``.
+    The time of the search is added to ``problem.init_time_s`` (and so to the result's).
     """
     cfg = planner.config
     req = problem.request
     if cfg.initializations < 2 or req.goal_rotation is not None or _expired(deadline):
         return primary
+    t0 = time.perf_counter()
     data = planner._data
     model = planner.manipulability
     score = line_manipulability(model, data, req.start_q, problem.q_ik)
@@ -275,7 +277,9 @@ def _other_end_configurations(planner, problem, spec, primary: PlanResult, sampl
         if c.line_manipulability >= cfg.initialization_gain * score
         and np.max(np.abs(c.q - problem.q_ik)) >= DISTINCT_END
     ]
-    best = primary
+    # the search is initialization work: counted in init_time_s of this and every later result
+    problem.init_time_s += time.perf_counter() - t0
+    best = replace(primary, init_time_s=problem.init_time_s)
     for k, cand in enumerate(candidates[: cfg.initializations - 1]):
         if _expired(deadline):
             break
