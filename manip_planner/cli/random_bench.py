@@ -46,7 +46,7 @@ from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from manip_planner.cli.main import EXIT_FAILURE, EXIT_OK
-from manip_planner.cli.metrics import SampleCheck, check_samples, hermite_accelerations
+from manip_planner.cli.metrics import SampleCheck, check_samples, first_self_collision, hermite_accelerations
 from manip_planner.cli.reactive import DEFAULT_NEO_SETTINGS, NeoSettings, ReactiveResult, run_neo
 from manip_planner.collision.obstacles import Sphere
 from manip_planner.config import PlannerConfig
@@ -136,6 +136,8 @@ class PlanRecord:
     duration_s: float
     check: Optional[SampleCheck]
     result: Optional[PlanResult] = field(default=None, repr=False)
+    #: First contact on *every* non-adjacent mesh pair (no SRDF), None when free or not planned.
+    all_pairs_collision: Optional[str] = None
 
 
 @dataclass(frozen=True)
@@ -353,11 +355,7 @@ def pair_mesh_distance(robot: RobotModel, q: np.ndarray, link_a: str, link_b: st
     links, no SRDF), as a sentence for the failure list of a refused start."""
     import pinocchio as pin
 
-    from manip_planner.cli.mesh_check import MeshCollisionChecker
-
-    checker = _ALL_PAIRS.get(robot.name)
-    if checker is None:
-        checker = _ALL_PAIRS[robot.name] = MeshCollisionChecker(robot, srdf_path=None)
+    checker = _all_pairs(robot)
     pin.computeDistances(robot.pin_model, checker._data, checker._geom, checker._gdata, np.asarray(q, dtype=float))
     d = [
         r.min_distance
@@ -369,8 +367,21 @@ def pair_mesh_distance(robot: RobotModel, q: np.ndarray, link_a: str, link_b: st
     return f"their collision meshes are {1e3 * min(d):.1f} mm apart"
 
 
-#: Mesh checkers of every non-adjacent pair (no SRDF), per robot name, for refused starts.
+#: Mesh checkers of every non-adjacent pair (no SRDF), per robot name.
 _ALL_PAIRS: Dict[str, object] = {}
+
+
+def _all_pairs(robot: RobotModel):
+    """The mesh check of every non-adjacent link pair of ``robot`` (no SRDF; cached per robot name).
+
+    Stricter than :func:`independent_mesh_checker`: example-robot-data's UR5 SRDF, used for
+    the UR10, disables forearm-wrist_2 and forearm-wrist_3, whose UR10 meshes can touch."""
+    from manip_planner.cli.mesh_check import MeshCollisionChecker
+
+    checker = _ALL_PAIRS.get(robot.name)
+    if checker is None:
+        checker = _ALL_PAIRS[robot.name] = MeshCollisionChecker(robot, srdf_path=None)
+    return checker
 
 
 def _plan(planner: Planner, problem: BenchProblem, use_singularity: bool, duration, mesh) -> PlanRecord:
@@ -397,6 +408,7 @@ def _plan(planner: Planner, problem: BenchProblem, use_singularity: bool, durati
     check = check_samples(
         planner.robot, planner.robot.limits, s.times, s.positions, s.velocities, getattr(s, "accelerations", None), mesh
     )
+    strict = first_self_collision(_all_pairs(planner.robot), s.times, s.positions) if result.success else None
     return PlanRecord(
         status=result.status.value,
         message=result.message,
@@ -406,6 +418,7 @@ def _plan(planner: Planner, problem: BenchProblem, use_singularity: bool, durati
         duration_s=float(s.times[-1] - s.times[0]),
         check=check,
         result=result,
+        all_pairs_collision=strict,
     )
 
 
@@ -519,6 +532,10 @@ def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
         "singularity-aware ok plans free of self-collision (mesh check)": _count(
             [o.aware.check.collision_free for o in ok_s]
         ),
+        "ok plans free of self-collision on every non-adjacent mesh pair (no SRDF), GPMP2 / singularity-aware": (
+            f"{_count([o.gpmp2.all_pairs_collision is None for o in ok_g])} / "
+            f"{_count([o.aware.all_pairs_collision is None for o in ok_s])}"
+        ),
         "max speed / limit, ok plans (both planners): median (min - max)": _spread(
             [p.check.max_speed_ratio for p in ok_plans], ".2f"
         ),
@@ -594,6 +611,8 @@ def summary_markdown(outcomes: Sequence[ProblemOutcome], seed: int) -> str:
                 notes.append(f"ok but the limit check finds: {rec.check.violation.message}")
             if rec.ok and rec.check is not None and not rec.check.collision_free:
                 notes.append(f"ok but self-collision: {rec.check.self_collision}")
+            if rec.ok and rec.all_pairs_collision is not None:
+                notes.append(f"ok but a mesh pair the SRDF disables touches: {rec.all_pairs_collision}")
             if notes:
                 failures.append(
                     f"- problem {pr.index} ({pr.robot}, {pr.start_kind}"
