@@ -132,8 +132,13 @@ class PlannerConfig:
     initialization_seeds : int
         IK seeds of the search for other end configurations. Default 8.
     initialization_gain : float
-        Another end configuration is solved only when its manipulability is at least this
-        multiple of the nearest one's (>= 1). Default 1.25.
+        Another end configuration is solved only when the mean manipulability on its
+        straight initial line is at least this multiple of the nearest one's (>= 1).
+        Default 1.25.
+    initialization_search_below : float
+        Other end configurations are searched only when the first plan failed or its
+        time-mean manipulability is below this fraction of lambda_max, in (0, 1]; 1 searches
+        always. Default 0.7.
     """
 
     n_support: int = 10
@@ -171,6 +176,7 @@ class PlannerConfig:
     initializations: int = 2
     initialization_seeds: int = 8
     initialization_gain: float = 1.25
+    initialization_search_below: float = 0.7
 
     def __post_init__(self):
         for name in (
@@ -208,6 +214,10 @@ class PlannerConfig:
         if gain < 1.0:
             raise InvalidInputError("initialization_gain", gain, "must be >= 1")
         object.__setattr__(self, "initialization_gain", gain)
+        below = check_positive("initialization_search_below", self.initialization_search_below)
+        if below > 1.0:
+            raise InvalidInputError("initialization_search_below", below, "must be in (0, 1]")
+        object.__setattr__(self, "initialization_search_below", below)
         if self.feasibility_rounds < 0:
             raise InvalidInputError("feasibility_rounds", self.feasibility_rounds, "must be >= 0")
         for name in (

@@ -55,3 +55,28 @@ def test_from_dict_and_frozen():
     assert c.n_support == 20 and c.solver == "dogleg"
     with pytest.raises(AttributeError):
         c.n_support = 3
+
+
+@pytest.mark.parametrize(
+    "field, value",
+    [
+        ("initializations", 0),
+        ("initializations", 1.5),
+        ("initialization_seeds", -1),
+        ("initialization_gain", 0.9),
+        ("initialization_gain", math.nan),
+        ("initialization_search_below", 0.0),
+        ("initialization_search_below", 1.2),
+    ],
+)
+def test_invalid_initialization_settings_name_the_field(field, value):
+    with pytest.raises(InvalidInputError) as info:
+        PlannerConfig().with_changes(**{field: value})
+    assert info.value.field == field
+
+
+def test_initialization_defaults():
+    cfg = PlannerConfig()
+    assert (cfg.initializations, cfg.initialization_seeds) == (2, 8)
+    assert cfg.initialization_gain == 1.25 and cfg.initialization_search_below == 0.7
+    assert PlannerConfig().with_changes(initializations=1).initializations == 1

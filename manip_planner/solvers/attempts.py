@@ -245,7 +245,9 @@ def plan_at(planner, problem, duration: float, sample_dt: float, deadline, attem
 def _other_end_configurations(planner, problem, spec, primary: PlanResult, sample_dt, deadline, attempts) -> PlanResult:
     """Solve from the most manipulable other IK branches of a position goal (METHOD.md section 17).
 
-    Candidates come from :func:`~manip_planner.trajectory.initialization.end_configuration_candidates`
+    Searched only when ``primary`` failed or its time-mean manipulability is below
+    ``PlannerConfig.initialization_search_below`` lambda_max. Candidates come from
+    :func:`~manip_planner.trajectory.initialization.end_configuration_candidates`
     (reachable within ``END_REACH_FRACTION`` of the duration, distinct from the primary end
     configuration ``problem.q_ik``); one is solved when its manipulability is at least
     ``PlannerConfig.initialization_gain`` times that of ``problem.q_ik``, at most
@@ -257,6 +259,8 @@ def _other_end_configurations(planner, problem, spec, primary: PlanResult, sampl
     req = problem.request
     if cfg.initializations < 2 or req.goal_rotation is not None or _expired(deadline):
         return primary
+    if primary.success and primary.mean_manipulability >= cfg.initialization_search_below * planner.lambda_max:
+        return primary  # little left to gain: not worth the search and a second solve
     t0 = time.perf_counter()
     data = planner._data
     model = planner.manipulability

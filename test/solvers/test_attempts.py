@@ -161,10 +161,12 @@ def test_other_end_configurations_are_attempts_and_the_best_is_returned(panda_li
         start_q=[0.1327, 0.9265, 1.0844, -0.3478, -0.9435, 0.1039, -1.0469],
         goal_position=[-0.1275, -0.4356, 0.7009],
         duration=2.0,
+        allowed_planning_time=120.0,  # no deadline on a loaded machine
     )
     res = panda_limited.plan(req)
     assert res.success
     names = [a.name for a in res.attempts]
+    assert res.attempts[0].mean_manipulability < 0.7 * res.lambda_max  # the search runs below that
     assert names[0] == "singularity-aware"
     assert any(n.startswith("singularity-aware, end configuration 2") for n in names)
     ok = [a for a in res.attempts if a.status.success]
