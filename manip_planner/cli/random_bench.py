@@ -136,7 +136,7 @@ class PlanRecord:
     duration_s: float
     check: Optional[SampleCheck]
     result: Optional[PlanResult] = field(default=None, repr=False)
-    #: First contact on *every* non-adjacent mesh pair (no SRDF), None when free or not planned.
+    #: First mesh contact with the SRDF this package ships (:func:`_shipped_srdf_check`), None when free.
     all_pairs_collision: Optional[str] = None
 
 
@@ -367,15 +367,29 @@ def pair_mesh_distance(robot: RobotModel, q: np.ndarray, link_a: str, link_b: st
     return f"their collision meshes are {1e3 * min(d):.1f} mm apart"
 
 
-#: Mesh checkers of every non-adjacent pair (no SRDF), per robot name.
+#: Mesh checkers of every non-adjacent pair (no SRDF) and with the shipped SRDF, per robot name.
 _ALL_PAIRS: Dict[str, object] = {}
+_SHIPPED: Dict[str, object] = {}
+
+
+def _shipped_srdf_check(robot: RobotModel):
+    """The mesh check with the SRDF this package ships for ``robot`` (cached per robot name).
+
+    For the UR10 that is ``config/ur10.srdf``, sampled from the UR10's own meshes: it checks
+    forearm-wrist_2 and forearm-wrist_3, which example-robot-data's UR5 SRDF (the
+    independent check) disables although the UR10 meshes can touch; for the Panda it is
+    Franka's SRDF, the independent check's own (whose disabled pairs, e.g. link5-link7,
+    have overlapping meshes in ordinary configurations)."""
+    from manip_planner.cli.mesh_check import MeshCollisionChecker, default_srdf_path
+
+    checker = _SHIPPED.get(robot.name)
+    if checker is None:
+        checker = _SHIPPED[robot.name] = MeshCollisionChecker(robot, default_srdf_path(robot))
+    return checker
 
 
 def _all_pairs(robot: RobotModel):
-    """The mesh check of every non-adjacent link pair of ``robot`` (no SRDF; cached per robot name).
-
-    Stricter than :func:`independent_mesh_checker`: example-robot-data's UR5 SRDF, used for
-    the UR10, disables forearm-wrist_2 and forearm-wrist_3, whose UR10 meshes can touch."""
+    """The mesh check of every non-adjacent link pair of ``robot`` (no SRDF; cached per robot name)."""
     from manip_planner.cli.mesh_check import MeshCollisionChecker
 
     checker = _ALL_PAIRS.get(robot.name)
@@ -408,7 +422,7 @@ def _plan(planner: Planner, problem: BenchProblem, use_singularity: bool, durati
     check = check_samples(
         planner.robot, planner.robot.limits, s.times, s.positions, s.velocities, getattr(s, "accelerations", None), mesh
     )
-    strict = first_self_collision(_all_pairs(planner.robot), s.times, s.positions) if result.success else None
+    strict = first_self_collision(_shipped_srdf_check(planner.robot), s.times, s.positions) if result.success else None
     return PlanRecord(
         status=result.status.value,
         message=result.message,
@@ -532,7 +546,7 @@ def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
         "singularity-aware ok plans free of self-collision (mesh check)": _count(
             [o.aware.check.collision_free for o in ok_s]
         ),
-        "ok plans free of self-collision on every non-adjacent mesh pair (no SRDF), GPMP2 / singularity-aware": (
+        "ok plans free of self-collision by the mesh check with the shipped SRDF, GPMP2 / singularity-aware": (
             f"{_count([o.gpmp2.all_pairs_collision is None for o in ok_g])} / "
             f"{_count([o.aware.all_pairs_collision is None for o in ok_s])}"
         ),
@@ -612,7 +626,7 @@ def summary_markdown(outcomes: Sequence[ProblemOutcome], seed: int) -> str:
             if rec.ok and rec.check is not None and not rec.check.collision_free:
                 notes.append(f"ok but self-collision: {rec.check.self_collision}")
             if rec.ok and rec.all_pairs_collision is not None:
-                notes.append(f"ok but a mesh pair the SRDF disables touches: {rec.all_pairs_collision}")
+                notes.append(f"ok but the check with the shipped SRDF finds: {rec.all_pairs_collision}")
             if notes:
                 failures.append(
                     f"- problem {pr.index} ({pr.robot}, {pr.start_kind}"

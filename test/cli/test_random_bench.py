@@ -217,9 +217,9 @@ def test_a_refused_start_names_the_mesh_distance_of_its_pair(robots):
     assert "not a checked pair" in rb.pair_mesh_distance(robot, q, "forearm_link", "no_such_link")
 
 
-def test_the_strict_mesh_check_covers_the_pairs_the_ur5_srdf_disables(robots, meshes):
-    strict = rb._all_pairs(robots["ur10"])
+def test_the_shipped_srdf_check_covers_the_pairs_the_ur5_srdf_disables(robots, meshes):
+    strict = rb._shipped_srdf_check(robots["ur10"])
     pairs = {frozenset(p) for p in strict.pairs}
-    assert frozenset(("forearm_link", "wrist_3_link")) in pairs
-    assert frozenset(("forearm_link", "wrist_3_link")) not in {frozenset(p) for p in meshes["ur10"].pairs}
-    assert {frozenset(p) for p in meshes["ur10"].pairs} <= pairs
+    independent = {frozenset(p) for p in meshes["ur10"].pairs}
+    for pair in (("forearm_link", "wrist_2_link"), ("forearm_link", "wrist_3_link")):
+        assert frozenset(pair) in pairs and frozenset(pair) not in independent
