@@ -26,9 +26,10 @@ back onto the goal; the step size grows after a step that lowers ``h`` and halve
 step undone) after one that does not. ``J_f`` holds the columns of the *free* joints:
 a joint at its bound (the position limits less ``margin``) that the step would push
 outwards is held there (an active set), so that an IK solution next to a limit can
-still move along the family. Without that (the plain clipped step) the ascent stopped
-at its first step on 9 of 25 random Panda goals whose IK solution lay within the margin
-of a limit.
+still move along the family. Without that (the plain clipped step), of the 10 Panda IK
+solutions of the random benchmark (seeds 0 and 1) that lay within the margin of a limit,
+9 kept their manipulability to three digits; with it 8 of them rise (e.g. 0.15 to 0.70
+lambda_max).
 """
 
 from __future__ import annotations
