@@ -59,6 +59,10 @@ planner_node:
     # feasibility_penalty_growth: 10.0
     # self_collision: true          # self-collision hinges and check (capsules of non-adjacent links)
     # self_collision_margin: 0.01   # m, safety distance of the self-collision hinge
+    # initializations: 2            # singularity-aware solves from different end configurations (1 = nearest only)
+    # initialization_seeds: 8       # IK seeds of the search for other end configurations
+    # initialization_gain: 1.25     # solved when its initial line's mean lambda is this multiple of the nearest's
+    # initialization_search_below: 0.7   # searched only below this share of lambda_max (or after a failure)
     # --- node ----------------------------------------------------------------------------------
     sample_rate: 100.0             # Hz, points of the published trajectory
     # log_directory: ~/.ros/manip_planner/logs   # MCAP run logs; "" = none; default $ROS_HOME/manip_planner/logs

@@ -288,6 +288,30 @@ _PLANNER_TABLE = (
         "Safety distance of the self-collision hinge max(0, margin - d), m (capsules already bound the meshes).",
         (0.0, 0.5),
     ),
+    (
+        "initializations",
+        _T.PARAMETER_INTEGER,
+        "Singularity-aware solves from different end configurations of a position goal (1 = the nearest only).",
+        (1, 10),
+    ),
+    (
+        "initialization_seeds",
+        _T.PARAMETER_INTEGER,
+        "IK seeds of the search for other end configurations.",
+        (0, 100),
+    ),
+    (
+        "initialization_gain",
+        _T.PARAMETER_DOUBLE,
+        "Another end configuration is solved when its initial line's mean manipulability is this multiple (>= 1).",
+        (1.0, 100.0),
+    ),
+    (
+        "initialization_search_below",
+        _T.PARAMETER_DOUBLE,
+        "Other end configurations are searched when the first plan failed or its mean lambda is below this share.",
+        (0.01, 1.0),
+    ),
 )
 
 
