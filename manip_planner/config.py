@@ -125,7 +125,7 @@ class PlannerConfig:
         (the capsules already bound the collision meshes, +2 mm). Default 0.01.
     initializations : int
         Singularity-aware solves of a position goal from different end configurations
-        (METHOD.md section 17): the ascended IK solution nearest the start, then up to
+        (METHOD.md section 18): the ascended IK solution nearest the start, then up to
         ``initializations - 1`` other IK branches, most manipulable first; the ok plan with
         the highest time-mean manipulability is returned, every solve is an attempt.
         1 disables the search. Default 2.

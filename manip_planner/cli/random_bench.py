@@ -494,7 +494,7 @@ def _percentiles(values: Sequence[float]) -> str:
 
 
 def _from_other_end(result: Optional[PlanResult]) -> bool:
-    """The plan is the solve from another end configuration (METHOD.md section 17)."""
+    """The plan is the solve from another end configuration (METHOD.md section 18)."""
     if result is None:
         return False
     ok = [a for a in result.attempts if a.status.success]

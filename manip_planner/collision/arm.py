@@ -16,20 +16,19 @@ contributes (envelope theorem: the nearest points may slide, the first-order cha
 
 How the distance is computed
 ----------------------------
-All pairs of a state are evaluated in one call of pinocchio's ``computeDistances``
-on a ``GeometryModel`` holding the capsules (on their joints) and the obstacles (on
-the universe): coal's specialised capsule-sphere routine and its GJK for capsule-box
-and capsule-cylinder, both with bounded iteration counts (GJK at most
-``gjk_max_iterations``, EPA at most ``epa_max_iterations``), so no configuration can
-make the query loop. On separated pairs GJK agrees with the closed forms below to
-~5e-11 m (measured on random UR10 states), and its normal and nearest point give the
-Jacobian row.
-
-A pair whose coal distance is at most ``SEPARATED_TOL`` (touching or penetrating) is
-recomputed in closed form: coal's EPA penetration depths are not exact (see below) and
-FD-consistent Jacobians matter exactly there, where the hinge is active. The Jacobian
-path computes every pair in closed form (coal's GJK normals are not accurate enough
-for finite-difference-consistent Jacobians). A capsule is its core segment ``[a, b]`` swept by a ball of
+:meth:`ArmCollisionChecker.evaluate` computes the closed forms below for many states at
+once (vectorized over states, capsules and obstacles, METHOD.md section 17); it serves
+the batched collision cost of the planner
+(:class:`~manip_planner.factors.collision.CollisionBatch`), the dense clearance check
+(:meth:`ArmCollisionChecker.min_clearance_along`) and the per-state query with
+Jacobian (:meth:`ArmCollisionChecker.signed_distances`). The per-state distance-only
+query uses pinocchio's ``computeDistances`` on a ``GeometryModel`` holding the capsules
+(on their joints) and the obstacles (on the universe): coal's capsule-sphere routine and
+its GJK (bounded iterations), which agrees with the closed forms to ~5e-11 m on
+separated pairs; a pair whose coal distance is at most ``SEPARATED_TOL`` (touching or
+penetrating) is recomputed in closed form, as coal's EPA depths are not exact (see
+below), and coal's normals are never used for Jacobians (not accurate enough for
+finite-difference-consistent rows). A capsule is its core segment ``[a, b]`` swept by a ball of
 radius ``r``, hence, for a convex obstacle ``O`` that the core does not touch,
 
 .. math::
@@ -81,8 +80,17 @@ import coal
 import numpy as np
 import pinocchio as pin
 
+from manip_planner.collision.capsule_batch import CapsuleKinematics, ObstacleDistances
 from manip_planner.collision.capsules import LinkCapsule
 from manip_planner.collision.obstacles import Box, Cylinder, Sphere
+from manip_planner.collision.primitive_batch import (
+    box_deep_batch,
+    box_parameters,
+    closest_on_boxes,
+    closest_on_cylinders,
+    cylinder_parameters,
+    sphere_parameters,
+)
 from manip_planner.collision.primitive_distance import (
     BOX,
     CYLINDER,
@@ -210,13 +218,8 @@ class ArmCollisionChecker:
             self._ends_h[k, :3, 0] = c.p0
             self._ends_h[k, :3, 1] = c.p1
         self._radius_list = [c.radius for c in capsules]
-        # Column mask of each capsule: the joints supporting its link.
-        mask = np.zeros((n_caps, n))
-        for k, c in enumerate(capsules):
-            for j in model.supports[model.frames[c.frame_id].parentJoint]:
-                if j > 0:
-                    mask[k, model.joints[j].idx_v] = 1.0
-        self._mask = np.repeat(mask, n_obs, axis=0)
+        self._kin = CapsuleKinematics(robot, capsules)
+        self._radius = np.array(self._radius_list, dtype=float)
 
         # Obstacles in the world frame: centre and rotation world <- obstacle axes (the
         # base axes), plus the kernel parameters (half extents; radius; radius, half height).
@@ -233,7 +236,21 @@ class ArmCollisionChecker:
                 self._obs_specs.append((SPHERE, [o.radius], o.radius))
             else:
                 self._obs_specs.append((CYLINDER, [o.radius, 0.5 * o.length], 0.0))
-        self._centers_list = self._obs_centers.tolist()
+        # Obstacles grouped by kind for the batched kernels: indices and per-obstacle parameters.
+        self._groups = []
+        for kind in (SPHERE, BOX, CYLINDER):
+            idx = [i for i, spec in enumerate(self._obs_specs) if spec[0] == kind]
+            if idx:
+                params = np.array([self._obs_specs[i][1] for i in idx], dtype=float)
+                offsets = np.array([self._obs_specs[i][2] for i in idx], dtype=float)
+                if kind == BOX:
+                    extents = params
+                elif kind == CYLINDER:
+                    extents = params[:, [0, 0, 1]]
+                else:
+                    extents = np.repeat(params[:, :1], 3, axis=1)
+                self._groups.append((kind, np.array(idx), self._obs_centers[idx], params, offsets, extents))
+        self._row_cache: dict = {}
 
         # coal geometry: capsules on their joints, obstacles on the universe, all pairs.
         self._geom_model = pin.GeometryModel()
@@ -295,57 +312,157 @@ class ArmCollisionChecker:
             q = self.robot.check_q(q)
         if self.n_pairs == 0:
             return np.zeros(0), (np.zeros((0, self._n)) if with_jacobian else None)
-        gd = self._geom_data if geom_data is None else geom_data
         if not with_jacobian:
+            gd = self._geom_data if geom_data is None else geom_data
             return self._coal_distances(data, q, gd), None
-        self.robot.compute_joint_jacobians(data, q)
-        oMf = data.oMf
-        ends = np.array([oMf[fid].homogeneous for fid in self._frame_ids]) @ self._ends_h  # (C, 4, 2)
-        A = ends[:, :3, 0]
-        U = ends[:, :3, 1] - A
-        A_list, U_list = A.tolist(), U.tolist()
-        rotated = self._rotated
-        if rotated:
-            U_loc = (U @ self._R_ob).tolist()
-            R = self._R_list
-        d = []
-        rows = []
-        for ci in range(len(A_list)):
-            a_w, u_w = A_list[ci], U_list[ci]
-            r = self._radius_list[ci]
-            for oi, (kind, params, offset) in enumerate(self._obs_specs):
-                cx, cy, cz = self._centers_list[oi]
-                if rotated:
-                    a = ((A[ci] - self._obs_centers[oi]) @ self._R_ob).tolist()
-                    u = U_loc[ci]
-                else:
-                    a = [a_w[0] - cx, a_w[1] - cy, a_w[2] - cz]
-                    u = u_w
-                t = nearest_parameter(kind, a, u, params)
-                sl = [a[0] + t * u[0], a[1] + t * u[1], a[2] + t * u[2]]
-                cl = closest_on_obstacle(kind, sl, params)
-                vx, vy, vz = sl[0] - cl[0], sl[1] - cl[1], sl[2] - cl[2]
-                g = math.sqrt(vx * vx + vy * vy + vz * vz)
-                if g <= CORE_CONTACT_TOL:
-                    dk, (px, py, pz), (nx, ny, nz) = self._deep(data, q, ci, oi, a, u, a_w, u_w, t, sl, gd)
-                    d.append(dk)
-                    rows.append([nx, ny, nz, py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx])
+        d, D = self.distances_and_jacobians(q[None, :])
+        return d[0], D[0]
+
+    # ------------------------------------------------------------------ batched kernel
+    def evaluate(self, Q: np.ndarray, cutoff: Optional[float] = None) -> ObstacleDistances:
+        """Signed distances of all pairs at K configurations in one vectorized pass (METHOD.md section 17).
+
+        Parameters
+        ----------
+        Q : np.ndarray
+            Shape (K, n): configurations, rad (finite; not checked here, see
+            :meth:`signed_distances_batch`).
+        cutoff : float, optional
+            Distance, m, beyond which a pair's exact value is not needed (a hinge's
+            largest margin): a box or cylinder pair whose exact lower bound (the distance
+            between the axis-aligned boxes of the core segment and of the obstacle, in the
+            obstacle's frame, minus the capsule radius; none when the boxes overlap) is at
+            least ``cutoff`` gets that bound as ``d`` and no nearest points (NaN). None:
+            every pair exact.
+
+        Returns
+        -------
+        ObstacleDistances
+            ``d`` (K, P), m, ordered as :attr:`pair_names`, plus the nearest points and
+            normals that :meth:`jacobian_rows` needs.
+        """
+        K, C, O = Q.shape[0], len(self.capsules), self._n_obs
+        T = self._kin.placements(Q)
+        A, U = self._kin.segments(T)  # (K, C, 3), world
+        KC, P = K * C, C * O
+        A, U = A.reshape(KC, 3), U.reshape(KC, 3)
+        d = np.empty(K * P)
+        points = np.full((K * P, 3), np.nan)
+        normals = np.full((K * P, 3), np.nan)
+        R = self._R_ob
+        for (kind, idx, centers, params, offsets, _), rows in zip(self._groups, self._rows(K)):
+            kc, jj, dest, r, e, ne = rows
+            a = (A[:, None, :] - centers).reshape(-1, 3)
+            u = U[kc] if idx.size > 1 else U
+            if self._rotated:
+                a, u = a @ R, u @ R
+            if cutoff is not None and kind != SPHERE:
+                b = a + u
+                gap = np.maximum(np.maximum(np.minimum(a, b) - e, ne - np.maximum(a, b)), 0.0)
+                gap2 = np.einsum("ij,ij->i", gap, gap)
+                # overlapping boxes bound nothing: the core may be inside the obstacle (d < -r)
+                lb = np.where(gap2 > 0.0, np.sqrt(gap2) - r, -np.inf)
+                d[dest] = lb
+                near = np.flatnonzero(lb < cutoff)
+                if near.size == 0:
                     continue
-                d.append(g - offset - r)
-                nx, ny, nz = vx / g, vy / g, vz / g
-                if rotated:
-                    nx, ny, nz = (
-                        R[0][0] * nx + R[0][1] * ny + R[0][2] * nz,
-                        R[1][0] * nx + R[1][1] * ny + R[1][2] * nz,
-                        R[2][0] * nx + R[2][1] * ny + R[2][2] * nz,
-                    )
-                # Arm point p = s (world) on the core; row [n; p x n] maps the WORLD
-                # joint Jacobian to dd/dq = n^T (Jv_o - [p]x Jw).
-                px, py, pz = a_w[0] + t * u_w[0], a_w[1] + t * u_w[1], a_w[2] + t * u_w[2]
-                rows.append([nx, ny, nz, py * nz - pz * ny, pz * nx - px * nz, px * ny - py * nx])
-        D = np.array(rows) @ data.J
-        D *= self._mask
-        return np.array(d), D
+                if near.size < lb.size:
+                    a, u, r, kc, jj, dest = a[near], u[near], r[near], kc[near], jj[near], dest[near]
+            prm = params[jj]
+            if kind == SPHERE:
+                t = sphere_parameters(a, u)
+                v = a + t[:, None] * u
+            elif kind == BOX:
+                t = box_parameters(a, u, prm)
+                v = a + t[:, None] * u
+                v = v - closest_on_boxes(v, prm)
+            else:
+                t = cylinder_parameters(a, u, prm[:, 0], prm[:, 1])
+                v = a + t[:, None] * u
+                v = v - closest_on_cylinders(v, prm[:, 0], prm[:, 1])
+            g = np.sqrt(v[:, 0] * v[:, 0] + v[:, 1] * v[:, 1] + v[:, 2] * v[:, 2])
+            dg = g - offsets[jj] - r
+            deep = g <= CORE_CONTACT_TOL
+            n_w = v / np.where(deep, 1.0, g)[:, None]
+            if self._rotated:
+                n_w = n_w @ R.T
+            p_w = A[kc] + t[:, None] * U[kc]
+            deep_rows = np.flatnonzero(deep)
+            if kind == BOX and deep_rows.size:  # the core inside a box: the exact formula, vectorized
+                sd, td, nd = box_deep_batch(a[deep_rows], u[deep_rows], prm[deep_rows])
+                dg[deep_rows] = sd - r[deep_rows]
+                p_w[deep_rows] = A[kc[deep_rows]] + td[:, None] * U[kc[deep_rows]]
+                n_w[deep_rows] = nd @ R.T if self._rotated else nd
+                deep_rows = deep_rows[:0]
+            for row in deep_rows:  # the core touches a sphere's centre or a cylinder: exact formulas, row by row
+                s_row = (a[row] + t[row] * u[row]).tolist()
+                dg[row], p_w[row], n_w[row] = self._deep(
+                    None,
+                    None,
+                    int(kc[row] % C),
+                    int(idx[jj[row]]),
+                    a[row].tolist(),
+                    u[row].tolist(),
+                    A[kc[row]].tolist(),
+                    U[kc[row]].tolist(),
+                    float(t[row]),
+                    s_row,
+                    None,
+                )
+            d[dest], points[dest], normals[dest] = dg, p_w, n_w
+        return ObstacleDistances(Q, T, d.reshape(K, P), points.reshape(K, P, 3), normals.reshape(K, P, 3))
+
+    def _rows(self, K: int):
+        """Per obstacle group, for K states: (capsule-state row, obstacle in group, pair slot, capsule
+        radius, obstacle half extents, their negatives) of every pair row; cached per K."""
+        cached = self._row_cache.get(K)
+        if cached is None:
+            C, O = len(self.capsules), self._n_obs
+            radius = np.tile(self._radius, K)
+            cached = []
+            for _, idx, _, _, _, extents in self._groups:
+                kc = np.repeat(np.arange(K * C), idx.size)
+                jj = np.tile(np.arange(idx.size), K * C)
+                e = extents[jj]
+                cached.append((kc, jj, kc * O + idx[jj], radius[kc], e, -e))
+            if len(self._row_cache) > 16:
+                self._row_cache.clear()
+            self._row_cache[K] = cached
+        return cached
+
+    def jacobian_rows(self, geometry: ObstacleDistances, states: np.ndarray, pairs: np.ndarray) -> np.ndarray:
+        """``dd/dq`` (R, n), m/rad, of the pairs ``pairs`` (R,) at the states ``states`` (R,) of ``geometry``."""
+        states, pairs = np.asarray(states, dtype=np.int64), np.asarray(pairs, dtype=np.int64)
+        if states.size == 0:
+            return np.zeros((0, self._n))
+        return self._kin.rows_at(
+            geometry, states, pairs // self._n_obs, geometry.points[states, pairs], geometry.normals[states, pairs]
+        )
+
+    def distances_and_jacobians(self, Q: np.ndarray) -> Tuple[np.ndarray, np.ndarray]:
+        """All distances ``d`` (K, P), m, and their Jacobians ``D`` (K, P, n), m/rad, at Q (K, n)."""
+        Q = np.asarray(Q, dtype=float)
+        geometry = self.evaluate(Q)
+        K, P = geometry.d.shape
+        states, pairs = np.divmod(np.arange(K * P), P)
+        return geometry.d, self.jacobian_rows(geometry, states, pairs).reshape(K, P, self._n)
+
+    def signed_distances_batch(
+        self, data: Optional[pin.Data], Q: np.ndarray, with_jacobian: bool = True
+    ) -> Tuple[np.ndarray, Optional[np.ndarray]]:
+        """:meth:`signed_distances` of K configurations ``Q`` (K, n) in one pass: d (K, P), D (K, P, n).
+
+        ``data`` is unused (the batched kernel has its own buffers); kept for symmetry
+        with :meth:`SelfCollisionChecker.signed_distances_batch`.
+        """
+        Q = np.asarray(Q, dtype=float)
+        if Q.ndim != 2 or Q.shape[1] != self._n or not np.all(np.isfinite(Q)):
+            raise InvalidInputError("Q", Q.shape, f"must be finite, shape (K, {self._n})")
+        if self.n_pairs == 0:
+            return np.zeros((Q.shape[0], 0)), (np.zeros((Q.shape[0], 0, self._n)) if with_jacobian else None)
+        if not with_jacobian:
+            return self.evaluate(Q).d, None
+        return self.distances_and_jacobians(Q)
 
     def _coal_distances(self, data: pin.Data, q: np.ndarray, gd: pin.GeometryData) -> np.ndarray:
         """Distances only: one coal call for all pairs; touching or penetrating pairs in closed form."""
@@ -430,6 +547,27 @@ class ArmCollisionChecker:
         k = int(np.argmin(d))
         link, obstacle = self.pair_names[k]
         return float(d[k]), link, obstacle
+
+    def min_clearance_along(self, data: Optional[pin.Data], positions: np.ndarray) -> Tuple[float, str, str, int]:
+        """Smallest signed distance over configurations ``positions`` (K, n), in one batched pass.
+
+        Returns ``(clearance m, link, obstacle, index of the configuration)``; ``(inf, "", "", -1)``
+        without pairs or configurations. Exact closed forms (:meth:`evaluate`), the dense
+        check of a planned trajectory. ``data`` is unused.
+
+        Two passes: the exact minimum ``c`` over every 16th configuration bounds the
+        answer from above, so pairs whose lower bound is beyond ``c`` cannot hold it and
+        are not computed exactly (``evaluate(positions, cutoff=c + 1e-6)``).
+        """
+        positions = np.asarray(positions, dtype=float)
+        if self.n_pairs == 0 or positions.shape[0] == 0:
+            return math.inf, "", "", -1
+        if positions.ndim != 2 or positions.shape[1] != self._n or not np.all(np.isfinite(positions)):
+            raise InvalidInputError("positions", positions.shape, f"must be finite, shape (K, {self._n})")
+        bound = float(self.evaluate(positions[:: max(1, positions.shape[0] // 16)]).d.min())
+        d = self.evaluate(positions, cutoff=bound + 1e-6).d
+        k, p = np.unravel_index(int(np.argmin(d)), d.shape)
+        return float(d[k, p]), self.pair_names[p][0], self.pair_names[p][1], int(k)
 
     def __repr__(self) -> str:
         return f"ArmCollisionChecker(capsules={len(self.capsules)}, obstacles={len(self.obstacles)})"

@@ -82,7 +82,7 @@ def _infeasible(planner, spec: GraphSpec, outcome: SolveOutcome, limits) -> Tupl
     positions = None
     if planner.checker is not None and planner.checker.n_pairs:
         positions = traj.sample(COLLISION_CHECK_DT, knots=True).positions
-        collision = min(planner.checker.min_clearance(planner._data, q)[0] for q in positions) < 0.0
+        collision = planner.checker.min_clearance_along(planner._data, positions)[0] < 0.0
     self_checker = getattr(planner, "self_checker", None)
     if not collision and self_checker is not None and self_checker.n_pairs:  # self-collision: same hinge sigma
         if positions is None:
@@ -243,7 +243,7 @@ def plan_at(planner, problem, duration: float, sample_dt: float, deadline, attem
 
 
 def _other_end_configurations(planner, problem, spec, primary: PlanResult, sample_dt, deadline, attempts) -> PlanResult:
-    """Solve from the most manipulable other IK branches of a position goal (METHOD.md section 17).
+    """Solve from the most manipulable other IK branches of a position goal (METHOD.md section 18).
 
     Searched only when ``primary`` failed or its time-mean manipulability is below
     ``PlannerConfig.initialization_search_below`` lambda_max. Candidates come from

@@ -1,4 +1,4 @@
-r"""End configurations of the initial trajectories of singularity-aware plans (METHOD.md section 17).
+r"""End configurations of the initial trajectories of singularity-aware plans (METHOD.md section 18).
 
 The planner initializes with the straight line in joint space from the start to an
 IK solution of the goal (:mod:`manip_planner.kinematics.ik`). For a position goal a 6-joint arm
