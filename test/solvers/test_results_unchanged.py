@@ -24,7 +24,9 @@ from manip_planner.scenarios import BENCH_SCENARIOS
 RECORDED = {
     "unconstrained/singularity": ("converged", 15, 0.28325693607453484, 0.3334071033194846, None, 0.05132885946847726),
     "unconstrained/gpmp2": ("converged", 4, 0.025088225988708204, 0.07032677055002443, None, 0.07698473576970023),
-    "singular_far/singularity": ("converged", 17, 0.2830813946460874, 0.346737226708608, None, 0.047298791162335874),
+    # Re-recorded after the end configuration's ascent learned to hold joints at their limits (METHOD.md
+    # section 19): this start's end configuration moved (was 17 iterations, mean lambda 0.28308).
+    "singular_far/singularity": ("converged", 16, 0.28301935060520705, 0.34694948153505306, None, 0.04978436003461434),
     "singular_far/gpmp2": ("converged", 4, 0.04318398377887875, 0.12019933420763781, None, 0.06180656901944921),
     "table/singularity": (
         "converged",
