@@ -6,7 +6,7 @@ or a log line can report it verbatim.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, Optional
 
 
 class ManipPlannerError(Exception):
@@ -33,11 +33,16 @@ class InvalidInputError(ManipPlannerError, ValueError):
         The rejected value (abbreviated in the message when large).
     reason : str
         What is wrong with it.
+    code : str, optional
+        A more specific stable code for this cause (e.g. ``missing_joints``), set where the
+        error is raised; default the class's ``code``.
     """
 
     code = "invalid_input"
 
-    def __init__(self, field: str, value: Any, reason: str):
+    def __init__(self, field: str, value: Any, reason: str, code: Optional[str] = None):
+        if code is not None:
+            self.code = code
         self.field = field
         self.value = value
         self.reason = reason
@@ -194,3 +199,79 @@ class PlanningCanceledError(ManipPlannerError):
     def __init__(self, stage: str = ""):
         self.stage = stage
         super().__init__("planning was canceled" + (f" ({stage})" if stage else ""))
+
+
+class NoJointStateError(ManipPlannerError):
+    """No joint state has been received yet, so there is no start to plan from.
+
+    Parameters
+    ----------
+    source : str
+        Where joint states were expected (a topic name, "the bag").
+    """
+
+    code = "no_joint_state"
+
+    def __init__(self, source: str):
+        self.source = source
+        super().__init__(
+            f"no sensor_msgs/JointState received on {source} yet; cannot plan from the current "
+            f"state (publish joint states or give the service request a start state)"
+        )
+
+
+class StaleJointStateError(ManipPlannerError):
+    """The latest joint state is older than the configured timeout.
+
+    Parameters
+    ----------
+    source : str
+        Where the joint state came from.
+    age_s, timeout_s : float
+        Its age and the ``joint_state_timeout``, s.
+    """
+
+    code = "stale_joint_state"
+
+    def __init__(self, source: str, age_s: float, timeout_s: float):
+        self.source = source
+        self.age_s = float(age_s)
+        self.timeout_s = float(timeout_s)
+        super().__init__(
+            f"the latest joint state on {source} is {self.age_s:.3f} s old, older than "
+            f"joint_state_timeout={timeout_s} s; not planning from it"
+        )
+
+
+class FutureStampError(InvalidInputError):
+    """A joint state stamped further in the future than ``future_stamp_tolerance``."""
+
+    code = "invalid_joint_state"
+
+    def __init__(self, source: str, field: str, ahead_s: float, tolerance_s: float):
+        self.source = source
+        self.ahead_s = float(ahead_s)
+        super().__init__(
+            f"{field}.header.stamp",
+            f"{ahead_s:.3f} s ahead",
+            f"the joint state from {source} is stamped {ahead_s:.3f} s in the future, more than "
+            f"future_stamp_tolerance={tolerance_s} s (clocks out of sync?); not planning from it",
+        )
+
+
+class StartOutOfLimitsError(InvalidInputError):
+    """A start joint outside its position limits or moving faster than its velocity limit."""
+
+    code = "start_out_of_limits"
+
+
+class InvalidTrajectoryError(ManipPlannerError):
+    """A plan that cannot be sent to a controller (it leaves a joint limit, or cannot be converted)."""
+
+    code = "invalid_trajectory"
+
+
+class PlannerUnavailableError(ManipPlannerError):
+    """The planner cannot be built from the current settings (robot model, joint limits)."""
+
+    code = "planner_unavailable"

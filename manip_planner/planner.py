@@ -28,6 +28,7 @@ from manip_planner.exceptions import (
     InvalidInputError,
     StartInCollisionError,
     StartInSelfCollisionError,
+    StartOutOfLimitsError,
 )
 from manip_planner.kinematics.ik import check_goal_reachable, solve_position_ik
 from manip_planner.kinematics.manipulability import ManipulabilityModel
@@ -178,7 +179,7 @@ class Planner:
         bad = np.flatnonzero((q0 < lim.lower - 1e-9) | (q0 > lim.upper + 1e-9))
         if bad.size:
             j = int(bad[0])
-            raise InvalidInputError(
+            raise StartOutOfLimitsError(
                 "start_q",
                 q0.tolist(),
                 f"joint {robot.joint_names[j]!r} = {q0[j]:.4f} rad is outside its limits "

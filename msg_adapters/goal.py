@@ -54,6 +54,7 @@ def point_stamped_to_goal(msg: PointStamped, base_frame: str, field: str = "goal
             frame,
             f"goals must be given in the base frame {base_frame!r} (or with an empty "
             f"frame_id); frame {frame!r} is not supported (no transforms are applied)",
+            code="unknown_frame",
         )
     p = np.array([msg.point.x, msg.point.y, msg.point.z], dtype=float)
     if not np.all(np.isfinite(p)):

@@ -22,6 +22,10 @@ from manip_planner.validation import check_vector
 __all__ = ["joint_state_to_arrays", "arrays_to_joint_state", "stamp_to_time_msg"]
 
 
+#: Error codes of a joint state that cannot be used (set here, where it is found).
+_INVALID, _SIZE = "invalid_joint_state", "joint_state_size_mismatch"
+
+
 def joint_state_to_arrays(
     msg: JointState, joint_names: Sequence[str], field: str = "joint_state"
 ) -> Tuple[np.ndarray, np.ndarray]:
@@ -61,38 +65,41 @@ def joint_state_to_arrays(
     names = [str(n) for n in msg.name]
     wanted = [str(n) for n in joint_names]
     if not names:
-        raise InvalidInputError(f"{field}.name", [], "empty JointState: no joint names")
+        raise InvalidInputError(f"{field}.name", [], "empty JointState: no joint names", code=_INVALID)
     n_names = len(names)
     n_pos = len(msg.position)
     n_vel = len(msg.velocity)
     if n_pos != n_names:
-        raise InvalidInputError(f"{field}.position", list(msg.position), f"has {n_pos} entries but name has {n_names}")
+        raise InvalidInputError(
+            f"{field}.position", list(msg.position), f"has {n_pos} entries but name has {n_names}", code=_SIZE
+        )
     if n_vel not in (0, n_names):
         raise InvalidInputError(
             f"{field}.velocity",
             list(msg.velocity),
             f"has {n_vel} entries but name has {n_names} (must be 0 or {n_names})",
+            code=_SIZE,
         )
     index = {}
     for i, name in enumerate(names):
         if name in index:
-            raise InvalidInputError(f"{field}.name", names, f"joint {name!r} is listed twice")
+            raise InvalidInputError(f"{field}.name", names, f"joint {name!r} is listed twice", code=_INVALID)
         index[name] = i
     missing = [name for name in wanted if name not in index]
     if missing:
-        raise InvalidInputError(f"{field}.name", names, f"missing joints {missing} (needs {wanted})")
+        raise InvalidInputError(f"{field}.name", names, f"missing joints {missing} (needs {wanted})", code="missing_joints")
     order = np.array([index[name] for name in wanted], dtype=int)
     q = np.asarray(msg.position, dtype=float)[order]
     if not np.all(np.isfinite(q)):
         bad = [wanted[k] for k in np.flatnonzero(~np.isfinite(q))]
-        raise InvalidInputError(f"{field}.position", q.tolist(), f"NaN or inf for joints {bad}")
+        raise InvalidInputError(f"{field}.position", q.tolist(), f"NaN or inf for joints {bad}", code=_INVALID)
     if n_vel == 0:
         qd = np.zeros(len(wanted))
     else:
         qd = np.asarray(msg.velocity, dtype=float)[order]
         if not np.all(np.isfinite(qd)):
             bad = [wanted[k] for k in np.flatnonzero(~np.isfinite(qd))]
-            raise InvalidInputError(f"{field}.velocity", qd.tolist(), f"NaN or inf for joints {bad}")
+            raise InvalidInputError(f"{field}.velocity", qd.tolist(), f"NaN or inf for joints {bad}", code=_INVALID)
     return q, qd
 
 

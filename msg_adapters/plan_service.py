@@ -31,6 +31,7 @@ error_code                 cause
 ``invalid_joint_state``    (also) a stamp further in the future than ``future_stamp_tolerance``
 ``goal_unreachable``       the goal is beyond the arm's reach
 ``start_in_collision``     the start configuration penetrates an obstacle
+``start_in_self_collision``  two non-adjacent links of the start configuration touch
 ``diverged``, ``goal_not_reached``, ``in_collision``, ``limit_violation``
                            the optimization failed (the PlanStatus value)
 ``invalid_trajectory``     the result cannot be sent to a controller (e.g. it exceeds a joint
@@ -52,7 +53,15 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from manip_planner.exceptions import InvalidInputError, ManipPlannerError
+from manip_planner.exceptions import (
+    FutureStampError,
+    InvalidInputError,
+    ManipPlannerError,
+    NoJointStateError,
+    StaleJointStateError,
+    StartOutOfLimitsError,
+)
+from manip_planner.execution import check_state_age as _check_state_age
 
 from .goal import point_stamped_to_goal
 from .joint_state import joint_state_to_arrays
@@ -103,6 +112,7 @@ ERROR_CODES = (
     "self_collision",
     "canceled",
     "invalid_obstacle",
+    "start_in_self_collision",
 )
 
 
@@ -122,49 +132,24 @@ class PlanInputError(ManipPlannerError):
         super().__init__(message)
 
 
-def no_joint_state_error(topic: str) -> PlanInputError:
+def no_joint_state_error(topic: str) -> NoJointStateError:
     """The ``no_joint_state`` error: nothing received on ``topic`` yet."""
-    return PlanInputError(
-        "no_joint_state",
-        f"no sensor_msgs/JointState received on {topic} yet; cannot plan from the current "
-        f"state (publish joint states or give the service request a start state)",
-    )
+    return NoJointStateError(topic)
 
 
-def stale_joint_state_error(topic: str, age_s: float, timeout_s: float) -> PlanInputError:
+def stale_joint_state_error(topic: str, age_s: float, timeout_s: float) -> StaleJointStateError:
     """The ``stale_joint_state`` error: the latest state is ``age_s`` old."""
-    return PlanInputError(
-        "stale_joint_state",
-        f"the latest joint state on {topic} is {age_s:.3f} s old, older than "
-        f"joint_state_timeout={timeout_s} s; not planning from it",
-    )
+    return StaleJointStateError(topic, age_s, timeout_s)
 
 
-def future_stamp_error(topic: str, field: str, ahead_s: float, tolerance_s: float) -> InvalidInputError:
+def future_stamp_error(topic: str, field: str, ahead_s: float, tolerance_s: float) -> FutureStampError:
     """A joint state stamped ``ahead_s`` in the future (``invalid_joint_state``)."""
-    return InvalidInputError(
-        f"{field}.header.stamp",
-        f"{ahead_s:.3f} s ahead",
-        f"the joint state from {topic} is stamped {ahead_s:.3f} s in the future, more than "
-        f"future_stamp_tolerance={tolerance_s} s (clocks out of sync?); not planning from it",
-    )
+    return FutureStampError(topic, field, ahead_s, tolerance_s)
 
 
 def check_state_age(age_s: float, timeout_s: float, future_tolerance_s: float, topic: str, field: str) -> None:
-    """Refuse a joint state older than ``timeout_s`` (0 = never stale) or stamped further
-    than ``future_tolerance_s`` ahead (``age_s`` < 0).
-
-    Raises
-    ------
-    PlanInputError
-        ``stale_joint_state``.
-    InvalidInputError
-        Field ``<field>.header.stamp`` (code ``invalid_joint_state``) for a future stamp.
-    """
-    if -age_s > future_tolerance_s:
-        raise future_stamp_error(topic, field, -age_s, future_tolerance_s)
-    if timeout_s > 0 and age_s > timeout_s:
-        raise stale_joint_state_error(topic, age_s, timeout_s)
+    """The freshness rule of a start state (:func:`manip_planner.execution.check_state_age`)."""
+    _check_state_age(age_s, timeout_s, future_tolerance_s, topic, field)
 
 
 def check_start_state(robot, q, qd, field: str = "start") -> None:
@@ -185,7 +170,7 @@ def check_start_state(robot, q, qd, field: str = "start") -> None:
     fast = np.abs(qd) > vmax * (1.0 + START_SPEED_TOLERANCE)
     if np.any(fast):
         j = int(np.argmax(fast))
-        raise InvalidInputError(
+        raise StartOutOfLimitsError(
             f"{field}.velocity",
             [float(v) for v in qd],
             f"joint {robot.joint_names[j]!r} moves at {qd[j]:.4g} rad/s, over its velocity limit {vmax[j]:.4g} rad/s",
@@ -352,47 +337,41 @@ def _short(v: float):
 
 
 def error_code_for(exc: BaseException) -> str:
-    """The stable error code (:data:`ERROR_CODES`) of an exception raised while planning."""
+    """The stable error code (:data:`ERROR_CODES`) of an exception raised while planning.
+
+    The code is the one set where the error was raised (``exc.code``). Two kinds are
+    reported under the service's names: robot-model errors (``invalid_robot_model``,
+    ``unknown_joint``: the parameters cannot build a planner) as ``planner_unavailable``,
+    and the core's generic ``invalid_input`` by the input it names (its ``field``
+    attribute: ``goal...`` -> ``invalid_goal``, ``duration`` -> ``invalid_duration``, ...).
+    Never by the message text.
+    """
     code = getattr(exc, "code", None)
-    if isinstance(exc, PlanInputError):
-        return exc.code
-    if code in ("timeout", "planner_crashed", "duration_infeasible", "self_collision"):
-        return code
-    if code in ("goal_unreachable", "start_in_collision", "unknown_frame", "canceled", "invalid_obstacle"):
+    if not isinstance(exc, ManipPlannerError):
+        return "internal_error"
+    if code in ERROR_CODES:
         return code
     if code in ("invalid_robot_model", "unknown_joint"):
         return "planner_unavailable"
-    if isinstance(exc, InvalidInputError):
+    if code == InvalidInputError.code and isinstance(exc, InvalidInputError):
         field = str(exc.field)
-        reason = str(exc.reason)
-        if field.endswith("header.frame_id"):
-            return "unknown_frame"
-        if field.startswith("goal"):
-            return "invalid_goal"
-        if field == "duration":
-            return "invalid_duration"
-        if field.startswith("joint_limits"):
-            return "planner_unavailable"
-        if field.endswith(".header.stamp"):
-            return "invalid_joint_state"
-        if field.endswith(".velocity") and "velocity limit" in reason:
-            return "start_out_of_limits"
-        if field.startswith("trajectory"):
-            return "invalid_trajectory"
-        if field == "start_q" and "limits" in reason:
-            return "start_out_of_limits"
-        if field.endswith(".name") and "missing joints" in reason:
-            return "missing_joints"
-        if (field.endswith(".position") or field.endswith(".velocity")) and "entries" in reason:
-            return "joint_state_size_mismatch"
-        if "." in field and field.split(".")[0] in ("start", "joint_state"):
-            return "invalid_joint_state"
-        if field in ("start_q", "start_qd"):
-            return "invalid_joint_state"
-        return "invalid_request"
-    if isinstance(exc, ManipPlannerError):
-        return "invalid_request"
-    return "internal_error"
+        for prefix, field_code in _FIELD_CODES:
+            if field.startswith(prefix):
+                return field_code
+    return "invalid_request"
+
+
+#: The service code of a generic core ``invalid_input`` error by the input (field) it names.
+_FIELD_CODES = (
+    ("goal", "invalid_goal"),
+    ("duration", "invalid_duration"),
+    ("joint_limits", "planner_unavailable"),
+    ("trajectory", "invalid_trajectory"),
+    ("start_q", "invalid_joint_state"),
+    ("start_qd", "invalid_joint_state"),
+    ("start.", "invalid_joint_state"),
+    ("joint_state.", "invalid_joint_state"),
+)
 
 
 def limit_violation(sampled, limits) -> Optional[str]:

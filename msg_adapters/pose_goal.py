@@ -189,7 +189,10 @@ def tf2_frame_lookup(buffer, base_frame: str, timeout_s: float = 0.1) -> FrameLo
             if type(exc).__name__ == "LookupException":
                 return None
             raise InvalidInputError(
-                "goal.header.frame_id", frame, f"tf2 cannot transform it into {base_frame!r}: {exc}"
+                "goal.header.frame_id",
+                frame,
+                f"tf2 cannot transform it into {base_frame!r}: {exc}",
+                code="unknown_frame",
             ) from None
         return transform_to_arrays(stamped.transform, "tf2")
 

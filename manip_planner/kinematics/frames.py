@@ -180,7 +180,7 @@ class GoalFrames:
             A moving link without ``q``, or an invalid ``q`` (field ``q``).
         """
         if not isinstance(frame_id, str):
-            raise InvalidInputError(field, frame_id, "must be a frame name (string)")
+            raise InvalidInputError(field, frame_id, "must be a frame name (string)", code="unknown_frame")
         robot = self.robot
         if frame_id in ("", robot.base_frame):
             return pin.SE3.Identity()
@@ -194,6 +194,7 @@ class GoalFrames:
                     frame_id,
                     "is a link moved by the arm's joints: a goal in it is defined at the current configuration, "
                     "and none is available",
+                    code="unknown_frame",
                 )
             else:
                 q_used = robot.check_q(q, "q")

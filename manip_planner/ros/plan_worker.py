@@ -42,6 +42,7 @@ from typing import Any, Callable, Dict, Optional, Sequence, Tuple
 import numpy as np
 
 from manip_planner.exceptions import ManipPlannerError
+from manip_planner.execution import replan_step
 
 __all__ = [
     "PlannerSpec",
@@ -260,24 +261,14 @@ class _WorkerState:
         rp = self.replanners.get(handle)
         if rp is None:
             raise StaleReplannerError(f"replanner {handle} is gone")
-        k = rp.support_index_at(max(float(t), 0.0))
-        if float(t) >= float(rp.times[-1]) or k >= rp.config.n_support:
-            return None
         try:
-            rp.fix_state(k, q, qd)
-            for op, arg in obstacle_ops:
-                rp.add_obstacle(arg) if op == "add" else rp.remove_obstacle(arg)
-            rp.move_goal(goal, goal_rotation)
-            result = rp.update()
+            payload = replan_step(rp, t, q, qd, goal, sample_dt, goal_rotation=goal_rotation, ops=obstacle_ops)
         except Exception:
             self.replanners.pop(handle, None)  # no longer the executing trajectory
             raise
-        t_k = float(rp.times[k])
-        if not result.success:
+        if payload is not None and payload[1] is None:
             self.replanners.pop(handle, None)
-            return result, None, k, t_k, float(rp.times[-1])
-        sampled = rp.planner.sample(result.trajectory, sample_dt, t_start=t_k)
-        return result, sampled, k, t_k, float(rp.times[-1])
+        return payload
 
 
 def _plan_monitor(planner, progress: bool, conn, seq, cancel):

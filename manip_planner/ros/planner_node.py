@@ -92,12 +92,12 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import functools
 import gc
 import queue
 import threading
 import time
 import traceback
-from dataclasses import dataclass
 from typing import Any, Dict, Optional, Tuple
 
 import rclpy
@@ -114,7 +114,14 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from manip_planner.exceptions import ManipPlannerError, PlanningCanceledError
+from manip_planner.exceptions import (
+    InvalidTrajectoryError,
+    ManipPlannerError,
+    NoJointStateError,
+    PlannerUnavailableError,
+    PlanningCanceledError,
+)
+from manip_planner.execution import ExecutionTimeline, ReplanPolicy, check_state_age, state_age
 from manip_planner.msg_adapters.diagnostics import duplicate_diagnostics, duplicate_findings, plan_diagnostics
 from manip_planner.msg_adapters.frame_params import FRAME_PARAMETER_NAMES, goal_frames
 from manip_planner.msg_adapters.joint_state import joint_state_to_arrays
@@ -133,15 +140,12 @@ from manip_planner.msg_adapters.params import (
 )
 from manip_planner.msg_adapters.plan_goal import action_goal_inputs, service_goal_inputs
 from manip_planner.msg_adapters.plan_service import (
-    PlanInputError,
     check_start_state,
-    check_state_age,
     error_code_for,
     fill_error,
     fill_response,
     limit_violation,
     make_plan_request,
-    no_joint_state_error,
     published_violation,
 )
 from manip_planner.msg_adapters.plan_service import has_start as _has_start
@@ -156,7 +160,7 @@ from manip_planner.msg_adapters.trajectory import sampled_to_joint_trajectory
 from manip_planner.ros.plan_action import PlanActionServer
 from manip_planner.ros.plan_worker import PlannerSpec, PlanningTimeoutError, PlanWorker, spec_of
 from manip_planner.ros.run_log import RunLog as _RunLog
-from manip_planner.ros.runtime_obstacles import RuntimeObstacles, obstacle_ops
+from manip_planner.ros.runtime_obstacles import RuntimeObstacles
 from manip_planner_msgs.action import PlanTrajectory as PlanTrajectoryAction
 from manip_planner_msgs.msg import ObstacleArray
 from manip_planner_msgs.srv import PlanTrajectory
@@ -249,27 +253,18 @@ class GoalMailbox:
             self._cond.notify_all()
 
 
-@dataclass
-class _Execution:
-    """The trajectory the controller executes (as far as the node knows).
+class _WorkerBackend:
+    """A :class:`~manip_planner.execution.PlanBackend` on a planning worker process, for one planner spec."""
 
-    ``worker`` holds its iSAM2 replanner under ``handle`` (None or ``("unavailable",
-    reason)`` when there is none). ``t0_ns`` is the node-clock time of t = 0 of the
-    replanner's timeline: execution time t = (now - t0_ns) / 1e9; it runs until
-    t = ``duration``.
-    """
+    def __init__(self, worker: PlanWorker, key: tuple, spec: PlannerSpec, sample_dt: float, **plan_kwargs):
+        self.worker, self.key, self.spec, self.sample_dt = worker, key, spec, float(sample_dt)
+        self.plan_kwargs = plan_kwargs  # on_progress, should_stop of an action goal
 
-    worker: Any
-    handle: Any
-    t0_ns: int
-    duration: float
-    planner_key: tuple
-    generation: int
-    obstacles: tuple = ()  # the runtime obstacles in the live iSAM2 graph
-    goal: Any = None  # (position (3,), rotation (3, 3) or None), base frame
+    def plan(self, request, keep: bool, deadline: float):
+        return self.worker.plan(self.key, self.spec, request, self.sample_dt, keep, deadline, **self.plan_kwargs)
 
-    def time_at(self, now_ns: int) -> float:
-        return (now_ns - self.t0_ns) * 1e-9
+    def replan(self, handle, t, q, qd, goal, rotation, ops, sample_dt, deadline):
+        return self.worker.replan(handle, t, q, qd, goal, sample_dt, deadline, goal_rotation=rotation, obstacle_ops=ops)
 
 
 class PlannerNode(Node):
@@ -298,9 +293,7 @@ class PlannerNode(Node):
         self._runtime_obstacles = RuntimeObstacles()
         self._js_lock = threading.Lock()
         self._latest_js: Optional[Tuple[JointState, int]] = None
-        self._exec_lock = threading.Lock()
-        self._execution: Optional[_Execution] = None
-        self._generation = 0
+        self._timeline = ExecutionTimeline()  # what executes; replan-or-batch decisions (shared with replay)
         self._plan_id_lock = threading.Lock()
         self._plan_id = 0
         self._warned_once: set = set()
@@ -482,9 +475,7 @@ class PlannerNode(Node):
         try:
             robot, capsules, revision = self._build_robot(settings)
         except ManipPlannerError as exc:
-            raise PlanInputError(
-                "planner_unavailable", f"the robot model cannot be built from the parameters: {exc}"
-            ) from None
+            raise PlannerUnavailableError(f"the robot model cannot be built from the parameters: {exc}") from None
         runtime_revision, runtime = self._runtime_obstacles.snapshot()
         key = settings.planner_key() + (revision, ("runtime_obstacles", runtime_revision))
         with self._robot_lock:
@@ -566,9 +557,7 @@ class PlannerNode(Node):
         if not change.changed:
             return
         self.get_logger().info(f"runtime obstacles from {topic}: {change.summary()}")
-        with self._exec_lock:
-            execution = self._execution
-        if execution is not None and execution.goal is not None and execution.time_at(now_ns) < execution.duration:
+        if self._timeline.obstacle_replan_goal(now_ns) is not None:
             self._mailbox.put_if_empty((OBSTACLES_CHANGED, now_ns, time.perf_counter()))
 
     def _topic_goal(self, goal_msg, settings: NodeSettings):
@@ -583,7 +572,7 @@ class PlannerNode(Node):
         with self._js_lock:
             item = self._latest_js
         if item is None:
-            raise no_joint_state_error(self._js_sub.topic_name)
+            raise NoJointStateError(self._js_sub.topic_name)
         return item
 
     def _state_age(self, settings: NodeSettings, msg: JointState, received_ns: int, field: str) -> float:
@@ -593,13 +582,10 @@ class PlannerNode(Node):
         is zero. A stamp more than ``future_stamp_tolerance`` ahead of the node's clock is
         refused (clocks out of sync, or a forged stamp).
         """
-        stamp_ns = _stamp_ns(msg.header.stamp)
-        reference = stamp_ns if stamp_ns > 0 else received_ns
-        age = (self.get_clock().now().nanoseconds - reference) * 1e-9
-        check_state_age(
+        age = state_age(_stamp_ns(msg.header.stamp), received_ns, self.get_clock().now().nanoseconds)
+        return check_state_age(
             age, settings.joint_state_timeout, settings.future_stamp_tolerance, self._js_sub.topic_name, field
         )
-        return age
 
     def _next_plan_id(self) -> int:
         with self._plan_id_lock:
@@ -669,12 +655,9 @@ class PlannerNode(Node):
         settings = self.settings
         replan_goal = None
         if isinstance(goal_msg, str) and goal_msg == OBSTACLES_CHANGED:
-            with self._exec_lock:
-                execution = self._execution
-            now_ns = self.get_clock().now().nanoseconds
-            if execution is None or execution.goal is None or execution.time_at(now_ns) >= execution.duration:
+            replan_goal = self._timeline.obstacle_replan_goal(self.get_clock().now().nanoseconds)
+            if replan_goal is None:
                 return  # finished meanwhile: the next plan has the new obstacles anyway
-            replan_goal = execution.goal
             goal_msg = goal_to_pose_stamped(replan_goal[0], replan_goal[1], settings.base_frame)
         plan_id = self._next_plan_id()
         start_ns = self.get_clock().now().nanoseconds
@@ -715,57 +698,57 @@ class PlannerNode(Node):
         allowed = settings.allowed_planning_time
         deadline = time.monotonic() + allowed + PLANNING_GRACE_S
 
+        backend = _WorkerBackend(self._workers["topic"], key, spec, settings.sample_dt)
         while True:
-            with self._exec_lock:
-                execution = self._execution
             t_plan = time.perf_counter()
             try:
-                result, sampled, t_k, worker, handle, info = self._replan_or_plan(
-                    key, spec, settings, execution, q, qd, goal, age, allowed, deadline, rotation
+                plan = self._timeline.plan_goal(
+                    backend,
+                    q,
+                    qd,
+                    (goal, rotation),
+                    age,
+                    self.get_clock().now().nanoseconds,
+                    _static_key(key),
+                    spec.obstacles,
+                    ReplanPolicy.of(settings),
+                    deadline,
+                    request_options={"allowed_planning_time": allowed},
+                    limit_violation=lambda sampled: limit_violation(sampled, robot.limits),
+                    timeout_errors=(PlanningTimeoutError,),
                 )
             except Exception as exc:  # noqa: BLE001 - unreachable goal, start out of limits, timeout ...
                 context["planning_time_s"] = time.perf_counter() - t_plan
                 self._reject("topic", exc, context, inputs_logged)
                 return
+            self._note_handle(plan.handle)
+            result, sampled = plan.result, plan.sampled
             planning_time = time.perf_counter() - t_plan
-            context.update(info)
+            context.update(plan.info)
             context["planning_time_s"] = planning_time
             t_yield = time.perf_counter()
             self._wait_for_service_idle()  # topic goals yield to the service (no GIL race with its answer)
             context["yield_s"] = time.perf_counter() - t_yield
             published, traj_msg, error = False, None, ""
             if result.success:
-                violation = limit_violation(sampled, robot.limits)
                 try:
-                    if violation is not None:
-                        raise PlanInputError("invalid_trajectory", f"not sent to the controller: {violation}")
-                    traj_msg = sampled_to_joint_trajectory(sampled)
-                    violation = published_violation(traj_msg, robot.limits)
-                    if violation is not None:  # what the controller would follow
-                        traj_msg = None
-                        raise PlanInputError("invalid_trajectory", f"not sent to the controller: {violation}")
+                    traj_msg = self._checked_message(sampled, robot.limits)
                 except ManipPlannerError as exc:
-                    error, context["conversion_error"] = "invalid_trajectory", str(exc)
+                    error, context["conversion_error"] = exc.code, str(exc)
             else:
                 error = result.status.value
             if traj_msg is not None:
-                with self._exec_lock:
-                    if self._execution is not execution:
-                        continue  # a service plan took over the arm meanwhile: plan against it
-                    self._traj_pub.publish(traj_msg)
-                    now_ns = publish_ns = self.get_clock().now().nanoseconds
-                    context["published_ns"] = publish_ns
-                    self._generation += 1
-                    self._execution = _Execution(
-                        worker,
-                        handle,
-                        now_ns - int(round(t_k * 1e9)),
-                        float(result.trajectory.times[-1]),
-                        _static_key(key),
-                        self._generation,
-                        obstacles=tuple(spec.obstacles),
-                        goal=(goal, rotation),
-                    )
+                execution = self._timeline.commit(
+                    plan,
+                    lambda: self.get_clock().now().nanoseconds,
+                    _static_key(key),
+                    spec.obstacles,
+                    (goal, rotation),
+                    send=functools.partial(self._send_trajectory, traj_msg),
+                )
+                if execution is None:
+                    continue  # a service plan took over the arm meanwhile: plan against it
+                publish_ns = context["published_ns"] = execution.t0_ns + int(round(plan.t_k * 1e9))
                 published = True
                 context["latency_s"] = time.perf_counter() - received_perf
                 context["publish_s"] = time.perf_counter() - t_plan - planning_time - context["yield_s"]
@@ -788,88 +771,26 @@ class PlannerNode(Node):
             inputs_logged + ([(self._traj_pub.topic_name, traj_msg, publish_ns)] if published else []),
         )
 
-    def _replan_or_plan(self, key, spec, settings, execution, q, qd, goal, age, allowed, deadline, rotation=None):
-        """Incremental replan on the executing trajectory when possible, else batch.
+    def _checked_message(self, sampled, limits) -> JointTrajectory:
+        """The JointTrajectory of a topic plan, checked as the controller will follow it.
 
-        iSAM2 pins the measured state into the executing trajectory only when that state
-        is fresh (``age <= replan_max_state_age``); otherwise the goal is planned in batch
-        from it. Runtime obstacles added or removed since the executing trajectory was
-        planned are added to / removed from its live graph. ``rotation`` (3, 3) or None is
-        the goal orientation. Returns ``(result, sampled to publish, t_k, worker, replanner
-        handle, diagnostics values)``.
+        Raises
+        ------
+        InvalidTrajectoryError
+            The samples or the message (points and the cubic between them) leave a limit.
         """
-        info: Dict[str, Any] = {}
-        now_ns = self.get_clock().now().nanoseconds
-        if (
-            execution is not None
-            and isinstance(execution.handle, tuple)
-            and isinstance(execution.handle[0], int)
-            and settings.replan_during_execution
-            and execution.planner_key == _static_key(key)
-        ):
-            t_exec = execution.time_at(now_ns)
-            if t_exec < execution.duration and age > settings.replan_max_state_age:
-                info["isam2_status"] = "stale_state"
-                info["isam2_message"] = (
-                    f"the joint state is {age:.3f} s old, older than replan_max_state_age="
-                    f"{settings.replan_max_state_age} s: planned in batch from it instead"
-                )
-            elif t_exec < execution.duration:
-                info["t_exec_s"] = t_exec
-                worker = execution.worker
-                t_isam2 = time.perf_counter()
-                try:
-                    ops = obstacle_ops(execution.obstacles, spec.obstacles)
-                    if ops:
-                        info["isam2_obstacle_changes"] = len(ops)
-                    payload, worker_time = worker.replan(
-                        execution.handle,
-                        t_exec,
-                        q,
-                        qd,
-                        goal,
-                        settings.sample_dt,
-                        deadline,
-                        goal_rotation=rotation,
-                        obstacle_ops=ops,
-                    )
-                    info["isam2_time_s"] = time.perf_counter() - t_isam2
-                    info["worker_time_s"] = worker_time
-                    if payload is not None:
-                        result, sampled, k, t_k, duration = payload
-                        info.update(fixed_index=k, t_fixed_s=t_k)
-                        if result.success:
-                            violation = limit_violation(sampled, spec.robot.limits)
-                            if violation is None:
-                                info.update(duration_s=duration, n_support=spec.config.n_support)
-                                return result, sampled, t_k, worker, execution.handle, info
-                            info["isam2_status"] = "invalid_trajectory"
-                            info["isam2_message"] = violation
-                        else:
-                            info["isam2_status"] = result.status.value
-                            info["isam2_message"] = result.message
-                except PlanningTimeoutError:
-                    raise  # the deadline is spent: no batch plan after it
-                except Exception as exc:  # noqa: BLE001 - bad input or a numerical failure of iSAM2
-                    info["isam2_status"] = "error"
-                    info["isam2_message"] = f"{type(exc).__name__}: {exc}"
-                # the incremental graph is no longer the executing trajectory
-                with self._exec_lock:
-                    if self._execution is execution:
-                        execution.handle = None
-                for name in ("fixed_index", "t_fixed_s"):
-                    info.pop(name, None)
-        request = make_plan_request(
-            start_q=q, start_qd=qd, goal_position=goal, goal_rotation=rotation, allowed_planning_time=allowed
-        )
-        worker = self._workers["topic"]
-        result, handle, worker_time = worker.plan(key, spec, request, settings.sample_dt, True, deadline)
-        info["worker_time_s"] = worker_time
-        self._note_handle(handle)
-        info.update(duration_s=float(result.trajectory.duration), n_support=result.trajectory.n_support)
-        if not (isinstance(handle, tuple) and isinstance(handle[0], int)):
-            info["isam2_status"] = "unavailable"
-        return result, result.sampled, 0.0, worker, handle, info
+        violation = limit_violation(sampled, limits)
+        if violation is not None:
+            raise InvalidTrajectoryError(f"not sent to the controller: {violation}")
+        traj_msg = sampled_to_joint_trajectory(sampled)
+        violation = published_violation(traj_msg, limits)
+        if violation is not None:  # what the controller would follow
+            raise InvalidTrajectoryError(f"not sent to the controller: {violation}")
+        return traj_msg
+
+    def _send_trajectory(self, traj_msg: JointTrajectory) -> None:
+        """Send a plan to the controller (the one place trajectories leave the node)."""
+        self._traj_pub.publish(traj_msg)
 
     def _note_handle(self, handle) -> None:
         if isinstance(handle, tuple) and handle and handle[0] == "unavailable":
@@ -991,17 +912,15 @@ class PlannerNode(Node):
                 **inputs.core_options,
             )
             t_plan = time.perf_counter()
-            worker = self._workers["service"]
-            result, handle, worker_time = worker.plan(
+            backend = _WorkerBackend(
+                self._workers["service"],
                 key,
                 spec,
-                plan_request,
                 settings.sample_dt,
-                bool(inputs.execute),
-                deadline,
                 on_progress=None if job is None else job.publish,
                 should_stop=None if job is None else job.should_stop,
             )
+            result, handle, worker_time = backend.plan(plan_request, bool(inputs.execute), deadline)
             self._note_handle(handle)
             planning_time = time.perf_counter() - t_plan
             context["worker_time_s"] = worker_time
@@ -1043,20 +962,18 @@ class PlannerNode(Node):
         executed = False
         publish_ns = self.get_clock().now().nanoseconds
         if inputs.execute and not error and traj_msg is not None:
-            with self._exec_lock:
-                self._traj_pub.publish(traj_msg)
-                publish_ns = self.get_clock().now().nanoseconds
-                self._generation += 1
-                self._execution = _Execution(
-                    worker,
-                    handle,
-                    publish_ns,
-                    float(result.trajectory.duration),
-                    _static_key(key),
-                    self._generation,
-                    obstacles=tuple(spec.obstacles),
-                    goal=(goal, rotation),
-                )
+            execution = self._timeline.commit(
+                result,
+                lambda: self.get_clock().now().nanoseconds,
+                _static_key(key),
+                spec.obstacles,
+                (goal, rotation),
+                send=lambda: self._send_trajectory(traj_msg),
+                backend=backend,
+                handle=handle,
+                duration=float(result.trajectory.duration),
+            )
+            publish_ns = execution.t0_ns
             executed = True
         context["executed"] = executed
         context["in_node_s"] = time.monotonic() - received  # request taken -> response ready

@@ -18,21 +18,9 @@ from dataclasses import dataclass
 from typing import Iterable, Tuple
 
 from manip_planner.exceptions import ObstacleSpecError
+from manip_planner.execution import obstacle_ops
 
 __all__ = ["ObstacleChange", "RuntimeObstacles", "obstacle_ops"]
-
-
-def obstacle_ops(before, after) -> Tuple[tuple, ...]:
-    """``("remove", name)`` then ``("add", obstacle)`` operations turning the set ``before`` into ``after``.
-
-    Both are sequences of named obstacles; an obstacle of the same name that changed is
-    removed and added again.
-    """
-    old = {o.name: o for o in before}
-    new = {o.name: o for o in after}
-    removed = sorted(n for n in old if n not in new or new[n] != old[n])
-    added = sorted(n for n in new if n not in old or new[n] != old[n])
-    return tuple(("remove", n) for n in removed) + tuple(("add", new[n]) for n in added)
 
 
 @dataclass(frozen=True)

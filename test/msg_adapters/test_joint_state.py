@@ -51,7 +51,7 @@ def test_missing_joints_are_named():
         joint_state_to_arrays(_msg(UR10[:4], range(4)), UR10, field="start")
     assert err.value.field == "start.name"
     assert "wrist_2_joint" in str(err.value) and "wrist_3_joint" in str(err.value)
-    assert err.value.code == "invalid_input"
+    assert err.value.code == "missing_joints"  # set where it is raised
 
 
 def test_empty_message():

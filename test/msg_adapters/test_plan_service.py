@@ -5,7 +5,12 @@ import math
 import numpy as np
 import pytest
 
-from manip_planner.exceptions import InvalidInputError, StartInCollisionError, UnreachableGoalError
+from manip_planner.exceptions import (
+    InvalidInputError,
+    StartInCollisionError,
+    StartOutOfLimitsError,
+    UnreachableGoalError,
+)
 from manip_planner.msg_adapters.plan_service import (
     ERROR_CODES,
     PlanInputError,
@@ -88,7 +93,7 @@ def test_planner_and_node_errors_map_to_codes():
     assert error_code_for(UnreachableGoalError([3, 0, 0], 3.0, 1.3)) == "goal_unreachable"
     assert error_code_for(StartInCollisionError(-0.01, "forearm", "table")) == "start_in_collision"
     assert (
-        error_code_for(InvalidInputError("start_q", [9] * 6, "joint 'a' = 9 rad is outside its limits"))
+        error_code_for(StartOutOfLimitsError("start_q", [9] * 6, "joint 'a' = 9 rad is outside its limits"))
         == "start_out_of_limits"
     )
     assert error_code_for(no_joint_state_error("/joint_states")) == "no_joint_state"
@@ -97,6 +102,9 @@ def test_planner_and_node_errors_map_to_codes():
     assert error_code_for(PlanInputError("planner_unavailable", "x")) == "planner_unavailable"
     assert error_code_for(RuntimeError("boom")) == "internal_error"
     assert error_code_for(InvalidInputError("something", 1, "bad")) == "invalid_request"
+    # the code is the one set where the error is raised, never read from the message text
+    assert error_code_for(InvalidInputError("start_q", [9] * 6, "is outside its limits")) == "invalid_joint_state"
+    assert error_code_for(InvalidInputError("x", 1, "bad", code="missing_joints")) == "missing_joints"
     for code in ("diverged", "goal_not_reached", "in_collision"):
         assert code in ERROR_CODES and PlanStatus(code)
 
@@ -205,14 +213,15 @@ def test_a_start_with_only_velocities_is_refused():
 
 def test_state_age_and_start_velocity_checks():
     from manip_planner.kinematics.robot_model import RobotModel
-    from manip_planner.msg_adapters.plan_service import PlanInputError, check_start_state, check_state_age
+    from manip_planner.exceptions import StaleJointStateError
+    from manip_planner.msg_adapters.plan_service import check_start_state, check_state_age
 
     check_state_age(0.5, 1.0, 0.1, "/joint_states", "joint_state")
     check_state_age(-0.05, 1.0, 0.1, "/joint_states", "joint_state")  # within the tolerance
     with pytest.raises(InvalidInputError) as err:
         check_state_age(-2.0, 1.0, 0.1, "/joint_states", "joint_state")
     assert error_code_for(err.value) == "invalid_joint_state" and "future" in str(err.value)
-    with pytest.raises(PlanInputError) as err:
+    with pytest.raises(StaleJointStateError) as err:
         check_state_age(2.0, 1.0, 0.1, "/joint_states", "joint_state")
     assert err.value.code == "stale_joint_state"
     robot = RobotModel.ur10()
