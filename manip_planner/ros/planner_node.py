@@ -115,7 +115,6 @@ from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
 from manip_planner.exceptions import (
-    InvalidTrajectoryError,
     ManipPlannerError,
     NoJointStateError,
     PlannerUnavailableError,
@@ -161,6 +160,7 @@ from manip_planner.ros.plan_action import PlanActionServer
 from manip_planner.ros.plan_worker import PlannerSpec, PlanningTimeoutError, PlanWorker, spec_of
 from manip_planner.ros.run_log import RunLog as _RunLog
 from manip_planner.ros.runtime_obstacles import RuntimeObstacles
+from manip_planner.ros.sent_trajectory import checked_trajectory_message
 from manip_planner_msgs.action import PlanTrajectory as PlanTrajectoryAction
 from manip_planner_msgs.msg import ObstacleArray
 from manip_planner_msgs.srv import PlanTrajectory
@@ -701,6 +701,7 @@ class PlannerNode(Node):
         backend = _WorkerBackend(self._workers["topic"], key, spec, settings.sample_dt)
         while True:
             t_plan = time.perf_counter()
+            context["decision_ns"] = decision_ns = self.get_clock().now().nanoseconds  # replay decides at it too
             try:
                 plan = self._timeline.plan_goal(
                     backend,
@@ -708,7 +709,7 @@ class PlannerNode(Node):
                     qd,
                     (goal, rotation),
                     age,
-                    self.get_clock().now().nanoseconds,
+                    decision_ns,
                     _static_key(key),
                     spec.obstacles,
                     ReplanPolicy.of(settings),
@@ -732,7 +733,7 @@ class PlannerNode(Node):
             published, traj_msg, error = False, None, ""
             if result.success:
                 try:
-                    traj_msg = self._checked_message(sampled, robot.limits)
+                    traj_msg = checked_trajectory_message(sampled, robot.limits)
                 except ManipPlannerError as exc:
                     error, context["conversion_error"] = exc.code, str(exc)
             else:
@@ -770,23 +771,6 @@ class PlannerNode(Node):
             context,
             inputs_logged + ([(self._traj_pub.topic_name, traj_msg, publish_ns)] if published else []),
         )
-
-    def _checked_message(self, sampled, limits) -> JointTrajectory:
-        """The JointTrajectory of a topic plan, checked as the controller will follow it.
-
-        Raises
-        ------
-        InvalidTrajectoryError
-            The samples or the message (points and the cubic between them) leave a limit.
-        """
-        violation = limit_violation(sampled, limits)
-        if violation is not None:
-            raise InvalidTrajectoryError(f"not sent to the controller: {violation}")
-        traj_msg = sampled_to_joint_trajectory(sampled)
-        violation = published_violation(traj_msg, limits)
-        if violation is not None:  # what the controller would follow
-            raise InvalidTrajectoryError(f"not sent to the controller: {violation}")
-        return traj_msg
 
     def _send_trajectory(self, traj_msg: JointTrajectory) -> None:
         """Send a plan to the controller (the one place trajectories leave the node)."""

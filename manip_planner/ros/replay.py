@@ -52,7 +52,8 @@ from typing import Any, Dict, List, Optional, Sequence
 import numpy as np
 import yaml
 
-from manip_planner.exceptions import ManipPlannerError
+from manip_planner.exceptions import ManipPlannerError, NoJointStateError
+from manip_planner.execution import ExecutionTimeline, LocalBackend, ReplanPolicy, check_state_age, state_age
 from manip_planner.msg_adapters.diagnostics import diagnostics_to_dicts
 from manip_planner.msg_adapters.goal import point_stamped_to_goal
 from manip_planner.msg_adapters.joint_state import joint_state_to_arrays
@@ -63,11 +64,12 @@ from manip_planner.msg_adapters.params import (
     robot_from_settings,
     settings_from_values,
 )
-from manip_planner.msg_adapters.plan_service import error_code_for
+from manip_planner.msg_adapters.plan_service import check_start_state, error_code_for, limit_violation
 from manip_planner.msg_adapters.trajectory import joint_trajectory_to_arrays
 from manip_planner.planner import Planner
 from manip_planner.problem import PlanRequest
 from manip_planner.ros.run_log import LOG_PREFIX
+from manip_planner.ros.sent_trajectory import checked_trajectory_message
 
 __all__ = ["Episode", "ReplayReport", "replay_bag", "main", "EXIT_PASS", "EXIT_FAIL", "EXIT_UNUSABLE", "EXIT_NOTHING"]
 
@@ -482,16 +484,27 @@ def _split(
     the first trajectory and the diagnostics record of ``source`` after it (until the
     next goal; a trajectory after the record belongs to another plan)."""
     out: List[Dict[str, Any]] = []
-    latest_js = None
+    latest_js, js_stamp = None, 0
     for topic, msg, stamp in messages:
         if topic == js_topic:
-            latest_js = msg
+            latest_js, js_stamp = msg, stamp
         elif topic == goal_topic:
-            out.append({"goal": msg, "js": latest_js, "stamp": stamp, "traj": None, "diag": None, "source": source})
+            out.append(
+                {
+                    "goal": msg,
+                    "js": latest_js,
+                    "js_stamp": js_stamp,
+                    "stamp": stamp,
+                    "traj": None,
+                    "traj_stamp": None,
+                    "diag": None,
+                    "source": source,
+                }
+            )
         elif not out or out[-1]["diag"] is not None:
             continue
         elif topic == traj_topic and out[-1]["traj"] is None:
-            out[-1]["traj"] = msg
+            out[-1]["traj"], out[-1]["traj_stamp"] = msg, stamp
         elif topic in diag_topics:
             for status in diagnostics_to_dicts(msg):
                 if status.get("source") == source and _same_goal(status, out[-1]["goal"].point):
@@ -501,41 +514,42 @@ def _split(
 
 
 class _Replayer:
-    """Plans the episodes in time order the way the node did.
+    """Plans the episodes in time order through the node's own decisions.
 
-    A plan the node executed is kept in a :class:`~manip_planner.solvers.replanner.Replanner`;
-    an iSAM2 replan is repeated on it (pin support k to the logged joint state, move
-    the goal, update). Without that history (a foreign bag, or the first plan of the
-    chain missing) an iSAM2 replan is planned as the equivalent batch problem: from the
-    logged state over the remaining N - k intervals.
+    The node's :class:`~manip_planner.execution.ExecutionTimeline` runs on the bag's clock:
+    each goal is accepted or refused by the node's freshness rule, a topic goal is replanned
+    on iSAM2 or planned in batch exactly when the node would (the executing trajectory, the
+    state's age, ``replan_during_execution``), and what the node sent becomes the executing
+    trajectory at its logged publication time. The clock of a decision is the node's own
+    when its diagnostics record has it (``decision_ns``; older logs: the recorded execution
+    time ``t_exec_s``), else the goal's log time. Planning runs in this process
+    (:class:`~manip_planner.execution.LocalBackend`). Without any history (a foreign bag,
+    or the first plan of the chain missing) a recorded iSAM2 replan is planned as the
+    equivalent batch problem: from the logged state over the remaining N - k intervals.
     """
 
     def __init__(self, planner: Planner, settings, recorded_default_duration: Optional[float]):
         self.planner = planner
         self.settings = settings
         self.recorded_default_duration = recorded_default_duration
-        self.replanner = None
+        self.backend = LocalBackend(planner, settings.sample_dt)
+        self.timeline = ExecutionTimeline()
+        self.policy = ReplanPolicy.of(settings)
+        self.key = ("replay",)  # one planner for the whole bag
 
     def plan(self, raw: Dict[str, Any], diag: Dict[str, Any]):
         """``(result, t_offset)``: the new plan and the time of its timeline where the
         recorded trajectory starts (t_k for an iSAM2 replan, else 0)."""
-        from manip_planner.msg_adapters.plan_service import no_joint_state_error
-        from manip_planner.solvers.replanner import Replanner
-
         planner, settings = self.planner, self.settings
         goal = point_stamped_to_goal(raw["goal"], settings.base_frame, field="goal")
         if raw["js"] is None:
-            raise no_joint_state_error("the bag")
+            raise NoJointStateError("the bag")
         q, qd = joint_state_to_arrays(raw["js"], planner.robot.joint_names, field="joint_state")
-        use_singularity = diag.get("use_singularity_avoidance")
+        check_start_state(planner.robot, q, qd, field="joint_state")
+        age = self._age(raw, diag)
         recorded_duration = diag.get("duration_s")
         k = diag.get("fixed_index")
-        if diag.get("method") == "isam2" and isinstance(k, int):
-            if self.replanner is not None and self.replanner.config.n_support > k:
-                rp = self.replanner
-                rp.fix_state(k, q, qd)
-                rp.move_goal(goal)
-                return rp.update(), float(rp.times[k])
+        if self.timeline.current is None and diag.get("method") == "isam2" and isinstance(k, int):
             if isinstance(recorded_duration, float) and isinstance(diag.get("n_support"), int):
                 n_left = max(diag["n_support"] - k, 1)
                 equivalent = planner.with_config(planner.config.with_changes(n_support=n_left))
@@ -543,30 +557,84 @@ class _Replayer:
                     start_q=q, start_qd=qd, goal_position=goal, duration=recorded_duration - float(diag["t_fixed_s"])
                 )
                 return equivalent.plan(request, sample_dt=settings.sample_dt), 0.0
-        duration = None
+        options = {"use_singularity": _flag(diag.get("use_singularity_avoidance"), True)}
         if (
             isinstance(recorded_duration, float)
             and self.recorded_default_duration is not None
             and not math.isclose(recorded_duration, float(self.recorded_default_duration))
+            and diag.get("method") != "isam2"
         ):
-            duration = recorded_duration  # the request asked for its own duration
-        request = PlanRequest(
-            start_q=q,
-            start_qd=qd,
-            goal_position=goal,
-            duration=duration,
-            use_singularity=True if use_singularity is None else bool(use_singularity),
-        )
+            options["duration"] = recorded_duration  # the request asked for its own duration
+        if raw["source"] == "topic":
+            now_ns = self._decision_ns(raw, diag)
+            plan = self.timeline.plan_goal(
+                self.backend,
+                q,
+                qd,
+                (goal, None),
+                age,
+                now_ns,
+                self.key,
+                settings.obstacles,
+                self.policy,
+                float("inf"),
+                request_options=options,
+                limit_violation=lambda sampled: limit_violation(sampled, planner.robot.limits),
+            )
+            if self._sendable(plan.result, plan.sampled):
+                self.timeline.commit(plan, self._publish_ns(raw, now_ns), self.key, settings.obstacles, (goal, None))
+            return plan.result, plan.t_k
         executed = diag.get("executed") if diag else raw["traj"] is not None
-        if executed:
-            try:
-                self.replanner = Replanner(planner, request, sample_dt=settings.sample_dt)
-                return self.replanner.result, 0.0
-            except ManipPlannerError:
-                raise
-            except Exception:  # noqa: BLE001 - as the node: plan in batch when iSAM2 is unavailable
-                self.replanner = None
-        return planner.plan(request, sample_dt=settings.sample_dt), 0.0
+        request = PlanRequest(start_q=q, start_qd=qd, goal_position=goal, **options)
+        result, handle, _ = self.backend.plan(request, bool(executed), float("inf"))
+        if executed and self._sendable(result, result.sampled):
+            self.timeline.commit(
+                result,
+                self._publish_ns(raw, raw["stamp"]),
+                self.key,
+                settings.obstacles,
+                (goal, None),
+                backend=self.backend,
+                handle=handle,
+                duration=float(result.trajectory.duration),
+            )
+        return result, 0.0
+
+    def _age(self, raw, diag) -> float:
+        """The start state's age by the node's freshness rule (refused when stale, as the node does)."""
+        if raw["source"] == "service" and diag.get("start_source") == "request":
+            return 0.0  # an explicit start may be old
+        age = diag.get("joint_state_age_s")
+        if not isinstance(age, float):  # the receive times: a foreign stamp may be on another clock
+            age = state_age(0, raw["js_stamp"], raw["stamp"])
+        timeout = self.settings.joint_state_timeout
+        return check_state_age(age, timeout, self.settings.future_stamp_tolerance, "the bag", "joint_state")
+
+    def _decision_ns(self, raw, diag) -> int:
+        if isinstance(diag.get("decision_ns"), int):
+            return diag["decision_ns"]
+        execution = self.timeline.current
+        if execution is not None and isinstance(diag.get("t_exec_s"), float):
+            return execution.t0_ns + int(round(diag["t_exec_s"] * 1e9))
+        return int(raw["stamp"])
+
+    @staticmethod
+    def _publish_ns(raw, default: int) -> int:
+        return int(raw["traj_stamp"]) if raw["traj_stamp"] is not None else int(default)
+
+    def _sendable(self, result, sampled) -> bool:
+        """True when the node would have sent the plan (success, within the limits as a message too)."""
+        if not result.success or sampled is None:
+            return False
+        try:
+            checked_trajectory_message(sampled, self.planner.robot.limits)
+        except ManipPlannerError:
+            return False
+        return True
+
+
+def _flag(value, default: bool) -> bool:
+    return default if value is None else bool(value)
 
 
 def _compare(episode: Episode, planner: Planner, data, result, traj_msg, joint_names, t_offset: float) -> None:
