@@ -103,10 +103,10 @@ from typing import Any, Dict, Optional, Tuple
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
-from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
@@ -267,7 +267,7 @@ class _WorkerBackend:
         return self.worker.replan(handle, t, q, qd, goal, sample_dt, deadline, goal_rotation=rotation, obstacle_ops=ops)
 
 
-class PlannerNode(Node):
+class PlannerNode(LifecycleNode):
     """ROS 2 node ``planner_node`` (see the module docstring).
 
     Raises
@@ -279,17 +279,23 @@ class PlannerNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
+        self.declare_parameter(
+            "autostart",
+            True,
+            ParameterDescriptor(
+                description="Configure and activate at start-up (false: wait for the lifecycle transitions).",
+                read_only=True,
+            ),
+        )
         self.settings: NodeSettings = declare_planner_parameters(self)
         self._settings_lock = threading.Lock()
         self._robot_lock = threading.Lock()
         self._robots: Dict[tuple, Tuple[Any, tuple, int]] = {}
         self._robot_revision = 0
         self._specs: Dict[tuple, PlannerSpec] = {}
-        self._build_robot(self.settings)  # fail at start-up on a bad robot model, as on set
         self._frames_lock = threading.Lock()
         self._frames: Dict[tuple, Any] = {}
-        self._tf2 = make_tf2_buffer(self)  # None without tf2_ros: frames outside the URDF need world_frame
-        self._goal_frames(self.settings, self._build_robot(self.settings)[0])  # world_frame checked at start-up
+        self._tf2 = None
         self._runtime_obstacles = RuntimeObstacles()
         self._js_lock = threading.Lock()
         self._latest_js: Optional[Tuple[JointState, int]] = None
@@ -299,22 +305,66 @@ class PlannerNode(Node):
         self._warned_once: set = set()
         self._duplicates: Tuple[str, ...] = ()
         self.settings_topic = self.resolve_topic_name("~/settings")
+        self._service_name = self.resolve_service_name("~/plan")
+        self._service_lock = threading.Lock()
+        self._service_active = 0
+        self._service_idle_since = time.monotonic()
+        self._workers: Dict[str, PlanWorker] = {}
+        self._interfaces: list = []  # what activate creates and deactivate destroys
+        self._action = None
+        self.run_log = None
+        self._stop = threading.Event()
+        self._mailbox = GoalMailbox()
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
 
+    @property
+    def autostart(self) -> bool:
+        """The ``autostart`` parameter: configure and activate at start-up."""
+        return bool(self.get_parameter("autostart").value)
+
+    # ------------------------------------------------------------------ lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Load and check the settings, build the robot model, start the planning workers,
+        the run log and the node's threads; create the (inactive) publishers."""
+        try:
+            self.settings = settings_from_values(parameter_values(self))
+            robot = self._build_robot(self.settings, fresh=True)[0]  # a bad robot model fails here, as on set
+            self._tf2 = make_tf2_buffer(self)  # None without tf2_ros: frames outside the URDF need world_frame
+            self._goal_frames(self.settings, robot)  # world_frame checked here
+        except ManipPlannerError as exc:
+            self.get_logger().fatal(f"[{error_code_for(exc)}] cannot configure: {exc}")
+            return TransitionCallbackReturn.FAILURE
+        self._stop = threading.Event()
+        self._mailbox = GoalMailbox()
         self._workers = {
             role: PlanWorker(role, log=self._worker_log) for role in ("service", "topic")
         }  # the service never waits behind topic goals
         for worker in self._workers.values():
             worker.start()
-        self._service_lock = threading.Lock()
-        self._service_active = 0
-        self._service_idle_since = time.monotonic()
         self._service_pool = concurrent.futures.ThreadPoolExecutor(
             max_workers=4, thread_name_prefix="planner_node_service"
         )
+        self._traj_pub = self.create_lifecycle_publisher(JointTrajectory, self.settings.trajectory_topic, _RELIABLE)
+        self._marker_pub = self.create_lifecycle_publisher(MarkerArray, "~/markers", _RELIABLE)
+        self._diag_pub = self.create_lifecycle_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, _RELIABLE)
+        self.run_log = _RunLog(self)
+        self.run_log.settings_changed()
+        self._reports: queue.Queue = queue.Queue()
+        self._reporter = threading.Thread(target=self._reporter_loop, name="planner_node_reports", daemon=True)
+        self._reporter.start()
+        self._worker = threading.Thread(target=self._worker_loop, name="planner_node_goals", daemon=True)
+        self._worker.start()
+        for worker in self._workers.values():
+            worker.start(wait=WORKER_START_TIMEOUT_S)
+        self.get_logger().info(
+            f"configured: planning workers {[w.pid for w in self._workers.values()]}; run log: "
+            f"{self.run_log.path or self.run_log.error or 'disabled'}"
+        )
+        return TransitionCallbackReturn.SUCCESS
 
-        self._traj_pub = self.create_publisher(JointTrajectory, self.settings.trajectory_topic, _RELIABLE)
-        self._marker_pub = self.create_publisher(MarkerArray, "~/markers", _RELIABLE)
-        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, _RELIABLE)
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Subscriptions, the service, the action and the duplicate check go live; publishers activate."""
         self._js_sub = self.create_subscription(
             JointState, JOINT_STATES_TOPIC, self._on_joint_state, qos_profile_sensor_data
         )
@@ -327,6 +377,7 @@ class PlannerNode(Node):
         self._srv = self.create_service(
             PlanTrajectory, "~/plan", self._on_plan_request, callback_group=MutuallyExclusiveCallbackGroup()
         )
+        self.run_log.record_service(self._srv)
         # the action in its own group too (its goal, cancel and result requests never wait on other callbacks)
         self._action = PlanActionServer(
             self,
@@ -335,27 +386,15 @@ class PlannerNode(Node):
             error_code_fn=error_code_for,
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
-        self._service_name = self.resolve_service_name("~/plan")
-        self._description_sub = None
+        self._interfaces = [self._js_sub, self._goal_sub, self._pose_sub, self._obstacles_sub, self._srv]
         if self.settings.robot_description_topic:
-            self._description_sub = self.create_subscription(
-                String, self.settings.robot_description_topic, self._on_robot_description, _LATCHED
+            self._interfaces.append(
+                self.create_subscription(
+                    String, self.settings.robot_description_topic, self._on_robot_description, _LATCHED
+                )
             )
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
-        self._duplicate_timer = self.create_timer(DUPLICATE_CHECK_PERIOD_S, self._check_duplicates)
-
-        self.run_log = _RunLog(self)
-        self.run_log.settings_changed()
-        self._mailbox = GoalMailbox()
-        self._stop = threading.Event()
-        self._reports: queue.Queue = queue.Queue()
-        self._reporter = threading.Thread(target=self._reporter_loop, name="planner_node_reports", daemon=True)
-        self._reporter.start()
-        self._worker = threading.Thread(target=self._worker_loop, name="planner_node_goals", daemon=True)
-        self._worker.start()
-        for worker in self._workers.values():
-            worker.start(wait=WORKER_START_TIMEOUT_S)
+        self._interfaces.append(self.create_timer(DUPLICATE_CHECK_PERIOD_S, self._check_duplicates))
+        result = super().on_activate(state)
         robot = self._build_robot(self.settings)[0]
         limits = robot.limits
         self.get_logger().info(
@@ -370,6 +409,61 @@ class PlannerNode(Node):
             f"{[w.pid for w in self._workers.values()]}; run log: "
             f"{self.run_log.path or self.run_log.error or 'disabled'}"
         )
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Subscriptions, the service, the action and the timer go away; publishers stop sending.
+
+        A goal already being planned finishes; its trajectory is not sent (inactive publisher).
+        """
+        self._deactivate()
+        result = super().on_deactivate(state)
+        self.get_logger().info("deactivated: no goals, service or action until activated again")
+        return result
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop the workers and threads, close the run log, destroy the publishers."""
+        self._release()
+        self.get_logger().info("cleaned up: unconfigured")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """From any state: release everything (as cleanup)."""
+        self._deactivate()
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _deactivate(self) -> None:
+        if self._action is not None:
+            self._action.destroy()
+            self._action = None
+        for entity in self._interfaces:
+            destroy = {
+                "Subscription": self.destroy_subscription,
+                "Service": self.destroy_service,
+                "Timer": self.destroy_timer,
+            }[type(entity).__name__]
+            destroy(entity)
+        self._interfaces = []
+
+    def _release(self) -> None:
+        """Stop the planning workers and the goal thread, close the run log (idempotent)."""
+        if not self._workers:
+            return
+        self._stop.set()
+        self._mailbox.close()
+        for worker in self._workers.values():
+            worker.close()  # unblocks any thread waiting on a plan
+        self._service_pool.shutdown(wait=False, cancel_futures=True)
+        if self._worker.is_alive() and threading.current_thread() is not self._worker:
+            self._worker.join(timeout=10.0)
+        self._reports.put(None)
+        if self._reporter.is_alive():
+            self._reporter.join(timeout=10.0)
+        self.run_log.close()
+        for pub in (self._traj_pub, self._marker_pub, self._diag_pub):
+            self.destroy_lifecycle_publisher(pub)
+        self._workers, self.run_log = {}, None
 
     # ------------------------------------------------------------------ parameters
     def _validate_parameters(self, params):
@@ -400,7 +494,8 @@ class PlannerNode(Node):
             self.settings = settings
         names = ", ".join(p.name for p in params)
         self.get_logger().info(f"parameters changed ({names}); applied to the next plan")
-        self.run_log.settings_changed()
+        if self.run_log is not None:
+            self.run_log.settings_changed()
 
     def _check_planner(self, settings: NodeSettings) -> str:
         """Build the Planner of ``settings`` in a throw-away worker process: "" or why it fails.
@@ -1094,19 +1189,9 @@ class PlannerNode(Node):
 
     # ------------------------------------------------------------------ shutdown
     def destroy_node(self):
-        """Stop the planning workers and the goal thread, close the run log, destroy the node."""
-        self._stop.set()
-        self._mailbox.close()
-        self._action.destroy()
-        for worker in self._workers.values():
-            worker.close()  # unblocks any thread waiting on a plan
-        self._service_pool.shutdown(wait=False, cancel_futures=True)
-        if self._worker.is_alive() and threading.current_thread() is not self._worker:
-            self._worker.join(timeout=10.0)
-        self._reports.put(None)
-        if self._reporter.is_alive():
-            self._reporter.join(timeout=10.0)
-        self.run_log.close()
+        """Release everything (as the shutdown transition), then destroy the node."""
+        self._deactivate()
+        self._release()
         return super().destroy_node()
 
 
@@ -1126,14 +1211,20 @@ def _stamp_ns(stamp) -> int:
 def main(args=None) -> int:
     """Entry point of ``ros2 run manip_planner planner_node``.
 
-    Returns 0 on a clean shutdown (SIGINT, SIGTERM), 1 when the start-up parameters
-    are invalid.
+    With ``autostart`` (default true) the node configures and activates itself; with
+    ``autostart:=false`` it waits unconfigured for the lifecycle transitions
+    (``~/change_state``). Returns 0 on a clean shutdown (SIGINT, SIGTERM), 1 when the
+    start-up parameters are invalid (or, with autostart, configuring fails).
     """
     rclpy.init(args=args)
     node = None
     code = 0
     try:
         node = PlannerNode()
+        if node.autostart:
+            if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise _ConfigureFailed()
+            node.trigger_activate()
         # The start-up objects (robot model, factors, message classes) live as long as the
         # node: keep them out of the collector's full passes, which otherwise take ~20 ms.
         gc.freeze()
@@ -1142,6 +1233,8 @@ def main(args=None) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _ConfigureFailed:
+        code = 1  # the reason is logged by on_configure
     except ManipPlannerError as exc:
         rclpy.logging.get_logger(NODE_NAME).fatal(f"[{error_code_for(exc)}] cannot start: {exc}")
         code = 1
@@ -1150,6 +1243,10 @@ def main(args=None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+class _ConfigureFailed(Exception):
+    """The autostart configure transition failed (already logged)."""
 
 
 if __name__ == "__main__":

@@ -132,7 +132,9 @@ class RunLog:
             srv_type = getattr(service, "srv_type", None)
             if not name or srv_type is None or name in self._services:
                 continue
-            if srv_type.__module__.split(".")[0] in ("rcl_interfaces", "type_description_interfaces"):
+            # ROS's own parameter, type-description and lifecycle services (introspecting the
+            # lifecycle state machine's services crashes rclpy)
+            if srv_type.__module__.split(".")[0] in ("rcl_interfaces", "type_description_interfaces", "lifecycle_msgs"):
                 continue
             self.record_service(service)
 
