@@ -87,7 +87,9 @@ def joint_state_to_arrays(
         index[name] = i
     missing = [name for name in wanted if name not in index]
     if missing:
-        raise InvalidInputError(f"{field}.name", names, f"missing joints {missing} (needs {wanted})", code="missing_joints")
+        raise InvalidInputError(
+            f"{field}.name", names, f"missing joints {missing} (needs {wanted})", code="missing_joints"
+        )
     order = np.array([index[name] for name in wanted], dtype=int)
     q = np.asarray(msg.position, dtype=float)[order]
     if not np.all(np.isfinite(q)):

@@ -54,16 +54,11 @@ import yaml
 
 from manip_planner.exceptions import ManipPlannerError, NoJointStateError
 from manip_planner.execution import ExecutionTimeline, LocalBackend, ReplanPolicy, check_state_age, state_age
+from manip_planner.io.parameters import PARAMETERS
+from manip_planner.io.settings import capsules_from_settings, load_settings, robot_from_settings
 from manip_planner.msg_adapters.diagnostics import diagnostics_to_dicts
 from manip_planner.msg_adapters.goal import point_stamped_to_goal
 from manip_planner.msg_adapters.joint_state import joint_state_to_arrays
-from manip_planner.msg_adapters.params import (
-    PARAMETERS,
-    capsules_from_settings,
-    load_parameter_file,
-    robot_from_settings,
-    settings_from_values,
-)
 from manip_planner.msg_adapters.plan_service import check_start_state, error_code_for, limit_violation
 from manip_planner.msg_adapters.trajectory import joint_trajectory_to_arrays
 from manip_planner.planner import Planner
@@ -404,12 +399,10 @@ def replay_bag(
                 bag, f"topic {topic!r} has type {available[topic][0]}, expected {expected}", code="bag_unusable"
             )
     recorded = _recorded_settings(messages)
-    values = dict(recorded or {})
     source = "recorded in the bag" if recorded else "defaults"
     if config:
-        values.update(load_parameter_file(config))
         source += f" + {config}"
-    settings = settings_from_values(values)
+    settings = load_settings(recorded, files=[config] if config else ())
     robot = robot_from_settings(settings)
     planner = Planner(robot, settings.planner, settings.obstacles, capsules=capsules_from_settings(robot, settings))
     data = robot.create_data()

@@ -8,13 +8,11 @@ hook ``MANIP_PLANNER_WORKER_FAULT`` (see :mod:`manip_planner.ros.plan_worker`).
 
 from __future__ import annotations
 
-import fcntl
 import math
 import os
 import re
 import signal
 import time
-import types
 
 import numpy as np
 import pytest
@@ -26,16 +24,7 @@ from manip_planner.msg_adapters.trajectory import duration_to_seconds
 from manip_planner.ros.plan_worker import FAULT_ENV
 from manip_planner.trajectory.limit_check import check_limits
 
-from .test_planner_node import (
-    GOAL,
-    JOINTS,
-    START,
-    VELOCITY_ONLY_LIMITS,
-    Probe,
-    _harness,
-    _reserve_domain,
-    _start,
-)
+from .test_planner_node import GOAL, JOINTS, START, VELOCITY_ONLY_LIMITS
 
 HANG_GOAL = (0.81, 0.41, 0.31)  # the worker sleeps in native code holding the GIL
 BUSY_GOAL = (0.82, 0.42, 0.32)  # the worker spins in Python forever
@@ -50,36 +39,15 @@ LIMITS = load_joint_limits(VELOCITY_ONLY_LIMITS, RobotModel.ur10()).limits
 
 
 @pytest.fixture(scope="module")
-def node(colcon_install, tmp_path_factory):
-    h = _harness()
-    domain, lock = _reserve_domain()
+def node(colcon_install, ros_harness, tmp_path_factory):
     logs = tmp_path_factory.mktemp("fault_logs")
-    arm = _start(h, "sim_arm", domain, {"initial_positions": START, "joint_limits": VELOCITY_ONLY_LIMITS})
-    planner = _start(
-        h,
-        "planner_node",
-        domain,
+    with ros_harness.planner_system(
         {"log_directory": str(logs), "joint_limits": VELOCITY_ONLY_LIMITS, "allowed_planning_time": 5.0},
+        arm_params={"initial_positions": START, "joint_limits": VELOCITY_ONLY_LIMITS},
         env={FAULT_ENV: FAULTS},
-    )
-    probe = Probe(domain)
-    try:
-        planner.wait_for_line("planner_node.*ready", timeout=60.0)
-        assert probe.spin_until(
-            lambda: probe.client.service_is_ready() and len(probe.states) > 2 and probe.param_client.service_is_ready(),
-            30.0,
-        ), planner.output
-        deadline = time.monotonic() + 20.0
-        while probe.call(goal=(3.0, 0.0, 0.0)).error_code == "no_joint_state":
-            assert time.monotonic() < deadline, planner.output
-            probe.spin_for(0.1)
-        yield types.SimpleNamespace(probe=probe, planner=planner, arm=arm, domain=domain, h=h)
-    finally:
-        probe.close()
-        planner.stop()
-        arm.stop()
-        fcntl.flock(lock, fcntl.LOCK_UN)
-        lock.close()
+        ready=lambda p: p.param_client.service_is_ready(),
+    ) as node:
+        yield node
 
 
 def _ok_after(node):
@@ -186,13 +154,12 @@ def test_the_python_fcl_freeze_repro_is_answered_in_bounds(node):
     _ok_after(node)
 
 
-def test_sigint_ends_the_node_while_a_worker_hangs(colcon_install):
-    h = _harness()
-    domain, lock = _reserve_domain()
-    planner = _start(
-        h, "planner_node", domain, {"log_directory": "", "joint_limits": VELOCITY_ONLY_LIMITS}, env={FAULT_ENV: FAULTS}
+def test_sigint_ends_the_node_while_a_worker_hangs(colcon_install, ros_harness):
+    domain, lock = ros_harness.reserve_domain()
+    planner = ros_harness.start_executable(
+        "planner_node", domain, {"log_directory": "", "joint_limits": VELOCITY_ONLY_LIMITS}, env={FAULT_ENV: FAULTS}
     )
-    probe = Probe(domain)
+    probe = ros_harness.PlannerProbe(domain)
     try:
         line = planner.wait_for_line("planner_node.*ready", timeout=60.0)
         pids = [int(p) for p in re.search(r"planning workers \[([0-9, ]+)\]", line).group(1).split(",")]
@@ -210,8 +177,7 @@ def test_sigint_ends_the_node_while_a_worker_hangs(colcon_install):
     finally:
         probe.close()
         planner.stop()
-        fcntl.flock(lock, fcntl.LOCK_UN)
-        lock.close()
+        ros_harness.release_domain(lock)
 
 
 # ---------------------------------------------------------------------- validation on set
@@ -400,7 +366,9 @@ def test_a_second_planner_on_the_same_names_is_reported(node):
     probe = node.probe
     start = len(node.planner.lines())
     since = len(probe.diagnostics)
-    other = _start(node.h, "planner_node", node.domain, {"log_directory": "", "joint_limits": VELOCITY_ONLY_LIMITS})
+    other = node.h.start_executable(
+        "planner_node", node.domain, {"log_directory": "", "joint_limits": VELOCITY_ONLY_LIMITS}
+    )
     try:
         other.wait_for_line("planner_node.*ready", timeout=60.0)
         line = node.planner.wait_for_line(r"\[duplicate_planner\]", timeout=15.0, start=start)
@@ -498,11 +466,10 @@ def test_random_requests_and_goals_never_hang_crash_or_fool_the_node(node):
 
 
 # ---------------------------------------------------------------------- namespaces (issue 7)
-def test_two_arms_in_their_own_namespaces_do_not_talk_to_each_other(colcon_install):
+def test_two_arms_in_their_own_namespaces_do_not_talk_to_each_other(colcon_install, ros_harness):
     """Two planners and two sim arms under /arm1 and /arm2 on one domain: each plans from its own
     arm's joint states, commands only its own arm, and neither reports a duplicate."""
-    h = _harness()
-    domain, lock = _reserve_domain()
+    domain, lock = ros_harness.reserve_domain()
     starts = {"/arm1": START, "/arm2": [0.3, -1.4, 1.2, -1.0, 0.6, 0.2]}
     procs = []
     probes = {}
@@ -510,8 +477,7 @@ def test_two_arms_in_their_own_namespaces_do_not_talk_to_each_other(colcon_insta
         for ns, start in starts.items():
             remap = {"__ns": ns}
             procs.append(
-                _start(
-                    h,
+                ros_harness.start_executable(
                     "sim_arm",
                     domain,
                     {"initial_positions": start, "joint_limits": VELOCITY_ONLY_LIMITS},
@@ -519,8 +485,7 @@ def test_two_arms_in_their_own_namespaces_do_not_talk_to_each_other(colcon_insta
                 )
             )
             procs.append(
-                _start(
-                    h,
+                ros_harness.start_executable(
                     "planner_node",
                     domain,
                     {"log_directory": "", "joint_limits": VELOCITY_ONLY_LIMITS},
@@ -533,7 +498,7 @@ def test_two_arms_in_their_own_namespaces_do_not_talk_to_each_other(colcon_insta
             assert f"goals on {ns}/goal_point" in line and f"{ns}/joint_trajectory_controller" in line, line
             assert f"service {ns}/planner_node/plan" in line, line
         for ns in starts:
-            probes[ns] = Probe(domain, ns=ns)
+            probes[ns] = ros_harness.PlannerProbe(domain, ns=ns)
             probe = probes[ns]
             assert probe.spin_until(lambda p=probe: p.client.service_is_ready() and len(p.states) > 2, 30.0)
         for ns, start in starts.items():  # each plans from its own arm's state
@@ -562,20 +527,18 @@ def test_two_arms_in_their_own_namespaces_do_not_talk_to_each_other(colcon_insta
             probe.close()
         for proc in procs:
             proc.stop()
-        fcntl.flock(lock, fcntl.LOCK_UN)
-        lock.close()
+        ros_harness.release_domain(lock)
 
 
 # ---------------------------------------------------------------------- the shipped joint limits (issue 8)
-def test_shipped_limits_auto_duration_and_scaling_end_to_end(colcon_install):
+def test_shipped_limits_auto_duration_and_scaling_end_to_end(colcon_install, ros_harness):
     """Default joint limits (config/joint_limits_ur10.yaml: 10 rad/s^2): a service plan with
     duration 0 (the shortest feasible) and a velocity scaling factor is within the limits by the
     core check, reports its duration, and the sim arm (enforcing the same limits) executes it."""
-    h = _harness()
-    domain, lock = _reserve_domain()
-    arm = _start(h, "sim_arm", domain, {"initial_positions": START})
-    planner = _start(h, "planner_node", domain, {"log_directory": ""})
-    probe = Probe(domain)
+    domain, lock = ros_harness.reserve_domain()
+    arm = ros_harness.start_executable("sim_arm", domain, {"initial_positions": START})
+    planner = ros_harness.start_executable("planner_node", domain, {"log_directory": ""})
+    probe = ros_harness.PlannerProbe(domain)
     shipped = load_joint_limits("", RobotModel.ur10()).limits
     assert np.all(np.isfinite(shipped.acceleration))
     try:
@@ -607,5 +570,4 @@ def test_shipped_limits_auto_duration_and_scaling_end_to_end(colcon_install):
         probe.close()
         planner.stop()
         arm.stop()
-        fcntl.flock(lock, fcntl.LOCK_UN)
-        lock.close()
+        ros_harness.release_domain(lock)

@@ -11,39 +11,24 @@ frames or messages tested here.
 
 from __future__ import annotations
 
-import fcntl
 import math
-import os
 import re
-import sys
 import time
-import types
 from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
 import pytest
-import rclpy
 from action_msgs.msg import GoalStatus
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped, PoseStamped
-from rcl_interfaces.srv import SetParameters
-from rclpy.action import ActionClient
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
-from sensor_msgs.msg import JointState
+from geometry_msgs.msg import PoseStamped
 from shape_msgs.msg import SolidPrimitive
-from trajectory_msgs.msg import JointTrajectory
 
 from manip_planner.collision.obstacles import Sphere
 from manip_planner.kinematics.frames import quaternion_from_rotation
 from manip_planner.kinematics.robot_model import RobotModel
-from manip_planner.msg_adapters.diagnostics import diagnostics_to_dicts
 from manip_planner.planner import Planner
 from manip_planner_msgs.action import PlanTrajectory as PlanAction
 from manip_planner_msgs.msg import Obstacle, ObstacleArray
-from manip_planner_msgs.srv import PlanTrajectory
 
 JOINTS = ["shoulder_pan_joint", "shoulder_lift_joint", "elbow_joint", "wrist_1_joint", "wrist_2_joint", "wrist_3_joint"]
 TRAJECTORY_TOPIC = "/joint_trajectory_controller/joint_trajectory"
@@ -52,136 +37,35 @@ ROBOT = RobotModel.ur10()
 VELOCITY_ONLY_LIMITS = str(Path(__file__).with_name("data") / "joint_limits_ur10_velocity_only.yaml")
 
 
-def _harness():
-    path = str(Path(__file__).with_name("conftest.py"))
-    for module in list(sys.modules.values()):
-        if getattr(module, "__file__", None) == path:
-            return module
-    raise RuntimeError("test/ros/conftest.py is not loaded")
-
-
-def _reserve_domain():
-    import tempfile
-
-    for k in range(100):
-        candidate = 1 + (os.getpid() * 17 + 31 + k) % 100
-        fh = open(Path(tempfile.gettempdir()) / f"manip_planner_ros_domain_{candidate}.lock", "w")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            return candidate, fh
-        except OSError:
-            fh.close()
-    pytest.fail("no free ROS_DOMAIN_ID")
-
-
-class Probe:
-    def __init__(self, domain: int):
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain)
-        self.node = rclpy.create_node("frames_probe", context=self.context)
-        self.diagnostics, self.trajectories, self.states = [], [], []
-        self.node.create_subscription(
-            DiagnosticArray, "/diagnostics", lambda m: self.diagnostics.extend(diagnostics_to_dicts(m)), 100
-        )
-        self.node.create_subscription(JointTrajectory, TRAJECTORY_TOPIC, self.trajectories.append, 10)
-        self.node.create_subscription(JointState, "/joint_states", self.states.append, qos_profile_sensor_data)
-        self.pose_pub = self.node.create_publisher(PoseStamped, "/goal_pose", 10)
-        self.point_pub = self.node.create_publisher(PointStamped, "/goal_point", 10)
-        self.obstacle_pub = self.node.create_publisher(ObstacleArray, "/obstacles", 10)
-        self.client = self.node.create_client(PlanTrajectory, "/planner_node/plan")
-        self.param_client = self.node.create_client(SetParameters, "/planner_node/set_parameters")
-        self.action = ActionClient(self.node, PlanAction, "/planner_node/plan_trajectory")
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def spin_until(self, predicate, timeout=20.0) -> bool:
-        return _harness().spin_until(self.executor, predicate, timeout, step=0.002)
-
-    def set_params(self, **values):
-        req = SetParameters.Request()
-        req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
-        future = self.param_client.call_async(req)
-        assert self.spin_until(future.done, 10.0)
-        return future.result().results
-
-    def call(self, goal, frame="base_link", start=START, timeout=30.0, **fields):
-        req = PlanTrajectory.Request()
-        req.goal.header.frame_id = frame
-        req.goal.point.x, req.goal.point.y, req.goal.point.z = (float(v) for v in goal)
-        req.start.name = list(JOINTS)
-        req.start.position = [float(v) for v in start]
-        req.duration = 2.0
-        for key, value in fields.items():
-            setattr(req, key, value)
-        future = self.client.call_async(req)
-        assert self.spin_until(future.done, timeout), "no service response"
-        return future.result()
-
-    def position(self):
-        msg = self.states[-1]
-        index = {n: i for i, n in enumerate(msg.name)}
-        return np.array([msg.position[index[n]] for n in JOINTS])
-
-    def wait_at_rest(self, timeout=15.0):
-        """Until two joint states 0.2 s apart agree (the arm finished its trajectory)."""
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            self.spin_until(lambda: False, 0.2)
-            a = self.position()
-            self.spin_until(lambda: False, 0.2)
-            if np.max(np.abs(self.position() - a)) < 1e-6:
-                return self.position()
-        pytest.fail("the arm did not come to rest")
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-
-
-def _start(h, exe, domain, params):
-    env = h.ros_run_env(dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST"))
-    return h.RosProcess([str(h.resolve_executable("manip_planner", exe))] + h.ros_args(params), env, name=exe)
-
-
 @pytest.fixture(scope="module")
-def system(colcon_install, tmp_path_factory):
-    h = _harness()
-    domain, lock = _reserve_domain()
-    arm = _start(h, "sim_arm", domain, {"initial_positions": START, "joint_limits": VELOCITY_ONLY_LIMITS})
+def system(colcon_install, ros_harness, tmp_path_factory):
     logs = tmp_path_factory.mktemp("frames_logs")
-    planner = _start(
-        h,
-        "planner_node",
-        domain,
-        {
-            "log_directory": str(logs),
-            "joint_limits": VELOCITY_ONLY_LIMITS,
-            "sigma_goal": 1e-5,
-            "sigma_goal_orientation": 1e-5,
-            "replan_max_state_age": 0.5,
-        },
-    )
-    probe = Probe(domain)
-    try:
-        planner.wait_for_line("planner_node.*ready", timeout=60.0)
-        assert probe.spin_until(
-            lambda: (
-                probe.client.service_is_ready()
-                and len(probe.states) > 2
-                and probe.pose_pub.get_subscription_count() > 0
-                and probe.obstacle_pub.get_subscription_count() > 0
-                and probe.action.server_is_ready()
-            ),
-            30.0,
-        ), planner.output
-        yield types.SimpleNamespace(probe=probe, planner=planner, arm=arm, logs=logs)
-    finally:
-        probe.close()
-        planner.stop()
-        arm.stop()
-        fcntl.flock(lock, fcntl.LOCK_UN)
-        lock.close()
+    params = {
+        "log_directory": str(logs),
+        "joint_limits": VELOCITY_ONLY_LIMITS,
+        "sigma_goal": 1e-5,
+        "sigma_goal_orientation": 1e-5,
+        "replan_max_state_age": 0.5,
+    }
+
+    def ready(probe):
+        return (
+            probe.pose_pub.get_subscription_count() > 0
+            and probe.obstacle_pub.get_subscription_count() > 0
+            and probe.action.server_is_ready()
+        )
+
+    with ros_harness.planner_system(
+        params,
+        arm_params={"initial_positions": START, "joint_limits": VELOCITY_ONLY_LIMITS},
+        ready=ready,
+        wait_for_joint_states=False,
+        default_start=START,
+        spin_step=0.002,
+        spin_timeout=20.0,
+    ) as system:
+        system.logs = logs
+        yield system
 
 
 def _pose_msg(frame, position, rotation=None):

@@ -7,35 +7,28 @@ Two node set-ups are shared by the tests of this module (each on its own ROS dom
   joint state yet, stale, NaN, wrong lengths, missing joints).
 
 Every bad input of issue 3 is driven through the real node; after each the node must
-still answer a good request. The run logs are read back with rosbags at the end.
+still answer a good request. The run logs are read back with rosbags at the end. The
+lifecycle (``autostart:=false``, then configure / activate / deactivate / cleanup /
+shutdown through the node's lifecycle services) is driven on a node of its own.
 """
 
 from __future__ import annotations
 
-import fcntl
 import math
 import os
-import sys
-import tempfile
+import re
 import time
-import types
 from pathlib import Path
 
 import numpy as np
 import pytest
 import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped
-from rcl_interfaces.srv import SetParameters
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
-from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import Marker
 
 from manip_planner.kinematics.robot_model import RobotModel
-from manip_planner.msg_adapters.diagnostics import diagnostics_to_dicts
 from manip_planner.msg_adapters.trajectory import duration_to_seconds
 from manip_planner.scenarios import UNCONSTRAINED
 from manip_planner_msgs.srv import PlanTrajectory
@@ -51,196 +44,31 @@ ROBOT = RobotModel.ur10()
 VELOCITY_ONLY_LIMITS = str(Path(__file__).with_name("data") / "joint_limits_ur10_velocity_only.yaml")
 
 
-def _harness():
-    """The conftest module of this folder, however pytest imported it."""
-    path = str(Path(__file__).with_name("conftest.py"))
-    for module in list(sys.modules.values()):
-        if getattr(module, "__file__", None) == path:
-            return module
-    raise RuntimeError("test/ros/conftest.py is not loaded")
-
-
-def _reserve_domain():
-    """A ROS domain id reserved like the ``ros_domain`` fixture does (same lock files)."""
-    for k in range(100):
-        candidate = 1 + (os.getpid() * 13 + 50 + k) % 100
-        fh = open(Path(tempfile.gettempdir()) / f"manip_planner_ros_domain_{candidate}.lock", "w")
-        try:
-            fcntl.flock(fh, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            return candidate, fh
-        except OSError:
-            fh.close()
-    pytest.fail("no free ROS_DOMAIN_ID")
-
-
-class Answer:
-    """A service response plus ``elapsed``: the call's wall time, s."""
-
-    def __init__(self, response, elapsed):
-        self.response = response
-        self.elapsed = elapsed
-
-    def __getattr__(self, name):
-        return getattr(self.response, name)
-
-
-class Probe:
-    """The test's node on a set-up's domain: goals, service and parameter calls, recorders."""
-
-    def __init__(self, domain: int, ns: str = "", node: str = "planner_node"):
-        self.ns = ns
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context, domain_id=domain)
-        self.node = rclpy.create_node("probe", context=self.context)
-        self.diagnostics, self.trajectories, self.markers, self.states = [], [], [], []
-        self.node.create_subscription(
-            DiagnosticArray, "/diagnostics", lambda m: self.diagnostics.extend(diagnostics_to_dicts(m)), 100
-        )
-        self.node.create_subscription(JointTrajectory, ns + TRAJECTORY_TOPIC, self.trajectories.append, 10)
-        self.node.create_subscription(MarkerArray, f"{ns}/{node}/markers", self.markers.append, 10)
-        self.node.create_subscription(JointState, ns + "/joint_states", self.states.append, qos_profile_sensor_data)
-        self.goal_pub = self.node.create_publisher(PointStamped, ns + "/goal_point", 100)
-        self.js_pub = self.node.create_publisher(JointState, ns + "/joint_states", 10)
-        self.client = self.node.create_client(PlanTrajectory, f"{ns}/{node}/plan")
-        self.param_client = self.node.create_client(SetParameters, f"{ns}/{node}/set_parameters")
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.executor.add_node(self.node)
-
-    def spin_until(self, predicate, timeout=10.0) -> bool:
-        return _harness().spin_until(self.executor, predicate, timeout)
-
-    def spin_for(self, seconds: float) -> None:
-        self.spin_until(lambda: False, seconds)
-
-    def request(self, goal=GOAL, frame="base_link", start=None, names=JOINTS, **fields):
-        fields.setdefault("duration", 2.0)  # the configured default (0 would ask for the shortest)
-        req = PlanTrajectory.Request()
-        req.goal.header.frame_id = frame
-        req.goal.point.x, req.goal.point.y, req.goal.point.z = (float(v) for v in goal)
-        if start is not None:
-            req.start.name = list(names)
-            req.start.position = [float(v) for v in start]
-        for key, value in fields.items():
-            setattr(req, key, value)
-        return req
-
-    def call(self, goal=GOAL, frame="base_link", start=None, names=JOINTS, timeout=30.0, **fields):
-        req = self.request(goal, frame, start, names, **fields)
-        t0 = time.monotonic()
-        future = self.client.call_async(req)
-        assert self.spin_until(future.done, timeout), "no service response"
-        return Answer(future.result(), time.monotonic() - t0)
-
-    def set_params(self, **values):
-        req = SetParameters.Request()
-        req.parameters = [Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
-        future = self.param_client.call_async(req)
-        assert self.spin_until(future.done, 10.0), "no set_parameters response"
-        return future.result().results
-
-    def publish_goal(self, goal, frame="base_link"):
-        msg = PointStamped()
-        msg.header.frame_id = frame
-        msg.header.stamp = self.node.get_clock().now().to_msg()
-        msg.point.x, msg.point.y, msg.point.z = (float(v) for v in goal)
-        self.goal_pub.publish(msg)
-
-    def topic_record(self, goal, since=0):
-        """The diagnostics record of a topic goal (matched by its coordinates)."""
-        for d in self.diagnostics[since:]:
-            if d.get("source") == "topic" and (d.get("goal_x"), d.get("goal_y"), d.get("goal_z")) == tuple(
-                float(v) for v in goal
-            ):
-                return d
-        return None
-
-    def position(self):
-        msg = self.states[-1]
-        index = {n: i for i, n in enumerate(msg.name)}
-        return np.array([msg.position[index[n]] for n in JOINTS])
-
-    def close(self):
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.try_shutdown(context=self.context)
-
-
-def _start(h, exe, domain, params, remaps=None, env=None):
-    env = h.ros_run_env(
-        dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST", **(env or {}))
-    )
-    cmd = [str(h.resolve_executable("manip_planner", exe))] + h.ros_args(params, remaps)
-    return h.RosProcess(cmd, env, name=exe)
-
-
 @pytest.fixture(scope="module")
-def system(colcon_install, tmp_path_factory):
-    h = _harness()
-    domain, lock = _reserve_domain()
+def system(colcon_install, ros_harness, tmp_path_factory):
     logs = tmp_path_factory.mktemp("system_logs")
     # both nodes with the shipped joint limits (config/joint_limits_ur10.yaml: 10 rad/s^2): the
     # plans, iSAM2 updates included, are checked against them by the node and the arm
-    arm = _start(h, "sim_arm", domain, {"initial_positions": START})
-    planner = _start(
-        h,
-        "planner_node",
-        domain,
-        {
-            "log_directory": str(logs),
-            "joint_state_timeout": 1.0,
-            # generous: these tests are about replanning, not freshness (test_fault_injection.py is)
-            "replan_max_state_age": 0.5,
-        },
-    )
-    probe = Probe(domain)
-    try:
-        planner.wait_for_line("planner_node.*ready", timeout=60.0)
-        assert probe.spin_until(
-            lambda: (
-                probe.client.service_is_ready()
-                and len(probe.states) > 2
-                and probe.goal_pub.get_subscription_count() > 0
-            ),
-            30.0,
-        ), planner.output
-        # until the node itself has discovered sim_arm and received its joint states
-        # (an unreachable goal is rejected right after the joint state is read: no plan is made)
-        deadline = time.monotonic() + 20.0
-        while probe.call(goal=(3.0, 0.0, 0.0)).error_code == "no_joint_state":
-            assert time.monotonic() < deadline, planner.output
-            probe.spin_for(0.1)
-        yield types.SimpleNamespace(probe=probe, planner=planner, arm=arm, logs=logs, domain=domain)
-    finally:
-        probe.close()
-        planner.stop()
-        arm.stop()
-        fcntl.flock(lock, fcntl.LOCK_UN)
-        lock.close()
+    params = {
+        "log_directory": str(logs),
+        "joint_state_timeout": 1.0,
+        # generous: these tests are about replanning, not freshness (test_fault_injection.py is)
+        "replan_max_state_age": 0.5,
+    }
+    with ros_harness.planner_system(
+        params, arm_params={"initial_positions": START}, ready=lambda p: p.goal_pub.get_subscription_count() > 0
+    ) as system:
+        system.logs = logs
+        yield system
 
 
 @pytest.fixture(scope="module")
-def lonely(colcon_install, tmp_path_factory):
-    h = _harness()
-    domain, lock = _reserve_domain()
+def lonely(colcon_install, ros_harness, tmp_path_factory):
     logs = tmp_path_factory.mktemp("lonely_logs")
-    planner = _start(
-        h,
-        "planner_node",
-        domain,
-        {"log_directory": str(logs), "joint_state_timeout": 0.5},
-    )
-    probe = Probe(domain)
-    try:
-        planner.wait_for_line("planner_node.*ready", timeout=60.0)
-        assert probe.spin_until(
-            lambda: probe.client.service_is_ready() and probe.js_pub.get_subscription_count() > 0, 30.0
-        ), planner.output
-        yield types.SimpleNamespace(probe=probe, planner=planner, logs=logs, domain=domain)
-    finally:
-        probe.close()
-        planner.stop()
-        fcntl.flock(lock, fcntl.LOCK_UN)
-        lock.close()
+    params = {"log_directory": str(logs), "joint_state_timeout": 0.5}
+    with ros_harness.planner_system(params, ready=lambda p: p.js_pub.get_subscription_count() > 0) as lonely:
+        lonely.logs = logs
+        yield lonely
 
 
 def _check_controller_trajectory(traj, duration=None):
@@ -262,6 +90,11 @@ def _assert_still_serving(probe):
 
 
 # ---------------------------------------------------------------------- the happy paths
+def test_the_node_is_active_after_a_plain_start(system, ros_harness):
+    get_state, _ = _lifecycle(system.probe.node, system.probe.executor, ros_harness)
+    assert get_state() == "active"
+
+
 def test_service_plan_succeeds_and_beats_plain_gpmp2(system):
     probe = system.probe
     ours = probe.call()  # start = latest /joint_states (the sim arm at the nearly singular start)
@@ -613,7 +446,9 @@ def test_run_logs_read_back_with_rosbags_after_sigint_and_sigterm(system, lonely
     assert lonely_ids == set(range(1, len(lonely_records) + 1)) and len(lonely_ids) > 5
 
 
-def test_robot_description_topic_and_a_log_that_survives_kill_9(colcon_install, ros_process, rclpy_context, tmp_path):
+def test_robot_description_topic_and_a_log_that_survives_kill_9(
+    colcon_install, ros_process, rclpy_context, ros_harness, tmp_path
+):
     import signal
 
     from rclpy.qos import DurabilityPolicy, QoSProfile
@@ -642,9 +477,9 @@ def test_robot_description_topic_and_a_log_that_survives_kill_9(colcon_install, 
     req.start.name, req.start.position = JOINTS, START
     req.goal.point.x, req.goal.point.y, req.goal.point.z = GOAL
     req.duration = 2.0
-    assert _harness().spin_until(executor, client.service_is_ready, 10.0)
+    assert ros_harness.spin_until(executor, client.service_is_ready, 10.0)
     future = client.call_async(req)
-    assert _harness().spin_until(executor, future.done, 30.0)
+    assert ros_harness.spin_until(executor, future.done, 30.0)
     assert future.result().success, future.result().message
     time.sleep(0.5)  # the run log is written right after the answer
     planner.proc.send_signal(signal.SIGKILL)
@@ -661,3 +496,94 @@ def test_robot_description_topic_and_a_log_that_survives_kill_9(colcon_install, 
     } <= set(topics)
     settings = [msg.data for topic, msg, _ in read_bag(bag, topics=["/planner_node/settings"])]
     assert len(settings) >= 2 and "<robot" in settings[-1]  # the URDF from the topic became the setting
+
+
+# ---------------------------------------------------------------------- lifecycle
+def _lifecycle(node, executor, ros_harness, name="/planner_node"):
+    """``(get_state(), change(transition id) -> success)`` through the node's lifecycle services."""
+    from lifecycle_msgs.srv import ChangeState, GetState
+
+    get_client = node.create_client(GetState, f"{name}/get_state")
+    change_client = node.create_client(ChangeState, f"{name}/change_state")
+    assert ros_harness.spin_until(
+        executor, lambda: get_client.service_is_ready() and change_client.service_is_ready(), 60.0
+    )
+
+    def call(client, request):
+        future = client.call_async(request)
+        assert ros_harness.spin_until(executor, future.done, 60.0), "no lifecycle response"
+        return future.result()
+
+    def get_state() -> str:
+        return call(get_client, GetState.Request()).current_state.label
+
+    def change(transition_id: int) -> bool:
+        request = ChangeState.Request()
+        request.transition.id = transition_id
+        return call(change_client, request).success
+
+    return get_state, change
+
+
+def test_lifecycle_transitions_with_autostart_false(colcon_install, ros_process, rclpy_context, ros_harness, tmp_path):
+    from lifecycle_msgs.msg import Transition
+
+    planner = ros_process("manip_planner", "planner_node", params={"log_directory": str(tmp_path), "autostart": False})
+    node = rclpy.create_node("lifecycle_probe", context=rclpy_context)
+    executor = SingleThreadedExecutor(context=rclpy_context)
+    executor.add_node(node)
+    client = node.create_client(PlanTrajectory, "/planner_node/plan")
+    trajectories = []
+    node.create_subscription(JointTrajectory, TRAJECTORY_TOPIC, trajectories.append, 10)
+    get_state, change = _lifecycle(node, executor, ros_harness)
+
+    def plan(execute=False):
+        req = PlanTrajectory.Request()
+        req.start.name, req.start.position = JOINTS, START
+        req.goal.point.x, req.goal.point.y, req.goal.point.z = GOAL
+        req.duration, req.execute = 2.0, execute
+        future = client.call_async(req)
+        assert ros_harness.spin_until(executor, future.done, 60.0), "no service response"
+        return future.result()
+
+    def serving() -> bool:
+        return node.count_services("/planner_node/plan") > 0
+
+    assert get_state() == "unconfigured"
+    ros_harness.spin_until(executor, lambda: False, 0.5)
+    assert not serving() and "planning workers" not in planner.output  # nothing built yet
+
+    assert change(Transition.TRANSITION_CONFIGURE) and get_state() == "inactive"
+    line = planner.wait_for_line("configured: planning workers", timeout=10.0)
+    pids = [int(p) for p in re.search(r"planning workers \[([0-9, ]+)\]", line).group(1).split(",")]
+    assert all(os.path.exists(f"/proc/{pid}") for pid in pids)
+    assert not serving()
+
+    assert change(Transition.TRANSITION_ACTIVATE) and get_state() == "active"
+    planner.wait_for_line("planner_node.*ready", timeout=10.0)
+    assert ros_harness.spin_until(executor, client.service_is_ready, 10.0)
+    answer = plan(execute=True)
+    assert answer.success, answer.message
+    assert ros_harness.spin_until(executor, lambda: len(trajectories) == 1, 10.0)
+
+    assert change(Transition.TRANSITION_DEACTIVATE) and get_state() == "inactive"
+    assert ros_harness.spin_until(executor, lambda: not serving(), 10.0)  # the service is gone
+
+    assert change(Transition.TRANSITION_ACTIVATE) and get_state() == "active"  # and back
+    assert ros_harness.spin_until(executor, client.service_is_ready, 10.0)
+    assert plan().success
+
+    assert change(Transition.TRANSITION_DEACTIVATE) and change(Transition.TRANSITION_CLEANUP)
+    assert get_state() == "unconfigured"
+    time.sleep(0.5)
+    for pid in pids:  # the planning workers were stopped
+        assert not os.path.exists(f"/proc/{pid}") or "zombie" in open(f"/proc/{pid}/status").read().lower()
+    assert len(trajectories) == 1
+
+    assert change(Transition.TRANSITION_CONFIGURE) and change(Transition.TRANSITION_ACTIVATE)  # again
+    assert ros_harness.spin_until(executor, client.service_is_ready, 10.0)
+    assert plan().success
+    assert change(Transition.TRANSITION_ACTIVE_SHUTDOWN) and get_state() == "finalized"
+    assert ros_harness.spin_until(executor, lambda: not serving(), 10.0)
+    node.destroy_node()
+    assert planner.stop() == 0  # SIGINT still ends the finalized node cleanly
