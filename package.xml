@@ -39,6 +39,7 @@
   <test_depend>python3-rosbags-pip</test_depend>
   <test_depend>python3-catkin-pkg</test_depend>
   <test_depend>action_msgs</test_depend>
+  <test_depend>lifecycle_msgs</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -60,6 +60,7 @@ planner_node:
     # self_collision: true          # self-collision hinges and check (capsules of non-adjacent links)
     # self_collision_margin: 0.01   # m, safety distance of the self-collision hinge
     # --- node ----------------------------------------------------------------------------------
+    autostart: true                # read-only; false = start unconfigured, wait for lifecycle transitions
     sample_rate: 100.0             # Hz, points of the published trajectory
     # log_directory: ~/.ros/manip_planner/logs   # MCAP run logs; "" = none; default $ROS_HOME/manip_planner/logs
     joint_state_timeout: 1.0       # s; an older joint state is stale (0 = never)

@@ -1,14 +1,17 @@
 """Start the simulated arm and the planner node (a full ROS 2 Jazzy install with launch_ros).
 
 ``ros2 launch manip_planner planner_sim.launch.py [namespace:=/arm1] [goal_topic:=/clicked_point]
-[log_directory:=DIR] [joint_limits:=FILE]``
+[log_directory:=DIR] [joint_limits:=FILE] [autostart:=false]``
 
 Both nodes read their parameters from this package's ``config/`` (``sim_arm.yaml``,
 ``planner.yaml``) and run in ``namespace`` (default: the root namespace), where every name
 of theirs resolves: ``<ns>/joint_states``, ``<ns>/goal_point``,
 ``<ns>/joint_trajectory_controller/joint_trajectory``, ``<ns>/planner_node/plan``. Launch
 it once per arm with different namespaces to run two arms on one domain. ``goal_topic``
-remaps the planner's ``goal_point`` (e.g. to RViz's ``/clicked_point``).
+remaps the planner's ``goal_point`` (e.g. to RViz's ``/clicked_point``). planner_node is a
+lifecycle node: it configures and activates itself unless ``autostart:=false``, when it waits
+unconfigured for ``ros2 lifecycle set <ns>/planner_node configure`` / ``activate`` (or a
+lifecycle manager).
 """
 
 
@@ -29,6 +32,7 @@ def generate_launch_description():
     goal_topic = LaunchConfiguration("goal_topic")
     log_directory = LaunchConfiguration("log_directory")
     joint_limits = LaunchConfiguration("joint_limits")
+    autostart = LaunchConfiguration("autostart")
     ros_home = os.environ.get("ROS_HOME") or os.path.join("~", ".ros")
     return LaunchDescription(
         [
@@ -48,6 +52,11 @@ def generate_launch_description():
                 default_value="",
                 description="MoveIt joint_limits.yaml for planner and arm; empty = the file shipped for the robot.",
             ),
+            DeclareLaunchArgument(
+                "autostart",
+                default_value="true",
+                description="planner_node configures and activates itself (false: wait for lifecycle transitions).",
+            ),
             Node(
                 package="manip_planner",
                 executable="sim_arm",
@@ -64,7 +73,7 @@ def generate_launch_description():
                 output="screen",
                 parameters=[
                     os.path.join(share, "config", "planner.yaml"),
-                    {"log_directory": log_directory, "joint_limits": joint_limits},
+                    {"log_directory": log_directory, "joint_limits": joint_limits, "autostart": autostart},
                 ],
                 remappings=[("goal_point", goal_topic)],
             ),

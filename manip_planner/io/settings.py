@@ -109,7 +109,7 @@ class NodeSettings:
     @property
     def request_limits(self):
         """The bounds a service request is checked against (:class:`~msg_adapters.plan_service.RequestLimits`)."""
-        from .plan_service import RequestLimits
+        from manip_planner.msg_adapters.plan_service import RequestLimits  # the ROS side's request bounds
 
         return RequestLimits(
             duration_range=_SPECS["duration"].range,

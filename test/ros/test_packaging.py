@@ -52,6 +52,7 @@ TEST_KEYS = {
     "rosbags": "python3-rosbags-pip",
     "catkin_pkg": "python3-catkin-pkg",
     "action_msgs": "action_msgs",
+    "lifecycle_msgs": "lifecycle_msgs",  # the lifecycle tests call the node's lifecycle services
 }
 TEST_PIP_ONLY = {"roboticstoolbox": "roboticstoolbox-python"}
 
