@@ -57,9 +57,23 @@ queued), so a goal flood costs one plan at a time and the last goal is always pl
 A reporter thread publishes markers and diagnostics and writes the run log after each
 plan, so planning never waits on I/O.
 
+Lifecycle
+---------
+A managed (lifecycle) node. ``configure`` loads and checks the settings (the one loader,
+:func:`manip_planner.io.settings.settings_from_values`), builds the robot model, starts the
+planning workers, the run log and the node's threads; ``activate`` creates the
+subscriptions, the service, the action and the duplicate check (the publishers send only
+while active); ``deactivate`` removes them again; ``cleanup`` stops the workers and closes
+the run log; ``shutdown`` does both from any state. With ``autostart`` (read-only
+parameter, default true) the node configures and activates itself at start-up, so plain
+``ros2 run`` works; ``autostart:=false`` leaves it unconfigured for ``ros2 lifecycle set``
+or a lifecycle manager (``~/change_state``, ``~/get_state``, ...). Parameters are
+validated on set in every state.
+
 Live replanning
 ---------------
-A topic goal that arrives while a trajectory executes (its time span has not elapsed
+The decisions below are those of :class:`manip_planner.execution.ExecutionTimeline`, the
+ROS-free object replay drives too (:mod:`manip_planner.ros.replay`). A topic goal that arrives while a trajectory executes (its time span has not elapsed
 since it was published) is planned incrementally when the joint state is fresh (age at
 most ``replan_max_state_age``): the support index k at the current execution time is
 pinned to the measured joint state, the goal factor is replaced and iSAM2 re-solves;
@@ -117,12 +131,11 @@ from visualization_msgs.msg import MarkerArray
 from manip_planner.exceptions import (
     ManipPlannerError,
     NoJointStateError,
-    PlannerUnavailableError,
     PlanningCanceledError,
 )
 from manip_planner.execution import ExecutionTimeline, ReplanPolicy, check_state_age, state_age
 from manip_planner.msg_adapters.diagnostics import duplicate_diagnostics, duplicate_findings, plan_diagnostics
-from manip_planner.msg_adapters.frame_params import FRAME_PARAMETER_NAMES, goal_frames
+from manip_planner.msg_adapters.frame_params import FRAME_PARAMETER_NAMES
 from manip_planner.msg_adapters.joint_state import joint_state_to_arrays
 from manip_planner.msg_adapters.markers import plan_markers, tool_path
 from manip_planner.msg_adapters.obstacle_msgs import obstacle_array_to_update
@@ -130,10 +143,8 @@ from manip_planner.msg_adapters.params import (
     PLANNER_PARAMETERS,
     ROBOT_PARAMETERS,
     NodeSettings,
-    capsules_from_settings,
     declare_planner_parameters,
     parameter_values,
-    robot_from_settings,
     settings_from_values,
     validate_changes,
 )
@@ -153,11 +164,12 @@ from manip_planner.msg_adapters.pose_goal import (
     make_tf2_buffer,
     point_stamped_to_pose_goal,
     pose_stamped_to_goal,
-    tf2_frame_lookup,
 )
 from manip_planner.msg_adapters.trajectory import sampled_to_joint_trajectory
+from manip_planner.ros.goal_mailbox import GoalMailbox
 from manip_planner.ros.plan_action import PlanActionServer
-from manip_planner.ros.plan_worker import PlannerSpec, PlanningTimeoutError, PlanWorker, spec_of
+from manip_planner.ros.plan_worker import PlannerSpec, PlanningTimeoutError, PlanWorker
+from manip_planner.ros.planner_cache import PlannerCache, static_key
 from manip_planner.ros.run_log import RunLog as _RunLog
 from manip_planner.ros.runtime_obstacles import RuntimeObstacles
 from manip_planner.ros.sent_trajectory import checked_trajectory_message
@@ -201,58 +213,6 @@ _LATCHED = QoSProfile(
 )
 
 
-class GoalMailbox:
-    """A one-slot mailbox: :meth:`put` replaces an unserved item (latest wins).
-
-    Attributes
-    ----------
-    received : int
-        Items put so far.
-    coalesced : int
-        Items replaced before they were taken.
-    """
-
-    def __init__(self):
-        self._cond = threading.Condition()
-        self._item = None
-        self._closed = False
-        self.received = 0
-        self.coalesced = 0
-
-    def put(self, item) -> None:
-        """Store ``item``, replacing (and counting) an item not yet taken."""
-        with self._cond:
-            if self._item is not None:
-                self.coalesced += 1
-            self._item = item
-            self.received += 1
-            self._cond.notify()
-
-    def put_if_empty(self, item) -> bool:
-        """Store ``item`` unless an item waits (which then wins); True when stored."""
-        with self._cond:
-            if self._item is not None:
-                return False
-            self._item = item
-            self.received += 1
-            self._cond.notify()
-            return True
-
-    def take(self, timeout: Optional[float] = None):
-        """The stored item (then empty), or None on timeout or after :meth:`close`."""
-        with self._cond:
-            if self._item is None and not self._closed:
-                self._cond.wait(timeout)
-            item, self._item = self._item, None
-            return item
-
-    def close(self) -> None:
-        """Wake the consumer; later :meth:`take` calls return at once."""
-        with self._cond:
-            self._closed = True
-            self._cond.notify_all()
-
-
 class _WorkerBackend:
     """A :class:`~manip_planner.execution.PlanBackend` on a planning worker process, for one planner spec."""
 
@@ -289,14 +249,9 @@ class PlannerNode(LifecycleNode):
         )
         self.settings: NodeSettings = declare_planner_parameters(self)
         self._settings_lock = threading.Lock()
-        self._robot_lock = threading.Lock()
-        self._robots: Dict[tuple, Tuple[Any, tuple, int]] = {}
-        self._robot_revision = 0
-        self._specs: Dict[tuple, PlannerSpec] = {}
-        self._frames_lock = threading.Lock()
-        self._frames: Dict[tuple, Any] = {}
         self._tf2 = None
         self._runtime_obstacles = RuntimeObstacles()
+        self._cache = PlannerCache(self._runtime_obstacles)  # robot models, planner specs, goal frames
         self._js_lock = threading.Lock()
         self._latest_js: Optional[Tuple[JointState, int]] = None
         self._timeline = ExecutionTimeline()  # what executes; replan-or-batch decisions (shared with replay)
@@ -329,9 +284,9 @@ class PlannerNode(LifecycleNode):
         the run log and the node's threads; create the (inactive) publishers."""
         try:
             self.settings = settings_from_values(parameter_values(self))
-            robot = self._build_robot(self.settings, fresh=True)[0]  # a bad robot model fails here, as on set
+            robot = self._cache.robot(self.settings, fresh=True)[0]  # a bad robot model fails here, as on set
             self._tf2 = make_tf2_buffer(self)  # None without tf2_ros: frames outside the URDF need world_frame
-            self._goal_frames(self.settings, robot)  # world_frame checked here
+            self._cache.goal_frames(self.settings, robot, self._tf2)  # world_frame checked here
         except ManipPlannerError as exc:
             self.get_logger().fatal(f"[{error_code_for(exc)}] cannot configure: {exc}")
             return TransitionCallbackReturn.FAILURE
@@ -395,7 +350,7 @@ class PlannerNode(LifecycleNode):
             )
         self._interfaces.append(self.create_timer(DUPLICATE_CHECK_PERIOD_S, self._check_duplicates))
         result = super().on_activate(state)
-        robot = self._build_robot(self.settings)[0]
+        robot = self._cache.robot(self.settings)[0]
         limits = robot.limits
         self.get_logger().info(
             f"ready: {robot.n_dof} joints {list(robot.joint_names)}, base {robot.base_frame!r}, tool "
@@ -469,7 +424,7 @@ class PlannerNode(LifecycleNode):
     def _validate_parameters(self, params):
         current = parameter_values(self)
         result, settings = validate_changes(
-            current, params, check_robot=lambda candidate: self._build_robot(candidate, fresh=True)
+            current, params, check_robot=lambda candidate: self._cache.robot(candidate, fresh=True)
         )
         if result.successful and any(p.name in PLANNER_PARAMETERS for p in params):
             reason = self._check_planner(settings)
@@ -477,7 +432,7 @@ class PlannerNode(LifecycleNode):
                 result = SetParametersResult(successful=False, reason=f"rejected: {reason}")
         if result.successful and any(p.name in FRAME_PARAMETER_NAMES + ROBOT_PARAMETERS for p in params):
             try:  # world_frame may not name a link of the (new) URDF
-                self._goal_frames(settings, self._build_robot(settings)[0])
+                self._cache.goal_frames(settings, self._cache.robot(settings)[0], self._tf2)
             except ManipPlannerError as exc:
                 result = SetParametersResult(successful=False, reason=f"rejected: {exc}")
         if not result.successful:
@@ -504,7 +459,7 @@ class PlannerNode(LifecycleNode):
         crash or hang (a native fault) is refused here instead of failing every plan.
         """
         try:
-            key, _robot, spec = self._spec(settings)
+            key, _robot, spec = self._cache.spec(settings)
         except ManipPlannerError as exc:
             return str(exc)
         checker = PlanWorker("check")
@@ -533,77 +488,6 @@ class PlannerNode(LifecycleNode):
             )
 
     # ------------------------------------------------------------------ planners
-    def _build_robot(self, settings: NodeSettings, fresh: bool = False) -> Tuple[Any, tuple, int]:
-        """``(robot, collision capsules, revision)`` of ``settings``; validates them.
-
-        The one check of the robot parameters (URDF, frames, joints, capsules, joint
-        limits file), used at start-up and on every set (``fresh``: files are read
-        again, so re-setting ``joint_limits`` reloads an edited file). ``revision``
-        changes with every fresh build.
-
-        Raises
-        ------
-        ManipPlannerError
-            Naming the parameter and value (unknown frame or link, bad capsule, the joint
-            and field of a bad joint-limits entry, ...).
-        """
-        key = settings.robot_key
-        with self._robot_lock:
-            entry = None if fresh else self._robots.get(key)
-        if entry is None:
-            robot = robot_from_settings(settings)
-            capsules = tuple(capsules_from_settings(robot, settings))
-            with self._robot_lock:
-                self._robot_revision += 1
-                entry = (robot, capsules, self._robot_revision)
-                if len(self._robots) >= 4 and key not in self._robots:
-                    self._robots.pop(next(iter(self._robots)))
-                self._robots[key] = entry
-        return entry
-
-    def _spec(self, settings: NodeSettings) -> Tuple[tuple, Any, PlannerSpec]:
-        """``(planner key, robot, PlannerSpec)`` of ``settings`` for the planning workers.
-
-        The spec's obstacles are the configured ones and the current runtime obstacles; the
-        key's last entry is the runtime set's revision (:func:`_static_key` drops it).
-        """
-        try:
-            robot, capsules, revision = self._build_robot(settings)
-        except ManipPlannerError as exc:
-            raise PlannerUnavailableError(f"the robot model cannot be built from the parameters: {exc}") from None
-        runtime_revision, runtime = self._runtime_obstacles.snapshot()
-        key = settings.planner_key() + (revision, ("runtime_obstacles", runtime_revision))
-        with self._robot_lock:
-            spec = self._specs.get(key)
-            if spec is None:
-                spec = spec_of(robot, settings.planner, tuple(settings.obstacles) + runtime, capsules)
-                if len(self._specs) >= 8:
-                    self._specs.pop(next(iter(self._specs)))
-                self._specs[key] = spec
-        return key, robot, spec
-
-    def _goal_frames(self, settings: NodeSettings, robot):
-        """The :class:`~manip_planner.kinematics.frames.GoalFrames` of ``robot`` with the frame parameters (cached).
-
-        Raises
-        ------
-        InvalidInputError
-            ``world_frame`` naming a link of the robot's URDF.
-        """
-        key = (settings.robot_key, settings.frames)
-        with self._frames_lock:
-            entry = self._frames.get(key)
-        if entry is None or entry[0] is not robot:
-            lookup = None
-            if self._tf2 is not None:
-                lookup = tf2_frame_lookup(self._tf2[0], robot.base_frame, settings.frames.tf2_timeout)
-            entry = (robot, goal_frames(robot, settings.frames, lookup))
-            with self._frames_lock:
-                if len(self._frames) >= 8 and key not in self._frames:
-                    self._frames.pop(next(iter(self._frames)))
-                self._frames[key] = entry
-        return entry[1]
-
     def _measured_q(self, robot):
         """The latest joint state's positions of ``robot``'s joints, or None (none or unusable)."""
         with self._js_lock:
@@ -641,8 +525,8 @@ class PlannerNode(LifecycleNode):
         now_ns = self.get_clock().now().nanoseconds
         self._reports.put((self.run_log.write_many, ([(topic, msg, now_ns)],)))  # every update, also refused ones
         try:
-            robot = self._build_robot(settings)[0]
-            frames = self._goal_frames(settings, robot)
+            robot = self._cache.robot(settings)[0]
+            frames = self._cache.goal_frames(settings, robot, self._tf2)
             update = obstacle_array_to_update(msg, frames, q=self._measured_q(robot))
             change = self._runtime_obstacles.apply(update, [o.name for o in settings.obstacles])
         except Exception as exc:  # noqa: BLE001 - a bad message never stops the node
@@ -767,7 +651,7 @@ class PlannerNode(LifecycleNode):
         js_msg, js_ns, robot = None, 0, None
         goal_topic = self.resolve_topic_name("~/obstacle_replan/goal") if replan_goal else self._goal_sub.topic_name
         try:
-            key, robot, spec = self._spec(settings)
+            key, robot, spec = self._cache.spec(settings)
             if replan_goal is None:
                 pose_goal, goal_topic = self._topic_goal(goal_msg, settings)
             js_msg, js_ns = self._latest_joint_state()
@@ -775,7 +659,7 @@ class PlannerNode(LifecycleNode):
             q, qd = joint_state_to_arrays(js_msg, robot.joint_names, field="joint_state")
             check_start_state(robot, q, qd, field="joint_state")
             if replan_goal is None:  # a goal in a moving link is placed at the measured configuration
-                goal, rotation = pose_goal.in_base(self._goal_frames(settings, robot), q=q)
+                goal, rotation = pose_goal.in_base(self._cache.goal_frames(settings, robot, self._tf2), q=q)
             else:
                 goal, rotation = replan_goal
             context.update(goal_x=float(goal[0]), goal_y=float(goal[1]), goal_z=float(goal[2]))
@@ -805,7 +689,7 @@ class PlannerNode(LifecycleNode):
                     (goal, rotation),
                     age,
                     decision_ns,
-                    _static_key(key),
+                    static_key(key),
                     spec.obstacles,
                     ReplanPolicy.of(settings),
                     deadline,
@@ -837,7 +721,7 @@ class PlannerNode(LifecycleNode):
                 execution = self._timeline.commit(
                     plan,
                     lambda: self.get_clock().now().nanoseconds,
-                    _static_key(key),
+                    static_key(key),
                     spec.obstacles,
                     (goal, rotation),
                     send=functools.partial(self._send_trajectory, traj_msg),
@@ -957,7 +841,7 @@ class PlannerNode(LifecycleNode):
         js_msg, js_ns = (request.start, start_ns) if _has_start(request.start) else (None, 0)
         robot = None
         try:
-            key, robot, spec = self._spec(settings)
+            key, robot, spec = self._cache.spec(settings)
             convert = service_goal_inputs if job is None else action_goal_inputs
             inputs = convert(request, robot.joint_names, limits=settings.request_limits)
             if inputs.start is None:
@@ -974,7 +858,7 @@ class PlannerNode(LifecycleNode):
                 q, qd = inputs.start
                 check_start_state(robot, q, qd, field="start")
             # a goal in a link the arm moves is placed at the start configuration
-            goal, rotation = inputs.goal.in_base(self._goal_frames(settings, robot), q=q)
+            goal, rotation = inputs.goal.in_base(self._cache.goal_frames(settings, robot, self._tf2), q=q)
             context.update(goal_x=float(goal[0]), goal_y=float(goal[1]), goal_z=float(goal[2]))
             context["goal_orientation"] = rotation is not None
             allowed = inputs.allowed_planning_time or settings.allowed_planning_time
@@ -1044,7 +928,7 @@ class PlannerNode(LifecycleNode):
             execution = self._timeline.commit(
                 result,
                 lambda: self.get_clock().now().nanoseconds,
-                _static_key(key),
+                static_key(key),
                 spec.obstacles,
                 (goal, rotation),
                 send=lambda: self._send_trajectory(traj_msg),
@@ -1193,11 +1077,6 @@ class PlannerNode(LifecycleNode):
         self._deactivate()
         self._release()
         return super().destroy_node()
-
-
-def _static_key(key: tuple) -> tuple:
-    """A planner key without its runtime-obstacle revision (what a live iSAM2 graph must match)."""
-    return key[:-1]
 
 
 def _node_path(namespace: str, name: str) -> str:

@@ -256,10 +256,10 @@ def test_obstacle_during_execution_goes_to_the_live_graph(system):
     p = system.probe
     q0 = p.wait_at_rest()
     goal = np.array([0.5, 0.5, 0.6])
-    n = len(p.trajectories)
-    answer = p.call(goal, start=q0, duration=4.0, execute=True)
+    # the plan is made once without executing it, to place the ball before the arm moves: the
+    # oracle's cost then never eats into the execution (the same request plans the same path)
+    answer = p.call(goal, start=q0, duration=4.0)
     assert answer.success, answer.message
-    assert p.spin_until(lambda: len(p.trajectories) > n, 10.0)
     positions = np.array([pt.positions for pt in answer.trajectory.points])
     # a ball 2 cm off the tool path late in the motion, clear of the arm during its first 1.6 s
     early = positions[: int(len(positions) * 1.6 / 4.0)]
@@ -271,7 +271,12 @@ def test_obstacle_during_execution_goes_to_the_live_graph(system):
             break
     else:
         pytest.fail("no point of the path is far enough from its beginning")
-    p.spin_until(lambda: False, 1.0)
+    n = len(p.trajectories)
+    executed = p.call(goal, start=q0, duration=4.0, execute=True)
+    assert executed.success, executed.message
+    np.testing.assert_allclose([pt.positions for pt in executed.trajectory.points], positions, atol=1e-6)
+    assert p.spin_until(lambda: len(p.trajectories) > n, 10.0)
+    p.spin_until(lambda: False, 0.5)
     since = len(p.diagnostics)
     n = len(p.trajectories)
     msg = ObstacleArray()
