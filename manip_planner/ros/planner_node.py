@@ -73,8 +73,9 @@ validated on set in every state.
 Live replanning
 ---------------
 The decisions below are those of :class:`manip_planner.execution.ExecutionTimeline`, the
-ROS-free object replay drives too (:mod:`manip_planner.ros.replay`). A topic goal that arrives while a trajectory executes (its time span has not elapsed
-since it was published) is planned incrementally when the joint state is fresh (age at
+ROS-free object replay drives too (:mod:`manip_planner.ros.replay`). A topic goal that
+arrives while a trajectory executes (its time span has not elapsed since it was published)
+is planned incrementally when the joint state is fresh (age at
 most ``replan_max_state_age``): the support index k at the current execution time is
 pinned to the measured joint state, the goal factor is replaced and iSAM2 re-solves;
 the trajectory from t_k on is published (starting "now"). When the state is older, the

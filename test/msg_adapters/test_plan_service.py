@@ -212,8 +212,8 @@ def test_a_start_with_only_velocities_is_refused():
 
 
 def test_state_age_and_start_velocity_checks():
-    from manip_planner.kinematics.robot_model import RobotModel
     from manip_planner.exceptions import StaleJointStateError
+    from manip_planner.kinematics.robot_model import RobotModel
     from manip_planner.msg_adapters.plan_service import check_start_state, check_state_age
 
     check_state_age(0.5, 1.0, 0.1, "/joint_states", "joint_state")
