@@ -109,7 +109,6 @@ import concurrent.futures
 import dataclasses
 import functools
 import gc
-import queue
 import threading
 import time
 import traceback
@@ -135,10 +134,9 @@ from manip_planner.exceptions import (
     PlanningCanceledError,
 )
 from manip_planner.execution import ExecutionTimeline, ReplanPolicy, check_state_age, state_age
-from manip_planner.msg_adapters.diagnostics import duplicate_diagnostics, duplicate_findings, plan_diagnostics
+from manip_planner.msg_adapters.diagnostics import duplicate_diagnostics, duplicate_findings
 from manip_planner.msg_adapters.frame_params import FRAME_PARAMETER_NAMES
 from manip_planner.msg_adapters.joint_state import joint_state_to_arrays
-from manip_planner.msg_adapters.markers import plan_markers, tool_path
 from manip_planner.msg_adapters.obstacle_msgs import obstacle_array_to_update
 from manip_planner.msg_adapters.params import (
     PLANNER_PARAMETERS,
@@ -169,6 +167,7 @@ from manip_planner.msg_adapters.pose_goal import (
 from manip_planner.msg_adapters.trajectory import sampled_to_joint_trajectory
 from manip_planner.ros.goal_mailbox import GoalMailbox
 from manip_planner.ros.plan_action import PlanActionServer
+from manip_planner.ros.plan_reports import PlanReporter, inputs_logged
 from manip_planner.ros.plan_worker import PlannerSpec, PlanningTimeoutError, PlanWorker
 from manip_planner.ros.planner_cache import PlannerCache, static_key
 from manip_planner.ros.run_log import RunLog as _RunLog
@@ -306,9 +305,7 @@ class PlannerNode(LifecycleNode):
         self._diag_pub = self.create_lifecycle_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, _RELIABLE)
         self.run_log = _RunLog(self)
         self.run_log.settings_changed()
-        self._reports: queue.Queue = queue.Queue()
-        self._reporter = threading.Thread(target=self._reporter_loop, name="planner_node_reports", daemon=True)
-        self._reporter.start()
+        self._reports = PlanReporter(self, self._wait_for_service_idle)  # planning never waits on I/O
         self._worker = threading.Thread(target=self._worker_loop, name="planner_node_goals", daemon=True)
         self._worker.start()
         for worker in self._workers.values():
@@ -413,9 +410,7 @@ class PlannerNode(LifecycleNode):
         self._service_pool.shutdown(wait=False, cancel_futures=True)
         if self._worker.is_alive() and threading.current_thread() is not self._worker:
             self._worker.join(timeout=10.0)
-        self._reports.put(None)
-        if self._reporter.is_alive():
-            self._reporter.join(timeout=10.0)
+        self._reports.close()
         self.run_log.close()
         for pub in (self._traj_pub, self._marker_pub, self._diag_pub):
             self.destroy_lifecycle_publisher(pub)
@@ -524,7 +519,7 @@ class PlannerNode(LifecycleNode):
         settings = self.settings
         topic = self._obstacles_sub.topic_name
         now_ns = self.get_clock().now().nanoseconds
-        self._reports.put((self.run_log.write_many, ([(topic, msg, now_ns)],)))  # every update, also refused ones
+        self._reports.put(self.run_log.write_many, [(topic, msg, now_ns)])  # every update, also refused ones
         try:
             robot = self._cache.robot(settings)[0]
             frames = self._cache.goal_frames(settings, robot, self._tf2)
@@ -670,10 +665,10 @@ class PlannerNode(LifecycleNode):
                 "topic",
                 exc,
                 context,
-                self._inputs_logged(self._js_sub.topic_name, js_msg, js_ns, goal_topic, goal_msg, start_ns),
+                inputs_logged(self._js_sub.topic_name, js_msg, js_ns, goal_topic, goal_msg, start_ns),
             )
             return
-        inputs_logged = self._inputs_logged(self._js_sub.topic_name, js_msg, js_ns, goal_topic, goal_msg, start_ns)
+        logged_inputs = inputs_logged(self._js_sub.topic_name, js_msg, js_ns, goal_topic, goal_msg, start_ns)
         context["joint_state_age_s"] = age
         allowed = settings.allowed_planning_time
         deadline = time.monotonic() + allowed + PLANNING_GRACE_S
@@ -700,7 +695,7 @@ class PlannerNode(LifecycleNode):
                 )
             except Exception as exc:  # noqa: BLE001 - unreachable goal, start out of limits, timeout ...
                 context["planning_time_s"] = time.perf_counter() - t_plan
-                self._reject("topic", exc, context, inputs_logged)
+                self._reject("topic", exc, context, logged_inputs)
                 return
             self._note_handle(plan.handle)
             result, sampled = plan.result, plan.sampled
@@ -749,7 +744,7 @@ class PlannerNode(LifecycleNode):
             goal,
             error,
             context,
-            inputs_logged + ([(self._traj_pub.topic_name, traj_msg, publish_ns)] if published else []),
+            logged_inputs + ([(self._traj_pub.topic_name, traj_msg, publish_ns)] if published else []),
         )
 
     def _send_trajectory(self, traj_msg: JointTrajectory) -> None:
@@ -893,7 +888,7 @@ class PlannerNode(LifecycleNode):
                 source,
                 exc,
                 context,
-                self._inputs_logged(start_topic, js_msg, js_ns, goal_topic, request.goal, start_ns),
+                inputs_logged(start_topic, js_msg, js_ns, goal_topic, request.goal, start_ns),
             )
             if job is not None and isinstance(exc, PlanningCanceledError):
                 raise  # the action ends the goal as canceled / preempted
@@ -957,25 +952,11 @@ class PlannerNode(LifecycleNode):
             goal,
             error,
             context,
-            self._inputs_logged(start_topic, js_msg, js_ns, goal_topic, request.goal, start_ns) + extra,
+            inputs_logged(start_topic, js_msg, js_ns, goal_topic, request.goal, start_ns) + extra,
         )
         return response
 
     # ------------------------------------------------------------------ outputs
-    @staticmethod
-    def _inputs_logged(js_topic: str, js_msg, js_ns: int, goal_topic: str, goal_msg, start_ns: int) -> list:
-        """Run-log items of a plan's inputs: the joint state, then the goal.
-
-        The goal is logged at the time its plan started and the joint state at its
-        receive time, but never after the goal: a reader pairing each goal with the
-        latest joint state before it finds the state the plan used.
-        """
-        items = []
-        if js_msg is not None:
-            items.append((js_topic, js_msg, min(int(js_ns), start_ns - 1), qos_profile_sensor_data))
-        items.append((goal_topic, goal_msg, start_ns))
-        return items
-
     def _reject(self, source: str, exc: BaseException, context: Dict[str, Any], logged) -> Tuple[str, str]:
         """Report an input that could not be planned: log line, diagnostics, run log."""
         code = error_code_for(exc)
@@ -985,85 +966,12 @@ class PlannerNode(LifecycleNode):
             self.get_logger().error(f"[internal_error] {source}: {message}\n{traceback.format_exc()}")
         else:
             self.get_logger().error(f"[{code}] {source}: {message}")
-        self._reports.put((self._report, (source, None, None, None, None, code, message, context, logged)))
+        self._reports.plan(source, None, None, None, None, code, message, context, logged)
         return code, message
 
-    def _finish(
-        self,
-        source: str,
-        settings: NodeSettings,
-        robot,
-        result,
-        sampled,
-        goal,
-        error: str,
-        context: Dict[str, Any],
-        logged,
-    ) -> None:
+    def _finish(self, source: str, settings: NodeSettings, robot, result, sampled, goal, error: str, context, logged):
         """Queue the markers, diagnostics and run log of a plan (the trajectory is out already)."""
-        self._reports.put((self._report, (source, settings, robot, result, sampled, error, "", context, logged, goal)))
-
-    def _reporter_loop(self) -> None:
-        """Run queued reports in order until the ``None`` sentinel (so planning never waits on I/O)."""
-        while True:
-            job = self._reports.get()
-            if job is None:
-                return
-            function, args = job
-            self._wait_for_service_idle()  # reports never compete with a service response
-            try:
-                function(*args)
-            except Exception as exc:  # noqa: BLE001 - reporting must not stop the node
-                self.get_logger().error(
-                    f"[internal_error] report: {type(exc).__name__}: {exc}\n{traceback.format_exc()}"
-                )
-
-    def _report(
-        self,
-        source: str,
-        settings: Optional[NodeSettings],
-        robot,
-        result,
-        sampled,
-        error: str,
-        message: str,
-        context: Dict[str, Any],
-        logged,
-        goal=None,
-    ) -> None:
-        """Markers (when there is a trajectory), the run log, then the diagnostics record of a plan."""
-        stamp = self.get_clock().now()
-        if sampled is not None:
-            try:
-                points = tool_path(robot, sampled.positions)
-                lam = sampled.manipulability
-                markers = plan_markers(
-                    points,
-                    lam,
-                    settings.base_frame,
-                    stamp.to_msg(),
-                    full_scale=result.lambda_max,
-                    goal=goal,
-                    obstacles=settings.obstacles,
-                    text=f"lambda/lambda_max: mean {result.mean_manipulability / result.lambda_max:.2f}, "
-                    f"final {result.final_manipulability / result.lambda_max:.2f}",
-                )
-                self._marker_pub.publish(markers)
-            except Exception as exc:  # noqa: BLE001 - markers are cosmetic
-                self.get_logger().warn(f"markers not published: {exc}")
-        diag = plan_diagnostics(
-            stamp.to_msg(),
-            self.get_fully_qualified_name(),
-            source=source,
-            error_code=error,
-            message=message,
-            result=result,
-            values=dict(context, **self._log_state()),
-        )
-        self.run_log.write_many(
-            [item for item in logged if item[1] is not None] + [(self._diag_pub.topic_name, diag, stamp.nanoseconds)]
-        )
-        self._diag_pub.publish(diag)
+        self._reports.plan(source, settings, robot, result, sampled, error, "", context, logged, goal)
 
     def _log_state(self) -> Dict[str, Any]:
         return {
