@@ -355,6 +355,7 @@ class ExecutionTimeline:
         request_options: Optional[Dict[str, Any]] = None,
         limit_violation: Optional[Callable[[Any], Optional[str]]] = None,
         timeout_errors: tuple = (),
+        info: Optional[Dict[str, Any]] = None,
     ) -> GoalPlan:
         """Plan a goal from the measured state ``(q, qd)``: iSAM2 on the executing trajectory, else batch.
 
@@ -378,10 +379,16 @@ class ExecutionTimeline:
             ``sampled -> str or None``: an iSAM2 result that leaves a limit falls back to batch.
         timeout_errors : tuple of exception types
             Raised on by an iSAM2 replan: the deadline is spent, no batch plan follows.
+        info : dict, optional
+            Filled with the diagnostics values (and returned as :attr:`GoalPlan.info`); the
+            caller keeps what was found also when planning raises (e.g. why iSAM2 failed
+            before a batch plan timed out).
         """
         execution = self.current
         goal_position, rotation = goal
-        t_exec, info = self.replan_decision(execution, now_ns, age_s, planner_key, policy)
+        t_exec, found = self.replan_decision(execution, now_ns, age_s, planner_key, policy)
+        info = {} if info is None else info
+        info.update(found)
         if t_exec is not None:
             plan = self._replan(
                 execution, t_exec, q, qd, goal, obstacles, policy, deadline, info, limit_violation, timeout_errors

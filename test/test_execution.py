@@ -271,3 +271,18 @@ def test_local_backend_replans_the_executing_plan_on_isam2(local):
     assert second.result.method == "isam2" and second.result.success
     assert second.t_k >= t_exec - 1e-9 and second.sampled.times[0] == pytest.approx(second.t_k)
     assert second.result.goal_error_m < 1e-3
+
+
+def test_the_caller_keeps_the_isam2_findings_when_the_batch_plan_raises():
+    class Failing(FakeBackend):
+        def plan(self, request, keep, deadline):
+            if self.calls:
+                raise RuntimeError("batch failed")
+            return super().plan(request, keep, deadline)
+
+    timeline, backend = ExecutionTimeline(), Failing(replan_raises=ValueError("isam2 failed"))
+    _committed(timeline, backend)
+    info = {}
+    with pytest.raises(RuntimeError):
+        _plan(timeline, backend, int(0.5 * S), info=info)
+    assert info["isam2_status"] == "error" and "isam2 failed" in info["isam2_message"]

@@ -677,6 +677,7 @@ class PlannerNode(LifecycleNode):
         while True:
             t_plan = time.perf_counter()
             context["decision_ns"] = decision_ns = self.get_clock().now().nanoseconds  # replay decides at it too
+            info: Dict[str, Any] = {}
             try:
                 plan = self._timeline.plan_goal(
                     backend,
@@ -692,8 +693,10 @@ class PlannerNode(LifecycleNode):
                     request_options={"allowed_planning_time": allowed},
                     limit_violation=lambda sampled: limit_violation(sampled, robot.limits),
                     timeout_errors=(PlanningTimeoutError,),
+                    info=info,
                 )
             except Exception as exc:  # noqa: BLE001 - unreachable goal, start out of limits, timeout ...
+                context.update(info)  # e.g. why iSAM2 failed before the batch plan timed out
                 context["planning_time_s"] = time.perf_counter() - t_plan
                 self._reject("topic", exc, context, logged_inputs)
                 return
