@@ -276,7 +276,7 @@ def test_obstacle_during_execution_goes_to_the_live_graph(system):
     assert executed.success, executed.message
     np.testing.assert_allclose([pt.positions for pt in executed.trajectory.points], positions, atol=1e-6)
     assert p.spin_until(lambda: len(p.trajectories) > n, 10.0)
-    p.spin_until(lambda: False, 0.5)
+    p.spin_until(lambda: False, 1.0)  # the ball appears about 1 s into the motion
     since = len(p.diagnostics)
     n = len(p.trajectories)
     msg = ObstacleArray()
