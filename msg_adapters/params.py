@@ -32,7 +32,8 @@ Node: ``sample_rate`` (Hz), ``log_directory`` ("" = no run logs; default
 ``joint_state_timeout`` (s; 0 = never stale), ``trajectory_topic`` (read-only, relative),
 ``replan_during_execution``, ``replan_max_state_age`` (s), ``future_stamp_tolerance`` (s),
 ``joint_limits`` (path of a MoveIt joint_limits.yaml; "" = the default shipped for the
-robot, e.g. ``config/joint_limits_ur10.yaml``).
+robot, e.g. ``config/joint_limits_ur10.yaml``), ``autostart`` (read-only; false = the
+lifecycle node starts unconfigured).
 """
 
 from __future__ import annotations

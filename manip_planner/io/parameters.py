@@ -353,6 +353,14 @@ _NODE_SPECS = (
         "A goal arriving while a trajectory executes updates the iSAM2 graph from the measured state "
         "(true) or is planned from scratch (false).",
     ),
+    ParamSpec(
+        "autostart",
+        True,
+        _T.PARAMETER_BOOL,
+        "The lifecycle node configures and activates itself at start-up (true), or starts unconfigured and "
+        "waits for the lifecycle transitions (false).",
+        read_only=True,
+    ),
 ) + frame_param_specs()
 
 #: Every PlannerConfig field, as a parameter.

@@ -117,7 +117,7 @@ from typing import Any, Dict, Optional, Tuple
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PointStamped, PoseStamped
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -239,14 +239,6 @@ class PlannerNode(LifecycleNode):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
-        self.declare_parameter(
-            "autostart",
-            True,
-            ParameterDescriptor(
-                description="Configure and activate at start-up (false: wait for the lifecycle transitions).",
-                read_only=True,
-            ),
-        )
         self.settings: NodeSettings = declare_planner_parameters(self)
         self._settings_lock = threading.Lock()
         self._tf2 = None
