@@ -46,11 +46,11 @@ from typing import Dict, List, Mapping, Optional, Sequence, Tuple
 import numpy as np
 
 from manip_planner.cli.main import EXIT_FAILURE, EXIT_OK
-from manip_planner.cli.metrics import SampleCheck, check_samples, hermite_accelerations
+from manip_planner.cli.metrics import SampleCheck, check_samples, first_self_collision, hermite_accelerations
 from manip_planner.cli.reactive import DEFAULT_NEO_SETTINGS, NeoSettings, ReactiveResult, run_neo
 from manip_planner.collision.obstacles import Sphere
 from manip_planner.config import PlannerConfig
-from manip_planner.exceptions import InvalidInputError, ManipPlannerError
+from manip_planner.exceptions import InvalidInputError, ManipPlannerError, StartInSelfCollisionError
 from manip_planner.kinematics.ik import reach_radius, solve_position_ik
 from manip_planner.kinematics.manipulability import ManipulabilityModel
 from manip_planner.kinematics.robot_data import example_robot_data_path
@@ -136,6 +136,8 @@ class PlanRecord:
     duration_s: float
     check: Optional[SampleCheck]
     result: Optional[PlanResult] = field(default=None, repr=False)
+    #: First mesh contact with the SRDF this package ships (:func:`_shipped_srdf_check`), None when free.
+    all_pairs_collision: Optional[str] = None
 
 
 @dataclass(frozen=True)
@@ -348,6 +350,54 @@ def problem_duration(planner: Planner, problem: BenchProblem, base: float = BASE
     return max(base, math.ceil(DURATION_MARGIN * t_min * 10.0) / 10.0)
 
 
+def pair_mesh_distance(robot: RobotModel, q: np.ndarray, link_a: str, link_b: str) -> str:
+    """The collision meshes' distance of one link pair at ``q`` (every geometry pair of the two
+    links, no SRDF), as a sentence for the failure list of a refused start."""
+    import pinocchio as pin
+
+    checker = _all_pairs(robot)
+    pin.computeDistances(robot.pin_model, checker._data, checker._geom, checker._gdata, np.asarray(q, dtype=float))
+    d = [
+        r.min_distance
+        for pair, r in zip(checker.pairs, checker._gdata.distanceResults)
+        if set(pair) == {link_a, link_b}
+    ]
+    if not d:
+        return f"the meshes of {link_a} and {link_b} are not a checked pair"
+    return f"their collision meshes are {1e3 * min(d):.1f} mm apart"
+
+
+#: Mesh checkers of every non-adjacent pair (no SRDF) and with the shipped SRDF, per robot name.
+_ALL_PAIRS: Dict[str, object] = {}
+_SHIPPED: Dict[str, object] = {}
+
+
+def _shipped_srdf_check(robot: RobotModel):
+    """The mesh check with the SRDF this package ships for ``robot`` (cached per robot name).
+
+    For the UR10 that is ``config/ur10.srdf``, sampled from the UR10's own meshes: it checks
+    forearm-wrist_2 and forearm-wrist_3, which example-robot-data's UR5 SRDF (the
+    independent check) disables although the UR10 meshes can touch; for the Panda it is
+    Franka's SRDF, the independent check's own (whose disabled pairs, e.g. link5-link7,
+    have overlapping meshes in ordinary configurations)."""
+    from manip_planner.cli.mesh_check import MeshCollisionChecker, default_srdf_path
+
+    checker = _SHIPPED.get(robot.name)
+    if checker is None:
+        checker = _SHIPPED[robot.name] = MeshCollisionChecker(robot, default_srdf_path(robot))
+    return checker
+
+
+def _all_pairs(robot: RobotModel):
+    """The mesh check of every non-adjacent link pair of ``robot`` (no SRDF; cached per robot name)."""
+    from manip_planner.cli.mesh_check import MeshCollisionChecker
+
+    checker = _ALL_PAIRS.get(robot.name)
+    if checker is None:
+        checker = _ALL_PAIRS[robot.name] = MeshCollisionChecker(robot, srdf_path=None)
+    return checker
+
+
 def _plan(planner: Planner, problem: BenchProblem, use_singularity: bool, duration, mesh) -> PlanRecord:
     request = PlanRequest(
         start_q=problem.start, goal_position=problem.goal, use_singularity=use_singularity, duration=duration
@@ -356,9 +406,12 @@ def _plan(planner: Planner, problem: BenchProblem, use_singularity: bool, durati
     try:
         result = planner.plan(request, sample_dt=0.01)
     except ManipPlannerError as exc:
+        message = str(exc)
+        if isinstance(exc, StartInSelfCollisionError):
+            message += f"; {pair_mesh_distance(planner.robot, problem.start, exc.link_a, exc.link_b)}"
         return PlanRecord(
             status=exc.code,
-            message=str(exc),
+            message=message,
             ok=False,
             mean_lambda=math.nan,
             plan_time_s=time.perf_counter() - t0,
@@ -369,6 +422,7 @@ def _plan(planner: Planner, problem: BenchProblem, use_singularity: bool, durati
     check = check_samples(
         planner.robot, planner.robot.limits, s.times, s.positions, s.velocities, getattr(s, "accelerations", None), mesh
     )
+    strict = first_self_collision(_shipped_srdf_check(planner.robot), s.times, s.positions) if result.success else None
     return PlanRecord(
         status=result.status.value,
         message=result.message,
@@ -378,6 +432,7 @@ def _plan(planner: Planner, problem: BenchProblem, use_singularity: bool, durati
         duration_s=float(s.times[-1] - s.times[0]),
         check=check,
         result=result,
+        all_pairs_collision=strict,
     )
 
 
@@ -431,6 +486,22 @@ def _count(flags: Sequence[bool]) -> str:
     return f"{sum(flags)}/{len(flags)}"
 
 
+def _percentiles(values: Sequence[float]) -> str:
+    v = np.asarray([x for x in values if np.isfinite(x)], dtype=float)
+    if v.size == 0:
+        return "-"
+    return " / ".join(f"{x:.2f}" for x in np.percentile(v, [10, 25, 50, 75, 90]))
+
+
+def _from_other_end(result: Optional[PlanResult]) -> bool:
+    """The plan is the solve from another end configuration (METHOD.md section 19)."""
+    if result is None:
+        return False
+    ok = [a for a in result.attempts if a.status.success]
+    best = max(ok, key=lambda a: a.mean_manipulability, default=None)
+    return best is not None and "end configuration" in best.name and result.method != "gpmp2-fallback"
+
+
 def _kinds(records: Sequence[PlanRecord]) -> str:
     """'a/n, b/n, c/n': plans whose limit check finds no position / speed / acceleration violation."""
     return ", ".join(
@@ -448,6 +519,7 @@ def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
     eq = [o for o in arrived if o.neo_plan is not None and o.neo_plan.ok]
     eq_ratio = [o.neo_plan.mean_lambda / o.neo.mean_manipulability for o in eq]
     kinds = [o.problem.start_kind for o in outcomes]
+    ratios = [o.aware.mean_lambda / max(o.gpmp2.mean_lambda, 1e-12) for o in both]
     return {
         "problems (near-singular / generic / with an obstacle)": (
             f"{len(outcomes)} ({kinds.count('near-singular')} / {kinds.count('generic')} / "
@@ -474,15 +546,27 @@ def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
         "singularity-aware ok plans free of self-collision (mesh check)": _count(
             [o.aware.check.collision_free for o in ok_s]
         ),
+        "ok plans free of self-collision by the mesh check with the shipped SRDF, GPMP2 / singularity-aware": (
+            f"{_count([o.gpmp2.all_pairs_collision is None for o in ok_g])} / "
+            f"{_count([o.aware.all_pairs_collision is None for o in ok_s])}"
+        ),
         "max speed / limit, ok plans (both planners): median (min - max)": _spread(
             [p.check.max_speed_ratio for p in ok_plans], ".2f"
         ),
         "max acceleration / limit, ok plans (both planners)": _spread(
             [p.check.max_acceleration_ratio for p in ok_plans], ".2f"
         ),
-        "mean-lambda ratio singularity-aware / GPMP2 (both ok)": _spread(
-            [o.aware.mean_lambda / max(o.gpmp2.mean_lambda, 1e-12) for o in both], ".2f"
+        "mean-lambda ratio singularity-aware / GPMP2 (both ok)": _spread(ratios, ".2f"),
+        "same ratio: 10th / 25th / 50th / 75th / 90th percentile": _percentiles(ratios),
+        "same ratio, near-singular starts / generic starts": (
+            f"{_spread([r for r, o in zip(ratios, both) if o.problem.start_kind == 'near-singular'], '.2f')} / "
+            f"{_spread([r for r, o in zip(ratios, both) if o.problem.start_kind == 'generic'], '.2f')}"
         ),
+        "problems with the ratio >= 3 (both ok)": _count([r >= 3.0 for r in ratios]),
+        "largest possible ratio, lambda_max / GPMP2 mean lambda (both ok)": _spread(
+            [o.lambda_max / max(o.gpmp2.mean_lambda, 1e-12) for o in both], ".2f"
+        ),
+        "mean lambda / lambda_max, GPMP2 ok": _spread([o.gpmp2.mean_lambda / o.lambda_max for o in ok_g], ".2f"),
         "mean lambda / lambda_max, singularity-aware ok": _spread(
             [o.aware.mean_lambda / o.lambda_max for o in ok_s], ".2f"
         ),
@@ -491,6 +575,12 @@ def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
         ),
         "plan time singularity-aware (planned problems), s": _spread(
             [o.aware.plan_time_s for o in outcomes if o.aware.result is not None], ".3f"
+        ),
+        "singularity-aware solves per plan (attempts)": _spread(
+            [len(o.aware.result.attempts) for o in outcomes if o.aware.result is not None], ".0f"
+        ),
+        "singularity-aware ok plans from another end configuration": _count(
+            [_from_other_end(o.aware.result) for o in ok_s]
         ),
         "problems refused before planning (both planners)": _count(
             [o.gpmp2.result is None and o.aware.result is None for o in outcomes]
@@ -535,6 +625,8 @@ def summary_markdown(outcomes: Sequence[ProblemOutcome], seed: int) -> str:
                 notes.append(f"ok but the limit check finds: {rec.check.violation.message}")
             if rec.ok and rec.check is not None and not rec.check.collision_free:
                 notes.append(f"ok but self-collision: {rec.check.self_collision}")
+            if rec.ok and rec.all_pairs_collision is not None:
+                notes.append(f"ok but the check with the shipped SRDF finds: {rec.all_pairs_collision}")
             if notes:
                 failures.append(
                     f"- problem {pr.index} ({pr.robot}, {pr.start_kind}"

@@ -57,10 +57,25 @@ queued), so a goal flood costs one plan at a time and the last goal is always pl
 A reporter thread publishes markers and diagnostics and writes the run log after each
 plan, so planning never waits on I/O.
 
+Lifecycle
+---------
+A managed (lifecycle) node. ``configure`` loads and checks the settings (the one loader,
+:func:`manip_planner.io.settings.settings_from_values`), builds the robot model, starts the
+planning workers, the run log and the node's threads; ``activate`` creates the
+subscriptions, the service, the action and the duplicate check (the publishers send only
+while active); ``deactivate`` removes them again; ``cleanup`` stops the workers and closes
+the run log; ``shutdown`` does both from any state. With ``autostart`` (read-only
+parameter, default true) the node configures and activates itself at start-up, so plain
+``ros2 run`` works; ``autostart:=false`` leaves it unconfigured for ``ros2 lifecycle set``
+or a lifecycle manager (``~/change_state``, ``~/get_state``, ...). Parameters are
+validated on set in every state.
+
 Live replanning
 ---------------
-A topic goal that arrives while a trajectory executes (its time span has not elapsed
-since it was published) is planned incrementally when the joint state is fresh (age at
+The decisions below are those of :class:`manip_planner.execution.ExecutionTimeline`, the
+ROS-free object replay drives too (:mod:`manip_planner.ros.replay`). A topic goal that
+arrives while a trajectory executes (its time span has not elapsed since it was published)
+is planned incrementally when the joint state is fresh (age at
 most ``replan_max_state_age``): the support index k at the current execution time is
 pinned to the measured joint state, the goal factor is replaced and iSAM2 re-solves;
 the trajectory from t_k on is published (starting "now"). When the state is older, the
@@ -92,12 +107,11 @@ from __future__ import annotations
 
 import concurrent.futures
 import dataclasses
+import functools
 import gc
-import queue
 import threading
 import time
 import traceback
-from dataclasses import dataclass
 from typing import Any, Dict, Optional, Tuple
 
 import rclpy
@@ -106,7 +120,7 @@ from geometry_msgs.msg import PointStamped, PoseStamped
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
@@ -114,34 +128,33 @@ from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 from visualization_msgs.msg import MarkerArray
 
-from manip_planner.exceptions import ManipPlannerError, PlanningCanceledError
-from manip_planner.msg_adapters.diagnostics import duplicate_diagnostics, duplicate_findings, plan_diagnostics
-from manip_planner.msg_adapters.frame_params import FRAME_PARAMETER_NAMES, goal_frames
+from manip_planner.exceptions import (
+    ManipPlannerError,
+    NoJointStateError,
+    PlanningCanceledError,
+)
+from manip_planner.execution import ExecutionTimeline, ReplanPolicy, check_state_age, state_age
+from manip_planner.msg_adapters.diagnostics import duplicate_diagnostics, duplicate_findings
+from manip_planner.msg_adapters.frame_params import FRAME_PARAMETER_NAMES
 from manip_planner.msg_adapters.joint_state import joint_state_to_arrays
-from manip_planner.msg_adapters.markers import plan_markers, tool_path
 from manip_planner.msg_adapters.obstacle_msgs import obstacle_array_to_update
 from manip_planner.msg_adapters.params import (
     PLANNER_PARAMETERS,
     ROBOT_PARAMETERS,
     NodeSettings,
-    capsules_from_settings,
     declare_planner_parameters,
     parameter_values,
-    robot_from_settings,
     settings_from_values,
     validate_changes,
 )
 from manip_planner.msg_adapters.plan_goal import action_goal_inputs, service_goal_inputs
 from manip_planner.msg_adapters.plan_service import (
-    PlanInputError,
     check_start_state,
-    check_state_age,
     error_code_for,
     fill_error,
     fill_response,
     limit_violation,
     make_plan_request,
-    no_joint_state_error,
     published_violation,
 )
 from manip_planner.msg_adapters.plan_service import has_start as _has_start
@@ -150,13 +163,16 @@ from manip_planner.msg_adapters.pose_goal import (
     make_tf2_buffer,
     point_stamped_to_pose_goal,
     pose_stamped_to_goal,
-    tf2_frame_lookup,
 )
 from manip_planner.msg_adapters.trajectory import sampled_to_joint_trajectory
+from manip_planner.ros.goal_mailbox import GoalMailbox
 from manip_planner.ros.plan_action import PlanActionServer
-from manip_planner.ros.plan_worker import PlannerSpec, PlanningTimeoutError, PlanWorker, spec_of
+from manip_planner.ros.plan_reports import PlanReporter, inputs_logged
+from manip_planner.ros.plan_worker import PlannerSpec, PlanningTimeoutError, PlanWorker
+from manip_planner.ros.planner_cache import PlannerCache, static_key
 from manip_planner.ros.run_log import RunLog as _RunLog
-from manip_planner.ros.runtime_obstacles import RuntimeObstacles, obstacle_ops
+from manip_planner.ros.runtime_obstacles import RuntimeObstacles
+from manip_planner.ros.sent_trajectory import checked_trajectory_message
 from manip_planner.ros.trajectory_execution import TrajectoryExecution
 from manip_planner_msgs.action import PlanTrajectory as PlanTrajectoryAction
 from manip_planner_msgs.msg import ObstacleArray
@@ -198,82 +214,21 @@ _LATCHED = QoSProfile(
 )
 
 
-class GoalMailbox:
-    """A one-slot mailbox: :meth:`put` replaces an unserved item (latest wins).
+class _WorkerBackend:
+    """A :class:`~manip_planner.execution.PlanBackend` on a planning worker process, for one planner spec."""
 
-    Attributes
-    ----------
-    received : int
-        Items put so far.
-    coalesced : int
-        Items replaced before they were taken.
-    """
+    def __init__(self, worker: PlanWorker, key: tuple, spec: PlannerSpec, sample_dt: float, **plan_kwargs):
+        self.worker, self.key, self.spec, self.sample_dt = worker, key, spec, float(sample_dt)
+        self.plan_kwargs = plan_kwargs  # on_progress, should_stop of an action goal
 
-    def __init__(self):
-        self._cond = threading.Condition()
-        self._item = None
-        self._closed = False
-        self.received = 0
-        self.coalesced = 0
+    def plan(self, request, keep: bool, deadline: float):
+        return self.worker.plan(self.key, self.spec, request, self.sample_dt, keep, deadline, **self.plan_kwargs)
 
-    def put(self, item) -> None:
-        """Store ``item``, replacing (and counting) an item not yet taken."""
-        with self._cond:
-            if self._item is not None:
-                self.coalesced += 1
-            self._item = item
-            self.received += 1
-            self._cond.notify()
-
-    def put_if_empty(self, item) -> bool:
-        """Store ``item`` unless an item waits (which then wins); True when stored."""
-        with self._cond:
-            if self._item is not None:
-                return False
-            self._item = item
-            self.received += 1
-            self._cond.notify()
-            return True
-
-    def take(self, timeout: Optional[float] = None):
-        """The stored item (then empty), or None on timeout or after :meth:`close`."""
-        with self._cond:
-            if self._item is None and not self._closed:
-                self._cond.wait(timeout)
-            item, self._item = self._item, None
-            return item
-
-    def close(self) -> None:
-        """Wake the consumer; later :meth:`take` calls return at once."""
-        with self._cond:
-            self._closed = True
-            self._cond.notify_all()
+    def replan(self, handle, t, q, qd, goal, rotation, ops, sample_dt, deadline):
+        return self.worker.replan(handle, t, q, qd, goal, sample_dt, deadline, goal_rotation=rotation, obstacle_ops=ops)
 
 
-@dataclass
-class _Execution:
-    """The trajectory the controller executes (as far as the node knows).
-
-    ``worker`` holds its iSAM2 replanner under ``handle`` (None or ``("unavailable",
-    reason)`` when there is none). ``t0_ns`` is the node-clock time of t = 0 of the
-    replanner's timeline: execution time t = (now - t0_ns) / 1e9; it runs until
-    t = ``duration``.
-    """
-
-    worker: Any
-    handle: Any
-    t0_ns: int
-    duration: float
-    planner_key: tuple
-    generation: int
-    obstacles: tuple = ()  # the runtime obstacles in the live iSAM2 graph
-    goal: Any = None  # (position (3,), rotation (3, 3) or None), base frame
-
-    def time_at(self, now_ns: int) -> float:
-        return (now_ns - self.t0_ns) * 1e-9
-
-
-class PlannerNode(Node):
+class PlannerNode(LifecycleNode):
     """ROS 2 node ``planner_node`` (see the module docstring).
 
     Raises
@@ -287,42 +242,76 @@ class PlannerNode(Node):
         super().__init__(NODE_NAME, **kwargs)
         self.settings: NodeSettings = declare_planner_parameters(self)
         self._settings_lock = threading.Lock()
-        self._robot_lock = threading.Lock()
-        self._robots: Dict[tuple, Tuple[Any, tuple, int]] = {}
-        self._robot_revision = 0
-        self._specs: Dict[tuple, PlannerSpec] = {}
-        self._build_robot(self.settings)  # fail at start-up on a bad robot model, as on set
-        self._frames_lock = threading.Lock()
-        self._frames: Dict[tuple, Any] = {}
-        self._tf2 = make_tf2_buffer(self)  # None without tf2_ros: frames outside the URDF need world_frame
-        self._goal_frames(self.settings, self._build_robot(self.settings)[0])  # world_frame checked at start-up
+        self._tf2 = None
         self._runtime_obstacles = RuntimeObstacles()
+        self._cache = PlannerCache(self._runtime_obstacles)  # robot models, planner specs, goal frames
         self._js_lock = threading.Lock()
         self._latest_js: Optional[Tuple[JointState, int]] = None
-        self._exec_lock = threading.Lock()
-        self._execution: Optional[_Execution] = None
-        self._generation = 0
+        self._timeline = ExecutionTimeline()  # what executes; replan-or-batch decisions (shared with replay)
         self._plan_id_lock = threading.Lock()
         self._plan_id = 0
         self._warned_once: set = set()
         self._duplicates: Tuple[str, ...] = ()
         self.settings_topic = self.resolve_topic_name("~/settings")
+        self._service_name = self.resolve_service_name("~/plan")
+        self._service_lock = threading.Lock()
+        self._service_active = 0
+        self._service_idle_since = time.monotonic()
+        self._workers: Dict[str, PlanWorker] = {}
+        self._interfaces: list = []  # what activate creates and deactivate destroys
+        self._action = None
+        self._trajectory_execution = None
+        self.run_log = None
+        self._stop = threading.Event()
+        self._mailbox = GoalMailbox()
+        self.add_on_set_parameters_callback(self._validate_parameters)
+        self.add_post_set_parameters_callback(self._apply_parameters)
 
+    @property
+    def autostart(self) -> bool:
+        """The ``autostart`` parameter: configure and activate at start-up."""
+        return bool(self.get_parameter("autostart").value)
+
+    # ------------------------------------------------------------------ lifecycle
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Load and check the settings, build the robot model, start the planning workers,
+        the run log and the node's threads; create the (inactive) publishers."""
+        try:
+            self.settings = settings_from_values(parameter_values(self))
+            robot = self._cache.robot(self.settings, fresh=True)[0]  # a bad robot model fails here, as on set
+            self._tf2 = make_tf2_buffer(self)  # None without tf2_ros: frames outside the URDF need world_frame
+            self._cache.goal_frames(self.settings, robot, self._tf2)  # world_frame checked here
+        except ManipPlannerError as exc:
+            self.get_logger().fatal(f"[{error_code_for(exc)}] cannot configure: {exc}")
+            return TransitionCallbackReturn.FAILURE
+        self._stop = threading.Event()
+        self._mailbox = GoalMailbox()
         self._workers = {
             role: PlanWorker(role, log=self._worker_log) for role in ("service", "topic")
         }  # the service never waits behind topic goals
         for worker in self._workers.values():
             worker.start()
-        self._service_lock = threading.Lock()
-        self._service_active = 0
-        self._service_idle_since = time.monotonic()
         self._service_pool = concurrent.futures.ThreadPoolExecutor(
             max_workers=4, thread_name_prefix="planner_node_service"
         )
+        self._traj_pub = self.create_lifecycle_publisher(JointTrajectory, self.settings.trajectory_topic, _RELIABLE)
+        self._marker_pub = self.create_lifecycle_publisher(MarkerArray, "~/markers", _RELIABLE)
+        self._diag_pub = self.create_lifecycle_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, _RELIABLE)
+        self.run_log = _RunLog(self)
+        self.run_log.settings_changed()
+        self._reports = PlanReporter(self, self._wait_for_service_idle)  # planning never waits on I/O
+        self._worker = threading.Thread(target=self._worker_loop, name="planner_node_goals", daemon=True)
+        self._worker.start()
+        for worker in self._workers.values():
+            worker.start(wait=WORKER_START_TIMEOUT_S)
+        self.get_logger().info(
+            f"configured: planning workers {[w.pid for w in self._workers.values()]}; run log: "
+            f"{self.run_log.path or self.run_log.error or 'disabled'}"
+        )
+        return TransitionCallbackReturn.SUCCESS
 
-        self._traj_pub = self.create_publisher(JointTrajectory, self.settings.trajectory_topic, _RELIABLE)
-        self._marker_pub = self.create_publisher(MarkerArray, "~/markers", _RELIABLE)
-        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, _RELIABLE)
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Subscriptions, the service, the action and the duplicate check go live; publishers activate."""
         self._js_sub = self.create_subscription(
             JointState, JOINT_STATES_TOPIC, self._on_joint_state, qos_profile_sensor_data
         )
@@ -335,6 +324,7 @@ class PlannerNode(Node):
         self._srv = self.create_service(
             PlanTrajectory, "~/plan", self._on_plan_request, callback_group=MutuallyExclusiveCallbackGroup()
         )
+        self.run_log.record_service(self._srv)
         # the action in its own group too (its goal, cancel and result requests never wait on other callbacks)
         self._action = PlanActionServer(
             self,
@@ -343,32 +333,20 @@ class PlannerNode(Node):
             error_code_fn=error_code_for,
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
-        self._service_name = self.resolve_service_name("~/plan")
-        self._description_sub = None
-        if self.settings.robot_description_topic:
-            self._description_sub = self.create_subscription(
-                String, self.settings.robot_description_topic, self._on_robot_description, _LATCHED
-            )
-        self.add_on_set_parameters_callback(self._validate_parameters)
-        self.add_post_set_parameters_callback(self._apply_parameters)
-        self._duplicate_timer = self.create_timer(DUPLICATE_CHECK_PERIOD_S, self._check_duplicates)
-
-        self.run_log = _RunLog(self)
-        self.run_log.settings_changed()
         # trajectories go out through FollowJointTrajectory or the topic, monitored (ros/trajectory_execution.py)
         self._trajectory_execution = TrajectoryExecution(
             self, self._traj_pub, lambda: self.settings.execution, JOINT_STATES_TOPIC, self._diag_pub, self.run_log
         )
-        self._mailbox = GoalMailbox()
-        self._stop = threading.Event()
-        self._reports: queue.Queue = queue.Queue()
-        self._reporter = threading.Thread(target=self._reporter_loop, name="planner_node_reports", daemon=True)
-        self._reporter.start()
-        self._worker = threading.Thread(target=self._worker_loop, name="planner_node_goals", daemon=True)
-        self._worker.start()
-        for worker in self._workers.values():
-            worker.start(wait=WORKER_START_TIMEOUT_S)
-        robot = self._build_robot(self.settings)[0]
+        self._interfaces = [self._js_sub, self._goal_sub, self._pose_sub, self._obstacles_sub, self._srv]
+        if self.settings.robot_description_topic:
+            self._interfaces.append(
+                self.create_subscription(
+                    String, self.settings.robot_description_topic, self._on_robot_description, _LATCHED
+                )
+            )
+        self._interfaces.append(self.create_timer(DUPLICATE_CHECK_PERIOD_S, self._check_duplicates))
+        result = super().on_activate(state)
+        robot = self._cache.robot(self.settings)[0]
         limits = robot.limits
         self.get_logger().info(
             f"ready: {robot.n_dof} joints {list(robot.joint_names)}, base {robot.base_frame!r}, tool "
@@ -382,12 +360,68 @@ class PlannerNode(Node):
             f"{[w.pid for w in self._workers.values()]}; run log: "
             f"{self.run_log.path or self.run_log.error or 'disabled'}"
         )
+        return result
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Subscriptions, the service, the action and the timer go away; publishers stop sending.
+
+        A goal already being planned finishes; its trajectory is not sent (inactive publisher).
+        """
+        self._deactivate()
+        result = super().on_deactivate(state)
+        self.get_logger().info("deactivated: no goals, service or action until activated again")
+        return result
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop the workers and threads, close the run log, destroy the publishers."""
+        self._release()
+        self.get_logger().info("cleaned up: unconfigured")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """From any state: release everything (as cleanup)."""
+        self._deactivate()
+        self._release()
+        return TransitionCallbackReturn.SUCCESS
+
+    def _deactivate(self) -> None:
+        if self._action is not None:
+            self._action.destroy()
+            self._action = None
+        if self._trajectory_execution is not None:
+            self._trajectory_execution.destroy()
+            self._trajectory_execution = None
+        for entity in self._interfaces:
+            destroy = {
+                "Subscription": self.destroy_subscription,
+                "Service": self.destroy_service,
+                "Timer": self.destroy_timer,
+            }[type(entity).__name__]
+            destroy(entity)
+        self._interfaces = []
+
+    def _release(self) -> None:
+        """Stop the planning workers and the goal thread, close the run log (idempotent)."""
+        if not self._workers:
+            return
+        self._stop.set()
+        self._mailbox.close()
+        for worker in self._workers.values():
+            worker.close()  # unblocks any thread waiting on a plan
+        self._service_pool.shutdown(wait=False, cancel_futures=True)
+        if self._worker.is_alive() and threading.current_thread() is not self._worker:
+            self._worker.join(timeout=10.0)
+        self._reports.close()
+        self.run_log.close()
+        for pub in (self._traj_pub, self._marker_pub, self._diag_pub):
+            self.destroy_lifecycle_publisher(pub)
+        self._workers, self.run_log = {}, None
 
     # ------------------------------------------------------------------ parameters
     def _validate_parameters(self, params):
         current = parameter_values(self)
         result, settings = validate_changes(
-            current, params, check_robot=lambda candidate: self._build_robot(candidate, fresh=True)
+            current, params, check_robot=lambda candidate: self._cache.robot(candidate, fresh=True)
         )
         if result.successful and any(p.name in PLANNER_PARAMETERS for p in params):
             reason = self._check_planner(settings)
@@ -395,7 +429,7 @@ class PlannerNode(Node):
                 result = SetParametersResult(successful=False, reason=f"rejected: {reason}")
         if result.successful and any(p.name in FRAME_PARAMETER_NAMES + ROBOT_PARAMETERS for p in params):
             try:  # world_frame may not name a link of the (new) URDF
-                self._goal_frames(settings, self._build_robot(settings)[0])
+                self._cache.goal_frames(settings, self._cache.robot(settings)[0], self._tf2)
             except ManipPlannerError as exc:
                 result = SetParametersResult(successful=False, reason=f"rejected: {exc}")
         if not result.successful:
@@ -412,7 +446,8 @@ class PlannerNode(Node):
             self.settings = settings
         names = ", ".join(p.name for p in params)
         self.get_logger().info(f"parameters changed ({names}); applied to the next plan")
-        self.run_log.settings_changed()
+        if self.run_log is not None:
+            self.run_log.settings_changed()
 
     def _check_planner(self, settings: NodeSettings) -> str:
         """Build the Planner of ``settings`` in a throw-away worker process: "" or why it fails.
@@ -421,7 +456,7 @@ class PlannerNode(Node):
         crash or hang (a native fault) is refused here instead of failing every plan.
         """
         try:
-            key, _robot, spec = self._spec(settings)
+            key, _robot, spec = self._cache.spec(settings)
         except ManipPlannerError as exc:
             return str(exc)
         checker = PlanWorker("check")
@@ -450,79 +485,6 @@ class PlannerNode(Node):
             )
 
     # ------------------------------------------------------------------ planners
-    def _build_robot(self, settings: NodeSettings, fresh: bool = False) -> Tuple[Any, tuple, int]:
-        """``(robot, collision capsules, revision)`` of ``settings``; validates them.
-
-        The one check of the robot parameters (URDF, frames, joints, capsules, joint
-        limits file), used at start-up and on every set (``fresh``: files are read
-        again, so re-setting ``joint_limits`` reloads an edited file). ``revision``
-        changes with every fresh build.
-
-        Raises
-        ------
-        ManipPlannerError
-            Naming the parameter and value (unknown frame or link, bad capsule, the joint
-            and field of a bad joint-limits entry, ...).
-        """
-        key = settings.robot_key
-        with self._robot_lock:
-            entry = None if fresh else self._robots.get(key)
-        if entry is None:
-            robot = robot_from_settings(settings)
-            capsules = tuple(capsules_from_settings(robot, settings))
-            with self._robot_lock:
-                self._robot_revision += 1
-                entry = (robot, capsules, self._robot_revision)
-                if len(self._robots) >= 4 and key not in self._robots:
-                    self._robots.pop(next(iter(self._robots)))
-                self._robots[key] = entry
-        return entry
-
-    def _spec(self, settings: NodeSettings) -> Tuple[tuple, Any, PlannerSpec]:
-        """``(planner key, robot, PlannerSpec)`` of ``settings`` for the planning workers.
-
-        The spec's obstacles are the configured ones and the current runtime obstacles; the
-        key's last entry is the runtime set's revision (:func:`_static_key` drops it).
-        """
-        try:
-            robot, capsules, revision = self._build_robot(settings)
-        except ManipPlannerError as exc:
-            raise PlanInputError(
-                "planner_unavailable", f"the robot model cannot be built from the parameters: {exc}"
-            ) from None
-        runtime_revision, runtime = self._runtime_obstacles.snapshot()
-        key = settings.planner_key() + (revision, ("runtime_obstacles", runtime_revision))
-        with self._robot_lock:
-            spec = self._specs.get(key)
-            if spec is None:
-                spec = spec_of(robot, settings.planner, tuple(settings.obstacles) + runtime, capsules)
-                if len(self._specs) >= 8:
-                    self._specs.pop(next(iter(self._specs)))
-                self._specs[key] = spec
-        return key, robot, spec
-
-    def _goal_frames(self, settings: NodeSettings, robot):
-        """The :class:`~manip_planner.kinematics.frames.GoalFrames` of ``robot`` with the frame parameters (cached).
-
-        Raises
-        ------
-        InvalidInputError
-            ``world_frame`` naming a link of the robot's URDF.
-        """
-        key = (settings.robot_key, settings.frames)
-        with self._frames_lock:
-            entry = self._frames.get(key)
-        if entry is None or entry[0] is not robot:
-            lookup = None
-            if self._tf2 is not None:
-                lookup = tf2_frame_lookup(self._tf2[0], robot.base_frame, settings.frames.tf2_timeout)
-            entry = (robot, goal_frames(robot, settings.frames, lookup))
-            with self._frames_lock:
-                if len(self._frames) >= 8 and key not in self._frames:
-                    self._frames.pop(next(iter(self._frames)))
-                self._frames[key] = entry
-        return entry[1]
-
     def _measured_q(self, robot):
         """The latest joint state's positions of ``robot``'s joints, or None (none or unusable)."""
         with self._js_lock:
@@ -558,10 +520,10 @@ class PlannerNode(Node):
         settings = self.settings
         topic = self._obstacles_sub.topic_name
         now_ns = self.get_clock().now().nanoseconds
-        self._reports.put((self.run_log.write_many, ([(topic, msg, now_ns)],)))  # every update, also refused ones
+        self._reports.put(self.run_log.write_many, [(topic, msg, now_ns)])  # every update, also refused ones
         try:
-            robot = self._build_robot(settings)[0]
-            frames = self._goal_frames(settings, robot)
+            robot = self._cache.robot(settings)[0]
+            frames = self._cache.goal_frames(settings, robot, self._tf2)
             update = obstacle_array_to_update(msg, frames, q=self._measured_q(robot))
             change = self._runtime_obstacles.apply(update, [o.name for o in settings.obstacles])
         except Exception as exc:  # noqa: BLE001 - a bad message never stops the node
@@ -571,9 +533,7 @@ class PlannerNode(Node):
         if not change.changed:
             return
         self.get_logger().info(f"runtime obstacles from {topic}: {change.summary()}")
-        with self._exec_lock:
-            execution = self._execution
-        if execution is not None and execution.goal is not None and execution.time_at(now_ns) < execution.duration:
+        if self._timeline.obstacle_replan_goal(now_ns) is not None:
             self._mailbox.put_if_empty((OBSTACLES_CHANGED, now_ns, time.perf_counter()))
 
     def _topic_goal(self, goal_msg, settings: NodeSettings):
@@ -588,7 +548,7 @@ class PlannerNode(Node):
         with self._js_lock:
             item = self._latest_js
         if item is None:
-            raise no_joint_state_error(self._js_sub.topic_name)
+            raise NoJointStateError(self._js_sub.topic_name)
         return item
 
     def _state_age(self, settings: NodeSettings, msg: JointState, received_ns: int, field: str) -> float:
@@ -598,13 +558,10 @@ class PlannerNode(Node):
         is zero. A stamp more than ``future_stamp_tolerance`` ahead of the node's clock is
         refused (clocks out of sync, or a forged stamp).
         """
-        stamp_ns = _stamp_ns(msg.header.stamp)
-        reference = stamp_ns if stamp_ns > 0 else received_ns
-        age = (self.get_clock().now().nanoseconds - reference) * 1e-9
-        check_state_age(
+        age = state_age(_stamp_ns(msg.header.stamp), received_ns, self.get_clock().now().nanoseconds)
+        return check_state_age(
             age, settings.joint_state_timeout, settings.future_stamp_tolerance, self._js_sub.topic_name, field
         )
-        return age
 
     def _next_plan_id(self) -> int:
         with self._plan_id_lock:
@@ -674,12 +631,9 @@ class PlannerNode(Node):
         settings = self.settings
         replan_goal = None
         if isinstance(goal_msg, str) and goal_msg == OBSTACLES_CHANGED:
-            with self._exec_lock:
-                execution = self._execution
-            now_ns = self.get_clock().now().nanoseconds
-            if execution is None or execution.goal is None or execution.time_at(now_ns) >= execution.duration:
+            replan_goal = self._timeline.obstacle_replan_goal(self.get_clock().now().nanoseconds)
+            if replan_goal is None:
                 return  # finished meanwhile: the next plan has the new obstacles anyway
-            replan_goal = execution.goal
             goal_msg = goal_to_pose_stamped(replan_goal[0], replan_goal[1], settings.base_frame)
         plan_id = self._next_plan_id()
         start_ns = self.get_clock().now().nanoseconds
@@ -694,7 +648,7 @@ class PlannerNode(Node):
         js_msg, js_ns, robot = None, 0, None
         goal_topic = self.resolve_topic_name("~/obstacle_replan/goal") if replan_goal else self._goal_sub.topic_name
         try:
-            key, robot, spec = self._spec(settings)
+            key, robot, spec = self._cache.spec(settings)
             if replan_goal is None:
                 pose_goal, goal_topic = self._topic_goal(goal_msg, settings)
             js_msg, js_ns = self._latest_joint_state()
@@ -702,7 +656,7 @@ class PlannerNode(Node):
             q, qd = joint_state_to_arrays(js_msg, robot.joint_names, field="joint_state")
             check_start_state(robot, q, qd, field="joint_state")
             if replan_goal is None:  # a goal in a moving link is placed at the measured configuration
-                goal, rotation = pose_goal.in_base(self._goal_frames(settings, robot), q=q)
+                goal, rotation = pose_goal.in_base(self._cache.goal_frames(settings, robot, self._tf2), q=q)
             else:
                 goal, rotation = replan_goal
             context.update(goal_x=float(goal[0]), goal_y=float(goal[1]), goal_z=float(goal[2]))
@@ -712,65 +666,69 @@ class PlannerNode(Node):
                 "topic",
                 exc,
                 context,
-                self._inputs_logged(self._js_sub.topic_name, js_msg, js_ns, goal_topic, goal_msg, start_ns),
+                inputs_logged(self._js_sub.topic_name, js_msg, js_ns, goal_topic, goal_msg, start_ns),
             )
             return
-        inputs_logged = self._inputs_logged(self._js_sub.topic_name, js_msg, js_ns, goal_topic, goal_msg, start_ns)
+        logged_inputs = inputs_logged(self._js_sub.topic_name, js_msg, js_ns, goal_topic, goal_msg, start_ns)
         context["joint_state_age_s"] = age
         allowed = settings.allowed_planning_time
         deadline = time.monotonic() + allowed + PLANNING_GRACE_S
 
+        backend = _WorkerBackend(self._workers["topic"], key, spec, settings.sample_dt)
         while True:
-            with self._exec_lock:
-                execution = self._execution
             t_plan = time.perf_counter()
+            context["decision_ns"] = decision_ns = self.get_clock().now().nanoseconds  # replay decides at it too
+            info: Dict[str, Any] = {}
             try:
-                result, sampled, t_k, worker, handle, info = self._replan_or_plan(
-                    key, spec, settings, execution, q, qd, goal, age, allowed, deadline, rotation
+                plan = self._timeline.plan_goal(
+                    backend,
+                    q,
+                    qd,
+                    (goal, rotation),
+                    age,
+                    decision_ns,
+                    static_key(key),
+                    spec.obstacles,
+                    ReplanPolicy.of(settings),
+                    deadline,
+                    request_options={"allowed_planning_time": allowed},
+                    limit_violation=lambda sampled: limit_violation(sampled, robot.limits),
+                    timeout_errors=(PlanningTimeoutError,),
+                    info=info,
                 )
             except Exception as exc:  # noqa: BLE001 - unreachable goal, start out of limits, timeout ...
+                context.update(info)  # e.g. why iSAM2 failed before the batch plan timed out
                 context["planning_time_s"] = time.perf_counter() - t_plan
-                self._reject("topic", exc, context, inputs_logged)
+                self._reject("topic", exc, context, logged_inputs)
                 return
+            self._note_handle(plan.handle)
+            result, sampled = plan.result, plan.sampled
             planning_time = time.perf_counter() - t_plan
-            context.update(info)
+            context.update(plan.info)
             context["planning_time_s"] = planning_time
             t_yield = time.perf_counter()
             self._wait_for_service_idle()  # topic goals yield to the service (no GIL race with its answer)
             context["yield_s"] = time.perf_counter() - t_yield
             published, traj_msg, error = False, None, ""
             if result.success:
-                violation = limit_violation(sampled, robot.limits)
                 try:
-                    if violation is not None:
-                        raise PlanInputError("invalid_trajectory", f"not sent to the controller: {violation}")
-                    traj_msg = sampled_to_joint_trajectory(sampled)
-                    violation = published_violation(traj_msg, robot.limits)
-                    if violation is not None:  # what the controller would follow
-                        traj_msg = None
-                        raise PlanInputError("invalid_trajectory", f"not sent to the controller: {violation}")
+                    traj_msg = checked_trajectory_message(sampled, robot.limits)
                 except ManipPlannerError as exc:
-                    error, context["conversion_error"] = "invalid_trajectory", str(exc)
+                    error, context["conversion_error"] = exc.code, str(exc)
             else:
                 error = result.status.value
             if traj_msg is not None:
-                with self._exec_lock:
-                    if self._execution is not execution:
-                        continue  # a service plan took over the arm meanwhile: plan against it
-                    self._trajectory_execution.send(traj_msg, plan_id=context.get("plan_id"))
-                    now_ns = publish_ns = self.get_clock().now().nanoseconds
-                    context["published_ns"] = publish_ns
-                    self._generation += 1
-                    self._execution = _Execution(
-                        worker,
-                        handle,
-                        now_ns - int(round(t_k * 1e9)),
-                        float(result.trajectory.times[-1]),
-                        _static_key(key),
-                        self._generation,
-                        obstacles=tuple(spec.obstacles),
-                        goal=(goal, rotation),
-                    )
+                execution = self._timeline.commit(
+                    plan,
+                    lambda: self.get_clock().now().nanoseconds,
+                    static_key(key),
+                    spec.obstacles,
+                    (goal, rotation),
+                    send=functools.partial(self._send_trajectory, traj_msg, context.get("plan_id")),
+                )
+                if execution is None:
+                    continue  # a service plan took over the arm meanwhile: plan against it
+                publish_ns = context["published_ns"] = execution.t0_ns + int(round(plan.t_k * 1e9))
                 published = True
                 context["latency_s"] = time.perf_counter() - received_perf
                 context["publish_s"] = time.perf_counter() - t_plan - planning_time - context["yield_s"]
@@ -790,91 +748,16 @@ class PlannerNode(Node):
             goal,
             error,
             context,
-            inputs_logged + ([(self._traj_pub.topic_name, traj_msg, publish_ns)] if published else []),
+            logged_inputs + ([(self._traj_pub.topic_name, traj_msg, publish_ns)] if published else []),
         )
 
-    def _replan_or_plan(self, key, spec, settings, execution, q, qd, goal, age, allowed, deadline, rotation=None):
-        """Incremental replan on the executing trajectory when possible, else batch.
-
-        iSAM2 pins the measured state into the executing trajectory only when that state
-        is fresh (``age <= replan_max_state_age``); otherwise the goal is planned in batch
-        from it. Runtime obstacles added or removed since the executing trajectory was
-        planned are added to / removed from its live graph. ``rotation`` (3, 3) or None is
-        the goal orientation. Returns ``(result, sampled to publish, t_k, worker, replanner
-        handle, diagnostics values)``.
-        """
-        info: Dict[str, Any] = {}
-        now_ns = self.get_clock().now().nanoseconds
-        if (
-            execution is not None
-            and isinstance(execution.handle, tuple)
-            and isinstance(execution.handle[0], int)
-            and settings.replan_during_execution
-            and execution.planner_key == _static_key(key)
-        ):
-            t_exec = execution.time_at(now_ns)
-            if t_exec < execution.duration and age > settings.replan_max_state_age:
-                info["isam2_status"] = "stale_state"
-                info["isam2_message"] = (
-                    f"the joint state is {age:.3f} s old, older than replan_max_state_age="
-                    f"{settings.replan_max_state_age} s: planned in batch from it instead"
-                )
-            elif t_exec < execution.duration:
-                info["t_exec_s"] = t_exec
-                worker = execution.worker
-                t_isam2 = time.perf_counter()
-                try:
-                    ops = obstacle_ops(execution.obstacles, spec.obstacles)
-                    if ops:
-                        info["isam2_obstacle_changes"] = len(ops)
-                    payload, worker_time = worker.replan(
-                        execution.handle,
-                        t_exec,
-                        q,
-                        qd,
-                        goal,
-                        settings.sample_dt,
-                        deadline,
-                        goal_rotation=rotation,
-                        obstacle_ops=ops,
-                    )
-                    info["isam2_time_s"] = time.perf_counter() - t_isam2
-                    info["worker_time_s"] = worker_time
-                    if payload is not None:
-                        result, sampled, k, t_k, duration = payload
-                        info.update(fixed_index=k, t_fixed_s=t_k)
-                        if result.success:
-                            violation = limit_violation(sampled, spec.robot.limits)
-                            if violation is None:
-                                info.update(duration_s=duration, n_support=spec.config.n_support)
-                                return result, sampled, t_k, worker, execution.handle, info
-                            info["isam2_status"] = "invalid_trajectory"
-                            info["isam2_message"] = violation
-                        else:
-                            info["isam2_status"] = result.status.value
-                            info["isam2_message"] = result.message
-                except PlanningTimeoutError:
-                    raise  # the deadline is spent: no batch plan after it
-                except Exception as exc:  # noqa: BLE001 - bad input or a numerical failure of iSAM2
-                    info["isam2_status"] = "error"
-                    info["isam2_message"] = f"{type(exc).__name__}: {exc}"
-                # the incremental graph is no longer the executing trajectory
-                with self._exec_lock:
-                    if self._execution is execution:
-                        execution.handle = None
-                for name in ("fixed_index", "t_fixed_s"):
-                    info.pop(name, None)
-        request = make_plan_request(
-            start_q=q, start_qd=qd, goal_position=goal, goal_rotation=rotation, allowed_planning_time=allowed
-        )
-        worker = self._workers["topic"]
-        result, handle, worker_time = worker.plan(key, spec, request, settings.sample_dt, True, deadline)
-        info["worker_time_s"] = worker_time
-        self._note_handle(handle)
-        info.update(duration_s=float(result.trajectory.duration), n_support=result.trajectory.n_support)
-        if not (isinstance(handle, tuple) and isinstance(handle[0], int)):
-            info["isam2_status"] = "unavailable"
-        return result, result.sampled, 0.0, worker, handle, info
+    def _send_trajectory(self, traj_msg: JointTrajectory, plan_id: Optional[int] = None) -> None:
+        """Send a plan to the controller (the one place trajectories leave the node): through
+        FollowJointTrajectory or the topic, monitored (:mod:`manip_planner.ros.trajectory_execution`)."""
+        if self._trajectory_execution is None:  # not active
+            self._traj_pub.publish(traj_msg)
+        else:
+            self._trajectory_execution.send(traj_msg, plan_id=plan_id)
 
     def _note_handle(self, handle) -> None:
         if isinstance(handle, tuple) and handle and handle[0] == "unavailable":
@@ -962,7 +845,7 @@ class PlannerNode(Node):
         js_msg, js_ns = (request.start, start_ns) if _has_start(request.start) else (None, 0)
         robot = None
         try:
-            key, robot, spec = self._spec(settings)
+            key, robot, spec = self._cache.spec(settings)
             convert = service_goal_inputs if job is None else action_goal_inputs
             inputs = convert(request, robot.joint_names, limits=settings.request_limits)
             if inputs.start is None:
@@ -979,7 +862,7 @@ class PlannerNode(Node):
                 q, qd = inputs.start
                 check_start_state(robot, q, qd, field="start")
             # a goal in a link the arm moves is placed at the start configuration
-            goal, rotation = inputs.goal.in_base(self._goal_frames(settings, robot), q=q)
+            goal, rotation = inputs.goal.in_base(self._cache.goal_frames(settings, robot, self._tf2), q=q)
             context.update(goal_x=float(goal[0]), goal_y=float(goal[1]), goal_z=float(goal[2]))
             context["goal_orientation"] = rotation is not None
             allowed = inputs.allowed_planning_time or settings.allowed_planning_time
@@ -996,17 +879,15 @@ class PlannerNode(Node):
                 **inputs.core_options,
             )
             t_plan = time.perf_counter()
-            worker = self._workers["service"]
-            result, handle, worker_time = worker.plan(
+            backend = _WorkerBackend(
+                self._workers["service"],
                 key,
                 spec,
-                plan_request,
                 settings.sample_dt,
-                bool(inputs.execute),
-                deadline,
                 on_progress=None if job is None else job.publish,
                 should_stop=None if job is None else job.should_stop,
             )
+            result, handle, worker_time = backend.plan(plan_request, bool(inputs.execute), deadline)
             self._note_handle(handle)
             planning_time = time.perf_counter() - t_plan
             context["worker_time_s"] = worker_time
@@ -1015,7 +896,7 @@ class PlannerNode(Node):
                 source,
                 exc,
                 context,
-                self._inputs_logged(start_topic, js_msg, js_ns, goal_topic, request.goal, start_ns),
+                inputs_logged(start_topic, js_msg, js_ns, goal_topic, request.goal, start_ns),
             )
             if job is not None and isinstance(exc, PlanningCanceledError):
                 raise  # the action ends the goal as canceled / preempted
@@ -1048,20 +929,18 @@ class PlannerNode(Node):
         executed = False
         publish_ns = self.get_clock().now().nanoseconds
         if inputs.execute and not error and traj_msg is not None:
-            with self._exec_lock:
-                self._trajectory_execution.send(traj_msg, plan_id=context.get("plan_id"))
-                publish_ns = self.get_clock().now().nanoseconds
-                self._generation += 1
-                self._execution = _Execution(
-                    worker,
-                    handle,
-                    publish_ns,
-                    float(result.trajectory.duration),
-                    _static_key(key),
-                    self._generation,
-                    obstacles=tuple(spec.obstacles),
-                    goal=(goal, rotation),
-                )
+            execution = self._timeline.commit(
+                result,
+                lambda: self.get_clock().now().nanoseconds,
+                static_key(key),
+                spec.obstacles,
+                (goal, rotation),
+                send=lambda: self._send_trajectory(traj_msg, context.get("plan_id")),
+                backend=backend,
+                handle=handle,
+                duration=float(result.trajectory.duration),
+            )
+            publish_ns = execution.t0_ns
             executed = True
         context["executed"] = executed
         context["in_node_s"] = time.monotonic() - received  # request taken -> response ready
@@ -1081,25 +960,11 @@ class PlannerNode(Node):
             goal,
             error,
             context,
-            self._inputs_logged(start_topic, js_msg, js_ns, goal_topic, request.goal, start_ns) + extra,
+            inputs_logged(start_topic, js_msg, js_ns, goal_topic, request.goal, start_ns) + extra,
         )
         return response
 
     # ------------------------------------------------------------------ outputs
-    @staticmethod
-    def _inputs_logged(js_topic: str, js_msg, js_ns: int, goal_topic: str, goal_msg, start_ns: int) -> list:
-        """Run-log items of a plan's inputs: the joint state, then the goal.
-
-        The goal is logged at the time its plan started and the joint state at its
-        receive time, but never after the goal: a reader pairing each goal with the
-        latest joint state before it finds the state the plan used.
-        """
-        items = []
-        if js_msg is not None:
-            items.append((js_topic, js_msg, min(int(js_ns), start_ns - 1), qos_profile_sensor_data))
-        items.append((goal_topic, goal_msg, start_ns))
-        return items
-
     def _reject(self, source: str, exc: BaseException, context: Dict[str, Any], logged) -> Tuple[str, str]:
         """Report an input that could not be planned: log line, diagnostics, run log."""
         code = error_code_for(exc)
@@ -1109,85 +974,12 @@ class PlannerNode(Node):
             self.get_logger().error(f"[internal_error] {source}: {message}\n{traceback.format_exc()}")
         else:
             self.get_logger().error(f"[{code}] {source}: {message}")
-        self._reports.put((self._report, (source, None, None, None, None, code, message, context, logged)))
+        self._reports.plan(source, None, None, None, None, code, message, context, logged)
         return code, message
 
-    def _finish(
-        self,
-        source: str,
-        settings: NodeSettings,
-        robot,
-        result,
-        sampled,
-        goal,
-        error: str,
-        context: Dict[str, Any],
-        logged,
-    ) -> None:
+    def _finish(self, source: str, settings: NodeSettings, robot, result, sampled, goal, error: str, context, logged):
         """Queue the markers, diagnostics and run log of a plan (the trajectory is out already)."""
-        self._reports.put((self._report, (source, settings, robot, result, sampled, error, "", context, logged, goal)))
-
-    def _reporter_loop(self) -> None:
-        """Run queued reports in order until the ``None`` sentinel (so planning never waits on I/O)."""
-        while True:
-            job = self._reports.get()
-            if job is None:
-                return
-            function, args = job
-            self._wait_for_service_idle()  # reports never compete with a service response
-            try:
-                function(*args)
-            except Exception as exc:  # noqa: BLE001 - reporting must not stop the node
-                self.get_logger().error(
-                    f"[internal_error] report: {type(exc).__name__}: {exc}\n{traceback.format_exc()}"
-                )
-
-    def _report(
-        self,
-        source: str,
-        settings: Optional[NodeSettings],
-        robot,
-        result,
-        sampled,
-        error: str,
-        message: str,
-        context: Dict[str, Any],
-        logged,
-        goal=None,
-    ) -> None:
-        """Markers (when there is a trajectory), the run log, then the diagnostics record of a plan."""
-        stamp = self.get_clock().now()
-        if sampled is not None:
-            try:
-                points = tool_path(robot, sampled.positions)
-                lam = sampled.manipulability
-                markers = plan_markers(
-                    points,
-                    lam,
-                    settings.base_frame,
-                    stamp.to_msg(),
-                    full_scale=result.lambda_max,
-                    goal=goal,
-                    obstacles=settings.obstacles,
-                    text=f"lambda/lambda_max: mean {result.mean_manipulability / result.lambda_max:.2f}, "
-                    f"final {result.final_manipulability / result.lambda_max:.2f}",
-                )
-                self._marker_pub.publish(markers)
-            except Exception as exc:  # noqa: BLE001 - markers are cosmetic
-                self.get_logger().warn(f"markers not published: {exc}")
-        diag = plan_diagnostics(
-            stamp.to_msg(),
-            self.get_fully_qualified_name(),
-            source=source,
-            error_code=error,
-            message=message,
-            result=result,
-            values=dict(context, **self._log_state()),
-        )
-        self.run_log.write_many(
-            [item for item in logged if item[1] is not None] + [(self._diag_pub.topic_name, diag, stamp.nanoseconds)]
-        )
-        self._diag_pub.publish(diag)
+        self._reports.plan(source, settings, robot, result, sampled, error, "", context, logged, goal)
 
     def _log_state(self) -> Dict[str, Any]:
         return {
@@ -1198,26 +990,10 @@ class PlannerNode(Node):
 
     # ------------------------------------------------------------------ shutdown
     def destroy_node(self):
-        """Stop the planning workers and the goal thread, close the run log, destroy the node."""
-        self._stop.set()
-        self._mailbox.close()
-        self._action.destroy()
-        for worker in self._workers.values():
-            worker.close()  # unblocks any thread waiting on a plan
-        self._service_pool.shutdown(wait=False, cancel_futures=True)
-        if self._worker.is_alive() and threading.current_thread() is not self._worker:
-            self._worker.join(timeout=10.0)
-        self._reports.put(None)
-        if self._reporter.is_alive():
-            self._reporter.join(timeout=10.0)
-        self._trajectory_execution.destroy()
-        self.run_log.close()
+        """Release everything (as the shutdown transition), then destroy the node."""
+        self._deactivate()
+        self._release()
         return super().destroy_node()
-
-
-def _static_key(key: tuple) -> tuple:
-    """A planner key without its runtime-obstacle revision (what a live iSAM2 graph must match)."""
-    return key[:-1]
 
 
 def _node_path(namespace: str, name: str) -> str:
@@ -1231,14 +1007,20 @@ def _stamp_ns(stamp) -> int:
 def main(args=None) -> int:
     """Entry point of ``ros2 run manip_planner planner_node``.
 
-    Returns 0 on a clean shutdown (SIGINT, SIGTERM), 1 when the start-up parameters
-    are invalid.
+    With ``autostart`` (default true) the node configures and activates itself; with
+    ``autostart:=false`` it waits unconfigured for the lifecycle transitions
+    (``~/change_state``). Returns 0 on a clean shutdown (SIGINT, SIGTERM), 1 when the
+    start-up parameters are invalid (or, with autostart, configuring fails).
     """
     rclpy.init(args=args)
     node = None
     code = 0
     try:
         node = PlannerNode()
+        if node.autostart:
+            if node.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise _ConfigureFailed()
+            node.trigger_activate()
         # The start-up objects (robot model, factors, message classes) live as long as the
         # node: keep them out of the collector's full passes, which otherwise take ~20 ms.
         gc.freeze()
@@ -1247,6 +1029,8 @@ def main(args=None) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _ConfigureFailed:
+        code = 1  # the reason is logged by on_configure
     except ManipPlannerError as exc:
         rclpy.logging.get_logger(NODE_NAME).fatal(f"[{error_code_for(exc)}] cannot start: {exc}")
         code = 1
@@ -1255,6 +1039,10 @@ def main(args=None) -> int:
             node.destroy_node()
         rclpy.try_shutdown()
     return code
+
+
+class _ConfigureFailed(Exception):
+    """The autostart configure transition failed (already logged)."""
 
 
 if __name__ == "__main__":

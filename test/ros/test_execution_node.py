@@ -147,7 +147,7 @@ def test_node_executes_through_follow_joint_trajectory_or_the_topic_and_reports_
     final = np.array(response.trajectory.points[-1].positions)
     assert probe.spin_until(lambda: np.allclose(probe.position(), final, atol=1e-9), 5.0)
     assert any(d["name"] == "/planner_node: execution" and d["outcome"] == "succeeded" for d in probe.diagnostics)
-    assert "[execution] succeeded: plan 2 via action" in planner.output
+    assert "[execution] succeeded: plan 2 via action" in planner.output, planner.output[-2000:]
     assert arm.stop() == 0
 
     # 3. a stuck arm: the monitor (stalled / tracking_error, then it cancels the goal) or the controller
