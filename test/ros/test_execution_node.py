@@ -147,7 +147,7 @@ def test_node_executes_through_follow_joint_trajectory_or_the_topic_and_reports_
     final = np.array(response.trajectory.points[-1].positions)
     assert probe.spin_until(lambda: np.allclose(probe.position(), final, atol=1e-9), 5.0)
     assert any(d["name"] == "/planner_node: execution" and d["outcome"] == "succeeded" for d in probe.diagnostics)
-    assert "[execution] succeeded: plan 2 via action" in planner.output, planner.output[-2000:]
+    planner.wait_for_line(r"\[execution\] succeeded: plan 2 via action", timeout=5.0)  # stdout lags the records
     assert arm.stop() == 0
 
     # 3. a stuck arm: the monitor (stalled / tracking_error, then it cancels the goal) or the controller
@@ -198,7 +198,15 @@ def test_a_trajectory_the_controller_rejects_is_reported_within_100_ms(ros_proce
         goal_callback=reject,
     )
     planner = _planner(ros_process, probe, tmp_path)
-    probe.spin_until(lambda: False, 1.0)  # the node discovers the server
+    deadline = time.monotonic() + 30.0  # until the node has discovered the server (a plan goes to it)
+    while not rejected_at:
+        assert time.monotonic() < deadline, planner.output
+        since = len(probe.records)
+        probe.plan(start=START)
+        assert probe.spin_until(lambda s=since: len(probe.records) > s, 10.0)
+        probe.spin_until(lambda: False, 0.5)
+    rejected_at.clear()
+    since_warmup = planner.output.count("[execution] rejected")
     delays, node_latencies = [], []
     for k in range(5):
         since = len(probe.records)
@@ -217,6 +225,9 @@ def test_a_trajectory_the_controller_rejects_is_reported_within_100_ms(ros_proce
     )
     assert max(delays) < 0.1, delays
     assert max(node_latencies) < 0.1, node_latencies
-    assert planner.output.count("[execution] rejected") == 5
-    assert not probe.trajectories  # a rejected trajectory is not re-sent on the topic
+    deadline = time.monotonic() + 5.0  # the node's log lines arrive through its stdout pipe, after the records
+    while planner.output.count("[execution] rejected") < since_warmup + 5 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert planner.output.count("[execution] rejected") == since_warmup + 5
+    assert len(probe.trajectories) == planner.output.count("[execution] sent")  # only the warm-up's, if any
     server.destroy()
