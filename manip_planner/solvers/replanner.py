@@ -9,6 +9,8 @@ whose supports then lie on the constant-velocity extrapolation back from x_k (th
 minimizer of the GP priors left there); :meth:`add_obstacle` / :meth:`remove_obstacle`
 swap the collision factors. An update (METHOD.md section 6) runs
 
+0. the warm start: the last trajectory with its end projected onto the moved goal (the
+   blend of METHOD.md section 9), kept when it lowers the graph error;
 1. at most ``max_update_iterations`` Levenberg-Marquardt iterations with iSAM2 as the
    linear solver: proximal priors ``x_k ~ N(x_k^acc, sigma^2 I)`` centred on the last
    accepted iterate damp the step, the final configuration is projected onto the goal,
@@ -16,14 +18,14 @@ swap the collision factors. An update (METHOD.md section 6) runs
    linearization point is kept through ``noRelinKeys``);
 2. the polish: ``chain_lm``'s exact-hinge LM on :meth:`current_graph` from the iSAM2
    estimate (iSAM2 linearizes the limit hinges, so its steps alone end off the
-   acceleration limits, METHOD.md section 9);
+   acceleration limits, METHOD.md section 9), with the singularity factors evaluated by
+   the batch solve's kernel; ``max_polish_iterations`` bounds it for a latency budget;
 3. while the result breaks a limit, leaves its start, does not end at rest or misses the
    goal, at most ``feasibility_rounds`` rounds that swap the limit hinges and boundary
    priors (or the goal) in iSAM2 for heavier ones and polish again (section 10).
 
-The result is a point where the exact-hinge LM of the same graph stops, which a batch solve
-of that graph confirms (``test/test_replanner.py``); ``scripts/bench_replan.py`` times the
-incremental path against batch re-plans of the same changes.
+Without a polish bound the result is where the exact-hinge LM of the same graph stops
+(``test/solvers/test_replanner.py``); ``scripts/bench_replan.py`` times it against batch re-plans.
 """
 
 from __future__ import annotations
@@ -40,6 +42,7 @@ import numpy as np
 from manip_planner.collision.arm import ArmCollisionChecker
 from manip_planner.exceptions import InvalidInputError
 from manip_planner.factors import linear
+from manip_planner.factors.singularity import SingularityBatch
 from manip_planner.planner import Planner
 from manip_planner.problem import PlanRequest
 from manip_planner.results import PlanResult
@@ -47,6 +50,7 @@ from manip_planner.solvers.attempts import _infeasible, plan_problem
 from manip_planner.solvers.batch import ABSOLUTE_ERROR_TOL, SolveOutcome, optimize_graph
 from manip_planner.solvers.chain_lm import LinearHinge
 from manip_planner.solvers.graph import FactorBuilder, GraphSpec, TrajectoryGraph, X, states_to_values, values_to_states
+from manip_planner.solvers.replan_steps import ErrorGraph, active_graph, extrapolate_past, project_goal
 from manip_planner.validation import check_vector
 
 __all__ = ["Replanner", "PROX_SIGMA", "RELINEARIZE_THRESHOLD", "ISAM2_UPDATES"]
@@ -61,6 +65,8 @@ SIGMA_GROWTH, SIGMA_SHRINK = 2.0, 0.25
 RELINEARIZE_THRESHOLD = 1e-2
 #: Project each iSAM2 estimate's final configuration onto the goal position before it is evaluated.
 GOAL_PROJECTION = True
+#: Start an update from the last trajectory projected onto the goal when that lowers the error.
+WARM_START = True
 #: iSAM2 factorization (the proximal priors keep the systems well conditioned).
 FACTORIZATION = "CHOLESKY"
 #: Default relative error decrease below which an update has converged.
@@ -95,11 +101,14 @@ class Replanner:
     step_tolerance : float
         An update stops after an accepted step that moves no state by more than this
         (rad, rad/s). Default 1e-4.
+    max_polish_iterations : int, optional
+        Bound on the polish iterations of each feasibility round (default: the planner's
+        ``max_iterations``). A small bound (2) trades optimality for latency in a
+        continuous replanning loop: each update still has to pass the limit check and
+        reach the goal, and the next update continues from its result.
     relative_error_tol : float, optional
-        The iSAM2 iterations and the polish stop after an accepted step that lowers the
-        graph error by less than this fraction. Default :data:`REPLAN_RELATIVE_TOL`
-        (3e-3: a batch LM continued from a result lowered its error by at most 2.4 %,
-        13 % from batch plans; 1e-3 took 15 instead of 9 polish iterations).
+        The iSAM2 iterations and the polish stop after an accepted step that lowers the graph
+        error by less than this fraction. Default :data:`REPLAN_RELATIVE_TOL` (METHOD.md section 6).
 
     Attributes
     ----------
@@ -118,11 +127,14 @@ class Replanner:
         step_tolerance: float = 1e-4,
         relative_error_tol: Optional[float] = None,
         polish: bool = True,
+        max_polish_iterations: Optional[int] = None,
     ):
         self.planner = planner
         self.config = planner.config
         self.sample_dt = float(sample_dt)
         self.polish = bool(polish)
+        self.warm_start = WARM_START
+        self.max_polish_iterations = None if max_polish_iterations is None else int(max_polish_iterations)
         if max_update_iterations is None:
             max_update_iterations = ISAM2_UPDATES if self.polish else 12
         self.max_update_iterations = int(max_update_iterations)
@@ -147,6 +159,7 @@ class Replanner:
             sigma_singularity=self.config.sigma_singularity,
         )
         outcome = SimpleNamespace(graph=chosen, values=states_to_values(self.result.trajectory.states))
+        self._singularity = next((b for b in chosen.batched if isinstance(b, SingularityBatch)), None)
         # the penalty weights of the kept graph (escalated by the batch feasibility rounds,
         # limits and boundary priors together, METHOD.md section 10)
         self._limit_weight = max(
@@ -160,6 +173,7 @@ class Replanner:
         self._goal_weight = 1.0
         self.times = np.linspace(0.0, self.spec.duration, self.config.n_support + 1)
         self._builder = planner.builder
+        self._data = planner.robot.create_data()
         self._obstacles = list(planner.obstacles)
         params = gtsam.ISAM2Params()
         params.setRelinearizeThreshold(RELINEARIZE_THRESHOLD)
@@ -182,7 +196,7 @@ class Replanner:
         for i in range(self.config.n_support + 1):
             self._all_keys.push_back(X(i))
         self._goal_changed = False
-        self._error_graph: Optional[gtsam.NonlinearFactorGraph] = None
+        self._error_graph: Optional[ErrorGraph] = None
         self._states = values_to_states(outcome.values, self.config.n_support)
         # The batch solution enters with tight proximal priors: iSAM2's first solve is an
         # undamped Gauss-Newton step, which would otherwise leave the estimate (and the
@@ -213,18 +227,8 @@ class Replanner:
         are left out; the limit factors keep their hinge rows (``hinges``), so a batch
         solve of this graph is the same problem the update solved.
         """
-        graph = self._isam.getFactorsUnsafe()
-        tg = TrajectoryGraph()
-        for i, kind in enumerate(self._types):
-            if i in self._removed or kind in ("",) + _SOLVER_KINDS:
-                continue
-            factor = graph.at(i)
-            if factor is None:
-                continue
-            index = tg.add(factor, kind, self._hinges.get(i))
-            if kind == "goal":
-                tg.goal_indices.append(index)
-        return tg
+        skip = {i for i, kind in enumerate(self._types) if i in self._removed or kind in ("",) + _SOLVER_KINDS}
+        return active_graph(self._isam.getFactorsUnsafe(), self._types, skip, self._hinges, self._singularity)
 
     def estimate(self) -> gtsam.Values:
         """The current estimate of the support states: the last accepted iSAM2 solution."""
@@ -298,6 +302,7 @@ class Replanner:
             self._drop_pending("goal")
             self._queue(self._goal(), "goal")
             self._goal_changed = False
+        self._accepted_steps = 0
         steps, hit, failure = self._iterate()
         self._states = self._extrapolate_past(self._states)
         isam2_updates, rounds = steps, 0
@@ -308,7 +313,7 @@ class Replanner:
         elapsed = time.perf_counter() - t0
         finite = not failure and bool(np.all(np.isfinite(self._states)))
         tg = self.current_graph()
-        final_error = float(tg.graph.error(values)) if finite else float("nan")
+        final_error = ErrorGraph(tg).error(self._states) if finite else float("nan")
         outcome = SolveOutcome(
             values=values,
             graph=tg,
@@ -324,7 +329,12 @@ class Replanner:
             self._result_spec(), outcome, 0.0, self.sample_dt, method="isam2", limits=self._limits
         )
         extras = dict(result.extras or {})
-        extras.update(isam2_updates=isam2_updates, feasibility_rounds=rounds, limit_weight=self._limit_weight)
+        extras.update(
+            isam2_updates=isam2_updates,
+            isam2_accepted=self._accepted_steps,
+            feasibility_rounds=rounds,
+            limit_weight=self._limit_weight,
+        )
         self.result = replace(result, extras=extras)
         return self.result
 
@@ -344,6 +354,10 @@ class Replanner:
                     err = self._problem_error(X_acc)
                     if not math.isfinite(err):
                         return steps + 1, False, "the graph error at the current trajectory is not finite"
+                    X_acc, err = self._warm_start(X_acc, err)
+                    if self.max_update_iterations <= 0:
+                        self._states = X_acc
+                        return 0, False, ""
                 X_new = self._estimate_states()
             except RuntimeError as exc:
                 text = str(exc).strip()
@@ -353,6 +367,7 @@ class Replanner:
                 X_new = self._project_goal(X_new)
             err_new = self._problem_error(X_new) if np.all(np.isfinite(X_new)) else math.inf
             if err_new < err:
+                self._accepted_steps += 1
                 moved = float(np.max(np.abs(X_new - X_acc)))
                 converged = (
                     err - err_new < max(self.relative_error_tol * err, ABSOLUTE_ERROR_TOL)
@@ -372,10 +387,23 @@ class Replanner:
             if steps >= self.max_update_iterations:
                 return steps, True, ""
 
+    def _warm_start(self, X: np.ndarray, err: float):
+        """X with its end projected onto the (moved) goal when that lowers the error (METHOD.md section 6)."""
+        if not (self.warm_start and GOAL_PROJECTION and self.spec.goal_rotation is None):
+            return X, err
+        X_proj = self._project_goal(X)
+        if not np.all(np.isfinite(X_proj)):
+            return X, err
+        err_proj = self._problem_error(X_proj)
+        return (X_proj, err_proj) if err_proj < err else (X, err)
+
     def _polish_feasible(self):
         """Steps 2 and 3 of an update (module notes); returns (iterations, hit_limit, failure, rounds)."""
         cfg = self.config
-        polish_cfg = cfg.with_changes(relative_error_tol=self.relative_error_tol)
+        polish_cfg = cfg.with_changes(
+            relative_error_tol=self.relative_error_tol,
+            max_iterations=cfg.max_iterations if self.max_polish_iterations is None else self.max_polish_iterations,
+        )
         iterations, hit, lam, rounds = 0, False, None, 0
         for round_ in range(cfg.feasibility_rounds + 1):
             tg = self.current_graph()
@@ -450,34 +478,13 @@ class Replanner:
         return values_to_states(self._isam.calculateEstimate(), self.config.n_support)
 
     def _project_goal(self, states: np.ndarray) -> np.ndarray:
-        """Move q_N by the minimum-norm change dq that puts the tool on the goal (Gauss-Newton),
-        blended in over the free supports with the smoothstep of METHOD.md section 9
-        (moving q_N alone puts 6 dq / dt^2 into the last interval's acceleration)."""
-        robot, n = self.planner.robot, self.planner.robot.n_dof
-        if not hasattr(self, "_data"):
-            self._data = robot.create_data()
-        out = states.copy()
-        q = out[-1, :n].copy()
-        for _ in range(2):
-            e = robot.tool_position(self._data, q) - self.spec.goal_position
-            J = robot.tool_jacobian(self._data, q)[:3]
-            q = q - J.T @ np.linalg.solve(J @ J.T + 1e-12 * np.eye(3), e)
-        dq = q - out[-1, :n]
         k0 = getattr(self, "_fixed_support", 0)
-        t0, tN = self.times[k0], self.times[-1]
-        span = max(tN - t0, 1e-12)
-        for i in range(k0 + 1, self.config.n_support + 1):
-            u = (self.times[i] - t0) / span
-            out[i, :n] += (3 * u * u - 2 * u**3) * dq
-            out[i, n:] += (6 * u - 6 * u * u) / span * dq
-        out[-1, :n] = q
-        return out
+        return project_goal(self.planner.robot, self._data, states, self.times, k0, self.spec.goal_position)
 
     def _problem_error(self, states: np.ndarray) -> float:
         if self._error_graph is None:
-            self._error_graph = self.current_graph().graph
-        e = float(self._error_graph.error(states_to_values(states)))
-        return e if math.isfinite(e) else math.inf
+            self._error_graph = ErrorGraph(self.current_graph())
+        return self._error_graph.error(states)
 
     def _queue_proximal(self, states: np.ndarray, sigma: float) -> None:
         self._pending_remove.extend(self._prox_indices)
@@ -526,18 +533,7 @@ class Replanner:
                     self._collision_indices.remove(i)
 
     def _extrapolate_past(self, states: np.ndarray) -> np.ndarray:
-        """x_i = Phi(t_i - t_k) x_k for i < k: zeroes the GP priors, all that joins the past states
-        (the exact minimizer over them, which the solvers approach slowly: the prior is weak)."""
-        k = getattr(self, "_fixed_support", 0)
-        if k <= 0 or not np.all(np.isfinite(states)):
-            return states
-        n = self.planner.robot.n_dof
-        out = states.copy()
-        q_k, qd_k = states[k, :n], states[k, n:]
-        for i in range(k):
-            out[i, :n] = q_k + (self.times[i] - self.times[k]) * qd_k
-            out[i, n:] = qd_k
-        return out
+        return extrapolate_past(states, self.times, getattr(self, "_fixed_support", 0), self.planner.robot.n_dof)
 
     def _result_spec(self) -> GraphSpec:
         """The spec a result is checked against (after a pin at k > 0, its start is the extrapolated x_0)."""

@@ -1,0 +1,157 @@
+r"""Steps of an incremental update that need no iSAM2 (METHOD.md sections 6 and 9).
+
+Used by :class:`~manip_planner.solvers.replanner.Replanner`: the goal projection that
+warm-starts an update, the constant-velocity extrapolation of the past before a pinned
+support, the graph error with batched factors evaluated by their kernels, and the
+singularity batch kernel restricted to the factors a graph still holds.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import List, Tuple
+
+import gtsam
+import numpy as np
+
+from manip_planner.factors.singularity import SingularityBatch
+from manip_planner.solvers.graph import TrajectoryGraph, states_to_values
+
+__all__ = ["ErrorGraph", "active_graph", "extrapolate_past", "project_goal", "singularity_subset"]
+
+
+def project_goal(robot, data, states: np.ndarray, times: np.ndarray, k0: int, goal: np.ndarray) -> np.ndarray:
+    """Move q_N by the minimum-norm change dq that puts the tool on ``goal`` (Gauss-Newton, base
+    frame, m), blended in over the supports after ``k0`` with the smoothstep of METHOD.md section 9
+    (moving q_N alone puts 6 dq / dt^2 into the last interval's acceleration).
+
+    Parameters
+    ----------
+    robot : RobotModel
+    data : work buffer of ``robot``
+    states : np.ndarray
+        Shape (N+1, 2n): support states (rad, rad/s).
+    times : np.ndarray
+        Shape (N+1,): support times, s.
+    k0 : int
+        The last support that stays (the pinned one, 0 without a pin).
+    goal : np.ndarray
+        Shape (3,): goal position of the tool, m.
+
+    Returns
+    -------
+    np.ndarray
+        Shape (N+1, 2n): the blended states (a copy).
+    """
+    n = robot.n_dof
+    out = states.copy()
+    q = out[-1, :n].copy()
+    for _ in range(2):
+        e = robot.tool_position(data, q) - goal
+        J = robot.tool_jacobian(data, q)[:3]
+        q = q - J.T @ np.linalg.solve(J @ J.T + 1e-12 * np.eye(3), e)
+    dq = q - out[-1, :n]
+    t0, tN = times[k0], times[-1]
+    span = max(tN - t0, 1e-12)
+    for i in range(k0 + 1, len(times)):
+        u = (times[i] - t0) / span
+        out[i, :n] += (3 * u * u - 2 * u**3) * dq
+        out[i, n:] += (6 * u - 6 * u * u) / span * dq
+    out[-1, :n] = q
+    return out
+
+
+def extrapolate_past(states: np.ndarray, times: np.ndarray, k: int, n: int) -> np.ndarray:
+    """x_i = Phi(t_i - t_k) x_k for i < k: zeroes the GP priors, all that joins the past states
+    (the exact minimizer over them, which the solvers approach slowly: the prior is weak).
+
+    ``states`` (N+1, 2n) is returned unchanged when ``k`` <= 0 or it is not finite.
+    """
+    if k <= 0 or not np.all(np.isfinite(states)):
+        return states
+    out = states.copy()
+    q_k, qd_k = states[k, :n], states[k, n:]
+    for i in range(k):
+        out[i, :n] = q_k + (times[i] - times[k]) * qd_k
+        out[i, n:] = qd_k
+    return out
+
+
+def singularity_subset(
+    template: SingularityBatch, supports: List[Tuple[int, int]], intervals: List[Tuple[int, int]]
+) -> SingularityBatch:
+    """``template``'s kernel, noise and interpolator for the factors ``supports`` and ``intervals``.
+
+    Each entry is ``(graph index, support)``: a unary factor on x_support, or an
+    interpolated factor on the interval (support, support + 1).
+    """
+    return SingularityBatch(
+        [i for i, _ in supports] + [i for i, _ in intervals],
+        [k for _, k in supports],
+        [k for _, k in intervals],
+        template.interpolator,
+        template._cost,
+        template._cost_only,
+        1.0 / template.inv_sigma,
+        template.huber_k,
+    )
+
+
+def active_graph(factors, types, skip, hinges, singularity) -> TrajectoryGraph:
+    """The factors of an iSAM2 graph as a batch :class:`TrajectoryGraph`.
+
+    Parameters
+    ----------
+    factors : gtsam.NonlinearFactorGraph
+        iSAM2's factors (``getFactorsUnsafe``; removed slots are None).
+    types : list of str
+        Factor type by iSAM2 index.
+    skip : set of int
+        iSAM2 indices left out (removed ones, the update's proximal priors).
+    hinges : dict
+        Hinge rows of the limit factors by iSAM2 index.
+    singularity : SingularityBatch or None
+        The kernel of the kept graph's singularity factors; the result's ``batched`` holds it
+        for the singularity factors left (one kernel call per linearization, as in the batch solve).
+    """
+    tg = TrajectoryGraph()
+    supports, intervals = [], []  # (graph index, support) of the singularity factors
+    for i, kind in enumerate(types):
+        if i in skip:
+            continue
+        factor = factors.at(i)
+        if factor is None:
+            continue
+        index = tg.add(factor, kind, hinges.get(i))
+        if kind == "goal":
+            tg.goal_indices.append(index)
+        elif kind == "singularity" and singularity is not None:
+            keys = factor.keys()
+            (supports if len(keys) == 1 else intervals).append((index, gtsam.Symbol(keys[0]).index()))
+    if supports or intervals:
+        tg.batched.append(singularity_subset(singularity, supports, intervals))
+    return tg
+
+
+class ErrorGraph:
+    """The error of a :class:`TrajectoryGraph` at support states, its batched factors by their kernels.
+
+    Equal to ``tg.graph.error`` (the batched kernels compute the factors' own errors) at one
+    kernel call per batch instead of one Python callback per factor.
+    """
+
+    def __init__(self, tg: TrajectoryGraph):
+        skipped = {i for b in tg.batched for i in b.indices}
+        self.smooth = gtsam.NonlinearFactorGraph()
+        for i in range(tg.graph.size()):
+            factor = tg.graph.at(i)
+            if factor is not None and i not in skipped:
+                self.smooth.add(factor)
+        self.batched = list(tg.batched)
+
+    def error(self, states: np.ndarray) -> float:
+        """Graph error at ``states`` (N+1, 2n); inf when not finite."""
+        e = float(self.smooth.error(states_to_values(states)))
+        for b in self.batched:
+            e += b.error(states)
+        return e if math.isfinite(e) else math.inf
