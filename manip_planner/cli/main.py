@@ -125,6 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--no-neo", action="store_true", help="skip the NEO-style controller and equal-time plans")
     pr.add_argument("--markdown", default=None, help="also write the table as Markdown to this file")
     pr.add_argument("--verbose", action="store_true", help="one progress line per problem")
+    __import__("manip_planner.cli.moving_goal", fromlist=["add_parser"]).add_parser(sub)  # manip-plan moving
     return parser
 
 
@@ -148,6 +149,10 @@ def main(argv: Optional[List[str]] = None) -> int:
             from manip_planner.cli.paper import run_paper
 
             return run_paper(args)
+        if args.command == "moving":
+            from manip_planner.cli.moving_goal import run_moving
+
+            return run_moving(args)
         if args.command == "random":
             from manip_planner.cli.random_bench import run_random
 
