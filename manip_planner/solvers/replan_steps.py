@@ -9,7 +9,7 @@ singularity batch kernel restricted to the factors a graph still holds.
 from __future__ import annotations
 
 import math
-from typing import List, Tuple
+from typing import Dict, List, Tuple
 
 import gtsam
 import numpy as np
@@ -143,11 +143,14 @@ class ErrorGraph:
     def __init__(self, tg: TrajectoryGraph):
         skipped = {i for b in tg.batched for i in b.indices}
         self.smooth = gtsam.NonlinearFactorGraph()
+        self.smooth_types: List[str] = []
         for i in range(tg.graph.size()):
             factor = tg.graph.at(i)
             if factor is not None and i not in skipped:
                 self.smooth.add(factor)
+                self.smooth_types.append(tg.types[i])
         self.batched = list(tg.batched)
+        self.batched_types = [tg.types[b.indices[0]] if b.indices else "" for b in self.batched]
 
     def error(self, states: np.ndarray) -> float:
         """Graph error at ``states`` (N+1, 2n); inf when not finite."""
@@ -155,3 +158,14 @@ class ErrorGraph:
         for b in self.batched:
             e += b.error(states)
         return e if math.isfinite(e) else math.inf
+
+    def error_by_type(self, states: np.ndarray) -> Dict[str, float]:
+        """Graph error summed per factor type at ``states``, as :meth:`TrajectoryGraph.error_by_type`."""
+        values = states_to_values(states)
+        out: Dict[str, float] = {}
+        for i, kind in enumerate(self.smooth_types):
+            out[kind] = out.get(kind, 0.0) + float(self.smooth.at(i).error(values))
+        for b, kind in zip(self.batched, self.batched_types):
+            if kind:
+                out[kind] = out.get(kind, 0.0) + b.error(states)
+        return out

@@ -72,7 +72,7 @@ FACTORIZATION = "CHOLESKY"
 #: Default relative error decrease below which an update has converged.
 REPLAN_RELATIVE_TOL = 3e-3
 #: Default iSAM2 updates before the polish (1, 2, 3 or 12 reached the same error after it).
-ISAM2_UPDATES = 2
+ISAM2_UPDATES = 1
 #: Factor types whose weights the feasibility rounds of an update escalate (METHOD.md section 10).
 _ESCALATED_KINDS = ("start", "end_velocity", "limits", "acceleration_limits")
 #: Factor types that a pin at support k removes from the intervals before t_k (the past).
@@ -313,14 +313,14 @@ class Replanner:
         elapsed = time.perf_counter() - t0
         finite = not failure and bool(np.all(np.isfinite(self._states)))
         tg = self.current_graph()
-        final_error = ErrorGraph(tg).error(self._states) if finite else float("nan")
+        errors = ErrorGraph(tg)
         outcome = SolveOutcome(
             values=values,
             graph=tg,
             iterations=steps,
             hit_iteration_limit=hit,
-            final_error=final_error,
-            error_by_factor=tg.error_by_type(values) if finite else {},
+            final_error=errors.error(self._states) if finite else float("nan"),
+            error_by_factor=errors.error_by_type(self._states) if finite else {},
             finite=finite,
             solve_time_s=elapsed,
             failure=failure,

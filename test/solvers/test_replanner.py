@@ -323,3 +323,16 @@ def test_bounded_polish_stays_feasible(shipped):
         s = planner.sample(result.trajectory, 0.01, t_start=float(rp.times[k]))
         assert check_limits(robot.limits, s.joint_names, s.times, s.positions, s.velocities) is None
         assert result.goal_error_m <= planner.config.goal_tolerance
+
+
+def test_error_by_type_with_batched_singularity_matches_the_graph(planner, request_):
+    from manip_planner.solvers.replan_steps import ErrorGraph
+
+    rp = Replanner(planner, request_)
+    tg = rp.current_graph()
+    states = rp._states + np.random.default_rng(1).normal(scale=0.03, size=rp._states.shape)
+    got = ErrorGraph(tg).error_by_type(states)
+    want = tg.error_by_type(states_to_values(states))
+    assert got.keys() == want.keys()
+    for kind, value in want.items():
+        assert got[kind] == pytest.approx(value, rel=1e-9, abs=1e-12), kind
