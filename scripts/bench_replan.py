@@ -12,6 +12,8 @@ state there and the replanner updates. Three ways of making the same change are 
 by side in one run:
 
 * ``isam2``: the replanner as shipped (iSAM2 updates, exact polish, feasibility rounds);
+* ``isam2, polish<=2``: the same with ``max_polish_iterations=2`` (a latency budget for
+  continuous replanning: each result still passes the limit check and reaches the goal);
 * ``isam2, no polish``: the iSAM2 iterations alone (``Replanner(polish=False)``: the
   behaviour before the polish);
 * ``batch``: ``Planner.plan`` from scratch from the pinned state to the moved goal.
@@ -53,12 +55,16 @@ def taken(planner, rp, result, k) -> bool:
 
 def moved_goals(planner, args):
     goals = goal_set(args.problems + 30, seed=args.seed)
-    rows = {"isam2": [], "isam2, no polish": [], "batch": []}
+    rows = {"isam2": [], "isam2, polish<=2": [], "isam2, no polish": [], "batch": []}
     rounds = []
     for b in range(args.problems):
         base = np.array(goals[21 + b])
         request = PlanRequest(start_q=np.array(START), goal_position=base)
-        reps = {"isam2": Replanner(planner, request), "isam2, no polish": Replanner(planner, request, polish=False)}
+        reps = {
+            "isam2": Replanner(planner, request),
+            "isam2, polish<=2": Replanner(planner, request, max_polish_iterations=2),
+            "isam2, no polish": Replanner(planner, request, polish=False),
+        }
         alive = {name: rp.result.success for name, rp in reps.items()}
         ref = reps["isam2"]
         for i in range(args.moves):
@@ -97,12 +103,16 @@ def moved_goals(planner, args):
 
 
 def bench_move(planner, runs: int):
-    rows = {"isam2": [], "isam2, no polish": [], "batch": []}
+    rows = {"isam2": [], "isam2, polish<=2": [], "isam2, no polish": [], "batch": []}
     req = PlanRequest(start_q=UNCONSTRAINED.start, goal_position=UNCONSTRAINED.goal)
     for k in range(runs):
         goal = UNCONSTRAINED.goal + np.array([0.05, 0.0, 0.0]) * (1 if k % 2 == 0 else -1)
-        for name, polish in (("isam2", True), ("isam2, no polish", False)):
-            rp = Replanner(planner, req, polish=polish)
+        for name, kw in (
+            ("isam2", {}),
+            ("isam2, polish<=2", {"max_polish_iterations": 2}),
+            ("isam2, no polish", {"polish": False}),
+        ):
+            rp = Replanner(planner, req, **kw)
             rp.move_goal(goal)
             t0 = time.perf_counter()
             res = rp.update()
