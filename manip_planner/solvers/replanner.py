@@ -71,8 +71,9 @@ WARM_START = True
 FACTORIZATION = "CHOLESKY"
 #: Default relative error decrease below which an update has converged.
 REPLAN_RELATIVE_TOL = 3e-3
-#: Default iSAM2 updates before the polish (1, 2, 3 or 12 reached the same error after it).
-ISAM2_UPDATES = 1
+#: Default iSAM2 updates before the polish (one is as good on moved goals, but an obstacle added
+#: across the trajectory needed the second to leave it: test_plan_worker_progress).
+ISAM2_UPDATES = 2
 #: Factor types whose weights the feasibility rounds of an update escalate (METHOD.md section 10).
 _ESCALATED_KINDS = ("start", "end_velocity", "limits", "acceleration_limits")
 #: Factor types that a pin at support k removes from the intervals before t_k (the past).
