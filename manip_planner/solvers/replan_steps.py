@@ -3,7 +3,7 @@ r"""Steps of an incremental update that need no iSAM2 (METHOD.md sections 6 and 
 Used by :class:`~manip_planner.solvers.replanner.Replanner`: the goal projection that
 warm-starts an update, the constant-velocity extrapolation of the past before a pinned
 support, the graph error with batched factors evaluated by their kernels, and the
-singularity batch kernel restricted to the factors a graph still holds.
+batch kernels restricted to the factors a graph still holds.
 """
 
 from __future__ import annotations
@@ -14,10 +14,11 @@ from typing import Dict, List, Tuple
 import gtsam
 import numpy as np
 
+from manip_planner.factors.collision_batch import CollisionBatch
 from manip_planner.factors.singularity import SingularityBatch
 from manip_planner.solvers.graph import TrajectoryGraph, states_to_values
 
-__all__ = ["ErrorGraph", "active_graph", "extrapolate_past", "project_goal", "singularity_subset"]
+__all__ = ["ErrorGraph", "active_graph", "extrapolate_past", "project_goal", "batch_subset"]
 
 
 def project_goal(robot, data, states: np.ndarray, times: np.ndarray, k0: int, goal: np.ndarray) -> np.ndarray:
@@ -77,27 +78,40 @@ def extrapolate_past(states: np.ndarray, times: np.ndarray, k: int, n: int) -> n
     return out
 
 
-def singularity_subset(
-    template: SingularityBatch, supports: List[Tuple[int, int]], intervals: List[Tuple[int, int]]
-) -> SingularityBatch:
+def batch_subset(template, supports: List[Tuple[int, int]], intervals: List[Tuple[int, int]]):
     """``template``'s kernel, noise and interpolator for the factors ``supports`` and ``intervals``.
 
-    Each entry is ``(graph index, support)``: a unary factor on x_support, or an
-    interpolated factor on the interval (support, support + 1).
+    ``template`` is a :class:`SingularityBatch` or a :class:`CollisionBatch`; each entry is
+    ``(graph index, support)``: a unary factor on x_support, or an interpolated factor on
+    the interval (support, support + 1). The result stands in for those graph factors in
+    the batch solver.
     """
-    return SingularityBatch(
-        [i for i, _ in supports] + [i for i, _ in intervals],
+    indices = [i for i, _ in supports] + [i for i, _ in intervals]
+    if isinstance(template, SingularityBatch):
+        return SingularityBatch(
+            indices,
+            [k for _, k in supports],
+            [k for _, k in intervals],
+            template.interpolator,
+            template._cost,
+            template._cost_only,
+            1.0 / template.inv_sigma,
+            template.huber_k,
+        )
+    batch = CollisionBatch(
+        template.keys,
         [k for _, k in supports],
         [k for _, k in intervals],
         template.interpolator,
-        template._cost,
-        template._cost_only,
-        1.0 / template.inv_sigma,
-        template.huber_k,
+        template.kernel,
+        template.eps,
+        template.sigmas,
     )
+    batch.set_indices(indices)
+    return batch
 
 
-def active_graph(factors, types, skip, hinges, singularity) -> TrajectoryGraph:
+def active_graph(factors, types, skip, hinges, templates: Dict[str, object]) -> TrajectoryGraph:
     """The factors of an iSAM2 graph as a batch :class:`TrajectoryGraph`.
 
     Parameters
@@ -110,12 +124,13 @@ def active_graph(factors, types, skip, hinges, singularity) -> TrajectoryGraph:
         iSAM2 indices left out (removed ones, the update's proximal priors).
     hinges : dict
         Hinge rows of the limit factors by iSAM2 index.
-    singularity : SingularityBatch or None
-        The kernel of the kept graph's singularity factors; the result's ``batched`` holds it
-        for the singularity factors left (one kernel call per linearization, as in the batch solve).
+    templates : dict
+        Factor type -> the batch (:class:`SingularityBatch`, :class:`CollisionBatch`) of
+        the graph its factors came from; the result's ``batched`` holds one per type for
+        the factors left (one kernel call per linearization, as in the batch solve).
     """
     tg = TrajectoryGraph()
-    supports, intervals = [], []  # (graph index, support) of the singularity factors
+    groups: Dict[str, Tuple[list, list]] = {kind: ([], []) for kind in templates}
     for i, kind in enumerate(types):
         if i in skip:
             continue
@@ -125,11 +140,12 @@ def active_graph(factors, types, skip, hinges, singularity) -> TrajectoryGraph:
         index = tg.add(factor, kind, hinges.get(i))
         if kind == "goal":
             tg.goal_indices.append(index)
-        elif kind == "singularity" and singularity is not None:
+        elif kind in groups:
             keys = factor.keys()
-            (supports if len(keys) == 1 else intervals).append((index, gtsam.Symbol(keys[0]).index()))
-    if supports or intervals:
-        tg.batched.append(singularity_subset(singularity, supports, intervals))
+            groups[kind][0 if len(keys) == 1 else 1].append((index, gtsam.Symbol(keys[0]).index()))
+    for kind, (supports, intervals) in groups.items():
+        if supports or intervals:
+            tg.batched.append(batch_subset(templates[kind], supports, intervals))
     return tg
 
 

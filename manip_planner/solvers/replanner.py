@@ -42,7 +42,6 @@ import numpy as np
 from manip_planner.collision.arm import ArmCollisionChecker
 from manip_planner.exceptions import InvalidInputError
 from manip_planner.factors import linear
-from manip_planner.factors.singularity import SingularityBatch
 from manip_planner.planner import Planner
 from manip_planner.problem import PlanRequest
 from manip_planner.results import PlanResult
@@ -160,7 +159,8 @@ class Replanner:
             sigma_singularity=self.config.sigma_singularity,
         )
         outcome = SimpleNamespace(graph=chosen, values=states_to_values(self.result.trajectory.states))
-        self._singularity = next((b for b in chosen.batched if isinstance(b, SingularityBatch)), None)
+        # the batch kernels by factor type (singularity, collision, self_collision), for current_graph
+        self._templates = {chosen.types[b.indices[0]]: b for b in chosen.batched if b.indices}
         # the penalty weights of the kept graph (escalated by the batch feasibility rounds,
         # limits and boundary priors together, METHOD.md section 10)
         self._limit_weight = max(
@@ -229,7 +229,7 @@ class Replanner:
         solve of this graph is the same problem the update solved.
         """
         skip = {i for i, kind in enumerate(self._types) if i in self._removed or kind in ("",) + _SOLVER_KINDS}
-        return active_graph(self._isam.getFactorsUnsafe(), self._types, skip, self._hinges, self._singularity)
+        return active_graph(self._isam.getFactorsUnsafe(), self._types, skip, self._hinges, self._templates)
 
     def estimate(self) -> gtsam.Values:
         """The current estimate of the support states: the last accepted iSAM2 solution."""
@@ -592,5 +592,6 @@ class Replanner:
         if checker is None or checker.n_pairs == 0:
             return
         collision_only = self._builder.build_collision(self.spec)
+        self._templates.update({collision_only.types[b.indices[0]]: b for b in collision_only.batched if b.indices})
         for factor_index in range(collision_only.graph.size()):
             self._queue(collision_only.graph.at(factor_index), "collision")

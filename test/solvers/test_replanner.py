@@ -298,7 +298,9 @@ def test_error_graph_with_batched_singularity_equals_the_gtsam_error(planner, re
     rp.move_goal(UNCONSTRAINED.goal + np.array([0.0, 0.04, 0.0]))
     rp.update()
     tg = rp.current_graph()
-    assert tg.batched and sum(len(b.indices) for b in tg.batched) == sum(1 for t in tg.types if t == "singularity")
+    batched = {tg.types[b.indices[0]]: len(b.indices) for b in tg.batched}
+    for kind in ("singularity", "self_collision"):
+        assert batched[kind] == sum(1 for t in tg.types if t == kind)
     rng = np.random.default_rng(0)
     states = rp._states + rng.normal(scale=0.05, size=rp._states.shape)
     assert ErrorGraph(tg).error(states) == pytest.approx(tg.graph.error(states_to_values(states)), rel=1e-9)
