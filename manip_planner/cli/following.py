@@ -1,4 +1,4 @@
-r"""Following a continuously moving target: the simulation of ``manip-plan moving`` (METHOD.md section 19).
+r"""Following a continuously moving target: the simulation of ``manip-plan moving`` (METHOD.md section 20).
 
 A target point moves along a random closed path (a circle or a figure-eight through the
 tool's start position, in a random plane) at a constant random speed in

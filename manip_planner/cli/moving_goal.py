@@ -1,6 +1,6 @@
 """``manip-plan moving``: iSAM2 replans vs batch re-solves vs the NEO-style controller on a moving target.
 
-The experiment is :mod:`manip_planner.cli.following` (METHOD.md section 19); this module holds
+The experiment is :mod:`manip_planner.cli.following` (METHOD.md section 20); this module holds
 the command's arguments, its table and its figures (``docs/figures/moving_goal_*.png``):
 
 ``manip-plan moving [--robots ur10,panda] [--paths 3] [--seed 0] [--duration 3] [--rate 20]
