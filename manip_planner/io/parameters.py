@@ -12,6 +12,7 @@ from dataclasses import fields
 from typing import Dict, Tuple
 
 from manip_planner.config import SOLVERS, PlannerConfig
+from manip_planner.io.execution_settings import execution_param_specs
 from manip_planner.io.frame_settings import frame_param_specs
 from manip_planner.io.param_spec import ParamSpec, ParamType
 
@@ -386,6 +387,7 @@ _NODE_SPECS = (
         read_only=True,
     ),
 ) + frame_param_specs()
+_NODE_SPECS += execution_param_specs()  # manip_planner/io/execution_settings.py
 
 #: Every PlannerConfig field, as a parameter.
 PLANNER_FIELDS: Tuple[str, ...] = tuple(row[0] for row in _PLANNER_TABLE + _undescribed_fields())

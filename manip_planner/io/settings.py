@@ -26,6 +26,7 @@ import yaml
 
 from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import InvalidInputError, ManipPlannerError, ObstacleSpecError
+from manip_planner.io.execution_settings import ExecutionSettings, execution_settings_from_values
 from manip_planner.io.frame_settings import FrameSettings, frame_settings_from_values
 from manip_planner.io.param_spec import ParamSpec, ParamType
 from manip_planner.io.parameters import MAX_TRAJECTORY_POINTS, PARAMETERS, PLANNER_FIELDS
@@ -78,6 +79,9 @@ class NodeSettings:
     frames : FrameSettings
         World frame, goal_pose orientation, tf2 timeout
         (:mod:`msg_adapters.frame_params`).
+    execution : ExecutionSettings
+        How trajectories reach the controller and how their execution is monitored
+        (:mod:`manip_planner.io.execution_settings`).
     """
 
     planner: PlannerConfig
@@ -99,6 +103,7 @@ class NodeSettings:
     future_stamp_tolerance: float = 0.1
     joint_limits: str = ""
     frames: FrameSettings = FrameSettings()
+    execution: ExecutionSettings = ExecutionSettings()
     values: Dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
 
     @property
@@ -273,6 +278,7 @@ def settings_from_values(values: Mapping[str, Any]) -> NodeSettings:
         future_stamp_tolerance=float(merged["future_stamp_tolerance"]),
         joint_limits=str(merged["joint_limits"]).strip(),
         frames=frame_settings_from_values(merged),
+        execution=execution_settings_from_values(merged),
         values={k: _plain(v) for k, v in merged.items()},
     )
 

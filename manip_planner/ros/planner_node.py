@@ -173,6 +173,7 @@ from manip_planner.ros.planner_cache import PlannerCache, static_key
 from manip_planner.ros.run_log import RunLog as _RunLog
 from manip_planner.ros.runtime_obstacles import RuntimeObstacles
 from manip_planner.ros.sent_trajectory import checked_trajectory_message
+from manip_planner.ros.trajectory_execution import TrajectoryExecution
 from manip_planner_msgs.action import PlanTrajectory as PlanTrajectoryAction
 from manip_planner_msgs.msg import ObstacleArray
 from manip_planner_msgs.srv import PlanTrajectory
@@ -259,6 +260,7 @@ class PlannerNode(LifecycleNode):
         self._workers: Dict[str, PlanWorker] = {}
         self._interfaces: list = []  # what activate creates and deactivate destroys
         self._action = None
+        self._trajectory_execution = None
         self.run_log = None
         self._stop = threading.Event()
         self._mailbox = GoalMailbox()
@@ -331,6 +333,10 @@ class PlannerNode(LifecycleNode):
             error_code_fn=error_code_for,
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
+        # trajectories go out through FollowJointTrajectory or the topic, monitored (ros/trajectory_execution.py)
+        self._trajectory_execution = TrajectoryExecution(
+            self, self._traj_pub, lambda: self.settings.execution, JOINT_STATES_TOPIC, self._diag_pub, self.run_log
+        )
         self._interfaces = [self._js_sub, self._goal_sub, self._pose_sub, self._obstacles_sub, self._srv]
         if self.settings.robot_description_topic:
             self._interfaces.append(
@@ -382,6 +388,9 @@ class PlannerNode(LifecycleNode):
         if self._action is not None:
             self._action.destroy()
             self._action = None
+        if self._trajectory_execution is not None:
+            self._trajectory_execution.destroy()
+            self._trajectory_execution = None
         for entity in self._interfaces:
             destroy = {
                 "Subscription": self.destroy_subscription,
@@ -715,7 +724,7 @@ class PlannerNode(LifecycleNode):
                     static_key(key),
                     spec.obstacles,
                     (goal, rotation),
-                    send=functools.partial(self._send_trajectory, traj_msg),
+                    send=functools.partial(self._send_trajectory, traj_msg, context.get("plan_id")),
                 )
                 if execution is None:
                     continue  # a service plan took over the arm meanwhile: plan against it
@@ -742,9 +751,13 @@ class PlannerNode(LifecycleNode):
             logged_inputs + ([(self._traj_pub.topic_name, traj_msg, publish_ns)] if published else []),
         )
 
-    def _send_trajectory(self, traj_msg: JointTrajectory) -> None:
-        """Send a plan to the controller (the one place trajectories leave the node)."""
-        self._traj_pub.publish(traj_msg)
+    def _send_trajectory(self, traj_msg: JointTrajectory, plan_id: Optional[int] = None) -> None:
+        """Send a plan to the controller (the one place trajectories leave the node): through
+        FollowJointTrajectory or the topic, monitored (:mod:`manip_planner.ros.trajectory_execution`)."""
+        if self._trajectory_execution is None:  # not active
+            self._traj_pub.publish(traj_msg)
+        else:
+            self._trajectory_execution.send(traj_msg, plan_id=plan_id)
 
     def _note_handle(self, handle) -> None:
         if isinstance(handle, tuple) and handle and handle[0] == "unavailable":
@@ -922,7 +935,7 @@ class PlannerNode(LifecycleNode):
                 static_key(key),
                 spec.obstacles,
                 (goal, rotation),
-                send=lambda: self._send_trajectory(traj_msg),
+                send=lambda: self._send_trajectory(traj_msg, context.get("plan_id")),
                 backend=backend,
                 handle=handle,
                 duration=float(result.trajectory.duration),
