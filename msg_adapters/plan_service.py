@@ -47,6 +47,7 @@ error_code                 cause
 from __future__ import annotations
 
 import math
+from array import array
 from dataclasses import dataclass
 from typing import Optional, Sequence, Tuple
 
@@ -65,6 +66,7 @@ __all__ = [
     "fill_error",
     "limit_violation",
     "published_violation",
+    "executable_message",
     "error_code_for",
     "no_joint_state_error",
     "stale_joint_state_error",
@@ -445,6 +447,44 @@ def published_violation(msg, limits) -> Optional[str]:
     return None if violation is None else violation.message
 
 
+def executable_message(sampled, limits, checked=None, frame_id: str = ""):
+    """The ``JointTrajectory`` of a plan and why it must not be sent to a controller ("" = it may).
+
+    The points and their verdict come from the one check,
+    :func:`manip_planner.trajectory.limit_check.check_executable` (the samples, then exactly
+    the points the message carries, with the cubic Hermite curve between them); this only
+    writes the arrays into the message. ``checked`` is that check as the planning worker
+    ran it; it is used only when it checked the same ``limits`` (else the check runs here).
+
+    Parameters
+    ----------
+    sampled : SampledTrajectory
+        The plan's samples.
+    limits : JointLimits or None
+        The limits the plan was made for (with its request's scaling factors); None: a
+        failed plan, converted for inspection only (no check, no at-rest requirement).
+    checked : ExecutableCheck, optional
+    frame_id : str
+
+    Returns
+    -------
+    (trajectory_msgs.msg.JointTrajectory or None, str)
+        The message (None when the samples cannot be converted) and the problem: a limit
+        violation naming joint, kind, value, limit and time, or the conversion error.
+    """
+    from manip_planner.trajectory.limit_check import ExecutableCheck, check_executable, same_limits
+
+    from .trajectory import points_to_joint_trajectory
+
+    usable = isinstance(checked, ExecutableCheck) and (
+        same_limits(checked.limits, limits) if limits is not None else checked.limits is None
+    )
+    if not usable:
+        checked = check_executable(sampled, limits)
+    msg = None if checked.points is None else points_to_joint_trajectory(checked.points, frame_id)
+    return msg, checked.problem
+
+
 def fill_error(response, error_code: str, message: str, planning_time: float = 0.0):
     """Fill ``response`` for a failed request and return it."""
     response.success = False
@@ -478,7 +518,7 @@ def fill_response(response, result, trajectory_msg, planning_time: float):
     if trajectory_msg is not None:
         response.trajectory = trajectory_msg
         lam = result.sampled.manipulability
-        response.manipulability = [float(v) for v in lam] if lam is not None else []
+        response.manipulability = array("d", np.asarray(lam, dtype=np.float64).tobytes()) if lam is not None else []
     response.mean_manipulability = float(result.mean_manipulability)
     response.final_manipulability = float(result.final_manipulability)
     response.goal_error = float(result.goal_error_m)

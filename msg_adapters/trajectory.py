@@ -14,6 +14,7 @@ Units: s, rad, rad/s.
 
 from __future__ import annotations
 
+from array import array
 from typing import Optional, Sequence, Tuple
 
 import numpy as np
@@ -21,21 +22,22 @@ from builtin_interfaces.msg import Duration
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from manip_planner.exceptions import InvalidInputError
-from manip_planner.validation import check_array
+from manip_planner.trajectory.limit_check import (
+    DEFAULT_FINAL_VELOCITY_TOL,
+    FINAL_VELOCITY_ZERO,
+    ExecutablePoints,
+    executable_points,
+)
 
 __all__ = [
     "sampled_to_joint_trajectory",
+    "points_to_joint_trajectory",
     "joint_trajectory_to_arrays",
     "seconds_to_duration",
     "duration_to_seconds",
     "DEFAULT_FINAL_VELOCITY_TOL",
+    "FINAL_VELOCITY_ZERO",
 ]
-
-#: Largest final speed (rad/s) that :func:`sampled_to_joint_trajectory` rounds to exactly
-#: zero; a trajectory ending faster than this is not "at rest" and is rejected.
-DEFAULT_FINAL_VELOCITY_TOL = 1e-2
-#: Final velocities below this are written as exactly 0 (numerical rest), rad/s.
-FINAL_VELOCITY_ZERO = 1e-4
 
 
 def seconds_to_duration(t: float) -> Duration:
@@ -63,6 +65,10 @@ def sampled_to_joint_trajectory(
 ) -> JointTrajectory:
     """A ``JointTrajectory`` for ``joint_trajectory_controller`` from a sampled trajectory.
 
+    The points are :func:`manip_planner.trajectory.limit_check.executable_points` of
+    ``trajectory`` (see there for the last interval and the final velocity), written by
+    :func:`points_to_joint_trajectory`.
+
     Parameters
     ----------
     trajectory : manip_planner.trajectory.curve.SampledTrajectory or duck-typed equivalent
@@ -70,15 +76,7 @@ def sampled_to_joint_trajectory(
         (K, n) rad/s and ``joint_names`` (n,); other attributes are ignored.
     final_velocity_tol : float or None
         When a velocity of the last point exceeds this (rad/s) the trajectory does not
-        end at rest and is rejected. ``None``: no check. Final velocities below
-        :data:`FINAL_VELOCITY_ZERO` are written as exactly 0; larger ones (a plan braking
-        at its acceleration limits up to the end) are kept, so that the controller's curve
-        through the points stays the planned one (zeroing them would change its last
-        interval's acceleration by about 4 v / dt).
-        A last interval shorter than half the one before it is merged into that one (the
-        sample before the end is dropped): setting the end velocity to 0 over a tiny
-        interval would give the controller's cubic a large acceleration there, while
-        over the merged interval it follows the planned curve.
+        end at rest and is rejected. ``None``: no check.
     frame_id : str
         ``header.frame_id`` (the controller ignores it).
 
@@ -96,56 +94,42 @@ def sampled_to_joint_trajectory(
         strictly increasing (also after rounding to nanoseconds), empty or repeated joint
         names, or a final speed above ``final_velocity_tol``.
     """
-    for attr in ("times", "positions", "velocities", "joint_names"):
-        if not hasattr(trajectory, attr):
-            raise InvalidInputError("trajectory", type(trajectory).__name__, f"has no attribute {attr!r}")
-    times = check_array("trajectory.times", trajectory.times, 1)
-    positions = check_array("trajectory.positions", trajectory.positions, 2)
-    velocities = check_array("trajectory.velocities", trajectory.velocities, 2)
-    names = [str(n) for n in trajectory.joint_names]
-    K = times.size
-    if K < 1:
-        raise InvalidInputError("trajectory.times", times.tolist(), "need at least one sample")
-    if positions.shape[0] != K or positions.shape[1] != len(names):
-        raise InvalidInputError(
-            "trajectory.positions", positions.shape, f"expected shape ({K}, {len(names)}) (samples, joint_names)"
-        )
-    if velocities.shape != positions.shape:
-        raise InvalidInputError("trajectory.velocities", velocities.shape, f"expected shape {positions.shape}")
-    if not names:
-        raise InvalidInputError("trajectory.joint_names", names, "no joints")
-    if len(set(names)) != len(names):
-        raise InvalidInputError("trajectory.joint_names", names, "joint names must be unique")
-    rel_ns = np.round((times - times[0]) * 1e9).astype(np.int64)
-    if np.any(np.diff(rel_ns) <= 0):
-        k = int(np.argmax(np.diff(rel_ns) <= 0)) + 1
-        raise InvalidInputError(
-            "trajectory.times", times.tolist(), f"must be strictly increasing by at least 1 ns (sample {k})"
-        )
-    if K >= 3 and (times[-1] - times[-2]) < 0.5 * (times[-2] - times[-3]):
-        keep = np.r_[0 : K - 2, K - 1]
-        times, positions, velocities, rel_ns = times[keep], positions[keep], velocities[keep], rel_ns[keep]
-        K -= 1
-    final = velocities[-1]
-    if final_velocity_tol is not None and np.max(np.abs(final)) > float(final_velocity_tol):
-        raise InvalidInputError(
-            "trajectory.velocities[-1]",
-            final.tolist(),
-            f"the trajectory does not end at rest (|qd| > {final_velocity_tol} rad/s)",
-        )
-    final_point_velocities = np.where(np.abs(final) < FINAL_VELOCITY_ZERO, 0.0, final).tolist()
+    return points_to_joint_trajectory(executable_points(trajectory, final_velocity_tol), frame_id)
+
+
+def points_to_joint_trajectory(points: ExecutablePoints, frame_id: str = "") -> JointTrajectory:
+    """The ``JointTrajectory`` carrying exactly ``points`` (array by array, nothing recomputed).
+
+    Parameters
+    ----------
+    points : manip_planner.trajectory.limit_check.ExecutablePoints
+        Validated points (as :func:`~manip_planner.trajectory.limit_check.check_executable` checks them).
+    frame_id : str
+
+    Returns
+    -------
+    trajectory_msgs.msg.JointTrajectory
+        ``header.stamp`` zero; positions and velocities as float64 arrays, no accelerations
+        or efforts.
+    """
+    K, n = points.positions.shape
+    row = 8 * n
+    pos = np.ascontiguousarray(points.positions, dtype=np.float64).tobytes()
+    vel = np.ascontiguousarray(points.velocities, dtype=np.float64).tobytes()
+    sec, nanosec = np.divmod(np.asarray(points.time_ns, dtype=np.int64), 1_000_000_000)
     msg = JointTrajectory()
     msg.header.frame_id = frame_id
-    msg.joint_names = names
-    points = []
-    for k in range(K):
-        point = JointTrajectoryPoint()
-        point.positions = positions[k].tolist()
-        point.velocities = final_point_velocities if k == K - 1 else velocities[k].tolist()
-        ns = int(rel_ns[k])
-        point.time_from_start = Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-        points.append(point)
-    msg.points = points
+    msg.joint_names = list(points.joint_names)
+    # the fields are validated already: built without the generated per-element checks
+    msg.points = [
+        JointTrajectoryPoint(
+            check_fields=False,
+            positions=array("d", pos[k * row : (k + 1) * row]),
+            velocities=array("d", vel[k * row : (k + 1) * row]),
+            time_from_start=Duration(check_fields=False, sec=s, nanosec=ns),
+        )
+        for k, s, ns in zip(range(K), sec.tolist(), nanosec.tolist())
+    ]
     return msg
 
 

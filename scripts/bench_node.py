@@ -154,6 +154,7 @@ class Probe:
         request.goal = goal_to_point_stamped(goal, "base_link")
         request.duration = float(duration)  # the configured default (0 = the shortest feasible)
         done = {}
+        self.last_call_ns = time.time_ns()  # the node's clock is the system clock: request -> callback
         t0 = time.perf_counter()
         future = self.client.call_async(request)
         future.add_done_callback(lambda f: done.setdefault("t", time.perf_counter()))
@@ -183,6 +184,54 @@ class Probe:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+def fmt_ms(values) -> str:
+    return f"{1e3 * percentile(values, 50):.1f} / {1e3 * percentile(values, 95):.1f}"
+
+
+#: The parts of a service call, in order (see :func:`breakdown`).
+SERVICE_PARTS = {
+    "total": "call -> answer in this probe",
+    "overhead": "total minus the response's planning_time (the target)",
+    "to_callback": "call -> the node's service callback (DDS, the executor taking the request)",
+    "before_plan": "callback -> request sent to the planning worker (pool thread, inputs)",
+    "planning": "the response's planning_time (the worker round trip)",
+    "worker_ipc": "planning minus the worker's own time (pipe, pickling)",
+    "after_plan": "plan back -> response ready (limit check, message, response)",
+    "to_client": "response ready -> answer in this probe (executor resuming the callback, serializing, DDS)",
+}
+
+
+def breakdown(probe, rows) -> dict:
+    """Per-part times (s) of service calls ``(dt, planning_time, ok, code, goal, call_ns)`` from their
+    diagnostics records (:data:`SERVICE_PARTS`); {} when the records lack the fields."""
+    parts = {k: [] for k in SERVICE_PARTS}
+    with probe.lock:
+        records = {
+            (d.get("goal_x"), d.get("goal_y"), d.get("goal_z")): d
+            for _, d in probe.diagnostics
+            if d.get("source") == "service"
+        }
+    for dt, planning, _ok, _code, goal, call_ns in rows:
+        d = records.get(tuple(goal))
+        if d is None or d.get("worker_time_s") is None or d.get("queued_s") is None:
+            continue
+        callback_ns = d["goal_received_ns"] - int(round(d["queued_s"] * 1e9))
+        to_callback = (callback_ns - call_ns) * 1e-9
+        values = {
+            "total": dt,
+            "overhead": dt - planning,
+            "to_callback": to_callback,
+            "before_plan": d["queued_s"] + d.get("pre_plan_s", float("nan")),  # nan: a node without the field
+            "planning": planning,
+            "worker_ipc": planning - d["worker_time_s"],
+            "after_plan": d.get("post_plan_s", float("nan")),
+            "to_client": dt - to_callback - d["in_node_s"],
+        }
+        for k, v in values.items():
+            parts[k].append(v)
+    return parts if parts["total"] else {}
 
 
 def goal_set(n: int, seed: int, spread: float = 0.35):
@@ -278,17 +327,22 @@ def main(argv=None) -> int:
     p.add_argument("--service-period", type=float, default=0.25, help="s between service calls during the flood")
     p.add_argument("--joint-limits", default="", help="joint_limits file of both nodes (default: the shipped one)")
     p.add_argument("--worker-only", action="store_true", help="only section 0 (no ROS processes)")
+    p.add_argument("--flood-only", action="store_true", help="only section 3 (the goal flood)")
+    p.add_argument(
+        "--prefix", default="", help="install prefix of the nodes (e.g. another checkout's install/manip_planner)"
+    )
     p.add_argument("--domain-id", type=int, default=None)
     args = p.parse_args(argv)
 
-    bench_worker()
+    if not args.flood_only:
+        bench_worker()
     if args.worker_only:
         return 0
 
     from manip_planner.ros.demo import child_environment, find_package_prefix, start_executable
 
     domain = args.domain_id or (os.getpid() % 100) + 1
-    prefix = find_package_prefix()
+    prefix = Path(args.prefix).resolve() if args.prefix else find_package_prefix()
     env = child_environment(prefix, domain)
     out = Path(tempfile.mkdtemp(prefix="bench_node_"))
     start = "[" + ", ".join(repr(v) for v in START) + "]"
@@ -320,125 +374,128 @@ def main(argv=None) -> int:
         probe.publish_goal(goals[0])
         probe.wait(lambda: probe.diag_for(goals[0]) is not None, 30.0)
 
-        # 1. node overhead on batch plans
-        probe.set_parameter("replan_during_execution", False)
-        overhead, internal, transport, batch_times, failures, failure_codes = [], [], [], [], 0, {}
-        parts, to_publish = [], []
-        for goal in goals[1 : 1 + args.goals]:
-            with probe.lock:
-                n_traj = len(probe.trajectories)
-            t_pub = probe.publish_goal(goal)
-            if not probe.wait(lambda goal=goal: probe.diag_for(goal) is not None, 30.0):
-                failures += 1
-                continue
-            t_diag, d = probe.diag_for(goal)
-            if d.get("error_code"):
-                failures += 1
-                failure_codes[d["error_code"]] = failure_codes.get(d["error_code"], 0) + 1
-                continue
-            probe.wait(lambda n_traj=n_traj: len(probe.trajectories) > n_traj, 5.0)
-            t_traj = probe.trajectories[n_traj][0]
-            overhead.append((t_traj - t_pub) - d["planning_time_s"])
-            internal.append(d["latency_s"] - d["planning_time_s"])
-            parts.append((d["wait_s"], d["publish_s"]))
-            transport.append(
-                (
-                    (d["goal_received_ns"] - d["goal_stamp_ns"]) * 1e-9,
-                    (probe.trajectories[n_traj][2] - d["published_ns"]) * 1e-9,
+        if not args.flood_only:
+            # 1. node overhead on batch plans
+            probe.set_parameter("replan_during_execution", False)
+            overhead, internal, transport, batch_times, failures, failure_codes = [], [], [], [], 0, {}
+            parts, to_publish = [], []
+            for goal in goals[1 : 1 + args.goals]:
+                with probe.lock:
+                    n_traj = len(probe.trajectories)
+                t_pub = probe.publish_goal(goal)
+                if not probe.wait(lambda goal=goal: probe.diag_for(goal) is not None, 30.0):
+                    failures += 1
+                    continue
+                t_diag, d = probe.diag_for(goal)
+                if d.get("error_code"):
+                    failures += 1
+                    failure_codes[d["error_code"]] = failure_codes.get(d["error_code"], 0) + 1
+                    continue
+                probe.wait(lambda n_traj=n_traj: len(probe.trajectories) > n_traj, 5.0)
+                t_traj = probe.trajectories[n_traj][0]
+                overhead.append((t_traj - t_pub) - d["planning_time_s"])
+                internal.append(d["latency_s"] - d["planning_time_s"])
+                parts.append((d["wait_s"], d["publish_s"]))
+                transport.append(
+                    (
+                        (d["goal_received_ns"] - d["goal_stamp_ns"]) * 1e-9,
+                        (probe.trajectories[n_traj][2] - d["published_ns"]) * 1e-9,
+                    )
                 )
-            )
-            to_publish.append((d["published_ns"] - d["goal_stamp_ns"]) * 1e-9 - d["planning_time_s"])
-            batch_times.append(d["planning_time_s"])
-        print("\n1. goal in -> trajectory out, minus the planner's own time (batch plans)")
-        print(
-            f"   {len(overhead)} plans ({failures} failed{' ' + str(failure_codes) if failure_codes else ''}); "
-            f"planner time p50 {1e3 * percentile(batch_times, 50):.0f} ms"
-        )
-        print(
-            f"   goal published -> trajectory published by the node: p50 "
-            f"{1e3 * percentile(to_publish, 50):.2f} ms, p95 {1e3 * percentile(to_publish, 95):.2f} ms "
-            f"(target <= 10 ms p95)"
-        )
-        print(
-            f"   goal published -> trajectory received by this probe: p50 {1e3 * percentile(overhead, 50):.2f} ms, "
-            f"p95 {1e3 * percentile(overhead, 95):.2f} ms (adds DDS delivery and deserializing 201 points)"
-        )
-        print(
-            f"   of which inside the node (goal callback -> publish, minus planner): p50 "
-            f"{1e3 * percentile(internal, 50):.2f} ms, p95 {1e3 * percentile(internal, 95):.2f} ms"
-        )
-        goal_in = [a for a, _ in transport]
-        print(
-            f"   inside the node: mailbox to worker p95 {1e3 * percentile([a for a, _ in parts], 95):.2f} ms, "
-            f"result to published (checks, message, publish) p50 {1e3 * percentile([b for _, b in parts], 50):.2f}"
-            f" ms, p95 {1e3 * percentile([b for _, b in parts], 95):.2f} ms"
-        )
-        if os.environ.get("BENCH_DEBUG"):
-            print("   goal_in ms:", [round(1e3 * a, 1) for a in goal_in])
-            print("   internal ms:", [round(1e3 * a, 1) for a in internal])
-        traj_out = [b for _, b in transport]
-        print(
-            f"   transport: goal to the node's callback p50 {1e3 * percentile(goal_in, 50):.2f} ms, p95 "
-            f"{1e3 * percentile(goal_in, 95):.2f} ms; trajectory publish to this probe p50 "
-            f"{1e3 * percentile(traj_out, 50):.2f} ms, p95 {1e3 * percentile(traj_out, 95):.2f} ms"
-        )
-
-        # 2. iSAM2 replanning on moved goals during execution
-        probe.set_parameter("replan_during_execution", True)
-        time.sleep(2.5)  # let the arm finish
-        base = goals[1 + args.goals]
-        probe.publish_goal(base)
-        probe.wait(lambda: probe.diag_for(base) is not None, 30.0)
-        methods, isam_times, isam_overhead, isam_attempts, fallbacks, reasons = [], [], [], [], [], []
-        for i in range(args.replans):
-            time.sleep(0.12)
-            angle = 2.0 * np.pi * i / max(args.replans, 1)  # the goal moves by 2 cm, in a new direction each time
-            moved = (round(base[0] + 0.02 * np.cos(angle), 4), round(base[1] + 0.02 * np.sin(angle), 4), base[2])
-            with probe.lock:
-                n_traj = len(probe.trajectories)
-            t_pub = probe.publish_goal(moved)
-            if not probe.wait(lambda moved=moved: probe.diag_for(moved) is not None, 30.0):
-                methods.append("timeout")
-                continue
-            _, d = probe.diag_for(moved)
-            methods.append(
-                f"{d.get('method')}"
-                + (f"(k={d.get('fixed_index')})" if d.get("fixed_index") else "")
-                + (f"[iSAM2: {d.get('isam2_status')}]" if d.get("isam2_status") else "")
-            )
-            if d.get("isam2_time_s") is not None:
-                isam_attempts.append(d["isam2_time_s"])
-            if d.get("method", "").startswith("batch") and d.get("isam2_status") and not d.get("error_code"):
-                fallbacks.append(d["planning_time_s"])
-                reasons.append(f"t_exec {float(d.get('t_exec_s', 'nan')):.2f} s: {str(d.get('isam2_message'))[:90]}")
-            if d.get("method") == "isam2" and not d.get("error_code"):
-                isam_times.append(d["planning_time_s"])
-                if probe.wait(lambda n_traj=n_traj: len(probe.trajectories) > n_traj, 5.0):
-                    isam_overhead.append((probe.trajectories[n_traj][0] - t_pub) - d["planning_time_s"])
-        print("\n2. moved goals during execution")
-        print(f"   methods: {', '.join(methods)}")
-        print(
-            f"   iSAM2 path taken for {len(isam_times)}/{args.replans}; iSAM2 replan p50 "
-            f"{1e3 * percentile(isam_times, 50):.1f} ms vs batch plan p50 "
-            f"{1e3 * percentile(batch_times, 50):.0f} ms; "
-            f"node overhead on them p95 {1e3 * percentile(isam_overhead, 95):.2f} ms"
-        )
-        print(
-            f"   iSAM2 updates attempted: {len(isam_attempts)}/{args.replans}, update time p50 "
-            f"{1e3 * percentile(isam_attempts, 50):.1f} ms (a failed update is followed by a batch plan)"
-        )
-        if isam_times and batch_times:
-            ratio = percentile(batch_times, 50) / percentile(isam_times, 50)
+                to_publish.append((d["published_ns"] - d["goal_stamp_ns"]) * 1e-9 - d["planning_time_s"])
+                batch_times.append(d["planning_time_s"])
+            print("\n1. goal in -> trajectory out, minus the planner's own time (batch plans)")
             print(
-                f"   ratio batch plan p50 / iSAM2 replan p50: {ratio:.2f}x"
-                + (
-                    f"; batch re-plans of the moved goals p50 {1e3 * percentile(fallbacks, 50):.0f} ms"
-                    if fallbacks
-                    else ""
-                )
+                f"   {len(overhead)} plans ({failures} failed{' ' + str(failure_codes) if failure_codes else ''}); "
+                f"planner time p50 {1e3 * percentile(batch_times, 50):.0f} ms"
             )
-        for reason in reasons:
-            print(f"   batch instead of iSAM2 at {reason}")
+            print(
+                f"   goal published -> trajectory published by the node: p50 "
+                f"{1e3 * percentile(to_publish, 50):.2f} ms, p95 {1e3 * percentile(to_publish, 95):.2f} ms "
+                f"(target <= 10 ms p95)"
+            )
+            print(
+                f"   goal published -> trajectory received by this probe: p50 {1e3 * percentile(overhead, 50):.2f} ms, "
+                f"p95 {1e3 * percentile(overhead, 95):.2f} ms (adds DDS delivery and deserializing 201 points)"
+            )
+            print(
+                f"   of which inside the node (goal callback -> publish, minus planner): p50 "
+                f"{1e3 * percentile(internal, 50):.2f} ms, p95 {1e3 * percentile(internal, 95):.2f} ms"
+            )
+            goal_in = [a for a, _ in transport]
+            print(
+                f"   inside the node: mailbox to worker p95 {1e3 * percentile([a for a, _ in parts], 95):.2f} ms, "
+                f"result to published (checks, message, publish) p50 {1e3 * percentile([b for _, b in parts], 50):.2f}"
+                f" ms, p95 {1e3 * percentile([b for _, b in parts], 95):.2f} ms"
+            )
+            if os.environ.get("BENCH_DEBUG"):
+                print("   goal_in ms:", [round(1e3 * a, 1) for a in goal_in])
+                print("   internal ms:", [round(1e3 * a, 1) for a in internal])
+            traj_out = [b for _, b in transport]
+            print(
+                f"   transport: goal to the node's callback p50 {1e3 * percentile(goal_in, 50):.2f} ms, p95 "
+                f"{1e3 * percentile(goal_in, 95):.2f} ms; trajectory publish to this probe p50 "
+                f"{1e3 * percentile(traj_out, 50):.2f} ms, p95 {1e3 * percentile(traj_out, 95):.2f} ms"
+            )
+
+            # 2. iSAM2 replanning on moved goals during execution
+            probe.set_parameter("replan_during_execution", True)
+            time.sleep(2.5)  # let the arm finish
+            base = goals[1 + args.goals]
+            probe.publish_goal(base)
+            probe.wait(lambda: probe.diag_for(base) is not None, 30.0)
+            methods, isam_times, isam_overhead, isam_attempts, fallbacks, reasons = [], [], [], [], [], []
+            for i in range(args.replans):
+                time.sleep(0.12)
+                angle = 2.0 * np.pi * i / max(args.replans, 1)  # the goal moves by 2 cm, in a new direction each time
+                moved = (round(base[0] + 0.02 * np.cos(angle), 4), round(base[1] + 0.02 * np.sin(angle), 4), base[2])
+                with probe.lock:
+                    n_traj = len(probe.trajectories)
+                t_pub = probe.publish_goal(moved)
+                if not probe.wait(lambda moved=moved: probe.diag_for(moved) is not None, 30.0):
+                    methods.append("timeout")
+                    continue
+                _, d = probe.diag_for(moved)
+                methods.append(
+                    f"{d.get('method')}"
+                    + (f"(k={d.get('fixed_index')})" if d.get("fixed_index") else "")
+                    + (f"[iSAM2: {d.get('isam2_status')}]" if d.get("isam2_status") else "")
+                )
+                if d.get("isam2_time_s") is not None:
+                    isam_attempts.append(d["isam2_time_s"])
+                if d.get("method", "").startswith("batch") and d.get("isam2_status") and not d.get("error_code"):
+                    fallbacks.append(d["planning_time_s"])
+                    reasons.append(
+                        f"t_exec {float(d.get('t_exec_s', 'nan')):.2f} s: {str(d.get('isam2_message'))[:90]}"
+                    )
+                if d.get("method") == "isam2" and not d.get("error_code"):
+                    isam_times.append(d["planning_time_s"])
+                    if probe.wait(lambda n_traj=n_traj: len(probe.trajectories) > n_traj, 5.0):
+                        isam_overhead.append((probe.trajectories[n_traj][0] - t_pub) - d["planning_time_s"])
+            print("\n2. moved goals during execution")
+            print(f"   methods: {', '.join(methods)}")
+            print(
+                f"   iSAM2 path taken for {len(isam_times)}/{args.replans}; iSAM2 replan p50 "
+                f"{1e3 * percentile(isam_times, 50):.1f} ms vs batch plan p50 "
+                f"{1e3 * percentile(batch_times, 50):.0f} ms; "
+                f"node overhead on them p95 {1e3 * percentile(isam_overhead, 95):.2f} ms"
+            )
+            print(
+                f"   iSAM2 updates attempted: {len(isam_attempts)}/{args.replans}, update time p50 "
+                f"{1e3 * percentile(isam_attempts, 50):.1f} ms (a failed update is followed by a batch plan)"
+            )
+            if isam_times and batch_times:
+                ratio = percentile(batch_times, 50) / percentile(isam_times, 50)
+                print(
+                    f"   ratio batch plan p50 / iSAM2 replan p50: {ratio:.2f}x"
+                    + (
+                        f"; batch re-plans of the moved goals p50 {1e3 * percentile(fallbacks, 50):.0f} ms"
+                        if fallbacks
+                        else ""
+                    )
+                )
+            for reason in reasons:
+                print(f"   batch instead of iSAM2 at {reason}")
 
         # 3. flood
         if args.flood_seconds <= 0:
@@ -447,21 +504,28 @@ def main(argv=None) -> int:
         rss_before = rss_mib(planner.pid)
         flood = goals[-40:]
         quiet = []  # the same service calls without the flood
-        for k in range(max(8, int(args.flood_seconds / args.service_period / 2))):
-            dt, resp = probe.call_service(flood[k % len(flood)])
+        calls = iter(range(1_000_000))
+
+        def service_goal():  # every call's goal is unique (by 1 um steps): its diagnostics record is found by it
+            k = next(calls)
+            g = flood[k % len(flood)]
+            return (round(g[0] + 1e-6 * k, 7), g[1], g[2])
+
+        def call(into):
+            goal = service_goal()
+            dt, resp = probe.call_service(goal)
             if resp is not None:
-                quiet.append((dt, resp.planning_time, resp.success, resp.error_code))
+                into.append((dt, resp.planning_time, resp.success, resp.error_code, goal, probe.last_call_ns))
+
+        for _k in range(max(8, int(args.flood_seconds / args.service_period / 2))):
+            call(quiet)
             time.sleep(args.service_period)
         stop = threading.Event()
         service = []
 
         def call_loop():
-            k = 0
             while not stop.is_set():
-                dt, resp = probe.call_service(flood[k % len(flood)])
-                if resp is not None:
-                    service.append((dt, resp.planning_time, resp.success, resp.error_code))
-                k += 1
+                call(service)
                 stop.wait(args.service_period)
 
         caller = threading.Thread(target=call_loop, daemon=True)
@@ -493,8 +557,8 @@ def main(argv=None) -> int:
                 and d.get("in_node_s") is not None
                 and d.get("planning_time_s") is not None
             ]
-        slack = [dt - pt for dt, pt, _, _ in service]
-        quiet_slack = [dt - pt for dt, pt, _, _ in quiet]
+        slack = [c[0] - c[1] for c in service]
+        quiet_slack = [c[0] - c[1] for c in quiet]
         ok = sum(1 for s in service if s[2])
         print(
             f"\n3. {n_goals} goals at {n_goals / t_flood:.0f} Hz for {t_flood:.1f} s, service called every "
@@ -517,6 +581,11 @@ def main(argv=None) -> int:
             f"   of the service's own overhead, inside the node (request taken -> response ready, minus planning): "
             f"p50 {1e3 * percentile(in_node, 50):.1f} ms, p95 {1e3 * percentile(in_node, 95):.1f} ms (all calls)"
         )
+        for label, rows in (("without the flood", quiet), ("during the flood", service)):
+            parts = breakdown(probe, rows)
+            if parts:
+                print(f"   where the service's time goes {label} (p50 / p95 ms, {len(parts['total'])} calls):")
+                print("      " + "; ".join(f"{k} {fmt_ms(v)}" for k, v in parts.items()))
         print(f"   node RSS {rss_before:.1f} MiB before, {rss_after:.1f} MiB after ({rss_after - rss_before:+.1f} MiB)")
         print(
             f"   last goal planned: {got_last} ({last_diag[1].get('status') if last_diag else '-'}); "

@@ -227,7 +227,15 @@ class _WorkerState:
                     self.planners.pop(oldest)
         return planner
 
-    def plan(self, spec_id, spec, request, sample_dt, keep, progress=False, conn=None, seq=None, cancel=None):
+    def plan(
+        self, spec_id, spec, request, sample_dt, keep, progress=False, limits=None, conn=None, seq=None, cancel=None
+    ):
+        """``(result, handle, checked)``: ``checked`` is :func:`_executable` of the result with
+        ``limits`` (None when not asked)."""
+        result, handle = self._plan(spec_id, spec, request, sample_dt, keep, progress, conn, seq, cancel)
+        return _shippable(result), handle, _executable(result, limits)
+
+    def _plan(self, spec_id, spec, request, sample_dt, keep, progress, conn, seq, cancel):
         from manip_planner.solvers.progress import monitoring
         from manip_planner.solvers.replanner import Replanner
 
@@ -277,7 +285,31 @@ class _WorkerState:
             self.replanners.pop(handle, None)
             return result, None, k, t_k, float(rp.times[-1])
         sampled = rp.planner.sample(result.trajectory, sample_dt, t_start=t_k)
-        return result, sampled, k, t_k, float(rp.times[-1])
+        return _shippable(result), sampled, k, t_k, float(rp.times[-1])
+
+
+def _shippable(result):
+    """``result`` without its factor graph (gtsam objects do not pickle; dropping it up front
+    saves a failed pickling attempt per reply)."""
+    if getattr(result, "graph", None) is None:
+        return result
+    import copy
+
+    light = copy.copy(result)
+    object.__setattr__(light, "graph", None)
+    return light
+
+
+def _executable(result, limits):
+    """The one limit check of what the controller would receive, run here so that the node only
+    writes arrays into a message: :func:`~manip_planner.trajectory.limit_check.check_executable`
+    with ``limits`` for a successful plan, inspection points (no check) for a failed one;
+    None without ``limits``."""
+    if limits is None:
+        return None
+    from manip_planner.trajectory.limit_check import check_executable
+
+    return check_executable(result.sampled, limits if result.success else None)
 
 
 def _plan_monitor(planner, progress: bool, conn, seq, cancel):
@@ -649,18 +681,49 @@ class PlanWorker:
         optimizer iteration; ``should_stop`` (polled) stops the plan cooperatively
         (:class:`~manip_planner.exceptions.PlanningCanceledError`, within one iteration).
         """
+        result, handle, worker_time, _ = self._plan(
+            key, spec, request, sample_dt, keep_replanner, deadline, on_progress, should_stop, None
+        )
+        return result, handle, worker_time
+
+    def plan_executable(
+        self,
+        key,
+        spec: PlannerSpec,
+        request,
+        sample_dt: float,
+        keep_replanner: bool,
+        deadline: float,
+        limits,
+        on_progress: Optional[Callable[[Any], None]] = None,
+        should_stop: Optional[Callable[[], bool]] = None,
+    ):
+        """:meth:`plan`, plus the one limit check of what a controller would receive, run in the
+        worker: ``(result, handle, worker_time_s, checked)``.
+
+        ``checked`` is :func:`~manip_planner.trajectory.limit_check.check_executable` of
+        ``result.sampled`` with ``limits`` (JointLimits with the request's scaling) for a
+        successful plan, or inspection points without a check for a failed one (an
+        :class:`~manip_planner.trajectory.limit_check.ExecutableCheck`); the node writes its
+        points into the message (:func:`manip_planner.msg_adapters.plan_service.executable_message`).
+        """
+        return self._plan(key, spec, request, sample_dt, keep_replanner, deadline, on_progress, should_stop, limits)
+
+    def _plan(self, key, spec, request, sample_dt, keep_replanner, deadline, on_progress, should_stop, limits):
         sent_as = {}
 
         def args():
             spec_id, sent = self._spec_args(key, spec)
             sent_as.update(spec_id=spec_id, generation=self.generation)
-            return (spec_id, sent, request, float(sample_dt), bool(keep_replanner), on_progress is not None)
+            return (spec_id, sent, request, float(sample_dt), bool(keep_replanner), on_progress is not None, limits)
 
-        (result, handle), worker_time = self._call("plan", args, deadline, "the plan", on_progress, should_stop)
+        (result, handle, checked), worker_time = self._call(
+            "plan", args, deadline, "the plan", on_progress, should_stop
+        )
         self._known_specs.add((sent_as["generation"], sent_as["spec_id"]))
         if isinstance(handle, int):
             handle = (sent_as["generation"], handle)
-        return result, handle, worker_time
+        return result, handle, worker_time, checked
 
     def replan(
         self, handle, t: float, q, qd, goal, sample_dt: float, deadline: float, goal_rotation=None, obstacle_ops=()

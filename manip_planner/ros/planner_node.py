@@ -137,6 +137,7 @@ from manip_planner.msg_adapters.plan_service import (
     check_start_state,
     check_state_age,
     error_code_for,
+    executable_message,
     fill_error,
     fill_response,
     limit_violation,
@@ -325,14 +326,22 @@ class PlannerNode(Node):
         self._js_sub = self.create_subscription(
             JointState, JOINT_STATES_TOPIC, self._on_joint_state, qos_profile_sensor_data
         )
-        self._goal_sub = self.create_subscription(PointStamped, GOAL_TOPIC, self._on_goal, _RELIABLE)
-        self._pose_sub = self.create_subscription(PoseStamped, GOAL_POSE_TOPIC, self._on_goal, _RELIABLE)
+        # Goal topics share the service's callback group: while a service request is served (its
+        # coroutine holds the group) goal messages wait in their reader queue (KEEP_LAST 10) instead
+        # of costing the executor a callback each; the latest are taken, and coalesced, after the answer.
+        self._service_group = MutuallyExclusiveCallbackGroup()
+        self._goal_sub = self.create_subscription(
+            PointStamped, GOAL_TOPIC, self._on_goal, _RELIABLE, callback_group=self._service_group
+        )
+        self._pose_sub = self.create_subscription(
+            PoseStamped, GOAL_POSE_TOPIC, self._on_goal, _RELIABLE, callback_group=self._service_group
+        )
         self._obstacles_sub = self.create_subscription(ObstacleArray, OBSTACLES_TOPIC, self._on_obstacles, _RELIABLE)
         # The service's own callback group: rclpy holds a callback group for as long as a
         # coroutine callback of it runs, so in the default group a plan being awaited would
         # block the parameter services and the topic callbacks.
         self._srv = self.create_service(
-            PlanTrajectory, "~/plan", self._on_plan_request, callback_group=MutuallyExclusiveCallbackGroup()
+            PlanTrajectory, "~/plan", self._on_plan_request, callback_group=self._service_group
         )
         # the action in its own group too (its goal, cancel and result requests never wait on other callbacks)
         self._action = PlanActionServer(
@@ -990,15 +999,18 @@ class PlannerNode(Node):
                 allowed_planning_time=max(1e-3, allowed - (time.monotonic() - received)),
                 **inputs.core_options,
             )
+            limits = robot.limits.replace(**inputs.core_options)
             t_plan = time.perf_counter()
+            context["pre_plan_s"] = t_plan - t_start  # request taken -> sent to the worker
             worker = self._workers["service"]
-            result, handle, worker_time = worker.plan(
+            result, handle, worker_time, checked = worker.plan_executable(
                 key,
                 spec,
                 plan_request,
                 settings.sample_dt,
                 bool(inputs.execute),
                 deadline,
+                limits,  # the worker runs the one limit check of what the controller would receive
                 on_progress=None if job is None else job.publish,
                 should_stop=None if job is None else job.should_stop,
             )
@@ -1021,22 +1033,12 @@ class PlannerNode(Node):
             duration_s=float(result.trajectory.duration),
             n_support=result.trajectory.n_support,
         )
-        traj_msg, error = None, "" if result.success else result.status.value
-        limits = robot.limits.replace(**inputs.core_options)
-        violation = limit_violation(result.sampled, limits) if result.success else None
-        if violation is not None:
+        error = "" if result.success else result.status.value
+        # the points the worker checked (samples, then exactly what a controller follows), as a message
+        traj_msg, problem = executable_message(result.sampled, limits if result.success else None, checked)
+        if problem:
             error = "invalid_trajectory"
-            context["conversion_error"] = f"the plan exceeds a joint limit: {violation}"
-        try:
-            traj_msg = sampled_to_joint_trajectory(result.sampled, final_velocity_tol=(None if error else 1e-2))
-        except ManipPlannerError as exc:
-            error = "invalid_trajectory"
-            context["conversion_error"] = str(exc)
-        if traj_msg is not None and not error:
-            violation = published_violation(traj_msg, limits)  # what a controller would follow
-            if violation is not None:
-                error = "invalid_trajectory"
-                context["conversion_error"] = f"the published trajectory exceeds a joint limit: {violation}"
+            context["conversion_error"] = problem
         fill_response(response, result, traj_msg, planning_time)
         if error == "invalid_trajectory":
             fill_error(response, error, context["conversion_error"], planning_time)
@@ -1060,6 +1062,7 @@ class PlannerNode(Node):
             executed = True
         context["executed"] = executed
         context["in_node_s"] = time.monotonic() - received  # request taken -> response ready
+        context["post_plan_s"] = time.perf_counter() - t_plan - planning_time  # plan back -> response ready
         if error:
             self.get_logger().warn(f"[{error}] {source} plan to {goal.tolist()}: {response.message}")
         extra = []

@@ -23,6 +23,13 @@ Hermite curve through its support states (METHOD.md section 4), so
 :func:`check_trajectory_limits` checks it exactly with the same routine on the
 supports.
 
+What a controller receives is not exactly the samples: :func:`executable_points` turns a
+sampled trajectory into the points of a ``JointTrajectory`` (times rounded to the
+nanosecond from 0, a too-short last interval merged, numerically-zero final velocities
+written as 0), and :func:`check_executable` checks the samples and those very points, so
+that a message built from them (array by array, nothing recomputed) carries exactly what
+was checked. The planning worker runs it; the node only converts the arrays.
+
 Limits checked are the scaled ones, ``JointLimits.max_velocity`` and
 ``JointLimits.max_acceleration`` (scaling 1.0 gives the hardware limits); an infinite
 limit is not checked. Tolerance: :data:`LIMIT_TOLERANCE`, absolute in rad for
@@ -32,14 +39,27 @@ positions, relative for velocities and accelerations.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import Any, Optional, Sequence
 
 import numpy as np
 
 from manip_planner.exceptions import InvalidInputError
 from manip_planner.validation import check_array
 
-__all__ = ["LIMIT_TOLERANCE", "LimitViolation", "check_limits", "check_trajectory_limits", "KINDS"]
+__all__ = [
+    "LIMIT_TOLERANCE",
+    "LimitViolation",
+    "check_limits",
+    "check_trajectory_limits",
+    "KINDS",
+    "ExecutablePoints",
+    "ExecutableCheck",
+    "executable_points",
+    "check_executable",
+    "same_limits",
+    "DEFAULT_FINAL_VELOCITY_TOL",
+    "FINAL_VELOCITY_ZERO",
+]
 
 #: Slack of the check: rad for positions; a fraction of the limit for velocities and
 #: accelerations.
@@ -47,6 +67,12 @@ LIMIT_TOLERANCE = 1e-6
 
 #: Kinds of limit, in the order they are reported when several are violated.
 KINDS = ("position", "velocity", "acceleration")
+
+#: Largest final speed (rad/s) that :func:`executable_points` rounds to exactly zero; a
+#: trajectory ending faster than this is not "at rest" and is rejected.
+DEFAULT_FINAL_VELOCITY_TOL = 1e-2
+#: Final velocities below this are written as exactly 0 (numerical rest), rad/s.
+FINAL_VELOCITY_ZERO = 1e-4
 
 _UNITS = {"position": "rad", "velocity": "rad/s", "acceleration": "rad/s^2"}
 
@@ -270,4 +296,200 @@ def check_trajectory_limits(trajectory, limits, tolerance: float = LIMIT_TOLERAN
         trajectory.positions,
         trajectory.velocities,
         tolerance=tolerance,
+    )
+
+
+# ---------------------------------------------------------------------- what the controller receives
+@dataclass(frozen=True)
+class ExecutablePoints:
+    """The points of a ``JointTrajectory`` for a trajectory controller, as arrays.
+
+    Attributes
+    ----------
+    joint_names : tuple of str
+        Length n, unique.
+    time_ns : np.ndarray
+        Shape (K,), int64: ``time_from_start`` of each point, ns, 0 first, strictly increasing.
+    positions, velocities : np.ndarray
+        Shape (K, n), rad and rad/s: exactly the values the message carries.
+    """
+
+    joint_names: tuple
+    time_ns: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+
+    @property
+    def times(self) -> np.ndarray:
+        """``time_from_start`` in s, computed as a reader of the message does (``sec + nanosec * 1e-9``)."""
+        sec, nanosec = np.divmod(self.time_ns, 1_000_000_000)
+        return sec.astype(float) + nanosec.astype(float) * 1e-9
+
+
+@dataclass(frozen=True)
+class ExecutableCheck:
+    """The outcome of :func:`check_executable`.
+
+    Attributes
+    ----------
+    points : ExecutablePoints or None
+        What to send (None when the samples cannot be turned into points, see ``problem``).
+    problem : str
+        Why the points must not be sent ("" = they may): a limit violation of the samples
+        or of the points (joint, kind, value, limit, time) or a conversion error.
+    limits : JointLimits or None
+        The limits checked (None = not checked: points for inspection only).
+    """
+
+    points: Optional[ExecutablePoints]
+    problem: str
+    limits: Any = None
+
+    @property
+    def ok(self) -> bool:
+        """True when the points were checked and may be sent."""
+        return self.points is not None and self.limits is not None and not self.problem
+
+
+def executable_points(sampled, final_velocity_tol: Optional[float] = DEFAULT_FINAL_VELOCITY_TOL) -> ExecutablePoints:
+    """The points a controller is sent for ``sampled`` (see the module docstring).
+
+    Parameters
+    ----------
+    sampled : SampledTrajectory or duck-typed equivalent
+        ``times`` (K,) s, ``positions`` (K, n) rad, ``velocities`` (K, n) rad/s,
+        ``joint_names`` (n,).
+    final_velocity_tol : float or None
+        When a velocity of the last point exceeds this (rad/s) the trajectory does not
+        end at rest and is rejected; ``None``: no check. Final velocities below
+        :data:`FINAL_VELOCITY_ZERO` become exactly 0; larger ones (a plan braking at its
+        acceleration limits up to the end) are kept, so that the controller's curve stays
+        the planned one. A last interval shorter than half the one before it is merged
+        into that one (the sample before the end is dropped): a zero end velocity over a
+        tiny interval would give the controller's cubic a large acceleration there.
+
+    Returns
+    -------
+    ExecutablePoints
+
+    Raises
+    ------
+    InvalidInputError
+        For missing attributes, shapes that disagree, NaN / inf, times that are not
+        strictly increasing (also after rounding to nanoseconds), empty or repeated joint
+        names, or a final speed above ``final_velocity_tol``.
+    """
+    for attr in ("times", "positions", "velocities", "joint_names"):
+        if not hasattr(sampled, attr):
+            raise InvalidInputError("trajectory", type(sampled).__name__, f"has no attribute {attr!r}")
+    times = check_array("trajectory.times", sampled.times, 1)
+    positions = check_array("trajectory.positions", sampled.positions, 2)
+    velocities = check_array("trajectory.velocities", sampled.velocities, 2)
+    names = tuple(str(n) for n in sampled.joint_names)
+    K = times.size
+    if K < 1:
+        raise InvalidInputError("trajectory.times", times.tolist(), "need at least one sample")
+    if positions.shape[0] != K or positions.shape[1] != len(names):
+        raise InvalidInputError(
+            "trajectory.positions", positions.shape, f"expected shape ({K}, {len(names)}) (samples, joint_names)"
+        )
+    if velocities.shape != positions.shape:
+        raise InvalidInputError("trajectory.velocities", velocities.shape, f"expected shape {positions.shape}")
+    if not names:
+        raise InvalidInputError("trajectory.joint_names", list(names), "no joints")
+    if len(set(names)) != len(names):
+        raise InvalidInputError("trajectory.joint_names", list(names), "joint names must be unique")
+    rel_ns = np.round((times - times[0]) * 1e9).astype(np.int64)
+    if np.any(np.diff(rel_ns) <= 0):
+        k = int(np.argmax(np.diff(rel_ns) <= 0)) + 1
+        raise InvalidInputError(
+            "trajectory.times", times.tolist(), f"must be strictly increasing by at least 1 ns (sample {k})"
+        )
+    if K >= 3 and (times[-1] - times[-2]) < 0.5 * (times[-2] - times[-3]):
+        keep = np.r_[0 : K - 2, K - 1]
+        positions, velocities, rel_ns = positions[keep], velocities[keep], rel_ns[keep]
+    final = velocities[-1]
+    if final_velocity_tol is not None and np.max(np.abs(final)) > float(final_velocity_tol):
+        raise InvalidInputError(
+            "trajectory.velocities[-1]",
+            final.tolist(),
+            f"the trajectory does not end at rest (|qd| > {final_velocity_tol} rad/s)",
+        )
+    velocities[-1] = np.where(np.abs(final) < FINAL_VELOCITY_ZERO, 0.0, final)
+    for arr in (rel_ns, positions, velocities):
+        arr.setflags(write=False)
+    return ExecutablePoints(names, rel_ns, positions, velocities)
+
+
+def check_executable(
+    sampled, limits=None, final_velocity_tol: Optional[float] = DEFAULT_FINAL_VELOCITY_TOL
+) -> ExecutableCheck:
+    """The points to send for ``sampled`` and whether they may be sent (the one check, on exactly them).
+
+    With ``limits``, :func:`check_limits` runs on the samples (positions, velocities, their
+    accelerations when known, and the cubic Hermite curve between them) and then on the
+    points of :func:`executable_points` (what the controller follows, curve included).
+    A sample violation still returns points (built without the at-rest check) for
+    inspection. Without ``limits`` the points are built for inspection only
+    (no at-rest check, ``limits`` None in the result).
+
+    Parameters
+    ----------
+    sampled : SampledTrajectory
+    limits : JointLimits, optional
+        The limits the plan was made for (with its request's scaling factors).
+    final_velocity_tol : float or None
+        See :func:`executable_points` (used only with ``limits``).
+
+    Returns
+    -------
+    ExecutableCheck
+    """
+
+    def points_or_problem(tol):
+        try:
+            return executable_points(sampled, tol), ""
+        except InvalidInputError as exc:
+            return None, str(exc)
+
+    if limits is None:
+        points, problem = points_or_problem(None)
+        return ExecutableCheck(points, problem, None)
+    try:
+        found = check_limits(
+            limits,
+            list(sampled.joint_names),
+            sampled.times,
+            sampled.positions,
+            sampled.velocities,
+            getattr(sampled, "accelerations", None),
+        )
+    except InvalidInputError as exc:
+        return ExecutableCheck(None, str(exc), limits)
+    if found is not None:
+        points, _ = points_or_problem(None)
+        return ExecutableCheck(points, f"the plan exceeds a joint limit: {found.message}", limits)
+    points, problem = points_or_problem(final_velocity_tol)
+    if points is None:
+        return ExecutableCheck(None, problem, limits)
+    found = check_limits(limits, points.joint_names, points.times, points.positions, points.velocities)
+    if found is not None:
+        return ExecutableCheck(points, f"the published trajectory exceeds a joint limit: {found.message}", limits)
+    return ExecutableCheck(points, "", limits)
+
+
+def same_limits(a, b) -> bool:
+    """True when two JointLimits check the same bounds (positions, scaled velocities and accelerations)."""
+    if a is b:
+        return True
+    if a is None or b is None:
+        return False
+    return all(
+        np.array_equal(np.asarray(x), np.asarray(y))
+        for x, y in (
+            (a.lower, b.lower),
+            (a.upper, b.upper),
+            (a.max_velocity, b.max_velocity),
+            (a.max_acceleration, b.max_acceleration),
+        )
     )
