@@ -220,3 +220,23 @@ def test_state_age_and_start_velocity_checks():
     with pytest.raises(InvalidInputError) as err:
         check_start_state(robot, np.zeros(6), [0, 0, 0, 9.0, 0, 0], field="start")
     assert error_code_for(err.value) == "start_out_of_limits" and "wrist_1_joint" in str(err.value)
+
+
+def test_executable_message_uses_the_workers_check_only_for_the_same_limits():
+    from manip_planner.kinematics.robot_model import RobotModel
+    from manip_planner.msg_adapters.plan_service import executable_message
+    from manip_planner.trajectory.limit_check import ExecutableCheck, check_executable
+
+    result = _result()
+    limits = RobotModel.ur10().limits
+    msg, problem = executable_message(result.sampled, limits)  # checked here
+    assert problem == "" and msg == sampled_to_joint_trajectory(result.sampled)
+    worker = check_executable(result.sampled, limits)
+    assert executable_message(result.sampled, limits, worker) == (msg, "")
+    marked = ExecutableCheck(worker.points, "marked by the worker", limits)
+    assert executable_message(result.sampled, limits, marked)[1] == "marked by the worker"  # used as is
+    slow = limits.replace(velocity_scaling=0.01)
+    msg_slow, problem = executable_message(result.sampled, slow, marked)  # other limits: checked again here
+    assert problem.startswith("the plan exceeds a joint limit") and msg_slow is not None
+    inspect, problem = executable_message(result.sampled, None, None)  # a failed plan, for inspection
+    assert inspect == msg and problem == ""

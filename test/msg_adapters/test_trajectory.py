@@ -195,3 +195,35 @@ def test_duration_helpers():
     assert duration_to_seconds(d) == 1.25
     with pytest.raises(InvalidInputError):
         seconds_to_duration(-0.1)
+
+
+def test_message_carries_exactly_the_checked_points():
+    from array import array
+
+    from manip_planner.msg_adapters.trajectory import points_to_joint_trajectory
+    from manip_planner.trajectory.limit_check import executable_points
+
+    sampled = _sampled(K=201, t0=1.5, T=2.0)
+    points = executable_points(sampled)
+    msg = points_to_joint_trajectory(points, frame_id="base_link")
+    assert msg.header.frame_id == "base_link" and msg.header.stamp.sec == 0 and list(msg.joint_names) == list(NAMES)
+    assert isinstance(msg.points[0].positions, array) and msg.points[0].positions.typecode == "d"
+    times, q, qd = joint_trajectory_to_arrays(msg)
+    np.testing.assert_array_equal(times, points.times)
+    np.testing.assert_array_equal(q, points.positions)
+    np.testing.assert_array_equal(qd, points.velocities)
+    ns = [p.time_from_start.sec * 1_000_000_000 + p.time_from_start.nanosec for p in msg.points]
+    assert ns == points.time_ns.tolist()
+    assert all(len(p.accelerations) == 0 and len(p.effort) == 0 for p in msg.points)
+    # the same message as point-by-point construction with the generated setters
+    reference = JointTrajectory(joint_names=list(NAMES))
+    reference.header.frame_id = "base_link"
+    reference.points = [
+        JointTrajectoryPoint(
+            positions=points.positions[k].tolist(),
+            velocities=points.velocities[k].tolist(),
+            time_from_start=Duration(sec=int(n // 1_000_000_000), nanosec=int(n % 1_000_000_000)),
+        )
+        for k, n in enumerate(points.time_ns)
+    ]
+    assert msg == reference

@@ -110,3 +110,34 @@ def test_unpicklable_result_fields_are_dropped_not_fatal(worker):
     assert result.success and result.trajectory.duration > 0
     result, _, _ = worker.plan("k", SPEC, _request(), 0.01, False, _deadline())  # the same process serves on
     assert result.success
+
+
+def test_the_worker_checks_what_the_controller_receives(worker):
+    from manip_planner.msg_adapters.plan_service import executable_message
+    from manip_planner.msg_adapters.trajectory import sampled_to_joint_trajectory
+    from manip_planner.trajectory.limit_check import same_limits
+
+    result, _, _, checked = worker.plan_executable("k", SPEC, _request(), 0.01, False, _deadline(), ROBOT.limits)
+    assert result.success and checked.ok and same_limits(checked.limits, ROBOT.limits)
+    msg, problem = executable_message(result.sampled, ROBOT.limits, checked)
+    assert problem == "" and msg == sampled_to_joint_trajectory(result.sampled)
+    slow = ROBOT.limits.replace(velocity_scaling=0.01)  # the worker's verdict follows the limits it is given
+    result, _, _, checked = worker.plan_executable("k", SPEC, _request(), 0.01, False, _deadline(), slow)
+    assert not checked.ok and "exceeds a joint limit" in checked.problem and "velocity" in checked.problem
+    assert worker.plan("k", SPEC, _request(), 0.01, False, _deadline())[0].success  # plan() unchanged
+
+
+def test_replies_pickle_without_the_factor_graph():
+    import pickle
+
+    from manip_planner.planner import Planner
+    from manip_planner.ros.plan_worker import _dumps, _shippable
+
+    result = Planner(ROBOT, PlannerConfig(), capsules=SPEC.capsules).plan(_request())
+    assert result.graph is not None
+    light = _shippable(result)
+    assert light.graph is None and result.graph is not None  # the worker's own copy keeps it
+    assert light.sampled is result.sampled and light.status == result.status
+    pickle.dumps(("ok", 1, (light, None, None), 0.1))  # in one go, no sanitizing pass
+    kind, _, (back, _, _), _ = pickle.loads(_dumps(("ok", 1, (light, None, None), 0.1)))
+    assert kind == "ok" and back.graph is None and np.array_equal(back.sampled.positions, result.sampled.positions)

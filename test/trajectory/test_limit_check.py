@@ -121,3 +121,93 @@ def test_bad_input_is_refused():
         check_limits(_limits(), NAMES, [0.0, np.nan], np.zeros((2, 3)), np.zeros((2, 3)))
     with pytest.raises(InvalidInputError):
         check_limits(_limits(), ("a",), [0.0], np.zeros((1, 3)), np.zeros((1, 3)))
+
+
+# ---------------------------------------------------------------------- what a controller receives
+def _rest_to_rest(K=21, T=2.0, amplitude=0.4, last_dt=None, final_speed=0.0):
+    """Samples of q_j(t) = a_j (1 - cos(pi t / T)) / 2 (at rest at both ends), duck-typed."""
+    from types import SimpleNamespace
+
+    times = np.linspace(0.0, T, K)
+    if last_dt is not None:
+        times = np.append(times, T + last_dt)
+    a = amplitude * np.array([1.0, -0.5, 0.25])
+    s = np.minimum(times, T)[:, None]
+    positions = a * (1.0 - np.cos(np.pi * s / T)) / 2.0
+    velocities = a * np.pi / (2.0 * T) * np.sin(np.pi * s / T)
+    velocities[-1] += final_speed
+    return SimpleNamespace(times=times + 3.0, positions=positions, velocities=velocities, joint_names=NAMES)
+
+
+def test_executable_points_are_rounded_merged_and_at_rest():
+    from manip_planner.trajectory.limit_check import FINAL_VELOCITY_ZERO, executable_points
+
+    sampled = _rest_to_rest(last_dt=0.02, final_speed=0.5 * FINAL_VELOCITY_ZERO)  # last interval 0.02 < 0.1 / 2
+    points = executable_points(sampled)
+    assert points.time_ns.dtype == np.int64 and points.time_ns[0] == 0
+    assert points.positions.shape == (21, 3)  # the sample before the short last interval is dropped
+    assert points.time_ns[-1] == round(2.02e9) and points.times[-1] == pytest.approx(2.02, abs=1e-12)
+    assert np.array_equal(points.velocities[-1], np.zeros(3))  # numerical rest written as 0
+    np.testing.assert_array_equal(points.positions[:-1], sampled.positions[:-2])
+    with pytest.raises(InvalidInputError, match="does not end at rest"):
+        executable_points(_rest_to_rest(final_speed=0.5))
+    assert executable_points(_rest_to_rest(final_speed=0.5), final_velocity_tol=None).velocities[-1, 0] > 0.4
+
+
+def test_check_executable_verdicts():
+    from manip_planner.trajectory.limit_check import check_executable
+
+    ok = check_executable(_rest_to_rest(), _limits())
+    assert ok.ok and ok.problem == "" and ok.limits is not None
+    # the samples leave a velocity limit: refused, the points kept for inspection
+    fast = check_executable(_rest_to_rest(T=0.5), _limits(vel=1.0))
+    assert not fast.ok and fast.problem.startswith("the plan exceeds a joint limit: joint 'a' velocity")
+    assert fast.points is not None
+    # not at rest: no points to send
+    moving = check_executable(_rest_to_rest(final_speed=0.5), _limits())
+    assert moving.points is None and "does not end at rest" in moving.problem
+    # without limits: inspection points only, never "ok"
+    inspect = check_executable(_rest_to_rest(final_speed=0.5), None)
+    assert inspect.points is not None and inspect.problem == "" and not inspect.ok
+
+
+def test_check_executable_checks_the_curve_between_the_points():
+    # issue 6: two points at rest 1 ms apart imply ~1500 rad/s on the controller's cubic
+    from types import SimpleNamespace
+
+    from manip_planner.trajectory.limit_check import check_executable
+
+    two = SimpleNamespace(
+        times=np.array([0.0, 0.001]),
+        positions=np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0]]),
+        velocities=np.zeros((2, 3)),
+        joint_names=NAMES,
+    )
+    found = check_executable(two, _limits(pos=2.0, vel=10.0))
+    assert not found.ok and "velocity 1500 rad/s" in found.problem
+
+
+def test_points_check_equals_check_limits_on_the_points(seed=3):
+    from manip_planner.trajectory.limit_check import check_executable
+
+    rng = np.random.default_rng(seed)
+    for _ in range(20):
+        sampled = _rest_to_rest(K=int(rng.integers(3, 40)), T=float(rng.uniform(0.3, 3.0)), amplitude=1.5)
+        limits = _limits(pos=2.0, vel=float(rng.uniform(0.5, 3.0)), acc=float(rng.uniform(1.0, 20.0)))
+        got = check_executable(sampled, limits)
+        expected = check_limits(limits, NAMES, sampled.times, sampled.positions, sampled.velocities)
+        if expected is None:
+            p = got.points
+            expected = check_limits(limits, NAMES, p.times, p.positions, p.velocities)
+        assert got.ok == (expected is None)
+        if expected is not None:
+            assert got.problem.endswith(expected.message)
+
+
+def test_same_limits():
+    from manip_planner.trajectory.limit_check import same_limits
+
+    assert same_limits(_limits(), _limits()) and not same_limits(_limits(), None)
+    assert not same_limits(_limits(), _limits(vel=2.0))
+    assert not same_limits(_limits(), _limits(velocity_scaling=0.5))
+    assert not same_limits(_limits(acc=5.0), _limits(acc=5.0, acceleration_scaling=0.5))
