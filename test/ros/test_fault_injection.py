@@ -414,6 +414,99 @@ def test_a_second_planner_on_the_same_names_is_reported(node):
     _ok_after(node)
 
 
+# ---------------------------------------------------------------------- load
+def test_goals_arriving_while_the_service_plans_wait_for_its_answer(node):
+    """Serialized planning under load (issue 6): topic goals yield to the service. Goals published
+    while a service request is served are taken only after its answer (they wait in the reader
+    queue, latest kept), so no topic plan starts meanwhile; the flood's last goal is still planned.
+    (The latency figure under a 200 Hz flood is measured by ``scripts/bench_node.py``.)"""
+    import threading
+
+    probe = node.probe
+    since = len(probe.diagnostics)
+    stop = threading.Event()
+    published = []
+
+    def flood():  # ~200 Hz from a second thread while the test thread spins on the service call
+        i = 0
+        while not stop.is_set() and i < 2000:
+            goal = (0.55 + 1e-4 * (i % 500), -0.45, 0.6 + 1e-6 * i)
+            probe.publish_goal(goal)
+            published.append(goal)
+            i += 1
+            time.sleep(0.005)
+
+    calling = threading.Event()
+    stopped_seen = []  # per sample while a call is out: the node's planning processes stopped (SIGSTOP)
+
+    def watch():
+        while not stop.is_set():
+            if calling.is_set():
+                stopped_seen.append(len(_stopped_descendants(node.planner.pid)))
+            time.sleep(0.003)
+
+    threads = [threading.Thread(target=flood, daemon=True), threading.Thread(target=watch, daemon=True)]
+    for t in threads:
+        t.start()
+    try:
+        probe.spin_for(0.3)  # topic plans under way
+        answers = []
+        for k in range(3):
+            calling.set()
+            answers.append(probe.call(goal=(0.6, -0.55, 0.55 + 0.01 * k), duration=2.0))
+            calling.clear()
+    finally:
+        stop.set()
+        for t in threads:
+            t.join(timeout=5.0)
+    assert all(a.success for a in answers), [a.message for a in answers]
+    # the topic goals' planning process is stopped while the service plans (no GIL or CPU shared with it)
+    assert stopped_seen and max(stopped_seen) == 1, stopped_seen
+    last = published[-1]
+    assert probe.spin_until(lambda: probe.topic_record(last, since) is not None, 60.0), (
+        "the flood's last goal was not planned"
+    )
+    probe.spin_for(0.5)
+    records = probe.diagnostics[since:]
+    served = []  # (first, last) node-clock ns during which each service request held the service
+    for k in range(3):
+        goal = (0.6, -0.55, 0.55 + 0.01 * k)
+        d = next(
+            r
+            for r in records
+            if r.get("source") == "service" and (r.get("goal_x"), r.get("goal_y"), r.get("goal_z")) == goal
+        )
+        taken = d["goal_received_ns"] - int(d["queued_s"] * 1e9)
+        served.append((taken, taken + int(d["in_node_s"] * 1e9)))
+    topic = [r for r in records if r.get("source") == "topic"]
+    inside = [(r["goal_received_ns"], a, b) for r in topic for a, b in served if a < r["goal_received_ns"] < b]
+    assert not inside, f"{len(inside)} topic goals were taken while a service request was being served"
+    assert len(topic) < len(published)  # coalesced
+    assert probe.spin_until(lambda: not _stopped_descendants(node.planner.pid), 5.0), "a worker stayed stopped"
+
+
+def _stopped_descendants(pid: int) -> list:
+    """Pids of the processes below ``pid`` in state T (stopped), from /proc."""
+    children, states = {}, {}
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat", encoding="utf-8") as fh:
+                fields = fh.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        states[int(entry)] = fields[0]
+        children.setdefault(int(fields[1]), []).append(int(entry))
+    found, todo = [], list(children.get(pid, []))
+    while todo:
+        p = todo.pop()
+        if states.get(p) == "T":
+            found.append(p)
+        todo += children.get(p, [])
+    return found
+
+
 # ---------------------------------------------------------------------- random fuzz
 def _random_request(rng):
     """A random service request: mostly plausible, often hostile."""
