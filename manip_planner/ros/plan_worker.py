@@ -256,14 +256,27 @@ class _WorkerState:
         self.replanners[handle] = rp
         return rp.result, handle
 
-    def replan(self, handle, t, q, qd, goal, sample_dt, goal_rotation=None, obstacle_ops=()):
+    def replan(self, handle, t, q, qd, goal, sample_dt, goal_rotation=None, obstacle_ops=(), limits=None):
         """iSAM2 update pinning the support at execution time ``t`` to ``(q, qd)``.
 
         ``goal_rotation`` (3, 3) or None is the goal orientation; ``obstacle_ops`` are
         ``("add", obstacle)`` / ``("remove", name)`` changes of the live graph's obstacles.
         Returns None when ``t`` is past the last interval (nothing left to replan), else
-        ``(result, sampled from t_k, k, t_k, duration)``.
+        ``(result, sampled from t_k, k, t_k, duration)``, plus the limit check of ``sampled``
+        (:func:`_executable`, None for a failed update) when ``limits`` are given.
         """
+        payload = self._replan(handle, t, q, qd, goal, sample_dt, goal_rotation, obstacle_ops)
+        if payload is None or limits is None:
+            return payload
+        result, sampled = payload[0], payload[1]
+        checked = None
+        if sampled is not None and result.success:
+            from manip_planner.trajectory.limit_check import check_executable
+
+            checked = check_executable(sampled, limits)
+        return payload + (checked,)
+
+    def _replan(self, handle, t, q, qd, goal, sample_dt, goal_rotation, obstacle_ops):
         _inject(_fault_for(self.fault, goal))
         rp = self.replanners.get(handle)
         if rp is None:
@@ -726,21 +739,34 @@ class PlanWorker:
         return result, handle, worker_time, checked
 
     def replan(
-        self, handle, t: float, q, qd, goal, sample_dt: float, deadline: float, goal_rotation=None, obstacle_ops=()
+        self,
+        handle,
+        t: float,
+        q,
+        qd,
+        goal,
+        sample_dt: float,
+        deadline: float,
+        goal_rotation=None,
+        obstacle_ops=(),
+        limits=None,
     ):
         """An iSAM2 update at execution time ``t`` (s on the replanner's timeline).
 
         ``goal_rotation`` (3, 3) or None: the goal orientation; ``obstacle_ops``:
         ``("add", obstacle)`` / ``("remove", name)`` changes of the live graph's obstacles.
         Returns ``(payload, worker_time_s)``; payload None when ``t`` is past the last
-        interval, else ``(result, sampled or None, k, t_k, duration)``.
+        interval, else ``(result, sampled or None, k, t_k, duration)``; with ``limits``
+        (JointLimits) a sixth item, the worker's
+        :func:`~manip_planner.trajectory.limit_check.check_executable` of ``sampled``
+        (None for a failed update).
         """
         self._check_handle(handle)
         q = np.asarray(q, dtype=float)
         qd = None if qd is None else np.asarray(qd, dtype=float)
         R = None if goal_rotation is None else np.asarray(goal_rotation, dtype=float)
         goal = np.asarray(goal, dtype=float)
-        args = (handle[1], float(t), q, qd, goal, float(sample_dt), R, tuple(obstacle_ops))
+        args = (handle[1], float(t), q, qd, goal, float(sample_dt), R, tuple(obstacle_ops), limits)
         return self._call("replan", args, deadline, "the iSAM2 replan")
 
     def check(self, key, spec: PlannerSpec, deadline: float) -> float:

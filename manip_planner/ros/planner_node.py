@@ -140,10 +140,8 @@ from manip_planner.msg_adapters.plan_service import (
     executable_message,
     fill_error,
     fill_response,
-    limit_violation,
     make_plan_request,
     no_joint_state_error,
-    published_violation,
 )
 from manip_planner.msg_adapters.plan_service import has_start as _has_start
 from manip_planner.msg_adapters.pose_goal import (
@@ -153,7 +151,6 @@ from manip_planner.msg_adapters.pose_goal import (
     pose_stamped_to_goal,
     tf2_frame_lookup,
 )
-from manip_planner.msg_adapters.trajectory import sampled_to_joint_trajectory
 from manip_planner.ros.plan_action import PlanActionServer
 from manip_planner.ros.plan_worker import PlannerSpec, PlanningTimeoutError, PlanWorker, spec_of
 from manip_planner.ros.run_log import RunLog as _RunLog
@@ -729,7 +726,7 @@ class PlannerNode(Node):
                 execution = self._execution
             t_plan = time.perf_counter()
             try:
-                result, sampled, t_k, worker, handle, info = self._replan_or_plan(
+                result, sampled, t_k, worker, handle, info, checked = self._replan_or_plan(
                     key, spec, settings, execution, q, qd, goal, age, allowed, deadline, rotation
                 )
             except Exception as exc:  # noqa: BLE001 - unreachable goal, start out of limits, timeout ...
@@ -743,18 +740,11 @@ class PlannerNode(Node):
             self._wait_for_service_idle()  # topic goals yield to the service (no GIL race with its answer)
             context["yield_s"] = time.perf_counter() - t_yield
             published, traj_msg, error = False, None, ""
-            if result.success:
-                violation = limit_violation(sampled, robot.limits)
-                try:
-                    if violation is not None:
-                        raise PlanInputError("invalid_trajectory", f"not sent to the controller: {violation}")
-                    traj_msg = sampled_to_joint_trajectory(sampled)
-                    violation = published_violation(traj_msg, robot.limits)
-                    if violation is not None:  # what the controller would follow
-                        traj_msg = None
-                        raise PlanInputError("invalid_trajectory", f"not sent to the controller: {violation}")
-                except ManipPlannerError as exc:
-                    error, context["conversion_error"] = "invalid_trajectory", str(exc)
+            if result.success:  # the points the worker checked (samples, then what the controller follows)
+                traj_msg, problem = executable_message(sampled, robot.limits, checked)
+                if problem:
+                    traj_msg = None
+                    error, context["conversion_error"] = "invalid_trajectory", f"not sent to the controller: {problem}"
             else:
                 error = result.status.value
             if traj_msg is not None:
@@ -805,7 +795,7 @@ class PlannerNode(Node):
         from it. Runtime obstacles added or removed since the executing trajectory was
         planned are added to / removed from its live graph. ``rotation`` (3, 3) or None is
         the goal orientation. Returns ``(result, sampled to publish, t_k, worker, replanner
-        handle, diagnostics values)``.
+        handle, diagnostics values, the worker's limit check of the samples)``.
         """
         info: Dict[str, Any] = {}
         now_ns = self.get_clock().now().nanoseconds
@@ -841,17 +831,18 @@ class PlannerNode(Node):
                         deadline,
                         goal_rotation=rotation,
                         obstacle_ops=ops,
+                        limits=spec.robot.limits,
                     )
                     info["isam2_time_s"] = time.perf_counter() - t_isam2
                     info["worker_time_s"] = worker_time
                     if payload is not None:
-                        result, sampled, k, t_k, duration = payload
+                        result, sampled, k, t_k, duration, checked = payload
                         info.update(fixed_index=k, t_fixed_s=t_k)
                         if result.success:
-                            violation = limit_violation(sampled, spec.robot.limits)
-                            if violation is None:
+                            violation = checked.problem if checked is not None else "not checked"
+                            if not violation:
                                 info.update(duration_s=duration, n_support=spec.config.n_support)
-                                return result, sampled, t_k, worker, execution.handle, info
+                                return result, sampled, t_k, worker, execution.handle, info, checked
                             info["isam2_status"] = "invalid_trajectory"
                             info["isam2_message"] = violation
                         else:
@@ -872,13 +863,15 @@ class PlannerNode(Node):
             start_q=q, start_qd=qd, goal_position=goal, goal_rotation=rotation, allowed_planning_time=allowed
         )
         worker = self._workers["topic"]
-        result, handle, worker_time = worker.plan(key, spec, request, settings.sample_dt, True, deadline)
+        result, handle, worker_time, checked = worker.plan_executable(
+            key, spec, request, settings.sample_dt, True, deadline, spec.robot.limits
+        )
         info["worker_time_s"] = worker_time
         self._note_handle(handle)
         info.update(duration_s=float(result.trajectory.duration), n_support=result.trajectory.n_support)
         if not (isinstance(handle, tuple) and isinstance(handle[0], int)):
             info["isam2_status"] = "unavailable"
-        return result, result.sampled, 0.0, worker, handle, info
+        return result, result.sampled, 0.0, worker, handle, info, checked
 
     def _note_handle(self, handle) -> None:
         if isinstance(handle, tuple) and handle and handle[0] == "unavailable":

@@ -141,3 +141,15 @@ def test_replies_pickle_without_the_factor_graph():
     pickle.dumps(("ok", 1, (light, None, None), 0.1))  # in one go, no sanitizing pass
     kind, _, (back, _, _), _ = pickle.loads(_dumps(("ok", 1, (light, None, None), 0.1)))
     assert kind == "ok" and back.graph is None and np.array_equal(back.sampled.positions, result.sampled.positions)
+
+
+def test_a_replan_with_limits_comes_back_checked(worker):
+    result, handle, _ = worker.plan("k", SPEC, _request(), 0.01, True, _deadline())
+    q, qd = result.trajectory.state_at(0.5)
+    goal = GOAL + [0.0, 0.02, 0.0]
+    (res, sampled, _, t_k, _, checked), _ = worker.replan(
+        handle, 0.5, q, qd, goal, 0.01, _deadline(), limits=ROBOT.limits
+    )
+    assert res.success and checked.ok
+    np.testing.assert_array_equal(checked.points.positions[0], sampled.positions[0])  # from t_k on
+    assert checked.points.time_ns[0] == 0 and sampled.times[0] == pytest.approx(t_k)
