@@ -52,6 +52,13 @@ def rss_mib(pid: int) -> float:
     return float("nan")
 
 
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far, s (from /proc)."""
+    with open(f"/proc/{pid}/stat", encoding="utf-8") as fh:
+        fields = fh.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def percentile(values, p) -> float:
     return float(np.percentile(np.asarray(values, dtype=float), p)) if len(values) else float("nan")
 
@@ -528,6 +535,7 @@ def main(argv=None) -> int:
                 call(service)
                 stop.wait(args.service_period)
 
+        cpu_before = cpu_seconds(planner.pid)
         caller = threading.Thread(target=call_loop, daemon=True)
         caller.start()
         n_goals = int(args.flood_rate * args.flood_seconds)
@@ -541,6 +549,7 @@ def main(argv=None) -> int:
             next_t = t_start + (i + 1) * period
             time.sleep(max(0.0, next_t - time.perf_counter()))
         t_flood = time.perf_counter() - t_start
+        cpu_flood = cpu_seconds(planner.pid) - cpu_before
         got_last = probe.wait(lambda: probe.diag_for(last) is not None, 30.0)
         stop.set()
         caller.join(timeout=35.0)
@@ -586,6 +595,10 @@ def main(argv=None) -> int:
             if parts:
                 print(f"   where the service's time goes {label} (p50 / p95 ms, {len(parts['total'])} calls):")
                 print("      " + "; ".join(f"{k} {fmt_ms(v)}" for k, v in parts.items()))
+        print(
+            f"   node process CPU during the flood (its threads, not the planning workers): {cpu_flood:.2f} s in "
+            f"{t_flood:.1f} s ({100 * cpu_flood / t_flood:.0f} % of a core)"
+        )
         print(f"   node RSS {rss_before:.1f} MiB before, {rss_after:.1f} MiB after ({rss_after - rss_before:+.1f} MiB)")
         print(
             f"   last goal planned: {got_last} ({last_diag[1].get('status') if last_diag else '-'}); "
