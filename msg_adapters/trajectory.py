@@ -213,11 +213,13 @@ def joint_trajectory_to_arrays(
             f"{with_velocity} of {K} points with velocities",
             "velocities must be given on every point or on none",
         )
-    for k in range(K):
-        if not np.all(np.isfinite(positions[k])):
+    bad_q = ~np.isfinite(positions).all(axis=1)
+    bad_qd = ~np.isfinite(velocities).all(axis=1) if with_velocity else np.zeros(K, dtype=bool)
+    if bad_q.any() or bad_qd.any():  # the first point with a NaN or inf, positions before velocities
+        k = int(np.argmax(bad_q | bad_qd))
+        if bad_q[k]:
             raise InvalidInputError(f"{field}.points[{k}].positions", positions[k].tolist(), "contains NaN or inf")
-        if with_velocity and not np.all(np.isfinite(velocities[k])):
-            raise InvalidInputError(f"{field}.points[{k}].velocities", velocities[k].tolist(), "contains NaN or inf")
+        raise InvalidInputError(f"{field}.points[{k}].velocities", velocities[k].tolist(), "contains NaN or inf")
     if times[0] < 0.0:
         raise InvalidInputError(f"{field}.points[0].time_from_start", float(times[0]), "must be >= 0 s")
     steps = np.diff(times)

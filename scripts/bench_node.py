@@ -22,7 +22,10 @@ ROS_DOMAIN_ID and measures, from a probe node in this process:
    ``~/plan`` service is called every ``--service-period`` s: service response time minus
    its own planning time (target: p95 <= 20 ms), its planning time against the same calls
    without the flood, the node's resident memory before and after, and whether the last
-   goal got a plan.
+   goal got a plan, the node process's CPU, and where the service's time goes (client, callback,
+   before the plan, the worker round trip, after the plan, back to the client);
+4. **post-processing** (in this process, no ROS graph): the node's work on a result before and
+   now, side by side (see :func:`bench_post`).
 """
 
 from __future__ import annotations
@@ -325,6 +328,81 @@ def bench_worker(n_plans: int = 20, n_restarts: int = 5) -> None:
     )
 
 
+def bench_post(n: int = 40) -> None:
+    """Section 4: the node's work on a plan's result, side by side in this process (no ROS graph).
+
+    "before": the check of the samples, a point-by-point message with the generated setters,
+    the message read back and checked again (what the node did); "now": the worker's
+    ``check_executable`` (timed separately: it runs in the worker) and the node's
+    ``executable_message`` writing the checked arrays; the reply's pickling with and without
+    the factor graph.
+    """
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from manip_planner.collision.capsules import derive_link_capsules
+    from manip_planner.config import PlannerConfig
+    from manip_planner.kinematics.robot_model import RobotModel
+    from manip_planner.msg_adapters.plan_service import executable_message, limit_violation, published_violation
+    from manip_planner.planner import Planner
+    from manip_planner.problem import PlanRequest
+    from manip_planner.ros.plan_worker import _dumps, _shippable
+    from manip_planner.trajectory.limit_check import check_executable, executable_points
+
+    robot = RobotModel.ur10()
+    planner = Planner(robot, PlannerConfig(), capsules=derive_link_capsules(robot))
+    result = planner.plan(PlanRequest(start_q=START, goal_position=np.array(goal_set(1, seed=5)[0]), duration=2.0))
+    sampled, limits = result.sampled, robot.limits
+
+    def before():
+        limit_violation(sampled, limits)
+        points = executable_points(sampled)
+        msg = JointTrajectory(joint_names=list(points.joint_names))
+        msg.points = [
+            JointTrajectoryPoint(
+                positions=points.positions[k].tolist(),
+                velocities=points.velocities[k].tolist(),
+                time_from_start=Duration(sec=int(t // 1_000_000_000), nanosec=int(t % 1_000_000_000)),
+            )
+            for k, t in enumerate(points.time_ns.tolist())
+        ]
+        published_violation(msg, limits)
+        return msg
+
+    checked = check_executable(sampled, limits)
+    assert before() == executable_message(sampled, limits, checked)[0]
+    import gc
+
+    gc.collect()
+    gc.freeze()  # as the node does: the collector's full passes skip the start-up objects
+    times = {k: [] for k in ("before", "now", "worker check", "reply with graph", "reply without")}
+    for _ in range(n):  # interleaved
+        for key, fn in (
+            ("before", before),
+            ("now", lambda: executable_message(sampled, limits, checked)),
+            ("worker check", lambda: check_executable(sampled, limits)),
+            ("reply with graph", lambda: _dumps(("ok", 1, (result, None, None), 0.1))),
+            ("reply without", lambda: _dumps(("ok", 1, (_shippable(result), None, checked), 0.1))),
+        ):
+            t = time.thread_time()  # CPU time: wall times of ms-long steps stretch with the machine's load
+            fn()
+            times[key].append(time.thread_time() - t)
+    p50 = {k: percentile(v, 50) for k, v in times.items()}
+    print(
+        f"4. the node's work on a {len(sampled.times)}-sample result (this process, interleaved, {n} times, "
+        f"CPU time of the thread)"
+    )
+    print(
+        f"   previous pipeline (check samples, point-by-point message, read back, check) p50 "
+        f"{1e3 * p50['before']:.2f} ms; now (message from the worker's checked points) p50 {1e3 * p50['now']:.2f} ms "
+        f"(ratio {p50['before'] / p50['now']:.1f}); the check in the worker p50 {1e3 * p50['worker check']:.2f} ms"
+    )
+    print(
+        f"   worker reply pickling: with the factor graph (failed attempt, then field by field) p50 "
+        f"{1e3 * p50['reply with graph']:.2f} ms, graph dropped first p50 {1e3 * p50['reply without']:.2f} ms"
+    )
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--goals", type=int, default=20, help="goals of the latency benchmark")
@@ -335,14 +413,19 @@ def main(argv=None) -> int:
     p.add_argument("--joint-limits", default="", help="joint_limits file of both nodes (default: the shipped one)")
     p.add_argument("--worker-only", action="store_true", help="only section 0 (no ROS processes)")
     p.add_argument("--flood-only", action="store_true", help="only section 3 (the goal flood)")
+    p.add_argument("--post-only", action="store_true", help="only section 4 (the node's work on a result, no ROS)")
     p.add_argument(
         "--prefix", default="", help="install prefix of the nodes (e.g. another checkout's install/manip_planner)"
     )
     p.add_argument("--domain-id", type=int, default=None)
     args = p.parse_args(argv)
 
+    if args.post_only:
+        bench_post()
+        return 0
     if not args.flood_only:
         bench_worker()
+        bench_post()
     if args.worker_only:
         return 0
 
