@@ -197,7 +197,15 @@ class Probe:
 
 
 def fmt_ms(values) -> str:
-    return f"{1e3 * percentile(values, 50):.1f} / {1e3 * percentile(values, 95):.1f}"
+    """p50 / p95 in ms of the finite values (a part a node does not report is nan), with their count if fewer."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if not v.size:
+        return "n/a"
+    missing = len(values) - v.size
+    return f"{1e3 * np.percentile(v, 50):.1f} / {1e3 * np.percentile(v, 95):.1f}" + (
+        f" ({v.size} calls)" if missing else ""
+    )
 
 
 #: The parts of a service call, in order (see :func:`breakdown`).
@@ -415,6 +423,9 @@ def main(argv=None) -> int:
     p.add_argument("--flood-only", action="store_true", help="only section 3 (the goal flood)")
     p.add_argument("--post-only", action="store_true", help="only section 4 (the node's work on a result, no ROS)")
     p.add_argument(
+        "--nodes-only", action="store_true", help="skip sections 0 and 4 (in this process; e.g. with --prefix)"
+    )
+    p.add_argument(
         "--prefix", default="", help="install prefix of the nodes (e.g. another checkout's install/manip_planner)"
     )
     p.add_argument("--domain-id", type=int, default=None)
@@ -423,7 +434,7 @@ def main(argv=None) -> int:
     if args.post_only:
         bench_post()
         return 0
-    if not args.flood_only:
+    if not (args.flood_only or args.nodes_only):
         bench_worker()
         bench_post()
     if args.worker_only:
