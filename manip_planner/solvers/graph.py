@@ -20,9 +20,10 @@ Factor placement (the remedies of METHOD.md section 8 are applied here):
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
-from functools import partial
-from typing import Dict, List, Optional
+import copy
+from collections import OrderedDict
+from dataclasses import dataclass
+from typing import Optional
 
 import gtsam
 import numpy as np
@@ -30,19 +31,19 @@ import numpy as np
 from manip_planner.collision.arm import ArmCollisionChecker
 from manip_planner.collision.self_collision import SelfCollisionChecker
 from manip_planner.config import PlannerConfig
-from manip_planner.factors import collision as collision_factors
 from manip_planner.factors import goal as goal_factors
 from manip_planner.factors import limits as limit_factors
 from manip_planner.factors import linear
 from manip_planner.factors import singularity as singularity_factors
+from manip_planner.factors.collision_batch import CollisionBatch
 from manip_planner.kinematics.manipulability import ManipulabilityModel
 from manip_planner.kinematics.robot_model import JointLimits, RobotModel
 from manip_planner.solvers.chain_lm import LinearHinge
+from manip_planner.solvers.trajectory_graph import FactorType, TrajectoryGraph
 from manip_planner.trajectory.gp import GPInterpolator
 
 __all__ = ["X", "FactorType", "TrajectoryGraph", "GraphSpec"]
 
-FactorType = str  # one of FACTOR_TYPES
 FACTOR_TYPES = (
     "start",
     "gp_prior",
@@ -55,6 +56,10 @@ FACTOR_TYPES = (
     "fixed_state",
     "self_collision",
 )
+
+
+#: Graph structures kept by :meth:`FactorBuilder.chain_problem` (durations of a shortest-duration search).
+CHAIN_CACHE_SIZE = 8
 
 
 def X(i: int) -> int:
@@ -107,56 +112,6 @@ class GraphSpec:
     boundary_weight: float = 1.0
 
 
-@dataclass
-class TrajectoryGraph:
-    """A factor graph plus the bookkeeping of which factor is which.
-
-    Attributes
-    ----------
-    graph : gtsam.NonlinearFactorGraph
-    types : list of str
-        ``types[i]`` is the factor type of ``graph.at(i)``.
-    goal_indices : list of int
-        Indices of the goal factor(s) in ``graph``.
-    hinges : list of LinearHinge
-        The joint-limit factors as linear hinge rows (their ``index`` in ``graph``),
-        which the batch solver evaluates exactly (:mod:`manip_planner.solvers.chain_lm`).
-    batched : list
-        Batched evaluations of groups of factors of ``graph`` (the singularity factors
-        as one :class:`~manip_planner.factors.singularity.SingularityBatch`), which the
-        batch solver uses in their place; iSAM2 uses the gtsam factors themselves.
-    """
-
-    graph: gtsam.NonlinearFactorGraph = field(default_factory=gtsam.NonlinearFactorGraph)
-    types: List[FactorType] = field(default_factory=list)
-    goal_indices: List[int] = field(default_factory=list)
-    hinges: List[LinearHinge] = field(default_factory=list)
-    batched: List[singularity_factors.SingularityBatch] = field(default_factory=list)
-
-    def add(self, factor, kind: FactorType, hinge: Optional[LinearHinge] = None) -> int:
-        """Append ``factor`` of type ``kind``; returns its index.
-
-        ``hinge`` describes the factor as linear hinge rows (its ``index`` is replaced
-        by the factor's index here).
-        """
-        self.graph.add(factor)
-        self.types.append(kind)
-        index = len(self.types) - 1
-        if hinge is not None:
-            self.hinges.append(replace(hinge, index=index))
-        return index
-
-    def error_by_type(self, values: gtsam.Values) -> Dict[str, float]:
-        """Graph error 0.5 * ||whitened residual||^2 summed per factor type."""
-        out: Dict[str, float] = {}
-        for i, kind in enumerate(self.types):
-            factor = self.graph.at(i)
-            if factor is None:
-                continue
-            out[kind] = out.get(kind, 0.0) + float(factor.error(values))
-        return out
-
-
 class FactorBuilder:
     """Creates the factors of a problem for one robot, configuration and obstacle set.
 
@@ -193,6 +148,7 @@ class FactorBuilder:
         n = robot.n_dof
         self.q_lower, self.q_upper, self.v_max, self.a_max = self.bounds(robot.limits)
         self.n = n
+        self._chains = OrderedDict()  # structure key -> ChainStructure (chain_problem)
 
     def bounds(self, limits: Optional[JointLimits]):
         """Hinge bounds of ``limits`` (default the robot's), shrunk by the configured margins.
@@ -225,22 +181,6 @@ class FactorBuilder:
         """Keyword arguments ``batch_cost_fn`` and ``batch_cost_only_fn`` of an interpolated
         singularity factor (:func:`~manip_planner.factors.singularity.kernel_batch_costs`)."""
         return singularity_factors.kernel_batch_costs(self.manipulability)
-
-    def distance_fns(self) -> dict:
-        """Keyword arguments ``distance_fn`` (q -> (d, dd/dq)), ``distance_only_fn`` (q -> d) and
-        ``n_pairs`` of a collision factor, bound to a fresh work buffer."""
-        data = self.robot.create_data()
-        checker = self.checker
-        geom_data = checker.create_geometry_data()
-
-        def distance_only(q):
-            return checker.signed_distances(data, q, with_jacobian=False, geom_data=geom_data)[0]
-
-        return {
-            "distance_fn": partial(checker.signed_distances, data, geom_data=geom_data),
-            "distance_only_fn": distance_only,
-            "n_pairs": checker.n_pairs,
-        }
 
     def goal_factor(
         self, goal_position: np.ndarray, goal_rotation: Optional[np.ndarray], key: int, sigma_scale: float = 1.0
@@ -299,6 +239,7 @@ class FactorBuilder:
             lower=np.tile(lo, reps),
             upper=np.tile(hi, reps),
             inv_sigma=inv_sigma,
+            kind="limits",
         )
 
     def acceleration_hinge(self, first: int, dt: float, a_max: np.ndarray, weight: float = 1.0) -> LinearHinge:
@@ -313,7 +254,30 @@ class FactorBuilder:
             lower=-hi,
             upper=hi,
             inv_sigma=np.full(2 * self.n, weight / self.config.sigma_acceleration_limits),
+            kind="acceleration_limits",
         )
+
+    def chain_problem(self, spec: GraphSpec):
+        """The graph of ``spec`` as the batch solver's terms (:class:`~manip_planner.solvers.chain_terms.ChainProblem`).
+
+        The structure (GP prior rows and their normal blocks, hinge rows, interpolators,
+        singularity and collision groups) is built once per duration, limits and factor
+        set and kept (the last :data:`CHAIN_CACHE_SIZE`); a spec that differs only in its
+        start, goal, weights or sigma_S re-targets and re-weights it (METHOD.md section 18).
+        Not for concurrent use from several threads (the planner serializes its plans).
+        """
+        from manip_planner.solvers.chain_graph import ChainStructure, structure_key
+
+        key = structure_key(self, spec)
+        structure = self._chains.get(key)
+        if structure is None:
+            structure = ChainStructure(self, spec)
+            self._chains[key] = structure
+            while len(self._chains) > CHAIN_CACHE_SIZE:
+                self._chains.popitem(last=False)
+        else:
+            self._chains.move_to_end(key)
+        return structure.problem(spec)
 
     def state_prior(self, key: int, state: np.ndarray):
         return linear.state_prior_factor(key, state, self.config.sigma_start)
@@ -399,10 +363,12 @@ class FactorBuilder:
         (for those, :meth:`with_sigma_singularity` rebuilds the factors).
         """
         huber = self.singularity_huber_k(sigma)
-        batched = [
+        tg._ensure()
+        out = copy.copy(tg)
+        out.batched = [
             b.reweighted(sigma, huber) if isinstance(b, singularity_factors.SingularityBatch) else b for b in tg.batched
         ]
-        return replace(tg, batched=batched)
+        return out
 
     def _add_singularity(self, tg: TrajectoryGraph, sigma: float, interp: Optional[GPInterpolator]) -> None:
         cfg = self.config
@@ -457,86 +423,35 @@ class FactorBuilder:
         return tg
 
     def _add_collision(self, tg: TrajectoryGraph, interp: Optional[GPInterpolator]) -> None:
+        """Obstacle hinges (METHOD.md sections 5, 17): one factor per support state X(1..N) and one
+        per interval, all pairs of the checker, evaluated as one :class:`CollisionBatch`."""
         if self.checker is None or self.checker.n_pairs == 0:
             return
         cfg = self.config
-        N = cfg.n_support
-        for i in range(1, N + 1):
-            tg.add(
-                collision_factors.collision_factor(
-                    X(i), epsilon=cfg.epsilon, sigma=cfg.sigma_obstacle, **self.distance_fns()
-                ),
-                "collision",
-            )
-        if interp is not None:
-            for i in range(N):
-                tg.add(
-                    collision_factors.interpolated_collision_factor(
-                        X(i), X(i + 1), interp, epsilon=cfg.epsilon, sigma=cfg.sigma_obstacle, **self.distance_fns()
-                    ),
-                    "collision",
-                )
+        self._add_collision_batch(tg, interp, self.checker, cfg.epsilon, cfg.sigma_obstacle, "collision")
 
     def _add_self_collision(self, tg: TrajectoryGraph, interp: Optional[GPInterpolator]) -> None:
-        """Self-collision hinges (METHOD.md section 15): one factor per support state and one per
-        interval, each over all checked link pairs; all states of the trajectory are evaluated
-        in one batched call per linearization (:class:`~manip_planner.factors.collision.TrajectoryDistances`)."""
+        """Self-collision hinges (METHOD.md sections 15, 17): placed like the obstacle hinges, over all
+        checked link pairs, evaluated as one :class:`CollisionBatch`."""
         sc = self.self_checker
         if sc is None or sc.n_pairs == 0 or not self.config.self_collision:
             return
         cfg = self.config
-        N = cfg.n_support
-        eps, sigma = cfg.self_collision_margin, cfg.sigma_obstacle
-        batch_data = self.robot.create_data()
-        trajectory = collision_factors.TrajectoryDistances(
+        self._add_collision_batch(tg, interp, sc, cfg.self_collision_margin, cfg.sigma_obstacle, "self_collision")
+
+    def _add_collision_batch(self, tg: TrajectoryGraph, interp, kernel, epsilon, sigma, kind: FactorType) -> None:
+        N = self.config.n_support
+        batch = CollisionBatch(
             [X(i) for i in range(N + 1)],
+            range(1, N + 1),
+            range(N) if interp is not None else (),
             interp,
-            partial(sc.signed_distances_batch, batch_data),
-            partial(_batch_distances_only, sc, batch_data),
+            kernel,
+            epsilon,
+            sigma,
         )
-        # one work buffer for the fallbacks of this graph's self-collision factors (they are
-        # evaluated one after the other, like the shared trajectory batch)
-        data = self.robot.create_data()
-        for i in range(1, N + 1):
-            tg.add(
-                collision_factors.collision_factor(
-                    X(i),
-                    partial(sc.signed_distances, data),
-                    epsilon=eps,
-                    sigma=sigma,
-                    n_pairs=sc.n_pairs,
-                    distance_only_fn=partial(_distances_only, sc, data),
-                    trajectory=trajectory,
-                    index=i,
-                ),
-                "self_collision",
-            )
-        if interp is not None:
-            for i in range(N):
-                tg.add(
-                    collision_factors.interpolated_collision_factor(
-                        X(i),
-                        X(i + 1),
-                        interp,
-                        None,
-                        epsilon=eps,
-                        sigma=sigma,
-                        n_pairs=sc.n_pairs,
-                        batch_distance_fn=partial(sc.signed_distances_batch, data),
-                        batch_distance_only_fn=partial(_batch_distances_only, sc, data),
-                        trajectory=trajectory,
-                        index=i,
-                    ),
-                    "self_collision",
-                )
-
-
-def _distances_only(checker, data, q):
-    return checker.signed_distances(data, q, with_jacobian=False)[0]
-
-
-def _batch_distances_only(checker, data, Q):
-    return checker.signed_distances_batch(data, Q, with_jacobian=False)[0]
+        batch.set_indices([tg.add(f, kind) for f in batch.factors()])
+        tg.batched.append(batch)
 
 
 def straight_line_values(
