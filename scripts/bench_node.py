@@ -22,7 +22,10 @@ ROS_DOMAIN_ID and measures, from a probe node in this process:
    ``~/plan`` service is called every ``--service-period`` s: service response time minus
    its own planning time (target: p95 <= 20 ms), its planning time against the same calls
    without the flood, the node's resident memory before and after, and whether the last
-   goal got a plan.
+   goal got a plan, the node process's CPU, and where the service's time goes (client, callback,
+   before the plan, the worker round trip, after the plan, back to the client);
+4. **post-processing** (in this process, no ROS graph): the node's work on a result before and
+   now, side by side (see :func:`bench_post`).
 """
 
 from __future__ import annotations
@@ -50,6 +53,13 @@ def rss_mib(pid: int) -> float:
             if line.startswith("VmRSS:"):
                 return int(line.split()[1]) / 1024.0
     return float("nan")
+
+
+def cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process so far, s (from /proc)."""
+    with open(f"/proc/{pid}/stat", encoding="utf-8") as fh:
+        fields = fh.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
 
 
 def percentile(values, p) -> float:
@@ -154,6 +164,7 @@ class Probe:
         request.goal = goal_to_point_stamped(goal, "base_link")
         request.duration = float(duration)  # the configured default (0 = the shortest feasible)
         done = {}
+        self.last_call_ns = time.time_ns()  # the node's clock is the system clock: request -> callback
         t0 = time.perf_counter()
         future = self.client.call_async(request)
         future.add_done_callback(lambda f: done.setdefault("t", time.perf_counter()))
@@ -183,6 +194,62 @@ class Probe:
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
+
+
+def fmt_ms(values) -> str:
+    """p50 / p95 in ms of the finite values (a part a node does not report is nan), with their count if fewer."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if not v.size:
+        return "n/a"
+    missing = len(values) - v.size
+    return f"{1e3 * np.percentile(v, 50):.1f} / {1e3 * np.percentile(v, 95):.1f}" + (
+        f" ({v.size} calls)" if missing else ""
+    )
+
+
+#: The parts of a service call, in order (see :func:`breakdown`).
+SERVICE_PARTS = {
+    "total": "call -> answer in this probe",
+    "overhead": "total minus the response's planning_time (the target)",
+    "to_callback": "call -> the node's service callback (DDS, the executor taking the request)",
+    "before_plan": "callback -> request sent to the planning worker (pool thread, inputs)",
+    "planning": "the response's planning_time (the worker round trip)",
+    "worker_ipc": "planning minus the worker's own time (pipe, pickling)",
+    "after_plan": "plan back -> response ready (limit check, message, response)",
+    "to_client": "response ready -> answer in this probe (executor resuming the callback, serializing, DDS)",
+}
+
+
+def breakdown(probe, rows) -> dict:
+    """Per-part times (s) of service calls ``(dt, planning_time, ok, code, goal, call_ns)`` from their
+    diagnostics records (:data:`SERVICE_PARTS`); {} when the records lack the fields."""
+    parts = {k: [] for k in SERVICE_PARTS}
+    with probe.lock:
+        records = {
+            (d.get("goal_x"), d.get("goal_y"), d.get("goal_z")): d
+            for _, d in probe.diagnostics
+            if d.get("source") == "service"
+        }
+    for dt, planning, _ok, _code, goal, call_ns in rows:
+        d = records.get(tuple(goal))
+        if d is None or d.get("worker_time_s") is None or d.get("queued_s") is None:
+            continue
+        callback_ns = d["goal_received_ns"] - int(round(d["queued_s"] * 1e9))
+        to_callback = (callback_ns - call_ns) * 1e-9
+        values = {
+            "total": dt,
+            "overhead": dt - planning,
+            "to_callback": to_callback,
+            "before_plan": d["queued_s"] + d.get("pre_plan_s", float("nan")),  # nan: a node without the field
+            "planning": planning,
+            "worker_ipc": planning - d["worker_time_s"],
+            "after_plan": d.get("post_plan_s", float("nan")),
+            "to_client": dt - to_callback - d["in_node_s"],
+        }
+        for k, v in values.items():
+            parts[k].append(v)
+    return parts if parts["total"] else {}
 
 
 def goal_set(n: int, seed: int, spread: float = 0.35):
@@ -269,6 +336,81 @@ def bench_worker(n_plans: int = 20, n_restarts: int = 5) -> None:
     )
 
 
+def bench_post(n: int = 40) -> None:
+    """Section 4: the node's work on a plan's result, side by side in this process (no ROS graph).
+
+    "before": the check of the samples, a point-by-point message with the generated setters,
+    the message read back and checked again (what the node did); "now": the worker's
+    ``check_executable`` (timed separately: it runs in the worker) and the node's
+    ``executable_message`` writing the checked arrays; the reply's pickling with and without
+    the factor graph.
+    """
+    from builtin_interfaces.msg import Duration
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    from manip_planner.collision.capsules import derive_link_capsules
+    from manip_planner.config import PlannerConfig
+    from manip_planner.kinematics.robot_model import RobotModel
+    from manip_planner.msg_adapters.plan_service import executable_message, limit_violation, published_violation
+    from manip_planner.planner import Planner
+    from manip_planner.problem import PlanRequest
+    from manip_planner.ros.plan_worker import _dumps, _shippable
+    from manip_planner.trajectory.limit_check import check_executable, executable_points
+
+    robot = RobotModel.ur10()
+    planner = Planner(robot, PlannerConfig(), capsules=derive_link_capsules(robot))
+    result = planner.plan(PlanRequest(start_q=START, goal_position=np.array(goal_set(1, seed=5)[0]), duration=2.0))
+    sampled, limits = result.sampled, robot.limits
+
+    def before():
+        limit_violation(sampled, limits)
+        points = executable_points(sampled)
+        msg = JointTrajectory(joint_names=list(points.joint_names))
+        msg.points = [
+            JointTrajectoryPoint(
+                positions=points.positions[k].tolist(),
+                velocities=points.velocities[k].tolist(),
+                time_from_start=Duration(sec=int(t // 1_000_000_000), nanosec=int(t % 1_000_000_000)),
+            )
+            for k, t in enumerate(points.time_ns.tolist())
+        ]
+        published_violation(msg, limits)
+        return msg
+
+    checked = check_executable(sampled, limits)
+    assert before() == executable_message(sampled, limits, checked)[0]
+    import gc
+
+    gc.collect()
+    gc.freeze()  # as the node does: the collector's full passes skip the start-up objects
+    times = {k: [] for k in ("before", "now", "worker check", "reply with graph", "reply without")}
+    for _ in range(n):  # interleaved
+        for key, fn in (
+            ("before", before),
+            ("now", lambda: executable_message(sampled, limits, checked)),
+            ("worker check", lambda: check_executable(sampled, limits)),
+            ("reply with graph", lambda: _dumps(("ok", 1, (result, None, None), 0.1))),
+            ("reply without", lambda: _dumps(("ok", 1, (_shippable(result), None, checked), 0.1))),
+        ):
+            t = time.thread_time()  # CPU time: wall times of ms-long steps stretch with the machine's load
+            fn()
+            times[key].append(time.thread_time() - t)
+    p50 = {k: percentile(v, 50) for k, v in times.items()}
+    print(
+        f"4. the node's work on a {len(sampled.times)}-sample result (this process, interleaved, {n} times, "
+        f"CPU time of the thread)"
+    )
+    print(
+        f"   previous pipeline (check samples, point-by-point message, read back, check) p50 "
+        f"{1e3 * p50['before']:.2f} ms; now (message from the worker's checked points) p50 {1e3 * p50['now']:.2f} ms "
+        f"(ratio {p50['before'] / p50['now']:.1f}); the check in the worker p50 {1e3 * p50['worker check']:.2f} ms"
+    )
+    print(
+        f"   worker reply pickling: with the factor graph (failed attempt, then field by field) p50 "
+        f"{1e3 * p50['reply with graph']:.2f} ms, graph dropped first p50 {1e3 * p50['reply without']:.2f} ms"
+    )
+
+
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--goals", type=int, default=20, help="goals of the latency benchmark")
@@ -278,17 +420,30 @@ def main(argv=None) -> int:
     p.add_argument("--service-period", type=float, default=0.25, help="s between service calls during the flood")
     p.add_argument("--joint-limits", default="", help="joint_limits file of both nodes (default: the shipped one)")
     p.add_argument("--worker-only", action="store_true", help="only section 0 (no ROS processes)")
+    p.add_argument("--flood-only", action="store_true", help="only section 3 (the goal flood)")
+    p.add_argument("--post-only", action="store_true", help="only section 4 (the node's work on a result, no ROS)")
+    p.add_argument(
+        "--nodes-only", action="store_true", help="skip sections 0 and 4 (in this process; e.g. with --prefix)"
+    )
+    p.add_argument(
+        "--prefix", default="", help="install prefix of the nodes (e.g. another checkout's install/manip_planner)"
+    )
     p.add_argument("--domain-id", type=int, default=None)
     args = p.parse_args(argv)
 
-    bench_worker()
+    if args.post_only:
+        bench_post()
+        return 0
+    if not (args.flood_only or args.nodes_only):
+        bench_worker()
+        bench_post()
     if args.worker_only:
         return 0
 
     from manip_planner.ros.demo import child_environment, find_package_prefix, start_executable
 
     domain = args.domain_id or (os.getpid() % 100) + 1
-    prefix = find_package_prefix()
+    prefix = Path(args.prefix).resolve() if args.prefix else find_package_prefix()
     env = child_environment(prefix, domain)
     out = Path(tempfile.mkdtemp(prefix="bench_node_"))
     start = "[" + ", ".join(repr(v) for v in START) + "]"
@@ -320,125 +475,128 @@ def main(argv=None) -> int:
         probe.publish_goal(goals[0])
         probe.wait(lambda: probe.diag_for(goals[0]) is not None, 30.0)
 
-        # 1. node overhead on batch plans
-        probe.set_parameter("replan_during_execution", False)
-        overhead, internal, transport, batch_times, failures, failure_codes = [], [], [], [], 0, {}
-        parts, to_publish = [], []
-        for goal in goals[1 : 1 + args.goals]:
-            with probe.lock:
-                n_traj = len(probe.trajectories)
-            t_pub = probe.publish_goal(goal)
-            if not probe.wait(lambda goal=goal: probe.diag_for(goal) is not None, 30.0):
-                failures += 1
-                continue
-            t_diag, d = probe.diag_for(goal)
-            if d.get("error_code"):
-                failures += 1
-                failure_codes[d["error_code"]] = failure_codes.get(d["error_code"], 0) + 1
-                continue
-            probe.wait(lambda n_traj=n_traj: len(probe.trajectories) > n_traj, 5.0)
-            t_traj = probe.trajectories[n_traj][0]
-            overhead.append((t_traj - t_pub) - d["planning_time_s"])
-            internal.append(d["latency_s"] - d["planning_time_s"])
-            parts.append((d["wait_s"], d["publish_s"]))
-            transport.append(
-                (
-                    (d["goal_received_ns"] - d["goal_stamp_ns"]) * 1e-9,
-                    (probe.trajectories[n_traj][2] - d["published_ns"]) * 1e-9,
+        if not args.flood_only:
+            # 1. node overhead on batch plans
+            probe.set_parameter("replan_during_execution", False)
+            overhead, internal, transport, batch_times, failures, failure_codes = [], [], [], [], 0, {}
+            parts, to_publish = [], []
+            for goal in goals[1 : 1 + args.goals]:
+                with probe.lock:
+                    n_traj = len(probe.trajectories)
+                t_pub = probe.publish_goal(goal)
+                if not probe.wait(lambda goal=goal: probe.diag_for(goal) is not None, 30.0):
+                    failures += 1
+                    continue
+                t_diag, d = probe.diag_for(goal)
+                if d.get("error_code"):
+                    failures += 1
+                    failure_codes[d["error_code"]] = failure_codes.get(d["error_code"], 0) + 1
+                    continue
+                probe.wait(lambda n_traj=n_traj: len(probe.trajectories) > n_traj, 5.0)
+                t_traj = probe.trajectories[n_traj][0]
+                overhead.append((t_traj - t_pub) - d["planning_time_s"])
+                internal.append(d["latency_s"] - d["planning_time_s"])
+                parts.append((d["wait_s"], d["publish_s"]))
+                transport.append(
+                    (
+                        (d["goal_received_ns"] - d["goal_stamp_ns"]) * 1e-9,
+                        (probe.trajectories[n_traj][2] - d["published_ns"]) * 1e-9,
+                    )
                 )
-            )
-            to_publish.append((d["published_ns"] - d["goal_stamp_ns"]) * 1e-9 - d["planning_time_s"])
-            batch_times.append(d["planning_time_s"])
-        print("\n1. goal in -> trajectory out, minus the planner's own time (batch plans)")
-        print(
-            f"   {len(overhead)} plans ({failures} failed{' ' + str(failure_codes) if failure_codes else ''}); "
-            f"planner time p50 {1e3 * percentile(batch_times, 50):.0f} ms"
-        )
-        print(
-            f"   goal published -> trajectory published by the node: p50 "
-            f"{1e3 * percentile(to_publish, 50):.2f} ms, p95 {1e3 * percentile(to_publish, 95):.2f} ms "
-            f"(target <= 10 ms p95)"
-        )
-        print(
-            f"   goal published -> trajectory received by this probe: p50 {1e3 * percentile(overhead, 50):.2f} ms, "
-            f"p95 {1e3 * percentile(overhead, 95):.2f} ms (adds DDS delivery and deserializing 201 points)"
-        )
-        print(
-            f"   of which inside the node (goal callback -> publish, minus planner): p50 "
-            f"{1e3 * percentile(internal, 50):.2f} ms, p95 {1e3 * percentile(internal, 95):.2f} ms"
-        )
-        goal_in = [a for a, _ in transport]
-        print(
-            f"   inside the node: mailbox to worker p95 {1e3 * percentile([a for a, _ in parts], 95):.2f} ms, "
-            f"result to published (checks, message, publish) p50 {1e3 * percentile([b for _, b in parts], 50):.2f}"
-            f" ms, p95 {1e3 * percentile([b for _, b in parts], 95):.2f} ms"
-        )
-        if os.environ.get("BENCH_DEBUG"):
-            print("   goal_in ms:", [round(1e3 * a, 1) for a in goal_in])
-            print("   internal ms:", [round(1e3 * a, 1) for a in internal])
-        traj_out = [b for _, b in transport]
-        print(
-            f"   transport: goal to the node's callback p50 {1e3 * percentile(goal_in, 50):.2f} ms, p95 "
-            f"{1e3 * percentile(goal_in, 95):.2f} ms; trajectory publish to this probe p50 "
-            f"{1e3 * percentile(traj_out, 50):.2f} ms, p95 {1e3 * percentile(traj_out, 95):.2f} ms"
-        )
-
-        # 2. iSAM2 replanning on moved goals during execution
-        probe.set_parameter("replan_during_execution", True)
-        time.sleep(2.5)  # let the arm finish
-        base = goals[1 + args.goals]
-        probe.publish_goal(base)
-        probe.wait(lambda: probe.diag_for(base) is not None, 30.0)
-        methods, isam_times, isam_overhead, isam_attempts, fallbacks, reasons = [], [], [], [], [], []
-        for i in range(args.replans):
-            time.sleep(0.12)
-            angle = 2.0 * np.pi * i / max(args.replans, 1)  # the goal moves by 2 cm, in a new direction each time
-            moved = (round(base[0] + 0.02 * np.cos(angle), 4), round(base[1] + 0.02 * np.sin(angle), 4), base[2])
-            with probe.lock:
-                n_traj = len(probe.trajectories)
-            t_pub = probe.publish_goal(moved)
-            if not probe.wait(lambda moved=moved: probe.diag_for(moved) is not None, 30.0):
-                methods.append("timeout")
-                continue
-            _, d = probe.diag_for(moved)
-            methods.append(
-                f"{d.get('method')}"
-                + (f"(k={d.get('fixed_index')})" if d.get("fixed_index") else "")
-                + (f"[iSAM2: {d.get('isam2_status')}]" if d.get("isam2_status") else "")
-            )
-            if d.get("isam2_time_s") is not None:
-                isam_attempts.append(d["isam2_time_s"])
-            if d.get("method", "").startswith("batch") and d.get("isam2_status") and not d.get("error_code"):
-                fallbacks.append(d["planning_time_s"])
-                reasons.append(f"t_exec {float(d.get('t_exec_s', 'nan')):.2f} s: {str(d.get('isam2_message'))[:90]}")
-            if d.get("method") == "isam2" and not d.get("error_code"):
-                isam_times.append(d["planning_time_s"])
-                if probe.wait(lambda n_traj=n_traj: len(probe.trajectories) > n_traj, 5.0):
-                    isam_overhead.append((probe.trajectories[n_traj][0] - t_pub) - d["planning_time_s"])
-        print("\n2. moved goals during execution")
-        print(f"   methods: {', '.join(methods)}")
-        print(
-            f"   iSAM2 path taken for {len(isam_times)}/{args.replans}; iSAM2 replan p50 "
-            f"{1e3 * percentile(isam_times, 50):.1f} ms vs batch plan p50 "
-            f"{1e3 * percentile(batch_times, 50):.0f} ms; "
-            f"node overhead on them p95 {1e3 * percentile(isam_overhead, 95):.2f} ms"
-        )
-        print(
-            f"   iSAM2 updates attempted: {len(isam_attempts)}/{args.replans}, update time p50 "
-            f"{1e3 * percentile(isam_attempts, 50):.1f} ms (a failed update is followed by a batch plan)"
-        )
-        if isam_times and batch_times:
-            ratio = percentile(batch_times, 50) / percentile(isam_times, 50)
+                to_publish.append((d["published_ns"] - d["goal_stamp_ns"]) * 1e-9 - d["planning_time_s"])
+                batch_times.append(d["planning_time_s"])
+            print("\n1. goal in -> trajectory out, minus the planner's own time (batch plans)")
             print(
-                f"   ratio batch plan p50 / iSAM2 replan p50: {ratio:.2f}x"
-                + (
-                    f"; batch re-plans of the moved goals p50 {1e3 * percentile(fallbacks, 50):.0f} ms"
-                    if fallbacks
-                    else ""
-                )
+                f"   {len(overhead)} plans ({failures} failed{' ' + str(failure_codes) if failure_codes else ''}); "
+                f"planner time p50 {1e3 * percentile(batch_times, 50):.0f} ms"
             )
-        for reason in reasons:
-            print(f"   batch instead of iSAM2 at {reason}")
+            print(
+                f"   goal published -> trajectory published by the node: p50 "
+                f"{1e3 * percentile(to_publish, 50):.2f} ms, p95 {1e3 * percentile(to_publish, 95):.2f} ms "
+                f"(target <= 10 ms p95)"
+            )
+            print(
+                f"   goal published -> trajectory received by this probe: p50 {1e3 * percentile(overhead, 50):.2f} ms, "
+                f"p95 {1e3 * percentile(overhead, 95):.2f} ms (adds DDS delivery and deserializing 201 points)"
+            )
+            print(
+                f"   of which inside the node (goal callback -> publish, minus planner): p50 "
+                f"{1e3 * percentile(internal, 50):.2f} ms, p95 {1e3 * percentile(internal, 95):.2f} ms"
+            )
+            goal_in = [a for a, _ in transport]
+            print(
+                f"   inside the node: mailbox to worker p95 {1e3 * percentile([a for a, _ in parts], 95):.2f} ms, "
+                f"result to published (checks, message, publish) p50 {1e3 * percentile([b for _, b in parts], 50):.2f}"
+                f" ms, p95 {1e3 * percentile([b for _, b in parts], 95):.2f} ms"
+            )
+            if os.environ.get("BENCH_DEBUG"):
+                print("   goal_in ms:", [round(1e3 * a, 1) for a in goal_in])
+                print("   internal ms:", [round(1e3 * a, 1) for a in internal])
+            traj_out = [b for _, b in transport]
+            print(
+                f"   transport: goal to the node's callback p50 {1e3 * percentile(goal_in, 50):.2f} ms, p95 "
+                f"{1e3 * percentile(goal_in, 95):.2f} ms; trajectory publish to this probe p50 "
+                f"{1e3 * percentile(traj_out, 50):.2f} ms, p95 {1e3 * percentile(traj_out, 95):.2f} ms"
+            )
+
+            # 2. iSAM2 replanning on moved goals during execution
+            probe.set_parameter("replan_during_execution", True)
+            time.sleep(2.5)  # let the arm finish
+            base = goals[1 + args.goals]
+            probe.publish_goal(base)
+            probe.wait(lambda: probe.diag_for(base) is not None, 30.0)
+            methods, isam_times, isam_overhead, isam_attempts, fallbacks, reasons = [], [], [], [], [], []
+            for i in range(args.replans):
+                time.sleep(0.12)
+                angle = 2.0 * np.pi * i / max(args.replans, 1)  # the goal moves by 2 cm, in a new direction each time
+                moved = (round(base[0] + 0.02 * np.cos(angle), 4), round(base[1] + 0.02 * np.sin(angle), 4), base[2])
+                with probe.lock:
+                    n_traj = len(probe.trajectories)
+                t_pub = probe.publish_goal(moved)
+                if not probe.wait(lambda moved=moved: probe.diag_for(moved) is not None, 30.0):
+                    methods.append("timeout")
+                    continue
+                _, d = probe.diag_for(moved)
+                methods.append(
+                    f"{d.get('method')}"
+                    + (f"(k={d.get('fixed_index')})" if d.get("fixed_index") else "")
+                    + (f"[iSAM2: {d.get('isam2_status')}]" if d.get("isam2_status") else "")
+                )
+                if d.get("isam2_time_s") is not None:
+                    isam_attempts.append(d["isam2_time_s"])
+                if d.get("method", "").startswith("batch") and d.get("isam2_status") and not d.get("error_code"):
+                    fallbacks.append(d["planning_time_s"])
+                    reasons.append(
+                        f"t_exec {float(d.get('t_exec_s', 'nan')):.2f} s: {str(d.get('isam2_message'))[:90]}"
+                    )
+                if d.get("method") == "isam2" and not d.get("error_code"):
+                    isam_times.append(d["planning_time_s"])
+                    if probe.wait(lambda n_traj=n_traj: len(probe.trajectories) > n_traj, 5.0):
+                        isam_overhead.append((probe.trajectories[n_traj][0] - t_pub) - d["planning_time_s"])
+            print("\n2. moved goals during execution")
+            print(f"   methods: {', '.join(methods)}")
+            print(
+                f"   iSAM2 path taken for {len(isam_times)}/{args.replans}; iSAM2 replan p50 "
+                f"{1e3 * percentile(isam_times, 50):.1f} ms vs batch plan p50 "
+                f"{1e3 * percentile(batch_times, 50):.0f} ms; "
+                f"node overhead on them p95 {1e3 * percentile(isam_overhead, 95):.2f} ms"
+            )
+            print(
+                f"   iSAM2 updates attempted: {len(isam_attempts)}/{args.replans}, update time p50 "
+                f"{1e3 * percentile(isam_attempts, 50):.1f} ms (a failed update is followed by a batch plan)"
+            )
+            if isam_times and batch_times:
+                ratio = percentile(batch_times, 50) / percentile(isam_times, 50)
+                print(
+                    f"   ratio batch plan p50 / iSAM2 replan p50: {ratio:.2f}x"
+                    + (
+                        f"; batch re-plans of the moved goals p50 {1e3 * percentile(fallbacks, 50):.0f} ms"
+                        if fallbacks
+                        else ""
+                    )
+                )
+            for reason in reasons:
+                print(f"   batch instead of iSAM2 at {reason}")
 
         # 3. flood
         if args.flood_seconds <= 0:
@@ -447,23 +605,31 @@ def main(argv=None) -> int:
         rss_before = rss_mib(planner.pid)
         flood = goals[-40:]
         quiet = []  # the same service calls without the flood
-        for k in range(max(8, int(args.flood_seconds / args.service_period / 2))):
-            dt, resp = probe.call_service(flood[k % len(flood)])
+        calls = iter(range(1_000_000))
+
+        def service_goal():  # every call's goal is unique (by 1 um steps): its diagnostics record is found by it
+            k = next(calls)
+            g = flood[k % len(flood)]
+            return (round(g[0] + 1e-6 * k, 7), g[1], g[2])
+
+        def call(into):
+            goal = service_goal()
+            dt, resp = probe.call_service(goal)
             if resp is not None:
-                quiet.append((dt, resp.planning_time, resp.success, resp.error_code))
+                into.append((dt, resp.planning_time, resp.success, resp.error_code, goal, probe.last_call_ns))
+
+        for _k in range(max(8, int(args.flood_seconds / args.service_period / 2))):
+            call(quiet)
             time.sleep(args.service_period)
         stop = threading.Event()
         service = []
 
         def call_loop():
-            k = 0
             while not stop.is_set():
-                dt, resp = probe.call_service(flood[k % len(flood)])
-                if resp is not None:
-                    service.append((dt, resp.planning_time, resp.success, resp.error_code))
-                k += 1
+                call(service)
                 stop.wait(args.service_period)
 
+        cpu_before = cpu_seconds(planner.pid)
         caller = threading.Thread(target=call_loop, daemon=True)
         caller.start()
         n_goals = int(args.flood_rate * args.flood_seconds)
@@ -477,6 +643,7 @@ def main(argv=None) -> int:
             next_t = t_start + (i + 1) * period
             time.sleep(max(0.0, next_t - time.perf_counter()))
         t_flood = time.perf_counter() - t_start
+        cpu_flood = cpu_seconds(planner.pid) - cpu_before
         got_last = probe.wait(lambda: probe.diag_for(last) is not None, 30.0)
         stop.set()
         caller.join(timeout=35.0)
@@ -493,8 +660,8 @@ def main(argv=None) -> int:
                 and d.get("in_node_s") is not None
                 and d.get("planning_time_s") is not None
             ]
-        slack = [dt - pt for dt, pt, _, _ in service]
-        quiet_slack = [dt - pt for dt, pt, _, _ in quiet]
+        slack = [c[0] - c[1] for c in service]
+        quiet_slack = [c[0] - c[1] for c in quiet]
         ok = sum(1 for s in service if s[2])
         print(
             f"\n3. {n_goals} goals at {n_goals / t_flood:.0f} Hz for {t_flood:.1f} s, service called every "
@@ -516,6 +683,15 @@ def main(argv=None) -> int:
         print(
             f"   of the service's own overhead, inside the node (request taken -> response ready, minus planning): "
             f"p50 {1e3 * percentile(in_node, 50):.1f} ms, p95 {1e3 * percentile(in_node, 95):.1f} ms (all calls)"
+        )
+        for label, rows in (("without the flood", quiet), ("during the flood", service)):
+            parts = breakdown(probe, rows)
+            if parts:
+                print(f"   where the service's time goes {label} (p50 / p95 ms, {len(parts['total'])} calls):")
+                print("      " + "; ".join(f"{k} {fmt_ms(v)}" for k, v in parts.items()))
+        print(
+            f"   node process CPU during the flood (its threads, not the planning workers): {cpu_flood:.2f} s in "
+            f"{t_flood:.1f} s ({100 * cpu_flood / t_flood:.0f} % of a core)"
         )
         print(f"   node RSS {rss_before:.1f} MiB before, {rss_after:.1f} MiB after ({rss_after - rss_before:+.1f} MiB)")
         print(

@@ -233,7 +233,15 @@ class _WorkerState:
                     self.planners.pop(oldest)
         return planner
 
-    def plan(self, spec_id, spec, request, sample_dt, keep, progress=False, conn=None, seq=None, cancel=None):
+    def plan(
+        self, spec_id, spec, request, sample_dt, keep, progress=False, limits=None, conn=None, seq=None, cancel=None
+    ):
+        """``(result, handle, checked)``: ``checked`` is :func:`_executable` of the result with
+        ``limits`` (None when not asked)."""
+        result, handle = self._plan(spec_id, spec, request, sample_dt, keep, progress, conn, seq, cancel)
+        return _shippable(result), handle, _executable(result, limits)
+
+    def _plan(self, spec_id, spec, request, sample_dt, keep, progress, conn, seq, cancel):
         from manip_planner.solvers.progress import monitoring
         from manip_planner.solvers.replanner import Replanner
 
@@ -254,14 +262,27 @@ class _WorkerState:
         self.replanners[handle] = rp
         return rp.result, handle
 
-    def replan(self, handle, t, q, qd, goal, sample_dt, goal_rotation=None, obstacle_ops=()):
+    def replan(self, handle, t, q, qd, goal, sample_dt, goal_rotation=None, obstacle_ops=(), limits=None):
         """iSAM2 update pinning the support at execution time ``t`` to ``(q, qd)``.
 
         ``goal_rotation`` (3, 3) or None is the goal orientation; ``obstacle_ops`` are
         ``("add", obstacle)`` / ``("remove", name)`` changes of the live graph's obstacles.
         Returns None when ``t`` is past the last interval (nothing left to replan), else
-        ``(result, sampled from t_k, k, t_k, duration)``.
+        ``(result, sampled from t_k, k, t_k, duration)``, plus the limit check of ``sampled``
+        (:func:`_executable`, None for a failed update) when ``limits`` are given.
         """
+        payload = self._replan(handle, t, q, qd, goal, sample_dt, goal_rotation, obstacle_ops)
+        if payload is None or limits is None:
+            return payload
+        result, sampled = payload[0], payload[1]
+        checked = None
+        if sampled is not None and result.success:
+            from manip_planner.trajectory.limit_check import check_executable
+
+            checked = check_executable(sampled, limits)
+        return payload + (checked,)
+
+    def _replan(self, handle, t, q, qd, goal, sample_dt, goal_rotation, obstacle_ops):
         _inject(_fault_for(self.fault, goal))
         rp = self.replanners.get(handle)
         if rp is None:
@@ -273,7 +294,33 @@ class _WorkerState:
             raise
         if payload is not None and payload[1] is None:
             self.replanners.pop(handle, None)
-        return payload
+        if payload is None:
+            return None
+        return (_shippable(payload[0]),) + tuple(payload[1:])
+
+
+def _shippable(result):
+    """``result`` without its factor graph (gtsam objects do not pickle; dropping it up front
+    saves a failed pickling attempt per reply)."""
+    if getattr(result, "graph", None) is None:
+        return result
+    import copy
+
+    light = copy.copy(result)
+    object.__setattr__(light, "graph", None)
+    return light
+
+
+def _executable(result, limits):
+    """The one limit check of what the controller would receive, run here so that the node only
+    writes arrays into a message: :func:`~manip_planner.trajectory.limit_check.check_executable`
+    with ``limits`` for a successful plan, inspection points (no check) for a failed one;
+    None without ``limits``."""
+    if limits is None:
+        return None
+    from manip_planner.trajectory.limit_check import check_executable
+
+    return check_executable(result.sampled, limits if result.success else None)
 
 
 def _plan_monitor(planner, progress: bool, conn, seq, cancel):
@@ -645,35 +692,79 @@ class PlanWorker:
         optimizer iteration; ``should_stop`` (polled) stops the plan cooperatively
         (:class:`~manip_planner.exceptions.PlanningCanceledError`, within one iteration).
         """
+        result, handle, worker_time, _ = self._plan(
+            key, spec, request, sample_dt, keep_replanner, deadline, on_progress, should_stop, None
+        )
+        return result, handle, worker_time
+
+    def plan_executable(
+        self,
+        key,
+        spec: PlannerSpec,
+        request,
+        sample_dt: float,
+        keep_replanner: bool,
+        deadline: float,
+        limits,
+        on_progress: Optional[Callable[[Any], None]] = None,
+        should_stop: Optional[Callable[[], bool]] = None,
+    ):
+        """:meth:`plan`, plus the one limit check of what a controller would receive, run in the
+        worker: ``(result, handle, worker_time_s, checked)``.
+
+        ``checked`` is :func:`~manip_planner.trajectory.limit_check.check_executable` of
+        ``result.sampled`` with ``limits`` (JointLimits with the request's scaling) for a
+        successful plan, or inspection points without a check for a failed one (an
+        :class:`~manip_planner.trajectory.limit_check.ExecutableCheck`); the node writes its
+        points into the message (:func:`manip_planner.msg_adapters.plan_service.executable_message`).
+        """
+        return self._plan(key, spec, request, sample_dt, keep_replanner, deadline, on_progress, should_stop, limits)
+
+    def _plan(self, key, spec, request, sample_dt, keep_replanner, deadline, on_progress, should_stop, limits):
         sent_as = {}
 
         def args():
             spec_id, sent = self._spec_args(key, spec)
             sent_as.update(spec_id=spec_id, generation=self.generation)
-            return (spec_id, sent, request, float(sample_dt), bool(keep_replanner), on_progress is not None)
+            return (spec_id, sent, request, float(sample_dt), bool(keep_replanner), on_progress is not None, limits)
 
-        (result, handle), worker_time = self._call("plan", args, deadline, "the plan", on_progress, should_stop)
+        (result, handle, checked), worker_time = self._call(
+            "plan", args, deadline, "the plan", on_progress, should_stop
+        )
         self._known_specs.add((sent_as["generation"], sent_as["spec_id"]))
         if isinstance(handle, int):
             handle = (sent_as["generation"], handle)
-        return result, handle, worker_time
+        return result, handle, worker_time, checked
 
     def replan(
-        self, handle, t: float, q, qd, goal, sample_dt: float, deadline: float, goal_rotation=None, obstacle_ops=()
+        self,
+        handle,
+        t: float,
+        q,
+        qd,
+        goal,
+        sample_dt: float,
+        deadline: float,
+        goal_rotation=None,
+        obstacle_ops=(),
+        limits=None,
     ):
         """An iSAM2 update at execution time ``t`` (s on the replanner's timeline).
 
         ``goal_rotation`` (3, 3) or None: the goal orientation; ``obstacle_ops``:
         ``("add", obstacle)`` / ``("remove", name)`` changes of the live graph's obstacles.
         Returns ``(payload, worker_time_s)``; payload None when ``t`` is past the last
-        interval, else ``(result, sampled or None, k, t_k, duration)``.
+        interval, else ``(result, sampled or None, k, t_k, duration)``; with ``limits``
+        (JointLimits) a sixth item, the worker's
+        :func:`~manip_planner.trajectory.limit_check.check_executable` of ``sampled``
+        (None for a failed update).
         """
         self._check_handle(handle)
         q = np.asarray(q, dtype=float)
         qd = None if qd is None else np.asarray(qd, dtype=float)
         R = None if goal_rotation is None else np.asarray(goal_rotation, dtype=float)
         goal = np.asarray(goal, dtype=float)
-        args = (handle[1], float(t), q, qd, goal, float(sample_dt), R, tuple(obstacle_ops))
+        args = (handle[1], float(t), q, qd, goal, float(sample_dt), R, tuple(obstacle_ops), limits)
         return self._call("replan", args, deadline, "the iSAM2 replan")
 
     def check(self, key, spec: PlannerSpec, deadline: float) -> float:

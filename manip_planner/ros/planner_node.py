@@ -315,14 +315,22 @@ class PlannerNode(LifecycleNode):
         self._js_sub = self.create_subscription(
             JointState, JOINT_STATES_TOPIC, self._on_joint_state, qos_profile_sensor_data
         )
-        self._goal_sub = self.create_subscription(PointStamped, GOAL_TOPIC, self._on_goal, _RELIABLE)
-        self._pose_sub = self.create_subscription(PoseStamped, GOAL_POSE_TOPIC, self._on_goal, _RELIABLE)
+        # Goal topics share the service's callback group: while a service request is served (its
+        # coroutine holds the group) goal messages wait in their reader queue (KEEP_LAST 10) instead
+        # of costing the executor a callback each; the latest are taken, and coalesced, after the answer.
+        self._service_group = MutuallyExclusiveCallbackGroup()
+        self._goal_sub = self.create_subscription(
+            PointStamped, GOAL_TOPIC, self._on_goal, _RELIABLE, callback_group=self._service_group
+        )
+        self._pose_sub = self.create_subscription(
+            PoseStamped, GOAL_POSE_TOPIC, self._on_goal, _RELIABLE, callback_group=self._service_group
+        )
         self._obstacles_sub = self.create_subscription(ObstacleArray, OBSTACLES_TOPIC, self._on_obstacles, _RELIABLE)
         # The service's own callback group: rclpy holds a callback group for as long as a
         # coroutine callback of it runs, so in the default group a plan being awaited would
         # block the parameter services and the topic callbacks.
         self._srv = self.create_service(
-            PlanTrajectory, "~/plan", self._on_plan_request, callback_group=MutuallyExclusiveCallbackGroup()
+            PlanTrajectory, "~/plan", self._on_plan_request, callback_group=self._service_group
         )
         self.run_log.record_service(self._srv)
         # the action in its own group too (its goal, cancel and result requests never wait on other callbacks)
@@ -879,6 +887,7 @@ class PlannerNode(LifecycleNode):
                 **inputs.core_options,
             )
             t_plan = time.perf_counter()
+            context["pre_plan_s"] = t_plan - t_start  # request taken -> sent to the worker
             backend = _WorkerBackend(
                 self._workers["service"],
                 key,
@@ -944,6 +953,7 @@ class PlannerNode(LifecycleNode):
             executed = True
         context["executed"] = executed
         context["in_node_s"] = time.monotonic() - received  # request taken -> response ready
+        context["post_plan_s"] = time.perf_counter() - t_plan - planning_time  # plan back -> response ready
         if error:
             self.get_logger().warn(f"[{error}] {source} plan to {goal.tolist()}: {response.message}")
         extra = []
