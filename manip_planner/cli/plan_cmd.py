@@ -2,16 +2,18 @@
 
 from __future__ import annotations
 
+import json
 import os
 from typing import List
 
 from manip_planner.cli.main import EXIT_FAILURE, EXIT_OK, _emit
 from manip_planner.collision.capsules import derive_link_capsules
-from manip_planner.collision.obstacles import obstacle_from_dict, parse_obstacle_spec
+from manip_planner.collision.obstacles import parse_obstacle_spec
 from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import InvalidInputError
 from manip_planner.io.joint_limits_file import load_joint_limits
 from manip_planner.io.lambda_cache import load_or_estimate
+from manip_planner.io.settings import load_settings
 from manip_planner.kinematics.robot_model import RobotModel
 from manip_planner.planner import Planner
 from manip_planner.problem import PlanRequest
@@ -40,11 +42,10 @@ def load_config_file(path: str):
 
     Returns
     -------
-    overrides : dict
-    obstacles : list
-    capsules : dict
-        ``link_capsules`` overrides of the collision capsules (link frame, m), as
-        :func:`~manip_planner.collision.capsules.derive_link_capsules` takes them.
+    dict
+        Parameter values for :func:`~manip_planner.io.settings.load_settings` (the one
+        settings loader of the node, replay and this command): planner settings,
+        ``obstacles`` (one JSON mapping per entry) and ``link_capsules`` (text).
     """
     import yaml
 
@@ -79,7 +80,10 @@ def load_config_file(path: str):
         raise InvalidInputError(
             "link_capsules", capsules, "must be a mapping link -> {radius, p0, p1} or {disabled: true}"
         )
-    return data, [obstacle_from_dict(o) for o in obstacles_spec], capsules
+    # the node's parameter forms: one JSON mapping per obstacle, the capsule overrides as text
+    data["obstacles"] = [o if isinstance(o, str) else json.dumps(o) for o in obstacles_spec]
+    data["link_capsules"] = json.dumps(capsules) if capsules else ""
+    return data
 
 
 def load_robot(name: str, base, tool, joints, joint_limits: str = "") -> RobotModel:
@@ -123,16 +127,19 @@ def parse_duration(text):
 
 def run_plan(args) -> int:
     """Run ``manip-plan plan`` with parsed arguments; returns the exit code."""
-    overrides, obstacles, capsules = ({}, [], {}) if args.config is None else load_config_file(args.config)
+    values = {} if args.config is None else load_config_file(args.config)
     duration = parse_duration(getattr(args, "duration", None))
     for attr, key in (("support", "n_support"), ("interp", "n_interp")):
         value = getattr(args, attr)
         if value is not None:
-            overrides[key] = value
+            values[key] = value
     if duration:
-        overrides["duration"] = duration
-    config = PlannerConfig.from_dict(overrides)
+        values["duration"] = duration
+    settings = load_settings(overrides=values)  # validated once, as the node's parameters are
+    config = settings.planner
+    obstacles = list(settings.obstacles)
     obstacles += [parse_obstacle_spec(spec, name=f"obstacle_{i}") for i, spec in enumerate(args.obstacle)]
+    capsules = settings.capsule_overrides
     robot = load_robot(args.robot, args.base, args.tool, args.joints, getattr(args, "joint_limits", None) or "")
     start = parse_floats("--start", args.start)
     goal = parse_floats("--goal", args.goal)

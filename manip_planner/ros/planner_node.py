@@ -151,11 +151,11 @@ from manip_planner.msg_adapters.plan_goal import action_goal_inputs, service_goa
 from manip_planner.msg_adapters.plan_service import (
     check_start_state,
     error_code_for,
+    executable_message,
     fill_error,
     fill_response,
     limit_violation,
     make_plan_request,
-    published_violation,
 )
 from manip_planner.msg_adapters.plan_service import has_start as _has_start
 from manip_planner.msg_adapters.pose_goal import (
@@ -164,7 +164,6 @@ from manip_planner.msg_adapters.pose_goal import (
     point_stamped_to_pose_goal,
     pose_stamped_to_goal,
 )
-from manip_planner.msg_adapters.trajectory import sampled_to_joint_trajectory
 from manip_planner.ros.goal_mailbox import GoalMailbox
 from manip_planner.ros.plan_action import PlanActionServer
 from manip_planner.ros.plan_reports import PlanReporter, inputs_logged
@@ -217,12 +216,22 @@ _LATCHED = QoSProfile(
 class _WorkerBackend:
     """A :class:`~manip_planner.execution.PlanBackend` on a planning worker process, for one planner spec."""
 
-    def __init__(self, worker: PlanWorker, key: tuple, spec: PlannerSpec, sample_dt: float, **plan_kwargs):
+    def __init__(self, worker: PlanWorker, key: tuple, spec: PlannerSpec, sample_dt: float, limits, **plan_kwargs):
         self.worker, self.key, self.spec, self.sample_dt = worker, key, spec, float(sample_dt)
+        self.limits = limits  # the worker checks what a controller would receive with these
         self.plan_kwargs = plan_kwargs  # on_progress, should_stop of an action goal
+        self._checked = (None, None)
 
     def plan(self, request, keep: bool, deadline: float):
-        return self.worker.plan(self.key, self.spec, request, self.sample_dt, keep, deadline, **self.plan_kwargs)
+        result, handle, worker_time, checked = self.worker.plan_executable(
+            self.key, self.spec, request, self.sample_dt, keep, deadline, self.limits, **self.plan_kwargs
+        )
+        self._checked = (result, checked)
+        return result, handle, worker_time
+
+    def checked(self, result):
+        """The worker's check of what a controller receives, when ``result`` is the plan it was made for."""
+        return self._checked[1] if self._checked[0] is result else None
 
     def replan(self, handle, t, q, qd, goal, rotation, ops, sample_dt, deadline):
         return self.worker.replan(handle, t, q, qd, goal, sample_dt, deadline, goal_rotation=rotation, obstacle_ops=ops)
@@ -682,7 +691,7 @@ class PlannerNode(LifecycleNode):
         allowed = settings.allowed_planning_time
         deadline = time.monotonic() + allowed + PLANNING_GRACE_S
 
-        backend = _WorkerBackend(self._workers["topic"], key, spec, settings.sample_dt)
+        backend = _WorkerBackend(self._workers["topic"], key, spec, settings.sample_dt, robot.limits)
         while True:
             t_plan = time.perf_counter()
             context["decision_ns"] = decision_ns = self.get_clock().now().nanoseconds  # replay decides at it too
@@ -720,7 +729,7 @@ class PlannerNode(LifecycleNode):
             published, traj_msg, error = False, None, ""
             if result.success:
                 try:
-                    traj_msg = checked_trajectory_message(sampled, robot.limits)
+                    traj_msg = checked_trajectory_message(sampled, robot.limits, backend.checked(result))
                 except ManipPlannerError as exc:
                     error, context["conversion_error"] = exc.code, str(exc)
             else:
@@ -893,6 +902,7 @@ class PlannerNode(LifecycleNode):
                 key,
                 spec,
                 settings.sample_dt,
+                robot.limits.replace(**inputs.core_options),
                 on_progress=None if job is None else job.publish,
                 should_stop=None if job is None else job.should_stop,
             )
@@ -916,22 +926,14 @@ class PlannerNode(LifecycleNode):
             duration_s=float(result.trajectory.duration),
             n_support=result.trajectory.n_support,
         )
-        traj_msg, error = None, "" if result.success else result.status.value
-        limits = robot.limits.replace(**inputs.core_options)
-        violation = limit_violation(result.sampled, limits) if result.success else None
-        if violation is not None:
+        error = "" if result.success else result.status.value
+        # the one check of what a controller receives (run in the worker; a failed plan: inspection only)
+        traj_msg, problem = executable_message(
+            result.sampled, backend.limits if result.success else None, backend.checked(result)
+        )
+        if problem and not error:
             error = "invalid_trajectory"
-            context["conversion_error"] = f"the plan exceeds a joint limit: {violation}"
-        try:
-            traj_msg = sampled_to_joint_trajectory(result.sampled, final_velocity_tol=(None if error else 1e-2))
-        except ManipPlannerError as exc:
-            error = "invalid_trajectory"
-            context["conversion_error"] = str(exc)
-        if traj_msg is not None and not error:
-            violation = published_violation(traj_msg, limits)  # what a controller would follow
-            if violation is not None:
-                error = "invalid_trajectory"
-                context["conversion_error"] = f"the published trajectory exceeds a joint limit: {violation}"
+            context["conversion_error"] = f"not sent to the controller: {problem}"
         fill_response(response, result, traj_msg, planning_time)
         if error == "invalid_trajectory":
             fill_error(response, error, context["conversion_error"], planning_time)

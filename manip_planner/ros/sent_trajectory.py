@@ -6,30 +6,27 @@ Shared by the node and replay, so both send (or refuse) exactly the same plans.
 from __future__ import annotations
 
 from manip_planner.exceptions import InvalidTrajectoryError
-from manip_planner.msg_adapters.plan_service import limit_violation, published_violation
-from manip_planner.msg_adapters.trajectory import sampled_to_joint_trajectory
+from manip_planner.msg_adapters.plan_service import executable_message
 
 __all__ = ["checked_trajectory_message"]
 
 
-def checked_trajectory_message(sampled, limits, **convert_kwargs):
+def checked_trajectory_message(sampled, limits, checked=None, frame_id: str = ""):
     """The ``trajectory_msgs/JointTrajectory`` of ``sampled``, within ``limits``.
 
-    The core limit check on the planner's samples, then on the message itself (its points
-    and the cubic Hermite curve a controller draws between them).
+    The one check of what a controller receives
+    (:func:`manip_planner.trajectory.limit_check.check_executable`: the planner's samples,
+    then exactly the points the message carries and the cubic Hermite curve a controller
+    draws between them), through :func:`~manip_planner.msg_adapters.plan_service.executable_message`.
+    ``checked`` is that check as the planning worker ran it (used when made with the same limits).
 
     Raises
     ------
     InvalidTrajectoryError
-        Code ``invalid_trajectory``: the samples or the message leave a joint limit.
-    ManipPlannerError
-        The samples cannot be converted (``sampled_to_joint_trajectory``).
+        Code ``invalid_trajectory``: the samples or the message leave a joint limit, or the
+        samples cannot be converted.
     """
-    violation = limit_violation(sampled, limits)
-    if violation is not None:
-        raise InvalidTrajectoryError(f"not sent to the controller: {violation}")
-    traj_msg = sampled_to_joint_trajectory(sampled, **convert_kwargs)
-    violation = published_violation(traj_msg, limits)
-    if violation is not None:  # what the controller would follow
-        raise InvalidTrajectoryError(f"not sent to the controller: {violation}")
+    traj_msg, problem = executable_message(sampled, limits, checked, frame_id)
+    if problem or traj_msg is None:
+        raise InvalidTrajectoryError(f"not sent to the controller: {problem or 'the samples cannot be converted'}")
     return traj_msg
