@@ -325,7 +325,9 @@ def test_follow_joint_trajectory_goal_succeeds_with_feedback(ros_process, probe,
     response = action_probe.result(handle)
     assert response.status == GoalStatus.STATUS_SUCCEEDED
     assert response.result.error_code == 0
-    np.testing.assert_allclose(probe.position(), GOAL, atol=1e-9)
+    # the result can arrive before the joint state of the final point: wait for that state
+    at_goal = lambda: np.allclose(probe.position(), GOAL, atol=1e-9)  # noqa: E731
+    assert probe.spin_until(at_goal, 2.0), f"arm at {probe.position()}, goal {GOAL}"
     fb = action_probe.feedback
     assert len(fb) >= 50, f"{len(fb)} feedback messages over 1 s at 100 Hz"
     assert list(fb[0].joint_names) == JOINTS
