@@ -737,7 +737,7 @@ class PlannerNode(LifecycleNode):
             if traj_msg is not None:
                 execution = self._timeline.commit(
                     plan,
-                    lambda: self.get_clock().now().nanoseconds,
+                    self._sent_ns,
                     static_key(key),
                     spec.obstacles,
                     (goal, rotation),
@@ -775,6 +775,13 @@ class PlannerNode(LifecycleNode):
             self._traj_pub.publish(traj_msg)
         else:
             self._trajectory_execution.send(traj_msg, plan_id=plan_id)
+
+    def _sent_ns(self) -> int:
+        """Node-clock time (ns) the trajectory just sent left the node (read after the send: the
+        publish or the goal request itself, not the execution records written after it)."""
+        execution = self._trajectory_execution
+        sent = None if execution is None else execution.sent_ns
+        return self.get_clock().now().nanoseconds if sent is None else int(sent)
 
     def _note_handle(self, handle) -> None:
         if isinstance(handle, tuple) and handle and handle[0] == "unavailable":
@@ -942,7 +949,7 @@ class PlannerNode(LifecycleNode):
         if inputs.execute and not error and traj_msg is not None:
             execution = self._timeline.commit(
                 result,
-                lambda: self.get_clock().now().nanoseconds,
+                self._sent_ns,
                 static_key(key),
                 spec.obstacles,
                 (goal, rotation),

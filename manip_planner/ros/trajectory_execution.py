@@ -158,6 +158,8 @@ class TrajectoryExecution:
         self._run_log = run_log
         self._on_event = on_event
         self._lock = threading.RLock()
+        #: Node-clock time (ns) the last trajectory left through the topic or the action client (None: not sent).
+        self.sent_ns: Optional[int] = None
         self._ids = itertools.count(1)
         self._active: Optional[_Execution] = None
         self.events: Deque[ExecutionEvent] = collections.deque(maxlen=_EVENTS_KEPT)
@@ -197,10 +199,12 @@ class TrajectoryExecution:
                 f"{type(exc).__name__}: {exc}"
             )
             self._publisher.publish(msg)
+            self.sent_ns = self._node.get_clock().now().nanoseconds
             return "topic"
 
     def _send(self, msg: JointTrajectory, plan_id: Optional[int]) -> str:
         t_send = time.monotonic()
+        self.sent_ns = None
         settings = self._settings()
         if settings.mode == "topic":
             path = "topic"
@@ -214,8 +218,9 @@ class TrajectoryExecution:
         stamp_ns = Time.from_msg(msg.header.stamp).nanoseconds
         controller = self.action_name if path == "action" else self._publisher.topic_name
         with self._lock:
+            previous = None
             if path != "none":  # nothing sent: the running trajectory goes on
-                self._preempt_locked()
+                previous, self._active = self._active, None
             execution = _Execution(
                 next(self._ids),
                 plan_id,
@@ -239,8 +244,11 @@ class TrajectoryExecution:
             self._active = execution
             if path == "topic":
                 self._publisher.publish(msg)
+                self.sent_ns = self._node.get_clock().now().nanoseconds
+                self._emit_preempted(previous)  # the records after the publish: they cost the controller nothing
                 self._emit(execution, "sent", f"published on {controller}")
                 return path
+            self._emit_preempted(previous)
         goal = fjt.make_goal(
             msg,
             settings.tolerances.path_tolerance,
@@ -249,6 +257,7 @@ class TrajectoryExecution:
         )
         try:
             future = self._client.send_goal_async(goal)
+            self.sent_ns = self._node.get_clock().now().nanoseconds
         except Exception as exc:  # noqa: BLE001 - a failing client must not stop the node
             with self._lock:
                 execution.finished = True
@@ -259,8 +268,7 @@ class TrajectoryExecution:
         future.add_done_callback(lambda f, e=execution: self._on_goal_response(e, f))
         return path
 
-    def _preempt_locked(self) -> None:
-        old, self._active = self._active, None
+    def _emit_preempted(self, old) -> None:
         if old is not None and not old.finished:
             old.finished = True
             self._emit(old, "preempted", "a newer trajectory was sent")
