@@ -394,16 +394,9 @@ def limit_violation(sampled, limits) -> Optional[str]:
     str or None
         The worst violation, naming the joint, the time, the value and the limit.
     """
-    from manip_planner.trajectory.limit_check import check_limits
+    from manip_planner.trajectory.limit_check import check_samples
 
-    violation = check_limits(
-        limits,
-        list(sampled.joint_names),
-        sampled.times,
-        sampled.positions,
-        sampled.velocities,
-        getattr(sampled, "accelerations", None),
-    )
+    violation = check_samples(sampled, limits)
     return None if violation is None else violation.message
 
 

@@ -56,6 +56,7 @@ __all__ = [
     "ExecutableCheck",
     "executable_points",
     "check_executable",
+    "check_samples",
     "same_limits",
     "DEFAULT_FINAL_VELOCITY_TOL",
     "FINAL_VELOCITY_ZERO",
@@ -421,6 +422,24 @@ def executable_points(sampled, final_velocity_tol: Optional[float] = DEFAULT_FIN
     return ExecutablePoints(names, rel_ns, positions, velocities)
 
 
+def check_samples(sampled, limits) -> Optional[LimitViolation]:
+    """:func:`check_limits` on a sampled trajectory (its accelerations too, when it has them).
+
+    ``limits`` is a :class:`~manip_planner.kinematics.robot_model.JointLimits`.
+
+    ``sampled`` has ``joint_names``, ``times`` (K,) s, ``positions`` and ``velocities`` (K, n)
+    rad and rad/s, and optionally ``accelerations`` (K, n) rad/s^2.
+    """
+    return check_limits(
+        limits,
+        list(sampled.joint_names),
+        sampled.times,
+        sampled.positions,
+        sampled.velocities,
+        getattr(sampled, "accelerations", None),
+    )
+
+
 def check_executable(
     sampled, limits=None, final_velocity_tol: Optional[float] = DEFAULT_FINAL_VELOCITY_TOL
 ) -> ExecutableCheck:
@@ -456,14 +475,7 @@ def check_executable(
         points, problem = points_or_problem(None)
         return ExecutableCheck(points, problem, None)
     try:
-        found = check_limits(
-            limits,
-            list(sampled.joint_names),
-            sampled.times,
-            sampled.positions,
-            sampled.velocities,
-            getattr(sampled, "accelerations", None),
-        )
+        found = check_samples(sampled, limits)
     except InvalidInputError as exc:
         return ExecutableCheck(None, str(exc), limits)
     if found is not None:
