@@ -29,7 +29,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
-__all__ = ["solve_block_tridiagonal", "solve_band", "band_storage", "add_pair_blocks"]
+__all__ = ["solve_block_tridiagonal", "solve_band", "solve_band_flat", "band_storage", "add_pair_blocks"]
 
 _I64 = ctypes.POINTER(ctypes.c_int64)
 
@@ -240,6 +240,20 @@ def solve_band(ab: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     if info != 0:
         raise np.linalg.LinAlgError(f"banded system not positive definite (LAPACK dpbsv info {info})")
     return b.reshape(n, D)
+
+
+def solve_band_flat(ab: np.ndarray, b: np.ndarray) -> None:
+    """:func:`solve_band` without copies or checks: ``ab`` (kd + 1, m) Fortran-ordered float64 (destroyed),
+    ``b`` (m,) contiguous float64, overwritten by the solution.
+
+    Raises
+    ------
+    numpy.linalg.LinAlgError
+        When the matrix is not numerically positive definite.
+    """
+    info = _pbsv(ab, b)
+    if info != 0:
+        raise np.linalg.LinAlgError(f"banded system not positive definite (LAPACK dpbsv info {info})")
 
 
 def solve_block_tridiagonal(Dg: np.ndarray, U: np.ndarray, rhs: np.ndarray) -> np.ndarray:

@@ -42,14 +42,14 @@ import copy
 import math
 import time
 from dataclasses import dataclass
-from typing import Dict, List, Optional, Sequence
+from typing import Dict, Optional, Sequence
 
 import gtsam
 import numpy as np
 
 from manip_planner.exceptions import InvalidInputError
 from manip_planner.solvers import progress
-from manip_planner.solvers.banded import add_pair_blocks, band_storage, solve_band, solve_block_tridiagonal
+from manip_planner.solvers.banded import solve_block_tridiagonal
 from manip_planner.solvers.chain_terms import (
     ChainProblem,
     GtsamTerms,
@@ -57,6 +57,7 @@ from manip_planner.solvers.chain_terms import (
     _normal_blocks,  # noqa: F401  (re-exported: the chain normal equations)
     term_errors_by_type,
 )
+from manip_planner.solvers.hinge_step import DampedSteps, _quad  # noqa: F401  (_quad: re-exported)
 
 __all__ = ["LinearHinge", "HingeRows", "LMSettings", "LMResult", "optimize_chain", "optimize_problem", "hinge_cost"]
 
@@ -201,6 +202,10 @@ class HingeRows:
                 r += m
         self.Mt = self.M.transpose(0, 2, 1)
         self.D = D
+        self.size = size  # rows per interval
+        # flat views (row t * size + r): what the damped steps gather their active rows from
+        self.Mf = self.M.reshape(-1, 2 * D)
+        self.lof, self.hif, self.w2f = self.lo.reshape(-1), self.hi.reshape(-1), self.w2.reshape(-1)
 
     def reweighted(self, weights: Dict[str, float]) -> HingeRows:
         """The same rows with the weights (1/sigma) of each factor type multiplied by ``weights[kind]``
@@ -213,7 +218,7 @@ class HingeRows:
             mask = self.kinds.get(kind)
             if mask is not None and w != 1.0:
                 w2[mask] *= float(w) ** 2
-        out.w2 = w2
+        out.w2, out.w2f = w2, w2.reshape(-1)
         return out
 
     def cost_by_type(self, z: np.ndarray) -> Dict[str, float]:
@@ -231,7 +236,7 @@ class HingeRows:
 
     def excess(self, z: np.ndarray) -> np.ndarray:
         """Signed violation z - clip(z, lo, hi)."""
-        return z - np.clip(z, self.lo, self.hi)
+        return z - np.minimum(np.maximum(z, self.lo), self.hi)
 
     def cost(self, z: np.ndarray) -> float:
         """0.5 * sum w^2 hinge(z)^2."""
@@ -278,13 +283,6 @@ def hinge_cost(hinges: Sequence[LinearHinge], states: np.ndarray) -> float:
 
 
 # ----------------------------------------------------------------------------- linear algebra
-def _quad(Dg: np.ndarray, U: np.ndarray, d: np.ndarray) -> float:
-    """d^T H d for the block-tridiagonal H = (Dg, U), d of shape (n_blocks, D)."""
-    diag = np.einsum("ki,kij,kj->", d, Dg, d)
-    off = np.einsum("ki,kij,kj->", d[:-1], U, d[1:])
-    return float(diag + 2.0 * off)
-
-
 def _solve(Dg: np.ndarray, U: np.ndarray, rhs: np.ndarray) -> np.ndarray:
     """Solve the symmetric positive definite block-tridiagonal system (Dg, U) d = rhs.
 
@@ -305,7 +303,8 @@ def _damped_step(Dg, U, Atb, hinges: HingeRows, z0: np.ndarray, mu: float):
     active set repeats, or after ``MAX_ACTIVE_SET_ITERATIONS`` solves (the pure
     iteration can cycle when the damping is small); the iterate with the lowest
     ``phi`` is returned, and the acceptance test of the caller uses its exact model
-    decrease, so an inexact step is only less efficient, never wrong.
+    decrease, so an inexact step is only less efficient, never wrong. The trials of one
+    linearization share their set-up (:class:`~manip_planner.solvers.hinge_step.DampedSteps`).
 
     Returns
     -------
@@ -314,37 +313,7 @@ def _damped_step(Dg, U, Atb, hinges: HingeRows, z0: np.ndarray, mu: float):
     predicted : float
         Decrease of the undamped model (smooth quadratic plus exact hinges) at d.
     """
-    D = Atb.shape[1]
-    Dm = Dg + mu * np.eye(D)
-    if hinges.empty:
-        d = _solve(Dm, U, Atb)
-        return d, float(np.sum(Atb * d)) - 0.5 * _quad(Dg, U, d)
-    ab_m = band_storage(Dm, U)  # the damped smooth system, in LAPACK band storage, once per step
-    e = hinges.excess(z0)
-    base = 0.5 * float(np.sum(hinges.w2 * e * e))  # hinges.cost(z0)
-    best = None
-    seen: List[np.ndarray] = []
-    for _ in range(MAX_ACTIVE_SET_ITERATIONS):
-        active = e != 0.0
-        if any(np.array_equal(active, a) for a in seen):
-            break
-        seen.append(active)
-        target = np.where(e > 0.0, hinges.hi, hinges.lo)
-        ab = ab_m.copy(order="F")
-        rhs = Atb.copy()
-        ts, G, r = hinges.active_terms(active, z0 - target)  # only the violated rows add terms
-        if ts.size:
-            add_pair_blocks(ab, G, ts)
-            rhs[ts] -= r[:, :D]
-            rhs[ts + 1] -= r[:, D:]
-        d = solve_band(ab, rhs)
-        z = z0 + hinges.z(d)
-        e = hinges.excess(z)  # also the next iteration's active set
-        predicted = float(np.sum(Atb * d)) - 0.5 * _quad(Dg, U, d) + base - 0.5 * float(np.sum(hinges.w2 * e * e))
-        damped = predicted - 0.5 * mu * float(np.sum(d * d))
-        if best is None or damped > best[2]:
-            best = (d, predicted, damped)
-    return best[0], best[1]
+    return DampedSteps(Dg, U, Atb, hinges, z0, MAX_ACTIVE_SET_ITERATIONS).step(mu)
 
 
 # ----------------------------------------------------------------------------- the optimizer
@@ -512,11 +481,11 @@ def optimize_problem(problem, initial: np.ndarray, settings: LMSettings = LMSett
         if not (np.all(np.isfinite(Dg)) and np.all(np.isfinite(Atb))):
             finite = False
             break
-        z0 = None if rows.empty else rows.z(X)
+        steps = DampedSteps(Dg, U, Atb, rows, None if rows.empty else rows.z(X), MAX_ACTIVE_SET_ITERATIONS)
         while True:
             progress.check_stop("optimizer")
             try:
-                d, predicted = _damped_step(Dg, U, Atb, rows, z0, mu)
+                d, predicted = steps.step(mu)
             except np.linalg.LinAlgError:
                 d, predicted = None, -1.0
             gain = -math.inf
