@@ -425,11 +425,14 @@ def optimize_problem(problem, initial: np.ndarray, settings: LMSettings = LMSett
     correcting = [t for t in terms if hasattr(t, "correct")]
 
     def total_error(states: np.ndarray):
+        """(error, the terms' errors, the hinge arguments at ``states`` or None)."""
         parts = [term.error(states) for term in terms]
         e = float(sum(parts))
+        z = None
         if not rows.empty:
-            e += rows.cost(rows.z(states))
-        return (e if math.isfinite(e) else math.inf), parts
+            z = rows.z(states)
+            e += rows.cost(z)
+        return (e if math.isfinite(e) else math.inf), parts, z
 
     def by_type(states: np.ndarray, parts) -> Dict[str, float]:
         out: Dict[str, float] = {}
@@ -442,7 +445,7 @@ def optimize_problem(problem, initial: np.ndarray, settings: LMSettings = LMSett
         return out
 
     X = X0
-    err, parts = total_error(X)
+    err, parts, zX = total_error(X)
     if not math.isfinite(err):
         return LMResult(X, 0, False, settings.lambda_initial, math.inf, False, error_by_type={})
     mu, nu = float(settings.lambda_initial), 2.0
@@ -481,7 +484,7 @@ def optimize_problem(problem, initial: np.ndarray, settings: LMSettings = LMSett
         if not (np.all(np.isfinite(Dg)) and np.all(np.isfinite(Atb))):
             finite = False
             break
-        steps = DampedSteps(Dg, U, Atb, rows, None if rows.empty else rows.z(X), MAX_ACTIVE_SET_ITERATIONS)
+        steps = DampedSteps(Dg, U, Atb, rows, zX, MAX_ACTIVE_SET_ITERATIONS)
         while True:
             progress.check_stop("optimizer")
             try:
@@ -493,7 +496,7 @@ def optimize_problem(problem, initial: np.ndarray, settings: LMSettings = LMSett
                 trial = X + d
                 for term in correcting:
                     term.correct(trial, d)
-                trial_err, trial_parts = total_error(trial)
+                trial_err, trial_parts, trial_z = total_error(trial)
                 gain = (err - trial_err) / predicted
             if gain > MIN_GAIN_RATIO:
                 mu *= max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3)
@@ -511,7 +514,7 @@ def optimize_problem(problem, initial: np.ndarray, settings: LMSettings = LMSett
         small = decrease < settings.absolute_error_tol or decrease < settings.relative_error_tol * err
         small_steps = small_steps + 1 if small else 0
         converged = small_steps >= STOP_AFTER
-        X, err, parts = trial, trial_err, trial_parts
+        X, err, parts, zX = trial, trial_err, trial_parts, trial_z
         progress.iteration_done(err, X)
     hit = iterations >= settings.max_iterations and not converged and not timed_out
     return result(hit and finite, timed_out)

@@ -99,15 +99,41 @@ class LinearSystem:
     def __init__(self, groups: Sequence[LinearRows], n_blocks: int):
         self.groups = list(groups)
         D = self.groups[0].D if self.groups else 0
+        self.D = D
+        n_int = max(n_blocks - 1, 0)
         self.Dg = np.zeros((n_blocks, D, D))
-        self.U = np.zeros((max(n_blocks - 1, 0), D, D))
+        self.U = np.zeros((n_int, D, D))
         for g in self.groups:
             np.add.at(self.Dg, g.ts, g.G[:, :D, :D])
             np.add.at(self.Dg, g.ts + 1, g.G[:, D:, D:])
             np.add.at(self.U, g.ts, g.G[:, :D, D:])
+        # All rows stacked per interval (zero-padded): the residual of every group in one product.
+        fill = np.zeros(n_int, dtype=np.int64)
+        for g in self.groups:
+            for t in g.ts:
+                fill[t] += g.M.shape[1]
+        width = int(fill.max()) if n_int and self.groups else 0
+        self.M = np.zeros((n_int, width, 2 * D))
+        self.b = np.zeros((n_int, width))
+        fill[:] = 0
+        for g in self.groups:
+            m = g.M.shape[1]
+            for k, t in enumerate(g.ts):
+                self.M[t, fill[t] : fill[t] + m] = g.M[k]
+                self.b[t, fill[t] : fill[t] + m] = g.b[k]
+                fill[t] += m
+        self.Mt = self.M.transpose(0, 2, 1)
+
+    def residual(self, X: np.ndarray) -> np.ndarray:
+        """Whitened residuals of all rows at support states X (N+1, D), shape (N, rows); padding rows 0."""
+        pairs = np.concatenate((X[:-1], X[1:]), axis=1)
+        return np.matmul(self.M, pairs[:, :, None])[..., 0] - self.b
 
     def error(self, X: np.ndarray) -> float:
-        return float(sum(g.error(X) for g in self.groups))
+        if not self.groups:
+            return 0.0
+        r = self.residual(X).reshape(-1)
+        return 0.5 * float(np.dot(r, r))
 
     def error_by_type(self, X: np.ndarray) -> Dict[str, float]:
         out: Dict[str, float] = {}
@@ -116,17 +142,14 @@ class LinearSystem:
         return out
 
     def add_normal(self, X: np.ndarray, Dg: np.ndarray, U: np.ndarray, Atb: np.ndarray) -> None:
+        if not self.groups:
+            return
         Dg += self.Dg
         U += self.U
-        for g in self.groups:
-            h = np.matmul(g.M.transpose(0, 2, 1), g.residual(X)[:, :, None])[..., 0]  # (k, 2D)
-            D = g.D
-            if g.ts.size == Atb.shape[0] - 1:  # every interval: two slices, no scatter
-                Atb[:-1] -= h[:, :D]
-                Atb[1:] -= h[:, D:]
-            else:
-                np.subtract.at(Atb, g.ts, h[:, :D])
-                np.subtract.at(Atb, g.ts + 1, h[:, D:])
+        h = np.matmul(self.Mt, self.residual(X)[:, :, None])[..., 0]  # (N, 2D)
+        D = self.D
+        Atb[:-1] -= h[:, :D]
+        Atb[1:] -= h[:, D:]
 
 
 def _normal_blocks(lin: gtsam.GaussianFactorGraph, n_blocks: int, D: int):
