@@ -25,28 +25,12 @@ matrix of all its rows (zero weights for the inactive ones), up to the summation
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 
 from manip_planner.solvers.banded import band_storage, solve_band_flat
 
 __all__ = ["DampedSteps"]
-
-
-@lru_cache(maxsize=16)
-def _fold_pattern(N: int, D: int):
-    """Flat positions, in the array ``R`` (N, 2D, 2D + 1) of the interval products ``[G | r]``, of the upper
-    triangles of the Gram matrices G, and their flat positions in upper band storage (Fortran
-    order, kd = 2D - 1) of the n = N + 1 supports: interval t's block sits on supports (t, t+1)."""
-    kd = 2 * D - 1
-    iu, ju = np.triu_indices(2 * D)
-    t = np.arange(N)[:, None]
-    in_R = (t * (2 * D * (2 * D + 1)) + iu * (2 * D + 1) + ju).ravel()
-    in_band = (t * (D * 2 * D) + ju * (kd + 1) + kd + iu - ju).ravel()
-    for a in (in_R, in_band):
-        a.setflags(write=False)
-    return in_R, in_band
 
 
 def _quad(Dg: np.ndarray, U: np.ndarray, d: np.ndarray) -> float:
@@ -83,11 +67,24 @@ class DampedSteps:
             return
         self.z0 = z0
         self.z0f = z0.reshape(-1)
+        # The interval products [G_t | r_t] (2D x (2D + 1)) are written below kd = 2D - 1 zero rows;
+        # read with strides (row + 1, row) they are the upper triangles of G_t in band layout:
+        # window[c, p] = G_t[p + c - kd, c] (zero where p + c < kd), Fortran order (column c, band row p).
+        N, D2 = self.n - 1, 2 * self.D
+        buf = np.zeros((N, D2 - 1 + D2, D2 + 1))
+        self._products = buf[:, D2 - 1 :, :]
+        row = buf.strides[1]
+        self._windows = as_strided(buf, shape=(N, D2, D2), strides=(buf.strides[0], row + buf.strides[2], row))
         e = hinges.excess(z0)
         self.first = self._active(e)
         idx, ea, wa = self.first
         self.base = 0.5 * float(np.dot(wa * ea, ea))  # the hinge cost at z0
-        self.first_terms = self._terms(*self.first)
+        self.first_terms = None
+        terms = self._terms(*self.first)
+        if terms is not None:  # kept: the band additions as one flat array, r copied
+            band = np.zeros(self.ab_H.size)
+            self._fold(band, terms[0])
+            self.first_terms = (band, terms[1].copy())
 
     # ------------------------------------------------------------------ pieces
     def _active(self, e: np.ndarray):
@@ -98,8 +95,9 @@ class DampedSteps:
 
     def _terms(self, idx: np.ndarray, ea: np.ndarray, wa: np.ndarray):
         """What the rows ``idx`` (each against the bound its violation ``ea`` names, weights ``wa``) add:
-        ``(band (L,), r (N, 2D))``, the upper triangles of their Gram matrices in flat band storage and
-        ``sum w^2 (z0 - bound) m`` per interval (subtracted from the right-hand side); None without rows.
+        ``(windows (N, 2D, 2D), r (N, 2D))``, the upper triangles of their Gram matrices in band layout
+        (for :meth:`_fold`) and ``sum w^2 (z0 - bound) m`` per interval (subtracted from the
+        right-hand side); None without rows. Both are views of a buffer the next call overwrites.
 
         The rows of each interval are packed into a zero-padded array, so that all Gram matrices
         and right-hand sides come from one batched product over a few rows per interval."""
@@ -117,10 +115,16 @@ class DampedSteps:
         P[t, slot, D2] = self.z0f[idx] - np.where(ea > 0.0, h.hif[idx], h.lof[idx])
         PW = np.zeros((N, width, D2))
         PW[t, slot] = M * wa[:, None]
-        R = np.matmul(PW.transpose(0, 2, 1), P)  # (N, 2D, 2D + 1): [G_t | r_t]
-        in_R, in_band = _fold_pattern(N, self.D)
-        band = np.bincount(in_band, R.reshape(-1)[in_R], minlength=self.ab_H.size)
-        return band, R[:, :, D2]
+        np.matmul(PW.transpose(0, 2, 1), P, out=self._products)  # [G_t | r_t]
+        return self._windows, self._products[:, :, D2]
+
+    def _fold(self, ab_flat: np.ndarray, windows: np.ndarray) -> None:
+        """Add the interval windows (N, 2D, 2D) of :meth:`_terms` to flat band storage in place
+        (interval t's window covers the columns of supports t and t + 1)."""
+        D = self.D
+        ab = ab_flat.reshape(self.n, D, 2 * D)  # (support, column, band row)
+        ab[:-1] += windows[:, :D]
+        ab[1:] += windows[:, D:]
 
     def _solve(self, ab_flat: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Solve (band ``ab_flat``, destroyed) d = b (overwritten); d of shape (n, D)."""
@@ -160,11 +164,16 @@ class DampedSteps:
             if terms is None:
                 d = self._solve(ab_mu.copy(), Atbf.copy())
             else:
-                band, r = terms
+                added, r = terms
+                if k:
+                    ab = ab_mu.copy()
+                    self._fold(ab, added)
+                else:
+                    ab = ab_mu + added
                 rhs = self.Atb.copy()
                 rhs[:-1] -= r[:, : self.D]
                 rhs[1:] -= r[:, self.D :]
-                d = self._solve(ab_mu + band, rhs.reshape(-1))
+                d = self._solve(ab, rhs.reshape(-1))
             idx, ea, wa = self._active(h.excess(z0 + h.z(d)))  # also the next active set
             df = d.reshape(-1)
             predicted = float(np.dot(Atbf, df)) - 0.5 * _quad(Dg, U, d) + base - 0.5 * float(np.dot(wa * ea, ea))
