@@ -34,7 +34,11 @@ __all__ = ["DampedSteps"]
 
 
 def _quad(Dg: np.ndarray, U: np.ndarray, d: np.ndarray) -> float:
-    """d^T H d for the block-tridiagonal H = (Dg, U), d of shape (n_blocks, D)."""
+    """d^T H d for the block-tridiagonal H = (Dg, U), d of shape (n_blocks, D).
+
+    The 3-operand einsums are kept although batched products are 2-8 times faster: their
+    summation order is that of the recorded results, and plain GPMP2 on the paper scenario
+    (start prior sigma 1e-6, an ill-conditioned H) shows another order at 1e-8 in its mean lambda."""
     diag = np.einsum("ki,kij,kj->", d, Dg, d)
     off = np.einsum("ki,kij,kj->", d[:-1], U, d[1:])
     return float(diag + 2.0 * off)
@@ -162,6 +166,7 @@ class DampedSteps:
             if k:
                 terms = self._terms(idx, ea, wa)
             if terms is None:
+                rhs = Atbf
                 d = self._solve(ab_mu.copy(), Atbf.copy())
             else:
                 added, r = terms
@@ -173,11 +178,20 @@ class DampedSteps:
                 rhs = self.Atb.copy()
                 rhs[:-1] -= r[:, : self.D]
                 rhs[1:] -= r[:, self.D :]
-                d = self._solve(ab, rhs.reshape(-1))
-            idx, ea, wa = self._active(h.excess(z0 + h.z(d)))  # also the next active set
+                rhs = rhs.reshape(-1)
+                d = self._solve(ab, rhs.copy())
+            used, w_used = idx, wa
+            Md = h.z(d)
+            idx, ea, wa = self._active(h.excess(z0 + Md))  # also the next active set
             df = d.reshape(-1)
-            predicted = float(np.dot(Atbf, df)) - 0.5 * _quad(Dg, U, d) + base - 0.5 * float(np.dot(wa * ea, ea))
-            damped = predicted - 0.5 * mu * float(np.dot(df, df))
+            dd = float(np.dot(df, df))
+            rest = float(np.dot(Atbf, df)) + base - 0.5 * float(np.dot(wa * ea, ea))
+            # d^T H d from the system d solves, (H + mu I + G) d = rhs (G: the Gram matrix of the rows
+            # used): only to rank the iterates; the step's predicted decrease uses _quad
+            mdu = Md.reshape(-1)[used]
+            dHd = float(np.dot(rhs, df)) - mu * dd - float(np.dot(w_used * mdu, mdu))
+            damped = rest - 0.5 * dHd - 0.5 * mu * dd
             if best is None or damped > best[2]:
-                best = (d, predicted, damped)
-        return best[0], best[1]
+                best = (d, rest, damped)
+        d, rest, _ = best
+        return d, rest - 0.5 * _quad(Dg, U, d)
