@@ -434,13 +434,13 @@ def optimize_problem(problem, initial: np.ndarray, settings: LMSettings = LMSett
             e += rows.cost(z)
         return (e if math.isfinite(e) else math.inf), parts, z
 
-    def by_type(states: np.ndarray, parts) -> Dict[str, float]:
+    def by_type(states: np.ndarray, parts, z) -> Dict[str, float]:
         out: Dict[str, float] = {}
         for term, value in zip(terms, parts):
             for kind, v in term_errors_by_type(term, states, value).items():
                 out[kind] = out.get(kind, 0.0) + v
         if not rows.empty:
-            for kind, v in rows.cost_by_type(rows.z(states)).items():
+            for kind, v in rows.cost_by_type(z).items():
                 out[kind] = out.get(kind, 0.0) + v
         return out
 
@@ -464,7 +464,7 @@ def optimize_problem(problem, initial: np.ndarray, settings: LMSettings = LMSett
             err if finite else math.inf,
             finite,
             timed,
-            error_by_type=by_type(X, parts) if finite else {},
+            error_by_type=by_type(X, parts, zX) if finite else {},
         )
 
     while iterations < settings.max_iterations and not converged:

@@ -110,18 +110,23 @@ class LinearSystem:
         # All rows stacked per interval (zero-padded): the residual of every group in one product.
         fill = np.zeros(n_int, dtype=np.int64)
         for g in self.groups:
-            for t in g.ts:
-                fill[t] += g.M.shape[1]
+            np.add.at(fill, g.ts, g.M.shape[1])
         width = int(fill.max()) if n_int and self.groups else 0
         self.M = np.zeros((n_int, width, 2 * D))
         self.b = np.zeros((n_int, width))
         fill[:] = 0
         for g in self.groups:
             m = g.M.shape[1]
-            for k, t in enumerate(g.ts):
-                self.M[t, fill[t] : fill[t] + m] = g.M[k]
-                self.b[t, fill[t] : fill[t] + m] = g.b[k]
+            ts, order = g.ts, np.arange(g.ts.size)
+            while order.size:  # one pass per repetition of an interval within the group
+                _, first = np.unique(ts[order], return_index=True)
+                pick = order[first]  # distinct intervals: one fancy assignment
+                t = ts[pick]
+                cols = fill[t][:, None] + np.arange(m)
+                self.M[t[:, None], cols] = g.M[pick]
+                self.b[t[:, None], cols] = g.b[pick]
                 fill[t] += m
+                order = np.delete(order, first)
         self.Mt = self.M.transpose(0, 2, 1)
 
     def residual(self, X: np.ndarray) -> np.ndarray:

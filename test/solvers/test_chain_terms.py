@@ -221,3 +221,26 @@ def test_batched_terms_without_a_type_are_reported_under_their_factors_type():
     assert np.all(Dg == 1.0)
     mixed = Bare()
     assert _with_kind(mixed, {"collision", "self_collision"}) is mixed
+
+
+def test_linear_system_stacks_groups_with_repeated_intervals(rng):
+    """The stacked residual of all groups (zero-padded per interval) is that of each group's rows."""
+    from manip_planner.solvers.chain_terms import LinearRows, LinearSystem
+
+    D, n_blocks = 3, 5
+    groups = [
+        LinearRows("a", [0, 1, 2, 3], rng.normal(size=(4, 2, 2 * D)), rng.normal(size=(4, 2))),
+        LinearRows("b", [2, 2, 0], rng.normal(size=(3, 4, 2 * D)), rng.normal(size=(3, 4))),  # interval 2 twice
+        LinearRows.unary("c", n_blocks - 1, n_blocks, rng.normal(size=(3, D)), rng.normal(size=3)),
+    ]
+    system = LinearSystem(groups, n_blocks)
+    X = rng.normal(size=(n_blocks, D))
+    assert system.error(X) == pytest.approx(sum(g.error(X) for g in groups), rel=1e-13)
+    Dg, U, Atb = np.zeros((n_blocks, D, D)), np.zeros((n_blocks - 1, D, D)), np.zeros((n_blocks, D))
+    system.add_normal(X, Dg, U, Atb)
+    expected = np.zeros((n_blocks, D))
+    for g in groups:
+        h = np.einsum("kmi,km->ki", g.M, g.residual(X))
+        np.subtract.at(expected, g.ts, h[:, :D])
+        np.subtract.at(expected, g.ts + 1, h[:, D:])
+    np.testing.assert_allclose(Atb, expected, rtol=1e-12, atol=1e-12)
