@@ -31,8 +31,9 @@ add their Gauss-Newton terms directly (the linear factors' constant normal block
 kernel, one batched kernel call for all singularity factors,
 :class:`~manip_planner.factors.singularity.SingularityBatch`, METHOD.md section 18), one
 error evaluation per trial step and a few banded LAPACK step solves
-(:mod:`manip_planner.solvers.banded`, tens of microseconds each), so the time grows linearly
-with N. :func:`optimize_chain` runs the same iteration on a gtsam graph, linearizing the
+(:mod:`manip_planner.solvers.banded`, tens of microseconds each; the trials of one
+linearization share their set-up, :mod:`manip_planner.solvers.hinge_step`, METHOD.md
+section 23), so the time grows linearly with N. :func:`optimize_chain` runs the same iteration on a gtsam graph, linearizing the
 factors without a direct kernel through gtsam.
 """
 

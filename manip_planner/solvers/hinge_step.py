@@ -1,4 +1,4 @@
-r"""The damped steps of one linearization, with the exact limit hinges (METHOD.md sections 8 and 20).
+r"""The damped steps of one linearization, with the exact limit hinges (METHOD.md sections 8 and 23).
 
 :func:`manip_planner.solvers.chain_lm.optimize_problem` minimizes, for each trial damping mu,
 
@@ -15,12 +15,17 @@ factorization per active set and a few small array operations:
 * the rows violated at the linearization point (the first active set of every trial) and
   their contribution to the matrix and the right-hand side, formed once;
 * for the later active sets, only the active rows are gathered (tens of the hundreds of
-  hinge rows): each adds the upper triangle of ``w^2 m m^T`` (2D x 2D, on the supports of
-  its interval) to the band storage and ``w^2 (z0 - bound) m`` to the right-hand side,
-  in one ``bincount`` each.
+  hinge rows), packed per interval into a zero-padded array: one batched product gives
+  every interval's Gram matrix ``sum w^2 m m^T`` (2D x 2D, on the supports of its
+  interval) and ``sum w^2 (z0 - bound) m``. The products are written below 2D - 1 zero
+  rows of a buffer that, read with strides (row + 1, row), is their upper triangles in
+  LAPACK band layout: two slice additions put them into the band storage;
+* the iterates are ranked by ``d^T H d = d.rhs - mu |d|^2 - sum_active w^2 (m.d)^2``
+  from the system each solves; the predicted decrease of the step returned uses the
+  quadratic form itself (:func:`_quad`).
 
-The iterates are the same as those of a formulation that forms each interval's Gram
-matrix of all its rows (zero weights for the inactive ones), up to the summation order.
+The iterates are those of the formulation that forms each interval's Gram matrix of all
+its rows with zero weights for the inactive ones, up to the summation order.
 """
 
 from __future__ import annotations
@@ -111,7 +116,7 @@ class DampedSteps:
         N, D2 = self.n - 1, 2 * self.D
         t = idx // h.size  # interval of each row (idx is sorted)
         counts = np.bincount(t, minlength=N)
-        slot = np.arange(idx.size) - (np.cumsum(counts) - counts)[t]  # position within its interval
+        slot = np.arange(idx.size) - (counts.cumsum() - counts)[t]  # position within its interval
         width = int(counts.max())
         M = h.Mf[idx]
         P = np.zeros((N, width, D2 + 1))
