@@ -33,7 +33,7 @@ users' own checks; the planner's distances use coal, see :mod:`manip_planner.col
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any, Mapping, Union
 
 import numpy as np
@@ -115,8 +115,40 @@ def _translation(center: np.ndarray):
     return fcl.Transform(np.eye(3), np.array(center, dtype=float))
 
 
-@dataclass(frozen=True, eq=False)
-class Box:
+class _Shape:
+    """What the three shapes share: value equality, hashing, a plain repr and an fcl object.
+
+    Equality and hashing use the shape's kind and its dataclass fields (arrays as tuples), so
+    two shapes with the same values are equal and can be used as dict keys.
+    """
+
+    def fcl_object(self):
+        """A new python-fcl collision object placed at ``center`` (base frame)."""
+        import fcl
+
+        return fcl.CollisionObject(self.fcl_geometry(), _translation(self.center))
+
+    def _key(self):
+        values = (getattr(self, f.name) for f in fields(self))
+        return (self.kind, *(tuple(v.tolist()) if isinstance(v, np.ndarray) else v for v in values))
+
+    def __eq__(self, other):
+        return type(other) is type(self) and self._key() == other._key()
+
+    def __hash__(self):
+        return hash(self._key())
+
+    def __repr__(self):
+        shown = (f"{f.name}={_shown(getattr(self, f.name))}" for f in fields(self))
+        return f"{type(self).__name__}({', '.join(shown)})"
+
+
+def _shown(value) -> str:
+    return str(value.tolist()) if isinstance(value, np.ndarray) else repr(value)
+
+
+@dataclass(frozen=True, eq=False, repr=False)
+class Box(_Shape):
     """Axis-aligned box (edges parallel to the base-frame axes).
 
     Parameters
@@ -159,27 +191,9 @@ class Box:
 
         return fcl.Box(*map(float, self.size))
 
-    def fcl_object(self):
-        """A new python-fcl collision object placed at ``center`` (base frame)."""
-        import fcl
 
-        return fcl.CollisionObject(self.fcl_geometry(), _translation(self.center))
-
-    def _key(self):
-        return ("box", tuple(self.center.tolist()), tuple(self.size.tolist()), self.name)
-
-    def __eq__(self, other):
-        return isinstance(other, Box) and self._key() == other._key()
-
-    def __hash__(self):
-        return hash(self._key())
-
-    def __repr__(self):
-        return f"Box(center={self.center.tolist()}, size={self.size.tolist()}, name={self.name!r})"
-
-
-@dataclass(frozen=True, eq=False)
-class Sphere:
+@dataclass(frozen=True, eq=False, repr=False)
+class Sphere(_Shape):
     """Sphere.
 
     Parameters
@@ -214,27 +228,9 @@ class Sphere:
 
         return fcl.Sphere(self.radius)
 
-    def fcl_object(self):
-        """A new python-fcl collision object placed at ``center`` (base frame)."""
-        import fcl
 
-        return fcl.CollisionObject(self.fcl_geometry(), _translation(self.center))
-
-    def _key(self):
-        return ("sphere", tuple(self.center.tolist()), self.radius, self.name)
-
-    def __eq__(self, other):
-        return isinstance(other, Sphere) and self._key() == other._key()
-
-    def __hash__(self):
-        return hash(self._key())
-
-    def __repr__(self):
-        return f"Sphere(center={self.center.tolist()}, radius={self.radius}, name={self.name!r})"
-
-
-@dataclass(frozen=True, eq=False)
-class Cylinder:
+@dataclass(frozen=True, eq=False, repr=False)
+class Cylinder(_Shape):
     """Upright cylinder: its axis is parallel to the base-frame z axis.
 
     Parameters
@@ -272,26 +268,6 @@ class Cylinder:
         import fcl
 
         return fcl.Cylinder(self.radius, self.length)
-
-    def fcl_object(self):
-        """A new python-fcl collision object placed at ``center`` (base frame)."""
-        import fcl
-
-        return fcl.CollisionObject(self.fcl_geometry(), _translation(self.center))
-
-    def _key(self):
-        return ("cylinder", tuple(self.center.tolist()), self.radius, self.length, self.name)
-
-    def __eq__(self, other):
-        return isinstance(other, Cylinder) and self._key() == other._key()
-
-    def __hash__(self):
-        return hash(self._key())
-
-    def __repr__(self):
-        return (
-            f"Cylinder(center={self.center.tolist()}, radius={self.radius}, length={self.length}, name={self.name!r})"
-        )
 
 
 Obstacle = Union[Box, Sphere, Cylinder]
