@@ -33,8 +33,8 @@ kernel, one batched kernel call for all singularity factors,
 error evaluation per trial step and a few banded LAPACK step solves
 (:mod:`manip_planner.solvers.banded`, tens of microseconds each; the trials of one
 linearization share their set-up, :mod:`manip_planner.solvers.hinge_step`, METHOD.md
-section 23), so the time grows linearly with N. :func:`optimize_chain` runs the same iteration on a gtsam graph, linearizing the
-factors without a direct kernel through gtsam.
+section 23), so the time grows linearly with N. :func:`optimize_chain` runs the same
+iteration on a gtsam graph, linearizing the factors without a direct kernel through gtsam.
 """
 
 from __future__ import annotations

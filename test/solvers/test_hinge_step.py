@@ -106,7 +106,7 @@ def test_interval_windows_fold_into_the_band_storage_of_the_gram_matrices(rng):
     for j in range(n * D):
         for i in range(max(0, j - kd), j + 1):
             assert ab[kd + i - j, j] == pytest.approx(G[i, j], rel=1e-12, abs=1e-12)
-    assert np.all(ab[: kd, :kd][np.add.outer(np.arange(kd), np.arange(kd)) < kd] == 0.0)
+    assert np.all(ab[:kd, :kd][np.add.outer(np.arange(kd), np.arange(kd)) < kd] == 0.0)
 
 
 def test_quad_is_the_block_tridiagonal_quadratic_form(rng):
