@@ -274,13 +274,41 @@ def kernel_costs(model) -> dict:
 def kernel_batch_costs(model) -> dict:
     """``cost_fn=None``, ``batch_cost_fn`` and ``batch_cost_only_fn`` for a ``ManipulabilityModel``'s
     batched kernel, on a work buffer of their own (for :func:`interpolated_singularity_factor`
-    and :class:`SingularityBatch`)."""
+    and :class:`SingularityBatch`).
+
+    ``batch_cost_fn`` reuses the kinematics (:meth:`ManipulabilityModel.jacobians`) of the
+    last ``batch_cost_only_fn`` call when it is called with the same configurations, as
+    the batch solver does: the error of a trial step, then the Gauss-Newton terms at it
+    once accepted. The memo is one ``(bytes, J)`` tuple, replaced atomically.
+    """
     data = _lazy_buffer(model)
-    return {
-        "cost_fn": None,
-        "batch_cost_fn": lambda Q: model.costs_and_gradients(data(), Q),
-        "batch_cost_only_fn": lambda Q: model.costs(data(), Q),
-    }
+    last = [None]
+
+    def batch_cost_only_fn(Q):
+        J = model.jacobians(data(), Q)
+        if J is None:
+            return model.costs(data(), Q)
+        Q = np.asarray(Q, dtype=float)
+        last[0] = (Q.shape, Q.tobytes(), J)
+        return model.costs(data(), Q, J=J)
+
+    def batch_cost_fn(Q):
+        memo = last[0]
+        J = None
+        if memo is not None:
+            Q = np.asarray(Q, dtype=float)
+            if memo[0] == Q.shape and memo[1] == Q.tobytes():
+                J = memo[2]
+        return model.costs_and_gradients(data(), Q, J=J)
+
+    return {"cost_fn": None, "batch_cost_fn": batch_cost_fn, "batch_cost_only_fn": batch_cost_only_fn}
+
+
+def _rows(index: np.ndarray):
+    """``index`` as a slice when it is a run of consecutive integers, else itself."""
+    if index.size and np.array_equal(index, np.arange(index[0], index[0] + index.size)):
+        return slice(int(index[0]), int(index[0]) + index.size)
+    return index
 
 
 class SingularityBatch:
@@ -350,6 +378,18 @@ class SingularityBatch:
         check_callable("batch_cost_fn", batch_cost_fn)
         check_callable("batch_cost_only_fn", batch_cost_only_fn)
         self.interpolator = interpolator
+        # rows of the normal blocks: slices when consecutive (cheaper than index arrays)
+        self._support_rows = _rows(self.supports)
+        self._interval_rows = (_rows(self.intervals), _rows(self.intervals + 1))
+        if self.intervals.size:
+            m, n, D = interpolator.Lambdas_q.shape
+            # [Lambda_q(tau_k), Psi_q(tau_k)] of every tau_k, stacked (m n, 2D), transposed
+            LP = np.concatenate((interpolator.Lambdas_q, interpolator.Psis_q), axis=2)
+            self._LPt = np.ascontiguousarray(LP.reshape(m * n, 2 * D).T)
+            # the same per tau_k as a block-diagonal (m n, m 2D) map of the stacked gradients
+            self._LP_blocks = np.zeros((m * n, m * 2 * D))
+            for k in range(m):
+                self._LP_blocks[k * n : (k + 1) * n, k * 2 * D : (k + 1) * 2 * D] = LP[k]
         self._cost = batch_cost_fn
         self._cost_only = batch_cost_only_fn
         self.inv_sigma = 1.0 / check_positive("sigma", sigma)
@@ -373,10 +413,9 @@ class SingularityBatch:
         n = X.shape[1] // 2
         Q = X[self.supports, :n]
         if self.intervals.size:
-            ip = self.interpolator
-            Qi = np.matmul(ip.Lambdas_q, X[self.intervals][:, None, :, None])[..., 0]
-            Qi += np.matmul(ip.Psis_q, X[self.intervals + 1][:, None, :, None])[..., 0]
-            Q = np.concatenate((Q, Qi.reshape(-1, n)))
+            # rows (t, k) of Lambda_q(tau_k) x_t + Psi_q(tau_k) x_{t+1}, as one product
+            XX = np.concatenate((X[self.intervals], X[self.intervals + 1]), axis=1)  # (T, 2D)
+            Q = np.concatenate((Q, (XX @ self._LPt).reshape(-1, n)))
         return Q
 
     def _norms(self, h: np.ndarray) -> np.ndarray:
@@ -429,22 +468,22 @@ class SingularityBatch:
         # indices, so plain fancy-index additions accumulate correctly.)
         ws2 = w[:S] ** 2
         Gs = G[:S]
-        s = self.supports
+        s = self._support_rows
         Dg[s, :n, :n] += Gs[:, :, None] * Gs[:, None, :] * ws2[:, None, None]
         Atb[s, :n] -= (ws2 * h[:S])[:, None] * Gs
         if not self.intervals.size:
             return
-        ip = self.interpolator
-        T, m = self.intervals.size, ip.n_interp
-        Gi = G[S:].reshape(T, m, 1, n)
-        wt = w[S:][:, None, None]
-        A1 = np.matmul(Gi, ip.Lambdas_q)[:, :, 0, :] * wt  # (T, m, D)
-        A2 = np.matmul(Gi, ip.Psis_q)[:, :, 0, :] * wt
-        b = -(h[S:].reshape(T, m)) * w[S:][:, None]  # (T, m)
-        A1t, A2t = A1.transpose(0, 2, 1), A2.transpose(0, 2, 1)
-        t = self.intervals
-        Dg[t] += A1t @ A1
-        Dg[t + 1] += A2t @ A2
-        U[t] += A1t @ A2
-        Atb[t] += np.matmul(A1t, b[:, :, None])[..., 0]
-        Atb[t + 1] += np.matmul(A2t, b[:, :, None])[..., 0]
+        T, m = self.intervals.size, self.interpolator.n_interp
+        D = 2 * n
+        # whitened rows on [x_t; x_{t+1}] with the right-hand side, (T, m, 2D + 1)
+        Ab = np.empty((T, m, 2 * D + 1))
+        Ab[:, :, : 2 * D] = (G[S:].reshape(T, m * n) @ self._LP_blocks).reshape(T, m, 2 * D)
+        Ab[:, :, 2 * D] = -h[S:].reshape(T, m)
+        Ab *= w[S:, None, None]
+        M = np.matmul(Ab.transpose(0, 2, 1), Ab)  # (T, 2D + 1, 2D + 1)
+        t, t1 = self._interval_rows
+        Dg[t] += M[:, :D, :D]
+        Dg[t1] += M[:, D : 2 * D, D : 2 * D]
+        U[t] += M[:, :D, D : 2 * D]
+        Atb[t] += M[:, :D, 2 * D]
+        Atb[t1] += M[:, D : 2 * D, 2 * D]

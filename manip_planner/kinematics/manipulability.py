@@ -299,6 +299,11 @@ class ManipulabilityModel:
             raise InvalidInputError("Q", Q.shape, f"must have shape (K, {self._n})")
         if not np.all(np.isfinite(Q)):
             raise InvalidInputError("Q", Q, "contains NaN or inf")
+        if self._ancestors is not None:
+            # |det| of the spatial Jacobian is the manipulability of the square tool Jacobian
+            # (spatial_jacobian module notes), for all rows at once.
+            det = np.linalg.det(spatial_jacobians(self.robot, data, Q))
+            return np.sqrt(det * det)
         robot = self.robot
         out = np.empty(Q.shape[0])
         for k, q in enumerate(Q):
@@ -397,25 +402,40 @@ class ManipulabilityModel:
             raise InvalidInputError("Q", Q, f"must be a finite array of shape (K, {self._n})")
         return Q
 
-    def costs(self, data: pin.Data, Q) -> np.ndarray:
-        """:meth:`cost` at every row of ``Q`` (shape (K, n), rad); returns shape (K,).
+    def jacobians(self, data: pin.Data, Q) -> Optional[np.ndarray]:
+        """The spatial Jacobians (K, 6, n) that :meth:`costs` and :meth:`costs_and_gradients` use at
+        the rows of ``Q`` (K, n), rad; None when they evaluate row by row (non-square Jacobian).
 
+        Hand them back as ``J`` to evaluate several quantities at the same ``Q`` with one
+        kinematics pass (e.g. the error, then the Gauss-Newton terms at an accepted step).
         Raises :class:`InvalidInputError` when ``Q`` is not a finite (K, n) array.
         """
         Q = self._check_batch(Q)
         if self._ancestors is None:
+            return None
+        return spatial_jacobians(self.robot, data, Q)
+
+    def costs(self, data: pin.Data, Q, J: Optional[np.ndarray] = None) -> np.ndarray:
+        """:meth:`cost` at every row of ``Q`` (shape (K, n), rad); returns shape (K,).
+
+        ``J``: :meth:`jacobians` at ``Q``, when already computed (not checked). Raises
+        :class:`InvalidInputError` when ``Q`` is not a finite (K, n) array.
+        """
+        Q = self._check_batch(Q)
+        if self._ancestors is None:
             return np.array([self.cost(data, q) for q in Q])
-        det = np.linalg.det(spatial_jacobians(self.robot, data, Q))
+        det = np.linalg.det(spatial_jacobians(self.robot, data, Q) if J is None else J)
         return np.maximum(self._log_lambda_max - 0.5 * np.log(det * det + self._lf2), 0.0)
 
-    def costs_and_gradients(self, data: pin.Data, Q) -> Tuple[np.ndarray, np.ndarray]:
+    def costs_and_gradients(self, data: pin.Data, Q, J: Optional[np.ndarray] = None) -> Tuple[np.ndarray, np.ndarray]:
         """:meth:`cost_and_gradient` at every row of ``Q`` (shape (K, n), rad), vectorized.
 
         Returns ``h`` (K,) and ``dh/dq`` (K, n), 1/rad. A square Jacobian's gradient of
         ``ln|det J|`` comes from Lie brackets (:mod:`manip_planner.kinematics.spatial_jacobian`)
         for all rows at once; rows too ill-conditioned for the inverse (module notes)
-        and non-square Jacobians use :meth:`cost_and_gradient`. Raises
-        :class:`InvalidInputError` when ``Q`` is not a finite (K, n) array.
+        and non-square Jacobians use :meth:`cost_and_gradient`. ``J``: :meth:`jacobians`
+        at ``Q``, when already computed (not checked). Raises :class:`InvalidInputError`
+        when ``Q`` is not a finite (K, n) array.
         """
         Q = self._check_batch(Q)
         K, n = Q.shape
@@ -424,20 +444,23 @@ class ManipulabilityModel:
             for k in range(K):
                 h[k], G[k] = self.cost_and_gradient(data, Q[k])
             return h, G
-        J = spatial_jacobians(self.robot, data, Q)
+        if J is None:
+            J = spatial_jacobians(self.robot, data, Q)
         det = np.linalg.det(J)
         phi = det * det
-        good = (J * J).sum(axis=(1, 2)) ** 3 < _INVERSE_COND_MAX * np.abs(det)
+        good = np.einsum("kij,kij->k", J, J) ** 3 < _INVERSE_COND_MAX * np.abs(det)
         denom = phi + self._lf2
         h[:] = self._log_lambda_max - 0.5 * np.log(denom)
-        if good.any():
-            Jg = J if good.all() else J[good]
-            G[good] = log_det_gradients(Jg, self._ancestors) * (-phi[good] / denom[good])[:, None]
+        if good.all():
+            np.multiply(log_det_gradients(J, self._ancestors), (-phi / denom)[:, None], out=G)
+        elif good.any():
+            G[good] = log_det_gradients(J[good], self._ancestors) * (-phi[good] / denom[good])[:, None]
         for k in np.flatnonzero(~good):
             h[k], G[k] = self.cost_and_gradient(data, Q[k])
         inactive = h <= 0.0
-        h[inactive] = 0.0
-        G[inactive] = 0.0
+        if inactive.any():
+            h[inactive] = 0.0
+            G[inactive] = 0.0
         return h, G
 
     def log_lambda_and_gradient(self, data: pin.Data, q: np.ndarray) -> Tuple[float, np.ndarray]:

@@ -84,11 +84,12 @@ def log_det_gradients(J: np.ndarray, ancestors: np.ndarray) -> np.ndarray:
         Shape (K, 6): ``d ln|det J| / dq``, 1/rad.
     """
     K, _, n = J.shape
-    At = np.linalg.inv(J).transpose(0, 2, 1)  # column j = a_j
-    outer = np.einsum("kaj,kbj->kjab", J, At).reshape(K, n, 36)
-    U = outer @ _BRACKET_T  # row j = u_j
-    M = U @ J  # M[k, j, i] = u_j . s_i
-    return (M * ancestors.T).sum(axis=1)
+    A = np.linalg.inv(J)  # row j = a_j
+    # u_j = sum_a s_j[a] Y_j[a], with Y_j[a, o] = sum_b bracket[o, (a, b)] a_j[b]: one product
+    Y = (A.reshape(K * n, n) @ _BRACKET_BY_A).reshape(K, n, 6, 6)
+    U = np.einsum("kaj,kjao->kjo", J, Y)
+    # d ln|det J| / dq_k = s_k . sum_j ancestors[k, j] u_j
+    return np.einsum("kaj,kja->kj", J, np.matmul(ancestors, U))
 
 
 def _bracket_matrix() -> np.ndarray:
@@ -106,6 +107,9 @@ def _bracket_matrix() -> np.ndarray:
 
 
 _BRACKET_T = _bracket_matrix()
+#: The same map as a (6, 36) matrix from a to (index in s, output): row b, column 6 a + o.
+_BRACKET_BY_A = np.ascontiguousarray(_BRACKET_T.reshape(6, 6, 6).transpose(1, 0, 2).reshape(6, 36))
+_BRACKET_BY_A.setflags(write=False)
 
 
 def strict_ancestor_mask(robot: RobotModel) -> Optional[np.ndarray]:
