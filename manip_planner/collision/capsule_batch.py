@@ -79,32 +79,55 @@ class ChainKinematics:
             self.idx_q.append(joint.idx_q)
             self.idx_v.append(joint.idx_v)
 
+    def _motion_maps(self) -> None:
+        """Per joint, ``jointPlacement[j] exp(axis q_j) = E0 + f1(q_j) E1 + f2(q_j) E2`` as one (12, 4)
+        matrix ``[E0^T; E1^T; E2^T]``: ``(cos, sin)`` for a revolute joint (``E1``, ``E2`` mix the two
+        rotation columns about the axis), ``(q, 0)`` for a prismatic one (``E1`` shifts the translation)."""
+        self._maps = [None]
+        for j in range(1, self.njoints):
+            P, a = self.placements[j], self.axes[j]
+            E = np.zeros((3, 4, 4))
+            if self.kinds[j] == "R":
+                b, c = (a + 1) % 3, (a + 2) % 3
+                E[0, :, a], E[0, :, 3] = P[:, a], P[:, 3]
+                E[1, :, b], E[1, :, c] = P[:, b], P[:, c]  # cos q
+                E[2, :, b], E[2, :, c] = P[:, c], -P[:, b]  # sin q
+            else:
+                E[0] = P
+                E[1, :, 3] = P[:, a]  # q
+            self._maps.append(np.ascontiguousarray(E.transpose(0, 2, 1).reshape(12, 4)))
+
     def placements_of(self, Q: np.ndarray) -> np.ndarray:
         """World placements ``oMi`` of every joint, shape (S, njoints, 4, 4), for states Q (S, nq).
 
         ``oMi[j] = oMi[parent] jointPlacement[j] exp(axis q_j)``: the joint motion only
-        mixes two rotation columns (revolute) or shifts the translation (prismatic), so it
-        is applied to the columns of ``oMi[parent] jointPlacement[j]`` directly.
+        mixes two rotation columns (revolute) or shifts the translation (prismatic), so
+        ``jointPlacement[j] exp(axis q_j)`` is a fixed map with two coefficients
+        (:meth:`_motion_maps`), applied to the columns of ``[R t]`` of ``oMi[parent]``
+        of all states with one matrix product per joint (states innermost).
         """
+        if getattr(self, "_maps", None) is None:
+            self._motion_maps()
         S = Q.shape[0]
-        T = np.empty((S, self.njoints, 4, 4))
-        T[:, 0] = self.placements[0]
+        cols = np.empty((self.njoints, 4, 3 * S))  # column l of [R t], rows (row r, state s)
+        cols[0] = np.repeat(self.placements[0][:3].T, S, axis=1)
+        Qt = np.ascontiguousarray(Q.T)
+        cq, sq = np.cos(Qt), np.sin(Qt)
         for j in range(1, self.njoints):
-            M = T[:, self.parents[j]] @ self.placements[j]  # (S, 4, 4)
-            q = Q[:, self.idx_q[j]]
-            a = self.axes[j]
+            X = (self._maps[j] @ cols[self.parents[j]]).reshape(3, 4, 3, S)
+            out = cols[j].reshape(4, 3, S)
+            i = self.idx_q[j]
             if self.kinds[j] == "R":
-                b, c = (a + 1) % 3, (a + 2) % 3
-                cq, sq = np.cos(q)[:, None], np.sin(q)[:, None]
-                Mb, Mc = M[:, :, b], M[:, :, c]
-                out = T[:, j]
-                out[:, :, a] = M[:, :, a]
-                out[:, :, b] = Mb * cq + Mc * sq
-                out[:, :, c] = Mc * cq - Mb * sq
-                out[:, :, 3] = M[:, :, 3]
+                np.multiply(X[1], cq[i], out=out)
+                out += X[0]
+                out += X[2] * sq[i]
             else:
-                M[:, :, 3] += M[:, :, a] * q[:, None]
-                T[:, j] = M
+                np.multiply(X[1], Qt[i], out=out)
+                out += X[0]
+        T = np.empty((S, self.njoints, 4, 4))
+        T[:, :, :3, :] = cols.reshape(self.njoints, 4, 3, S).transpose(3, 0, 2, 1)
+        T[:, :, 3, :3] = 0.0
+        T[:, :, 3, 3] = 1.0
         return T
 
     def world_jacobians(self, T: np.ndarray, nv: int) -> np.ndarray:

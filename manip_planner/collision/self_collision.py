@@ -244,6 +244,13 @@ class SelfCollisionChecker:
         self._I = np.array([i for i, _ in self.pairs], dtype=int)
         self._J = np.array([j for _, j in self.pairs], dtype=int)
         self._rsum = self._radius[self._I] + self._radius[self._J] if self.n_pairs else np.zeros(0)
+        # bounding balls of the capsules (centred mid-core), with a relative margin for rounding
+        rho = np.array([0.5 * float(np.linalg.norm(np.subtract(c.p1, c.p0))) + c.radius for c in capsules])
+        rho *= 1.0 + 1e-12
+        self._rho_sum = rho[self._I] + rho[self._J] if self.n_pairs else np.zeros(0)
+        self._pair_map = np.zeros((C, self.n_pairs))  # +1 at the first capsule of a pair, -1 at the second
+        self._pair_map[self._I, np.arange(self.n_pairs)] = 1.0
+        self._pair_map[self._J, np.arange(self.n_pairs)] = -1.0
         self._kin = CapsuleKinematics(robot, capsules)
         self._row_cache: dict = {}
 
@@ -274,19 +281,19 @@ class SelfCollisionChecker:
         and NaN points.
         """
         S, C = A.shape[0], A.shape[1]
-        i1, i2, rsum = self._pair_rows(S, C)
+        i1, i2, rsum, rho = self._pair_rows(S, C)
         Af, Uf = A.reshape(-1, 3), U.reshape(-1, 3)
         near = None
         if cutoff is not None:
-            centre = Af + 0.5 * Uf
-            rho = 0.5 * np.sqrt(np.einsum("ij,ij->i", Uf, Uf)) + self._radius_rows(S)
-            gap = centre[i1] - centre[i2]
-            lb = np.sqrt(np.einsum("ij,ij->i", gap, gap)) - rho[i1] - rho[i2]
+            # centre differences of every (state, pair) as one product with the +-1 pair map
+            gap = np.matmul((A + 0.5 * U).transpose(0, 2, 1), self._pair_map)  # (S, 3, P)
+            lb = np.sqrt(np.einsum("sip,sip->sp", gap, gap)).reshape(-1) - rho
             near = np.flatnonzero(lb < cutoff)
             if near.size == lb.size:
                 near = None
             else:
-                d, P1, P2, N = lb, np.full(gap.shape, np.nan), np.full(gap.shape, np.nan), np.full(gap.shape, np.nan)
+                d = lb
+                P1, P2, N = np.full((3, lb.size, 3), np.nan)
                 if near.size == 0:
                     return d, P1, P2, N
                 i1, i2, rsum = i1[near], i2[near], rsum[near]
@@ -302,19 +309,21 @@ class SelfCollisionChecker:
         return d, P1, P2, N
 
     def _pair_rows(self, S: int, C: int):
-        """Rows of the first and second capsule of every (state, pair) in the (S C, 3) stacks, and
-        the radius sums; cached per S."""
+        """Rows of the first and second capsule of every (state, pair) in the (S C, 3) stacks, the
+        radius sums and the sums of the bounding-ball radii ``|u|/2 + r``; cached per S."""
         cached = self._row_cache.get(S)
         if cached is None:
             base = (np.arange(S) * C)[:, None]
-            cached = ((base + self._I).reshape(-1), (base + self._J).reshape(-1), np.tile(self._rsum, S))
+            cached = (
+                (base + self._I).reshape(-1),
+                (base + self._J).reshape(-1),
+                np.tile(self._rsum, S),
+                np.tile(self._rho_sum, S),
+            )
             if len(self._row_cache) > 16:
                 self._row_cache.clear()
             self._row_cache[S] = cached
         return cached
-
-    def _radius_rows(self, S: int) -> np.ndarray:
-        return np.tile(self._radius, S)
 
     def evaluate(self, Q: np.ndarray, cutoff: Optional[float] = None) -> SelfDistances:
         """Signed distances of all checked pairs at K configurations in one vectorized pass
@@ -440,11 +449,23 @@ class SelfCollisionChecker:
         return float(d[k]), self.pair_names[k][0], self.pair_names[k][1]
 
     def min_clearance_along(self, data: pin.Data, positions: np.ndarray) -> Tuple[float, str, str, int]:
-        """Smallest signed distance over configurations ``positions`` (K, n): (m, link, link, index)."""
+        """Smallest signed distance over configurations ``positions`` (K, n): (m, link, link, index).
+
+        Exact (the pair holding the minimum is computed in closed form); ``data`` is unused.
+        Raises :class:`InvalidInputError` when ``positions`` is not a finite (K, n) array.
+        """
         positions = np.asarray(positions, dtype=float)
         if self.n_pairs == 0 or positions.shape[0] == 0:
             return math.inf, "", "", -1
-        d, _ = self.signed_distances_batch(data, positions, with_jacobian=False)
+        if positions.ndim != 2 or positions.shape[1] != self._n or not np.all(np.isfinite(positions)):
+            raise InvalidInputError("Q", positions.shape, f"must be finite, shape (m, {self._n})")
+        # Two passes, as ArmCollisionChecker.min_clearance_along: the exact minimum over every
+        # 16th configuration bounds the answer from above, so pairs whose lower bound is beyond
+        # it cannot hold the minimum and are not computed exactly.
+        A, U = self._kin.segments(self._kin.placements(positions))
+        step = max(1, positions.shape[0] // 16)
+        bound = float(self._pair_geometry(A[::step], U[::step])[0].min())
+        d = self._pair_geometry(A, U, bound + 1e-6)[0].reshape(positions.shape[0], self.n_pairs)
         k, p = np.unravel_index(int(np.argmin(d)), d.shape)
         return float(d[k, p]), self.pair_names[p][0], self.pair_names[p][1], int(k)
 
