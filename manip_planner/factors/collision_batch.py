@@ -204,8 +204,11 @@ class CollisionBatch:
         t = pair_of[states]
         A2 = np.einsum("rn,rnj->rj", A, coef[states])  # rows on [x_t; x_{t+1}], (R, 2D)
         Ab = np.concatenate((A2, b[:, None]), axis=1)
-        G = np.zeros((U.shape[0], 2 * D + 1, 2 * D + 1))
-        np.add.at(G, t, Ab[:, :, None] * Ab[:, None, :])
+        # per interval, the sum of its rows' outer products, as one product with the rows'
+        # interval indicator: G[t] = Ab^T diag(t_r == t) Ab
+        W = np.zeros((U.shape[0], t.size))
+        W[t, np.arange(t.size)] = 1.0
+        G = np.matmul(Ab.T[None, :, :] * W[:, None, :], Ab)  # (N, 2D+1, 2D+1)
         Dg[:-1] += G[:, :D, :D]
         Dg[1:] += G[:, D : 2 * D, D : 2 * D]
         U += G[:, :D, D : 2 * D]
