@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import threading
 import weakref
-from typing import Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -29,7 +29,15 @@ import pinocchio as pin
 from manip_planner.collision.capsules import LinkCapsule
 from manip_planner.kinematics.robot_model import RobotModel
 
-__all__ = ["ChainKinematics", "CapsuleKinematics", "BatchGeometry", "ObstacleDistances", "SelfDistances", "cross_rows"]
+__all__ = [
+    "ChainKinematics",
+    "CapsuleKinematics",
+    "BatchGeometry",
+    "ObstacleDistances",
+    "SelfDistances",
+    "cross_rows",
+    "shared_chain_kinematics",
+]
 
 _AXES = {"X": 0, "Y": 1, "Z": 2}
 
@@ -130,23 +138,32 @@ class ChainKinematics:
         T[:, :, 3, 3] = 1.0
         return T
 
-    def world_jacobians(self, T: np.ndarray, nv: int) -> np.ndarray:
+    def world_jacobians(self, T: np.ndarray, nv: int, rows: Optional[np.ndarray] = None) -> np.ndarray:
         """pinocchio's WORLD joint Jacobians ``data.J`` for placements ``T``, shape (S, 6, nv).
 
         Column of joint j: ``[o_j x w_j; w_j]`` (revolute, ``w_j`` its axis in the world)
-        or ``[z_j; 0]`` (prismatic): the twist at the world origin.
+        or ``[w_j; 0]`` (prismatic): the twist at the world origin. ``rows``: only the
+        states ``T[rows]`` (R,), shape (R, 6, nv).
         """
-        S = T.shape[0]
-        J = np.zeros((S, 6, nv))
-        for j in range(1, self.njoints):
-            axis = T[:, j, :3, self.axes[j]]
-            v = self.idx_v[j]
-            if self.kinds[j] == "R":
-                o = T[:, j, :3, 3]
-                J[:, :3, v] = cross_rows(o, axis)
-                J[:, 3:, v] = axis
-            else:
-                J[:, :3, v] = axis
+        if getattr(self, "_jac_index", None) is None or self._jac_index[0].shape[0] != nv:
+            joint_of_v = np.zeros(nv, dtype=np.int64)
+            for j in range(1, self.njoints):
+                joint_of_v[self.idx_v[j]] = j
+            r = np.arange(3)[None, :]
+            axes = np.array([self.axes[j] for j in joint_of_v])[:, None]
+            prismatic = np.array([self.kinds[j] == "P" for j in joint_of_v])
+            self._jac_index = (joint_of_v[:, None] * 16 + r * 4 + axes, joint_of_v[:, None] * 16 + r * 4 + 3, prismatic)
+        w_index, o_index, prismatic = self._jac_index
+        Tf = T.reshape(T.shape[0], -1)
+        if rows is not None:
+            Tf = Tf[rows]
+        W = Tf[:, w_index]  # (S, nv, 3) joint axes
+        J = np.empty((Tf.shape[0], 6, nv))
+        J[:, :3, :] = cross_rows(Tf[:, o_index], W).transpose(0, 2, 1)
+        J[:, 3:, :] = W.transpose(0, 2, 1)
+        if prismatic.any():
+            J[:, :3, prismatic] = J[:, 3:, prismatic]
+            J[:, 3:, prismatic] = 0.0
         return J
 
 
@@ -182,6 +199,21 @@ def _shared_placements(robot: RobotModel) -> _Placements:
     if shared is None:
         shared = _SHARED_KINEMATICS[robot] = _Placements(robot)
     return shared
+
+
+def shared_chain_kinematics(robot: RobotModel):
+    """``(placements, chain)`` shared by the robot's collision checkers, or None when the robot
+    has none or its joints are outside :class:`ChainKinematics`.
+
+    ``placements(Q)`` returns the joint placements (K, njoints, 4, 4) of configurations Q
+    (K, n), remembering the last batch: another kernel on the same stacked states (the
+    singularity group, METHOD.md section 17) takes the placements the collision groups
+    then reuse, and its joint Jacobians from ``chain.world_jacobians``.
+    """
+    shared = _SHARED_KINEMATICS.get(robot)
+    if shared is None or not shared.chain.supported:
+        return None
+    return shared.of, shared.chain
 
 
 class CapsuleKinematics:

@@ -19,6 +19,7 @@ import numpy as np
 from manip_planner.exceptions import InvalidInputError
 from manip_planner.factors._common import check_callable, check_interpolator, check_key, check_sigmas, noise_model
 from manip_planner.factors.collision import _epsilons, _pair_count
+from manip_planner.factors.stacked_states import interval_position_map, stacked_positions
 
 __all__ = ["CollisionBatch"]
 
@@ -94,9 +95,8 @@ class CollisionBatch:
             raise InvalidInputError("keys", n_keys, "a trajectory needs at least two support states")
         if self.intervals.size:
             m, n, D = interpolator.Lambdas_q.shape
-            LP = np.concatenate((interpolator.Lambdas_q, interpolator.Psis_q), axis=2)  # (m, n, 2D)
-            self._LP = LP.reshape(m * n, 2 * D)
-        self._LPq = LP if self.intervals.size else None
+            self._LP = interval_position_map(interpolator)  # (m n, 2D)
+        self._LPq = self._LP.reshape(m, n, 2 * D) if self.intervals.size else None
         self._coef = self._pair_of = None
         self.kernel = kernel
         P = _pair_count(None, epsilon, sigma, getattr(kernel, "n_pairs", None))
@@ -120,14 +120,7 @@ class CollisionBatch:
     # ------------------------------------------------------------------ evaluation
     def _configurations(self, X: np.ndarray) -> np.ndarray:
         """Stacked configurations (S + T m, n): supports, then each interval's m states."""
-        n = X.shape[1] // 2
-        Q = X[self.supports, :n]
-        if self.intervals.size:
-            # rows (t, k) of Lambda_q(tau_k) x_t + Psi_q(tau_k) x_{t+1}, as one product
-            XX = np.concatenate((X[self.intervals], X[self.intervals + 1]), axis=1)  # (T, 2D)
-            Qi = XX @ self._LP.T  # (T, m n)
-            Q = np.concatenate((Q, Qi.reshape(-1, n)))
-        return Q
+        return stacked_positions(X, self.supports, self.intervals, self._LP if self.intervals.size else None)
 
     def _evaluate(self, X: np.ndarray, with_jacobian: bool):
         """(e (K, P), active rows (states, pairs, -D rows (R, n)) or None) at support states X, cached."""

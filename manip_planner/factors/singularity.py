@@ -45,6 +45,7 @@ from manip_planner.factors._common import (
     check_key,
     check_positive,
 )
+from manip_planner.factors.stacked_states import interval_position_map, stacked_positions, trajectory_rows
 from manip_planner.trajectory.gp import GPInterpolator
 
 __all__ = [
@@ -271,37 +272,61 @@ def kernel_costs(model) -> dict:
     return {"cost_fn": cost_fn, "cost_only_fn": cost_only_fn}
 
 
-def kernel_batch_costs(model) -> dict:
-    """``cost_fn=None``, ``batch_cost_fn`` and ``batch_cost_only_fn`` for a ``ManipulabilityModel``'s
-    batched kernel, on a work buffer of their own (for :func:`interpolated_singularity_factor`
-    and :class:`SingularityBatch`).
+class _BatchKernel:
+    """The batched kernel of a ``ManipulabilityModel`` on a work buffer of its own.
 
-    ``batch_cost_fn`` reuses the kinematics (:meth:`ManipulabilityModel.jacobians`) of the
-    last ``batch_cost_only_fn`` call when it is called with the same configurations, as
-    the batch solver does: the error of a trial step, then the Gauss-Newton terms at it
-    once accepted. The memo is one ``(bytes, J)`` tuple, replaced atomically.
+    :meth:`costs` is ``batch_cost_only_fn``, :meth:`costs_and_gradients` ``batch_cost_fn``;
+    the latter reuses the spatial Jacobians (:meth:`ManipulabilityModel.jacobians`) of the
+    last :meth:`costs` call when called with the same configurations, as the batch solver
+    does (the error of a trial step, then the Gauss-Newton terms at it once accepted). The
+    memo is one ``(shape, bytes, J)`` tuple, replaced atomically.
     """
-    data = _lazy_buffer(model)
-    last = [None]
 
-    def batch_cost_only_fn(Q):
-        J = model.jacobians(data(), Q)
+    def __init__(self, model):
+        self.model = model
+        self.data = _lazy_buffer(model)
+        self._last = None
+
+    def costs(self, Q, J: Optional[np.ndarray] = None) -> np.ndarray:
+        """``h`` (K,) at ``Q`` (K, n); ``J`` the spatial Jacobians at ``Q`` when already computed."""
+        model = self.model
         if J is None:
-            return model.costs(data(), Q)
+            J = model.jacobians(self.data(), Q)
+            if J is None:
+                return model.costs(self.data(), Q)
         Q = np.asarray(Q, dtype=float)
-        last[0] = (Q.shape, Q.tobytes(), J)
-        return model.costs(data(), Q, J=J)
+        self._last = (Q.shape, Q.tobytes(), J)
+        return model.costs(self.data(), Q, J=J)
 
-    def batch_cost_fn(Q):
-        memo = last[0]
+    def costs_and_gradients(self, Q) -> Tuple[np.ndarray, np.ndarray]:
+        """``h`` (K,) and ``dh/dq`` (K, n) at ``Q`` (K, n)."""
+        memo = self._last
         J = None
         if memo is not None:
             Q = np.asarray(Q, dtype=float)
             if memo[0] == Q.shape and memo[1] == Q.tobytes():
                 J = memo[2]
-        return model.costs_and_gradients(data(), Q, J=J)
+        return self.model.costs_and_gradients(self.data(), Q, J=J)
 
-    return {"cost_fn": None, "batch_cost_fn": batch_cost_fn, "batch_cost_only_fn": batch_cost_only_fn}
+    def chain(self):
+        """``(placements, chain)`` of :func:`~manip_planner.collision.capsule_batch.shared_chain_kinematics`
+        when the batched path uses spatial Jacobians and the robot's collision checkers share
+        their forward kinematics; else None."""
+        if self.model._ancestors is None:
+            return None
+        from manip_planner.collision.capsule_batch import shared_chain_kinematics
+
+        return shared_chain_kinematics(self.model.robot)
+
+
+def kernel_batch_costs(model) -> dict:
+    """``cost_fn=None``, ``batch_cost_fn`` and ``batch_cost_only_fn`` for a ``ManipulabilityModel``'s
+    batched kernel, on a work buffer of their own (for :func:`interpolated_singularity_factor`
+    and :class:`SingularityBatch`): the methods of one :class:`_BatchKernel`, so that
+    ``batch_cost_fn`` reuses the kinematics of a ``batch_cost_only_fn`` call at the same
+    configurations."""
+    kernel = _BatchKernel(model)
+    return {"cost_fn": None, "batch_cost_fn": kernel.costs_and_gradients, "batch_cost_only_fn": kernel.costs}
 
 
 def _rows(index: np.ndarray):
@@ -381,17 +406,22 @@ class SingularityBatch:
         # rows of the normal blocks: slices when consecutive (cheaper than index arrays)
         self._support_rows = _rows(self.supports)
         self._interval_rows = (_rows(self.intervals), _rows(self.intervals + 1))
+        self._LP = None
         if self.intervals.size:
             m, n, D = interpolator.Lambdas_q.shape
-            # [Lambda_q(tau_k), Psi_q(tau_k)] of every tau_k, stacked (m n, 2D), transposed
-            LP = np.concatenate((interpolator.Lambdas_q, interpolator.Psis_q), axis=2)
-            self._LPt = np.ascontiguousarray(LP.reshape(m * n, 2 * D).T)
+            # [Lambda_q(tau_k), Psi_q(tau_k)] of every tau_k, stacked (m n, 2D)
+            self._LP = interval_position_map(interpolator)
             # the same per tau_k as a block-diagonal (m n, m 2D) map of the stacked gradients
             self._LP_blocks = np.zeros((m * n, m * 2 * D))
             for k in range(m):
-                self._LP_blocks[k * n : (k + 1) * n, k * 2 * D : (k + 1) * 2 * D] = LP[k]
+                self._LP_blocks[k * n : (k + 1) * n, k * 2 * D : (k + 1) * 2 * D] = self._LP[k * n : (k + 1) * n]
         self._cost = batch_cost_fn
         self._cost_only = batch_cost_only_fn
+        kernel = getattr(batch_cost_only_fn, "__self__", None)
+        own = isinstance(kernel, _BatchKernel) and batch_cost_fn == kernel.costs_and_gradients
+        self._kernel = kernel if own else None
+        self._last = None  # (X bytes, Q, J) of the last evaluation through the shared kinematics
+        self._rows_cache = None
         self.inv_sigma = 1.0 / check_positive("sigma", sigma)
         self.huber_k = None if huber_k is None else check_positive("huber_k", huber_k)
 
@@ -410,13 +440,44 @@ class SingularityBatch:
 
     def _configurations(self, X: np.ndarray) -> np.ndarray:
         """Stacked configurations (S + T m, n): supports, then each interval's m states."""
-        n = X.shape[1] // 2
-        Q = X[self.supports, :n]
-        if self.intervals.size:
-            # rows (t, k) of Lambda_q(tau_k) x_t + Psi_q(tau_k) x_{t+1}, as one product
-            XX = np.concatenate((X[self.intervals], X[self.intervals + 1]), axis=1)  # (T, 2D)
-            Q = np.concatenate((Q, (XX @ self._LPt).reshape(-1, n)))
-        return Q
+        return stacked_positions(X, self.supports, self.intervals, self._LP)
+
+    def _evaluation(self, X: np.ndarray, with_gradient: bool):
+        """``h`` (K,) and, with ``with_gradient``, ``dh/dq`` (K, n) at the stacked configurations of X.
+
+        When the robot's collision checkers share their forward kinematics
+        (:meth:`_BatchKernel.chain`), the configurations are rows of the trajectory stack
+        (:func:`~manip_planner.factors.stacked_states.trajectory_rows`, the collision groups'
+        own) and the spatial Jacobians come from its joint placements, which the collision
+        groups then reuse; the last ones are kept for the Gauss-Newton terms at the same X.
+        """
+        chain = self._kernel.chain() if self._kernel is not None else None
+        rows = self._trajectory_rows(X.shape[0] - 1) if chain is not None else None
+        if rows is None:
+            Q = self._configurations(X)
+            return self._cost(Q) if with_gradient else (self._cost_only(Q), None)
+        key = X.tobytes()
+        last = self._last
+        if last is not None and last[0] == key:
+            Q, J = last[1], last[2]
+        else:
+            N = X.shape[0] - 1
+            Q_all = stacked_positions(X, np.arange(1, N + 1), np.arange(N), self._LP)
+            placements, kin = chain
+            J = kin.world_jacobians(placements(Q_all), X.shape[1] // 2, rows)
+            Q = Q_all[rows]
+            self._last = (key, Q, J)
+        kernel = self._kernel
+        if with_gradient:
+            return kernel.model.costs_and_gradients(kernel.data(), Q, J=J)
+        return kernel.model.costs(kernel.data(), Q, J=J), None
+
+    def _trajectory_rows(self, N: int) -> Optional[np.ndarray]:
+        cached = self._rows_cache
+        if cached is None or cached[0] != N:
+            m = self.interpolator.n_interp if self.intervals.size else 0
+            cached = self._rows_cache = (N, trajectory_rows(N, m, self.supports, self.intervals))
+        return cached[1]
 
     def _norms(self, h: np.ndarray) -> np.ndarray:
         """Whitened residual norm of each factor: supports, then intervals."""
@@ -437,7 +498,7 @@ class SingularityBatch:
         """Sum of the factors' errors at support states X (N+1, 2n), as gtsam's ``error``."""
         if not self.indices:
             return 0.0
-        return self._loss(self._norms(np.asarray(self._cost_only(self._configurations(X)), dtype=float)))
+        return self._loss(self._norms(np.asarray(self._evaluation(X, False)[0], dtype=float)))
 
     def add_normal(self, X: np.ndarray, Dg: np.ndarray, U: np.ndarray, Atb: np.ndarray) -> None:
         """Add the factors' whitened Gauss-Newton terms ``A^T A`` and ``A^T b`` at X in place.
@@ -454,7 +515,7 @@ class SingularityBatch:
         if not self.indices:
             return
         n = X.shape[1] // 2
-        h, G = self._cost(self._configurations(X))
+        h, G = self._evaluation(X, True)
         h, G = np.asarray(h, dtype=float), np.asarray(G, dtype=float)
         if not (np.all(np.isfinite(h)) and np.all(np.isfinite(G))):
             raise FloatingPointError("non-finite singularity residual or Jacobian")
