@@ -336,9 +336,10 @@ class SelfCollisionChecker:
             :meth:`signed_distances_batch`).
         cutoff : float, optional
             Distance, m, beyond which a pair's exact value is not needed: a pair whose
-            exact lower bound (distance between the axis-aligned boxes of the two core
-            segments, minus both radii) is at least ``cutoff`` gets that bound as ``d``
-            and NaN nearest points. None: every pair exact.
+            lower bound (distance between the capsules' bounding balls: centred mid-core,
+            radius half the core length plus the capsule radius, 1e-12 larger for
+            rounding) is at least ``cutoff`` gets that bound as ``d`` and NaN nearest
+            points. None: every pair exact.
 
         Returns
         -------

@@ -462,7 +462,8 @@ class SingularityBatch:
             Q, J = last[1], last[2]
         else:
             N = X.shape[0] - 1
-            Q_all = stacked_positions(X, np.arange(1, N + 1), np.arange(N), self._LP)
+            every = np.arange(N if self._LP is not None else 0)  # the collision groups' intervals
+            Q_all = stacked_positions(X, np.arange(1, N + 1), every, self._LP)
             placements, kin = chain
             J = kin.world_jacobians(placements(Q_all), X.shape[1] // 2, rows)
             Q = Q_all[rows]

@@ -60,22 +60,27 @@ def _normal(batch, X):
     return Dg, U, Atb
 
 
-@pytest.mark.parametrize("supports", [[2, 3, 4, 5, 6], [0, 2, 5]], ids=["in-stack", "with-x0"])
-def test_singularity_batch_on_the_collision_kinematics_equals_the_pinocchio_path(interp, rng, supports):
+@pytest.mark.parametrize(
+    "supports, intervals",
+    [([2, 3, 4, 5, 6], [2, 3, 4]), ([0, 2, 5], [2, 3, 4]), ([1, 3], [])],
+    ids=["in-stack", "with-x0", "supports-only"],
+)
+def test_singularity_batch_on_the_collision_kinematics_equals_the_pinocchio_path(interp, rng, supports, intervals):
     """With a collision checker on the robot the group takes its Jacobians from the shared placements
     (supports within the trajectory stack); the error and normal equations are those of the
     pinocchio path, and the placements are those the checker then reuses."""
     plain_robot, shared_robot = RobotModel.ur10(), RobotModel.ur10()
     checker = SelfCollisionChecker.for_robot(shared_robot)
-    intervals = [2, 3, 4]
-    plain = _batch(plain_robot, interp, supports, intervals)
-    shared = _batch(shared_robot, interp, supports, intervals)
+    ip = interp if intervals else None
+    plain = _batch(plain_robot, ip, supports, intervals)
+    shared = _batch(shared_robot, ip, supports, intervals)
     assert plain._kernel.chain() is None and shared._kernel.chain() is not None
     for _ in range(3):
         X = _trajectory(shared_robot, rng)
         assert shared.error(X) == pytest.approx(plain.error(X), rel=1e-11)
         # the shared memo now holds the placements of the trajectory stack (the collision groups' states)
-        Q = stacked_positions(X, np.arange(1, N + 1), np.arange(N), interval_position_map(interp))
+        every = np.arange(N if intervals else 0)
+        Q = stacked_positions(X, np.arange(1, N + 1), every, interval_position_map(interp) if intervals else None)
         assert (checker._kin._shared._memo[0] == Q.tobytes()) == (0 not in supports)
         for a, b in zip(_normal(shared, X), _normal(plain, X)):
             np.testing.assert_allclose(a, b, rtol=1e-8, atol=1e-10 * np.abs(b).max())
