@@ -291,17 +291,8 @@ class ManipulabilityModel:
         InvalidInputError
             When ``Q`` is not a finite (K, n) array.
         """
-        try:
-            Q = np.asarray(Q, dtype=float)
-        except (TypeError, ValueError):
-            raise InvalidInputError("Q", Q, "not a numeric array") from None
-        if Q.ndim != 2 or Q.shape[1] != self._n:
-            raise InvalidInputError("Q", Q.shape, f"must have shape (K, {self._n})")
-        if not np.all(np.isfinite(Q)):
-            raise InvalidInputError("Q", Q, "contains NaN or inf")
-        if self._ancestors is not None:
-            # |det| of the spatial Jacobian is the manipulability of the square tool Jacobian
-            # (spatial_jacobian module notes), for all rows at once.
+        Q = self._check_batch(Q)
+        if self._ancestors is not None:  # |det| of the spatial Jacobian (spatial_jacobian module notes)
             det = np.linalg.det(spatial_jacobians(self.robot, data, Q))
             return np.sqrt(det * det)
         robot = self.robot
@@ -403,24 +394,18 @@ class ManipulabilityModel:
         return Q
 
     def jacobians(self, data: pin.Data, Q) -> Optional[np.ndarray]:
-        """The spatial Jacobians (K, 6, n) that :meth:`costs` and :meth:`costs_and_gradients` use at
-        the rows of ``Q`` (K, n), rad; None when they evaluate row by row (non-square Jacobian).
-
-        Hand them back as ``J`` to evaluate several quantities at the same ``Q`` with one
-        kinematics pass (e.g. the error, then the Gauss-Newton terms at an accepted step).
-        Raises :class:`InvalidInputError` when ``Q`` is not a finite (K, n) array.
-        """
+        """The spatial Jacobians (K, 6, n) at the rows of ``Q`` (K, n), rad, that :meth:`costs` and
+        :meth:`costs_and_gradients` take back as ``J`` (one kinematics pass for both); None when
+        they evaluate row by row (non-square Jacobian). Raises :class:`InvalidInputError` as they do."""
         Q = self._check_batch(Q)
         if self._ancestors is None:
             return None
         return spatial_jacobians(self.robot, data, Q)
 
     def costs(self, data: pin.Data, Q, J: Optional[np.ndarray] = None) -> np.ndarray:
-        """:meth:`cost` at every row of ``Q`` (shape (K, n), rad); returns shape (K,).
-
-        ``J``: :meth:`jacobians` at ``Q``, when already computed (not checked). Raises
-        :class:`InvalidInputError` when ``Q`` is not a finite (K, n) array.
-        """
+        """:meth:`cost` at every row of ``Q`` (shape (K, n), rad); returns shape (K,). ``J``: :meth:`jacobians`
+        at ``Q`` if already computed (not checked). Raises :class:`InvalidInputError` when ``Q`` is not a
+        finite (K, n) array."""
         Q = self._check_batch(Q)
         if self._ancestors is None:
             return np.array([self.cost(data, q) for q in Q])
@@ -433,9 +418,8 @@ class ManipulabilityModel:
         Returns ``h`` (K,) and ``dh/dq`` (K, n), 1/rad. A square Jacobian's gradient of
         ``ln|det J|`` comes from Lie brackets (:mod:`manip_planner.kinematics.spatial_jacobian`)
         for all rows at once; rows too ill-conditioned for the inverse (module notes)
-        and non-square Jacobians use :meth:`cost_and_gradient`. ``J``: :meth:`jacobians`
-        at ``Q``, when already computed (not checked). Raises :class:`InvalidInputError`
-        when ``Q`` is not a finite (K, n) array.
+        and non-square Jacobians use :meth:`cost_and_gradient`. ``J`` as in :meth:`costs`.
+        Raises :class:`InvalidInputError` when ``Q`` is not a finite (K, n) array.
         """
         Q = self._check_batch(Q)
         K, n = Q.shape
@@ -458,9 +442,7 @@ class ManipulabilityModel:
         for k in np.flatnonzero(~good):
             h[k], G[k] = self.cost_and_gradient(data, Q[k])
         inactive = h <= 0.0
-        if inactive.any():
-            h[inactive] = 0.0
-            G[inactive] = 0.0
+        h[inactive], G[inactive] = 0.0, 0.0
         return h, G
 
     def log_lambda_and_gradient(self, data: pin.Data, q: np.ndarray) -> Tuple[float, np.ndarray]:
