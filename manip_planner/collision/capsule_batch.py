@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import threading
 import weakref
-from typing import Sequence
+from typing import Optional, Sequence
 
 import numpy as np
 import pinocchio as pin
@@ -29,7 +29,15 @@ import pinocchio as pin
 from manip_planner.collision.capsules import LinkCapsule
 from manip_planner.kinematics.robot_model import RobotModel
 
-__all__ = ["ChainKinematics", "CapsuleKinematics", "BatchGeometry", "ObstacleDistances", "SelfDistances", "cross_rows"]
+__all__ = [
+    "ChainKinematics",
+    "CapsuleKinematics",
+    "BatchGeometry",
+    "ObstacleDistances",
+    "SelfDistances",
+    "cross_rows",
+    "shared_chain_kinematics",
+]
 
 _AXES = {"X": 0, "Y": 1, "Z": 2}
 
@@ -79,51 +87,83 @@ class ChainKinematics:
             self.idx_q.append(joint.idx_q)
             self.idx_v.append(joint.idx_v)
 
+    def _motion_maps(self) -> None:
+        """Per joint, ``jointPlacement[j] exp(axis q_j) = E0 + f1(q_j) E1 + f2(q_j) E2`` as one (12, 4)
+        matrix ``[E0^T; E1^T; E2^T]``: ``(cos, sin)`` for a revolute joint (``E1``, ``E2`` mix the two
+        rotation columns about the axis), ``(q, 0)`` for a prismatic one (``E1`` shifts the translation)."""
+        self._maps = [None]
+        for j in range(1, self.njoints):
+            P, a = self.placements[j], self.axes[j]
+            E = np.zeros((3, 4, 4))
+            if self.kinds[j] == "R":
+                b, c = (a + 1) % 3, (a + 2) % 3
+                E[0, :, a], E[0, :, 3] = P[:, a], P[:, 3]
+                E[1, :, b], E[1, :, c] = P[:, b], P[:, c]  # cos q
+                E[2, :, b], E[2, :, c] = P[:, c], -P[:, b]  # sin q
+            else:
+                E[0] = P
+                E[1, :, 3] = P[:, a]  # q
+            self._maps.append(np.ascontiguousarray(E.transpose(0, 2, 1).reshape(12, 4)))
+
     def placements_of(self, Q: np.ndarray) -> np.ndarray:
         """World placements ``oMi`` of every joint, shape (S, njoints, 4, 4), for states Q (S, nq).
 
         ``oMi[j] = oMi[parent] jointPlacement[j] exp(axis q_j)``: the joint motion only
-        mixes two rotation columns (revolute) or shifts the translation (prismatic), so it
-        is applied to the columns of ``oMi[parent] jointPlacement[j]`` directly.
+        mixes two rotation columns (revolute) or shifts the translation (prismatic), so
+        ``jointPlacement[j] exp(axis q_j)`` is a fixed map with two coefficients
+        (:meth:`_motion_maps`), applied to the columns of ``[R t]`` of ``oMi[parent]``
+        of all states with one matrix product per joint (states innermost).
         """
+        if getattr(self, "_maps", None) is None:
+            self._motion_maps()
         S = Q.shape[0]
-        T = np.empty((S, self.njoints, 4, 4))
-        T[:, 0] = self.placements[0]
+        cols = np.empty((self.njoints, 4, 3 * S))  # column l of [R t], rows (row r, state s)
+        cols[0] = np.repeat(self.placements[0][:3].T, S, axis=1)
+        Qt = np.ascontiguousarray(Q.T)
+        cq, sq = np.cos(Qt), np.sin(Qt)
         for j in range(1, self.njoints):
-            M = T[:, self.parents[j]] @ self.placements[j]  # (S, 4, 4)
-            q = Q[:, self.idx_q[j]]
-            a = self.axes[j]
+            X = (self._maps[j] @ cols[self.parents[j]]).reshape(3, 4, 3, S)
+            out = cols[j].reshape(4, 3, S)
+            i = self.idx_q[j]
             if self.kinds[j] == "R":
-                b, c = (a + 1) % 3, (a + 2) % 3
-                cq, sq = np.cos(q)[:, None], np.sin(q)[:, None]
-                Mb, Mc = M[:, :, b], M[:, :, c]
-                out = T[:, j]
-                out[:, :, a] = M[:, :, a]
-                out[:, :, b] = Mb * cq + Mc * sq
-                out[:, :, c] = Mc * cq - Mb * sq
-                out[:, :, 3] = M[:, :, 3]
+                np.multiply(X[1], cq[i], out=out)
+                out += X[0]
+                out += X[2] * sq[i]
             else:
-                M[:, :, 3] += M[:, :, a] * q[:, None]
-                T[:, j] = M
+                np.multiply(X[1], Qt[i], out=out)
+                out += X[0]
+        T = np.empty((S, self.njoints, 4, 4))
+        T[:, :, :3, :] = cols.reshape(self.njoints, 4, 3, S).transpose(3, 0, 2, 1)
+        T[:, :, 3, :3] = 0.0
+        T[:, :, 3, 3] = 1.0
         return T
 
-    def world_jacobians(self, T: np.ndarray, nv: int) -> np.ndarray:
+    def world_jacobians(self, T: np.ndarray, nv: int, rows: Optional[np.ndarray] = None) -> np.ndarray:
         """pinocchio's WORLD joint Jacobians ``data.J`` for placements ``T``, shape (S, 6, nv).
 
         Column of joint j: ``[o_j x w_j; w_j]`` (revolute, ``w_j`` its axis in the world)
-        or ``[z_j; 0]`` (prismatic): the twist at the world origin.
+        or ``[w_j; 0]`` (prismatic): the twist at the world origin. ``rows``: only the
+        states ``T[rows]`` (R,), shape (R, 6, nv).
         """
-        S = T.shape[0]
-        J = np.zeros((S, 6, nv))
-        for j in range(1, self.njoints):
-            axis = T[:, j, :3, self.axes[j]]
-            v = self.idx_v[j]
-            if self.kinds[j] == "R":
-                o = T[:, j, :3, 3]
-                J[:, :3, v] = cross_rows(o, axis)
-                J[:, 3:, v] = axis
-            else:
-                J[:, :3, v] = axis
+        if getattr(self, "_jac_index", None) is None or self._jac_index[0].shape[0] != nv:
+            joint_of_v = np.zeros(nv, dtype=np.int64)
+            for j in range(1, self.njoints):
+                joint_of_v[self.idx_v[j]] = j
+            r = np.arange(3)[None, :]
+            axes = np.array([self.axes[j] for j in joint_of_v])[:, None]
+            prismatic = np.array([self.kinds[j] == "P" for j in joint_of_v])
+            self._jac_index = (joint_of_v[:, None] * 16 + r * 4 + axes, joint_of_v[:, None] * 16 + r * 4 + 3, prismatic)
+        w_index, o_index, prismatic = self._jac_index
+        Tf = T.reshape(T.shape[0], -1)
+        if rows is not None:
+            Tf = Tf[rows]
+        W = Tf[:, w_index]  # (S, nv, 3) joint axes
+        J = np.empty((Tf.shape[0], 6, nv))
+        J[:, :3, :] = cross_rows(Tf[:, o_index], W).transpose(0, 2, 1)
+        J[:, 3:, :] = W.transpose(0, 2, 1)
+        if prismatic.any():
+            J[:, :3, prismatic] = J[:, 3:, prismatic]
+            J[:, 3:, prismatic] = 0.0
         return J
 
 
@@ -159,6 +199,21 @@ def _shared_placements(robot: RobotModel) -> _Placements:
     if shared is None:
         shared = _SHARED_KINEMATICS[robot] = _Placements(robot)
     return shared
+
+
+def shared_chain_kinematics(robot: RobotModel):
+    """``(placements, chain)`` shared by the robot's collision checkers, or None when the robot
+    has none or its joints are outside :class:`ChainKinematics`.
+
+    ``placements(Q)`` returns the joint placements (K, njoints, 4, 4) of configurations Q
+    (K, n), remembering the last batch: another kernel on the same stacked states (the
+    singularity group, METHOD.md section 17) takes the placements the collision groups
+    then reuse, and its joint Jacobians from ``chain.world_jacobians``.
+    """
+    shared = _SHARED_KINEMATICS.get(robot)
+    if shared is None or not shared.chain.supported:
+        return None
+    return shared.of, shared.chain
 
 
 class CapsuleKinematics:
