@@ -33,7 +33,7 @@ setup(
     license="BSD-3-Clause",
     entry_points={
         "console_scripts": [
-            "manip-plan = manip_planner.cli.main:main",
+            "manip-plan = manip_planner.cli.main:console_main",
             "planner_node = manip_planner.ros.planner_node:main",
             "sim_arm = manip_planner.ros.sim_arm:main",
             "replay = manip_planner.ros.replay:main",

@@ -19,7 +19,6 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from manip_planner.collision.arm import ArmCollisionChecker
 from manip_planner.collision.capsules import LinkCapsule, derive_link_capsules
 from manip_planner.collision.self_collision import SelfCollisionChecker
 from manip_planner.config import PlannerConfig
@@ -99,6 +98,12 @@ class Planner:
         SRDF text (MoveIt's ``robot_description_semantic``, not a path) whose
         ``disable_collisions`` pairs are not checked for self-collision; without it, see
         :func:`~manip_planner.collision.self_collision.self_collision_pairs`.
+    self_collision_pairs : sequence of (int, int), optional
+        The checked self-collision pairs, indices into
+        ``self_collision_shapes(robot, capsules)``, when already known (the selection of
+        :func:`~manip_planner.collision.self_collision.self_collision_pairs` for these
+        arguments, e.g. kept across processes by
+        :func:`~manip_planner.io.self_collision_cache.load_or_select_pairs`); selected when omitted.
 
     Notes
     -----
@@ -114,6 +119,7 @@ class Planner:
         capsules: Optional[Sequence[LinkCapsule]] = None,
         lambda_max: Optional[float] = None,
         srdf_xml: Optional[str] = None,
+        self_collision_pairs: Optional[Sequence[Tuple[int, int]]] = None,
     ):
         if not isinstance(robot, RobotModel):
             raise InvalidInputError("robot", robot, "must be a RobotModel")
@@ -127,10 +133,16 @@ class Planner:
             robot, kind=self.config.manipulability, lambda_floor=self.config.lambda_floor, lambda_max=lambda_max
         )
         self.lambda_max = float(self.manipulability.lambda_max)
-        self.checker = ArmCollisionChecker(robot, self.capsules, self.obstacles) if self.obstacles else None
+        self.checker = None
+        if self.obstacles:
+            from manip_planner.collision.arm import ArmCollisionChecker  # only with obstacles
+
+            self.checker = ArmCollisionChecker(robot, self.capsules, self.obstacles)
         self.srdf_xml = srdf_xml
         self.self_checker = (
-            SelfCollisionChecker.for_robot(robot, capsules, srdf_xml) if self.config.self_collision else None
+            SelfCollisionChecker.for_robot(robot, capsules, srdf_xml, pairs=self_collision_pairs)
+            if self.config.self_collision
+            else None
         )
         self.builder = FactorBuilder(robot, self.config, self.manipulability, self.checker, self.self_checker)
         self._data = robot.create_data()

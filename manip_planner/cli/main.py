@@ -12,13 +12,23 @@ bench
 random
     Random benchmark of GPMP2, the singularity-aware planner and the NEO-style
     controller (:mod:`manip_planner.cli.random_bench`).
+
+A one-shot ``plan`` does no avoidable work before and after its plan: only the
+subcommand's own parser is built, and the process entry (:func:`console_main`, the console
+script and ``python -m manip_planner.cli.main``) ends a ``plan`` run with
+:func:`exit_now`: standard streams flushed, the interpreter's exit handlers run
+(``atexit``: logging, coverage), then ``os._exit``, which skips the teardown of the
+interpreter and of the native libraries (gtsam's static destructors alone take tens of
+milliseconds). :func:`main` itself always returns its exit code.
 """
 
 from __future__ import annotations
 
 import argparse
+import atexit
 import json
 import math
+import os
 import sys
 from typing import List, Optional
 
@@ -62,12 +72,38 @@ def _attach_negative_values(argv: List[str]) -> List[str]:
     return out
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The ``manip-plan`` argument parser."""
+#: The subcommands, in the order of ``manip-plan --help``.
+COMMANDS = ("plan", "paper", "bench", "random", "moving")
+
+
+def build_parser(command: Optional[str] = None) -> argparse.ArgumentParser:
+    """The ``manip-plan`` argument parser.
+
+    Parameters
+    ----------
+    command : str, optional
+        One of :data:`COMMANDS`: build only that subcommand's parser (what :func:`main` does
+        when the first argument names one; the rest is never parsed). None: all of them.
+    """
     parser = _Parser(prog="manip-plan", description="Singularity-aware GP trajectory planning.")
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
     sub.required = True
+    if command in (None, "plan"):
+        _add_plan_parser(sub)
+    if command in (None, "paper"):
+        _add_paper_parser(sub)
+    if command in (None, "bench"):
+        _add_bench_parser(sub)
+    if command in (None, "random"):
+        _add_random_parser(sub)
+    if command in (None, "moving"):
+        from manip_planner.cli.moving_goal import add_parser
 
+        add_parser(sub)  # manip-plan moving
+    return parser
+
+
+def _add_plan_parser(sub) -> None:
     p = sub.add_parser("plan", help="plan one trajectory")
     p.add_argument("--start", required=True, help="start configuration Q1,..,Qn (rad)")
     p.add_argument("--goal", required=True, help="goal position X,Y,Z of the tool in the base frame (m)")
@@ -97,6 +133,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", default=None, help="YAML file of planner settings")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
+
+def _add_paper_parser(sub) -> None:
     pp = sub.add_parser("paper", help="reproduce the paper's experiments (table and figures)")
     pp.add_argument("--out", default="docs/figures", help="directory for the PNG figures")
     pp.add_argument("--interp-sweep", default="0,2,4,8", help="interpolated states per interval to sweep")
@@ -109,10 +147,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="NEO-style controller gains KP:KM,... (position gain 1/s, manipulability gain) for the equal-time table",
     )
 
+
+def _add_bench_parser(sub) -> None:
     pb = sub.add_parser("bench", help="timing benchmarks (medians over repeated runs)")
     pb.add_argument("--runs", type=int, default=20, help="runs per figure (>= 1)")
     pb.add_argument("--quick", action="store_true", help="fewer support-state sizes and runs, for smoke tests")
 
+
+def _add_random_parser(sub) -> None:
     pr = sub.add_parser("random", help="random benchmark: GPMP2 vs singularity-aware vs NEO, with limit checks")
     pr.add_argument("--problems", type=int, default=50, help="number of problems (>= 1), default 50")
     pr.add_argument("--seed", type=int, default=0, help="seed of the problem generator, default 0")
@@ -125,15 +167,13 @@ def build_parser() -> argparse.ArgumentParser:
     pr.add_argument("--no-neo", action="store_true", help="skip the NEO-style controller and equal-time plans")
     pr.add_argument("--markdown", default=None, help="also write the table as Markdown to this file")
     pr.add_argument("--verbose", action="store_true", help="one progress line per problem")
-    __import__("manip_planner.cli.moving_goal", fromlist=["add_parser"]).add_parser(sub)  # manip-plan moving
-    return parser
 
 
 def main(argv: Optional[List[str]] = None) -> int:
     """Entry point of the ``manip-plan`` console script; returns the exit code."""
     argv = _attach_negative_values(list(sys.argv[1:] if argv is None else argv))
     want_json = "--json" in argv
-    parser = build_parser()
+    parser = build_parser(argv[0] if argv and argv[0] in COMMANDS else None)
     try:
         args = parser.parse_args(argv)
     except _ArgumentError as exc:
@@ -195,5 +235,36 @@ def _finite(obj):
     return obj
 
 
+def exit_now(code: int) -> None:
+    """End the process with ``code`` without the interpreter's teardown.
+
+    Flushes ``sys.stdout`` and ``sys.stderr`` and runs the ``atexit`` handlers (what a
+    normal exit does that matters to the caller), then ``os._exit(code)``: modules, objects
+    and the native libraries' static data are left to the operating system.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe or stream: nothing more to deliver
+            pass
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):
+            pass
+    os._exit(code)
+
+
+def console_main() -> None:
+    """Process entry of ``manip-plan``: :func:`main` on ``sys.argv``, then exit; a ``plan`` run
+    exits through :func:`exit_now` (a one-shot command: nothing of the process is used after it)."""
+    argv = sys.argv[1:]
+    code = main(argv)
+    if argv and argv[0] == "plan":
+        exit_now(code)
+    sys.exit(code)
+
+
 if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
+    console_main()

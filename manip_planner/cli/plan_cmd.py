@@ -8,11 +8,11 @@ from typing import List
 
 from manip_planner.cli.main import EXIT_FAILURE, EXIT_OK, _emit
 from manip_planner.collision.capsules import derive_link_capsules
-from manip_planner.collision.obstacles import parse_obstacle_spec
 from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import InvalidInputError
 from manip_planner.io.joint_limits_file import load_joint_limits
 from manip_planner.io.lambda_cache import load_or_estimate
+from manip_planner.io.self_collision_cache import load_or_select_pairs
 from manip_planner.io.settings import load_settings
 from manip_planner.kinematics.robot_model import RobotModel
 from manip_planner.planner import Planner
@@ -138,7 +138,10 @@ def run_plan(args) -> int:
     settings = load_settings(overrides=values)  # validated once, as the node's parameters are
     config = settings.planner
     obstacles = list(settings.obstacles)
-    obstacles += [parse_obstacle_spec(spec, name=f"obstacle_{i}") for i, spec in enumerate(args.obstacle)]
+    if args.obstacle:
+        from manip_planner.collision.obstacles import parse_obstacle_spec
+
+        obstacles += [parse_obstacle_spec(spec, name=f"obstacle_{i}") for i, spec in enumerate(args.obstacle)]
     capsules = settings.capsule_overrides
     robot = load_robot(args.robot, args.base, args.tool, args.joints, getattr(args, "joint_limits", None) or "")
     start = parse_floats("--start", args.start)
@@ -157,12 +160,16 @@ def run_plan(args) -> int:
             "--start", args.start, f"expected {robot.n_dof} values for joints {list(robot.joint_names)}"
         )
     lambda_max = load_or_estimate(robot, config.manipulability)  # cached across processes (io/lambda_cache.py)
+    arm_capsules = derive_link_capsules(robot, overrides=capsules or None)
+    # the self-collision pair selection, cached across processes as lambda_max (io/self_collision_cache.py)
+    self_pairs = load_or_select_pairs(robot, arm_capsules) if config.self_collision else None
     planner = Planner(
         robot,
         config,
         obstacles,
-        capsules=derive_link_capsules(robot, overrides=capsules or None),
+        capsules=arm_capsules,
         lambda_max=lambda_max,
+        self_collision_pairs=self_pairs,
     )
     result = planner.plan(request, sample_dt=args.sample_dt)
     request_limits = planner.request_limits(request)

@@ -51,7 +51,6 @@ all pairs of all states of a trajectory in one evaluation (METHOD.md section 17)
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 from typing import FrozenSet, List, Optional, Sequence, Tuple
 
 import numpy as np
@@ -65,6 +64,7 @@ from manip_planner.kinematics.robot_model import RobotModel
 __all__ = [
     "SelfCollisionChecker",
     "self_collision_pairs",
+    "self_collision_shapes",
     "srdf_disabled_pairs",
     "segment_distances",
     "ChainKinematics",
@@ -88,6 +88,8 @@ def srdf_disabled_pairs(srdf_xml: str) -> FrozenSet[FrozenSet[str]]:
         Field ``srdf``: not parseable XML, no ``<robot>`` root, or a
         ``disable_collisions`` element without ``link1``/``link2``.
     """
+    import xml.etree.ElementTree as ET
+
     if not isinstance(srdf_xml, str):
         raise InvalidInputError("srdf", type(srdf_xml).__name__, "must be the SRDF text")
     try:
@@ -249,21 +251,16 @@ class SelfCollisionChecker:
 
     @classmethod
     def for_robot(
-        cls, robot: RobotModel, capsules: Optional[Sequence[LinkCapsule]] = None, srdf_xml: Optional[str] = None
+        cls,
+        robot: RobotModel,
+        capsules: Optional[Sequence[LinkCapsule]] = None,
+        srdf_xml: Optional[str] = None,
+        pairs: Optional[Sequence[Tuple[int, int]]] = None,
     ) -> SelfCollisionChecker:
-        """The checker of a planner: ``capsules`` (default derived from the URDF) plus the
-        derived capsules of links fixed to the base, pairs by :func:`self_collision_pairs`."""
-        from manip_planner.collision.capsules import derive_link_capsules
-
-        derived = derive_link_capsules(robot, include_fixed=True)
-        if capsules is None:
-            shapes = derived
-        else:
-            given = tuple(capsules)
-            model = robot.pin_model
-            base = tuple(c for c in derived if model.frames[c.frame_id].parentJoint == 0)
-            shapes = base + tuple(c for c in given if c.link not in {b.link for b in base})
-        return cls(robot, shapes, srdf_xml=srdf_xml)
+        """The checker of a planner: the shapes of :func:`self_collision_shapes`, pairs by
+        :func:`self_collision_pairs` unless ``pairs`` (indices into those shapes, e.g. that
+        selection kept across processes by :mod:`manip_planner.io.self_collision_cache`) are given."""
+        return cls(robot, self_collision_shapes(robot, capsules), pairs=pairs, srdf_xml=srdf_xml)
 
     # ------------------------------------------------------------------ batched kernel
     def _pair_geometry(self, A, U, cutoff: Optional[float] = None):
@@ -450,6 +447,22 @@ class SelfCollisionChecker:
 
     def __repr__(self) -> str:
         return f"SelfCollisionChecker(capsules={len(self.capsules)}, pairs={self.n_pairs})"
+
+
+def self_collision_shapes(
+    robot: RobotModel, capsules: Optional[Sequence[LinkCapsule]] = None
+) -> Tuple[LinkCapsule, ...]:
+    """The capsules of a planner's self-collision checker: ``capsules`` (default derived from
+    the URDF) plus the derived capsules of links fixed to the base (which replace given ones
+    of the same link)."""
+    from manip_planner.collision.capsules import derive_link_capsules
+
+    derived = derive_link_capsules(robot, include_fixed=True)
+    if capsules is None:
+        return tuple(derived)
+    model = robot.pin_model
+    base = tuple(c for c in derived if model.frames[c.frame_id].parentJoint == 0)
+    return base + tuple(c for c in tuple(capsules) if c.link not in {b.link for b in base})
 
 
 def self_collision_pairs(

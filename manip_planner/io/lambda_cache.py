@@ -17,34 +17,24 @@ cannot be written is skipped. ``MANIP_PLANNER_NO_CACHE=1`` turns the file cache 
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import os
 import pathlib
-import tempfile
 from typing import Optional
 
 import numpy as np
 
+from manip_planner.io.cache_files import NO_CACHE_ENV, cache_directory, cache_disabled, read_entry, write_entry
 from manip_planner.kinematics.manipulability import ManipulabilityModel, lambda_max_key, remember_lambda_max
 from manip_planner.kinematics.robot_model import RobotModel
 
 __all__ = ["load_or_estimate", "cache_directory", "cache_path", "NO_CACHE_ENV"]
 
-#: Environment variable that disables the file cache when set to 1/true/yes.
-NO_CACHE_ENV = "MANIP_PLANNER_NO_CACHE"
 #: Format version of the cache files.
 FORMAT = 1
 
 _log = logging.getLogger(__name__)
-
-
-def cache_directory() -> pathlib.Path:
-    """``$XDG_CACHE_HOME/manip_planner`` (an absolute XDG_CACHE_HOME only), else ``~/.cache/manip_planner``."""
-    xdg = os.environ.get("XDG_CACHE_HOME", "")
-    base = pathlib.Path(xdg) if xdg and os.path.isabs(xdg) else pathlib.Path.home() / ".cache"
-    return base / "manip_planner"
 
 
 def cache_path(robot: RobotModel, kind: str = "full", directory: Optional[os.PathLike] = None) -> pathlib.Path:
@@ -55,49 +45,24 @@ def cache_path(robot: RobotModel, kind: str = "full", directory: Optional[os.Pat
 
 def _read(path: pathlib.Path, key: str, robot: RobotModel):
     """``(lambda_max, q_max)`` from a valid cache file, else None."""
+    entry = read_entry(path, key, FORMAT)
+    if entry is None:
+        return None
     try:
-        with open(path, encoding="utf-8") as fh:
-            entry = json.load(fh)
         lam = float(entry["lambda_max"])
         q = np.array(entry["q_max"], dtype=float).reshape(-1)
-        ok = (
-            entry.get("format") == FORMAT
-            and entry.get("key") == key
-            and math.isfinite(lam)
-            and lam > 0.0
-            and q.size == robot.n_dof
-            and bool(np.all(np.isfinite(q)))
-        )
-    except FileNotFoundError:
-        return None
-    except (OSError, ValueError, TypeError, KeyError, AttributeError) as exc:
+    except (ValueError, TypeError, KeyError) as exc:
         _log.debug("lambda_max cache %s unreadable (%s): estimating again", path, exc)
         return None
-    if not ok:
+    if not (math.isfinite(lam) and lam > 0.0 and q.size == robot.n_dof and bool(np.all(np.isfinite(q)))):
         _log.debug("lambda_max cache %s does not match this robot: estimating again", path)
         return None
     return lam, q
 
 
 def _write(path: pathlib.Path, key: str, lam: float, q: np.ndarray) -> None:
-    """Write the entry atomically (a temporary file renamed over the old one); errors are skipped."""
-    entry = {"format": FORMAT, "key": key, "lambda_max": float(lam), "q_max": [float(v) for v in q]}
-    tmp = None
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=".lambda_max-", suffix=".tmp", dir=path.parent)
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            json.dump(entry, fh)
-        os.replace(tmp, path)
-        tmp = None
-    except OSError as exc:
-        _log.debug("lambda_max cache %s not written (%s)", path, exc)
-    finally:
-        if tmp is not None:
-            try:
-                os.unlink(tmp)
-            except OSError:
-                pass
+    """Write the entry atomically (:func:`~manip_planner.io.cache_files.write_entry`); errors are skipped."""
+    write_entry(path, {"format": FORMAT, "key": key, "lambda_max": float(lam), "q_max": [float(v) for v in q]})
 
 
 def load_or_estimate(robot: RobotModel, kind: str = "full", directory: Optional[os.PathLike] = None) -> float:
@@ -117,7 +82,7 @@ def load_or_estimate(robot: RobotModel, kind: str = "full", directory: Optional[
         The estimate (dimensionless), also put into the process cache of
         :class:`~manip_planner.kinematics.manipulability.ManipulabilityModel`.
     """
-    if os.environ.get(NO_CACHE_ENV, "").strip().lower() in ("1", "true", "yes"):
+    if cache_disabled():
         return float(ManipulabilityModel(robot, kind=kind).lambda_max)
     key = lambda_max_key(robot, kind)
     path = cache_path(robot, kind, directory)

@@ -1,10 +1,12 @@
 """``manip-plan`` argument handling: negative joint angles after an option."""
 
 import json
+import subprocess
+import sys
 
 import pytest
 
-from manip_planner.cli.main import _attach_negative_values, build_parser, main
+from manip_planner.cli.main import COMMANDS, _attach_negative_values, build_parser, main
 
 
 def test_negative_values_are_attached_to_their_option():
@@ -42,3 +44,27 @@ def test_plan_with_a_negative_start_without_equals_sign(capsys):
     assert code == 0, out["message"]
     assert out["status"] == "ok"
     assert out["positions"][0][1] == pytest.approx(-1.2, abs=1e-6)
+
+
+def test_parser_of_one_command_parses_as_the_full_parser():
+    argv = ["plan", "--start", "-1.2,0,0,0,0,0", "--goal", "1,0,0", "--support", "12", "--json"]
+    argv = _attach_negative_values(argv)
+    assert vars(build_parser("plan").parse_args(argv)) == vars(build_parser().parse_args(argv))
+    full = build_parser()
+    sub = next(a for a in full._actions if a.dest == "command")
+    assert set(sub.choices) == set(COMMANDS)
+
+
+def test_exit_now_flushes_and_runs_exit_handlers():
+    code = (
+        "import atexit, sys\n"
+        "from manip_planner.cli.main import exit_now\n"
+        "atexit.register(lambda: sys.stderr.write('handler ran'))\n"
+        "sys.stdout.write('buffered output')\n"
+        "exit_now(3)\n"
+        "sys.stdout.write('never')\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 3
+    assert proc.stdout == "buffered output"
+    assert proc.stderr == "handler ran"
