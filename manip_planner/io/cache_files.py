@@ -16,7 +16,6 @@ import json
 import logging
 import os
 import pathlib
-import tempfile
 from typing import Optional
 
 __all__ = ["cache_directory", "cache_disabled", "read_entry", "write_entry", "NO_CACHE_ENV"]
@@ -57,6 +56,8 @@ def read_entry(path: pathlib.Path, key: str, format_version: int) -> Optional[di
 
 def write_entry(path: pathlib.Path, entry: dict) -> None:
     """Write ``entry`` as JSON to ``path`` atomically; errors are logged (debug) and skipped."""
+    import tempfile  # only when writing (it imports random, hashlib, ...)
+
     tmp = None
     try:
         path.parent.mkdir(parents=True, exist_ok=True)

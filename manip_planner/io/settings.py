@@ -22,8 +22,6 @@ import os
 from dataclasses import dataclass, field
 from typing import Any, Dict, Mapping, Optional, Sequence, Tuple
 
-import yaml
-
 from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import InvalidInputError, ManipPlannerError, ObstacleSpecError
 from manip_planner.io.execution_settings import ExecutionSettings, execution_settings_from_values
@@ -174,6 +172,10 @@ def parse_obstacles(entries: Sequence[str]) -> tuple:
         Naming ``obstacles[i]`` and the entry, when an entry is not a mapping, has an
         unknown type or bad dimensions, or two obstacles share a name.
     """
+    if not entries:
+        return ()
+    import yaml
+
     from manip_planner.collision.obstacles import obstacle_from_dict, parse_obstacle_spec
 
     out, names = [], set()
@@ -296,6 +298,8 @@ def parse_link_capsules(text: str) -> Dict[str, Dict[str, Any]]:
     """
     if not str(text).strip():
         return {}
+    import yaml
+
     try:
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -364,6 +368,8 @@ def load_parameter_file(path: str, node_name: str = "planner_node") -> Dict[str,
     InvalidInputError
         When the file cannot be read or has no such section.
     """
+    import yaml
+
     try:
         with open(path, encoding="utf-8") as fh:
             doc = yaml.safe_load(fh) or {}

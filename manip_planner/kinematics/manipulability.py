@@ -300,6 +300,12 @@ class ManipulabilityModel:
         if not np.all(np.isfinite(Q)):
             raise InvalidInputError("Q", Q, "contains NaN or inf")
         robot = self.robot
+        if self._square:  # one stacked determinant (the same LAPACK factorization per row as _phi)
+            J = np.empty((Q.shape[0], self._n, self._n))
+            for k, q in enumerate(Q):
+                J[k] = robot.tool_jacobian(data, q)
+            det = np.linalg.det(J)
+            return np.sqrt(det * det)
         out = np.empty(Q.shape[0])
         for k, q in enumerate(Q):
             out[k] = self._phi(robot.tool_jacobian(data, q))

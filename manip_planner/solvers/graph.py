@@ -23,12 +23,11 @@ from __future__ import annotations
 import copy
 from collections import OrderedDict
 from dataclasses import dataclass
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 import gtsam
 import numpy as np
 
-from manip_planner.collision.arm import ArmCollisionChecker
 from manip_planner.collision.self_collision import SelfCollisionChecker
 from manip_planner.config import PlannerConfig
 from manip_planner.factors import goal as goal_factors
@@ -41,6 +40,9 @@ from manip_planner.kinematics.robot_model import JointLimits, RobotModel
 from manip_planner.solvers.chain_lm import LinearHinge
 from manip_planner.solvers.trajectory_graph import FactorType, TrajectoryGraph
 from manip_planner.trajectory.gp import GPInterpolator
+
+if TYPE_CHECKING:  # an annotation only: the obstacle checker is imported where obstacles are
+    from manip_planner.collision.arm import ArmCollisionChecker
 
 __all__ = ["X", "FactorType", "TrajectoryGraph", "GraphSpec"]
 

@@ -2,11 +2,12 @@
 
 import json
 import os
+import tempfile
 
 import numpy as np
 import pytest
 
-from manip_planner.io import cache_files, lambda_cache
+from manip_planner.io import lambda_cache
 from manip_planner.kinematics import manipulability as manip_mod
 from manip_planner.kinematics.manipulability import ManipulabilityModel, lambda_max_key
 from manip_planner.kinematics.robot_model import RobotModel
@@ -130,7 +131,7 @@ def test_write_errors_fall_back_to_computing(ur10, fresh, monkeypatch):
     def refuse(*args, **kwargs):
         raise PermissionError(13, "Permission denied")
 
-    monkeypatch.setattr(cache_files.tempfile, "mkstemp", refuse)
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
     assert lambda_cache.load_or_estimate(ur10) == manip_mod.estimate_lambda_max(ur10)[0]
     assert not lambda_cache.cache_path(ur10).exists()
 
