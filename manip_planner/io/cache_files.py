@@ -13,17 +13,22 @@ file renamed over the old one) and skips a directory that cannot be written.
 from __future__ import annotations
 
 import json
-import logging
 import os
 import pathlib
 from typing import Optional
 
-__all__ = ["cache_directory", "cache_disabled", "read_entry", "write_entry", "NO_CACHE_ENV"]
+__all__ = ["cache_directory", "cache_disabled", "read_entry", "write_entry", "log_debug", "NO_CACHE_ENV"]
 
 #: Environment variable that disables the file caches when set to 1/true/yes.
 NO_CACHE_ENV = "MANIP_PLANNER_NO_CACHE"
 
-_log = logging.getLogger(__name__)
+
+def log_debug(logger: str, message: str, *args) -> None:
+    """``logging.getLogger(logger).debug(message, *args)``; logging is imported only when a
+    cache problem is logged (a one-shot command that hits its caches never imports it)."""
+    import logging
+
+    logging.getLogger(logger).debug(message, *args)
 
 
 def cache_directory() -> pathlib.Path:
@@ -46,10 +51,10 @@ def read_entry(path: pathlib.Path, key: str, format_version: int) -> Optional[di
     except FileNotFoundError:
         return None
     except (OSError, ValueError) as exc:
-        _log.debug("cache file %s unreadable (%s): computing again", path, exc)
+        log_debug(__name__, "cache file %s unreadable (%s): computing again", path, exc)
         return None
     if not isinstance(entry, dict) or entry.get("format") != format_version or entry.get("key") != key:
-        _log.debug("cache file %s does not match (format or key): computing again", path)
+        log_debug(__name__, "cache file %s does not match (format or key): computing again", path)
         return None
     return entry
 
@@ -67,7 +72,7 @@ def write_entry(path: pathlib.Path, entry: dict) -> None:
         os.replace(tmp, path)
         tmp = None
     except OSError as exc:
-        _log.debug("cache file %s not written (%s)", path, exc)
+        log_debug(__name__, "cache file %s not written (%s)", path, exc)
     finally:
         if tmp is not None:
             try:

@@ -17,7 +17,6 @@ cannot be written is skipped. ``MANIP_PLANNER_NO_CACHE=1`` turns the file cache 
 
 from __future__ import annotations
 
-import logging
 import math
 import os
 import pathlib
@@ -25,7 +24,14 @@ from typing import Optional
 
 import numpy as np
 
-from manip_planner.io.cache_files import NO_CACHE_ENV, cache_directory, cache_disabled, read_entry, write_entry
+from manip_planner.io.cache_files import (
+    NO_CACHE_ENV,
+    cache_directory,
+    cache_disabled,
+    log_debug,
+    read_entry,
+    write_entry,
+)
 from manip_planner.kinematics.manipulability import ManipulabilityModel, lambda_max_key, remember_lambda_max
 from manip_planner.kinematics.robot_model import RobotModel
 
@@ -33,8 +39,6 @@ __all__ = ["load_or_estimate", "cache_directory", "cache_path", "NO_CACHE_ENV"]
 
 #: Format version of the cache files.
 FORMAT = 1
-
-_log = logging.getLogger(__name__)
 
 
 def cache_path(robot: RobotModel, kind: str = "full", directory: Optional[os.PathLike] = None) -> pathlib.Path:
@@ -52,10 +56,10 @@ def _read(path: pathlib.Path, key: str, robot: RobotModel):
         lam = float(entry["lambda_max"])
         q = np.array(entry["q_max"], dtype=float).reshape(-1)
     except (ValueError, TypeError, KeyError) as exc:
-        _log.debug("lambda_max cache %s unreadable (%s): estimating again", path, exc)
+        log_debug(__name__, "lambda_max cache %s unreadable (%s): estimating again", path, exc)
         return None
     if not (math.isfinite(lam) and lam > 0.0 and q.size == robot.n_dof and bool(np.all(np.isfinite(q)))):
-        _log.debug("lambda_max cache %s does not match this robot: estimating again", path)
+        log_debug(__name__, "lambda_max cache %s does not match this robot: estimating again", path)
         return None
     return lam, q
 

@@ -23,7 +23,6 @@ turns the file cache off.
 from __future__ import annotations
 
 import hashlib
-import logging
 import os
 import pathlib
 from typing import Optional, Sequence, Tuple
@@ -33,7 +32,7 @@ import numpy as np
 from manip_planner.collision import capsule_batch, self_collision
 from manip_planner.collision.capsules import LinkCapsule
 from manip_planner.collision.self_collision import PAIR_SAMPLES, self_collision_pairs, self_collision_shapes
-from manip_planner.io.cache_files import cache_directory, cache_disabled, read_entry, write_entry
+from manip_planner.io.cache_files import cache_directory, cache_disabled, log_debug, read_entry, write_entry
 from manip_planner.kinematics.manipulability import lambda_max_key
 from manip_planner.kinematics.robot_model import RobotModel
 
@@ -41,8 +40,6 @@ __all__ = ["load_or_select_pairs", "pairs_key", "pairs_cache_path"]
 
 #: Format version of the cache files.
 FORMAT = 1
-
-_log = logging.getLogger(__name__)
 _SOURCE_HASH: Optional[str] = None
 
 
@@ -91,11 +88,11 @@ def _read(path: pathlib.Path, key: str, shapes: Tuple[LinkCapsule, ...]):
         links = [str(v) for v in entry["links"]]
         pairs = tuple((int(i), int(j)) for i, j in entry["pairs"])
     except (ValueError, TypeError, KeyError) as exc:
-        _log.debug("self-collision pair cache %s unreadable (%s): selecting again", path, exc)
+        log_debug(__name__, "self-collision pair cache %s unreadable (%s): selecting again", path, exc)
         return None
     C = len(shapes)
     if links != [c.link for c in shapes] or not all(0 <= i < j < C for i, j in pairs):
-        _log.debug("self-collision pair cache %s does not match these shapes: selecting again", path)
+        log_debug(__name__, "self-collision pair cache %s does not match these shapes: selecting again", path)
         return None
     return pairs
 
