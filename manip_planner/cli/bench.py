@@ -21,7 +21,7 @@ from typing import Callable, List
 
 import numpy as np
 
-from manip_planner.cli.main import EXIT_OK
+from manip_planner.cli.output import EXIT_OK
 from manip_planner.config import PlannerConfig
 from manip_planner.io.joint_limits_file import load_joint_limits
 from manip_planner.io.lambda_cache import load_or_estimate

@@ -26,15 +26,13 @@ from __future__ import annotations
 
 import argparse
 import atexit
-import json
-import math
 import os
 import sys
 from typing import List, Optional
 
+from manip_planner.cli.output import EXIT_FAILURE, EXIT_INVALID, EXIT_OK  # noqa: F401  (re-exported)
+from manip_planner.cli.output import emit as _emit
 from manip_planner.exceptions import InvalidInputError, ManipPlannerError
-
-EXIT_OK, EXIT_FAILURE, EXIT_INVALID = 0, 1, 2
 
 
 class _ArgumentError(Exception):
@@ -215,24 +213,6 @@ def _report_invalid(message: str, want_json: bool, parser, code: str = "invalid_
             parser.print_usage(sys.stderr)
         print(f"manip-plan: invalid input: {message}", file=sys.stderr)
     return EXIT_INVALID
-
-
-def _emit(obj: dict, want_json: bool) -> None:
-    if want_json:
-        print(json.dumps(_finite(obj)))
-    else:
-        print(f"{obj.get('status')}: {obj.get('message')}", file=sys.stderr)
-
-
-def _finite(obj):
-    """JSON has no NaN/inf: replace them by null."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _finite(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_finite(v) for v in obj]
-    return obj
 
 
 def exit_now(code: int) -> None:

@@ -157,7 +157,7 @@ def plot(results: Dict[Tuple[str, str], List], out: Path) -> List[Path]:
 def run_moving(args) -> int:
     """``manip-plan moving``: print the table (and write the figures)."""
     from manip_planner.cli.following import run_experiment
-    from manip_planner.cli.main import EXIT_OK
+    from manip_planner.cli.output import EXIT_OK
 
     robots = [r.strip() for r in args.robots.split(",") if r.strip()]
     results = run_experiment(

@@ -17,8 +17,8 @@ from typing import Dict, List
 
 import numpy as np
 
-from manip_planner.cli.main import EXIT_FAILURE, EXIT_OK
 from manip_planner.cli.metrics import NEARLY_SINGULAR_FRACTION, TrajectoryMetrics, metrics_of
+from manip_planner.cli.output import EXIT_FAILURE, EXIT_OK
 from manip_planner.cli.random_bench import check_samples, load_bench_robot
 from manip_planner.cli.reactive import NeoSettings, effective_limits, run_neo
 from manip_planner.config import PlannerConfig

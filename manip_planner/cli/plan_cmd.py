@@ -6,7 +6,7 @@ import json
 import os
 from typing import List
 
-from manip_planner.cli.main import EXIT_FAILURE, EXIT_OK, _emit
+from manip_planner.cli.output import EXIT_FAILURE, EXIT_OK, emit
 from manip_planner.collision.capsules import derive_link_capsules
 from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import InvalidInputError
@@ -213,7 +213,7 @@ def run_plan(args) -> int:
         ],
     }
     if args.json:
-        _emit(payload, True)
+        emit(payload, True)
     else:
         print(f"status: {status} ({result.message})")
         print(
