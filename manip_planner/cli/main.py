@@ -19,7 +19,9 @@ script and ``python -m manip_planner.cli.main``) ends a ``plan`` run with
 :func:`exit_now`: standard streams flushed, the interpreter's exit handlers run
 (``atexit``: logging, coverage), then ``os._exit``, which skips the teardown of the
 interpreter and of the native libraries (gtsam's static destructors alone take tens of
-milliseconds). :func:`main` itself always returns its exit code.
+milliseconds); it also runs OpenBLAS single-threaded (``OPENBLAS_NUM_THREADS=1`` unless
+set: the plan's matrices are small, a worker thread only spins). :func:`main` itself
+always returns its exit code.
 """
 
 from __future__ import annotations
@@ -240,8 +242,12 @@ def console_main() -> None:
     """Process entry of ``manip-plan``: :func:`main` on ``sys.argv``, then exit; a ``plan`` run
     exits through :func:`exit_now` (a one-shot command: nothing of the process is used after it)."""
     argv = sys.argv[1:]
+    one_shot = bool(argv) and argv[0] == "plan"
+    if one_shot and "numpy" not in sys.modules:
+        # the plan's matrices are small: no BLAS worker threads (they only spin); a value set by the user wins
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     code = main(argv)
-    if argv and argv[0] == "plan":
+    if one_shot:
         exit_now(code)
     sys.exit(code)
 
