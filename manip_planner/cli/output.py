@@ -16,7 +16,11 @@ EXIT_OK, EXIT_FAILURE, EXIT_INVALID = 0, 1, 2
 def emit(obj: dict, want_json: bool) -> None:
     """Print ``obj`` as one JSON object on stdout (``want_json``), else ``status: message`` on stderr."""
     if want_json:
-        print(json.dumps(finite(obj)))
+        try:  # the common case, all numbers finite: no walk over the payload
+            text = json.dumps(obj, allow_nan=False)
+        except ValueError:
+            text = json.dumps(finite(obj))
+        print(text)
     else:
         print(f"{obj.get('status')}: {obj.get('message')}", file=sys.stderr)
 
