@@ -6,8 +6,10 @@ planners) of the paper's scenarios and of a harder singular start
 (:data:`~manip_planner.scenarios.BENCH_SCENARIOS`), time per optimizer iteration,
 iSAM2 replanning after a 5 cm goal move against a batch re-solve of the same change,
 plan time against the number of support intervals (N = 10 .. 80), and the process
-wall time of a one-shot ``plan --json``. The UR10 has the shipped joint limits; lambda_max
-comes from the user cache (:mod:`manip_planner.io.lambda_cache`) and is not timed.
+wall time of a one-shot ``plan --json`` (which reads lambda_max, the self-collision pairs and
+the parsed joint limits from the user cache, METHOD.md section 23). The UR10 has the shipped
+joint limits; lambda_max comes from the user cache (:mod:`manip_planner.io.lambda_cache`) and
+is not timed.
 """
 
 from __future__ import annotations
