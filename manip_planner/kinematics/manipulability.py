@@ -304,8 +304,7 @@ class ManipulabilityModel:
             J = np.empty((Q.shape[0], self._n, self._n))
             for k, q in enumerate(Q):
                 J[k] = robot.tool_jacobian(data, q)
-            det = np.linalg.det(J)
-            return np.sqrt(det * det)
+            return np.sqrt(np.linalg.det(J) ** 2)
         out = np.empty(Q.shape[0])
         for k, q in enumerate(Q):
             out[k] = self._phi(robot.tool_jacobian(data, q))
