@@ -60,6 +60,10 @@ if [ "$(cat "$VENV/.pkg_stamp" 2>/dev/null)" != "$PKG_STAMP" ]; then
   "$VENV/bin/python" -m pip install --quiet --disable-pip-version-check --no-deps --no-build-isolation -e .
   echo "$PKG_STAMP" > "$VENV/.pkg_stamp"
 fi
+# Bytecode for the editable source tree, as an installed package has it (the environment may
+# set PYTHONDONTWRITEBYTECODE, and then every process would compile the sources again);
+# compileall skips what is up to date.
+"$VENV/bin/python" -m compileall -q -j 0 "$ROOT/manip_planner" "$ROOT/msg_adapters" > /dev/null
 # setup.cfg puts the console scripts under lib/manip_planner (where ros2 run looks);
 # link the command-line tool onto the venv's PATH as well.
 ln -sf "$VENV/lib/manip_planner/manip-plan" "$VENV/bin/manip-plan"
