@@ -18,7 +18,7 @@ from manip_planner.factors.collision_batch import CollisionBatch
 from manip_planner.factors.singularity import SingularityBatch
 from manip_planner.solvers.graph import TrajectoryGraph, states_to_values
 
-__all__ = ["ErrorGraph", "active_graph", "extrapolate_past", "project_goal", "batch_subset"]
+__all__ = ["ErrorGraph", "active_graph", "blend_pin", "extrapolate_past", "project_goal", "batch_subset"]
 
 
 def project_goal(robot, data, states: np.ndarray, times: np.ndarray, k0: int, goal: np.ndarray) -> np.ndarray:
@@ -59,6 +59,47 @@ def project_goal(robot, data, states: np.ndarray, times: np.ndarray, k0: int, go
         out[i, :n] += (3 * u * u - 2 * u**3) * dq
         out[i, n:] += (6 * u - 6 * u * u) / span * dq
     out[-1, :n] = q
+    return out
+
+
+def blend_pin(states: np.ndarray, times: np.ndarray, k: int, target: np.ndarray) -> np.ndarray:
+    """Move support k onto a pinned state ``target`` and blend the change out by the end.
+
+    Each joint's change ``(dq, dqd)`` at t_k is carried by the cubic Hermite ``p(t)`` with
+    ``p(t_k) = dq``, ``p'(t_k) = dqd`` and ``p(t_N) = p'(t_N) = 0``, added to the positions
+    (``p``) and velocities (``p'``) of the supports after k; the end state is unchanged.
+    The supports before k are left alone (:func:`extrapolate_past` sets them).
+
+    Parameters
+    ----------
+    states : np.ndarray
+        Shape (N+1, 2n): support states (rad, rad/s).
+    times : np.ndarray
+        Shape (N+1,): support times, s.
+    k : int
+        The pinned support, 0 <= k < N (k = N only sets that state).
+    target : np.ndarray
+        Shape (2n,): the pinned state ``[q; qd]``.
+
+    Returns
+    -------
+    np.ndarray
+        Shape (N+1, 2n): the blended states (a copy).
+    """
+    out = np.array(states, dtype=float)
+    n = out.shape[1] // 2
+    delta = np.asarray(target, dtype=float) - out[k]
+    out[k] = target
+    span = float(times[-1] - times[k])
+    if span <= 0.0:
+        return out
+    dq, dqd = delta[:n], delta[n:]
+    for i in range(k + 1, len(times)):
+        u = (times[i] - times[k]) / span
+        h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
+        d00, d10 = (6 * u**2 - 6 * u) / span, 3 * u**2 - 4 * u + 1
+        out[i, :n] += h00 * dq + h10 * span * dqd
+        out[i, n:] += d00 * dq + d10 * dqd
     return out
 
 
@@ -111,19 +152,13 @@ def batch_subset(template, supports: List[Tuple[int, int]], intervals: List[Tupl
     return batch
 
 
-def active_graph(factors, types, skip, hinges, templates: Dict[str, object]) -> TrajectoryGraph:
-    """The factors of an iSAM2 graph as a batch :class:`TrajectoryGraph`.
+def active_graph(entries, templates: Dict[str, object]) -> TrajectoryGraph:
+    """Factors kept for iSAM2 (applied or queued) as a batch :class:`TrajectoryGraph`.
 
     Parameters
     ----------
-    factors : gtsam.NonlinearFactorGraph
-        iSAM2's factors (``getFactorsUnsafe``; removed slots are None).
-    types : list of str
-        Factor type by iSAM2 index.
-    skip : set of int
-        iSAM2 indices left out (removed ones, the update's proximal priors).
-    hinges : dict
-        Hinge rows of the limit factors by iSAM2 index.
+    entries : sequence of (factor, kind, hinge)
+        The problem's factors with their type and hinge rows (None for a factor without).
     templates : dict
         Factor type -> the batch (:class:`SingularityBatch`, :class:`CollisionBatch`) of
         the graph its factors came from; the result's ``batched`` holds one per type for
@@ -131,13 +166,10 @@ def active_graph(factors, types, skip, hinges, templates: Dict[str, object]) -> 
     """
     tg = TrajectoryGraph()
     groups: Dict[str, Tuple[list, list]] = {kind: ([], []) for kind in templates}
-    for i, kind in enumerate(types):
-        if i in skip:
-            continue
-        factor = factors.at(i)
+    for factor, kind, hinge in entries:
         if factor is None:
             continue
-        index = tg.add(factor, kind, hinges.get(i))
+        index = tg.add(factor, kind, hinge)
         if kind == "goal":
             tg.goal_indices.append(index)
         elif kind in groups:

@@ -46,10 +46,12 @@ from manip_planner.planner import Planner
 from manip_planner.problem import PlanRequest
 from manip_planner.results import PlanResult
 from manip_planner.solvers.attempts import _infeasible, plan_problem
-from manip_planner.solvers.batch import ABSOLUTE_ERROR_TOL, SolveOutcome, optimize_graph
-from manip_planner.solvers.chain_lm import LinearHinge
+from manip_planner.solvers.batch import ABSOLUTE_ERROR_TOL, LAMBDA_INITIAL, SolveOutcome
+from manip_planner.solvers.chain_lm import LinearHinge, LMSettings, optimize_problem
 from manip_planner.solvers.graph import FactorBuilder, GraphSpec, TrajectoryGraph, X, states_to_values, values_to_states
-from manip_planner.solvers.replan_steps import ErrorGraph, active_graph, extrapolate_past, project_goal
+from manip_planner.solvers.replan_factors import ReplanFactors
+from manip_planner.solvers.replan_steps import blend_pin, extrapolate_past, project_goal
+from manip_planner.solvers.replan_terms import problem_error, problem_error_by_type, replan_problem
 from manip_planner.validation import check_vector
 
 __all__ = ["Replanner", "PROX_SIGMA", "RELINEARIZE_THRESHOLD", "ISAM2_UPDATES"]
@@ -73,15 +75,16 @@ REPLAN_RELATIVE_TOL = 3e-3
 #: Default iSAM2 updates before the polish (one is as good on moved goals, but an obstacle added
 #: across the trajectory needed the second to leave it: test_plan_worker_progress).
 ISAM2_UPDATES = 2
+#: Initial damping of the polish after a warm start (goal moves and pins; whitened units; after iSAM2
+#: steps the polish starts at LAMBDA_INITIAL): it starts next to a minimum, so closer to Gauss-Newton.
+#: Over 36 pinned 2 cm goal moves (12 random UR10 goals, 3 moves each) it ended nearer a stationary
+#: point than 1.0: mean 0.8 % (worst 3.7 %) vs 1.0 % (6.8 %) above a batch LM continued from it.
+POLISH_LAMBDA_INITIAL = 0.1
 #: Factor types whose weights the feasibility rounds of an update escalate (METHOD.md section 10).
 _ESCALATED_KINDS = ("start", "end_velocity", "limits", "acceleration_limits")
-#: Factor types that a pin at support k removes from the intervals before t_k (the past).
-_PAST_KINDS = ("start", "limits", "acceleration_limits", "singularity", "collision", "self_collision")
-#: Factor types that belong to the update iterations, not to the problem.
-_SOLVER_KINDS = ("proximal",)
 
 
-class Replanner:
+class Replanner(ReplanFactors):
     """A trajectory kept in iSAM2 and updated incrementally.
 
     Parameters
@@ -197,7 +200,10 @@ class Replanner:
         for i in range(self.config.n_support + 1):
             self._all_keys.push_back(X(i))
         self._goal_changed = False
-        self._error_graph: Optional[ErrorGraph] = None
+        self._obstacles_changed = False
+        self._graph_cache: Optional[TrajectoryGraph] = None  # current_graph, until the factors change
+        self._problem_cache = None  # its batch-solver terms (replan_terms.replan_problem)
+        self._errors = (None, math.inf, None)  # (problem, error, error by type) of the current states
         self._states = values_to_states(outcome.values, self.config.n_support)
         # The batch solution enters with tight proximal priors: iSAM2's first solve is an
         # undamped Gauss-Newton step, which would otherwise leave the estimate (and the
@@ -221,15 +227,19 @@ class Replanner:
         k = int(np.searchsorted(self.times, t - 1e-9, side="left"))
         return min(max(k, 0), self.config.n_support)
 
-    def current_graph(self) -> TrajectoryGraph:
-        """The problem's active factors as a batch graph (after the last :meth:`update`).
-
-        The proximal priors of the update iterations are not part of the problem and
-        are left out; the limit factors keep their hinge rows (``hinges``), so a batch
-        solve of this graph is the same problem the update solved.
-        """
-        skip = {i for i, kind in enumerate(self._types) if i in self._removed or kind in ("",) + _SOLVER_KINDS}
-        return active_graph(self._isam.getFactorsUnsafe(), self._types, skip, self._hinges, self._templates)
+    def _problem(self):
+        """The batch-solver terms of :meth:`current_graph` (made once per set of factors)."""
+        if self._problem_cache is None:
+            self._problem_cache = replan_problem(
+                self.current_graph(),
+                [X(i) for i in range(self.config.n_support + 1)],
+                2 * self.planner.robot.n_dof,
+                self.planner.robot,
+                lambda: self._data,
+                self.spec.goal_position,
+                self.spec.goal_rotation,
+            )
+        return self._problem_cache
 
     def estimate(self) -> gtsam.Values:
         """The current estimate of the support states: the last accepted iSAM2 solution."""
@@ -265,7 +275,7 @@ class Replanner:
         q = check_vector("q", q, n)
         qd = np.zeros(n) if qd is None else check_vector("qd", qd, n)
         if self._fixed_index is not None:
-            self._pending_remove.append(self._fixed_index)
+            self._remove([self._fixed_index])
             self._fixed_index = None
         self._drop_pending("fixed_state")
         self._fixed_state = np.concatenate([q, qd])
@@ -298,30 +308,45 @@ class Replanner:
         """
         t0 = time.perf_counter()
         if self._goal_changed:
-            self._pending_remove.extend(self._goal_indices)
+            self._remove(self._goal_indices)
             self._goal_indices = []
             self._drop_pending("goal")
             self._queue(self._goal(), "goal")
             self._goal_changed = False
         self._accepted_steps = 0
-        steps, hit, failure = self._iterate()
-        self._states = self._extrapolate_past(self._states)
+        warm = self.polish and not self._obstacles_changed
+        if warm:
+            steps, hit, failure = self._apply_change()
+        else:
+            steps, hit, failure = self._iterate()
+        self._obstacles_changed = False
+        X = self._extrapolate_past(self._states)
+        if not np.array_equal(X, self._states):
+            self._states, self._errors = X, (None, math.inf, None)
         isam2_updates, rounds = steps, 0
         if self.polish and not failure:
-            polished, hit, failure, rounds = self._polish_feasible()
+            polished, hit, failure, rounds = self._polish_feasible(POLISH_LAMBDA_INITIAL if warm else LAMBDA_INITIAL)
             steps += polished
         values = states_to_values(self._states)
         elapsed = time.perf_counter() - t0
         finite = not failure and bool(np.all(np.isfinite(self._states)))
         tg = self.current_graph()
-        errors = ErrorGraph(tg)
+        problem = self._problem()
+        by_type = {}
+        if finite:
+            known = self._errors
+            by_type = (
+                known[2]
+                if known[0] is problem and known[2] is not None
+                else problem_error_by_type(problem, self._states)
+            )
         outcome = SolveOutcome(
             values=values,
             graph=tg,
             iterations=steps,
             hit_iteration_limit=hit,
-            final_error=errors.error(self._states) if finite else float("nan"),
-            error_by_factor=errors.error_by_type(self._states) if finite else {},
+            final_error=float(sum(by_type.values())) if finite else float("nan"),
+            error_by_factor=by_type,
             finite=finite,
             solve_time_s=elapsed,
             failure=failure,
@@ -340,6 +365,22 @@ class Replanner:
         return self.result
 
     # ------------------------------------------------------------------ internals
+    def _apply_change(self):
+        """A goal move or a pin (METHOD.md section 6): the changed factors go into iSAM2 in one
+        update without relinearization, and the warm start replaces iSAM2's Gauss-Newton steps
+        (rejected on goal moves: their linearization point is the trajectory before the move).
+        Returns (updates, hit_limit, failure) like :meth:`_iterate`."""
+        X = self._states
+        if hasattr(self, "_fixed_support") and np.all(np.isfinite(X)):
+            X = blend_pin(X, self.times, self._fixed_support, self._fixed_state)
+        X = self._extrapolate_past(X)
+        err = self._problem_error(X)
+        if not math.isfinite(err):
+            return 1, False, "the graph error at the current trajectory is not finite"
+        self._states, err = self._warm_start(X, err)
+        self._errors = (self._problem(), err, None)
+        return 0, False, ""
+
     def _iterate(self):
         """Levenberg-Marquardt with iSAM2 steps; returns (updates, hit_limit, failure)."""
         X_acc = self._states
@@ -357,7 +398,7 @@ class Replanner:
                         return steps + 1, False, "the graph error at the current trajectory is not finite"
                     X_acc, err = self._warm_start(X_acc, err)
                     if self.max_update_iterations <= 0:
-                        self._states = X_acc
+                        self._states, self._errors = X_acc, (None, math.inf, None)
                         return 0, False, ""
                 X_new = self._estimate_states()
             except RuntimeError as exc:
@@ -381,7 +422,7 @@ class Replanner:
                 sigma *= SIGMA_SHRINK
                 converged = sigma < PROX_SIGMA_MIN
                 relinearize = False
-            self._states = X_acc
+            self._states, self._errors = X_acc, (None, math.inf, None)
             self._last_accepted = relinearize
             if converged:
                 return steps, False, ""
@@ -398,23 +439,38 @@ class Replanner:
         err_proj = self._problem_error(X_proj)
         return (X_proj, err_proj) if err_proj < err else (X, err)
 
-    def _polish_feasible(self):
+    def _polish_feasible(self, lambda_initial: float):
         """Steps 2 and 3 of an update (module notes); returns (iterations, hit_limit, failure, rounds)."""
         cfg = self.config
         polish_cfg = cfg.with_changes(
             relative_error_tol=self.relative_error_tol,
             max_iterations=cfg.max_iterations if self.max_polish_iterations is None else self.max_polish_iterations,
         )
-        iterations, hit, lam, rounds = 0, False, None, 0
+        iterations, hit, lam, rounds = 0, False, float(lambda_initial), 0
         for round_ in range(cfg.feasibility_rounds + 1):
-            tg = self.current_graph()
-            out = optimize_graph(tg, states_to_values(self._states), polish_cfg, lambda_initial=lam)
+            settings = LMSettings(
+                max_iterations=polish_cfg.max_iterations,
+                relative_error_tol=polish_cfg.relative_error_tol,
+                absolute_error_tol=ABSOLUTE_ERROR_TOL,
+                lambda_initial=lam,
+            )
+            problem = self._problem()
+            before = self._error_of_states(problem)
+            out = optimize_problem(problem, self._states, settings)
             iterations += out.iterations
             if not out.finite:
-                return iterations, False, out.failure or "the polish diverged", round_
-            states = self._extrapolate_past(values_to_states(out.values, cfg.n_support))
-            if self._problem_error(states) <= self._problem_error(self._states):
+                return (
+                    iterations,
+                    False,
+                    "the polish diverged: the linearization or the graph error became non-finite",
+                    round_,
+                )
+            states = self._extrapolate_past(out.states)
+            by_type = problem_error_by_type(problem, states)
+            after = float(sum(by_type.values()))
+            if after <= before:
                 self._states = states
+                self._errors = (problem, after, by_type)
             hit, lam = out.hit_limit, out.lambda_final
             if round_ == cfg.feasibility_rounds:
                 break
@@ -443,24 +499,24 @@ class Replanner:
             heavier = self._builder.build(spec)
             self._past = [entry for entry in self._past if entry[1] not in _ESCALATED_KINDS]
             hinge_of = {h.index: h for h in heavier.hinges}
-            self._pending_remove.extend(
-                i for i, kind in enumerate(self._types) if kind in _ESCALATED_KINDS and i not in self._removed
-            )
+            self._remove(i for i, kind in enumerate(self._types) if kind in _ESCALATED_KINDS)
+            for kind in _ESCALATED_KINDS + ("fixed_state",):
+                self._drop_pending(kind)
             for i, kind in enumerate(heavier.types):
                 if kind in _ESCALATED_KINDS:
                     self._queue(heavier.graph.at(i), kind, hinge_of.get(i))
             if self._fixed_index is not None:
-                self._pending_remove.append(self._fixed_index)
+                self._remove([self._fixed_index])
                 self._fixed_index = None
+            if hasattr(self, "_fixed_support"):
                 self._queue(self._fixed_prior(), "fixed_state")
         if goal:
             self._goal_weight *= growth
-            self._pending_remove.extend(self._goal_indices)
+            self._remove(self._goal_indices)
             self._goal_indices = []
+            self._drop_pending("goal")
             self._queue(self._goal(), "goal")
-        # tight proximal priors: the swap leaves the estimate where the polish put it
-        self._queue_proximal(self._states, PROX_SIGMA_MIN)
-        self._apply_pending(True)
+        # queued for iSAM2 like any change: the next update that takes iSAM2 steps applies it
 
     def _goal(self):
         return self._builder.goal_factor(
@@ -483,55 +539,22 @@ class Replanner:
         return project_goal(self.planner.robot, self._data, states, self.times, k0, self.spec.goal_position)
 
     def _problem_error(self, states: np.ndarray) -> float:
-        if self._error_graph is None:
-            self._error_graph = ErrorGraph(self.current_graph())
-        return self._error_graph.error(states)
+        return problem_error(self._problem(), states)
+
+    def _error_of_states(self, problem) -> float:
+        """The error of the current states under ``problem`` (known when it was evaluated for them)."""
+        known = self._errors
+        if known[0] is problem:
+            return known[1]
+        err = problem_error(problem, self._states)
+        self._errors = (problem, err, None)
+        return err
 
     def _queue_proximal(self, states: np.ndarray, sigma: float) -> None:
-        self._pending_remove.extend(self._prox_indices)
+        self._remove(self._prox_indices)
         self._prox_indices = []
         for k in range(1, self.config.n_support + 1):
             self._queue(linear.state_prior_factor(X(k), states[k], sigma), "proximal")
-
-    def _apply_pending(self, relinearize: bool = True) -> None:
-        structural = any(kind not in _SOLVER_KINDS for kind in self._pending_types) or any(
-            self._types[i] not in _SOLVER_KINDS for i in self._pending_remove
-        )
-        if relinearize:
-            res = self._isam.update(self._pending, gtsam.Values(), self._pending_remove)
-        else:
-            res = self._isam.update(self._pending, gtsam.Values(), self._pending_remove, None, self._all_keys)
-        self._removed.update(self._pending_remove)
-        self._register(res, self._pending_types, self._pending_hinges)
-        self._pending = gtsam.NonlinearFactorGraph()
-        self._pending_types, self._pending_hinges, self._pending_remove = [], [], []
-        if structural:
-            self._error_graph = None
-
-    def _is_past(self, factor) -> bool:
-        """Whether ``factor`` only concerns the trajectory before the pinned support t_k."""
-        k = getattr(self, "_fixed_support", 0)
-        if k <= 0:
-            return False
-        indices = {gtsam.Symbol(key).index() for key in factor.keys()}
-        return max(indices) <= k and indices != {k}
-
-    def _set_past(self) -> None:
-        """Remove the factors of the past (``_PAST_KINDS``), restoring those no longer past."""
-        restore, self._past = self._past, []
-        for factor, kind, hinge in restore:
-            self._queue(factor, kind, hinge)  # re-filed as past when it still is
-        graph = self._isam.getFactorsUnsafe()
-        pending = set(self._pending_remove)
-        for i, kind in enumerate(self._types):
-            if kind not in _PAST_KINDS or i in self._removed or i in pending:
-                continue
-            factor = graph.at(i)
-            if factor is not None and self._is_past(factor):
-                self._pending_remove.append(i)
-                self._past.append((factor, kind, self._hinges.get(i)))
-                if i in self._collision_indices:
-                    self._collision_indices.remove(i)
 
     def _extrapolate_past(self, states: np.ndarray) -> np.ndarray:
         return extrapolate_past(states, self.times, getattr(self, "_fixed_support", 0), self.planner.robot.n_dof)
@@ -542,50 +565,14 @@ class Replanner:
             return replace(self.spec, start_state=self._states[0].copy())
         return self.spec
 
-    def _queue(self, factor, kind: str, hinge: Optional[LinearHinge] = None) -> None:
-        if kind in _PAST_KINDS and self._is_past(factor):
-            self._past.append((factor, kind, hinge))
-            return
-        self._pending.add(factor)
-        self._pending_types.append(kind)
-        self._pending_hinges.append(hinge)
-
-    def _drop_pending(self, kind: str) -> None:
-        """Forget queued factors of one type (a newer change replaces them)."""
-        keep = [i for i, k in enumerate(self._pending_types) if k != kind]
-        if len(keep) == len(self._pending_types):
-            return
-        graph = gtsam.NonlinearFactorGraph()
-        for i in keep:
-            graph.add(self._pending.at(i))
-        self._pending = graph
-        self._pending_types = [self._pending_types[i] for i in keep]
-        self._pending_hinges = [self._pending_hinges[i] for i in keep]
-
-    def _register(self, res, kinds: List[str], hinges: List[Optional[LinearHinge]]) -> None:
-        indices = list(res.getNewFactorsIndices())
-        for index, kind, hinge in zip(indices, kinds, hinges):
-            while len(self._types) <= index:
-                self._types.append("")
-            self._types[index] = kind
-            if hinge is not None:
-                self._hinges[index] = hinge
-            if kind == "goal":
-                self._goal_indices.append(index)
-            elif kind == "fixed_state":
-                self._fixed_index = index
-            elif kind == "collision":
-                self._collision_indices.append(index)
-            elif kind == "proximal":
-                self._prox_indices.append(index)
-
     def _set_obstacles(self, obstacles) -> None:
         planner = self.planner
         self._obstacles = list(obstacles)
+        self._obstacles_changed = True
         checker = ArmCollisionChecker(planner.robot, planner.capsules, self._obstacles) if self._obstacles else None
         self._builder = FactorBuilder(planner.robot, self.config, planner.manipulability, checker, planner.self_checker)
         self.planner = planner.with_obstacles(self._obstacles)
-        self._pending_remove.extend(self._collision_indices)
+        self._remove(self._collision_indices)
         self._collision_indices = []
         self._drop_pending("collision")
         self._past = [entry for entry in self._past if entry[1] != "collision"]

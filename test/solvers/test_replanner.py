@@ -119,6 +119,7 @@ def test_add_and_remove_obstacle(planner, request_, ur10):
     start = rp.estimate()
     result = rp.update()
     _check_equivalent(rp, planner, np.array([start.atVector(k) for k in start.keys()]), result)
+    assert result.extras["isam2_updates"] >= 1  # an obstacle change takes iSAM2 steps before the polish
     assert "collision" in rp.current_graph().types
     assert result.error_by_factor["collision"] > 0.0  # within the safety distance: active
     assert result.min_clearance_m is not None and result.min_clearance_m >= 0.0
@@ -180,11 +181,12 @@ def test_iteration_limit_is_reported(planner, request_):
     result = rp.update()
     assert result.iterations == 1
     assert result.extras["isam2_updates"] == 1 and result.extras["feasibility_rounds"] == 0
-    # with the polish the iSAM2 updates are capped the same way and the polish finishes
+    # with the polish a goal move takes no iSAM2 step (the warm start stands in for them,
+    # METHOD.md section 6) and the polish finishes
     rp = Replanner(planner, request_, max_update_iterations=1)
     rp.move_goal(UNCONSTRAINED.goal + np.array([0.05, 0.0, 0.0]))
     result = rp.update()
-    assert result.extras["isam2_updates"] == 1 and result.iterations > 1
+    assert result.extras["isam2_updates"] == 0 and result.iterations > 1
     assert result.success, result.message
 
 
@@ -285,8 +287,10 @@ def test_feasibility_round_escalates_limits_and_boundary_priors_in_isam2(shipped
     # the priors' errors scale with the weight squared; the estimate stays where it was
     error_after = graph.error_by_type(rp.estimate())
     assert "start" not in graph.types  # the past before the pinned support is not planned
+    # (rel 1e-5: the pinned state sits ~1e-9 from its pin under a 1e-6 sigma, and the whitened residual
+    # A x - A x_pin of the linear factor loses ~eps |x| / |x - x_pin| ~ 1e-6 of its digits)
     for kind in ("end_velocity", "fixed_state"):
-        assert error_after[kind] == pytest.approx(error_before[kind] * growth**2, rel=1e-6, abs=1e-12)
+        assert error_after[kind] == pytest.approx(error_before[kind] * growth**2, rel=1e-5, abs=1e-12)
     result = rp.update()
     assert result.success and result.method == "isam2", result.message
 
