@@ -35,8 +35,12 @@ __all__ = ["LINEAR_KINDS", "replan_problem", "problem_error", "problem_error_by_
 LINEAR_KINDS = ("start", "gp_prior", "end_velocity", "fixed_state")
 
 
-def _linear_rows(kind: str, factors: Sequence, keys: Sequence[int], D: int) -> LinearRows:
-    """The whitened rows of linear gtsam factors (unary or on consecutive supports) as :class:`LinearRows`."""
+def _linear_rows(kind: str, factors: Sequence, keys: Sequence[int], D: int) -> List[LinearRows]:
+    """The whitened rows of linear gtsam factors (unary or on consecutive supports) as :class:`LinearRows`.
+
+    One group, ordered by interval; two when there are as many factors as intervals but not one
+    on each (:class:`LinearSystem` reads a group of that size as one factor per interval, in order).
+    """
     n_blocks = len(keys)
     position = {key: i for i, key in enumerate(keys)}
     ts, Ms, bs = [], [], []
@@ -57,14 +61,18 @@ def _linear_rows(kind: str, factors: Sequence, keys: Sequence[int], D: int) -> L
         ts.append(t)
         Ms.append(M)
         bs.append(np.asarray(b, dtype=float))
+    order = np.argsort(ts, kind="stable")
+    ts = np.asarray(ts)[order]
     m = max(M.shape[0] for M in Ms)
     # pad to a common row count (zero rows add nothing)
     M = np.zeros((len(Ms), m, 2 * D))
     B = np.zeros((len(Ms), m))
-    for i, (Mi, bi) in enumerate(zip(Ms, bs)):
-        M[i, : Mi.shape[0]] = Mi
-        B[i, : bi.size] = bi
-    return LinearRows(kind, ts, M, B)
+    for row, i in enumerate(order):
+        M[row, : Ms[i].shape[0]] = Ms[i]
+        B[row, : bs[i].size] = bs[i]
+    if ts.size == n_blocks - 1 and not np.array_equal(ts, np.arange(n_blocks - 1)):
+        return [LinearRows(kind, ts[:-1], M[:-1], B[:-1]), LinearRows(kind, ts[-1:], M[-1:], B[-1:])]
+    return [LinearRows(kind, ts, M, B)]
 
 
 def replan_problem(
@@ -111,7 +119,7 @@ def replan_problem(
             goal_terms.append(GoalTerm(robot, goal_data, n_blocks - 1, goal_position, goal_rotation, sigmas))
         else:
             leftover.append((factor, kind))
-    groups = [_linear_rows(kind, factors, keys, D) for kind, factors in linear.items()]
+    groups = [rows for kind, factors in linear.items() for rows in _linear_rows(kind, factors, keys, D)]
     terms: list = [LinearSystem(groups, n_blocks)] if groups else []
     terms += goal_terms
     for b in tg.batched:

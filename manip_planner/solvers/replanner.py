@@ -1,28 +1,33 @@
 r"""Incremental replanning on gtsam.ISAM2 (METHOD.md sections 6 and 9, GPMP2's iGPMP2).
 
 A :class:`Replanner` solves a request once in batch, then keeps the final graph in iSAM2.
-Changes are queued and applied by :meth:`Replanner.update`, which removes and adds only the
-affected factors: :meth:`move_goal` swaps the goal factor on X(N); :meth:`fix_state` pins
-support k to a measured state (replacing an earlier pin) and drops the past, the start
-prior and the limit, singularity and (self-)collision factors of the states before t_k,
-whose supports then lie on the constant-velocity extrapolation back from x_k (the exact
-minimizer of the GP priors left there); :meth:`add_obstacle` / :meth:`remove_obstacle`
-swap the collision factors. An update (METHOD.md section 6) runs
+Changes are queued (:mod:`~manip_planner.solvers.replan_factors`) and solved by
+:meth:`Replanner.update`, which removes and adds only the affected factors: :meth:`move_goal`
+swaps the goal factor on X(N); :meth:`fix_state` pins support k to a measured state
+(replacing an earlier pin) and drops the past, the start prior and the limit, singularity and
+(self-)collision factors of the states before t_k, whose supports then lie on the
+constant-velocity extrapolation back from x_k (the exact minimizer of the GP priors left
+there); :meth:`add_obstacle` / :meth:`remove_obstacle` swap the collision factors. An update
+(METHOD.md section 6) runs
 
-0. the warm start: the last trajectory with its end projected onto the moved goal (the
-   blend of METHOD.md section 9), kept when it lowers the graph error;
-1. at most ``max_update_iterations`` Levenberg-Marquardt iterations with iSAM2 as the
-   linear solver: proximal priors ``x_k ~ N(x_k^acc, sigma^2 I)`` centred on the last
-   accepted iterate damp the step, the final configuration is projected onto the goal,
-   and the true graph error accepts (sigma grows) or rejects (sigma shrinks, the
-   linearization point is kept through ``noRelinKeys``);
-2. the polish: ``chain_lm``'s exact-hinge LM on :meth:`current_graph` from the iSAM2
-   estimate (iSAM2 linearizes the limit hinges, so its steps alone end off the
-   acceleration limits, METHOD.md section 9), with the singularity factors evaluated by
-   the batch solve's kernel; ``max_polish_iterations`` bounds it for a latency budget;
+1. after a goal move or a pin, the warm start: the last trajectory with the pinned support
+   moved onto its measured state (a cubic blend to the end), its end projected onto the
+   moved goal (the blend of METHOD.md section 9) when that lowers the graph error. iSAM2
+   takes no step (its Gauss-Newton steps from the pre-change linearization were rejected
+   on goal moves) and the changes stay queued for it;
+   after an obstacle change, at most ``max_update_iterations`` Levenberg-Marquardt
+   iterations with iSAM2 as the linear solver: proximal priors ``x_k ~ N(x_k^acc, sigma^2 I)``
+   centred on the last accepted iterate damp the step, the final configuration is projected
+   onto the goal, and the true graph error accepts (sigma grows) or rejects (sigma shrinks,
+   the linearization point is kept through ``noRelinKeys``);
+2. the polish: ``chain_lm``'s exact-hinge LM on the batch-solver terms of
+   :meth:`current_graph` (:mod:`~manip_planner.solvers.replan_terms`: constant normal blocks
+   of the linear factors, the direct goal kernel, the batched singularity and collision
+   kernels; no Python callback per factor); ``max_polish_iterations`` bounds it for a
+   latency budget;
 3. while the result breaks a limit, leaves its start, does not end at rest or misses the
    goal, at most ``feasibility_rounds`` rounds that swap the limit hinges and boundary
-   priors (or the goal) in iSAM2 for heavier ones and polish again (section 10).
+   priors (or the goal) for heavier ones and polish again (section 10).
 
 Without a polish bound the result is where the exact-hinge LM of the same graph stops
 (``test/solvers/test_replanner.py``); ``scripts/bench_replan.py`` times it against batch re-plans.
@@ -96,8 +101,8 @@ class Replanner(ReplanFactors):
     sample_dt : float
         Period of the samples in every returned result, s.
     max_update_iterations : int, optional
-        iSAM2 updates per :meth:`update` at most. Default :data:`ISAM2_UPDATES` with the
-        polish, 12 without.
+        iSAM2 updates per :meth:`update` at most: after an obstacle change, or on every
+        update without the polish. Default :data:`ISAM2_UPDATES` with the polish, 12 without.
     polish : bool
         Steps 2 and 3 of the module notes. Default True; False leaves the iSAM2
         iterations alone (which end off the acceleration limits, METHOD.md section 9).
@@ -366,10 +371,9 @@ class Replanner(ReplanFactors):
 
     # ------------------------------------------------------------------ internals
     def _apply_change(self):
-        """A goal move or a pin (METHOD.md section 6): the changed factors go into iSAM2 in one
-        update without relinearization, and the warm start replaces iSAM2's Gauss-Newton steps
-        (rejected on goal moves: their linearization point is the trajectory before the move).
-        Returns (updates, hit_limit, failure) like :meth:`_iterate`."""
+        """Step 1 after a goal move or a pin (module notes): the warm start stands in for iSAM2's
+        Gauss-Newton steps (rejected on goal moves: they linearize at the trajectory before the
+        move) and the changes stay queued for iSAM2. Returns (updates, hit_limit, failure)."""
         X = self._states
         if hasattr(self, "_fixed_support") and np.all(np.isfinite(X)):
             X = blend_pin(X, self.times, self._fixed_support, self._fixed_state)
