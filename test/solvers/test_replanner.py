@@ -342,3 +342,31 @@ def test_error_by_type_with_batched_singularity_matches_the_graph(planner, reque
     assert got.keys() == want.keys()
     for kind, value in want.items():
         assert got[kind] == pytest.approx(value, rel=1e-9, abs=1e-12), kind
+
+
+def test_queued_changes_reach_isam2_with_an_obstacle_update(planner, request_, ur10):
+    """Goal moves and pins only queue their factors; the next update that takes iSAM2 steps applies them all."""
+    rp = Replanner(planner, request_)
+    for step, t in enumerate((0.2, 0.4, 0.6)):
+        k = rp.support_index_at(t)
+        q, qd = rp.result.trajectory.state_at(rp.times[k])
+        rp.fix_state(k, q, qd)
+        rp.move_goal(UNCONSTRAINED.goal + np.array([0.0, 0.01 * (step + 1), 0.0]))
+        result = rp.update()
+        assert result.success, result.message
+        assert result.extras["isam2_updates"] == 0
+    assert rp._pending_types  # the pin and the goal wait for iSAM2
+    types_before = sorted(rp.current_graph().types)
+    data = ur10.create_data()
+    mid = ur10.tool_position(data, rp.result.sampled.positions[-1])
+    rp.add_obstacle(Box(center=mid + np.array([0.0, 0.0, -0.25]), size=(0.1, 0.1, 0.1), name="low"))
+    result = rp.update()
+    assert result.success, result.message
+    assert result.extras["isam2_updates"] >= 1
+    assert not rp._pending_types and not rp._pending_remove
+    graph = rp.current_graph()
+    assert sorted(t for t in graph.types if t != "collision") == types_before
+    assert sum(1 for t in graph.types if t == "goal") == 1 and sum(1 for t in graph.types if t == "fixed_state") == 1
+    # iSAM2 holds exactly the problem's factors (plus the proximal priors of its iterations)
+    held = [kind for i, kind in enumerate(rp._types) if i not in rp._removed and kind not in ("", "proximal")]
+    assert sorted(held) == sorted(graph.types)
