@@ -2,9 +2,9 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 2471632293
+    nanoseconds: 5527733189
   starting_time:
-    nanoseconds_since_epoch: 1797340242553527706
+    nanoseconds_since_epoch: 1797346624758415888
   message_count: 22
   topics_with_message_count:
   - topic_metadata:
@@ -96,28 +96,6 @@ rosbag2_bagfile_information:
       type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
     message_count: 5
   - topic_metadata:
-      name: /planner_node/execution
-      type: diagnostic_msgs/msg/DiagnosticArray
-      serialization_format: cdr
-      offered_qos_profiles:
-      - history: unknown
-        depth: 0
-        reliability: reliable
-        durability: volatile
-        deadline:
-          sec: 9223372036
-          nsec: 854775807
-        lifespan:
-          sec: 9223372036
-          nsec: 854775807
-        liveliness: automatic
-        liveliness_lease_duration:
-          sec: 9223372036
-          nsec: 854775807
-        avoid_ros_namespace_conventions: false
-      type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
-    message_count: 4
-  - topic_metadata:
       name: /joint_states
       type: sensor_msgs/msg/JointState
       serialization_format: cdr
@@ -184,6 +162,28 @@ rosbag2_bagfile_information:
       type_description_hash: RIHS01_179b33eba59d676f6d967ac71fe35e7ca2f64b2f3928f4a018cec115e213796e
     message_count: 2
   - topic_metadata:
+      name: /planner_node/execution
+      type: diagnostic_msgs/msg/DiagnosticArray
+      serialization_format: cdr
+      offered_qos_profiles:
+      - history: unknown
+        depth: 0
+        reliability: reliable
+        durability: volatile
+        deadline:
+          sec: 9223372036
+          nsec: 854775807
+        lifespan:
+          sec: 9223372036
+          nsec: 854775807
+        liveliness: automatic
+        liveliness_lease_duration:
+          sec: 9223372036
+          nsec: 854775807
+        avoid_ros_namespace_conventions: false
+      type_description_hash: RIHS01_5a8a36efb05fb25070fa0fb3810290c0e6cd4862b54a8fb975a1ee8dc55a333e
+    message_count: 4
+  - topic_metadata:
       name: /planner_node/plan/trajectory
       type: trajectory_msgs/msg/JointTrajectory
       serialization_format: cdr
@@ -208,13 +208,13 @@ rosbag2_bagfile_information:
   compression_format: ''
   compression_mode: ''
   relative_file_paths:
-  - planner_node_2026_12_15-13_10_42_0.mcap
+  - planner_node_2026_12_15-14_57_04_0.mcap
   files:
-  - path: planner_node_2026_12_15-13_10_42_0.mcap
+  - path: planner_node_2026_12_15-14_57_04_0.mcap
     starting_time:
-      nanoseconds_since_epoch: 1797340242553527706
+      nanoseconds_since_epoch: 1797346624758415888
     duration:
-      nanoseconds: 2471632293
+      nanoseconds: 5527733189
     message_count: 22
   custom_data: null
   ros_distro: jazzy
