@@ -130,7 +130,8 @@ class PlannerConfig:
         the highest time-mean manipulability is returned, every solve is an attempt.
         1 disables the search. Default 2.
     initialization_seeds : int
-        IK seeds of the search for other end configurations. Default 8.
+        IK seeds of the search for other end configurations. Default 16 (each screened with a
+        short ascent, METHOD.md section 23).
     initialization_gain : float
         Another end configuration is solved only when the mean manipulability on its
         straight initial line is at least this multiple of the nearest one's (>= 1).
@@ -139,6 +140,10 @@ class PlannerConfig:
         Other end configurations are searched only when the first plan failed or its
         time-mean manipulability is below this fraction of lambda_max, in (0, 1]; 1 searches
         always. Default 0.7.
+    initialization_search_end_below : float
+        ... or when the first plan's final manipulability (at its end configuration) is below
+        this fraction of lambda_max, in (0, 1]: the end configuration then holds the plan
+        back, whatever its time-mean (METHOD.md section 23). Default 0.8.
     """
 
     n_support: int = 10
@@ -174,9 +179,10 @@ class PlannerConfig:
     self_collision: bool = True
     self_collision_margin: float = 0.01
     initializations: int = 2
-    initialization_seeds: int = 8
+    initialization_seeds: int = 16
     initialization_gain: float = 1.25
     initialization_search_below: float = 0.7
+    initialization_search_end_below: float = 0.8
 
     def __post_init__(self):
         for name in (
@@ -218,6 +224,10 @@ class PlannerConfig:
         if below > 1.0:
             raise InvalidInputError("initialization_search_below", below, "must be in (0, 1]")
         object.__setattr__(self, "initialization_search_below", below)
+        end_below = check_positive("initialization_search_end_below", self.initialization_search_end_below)
+        if end_below > 1.0:
+            raise InvalidInputError("initialization_search_end_below", end_below, "must be in (0, 1]")
+        object.__setattr__(self, "initialization_search_end_below", end_below)
         if self.feasibility_rounds < 0:
             raise InvalidInputError("feasibility_rounds", self.feasibility_rounds, "must be >= 0")
         for name in (

@@ -136,7 +136,10 @@ class InfeasibleDurationError(ManipPlannerError):
 
 
 class StartInSelfCollisionError(ManipPlannerError):
-    """The start configuration already has two non-adjacent links in contact (their capsules).
+    """The start configuration already has two non-adjacent links in contact.
+
+    Raised when their capsules overlap and either the planner has no collision meshes to
+    decide with, or the meshes touch as well (METHOD.md section 23).
 
     Attributes
     ----------
@@ -144,17 +147,26 @@ class StartInSelfCollisionError(ManipPlannerError):
         Signed distance of the closest capsule pair, m (< 0).
     link_a, link_b : str
         The two links.
+    mesh_distance_m : float or None
+        Distance of the two links' collision meshes at the start, m (<= 0), when they were
+        looked up; None when the planner has no meshes.
     """
 
     code = "start_in_self_collision"
 
-    def __init__(self, clearance_m: float, link_a: str, link_b: str):
+    def __init__(self, clearance_m: float, link_a: str, link_b: str, mesh_distance_m: Optional[float] = None):
         self.clearance_m = float(clearance_m)
         self.link_a = link_a
         self.link_b = link_b
+        self.mesh_distance_m = None if mesh_distance_m is None else float(mesh_distance_m)
+        meshes = (
+            "their collision capsules overlap"
+            if self.mesh_distance_m is None
+            else f"their collision capsules overlap and so do their meshes ({self.mesh_distance_m:.4f} m)"
+        )
         super().__init__(
             f"start configuration is in self-collision: links {link_a!r} and {link_b!r} are "
-            f"{self.clearance_m:.4f} m apart (their collision capsules overlap); disable the pair in the "
+            f"{self.clearance_m:.4f} m apart ({meshes}); disable the pair in the "
             f"SRDF or set self_collision false if this configuration is known to be safe"
         )
 

@@ -22,6 +22,7 @@ import numpy as np
 from manip_planner.collision.arm import ArmCollisionChecker
 from manip_planner.collision.capsules import LinkCapsule, derive_link_capsules
 from manip_planner.collision.self_collision import SelfCollisionChecker
+from manip_planner.collision.start_contact import LinkMeshDistance, decide_start, self_clearance_along
 from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import (
     InfeasibleDurationError,
@@ -69,10 +70,25 @@ class PreparedProblem:
     q_ik_plain : np.ndarray
         Shape (n,): the IK solution itself (before the manipulability ascent), rad: the
         end of the plain GPMP2 initialization.
+    start_contacts : StartContacts or None
+        Link pairs whose capsules overlap at the start while their meshes are apart
+        (:func:`~manip_planner.collision.start_contact.decide_start`, METHOD.md section 23).
     """
 
-    def __init__(self, request, spec, initial, q_ik, init_time_s, limits=None, minimum_duration=0.0, q_ik_plain=None):
+    def __init__(
+        self,
+        request,
+        spec,
+        initial,
+        q_ik,
+        init_time_s,
+        limits=None,
+        minimum_duration=0.0,
+        q_ik_plain=None,
+        start_contacts=None,
+    ):
         self.request = request
+        self.start_contacts = start_contacts
         self.q_ik_plain = q_ik if q_ik_plain is None else q_ik_plain
         self.spec = spec
         self.initial = initial
@@ -99,6 +115,11 @@ class Planner:
         SRDF text (MoveIt's ``robot_description_semantic``, not a path) whose
         ``disable_collisions`` pairs are not checked for self-collision; without it, see
         :func:`~manip_planner.collision.self_collision.self_collision_pairs`.
+    collision_meshes : pinocchio.GeometryModel, optional
+        The robot's collision geometry (loaded by the caller, e.g.
+        :func:`manip_planner.io.collision_meshes.load_collision_meshes`). With it, a start
+        whose capsules overlap while the meshes are apart is planned instead of refused
+        (METHOD.md section 23).
 
     Notes
     -----
@@ -114,6 +135,7 @@ class Planner:
         capsules: Optional[Sequence[LinkCapsule]] = None,
         lambda_max: Optional[float] = None,
         srdf_xml: Optional[str] = None,
+        collision_meshes=None,
     ):
         if not isinstance(robot, RobotModel):
             raise InvalidInputError("robot", robot, "must be a RobotModel")
@@ -133,6 +155,8 @@ class Planner:
             SelfCollisionChecker.for_robot(robot, capsules, srdf_xml) if self.config.self_collision else None
         )
         self.builder = FactorBuilder(robot, self.config, self.manipulability, self.checker, self.self_checker)
+        self.collision_meshes = collision_meshes
+        self.mesh_distance = LinkMeshDistance(robot, collision_meshes) if collision_meshes is not None else None
         self._data = robot.create_data()
         self._lock = threading.RLock()
 
@@ -140,12 +164,26 @@ class Planner:
     def with_config(self, config: PlannerConfig) -> Planner:
         """A planner with another configuration (shares the robot, shapes and lambda_max)."""
         lam = self.lambda_max if config.manipulability == self.config.manipulability else None
-        return Planner(self.robot, config, self.obstacles, self.capsules, lambda_max=lam, srdf_xml=self.srdf_xml)
+        return Planner(
+            self.robot,
+            config,
+            self.obstacles,
+            self.capsules,
+            lambda_max=lam,
+            srdf_xml=self.srdf_xml,
+            collision_meshes=self.collision_meshes,
+        )
 
     def with_obstacles(self, obstacles: Sequence) -> Planner:
         """A planner with another obstacle set."""
         return Planner(
-            self.robot, self.config, obstacles, self.capsules, lambda_max=self.lambda_max, srdf_xml=self.srdf_xml
+            self.robot,
+            self.config,
+            obstacles,
+            self.capsules,
+            lambda_max=self.lambda_max,
+            srdf_xml=self.srdf_xml,
+            collision_meshes=self.collision_meshes,
         )
 
     # ------------------------------------------------------------------ planning
@@ -163,7 +201,8 @@ class Planner:
         StartInCollisionError
             The start configuration penetrates an obstacle.
         StartInSelfCollisionError
-            Two checked links' capsules overlap at the start configuration.
+            Two checked links' capsules overlap at the start configuration (and, when the
+            planner has collision meshes, their meshes touch too).
         """
         t0 = time.perf_counter()
         progress.check_stop("validation")
@@ -190,10 +229,9 @@ class Planner:
             clearance, link, obstacle = self.checker.min_clearance(self._data, q0)
             if clearance < 0.0:
                 raise StartInCollisionError(clearance, link, obstacle)
-        if self.self_checker is not None:
-            clearance, link_a, link_b = self.self_checker.min_clearance(self._data, q0)
-            if clearance < 0.0:
-                raise StartInSelfCollisionError(clearance, link_a, link_b)
+        start_contacts = None
+        if self.self_checker is not None:  # raises StartInSelfCollisionError (METHOD.md section 23)
+            start_contacts = decide_start(self.self_checker, self.mesh_distance, self._data, q0)
         limits = self.request_limits(request)
         duration = request.duration if request.duration is not None else self.config.duration
         ik = solve_position_ik(robot, self._data, request.goal_position, q0, goal_rotation=request.goal_rotation)
@@ -219,7 +257,9 @@ class Planner:
             sigma_singularity=self.config.sigma_singularity,
             limits=limits,
         )
-        return PreparedProblem(request, spec, initial, q_end, time.perf_counter() - t0, limits, t_min, ik.q)
+        return PreparedProblem(
+            request, spec, initial, q_end, time.perf_counter() - t0, limits, t_min, ik.q, start_contacts
+        )
 
     def request_limits(self, request: Optional[PlanRequest] = None) -> JointLimits:
         """The robot's limits with the request's velocity and acceleration scaling factors (if set)."""
@@ -265,11 +305,13 @@ class Planner:
         method: str,
         limits: Optional[JointLimits] = None,
         attempts: Sequence[Attempt] = (),
+        start_contacts=None,
     ) -> PlanResult:
         """Turn a solver outcome into a :class:`PlanResult` (status, metrics, samples).
 
         ``limits`` (default the robot's) are checked on the continuous trajectory and on
-        the samples with :func:`~manip_planner.trajectory.limit_check.check_limits`.
+        the samples with :func:`~manip_planner.trajectory.limit_check.check_limits`;
+        ``start_contacts`` (of :meth:`prepare`) are judged on the meshes (METHOD.md section 23).
         """
         cfg = self.config
         limits = self.robot.limits if limits is None else limits
@@ -283,7 +325,7 @@ class Planner:
         goal_error, orientation_error = self.goal_errors(trajectory.positions[-1], spec)
         min_clearance = self._min_clearance(sampled.positions)
         self_clearance = (
-            self.self_checker.min_clearance_along(self._data, sampled.positions)
+            self_clearance_along(self.self_checker, self._data, sampled.positions, start_contacts)
             if self.self_checker is not None
             else (float("inf"), "", "", -1)
         )

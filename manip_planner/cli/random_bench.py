@@ -51,6 +51,7 @@ from manip_planner.cli.reactive import DEFAULT_NEO_SETTINGS, NeoSettings, Reacti
 from manip_planner.collision.obstacles import Sphere
 from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import InvalidInputError, ManipPlannerError, StartInSelfCollisionError
+from manip_planner.io.collision_meshes import load_collision_meshes
 from manip_planner.kinematics.ik import reach_radius, solve_position_ik
 from manip_planner.kinematics.manipulability import ManipulabilityModel
 from manip_planner.kinematics.robot_data import example_robot_data_path
@@ -151,6 +152,8 @@ class ProblemOutcome:
     neo: Optional[ReactiveResult] = None
     neo_check: Optional[SampleCheck] = None
     neo_plan: Optional[PlanRecord] = None
+    #: The planner's capsules overlap at the start (planned when the meshes are apart, METHOD.md section 23).
+    start_capsule_contact: bool = False
 
 
 # ---------------------------------------------------------------------------- robots
@@ -449,7 +452,14 @@ def run_problem(
     ``duration`` None = :func:`problem_duration`, 0.0 = the planner's shortest feasible.
     """
     config = _config_for(problem, planner.config)
-    p = Planner(planner.robot, config, problem.obstacles, planner.capsules, lambda_max=planner.lambda_max)
+    p = Planner(
+        planner.robot,
+        config,
+        problem.obstacles,
+        planner.capsules,
+        lambda_max=planner.lambda_max,
+        collision_meshes=planner.collision_meshes,
+    )
     if duration is None:
         duration = problem_duration(p, problem)
     gpmp2 = _plan(p, problem, False, duration, mesh)
@@ -470,7 +480,8 @@ def run_problem(
         )
         if neo.arrived and neo.arrival_time_s > 0:
             neo_plan = _plan(p, problem, True, neo.arrival_time_s, mesh)
-    return ProblemOutcome(problem, p.lambda_max, gpmp2, aware, neo, neo_check, neo_plan)
+    contact = p.self_checker is not None and p.self_checker.min_clearance(p._data, problem.start)[0] < 0.0
+    return ProblemOutcome(problem, p.lambda_max, gpmp2, aware, neo, neo_check, neo_plan, contact)
 
 
 # ---------------------------------------------------------------------------- summary
@@ -581,6 +592,12 @@ def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
         ),
         "singularity-aware ok plans from another end configuration": _count(
             [_from_other_end(o.aware.result) for o in ok_s]
+        ),
+        "starts whose capsules overlap (meshes apart): planned, GPMP2 ok / singularity-aware ok": (
+            f"{sum(o.start_capsule_contact and o.aware.result is not None for o in outcomes)}/"
+            f"{sum(o.start_capsule_contact for o in outcomes)}, "
+            f"{sum(o.start_capsule_contact and o.gpmp2.ok for o in outcomes)} / "
+            f"{sum(o.start_capsule_contact and o.aware.ok for o in outcomes)}"
         ),
         "problems refused before planning (both planners)": _count(
             [o.gpmp2.result is None and o.aware.result is None for o in outcomes]
@@ -695,7 +712,8 @@ def run_random(args) -> int:
     duration = _parse_duration(args.duration)
     robots = {name: load_bench_robot(name) for name in names}
     meshes = {name: independent_mesh_checker(robot) for name, robot in robots.items()}
-    planners = {name: Planner(robot) for name, robot in robots.items()}
+    # the planners get the meshes to decide starts their capsules see in self-collision (METHOD.md section 23)
+    planners = {name: Planner(robot, collision_meshes=load_collision_meshes(robot)) for name, robot in robots.items()}
     problems = make_problems(robots, args.problems, args.seed, meshes, {n: p.lambda_max for n, p in planners.items()})
     neo_settings = None if args.no_neo else NeoSettings()
     outcomes = []

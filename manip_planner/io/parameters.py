@@ -226,6 +226,12 @@ _PLANNER_TABLE = (
         "Other end configurations are searched when the first plan failed or its mean lambda is below this share.",
         (0.01, 1.0),
     ),
+    (
+        "initialization_search_end_below",
+        _T.PARAMETER_DOUBLE,
+        "... or when the first plan's final lambda (its end configuration) is below this share of lambda_max.",
+        (0.01, 1.0),
+    ),
 )
 
 

@@ -33,6 +33,7 @@ from typing import List, Optional, Tuple
 
 import numpy as np
 
+from manip_planner.collision.start_contact import self_clearance_along
 from manip_planner.results import Attempt, PlanResult, PlanStatus
 from manip_planner.solvers.batch import SolveOutcome, solve_batch
 from manip_planner.solvers.graph import (
@@ -44,7 +45,11 @@ from manip_planner.solvers.graph import (
 )
 from manip_planner.trajectory.curve import Trajectory
 from manip_planner.trajectory.initialization import DISTINCT as DISTINCT_END
-from manip_planner.trajectory.initialization import end_configuration_candidates, line_manipulability
+from manip_planner.trajectory.initialization import (
+    end_configuration_candidates,
+    line_manipulability,
+    manipulability_ascent,
+)
 from manip_planner.trajectory.limit_check import check_trajectory_limits
 
 __all__ = ["plan_problem", "plan_at", "plan_shortest", "solve_feasible", "boundary_violation", "DURATION_RTOL"]
@@ -63,6 +68,9 @@ DURATION_SEARCH_FACTOR = 8.0
 DURATION_SEARCH_MIN_S = 10.0
 #: Other end configurations must be reachable (rest-to-rest bound) within this fraction of the duration.
 END_REACH_FRACTION = 0.8
+#: Null-space ascent steps of each IK solution while the candidates are ranked (the one solved
+#: gets the full ascent): 16 seeds screened this way cost what 8 fully ascended ones did.
+SCREENING_ASCENT_ITERATIONS = 10
 
 
 def _trajectory(planner, values, duration: float) -> Trajectory:
@@ -72,7 +80,9 @@ def _trajectory(planner, values, duration: float) -> Trajectory:
     return Trajectory(times=times, states=states, qc=cfg.qc, joint_names=planner.robot.joint_names)
 
 
-def _infeasible(planner, spec: GraphSpec, outcome: SolveOutcome, limits) -> Tuple[bool, bool, bool]:
+def _infeasible(
+    planner, spec: GraphSpec, outcome: SolveOutcome, limits, start_contacts=None
+) -> Tuple[bool, bool, bool]:
     """(limits violated or boundary states not kept, goal missed, in collision) of a finite outcome."""
     traj = _trajectory(planner, outcome.values, spec.duration)
     limits_bad = check_trajectory_limits(traj, limits) is not None or boundary_violation(traj, spec) != ""
@@ -87,7 +97,7 @@ def _infeasible(planner, spec: GraphSpec, outcome: SolveOutcome, limits) -> Tupl
     if not collision and self_checker is not None and self_checker.n_pairs:  # self-collision: same hinge sigma
         if positions is None:
             positions = traj.sample(COLLISION_CHECK_DT, knots=True).positions
-        collision = self_checker.min_clearance_along(planner._data, positions)[0] < 0.0
+        collision = self_clearance_along(self_checker, planner._data, positions, start_contacts)[0] < 0.0
     missed = goal_err > planner.config.goal_tolerance or orientation_err > planner.config.goal_orientation_tolerance
     return limits_bad, missed, collision
 
@@ -116,8 +126,13 @@ def boundary_violation(traj: Trajectory, spec: GraphSpec) -> str:
     return ""
 
 
-def solve_feasible(planner, spec: GraphSpec, initial, limits, deadline: Optional[float]) -> SolveOutcome:
+def solve_feasible(
+    planner, spec: GraphSpec, initial, limits, deadline: Optional[float], start_contacts=None
+) -> SolveOutcome:
     """Solve ``spec``, then escalate the limit (and goal) weights until feasible (METHOD.md section 10).
+
+    ``start_contacts`` (:attr:`PreparedProblem.start_contacts`) are judged on the meshes
+    (METHOD.md section 23).
 
     Returns
     -------
@@ -137,7 +152,7 @@ def solve_feasible(planner, spec: GraphSpec, initial, limits, deadline: Optional
     for _ in range(cfg.feasibility_rounds):
         if not outcome.finite or outcome.timed_out:
             break
-        limits_bad, goal_bad, collision = _infeasible(planner, spec, outcome, limits)
+        limits_bad, goal_bad, collision = _infeasible(planner, spec, outcome, limits, start_contacts)
         if not (limits_bad or goal_bad or collision):
             break
         if collision:  # the collision hinges' weight, through their configured sigma
@@ -174,9 +189,16 @@ def solve_feasible(planner, spec: GraphSpec, initial, limits, deadline: Optional
 
 
 def _attempt(planner, problem, name, spec, initial, sample_dt, deadline) -> Tuple[PlanResult, Attempt]:
-    outcome = solve_feasible(planner, spec, initial, problem.limits, deadline)
+    contacts = getattr(problem, "start_contacts", None)
+    outcome = solve_feasible(planner, spec, initial, problem.limits, deadline, contacts)
     result = planner.make_result(
-        spec, outcome, problem.init_time_s, sample_dt, method=f"batch-{planner.config.solver}", limits=problem.limits
+        spec,
+        outcome,
+        problem.init_time_s,
+        sample_dt,
+        method=f"batch-{planner.config.solver}",
+        limits=problem.limits,
+        start_contacts=contacts,
     )
     result = replace(result, graph=outcome.graph)
     record = Attempt(
@@ -259,7 +281,12 @@ def _other_end_configurations(planner, problem, spec, primary: PlanResult, sampl
     req = problem.request
     if cfg.initializations < 2 or req.goal_rotation is not None or _expired(deadline):
         return primary
-    if primary.success and primary.mean_manipulability >= cfg.initialization_search_below * planner.lambda_max:
+    lam_max = planner.lambda_max
+    if (
+        primary.success
+        and primary.mean_manipulability >= cfg.initialization_search_below * lam_max
+        and primary.final_manipulability >= cfg.initialization_search_end_below * lam_max
+    ):
         return primary  # little left to gain: not worth the search and a second solve
     t0 = time.perf_counter()
     data = planner._data
@@ -274,6 +301,7 @@ def _other_end_configurations(planner, problem, spec, primary: PlanResult, sampl
         problem.limits,
         END_REACH_FRACTION * spec.duration,
         seeds=cfg.initialization_seeds,
+        ascent_iterations=SCREENING_ASCENT_ITERATIONS,
     )
     candidates = [
         c
@@ -287,7 +315,9 @@ def _other_end_configurations(planner, problem, spec, primary: PlanResult, sampl
     for k, cand in enumerate(candidates[: cfg.initializations - 1]):
         if _expired(deadline):
             break
-        initial = straight_line_values(req.start_q, req.start_qd, cand.q, cfg.n_support, spec.duration)
+        # the candidates were ranked after a short ascent; the one solved gets the full one
+        q_end = manipulability_ascent(model, data, req.goal_position, cand.q)
+        initial = straight_line_values(req.start_q, req.start_qd, q_end, cfg.n_support, spec.duration)
         name = (
             f"singularity-aware, end configuration {k + 2} (lambda {cand.manipulability:.3g}, "
             f"on the initial line {cand.line_manipulability:.3g} against {score:.3g})"

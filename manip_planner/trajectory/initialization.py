@@ -215,6 +215,7 @@ def end_configuration_candidates(
     max_motion_time: float,
     seeds: int = 8,
     seed: int = 0,
+    ascent_iterations: int = 40,
 ) -> List[EndCandidate]:
     """Distinct ascended IK solutions of a position goal that the arm can reach in time, best first.
 
@@ -260,7 +261,7 @@ def end_configuration_candidates(
             continue
         if any(np.max(np.abs(ik.q - c.q)) < DISTINCT for c in found):
             continue  # the same branch as one already ascended
-        q = manipulability_ascent(model, data, goal, ik.q)
+        q = manipulability_ascent(model, data, goal, ik.q, iterations=ascent_iterations)
         t_motion, _ = minimum_duration(q_start, qd_start, q, limits.max_velocity, limits.max_acceleration)
         if t_motion > max_motion_time or any(np.max(np.abs(q - c.q)) < DISTINCT for c in found):
             continue
