@@ -67,6 +67,9 @@ def test_from_dict_and_frozen():
         ("initialization_gain", math.nan),
         ("initialization_search_below", 0.0),
         ("initialization_search_below", 1.2),
+        ("initialization_search_end_below", 0.0),
+        ("initialization_search_end_below", 1.5),
+        ("initialization_search_end_below", math.inf),
     ],
 )
 def test_invalid_initialization_settings_name_the_field(field, value):
@@ -77,6 +80,7 @@ def test_invalid_initialization_settings_name_the_field(field, value):
 
 def test_initialization_defaults():
     cfg = PlannerConfig()
-    assert (cfg.initializations, cfg.initialization_seeds) == (2, 8)
+    assert (cfg.initializations, cfg.initialization_seeds) == (2, 16)
     assert cfg.initialization_gain == 1.25 and cfg.initialization_search_below == 0.7
+    assert cfg.initialization_search_end_below == 0.8
     assert PlannerConfig().with_changes(initializations=1).initializations == 1

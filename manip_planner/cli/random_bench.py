@@ -329,9 +329,17 @@ def _place_sphere(rng, clearance: MeshSphereClearance, configurations, p0, goal)
 
 
 # ---------------------------------------------------------------------------- planning
+#: sigma_S of the obstacle problems; None = the planner's own (default 0.01). The paper's table
+#: setting, 0.1, was used up to METHOD.md section 23: on the random obstacle problems it cost
+#: 0.1-0.17 lambda_max per plan (seed 1: 6 of 16) and the default plans stayed collision-free.
+OBSTACLE_SIGMA_SINGULARITY: Optional[float] = None
+
+
 def _config_for(problem: BenchProblem, base: PlannerConfig) -> PlannerConfig:
-    """The paper's settings: sigma_S = 0.1 (Sigma_S = 1e-2) with obstacles, the defaults without."""
-    return base.with_changes(sigma_singularity=0.1) if problem.obstacles else base
+    """The planner's settings (with :data:`OBSTACLE_SIGMA_SINGULARITY` for obstacle problems when set)."""
+    if problem.obstacles and OBSTACLE_SIGMA_SINGULARITY is not None:
+        return base.with_changes(sigma_singularity=OBSTACLE_SIGMA_SINGULARITY)
+    return base
 
 
 #: Default duration policy: at least this long, s, and this multiple of the rest-to-rest bound.

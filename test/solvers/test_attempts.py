@@ -175,3 +175,25 @@ def test_other_end_configurations_are_attempts_and_the_best_is_returned(panda_li
     one = panda_limited.with_config(panda_limited.config.with_changes(initializations=1)).plan(req)
     assert [a.name for a in one.attempts] == ["singularity-aware"]
     assert res.mean_manipulability >= one.mean_manipulability
+
+
+def test_a_poor_end_configuration_triggers_the_search(panda_limited):
+    """Random-benchmark Panda problem (seed 0, problem 19): mean lambda above 0.7 lambda_max, but the
+    plan ends at 0.3 lambda_max; the search of METHOD.md section 23 finds a better branch."""
+    req = PlanRequest(
+        start_q=[-1.914013, 1.650117, 1.243232, -2.020362, 2.343436, 2.26177, -0.933601],
+        goal_position=[-0.054529, 0.113826, 0.529542],
+        duration=2.0,
+        allowed_planning_time=120.0,
+    )
+    lam_max = panda_limited.lambda_max
+    mean_only = panda_limited.with_config(panda_limited.config.with_changes(initialization_search_end_below=0.01))
+    first = mean_only.plan(req)
+    assert first.success and [a.name for a in first.attempts] == ["singularity-aware"]
+    assert first.mean_manipulability >= 0.7 * lam_max and first.final_manipulability < 0.8 * lam_max
+    res = panda_limited.plan(req)
+    assert res.success
+    assert res.attempts[0].mean_manipulability == pytest.approx(first.mean_manipulability)
+    assert any(a.name.startswith("singularity-aware, end configuration 2") for a in res.attempts)
+    assert res.mean_manipulability > first.mean_manipulability
+    assert res.final_manipulability > first.final_manipulability

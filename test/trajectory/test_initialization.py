@@ -79,3 +79,20 @@ def test_end_configuration_candidates(panda, panda_data):
     assert [c.q.tolist() for c in again] == [c.q.tolist() for c in cands]
     # a time budget nothing fits in leaves no candidate
     assert end_configuration_candidates(model, panda_data, goal, start, None, panda.limits, 1e-3, seeds=4) == []
+
+
+def test_screening_ascent_is_the_start_of_the_full_one(panda, panda_data):
+    """``ascent_iterations`` bounds the ascent of each candidate; more steps never lower lambda."""
+    model = ManipulabilityModel(panda)
+    start = np.array([0.1327, 0.9265, 1.0844, -0.3478, -0.9435, 0.1039, -1.0469])
+    goal = np.array([-0.1275, -0.4356, 0.7009])
+    raw = end_configuration_candidates(model, panda_data, goal, start, None, panda.limits, 1.6, seeds=8, ascent_iterations=0)
+    short = end_configuration_candidates(model, panda_data, goal, start, None, panda.limits, 1.6, seeds=8, ascent_iterations=10)
+    assert raw and short
+    for c in raw:  # no ascent: plain IK solutions
+        assert np.linalg.norm(panda.tool_position(panda_data, c.q) - goal) < 1e-4
+    full = [manipulability_ascent(model, panda_data, goal, c.q) for c in short]
+    for c, q in zip(short, full):
+        assert model.value(panda_data, q) >= c.manipulability - 1e-12
+        assert np.linalg.norm(panda.tool_position(panda_data, q) - goal) < 1e-6
+    assert max(c.manipulability for c in short) > max(c.manipulability for c in raw)
