@@ -154,6 +154,8 @@ class ProblemOutcome:
     neo_plan: Optional[PlanRecord] = None
     #: The planner's capsules overlap at the start (planned when the meshes are apart, METHOD.md section 23).
     start_capsule_contact: bool = False
+    #: :func:`reachable_lambda_bound` of the problem (fraction of lambda_max), NaN when not computed.
+    lambda_bound: float = math.nan
 
 
 # ---------------------------------------------------------------------------- robots
@@ -328,6 +330,59 @@ def _place_sphere(rng, clearance: MeshSphereClearance, configurations, p0, goal)
     return ()
 
 
+# ---------------------------------------------------------------------------- what any plan could reach
+#: Times, starts per time and ascent steps of :func:`reachable_lambda_bound`.
+BOUND_TIMES = 21
+BOUND_STARTS = 8
+BOUND_STEPS = 40
+
+
+def _reach_from_rest(t: float, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Largest joint travel from rest within ``t`` s at speed ``v`` and acceleration ``a`` (rad)."""
+    if not np.all(np.isfinite(a)):
+        a = np.where(np.isfinite(a), a, 1e12)
+    return np.where(t <= v / a, 0.5 * a * t * t, v * t - 0.5 * v * v / a)
+
+
+def reachable_lambda_bound(manip: ManipulabilityModel, data, q0, limits, duration: float, seed: int = 0) -> float:
+    """Estimated upper bound of the time-mean lambda / lambda_max of any plan from ``q0`` at rest.
+
+    At time t every joint of any trajectory within the limits lies in the box it can reach
+    from rest (bang-coast-bang at its speed and acceleration limits, cut to its position
+    limits), so lambda(q(t)) <= max of lambda over that box; the bound is the time mean of
+    min(1, that maximum / lambda_max) over :data:`BOUND_TIMES` times on [0, T] (trapezoid).
+    The goal is ignored (a plan must also end on it, so the bound is loose where every IK
+    solution is poorly manipulable). The maximum is estimated by projected steps on
+    ln(lambda) from :data:`BOUND_STARTS` starts per time (the start and seeded random points
+    of the box; :data:`BOUND_STEPS` steps, step size x1.5 after a gain, x0.5 after a loss):
+    a local search, so an estimate of the bound rather than a proof (METHOD.md section 23).
+    """
+    rng = np.random.default_rng(seed)
+    q0 = np.asarray(q0, dtype=float)
+    n = q0.size
+    times = np.linspace(0.0, float(duration), BOUND_TIMES)
+    lo, hi = np.empty((BOUND_TIMES, n)), np.empty((BOUND_TIMES, n))
+    v, a = np.asarray(limits.max_velocity, float), np.asarray(limits.max_acceleration, float)
+    for k, t in enumerate(times):
+        r = _reach_from_rest(t, v, a)
+        lo[k], hi[k] = np.maximum(limits.lower, q0 - r), np.minimum(limits.upper, q0 + r)
+    lo_s, hi_s = np.repeat(lo, BOUND_STARTS, axis=0), np.repeat(hi, BOUND_STARTS, axis=0)
+    Q = lo_s + rng.uniform(size=lo_s.shape) * (hi_s - lo_s)
+    Q[::BOUND_STARTS] = np.clip(q0, lo, hi)
+    h, g = manip.costs_and_gradients(data, Q)
+    step = np.full(Q.shape[0], 0.3)
+    for _ in range(BOUND_STEPS):
+        scale = np.max(np.abs(g), axis=1, keepdims=True) + 1e-12
+        trial = np.clip(Q - step[:, None] * g / scale, lo_s, hi_s)
+        h_t, g_t = manip.costs_and_gradients(data, trial)
+        better = h_t < h
+        Q[better], h[better], g[better] = trial[better], h_t[better], g_t[better]
+        step = np.where(better, 1.5 * step, 0.5 * step)
+    best = np.min(h.reshape(BOUND_TIMES, BOUND_STARTS), axis=1)  # h = ln(lambda_max / lambda)
+    frac = np.minimum(np.exp(-best), 1.0)
+    return float(np.trapezoid(frac, times) / max(float(duration), 1e-12))
+
+
 # ---------------------------------------------------------------------------- planning
 #: sigma_S of the obstacle problems; None = the planner's own (default 0.01). The paper's table
 #: setting, 0.1, was used up to METHOD.md section 23: on the random obstacle problems it cost
@@ -489,7 +544,10 @@ def run_problem(
         if neo.arrived and neo.arrival_time_s > 0:
             neo_plan = _plan(p, problem, True, neo.arrival_time_s, mesh)
     contact = p.self_checker is not None and p.self_checker.min_clearance(p._data, problem.start)[0] < 0.0
-    return ProblemOutcome(problem, p.lambda_max, gpmp2, aware, neo, neo_check, neo_plan, contact)
+    bound = math.nan
+    if math.isfinite(aware.duration_s):
+        bound = reachable_lambda_bound(p.manipulability, p._data, problem.start, p.robot.limits, aware.duration_s)
+    return ProblemOutcome(problem, p.lambda_max, gpmp2, aware, neo, neo_check, neo_plan, contact, bound)
 
 
 # ---------------------------------------------------------------------------- summary
@@ -584,6 +642,12 @@ def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
         "problems with the ratio >= 3 (both ok)": _count([r >= 3.0 for r in ratios]),
         "largest possible ratio, lambda_max / GPMP2 mean lambda (both ok)": _spread(
             [o.lambda_max / max(o.gpmp2.mean_lambda, 1e-12) for o in both], ".2f"
+        ),
+        "ratio bound by the limits, reachable-box bound / GPMP2 mean lambda (both ok)": _spread(
+            [o.lambda_bound * o.lambda_max / max(o.gpmp2.mean_lambda, 1e-12) for o in both], ".2f"
+        ),
+        "singularity-aware mean lambda / reachable-box bound (both ok)": _spread(
+            [o.aware.mean_lambda / (o.lambda_bound * o.lambda_max) for o in both], ".2f"
         ),
         "mean lambda / lambda_max, GPMP2 ok": _spread([o.gpmp2.mean_lambda / o.lambda_max for o in ok_g], ".2f"),
         "mean lambda / lambda_max, singularity-aware ok": _spread(

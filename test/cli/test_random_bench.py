@@ -223,3 +223,30 @@ def test_the_shipped_srdf_check_covers_the_pairs_the_ur5_srdf_disables(robots, m
     independent = {frozenset(p) for p in meshes["ur10"].pairs}
     for pair in (("forearm_link", "wrist_2_link"), ("forearm_link", "wrist_3_link")):
         assert frozenset(pair) in pairs and frozenset(pair) not in independent
+
+
+def test_reachable_lambda_bound_bounds_the_plans(robots, outcomes):
+    """The bound is no lower than any plan's mean lambda (it bounds every trajectory within the limits)."""
+    for o in outcomes:
+        assert 0.0 < o.lambda_bound <= 1.0
+        for rec in (o.gpmp2, o.aware):
+            if rec.ok:
+                assert rec.mean_lambda / o.lambda_max <= o.lambda_bound + 1e-9
+    robot = robots["ur10"]
+    planner = Planner(robot)
+    start = np.array([0.0, -1.2, 0.001, -1.2, 0.001, 0.0])
+    manip = planner.manipulability
+    short = rb.reachable_lambda_bound(manip, planner._data, start, robot.limits, 0.5)
+    long = rb.reachable_lambda_bound(manip, planner._data, start, robot.limits, 4.0)
+    assert short < long < 1.0  # longer plans spend a smaller share of their time escaping
+    # slower joints reach less in the same time
+    slow = robot.limits.replace(acceleration_scaling=0.1)
+    assert rb.reachable_lambda_bound(manip, planner._data, start, slow, 2.0) < rb.reachable_lambda_bound(
+        manip, planner._data, start, robot.limits, 2.0
+    )
+
+
+def test_the_summary_reports_the_bound_and_the_start_contacts(outcomes):
+    text = rb.summary_markdown(outcomes, seed=7)
+    assert "reachable-box bound" in text
+    assert "starts whose capsules overlap" in text
