@@ -60,9 +60,10 @@ planner_node:
     # self_collision: true          # self-collision hinges and check (capsules of non-adjacent links)
     # self_collision_margin: 0.01   # m, safety distance of the self-collision hinge
     # initializations: 2            # singularity-aware solves from different end configurations (1 = nearest only)
-    # initialization_seeds: 8       # IK seeds of the search for other end configurations
+    # initialization_seeds: 16      # IK seeds of the search for other end configurations
     # initialization_gain: 1.25     # solved when its initial line's mean lambda is this multiple of the nearest's
     # initialization_search_below: 0.7   # searched only below this share of lambda_max (or after a failure)
+    # initialization_search_end_below: 0.8   # ... or when the plan ends below this share of lambda_max
     # --- node ----------------------------------------------------------------------------------
     autostart: true                # read-only; false = start unconfigured, wait for lifecycle transitions
     sample_rate: 100.0             # Hz, points of the published trajectory

@@ -28,7 +28,6 @@ from manip_planner.exceptions import (
     InfeasibleDurationError,
     InvalidInputError,
     StartInCollisionError,
-    StartInSelfCollisionError,
     StartOutOfLimitsError,
 )
 from manip_planner.kinematics.ik import check_goal_reachable, solve_position_ik

@@ -123,7 +123,9 @@ class LinkMeshDistance:
                 for j in B:
                     Mj = placed[j]
                     res.clear()
-                    d = coal.distance(objs[i].geometry, Ti, objs[j].geometry, coal.Transform3s(Mj.rotation, Mj.translation), req, res)
+                    d = coal.distance(
+                        objs[i].geometry, Ti, objs[j].geometry, coal.Transform3s(Mj.rotation, Mj.translation), req, res
+                    )
                     best = min(best, float(d))
             out[k] = best
         return out
@@ -237,7 +239,7 @@ def self_clearance_along(
     by_links: Dict[FrozenSet[str], list] = {}
     for p in contacts.capsule_pairs:
         by_links.setdefault(frozenset(names[p]), []).append(p)
-    for key, cols in by_links.items():
+    for cols in by_links.values():
         rows = np.flatnonzero(np.any(d[:, cols] < 0.0, axis=1))
         if rows.size == 0:
             continue
@@ -248,4 +250,3 @@ def self_clearance_along(
             d[rows[apart], c] = dm[apart]
     k, p = np.unravel_index(int(np.argmin(d)), d.shape)
     return float(d[k, p]), names[p][0], names[p][1], int(k)
-

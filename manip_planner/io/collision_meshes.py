@@ -25,7 +25,7 @@ def default_package_dirs() -> list:
     return [os.path.dirname(erd)]
 
 
-def load_collision_meshes(robot: RobotModel, package_dirs: Optional[Sequence[str]] = None) -> "pin.GeometryModel":
+def load_collision_meshes(robot: RobotModel, package_dirs: Optional[Sequence[str]] = None) -> pin.GeometryModel:
     """The collision geometry of ``robot``'s URDF file.
 
     Parameters

@@ -14,9 +14,23 @@ from manip_planner.problem import PlanRequest
 #: Random-benchmark UR10 starts (seed 0): the forearm and wrist_2 capsules overlap by 5.5 mm
 #: while the meshes are 11.2 mm apart; the forearm and wrist_3 capsules overlap by 10 mm and
 #: the meshes touch.
-APART = [-0.44377702214662884, -2.2822584591202926, 0.9957185181103152, 1.5705182953814445, -2.1115105837343426, 1.1894178921033083]
+APART = [
+    -0.44377702214662884,
+    -2.2822584591202926,
+    0.9957185181103152,
+    1.5705182953814445,
+    -2.1115105837343426,
+    1.1894178921033083,
+]
 APART_GOAL = [-0.5031836174144823, 0.7710199233599141, 0.3877398517205932]
-TOUCHING = [1.912533706201752, -1.6259933934399624, -0.3639802347220261, 0.9938497447921478, 3.013572132267023, 1.9655664484867819]
+TOUCHING = [
+    1.912533706201752,
+    -1.6259933934399624,
+    -0.3639802347220261,
+    0.9938497447921478,
+    3.013572132267023,
+    1.9655664484867819,
+]
 
 
 @pytest.fixture(scope="module")
@@ -73,7 +87,11 @@ def test_link_mesh_distance_rejects_bad_input(robot, meshes):
 
 def test_decide_start(planner):
     sc, data = planner.self_checker, planner._data
-    assert sc.min_clearance(data, APART)[0] < 0.0 < planner.mesh_distance.distances(APART, "forearm_link", "wrist_2_link")[0]
+    assert (
+        sc.min_clearance(data, APART)[0]
+        < 0.0
+        < planner.mesh_distance.distances(APART, "forearm_link", "wrist_2_link")[0]
+    )
     # without meshes: refused as before
     with pytest.raises(StartInSelfCollisionError) as info:
         decide_start(sc, None, data, np.array(APART))

@@ -86,8 +86,12 @@ def test_screening_ascent_is_the_start_of_the_full_one(panda, panda_data):
     model = ManipulabilityModel(panda)
     start = np.array([0.1327, 0.9265, 1.0844, -0.3478, -0.9435, 0.1039, -1.0469])
     goal = np.array([-0.1275, -0.4356, 0.7009])
-    raw = end_configuration_candidates(model, panda_data, goal, start, None, panda.limits, 1.6, seeds=8, ascent_iterations=0)
-    short = end_configuration_candidates(model, panda_data, goal, start, None, panda.limits, 1.6, seeds=8, ascent_iterations=10)
+    raw = end_configuration_candidates(
+        model, panda_data, goal, start, None, panda.limits, 1.6, seeds=8, ascent_iterations=0
+    )
+    short = end_configuration_candidates(
+        model, panda_data, goal, start, None, panda.limits, 1.6, seeds=8, ascent_iterations=10
+    )
     assert raw and short
     for c in raw:  # no ascent: plain IK solutions
         assert np.linalg.norm(panda.tool_position(panda_data, c.q) - goal) < 1e-4
