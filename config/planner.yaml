@@ -63,7 +63,7 @@ planner_node:
     # initialization_seeds: 16      # IK seeds of the search for other end configurations
     # initialization_gain: 1.25     # solved when its initial line's mean lambda is this multiple of the nearest's
     # initialization_search_below: 0.7   # searched only below this share of lambda_max (or after a failure)
-    # initialization_search_end_below: 0.8   # ... or when the plan ends below this share of lambda_max
+    # initialization_search_end_below: 0.8   # ... or when its initial end configuration is below it
     # --- node ----------------------------------------------------------------------------------
     autostart: true                # read-only; false = start unconfigured, wait for lifecycle transitions
     sample_rate: 100.0             # Hz, points of the published trajectory

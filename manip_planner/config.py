@@ -141,9 +141,10 @@ class PlannerConfig:
         time-mean manipulability is below this fraction of lambda_max, in (0, 1]; 1 searches
         always. Default 0.7.
     initialization_search_end_below : float
-        ... or when the first plan's final manipulability (at its end configuration) is below
-        this fraction of lambda_max, in (0, 1]: the end configuration then holds the plan
-        back, whatever its time-mean (METHOD.md section 23). Default 0.8.
+        ... or when the manipulability of the first plan's initial end configuration (the
+        ascended IK solution nearest the start) is below this fraction of lambda_max, in
+        (0, 1]: that IK branch then holds the plan's end back, whatever its time-mean
+        (METHOD.md section 23). Default 0.8.
     """
 
     n_support: int = 10

@@ -229,7 +229,7 @@ _PLANNER_TABLE = (
     (
         "initialization_search_end_below",
         _T.PARAMETER_DOUBLE,
-        "... or when the first plan's final lambda (its end configuration) is below this share of lambda_max.",
+        "... or when the first plan's initial end configuration has lambda below this share of lambda_max.",
         (0.01, 1.0),
     ),
 )

@@ -267,8 +267,10 @@ def plan_at(planner, problem, duration: float, sample_dt: float, deadline, attem
 def _other_end_configurations(planner, problem, spec, primary: PlanResult, sample_dt, deadline, attempts) -> PlanResult:
     """Solve from the most manipulable other IK branches of a position goal (METHOD.md section 19).
 
-    Searched only when ``primary`` failed or its time-mean manipulability is below
-    ``PlannerConfig.initialization_search_below`` lambda_max. Candidates come from
+    Searched only when ``primary`` failed, its time-mean manipulability is below
+    ``PlannerConfig.initialization_search_below`` lambda_max, or the manipulability of its end
+    configuration ``problem.q_ik`` (the ascended IK solution) is below
+    ``PlannerConfig.initialization_search_end_below`` lambda_max (METHOD.md section 23). Candidates come from
     :func:`~manip_planner.trajectory.initialization.end_configuration_candidates`
     (reachable within ``END_REACH_FRACTION`` of the duration, distinct from the primary end
     configuration ``problem.q_ik``); one is solved when its manipulability is at least
@@ -282,15 +284,15 @@ def _other_end_configurations(planner, problem, spec, primary: PlanResult, sampl
     if cfg.initializations < 2 or req.goal_rotation is not None or _expired(deadline):
         return primary
     lam_max = planner.lambda_max
+    data = planner._data
+    model = planner.manipulability
     if (
         primary.success
         and primary.mean_manipulability >= cfg.initialization_search_below * lam_max
-        and primary.final_manipulability >= cfg.initialization_search_end_below * lam_max
+        and model.value(data, problem.q_ik) >= cfg.initialization_search_end_below * lam_max
     ):
         return primary  # little left to gain: not worth the search and a second solve
     t0 = time.perf_counter()
-    data = planner._data
-    model = planner.manipulability
     score = line_manipulability(model, data, req.start_q, problem.q_ik)
     candidates = end_configuration_candidates(
         model,

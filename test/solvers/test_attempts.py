@@ -179,7 +179,8 @@ def test_other_end_configurations_are_attempts_and_the_best_is_returned(panda_li
 
 def test_a_poor_end_configuration_triggers_the_search(panda_limited):
     """Random-benchmark Panda problem (seed 0, problem 19): mean lambda above 0.7 lambda_max, but the
-    plan ends at 0.3 lambda_max; the search of METHOD.md section 23 finds a better branch."""
+    initial end configuration (and so the plan's end) is at 0.3 lambda_max; the search of METHOD.md
+    section 23 finds a better branch."""
     req = PlanRequest(
         start_q=[-1.914013, 1.650117, 1.243232, -2.020362, 2.343436, 2.26177, -0.933601],
         goal_position=[-0.054529, 0.113826, 0.529542],
@@ -191,6 +192,8 @@ def test_a_poor_end_configuration_triggers_the_search(panda_limited):
     first = mean_only.plan(req)
     assert first.success and [a.name for a in first.attempts] == ["singularity-aware"]
     assert first.mean_manipulability >= 0.7 * lam_max and first.final_manipulability < 0.8 * lam_max
+    problem = panda_limited.prepare(req)
+    assert panda_limited.manipulability.value(panda_limited._data, problem.q_ik) < 0.8 * lam_max
     res = panda_limited.plan(req)
     assert res.success
     assert res.attempts[0].mean_manipulability == pytest.approx(first.mean_manipulability)
