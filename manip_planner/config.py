@@ -131,7 +131,7 @@ class PlannerConfig:
         1 disables the search. Default 2.
     initialization_seeds : int
         IK seeds of the search for other end configurations. Default 16 (each screened with a
-        short ascent, METHOD.md section 23).
+        short ascent, METHOD.md section 24).
     initialization_gain : float
         Another end configuration is solved only when the mean manipulability on its
         straight initial line is at least this multiple of the nearest one's (>= 1).
@@ -144,7 +144,7 @@ class PlannerConfig:
         ... or when the manipulability of the first plan's initial end configuration (the
         ascended IK solution nearest the start) is below this fraction of lambda_max, in
         (0, 1]: that IK branch then holds the plan's end back, whatever its time-mean
-        (METHOD.md section 23). Default 0.8.
+        (METHOD.md section 24). Default 0.8.
     """
 
     n_support: int = 10

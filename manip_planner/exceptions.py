@@ -139,7 +139,7 @@ class StartInSelfCollisionError(ManipPlannerError):
     """The start configuration already has two non-adjacent links in contact.
 
     Raised when their capsules overlap and either the planner has no collision meshes to
-    decide with, or the meshes touch as well (METHOD.md section 23).
+    decide with, or the meshes touch as well (METHOD.md section 24).
 
     Attributes
     ----------

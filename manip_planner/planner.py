@@ -71,7 +71,7 @@ class PreparedProblem:
         end of the plain GPMP2 initialization.
     start_contacts : StartContacts or None
         Link pairs whose capsules overlap at the start while their meshes are apart
-        (:func:`~manip_planner.collision.start_contact.decide_start`, METHOD.md section 23).
+        (:func:`~manip_planner.collision.start_contact.decide_start`, METHOD.md section 24).
     """
 
     def __init__(
@@ -118,7 +118,7 @@ class Planner:
         The robot's collision geometry (loaded by the caller, e.g.
         :func:`manip_planner.io.collision_meshes.load_collision_meshes`). With it, a start
         whose capsules overlap while the meshes are apart is planned instead of refused
-        (METHOD.md section 23).
+        (METHOD.md section 24).
 
     Notes
     -----
@@ -229,7 +229,7 @@ class Planner:
             if clearance < 0.0:
                 raise StartInCollisionError(clearance, link, obstacle)
         start_contacts = None
-        if self.self_checker is not None:  # raises StartInSelfCollisionError (METHOD.md section 23)
+        if self.self_checker is not None:  # raises StartInSelfCollisionError (METHOD.md section 24)
             start_contacts = decide_start(self.self_checker, self.mesh_distance, self._data, q0)
         limits = self.request_limits(request)
         duration = request.duration if request.duration is not None else self.config.duration
@@ -310,7 +310,7 @@ class Planner:
 
         ``limits`` (default the robot's) are checked on the continuous trajectory and on
         the samples with :func:`~manip_planner.trajectory.limit_check.check_limits`;
-        ``start_contacts`` (of :meth:`prepare`) are judged on the meshes (METHOD.md section 23).
+        ``start_contacts`` (of :meth:`prepare`) are judged on the meshes (METHOD.md section 24).
         """
         cfg = self.config
         limits = self.robot.limits if limits is None else limits

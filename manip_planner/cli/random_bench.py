@@ -4,9 +4,12 @@ Problems are drawn with a fixed seed for each robot (UR10 and Panda by default),
 of them from a nearly singular start, half from a generic one, a third of them with a
 sphere obstacle near the straight path; they are never tuned on. Each problem is
 planned with plain GPMP2 and with singularity factors (same settings, same duration,
-:func:`problem_duration`); a problem a planner refuses (e.g. a start its capsules see
-in self-collision) counts as a failure with the refusal's code. Every trajectory is
-checked on its 100 Hz samples (plus the support times the planner adds) by
+:func:`problem_duration`); a problem a planner refuses (e.g. a start whose link meshes
+touch: the planners get the collision meshes to decide starts their capsules see in
+self-collision, METHOD.md section 24) counts as a failure with the refusal's code. Each
+problem also gets :func:`reachable_lambda_bound`, what the limits let any trajectory from
+its start reach. Every trajectory is checked on its 100 Hz samples (plus the support
+times the planner adds) by
 
 * the one limit check of the core (position, speed and acceleration limits, also on
   the cubic Hermite curve between samples), and
@@ -76,6 +79,7 @@ __all__ = [
     "load_bench_robot",
     "independent_mesh_checker",
     "MeshSphereClearance",
+    "reachable_lambda_bound",
 ]
 
 #: Generic starts and goal configurations keep this distance from the position limits, rad.
@@ -152,7 +156,7 @@ class ProblemOutcome:
     neo: Optional[ReactiveResult] = None
     neo_check: Optional[SampleCheck] = None
     neo_plan: Optional[PlanRecord] = None
-    #: The planner's capsules overlap at the start (planned when the meshes are apart, METHOD.md section 23).
+    #: The planner's capsules overlap at the start (planned when the meshes are apart, METHOD.md section 24).
     start_capsule_contact: bool = False
     #: :func:`reachable_lambda_bound` of the problem (fraction of lambda_max), NaN when not computed.
     lambda_bound: float = math.nan
@@ -355,7 +359,7 @@ def reachable_lambda_bound(manip: ManipulabilityModel, data, q0, limits, duratio
     solution is poorly manipulable). The maximum is estimated by projected steps on
     ln(lambda) from :data:`BOUND_STARTS` starts per time (the start and seeded random points
     of the box; :data:`BOUND_STEPS` steps, step size x1.5 after a gain, x0.5 after a loss):
-    a local search, so an estimate of the bound rather than a proof (METHOD.md section 23).
+    a local search, so an estimate of the bound rather than a proof (METHOD.md section 24).
     """
     rng = np.random.default_rng(seed)
     q0 = np.asarray(q0, dtype=float)
@@ -385,7 +389,7 @@ def reachable_lambda_bound(manip: ManipulabilityModel, data, q0, limits, duratio
 
 # ---------------------------------------------------------------------------- planning
 #: sigma_S of the obstacle problems; None = the planner's own (default 0.01). The paper's table
-#: setting, 0.1, was used up to METHOD.md section 23: on the random obstacle problems it cost
+#: setting, 0.1, was used up to METHOD.md section 24: on the random obstacle problems it cost
 #: 0.1-0.17 lambda_max per plan (seed 1: 6 of 16) and the default plans stayed collision-free.
 OBSTACLE_SIGMA_SINGULARITY: Optional[float] = None
 
@@ -784,7 +788,7 @@ def run_random(args) -> int:
     duration = _parse_duration(args.duration)
     robots = {name: load_bench_robot(name) for name in names}
     meshes = {name: independent_mesh_checker(robot) for name, robot in robots.items()}
-    # the planners get the meshes to decide starts their capsules see in self-collision (METHOD.md section 23)
+    # the planners get the meshes to decide starts their capsules see in self-collision (METHOD.md section 24)
     planners = {name: Planner(robot, collision_meshes=load_collision_meshes(robot)) for name, robot in robots.items()}
     problems = make_problems(robots, args.problems, args.seed, meshes, {n: p.lambda_max for n, p in planners.items()})
     neo_settings = None if args.no_neo else NeoSettings()

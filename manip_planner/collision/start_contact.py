@@ -1,4 +1,4 @@
-"""A start whose capsules touch, decided on the collision meshes (METHOD.md section 23).
+"""A start whose capsules touch, decided on the collision meshes (METHOD.md section 24).
 
 The self-collision capsules contain the links' collision meshes (section 15), so capsules
 apart implies meshes apart, but not the converse: a start where two capsules overlap may

@@ -1,4 +1,4 @@
-"""Load a robot's collision meshes for the planner's start-contact decision (METHOD.md section 23).
+"""Load a robot's collision meshes for the planner's start-contact decision (METHOD.md section 24).
 
 :func:`load_collision_meshes` reads the URDF's collision geometry (mesh files included)
 into a ``pinocchio.GeometryModel``; the planner (``Planner(..., collision_meshes=...)``)

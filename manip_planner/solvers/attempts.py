@@ -132,7 +132,7 @@ def solve_feasible(
     """Solve ``spec``, then escalate the limit (and goal) weights until feasible (METHOD.md section 10).
 
     ``start_contacts`` (:attr:`PreparedProblem.start_contacts`) are judged on the meshes
-    (METHOD.md section 23).
+    (METHOD.md section 24).
 
     Returns
     -------
@@ -270,7 +270,7 @@ def _other_end_configurations(planner, problem, spec, primary: PlanResult, sampl
     Searched only when ``primary`` failed, its time-mean manipulability is below
     ``PlannerConfig.initialization_search_below`` lambda_max, or the manipulability of its end
     configuration ``problem.q_ik`` (the ascended IK solution) is below
-    ``PlannerConfig.initialization_search_end_below`` lambda_max (METHOD.md section 23). Candidates come from
+    ``PlannerConfig.initialization_search_end_below`` lambda_max (METHOD.md section 24). Candidates come from
     :func:`~manip_planner.trajectory.initialization.end_configuration_candidates`
     (reachable within ``END_REACH_FRACTION`` of the duration, distinct from the primary end
     configuration ``problem.q_ik``); one is solved when its manipulability is at least

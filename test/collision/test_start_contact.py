@@ -1,4 +1,4 @@
-"""Starts whose capsules overlap, decided on the collision meshes (METHOD.md section 23)."""
+"""Starts whose capsules overlap, decided on the collision meshes (METHOD.md section 24)."""
 
 import numpy as np
 import pinocchio as pin

@@ -180,7 +180,7 @@ def test_other_end_configurations_are_attempts_and_the_best_is_returned(panda_li
 def test_a_poor_end_configuration_triggers_the_search(panda_limited):
     """Random-benchmark Panda problem (seed 0, problem 19): mean lambda above 0.7 lambda_max, but the
     initial end configuration (and so the plan's end) is at 0.3 lambda_max; the search of METHOD.md
-    section 23 finds a better branch."""
+    section 24 finds a better branch."""
     req = PlanRequest(
         start_q=[-1.914013, 1.650117, 1.243232, -2.020362, 2.343436, 2.26177, -0.933601],
         goal_position=[-0.054529, 0.113826, 0.529542],
