@@ -19,7 +19,6 @@ from typing import Optional, Sequence, Tuple
 
 import numpy as np
 
-from manip_planner.collision.arm import ArmCollisionChecker
 from manip_planner.collision.capsules import LinkCapsule, derive_link_capsules
 from manip_planner.collision.self_collision import SelfCollisionChecker
 from manip_planner.collision.start_contact import LinkMeshDistance, decide_start, self_clearance_along
@@ -71,7 +70,7 @@ class PreparedProblem:
         end of the plain GPMP2 initialization.
     start_contacts : StartContacts or None
         Link pairs whose capsules overlap at the start while their meshes are apart
-        (:func:`~manip_planner.collision.start_contact.decide_start`, METHOD.md section 24).
+        (:func:`~manip_planner.collision.start_contact.decide_start`, METHOD.md section 26).
     """
 
     def __init__(
@@ -118,7 +117,13 @@ class Planner:
         The robot's collision geometry (loaded by the caller, e.g.
         :func:`manip_planner.io.collision_meshes.load_collision_meshes`). With it, a start
         whose capsules overlap while the meshes are apart is planned instead of refused
-        (METHOD.md section 24).
+        (METHOD.md section 26).
+    self_collision_pairs : sequence of (int, int), optional
+        The checked self-collision pairs, indices into
+        ``self_collision_shapes(robot, capsules)``, when already known (the selection of
+        :func:`~manip_planner.collision.self_collision.self_collision_pairs` for these
+        arguments, e.g. kept across processes by
+        :func:`~manip_planner.io.self_collision_cache.load_or_select_pairs`); selected when omitted.
 
     Notes
     -----
@@ -135,6 +140,7 @@ class Planner:
         lambda_max: Optional[float] = None,
         srdf_xml: Optional[str] = None,
         collision_meshes=None,
+        self_collision_pairs: Optional[Sequence[Tuple[int, int]]] = None,
     ):
         if not isinstance(robot, RobotModel):
             raise InvalidInputError("robot", robot, "must be a RobotModel")
@@ -148,10 +154,16 @@ class Planner:
             robot, kind=self.config.manipulability, lambda_floor=self.config.lambda_floor, lambda_max=lambda_max
         )
         self.lambda_max = float(self.manipulability.lambda_max)
-        self.checker = ArmCollisionChecker(robot, self.capsules, self.obstacles) if self.obstacles else None
+        self.checker = None
+        if self.obstacles:
+            from manip_planner.collision.arm import ArmCollisionChecker  # only with obstacles
+
+            self.checker = ArmCollisionChecker(robot, self.capsules, self.obstacles)
         self.srdf_xml = srdf_xml
         self.self_checker = (
-            SelfCollisionChecker.for_robot(robot, capsules, srdf_xml) if self.config.self_collision else None
+            SelfCollisionChecker.for_robot(robot, capsules, srdf_xml, pairs=self_collision_pairs)
+            if self.config.self_collision
+            else None
         )
         self.builder = FactorBuilder(robot, self.config, self.manipulability, self.checker, self.self_checker)
         self.collision_meshes = collision_meshes
@@ -229,7 +241,7 @@ class Planner:
             if clearance < 0.0:
                 raise StartInCollisionError(clearance, link, obstacle)
         start_contacts = None
-        if self.self_checker is not None:  # raises StartInSelfCollisionError (METHOD.md section 24)
+        if self.self_checker is not None:  # raises StartInSelfCollisionError (METHOD.md section 26)
             start_contacts = decide_start(self.self_checker, self.mesh_distance, self._data, q0)
         limits = self.request_limits(request)
         duration = request.duration if request.duration is not None else self.config.duration
@@ -310,7 +322,7 @@ class Planner:
 
         ``limits`` (default the robot's) are checked on the continuous trajectory and on
         the samples with :func:`~manip_planner.trajectory.limit_check.check_limits`;
-        ``start_contacts`` (of :meth:`prepare`) are judged on the meshes (METHOD.md section 24).
+        ``start_contacts`` (of :meth:`prepare`) are judged on the meshes (METHOD.md section 26).
         """
         cfg = self.config
         limits = self.robot.limits if limits is None else limits
