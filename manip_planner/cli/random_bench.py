@@ -4,9 +4,12 @@ Problems are drawn with a fixed seed for each robot (UR10 and Panda by default),
 of them from a nearly singular start, half from a generic one, a third of them with a
 sphere obstacle near the straight path; they are never tuned on. Each problem is
 planned with plain GPMP2 and with singularity factors (same settings, same duration,
-:func:`problem_duration`); a problem a planner refuses (e.g. a start its capsules see
-in self-collision) counts as a failure with the refusal's code. Every trajectory is
-checked on its 100 Hz samples (plus the support times the planner adds) by
+:func:`problem_duration`); a problem a planner refuses (e.g. a start whose link meshes
+touch: the planners get the collision meshes to decide starts their capsules see in
+self-collision, METHOD.md section 26) counts as a failure with the refusal's code. Each
+problem also gets :func:`reachable_lambda_bound`, what the limits let any trajectory from
+its start reach. Every trajectory is checked on its 100 Hz samples (plus the support
+times the planner adds) by
 
 * the one limit check of the core (position, speed and acceleration limits, also on
   the cubic Hermite curve between samples), and
@@ -51,6 +54,7 @@ from manip_planner.cli.reactive import DEFAULT_NEO_SETTINGS, NeoSettings, Reacti
 from manip_planner.collision.obstacles import Sphere
 from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import InvalidInputError, ManipPlannerError, StartInSelfCollisionError
+from manip_planner.io.collision_meshes import load_collision_meshes
 from manip_planner.kinematics.ik import reach_radius, solve_position_ik
 from manip_planner.kinematics.manipulability import ManipulabilityModel
 from manip_planner.kinematics.robot_data import example_robot_data_path
@@ -75,6 +79,7 @@ __all__ = [
     "load_bench_robot",
     "independent_mesh_checker",
     "MeshSphereClearance",
+    "reachable_lambda_bound",
 ]
 
 #: Generic starts and goal configurations keep this distance from the position limits, rad.
@@ -151,6 +156,10 @@ class ProblemOutcome:
     neo: Optional[ReactiveResult] = None
     neo_check: Optional[SampleCheck] = None
     neo_plan: Optional[PlanRecord] = None
+    #: The planner's capsules overlap at the start (planned when the meshes are apart, METHOD.md section 26).
+    start_capsule_contact: bool = False
+    #: :func:`reachable_lambda_bound` of the problem (fraction of lambda_max), NaN when not computed.
+    lambda_bound: float = math.nan
 
 
 # ---------------------------------------------------------------------------- robots
@@ -325,10 +334,71 @@ def _place_sphere(rng, clearance: MeshSphereClearance, configurations, p0, goal)
     return ()
 
 
+# ---------------------------------------------------------------------------- what any plan could reach
+#: Times, starts per time and ascent steps of :func:`reachable_lambda_bound`.
+BOUND_TIMES = 21
+BOUND_STARTS = 8
+BOUND_STEPS = 40
+
+
+def _reach_from_rest(t: float, v: np.ndarray, a: np.ndarray) -> np.ndarray:
+    """Largest joint travel from rest within ``t`` s at speed ``v`` and acceleration ``a`` (rad)."""
+    if not np.all(np.isfinite(a)):
+        a = np.where(np.isfinite(a), a, 1e12)
+    return np.where(t <= v / a, 0.5 * a * t * t, v * t - 0.5 * v * v / a)
+
+
+def reachable_lambda_bound(manip: ManipulabilityModel, data, q0, limits, duration: float, seed: int = 0) -> float:
+    """Estimated upper bound of the time-mean lambda / lambda_max of any plan from ``q0`` at rest.
+
+    At time t every joint of any trajectory within the limits lies in the box it can reach
+    from rest (bang-coast-bang at its speed and acceleration limits, cut to its position
+    limits), so lambda(q(t)) <= max of lambda over that box; the bound is the time mean of
+    min(1, that maximum / lambda_max) over :data:`BOUND_TIMES` times on [0, T] (trapezoid).
+    The goal is ignored (a plan must also end on it, so the bound is loose where every IK
+    solution is poorly manipulable). The maximum is estimated by projected steps on
+    ln(lambda) from :data:`BOUND_STARTS` starts per time (the start and seeded random points
+    of the box; :data:`BOUND_STEPS` steps, step size x1.5 after a gain, x0.5 after a loss):
+    a local search, so an estimate of the bound rather than a proof (METHOD.md section 26).
+    """
+    rng = np.random.default_rng(seed)
+    q0 = np.asarray(q0, dtype=float)
+    n = q0.size
+    times = np.linspace(0.0, float(duration), BOUND_TIMES)
+    lo, hi = np.empty((BOUND_TIMES, n)), np.empty((BOUND_TIMES, n))
+    v, a = np.asarray(limits.max_velocity, float), np.asarray(limits.max_acceleration, float)
+    for k, t in enumerate(times):
+        r = _reach_from_rest(t, v, a)
+        lo[k], hi[k] = np.maximum(limits.lower, q0 - r), np.minimum(limits.upper, q0 + r)
+    lo_s, hi_s = np.repeat(lo, BOUND_STARTS, axis=0), np.repeat(hi, BOUND_STARTS, axis=0)
+    Q = lo_s + rng.uniform(size=lo_s.shape) * (hi_s - lo_s)
+    Q[::BOUND_STARTS] = np.clip(q0, lo, hi)
+    h, g = manip.costs_and_gradients(data, Q)
+    step = np.full(Q.shape[0], 0.3)
+    for _ in range(BOUND_STEPS):
+        scale = np.max(np.abs(g), axis=1, keepdims=True) + 1e-12
+        trial = np.clip(Q - step[:, None] * g / scale, lo_s, hi_s)
+        h_t, g_t = manip.costs_and_gradients(data, trial)
+        better = h_t < h
+        Q[better], h[better], g[better] = trial[better], h_t[better], g_t[better]
+        step = np.where(better, 1.5 * step, 0.5 * step)
+    best = np.min(h.reshape(BOUND_TIMES, BOUND_STARTS), axis=1)  # h = ln(lambda_max / lambda)
+    frac = np.minimum(np.exp(-best), 1.0)
+    return float(np.trapezoid(frac, times) / max(float(duration), 1e-12))
+
+
 # ---------------------------------------------------------------------------- planning
+#: sigma_S of the obstacle problems; None = the planner's own (default 0.01). The paper's table
+#: setting, 0.1, was used up to METHOD.md section 26: on the random obstacle problems it cost
+#: 0.1-0.17 lambda_max per plan (seed 1: 6 of 16) and the default plans stayed collision-free.
+OBSTACLE_SIGMA_SINGULARITY: Optional[float] = None
+
+
 def _config_for(problem: BenchProblem, base: PlannerConfig) -> PlannerConfig:
-    """The paper's settings: sigma_S = 0.1 (Sigma_S = 1e-2) with obstacles, the defaults without."""
-    return base.with_changes(sigma_singularity=0.1) if problem.obstacles else base
+    """The planner's settings (with :data:`OBSTACLE_SIGMA_SINGULARITY` for obstacle problems when set)."""
+    if problem.obstacles and OBSTACLE_SIGMA_SINGULARITY is not None:
+        return base.with_changes(sigma_singularity=OBSTACLE_SIGMA_SINGULARITY)
+    return base
 
 
 #: Default duration policy: at least this long, s, and this multiple of the rest-to-rest bound.
@@ -449,7 +519,14 @@ def run_problem(
     ``duration`` None = :func:`problem_duration`, 0.0 = the planner's shortest feasible.
     """
     config = _config_for(problem, planner.config)
-    p = Planner(planner.robot, config, problem.obstacles, planner.capsules, lambda_max=planner.lambda_max)
+    p = Planner(
+        planner.robot,
+        config,
+        problem.obstacles,
+        planner.capsules,
+        lambda_max=planner.lambda_max,
+        collision_meshes=planner.collision_meshes,
+    )
     if duration is None:
         duration = problem_duration(p, problem)
     gpmp2 = _plan(p, problem, False, duration, mesh)
@@ -470,7 +547,11 @@ def run_problem(
         )
         if neo.arrived and neo.arrival_time_s > 0:
             neo_plan = _plan(p, problem, True, neo.arrival_time_s, mesh)
-    return ProblemOutcome(problem, p.lambda_max, gpmp2, aware, neo, neo_check, neo_plan)
+    contact = p.self_checker is not None and p.self_checker.min_clearance(p._data, problem.start)[0] < 0.0
+    bound = math.nan
+    if math.isfinite(aware.duration_s):
+        bound = reachable_lambda_bound(p.manipulability, p._data, problem.start, p.robot.limits, aware.duration_s)
+    return ProblemOutcome(problem, p.lambda_max, gpmp2, aware, neo, neo_check, neo_plan, contact, bound)
 
 
 # ---------------------------------------------------------------------------- summary
@@ -566,6 +647,12 @@ def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
         "largest possible ratio, lambda_max / GPMP2 mean lambda (both ok)": _spread(
             [o.lambda_max / max(o.gpmp2.mean_lambda, 1e-12) for o in both], ".2f"
         ),
+        "ratio bound by the limits, reachable-box bound / GPMP2 mean lambda (both ok)": _spread(
+            [o.lambda_bound * o.lambda_max / max(o.gpmp2.mean_lambda, 1e-12) for o in both], ".2f"
+        ),
+        "singularity-aware mean lambda / reachable-box bound (both ok)": _spread(
+            [o.aware.mean_lambda / (o.lambda_bound * o.lambda_max) for o in both], ".2f"
+        ),
         "mean lambda / lambda_max, GPMP2 ok": _spread([o.gpmp2.mean_lambda / o.lambda_max for o in ok_g], ".2f"),
         "mean lambda / lambda_max, singularity-aware ok": _spread(
             [o.aware.mean_lambda / o.lambda_max for o in ok_s], ".2f"
@@ -581,6 +668,12 @@ def _column(outcomes: Sequence[ProblemOutcome]) -> Dict[str, str]:
         ),
         "singularity-aware ok plans from another end configuration": _count(
             [_from_other_end(o.aware.result) for o in ok_s]
+        ),
+        "starts whose capsules overlap (meshes apart): planned, GPMP2 ok / singularity-aware ok": (
+            f"{sum(o.start_capsule_contact and o.aware.result is not None for o in outcomes)}/"
+            f"{sum(o.start_capsule_contact for o in outcomes)}, "
+            f"{sum(o.start_capsule_contact and o.gpmp2.ok for o in outcomes)} / "
+            f"{sum(o.start_capsule_contact and o.aware.ok for o in outcomes)}"
         ),
         "problems refused before planning (both planners)": _count(
             [o.gpmp2.result is None and o.aware.result is None for o in outcomes]
@@ -695,7 +788,8 @@ def run_random(args) -> int:
     duration = _parse_duration(args.duration)
     robots = {name: load_bench_robot(name) for name in names}
     meshes = {name: independent_mesh_checker(robot) for name, robot in robots.items()}
-    planners = {name: Planner(robot) for name, robot in robots.items()}
+    # the planners get the meshes to decide starts their capsules see in self-collision (METHOD.md section 26)
+    planners = {name: Planner(robot, collision_meshes=load_collision_meshes(robot)) for name, robot in robots.items()}
     problems = make_problems(robots, args.problems, args.seed, meshes, {n: p.lambda_max for n, p in planners.items()})
     neo_settings = None if args.no_neo else NeoSettings()
     outcomes = []
