@@ -164,14 +164,17 @@ class Probe:
         request.goal = goal_to_point_stamped(goal, "base_link")
         request.duration = float(duration)  # the configured default (0 = the shortest feasible)
         done = {}
+        answered = threading.Event()  # waited on, not polled: this thread takes no GIL from the executor
+
+        def on_done(_future):
+            done.setdefault("t", time.perf_counter())
+            answered.set()
+
         self.last_call_ns = time.time_ns()  # the node's clock is the system clock: request -> callback
         t0 = time.perf_counter()
         future = self.client.call_async(request)
-        future.add_done_callback(lambda f: done.setdefault("t", time.perf_counter()))
-        deadline = time.monotonic() + timeout
-        while "t" not in done and time.monotonic() < deadline:
-            time.sleep(0.001)
-        if "t" not in done:
+        future.add_done_callback(on_done)
+        if not answered.wait(timeout):
             return None, None
         return done["t"] - t0, future.result()
 
@@ -218,6 +221,9 @@ SERVICE_PARTS = {
     "worker_ipc": "planning minus the worker's own time (pipe, pickling)",
     "after_plan": "plan back -> response ready (limit check, message, response)",
     "to_client": "response ready -> answer in this probe (executor resuming the callback, serializing, DDS)",
+    "resume": "of to_client: response ready -> the node's executor resumed the service callback",
+    "send": "of to_client: resumed -> response handed to the middleware (serializing, writing)",
+    "delivery": "of to_client: response sent -> answer in this probe (DDS, the probe's executor)",
 }
 
 
@@ -246,6 +252,9 @@ def breakdown(probe, rows) -> dict:
             "worker_ipc": planning - d["worker_time_s"],
             "after_plan": d.get("post_plan_s", float("nan")),
             "to_client": dt - to_callback - d["in_node_s"],
+            "resume": d.get("resumed_s", float("nan")),
+            "send": d.get("sent_s", float("nan")) - d.get("resumed_s", float("nan")),
+            "delivery": dt - to_callback - d["in_node_s"] - d.get("sent_s", float("nan")),
         }
         for k, v in values.items():
             parts[k].append(v)
@@ -429,6 +438,7 @@ def main(argv=None) -> int:
         "--prefix", default="", help="install prefix of the nodes (e.g. another checkout's install/manip_planner)"
     )
     p.add_argument("--domain-id", type=int, default=None)
+    p.add_argument("--no-run-log", action="store_true", help="planner_node without run logs (log_directory empty)")
     args = p.parse_args(argv)
 
     if args.post_only:
@@ -450,7 +460,11 @@ def main(argv=None) -> int:
     limits = ["-p", f"joint_limits:={args.joint_limits}"] if args.joint_limits else []
     sim = start_executable(prefix, "sim_arm", ["-p", f"initial_positions:={start}"] + limits, env, out / "sim_arm.log")
     planner = start_executable(
-        prefix, "planner_node", ["-p", f"log_directory:={out / 'logs'}"] + limits, env, out / "planner_node.log"
+        prefix,
+        "planner_node",
+        ["-p", "log_directory:=" + ("''" if args.no_run_log else str(out / "logs"))] + limits,
+        env,
+        out / "planner_node.log",
     )
     probe = None
     try:

@@ -42,7 +42,9 @@ class PlanReporter:
     node : PlannerNode
         Gives the clock, logger, ``_marker_pub``, ``_diag_pub``, ``run_log`` and ``_log_state()``.
     wait_quiet : callable
-        Called before each report.
+        Called before each report and between its parts (markers, each run-log message,
+        the diagnostics record): a report yields to a service request that arrives while it
+        runs.
     """
 
     def __init__(self, node, wait_quiet: Callable[[], None]):
@@ -112,6 +114,7 @@ class PlanReporter:
                 node._marker_pub.publish(markers)
             except Exception as exc:  # noqa: BLE001 - markers are cosmetic
                 node.get_logger().warn(f"markers not published: {exc}")
+            self._wait_quiet()
         diag = plan_diagnostics(
             stamp.to_msg(),
             node.get_fully_qualified_name(),
@@ -122,6 +125,8 @@ class PlanReporter:
             values=dict(context, **node._log_state()),
         )
         node.run_log.write_many(
-            [item for item in logged if item[1] is not None] + [(node._diag_pub.topic_name, diag, stamp.nanoseconds)]
+            [item for item in logged if item[1] is not None] + [(node._diag_pub.topic_name, diag, stamp.nanoseconds)],
+            wait=self._wait_quiet,
         )
+        self._wait_quiet()
         node._diag_pub.publish(diag)

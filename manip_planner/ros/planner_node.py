@@ -169,6 +169,7 @@ from manip_planner.ros.plan_action import PlanActionServer
 from manip_planner.ros.plan_reports import PlanReporter, inputs_logged
 from manip_planner.ros.plan_worker import PlannerSpec, PlanningTimeoutError, PlanWorker
 from manip_planner.ros.planner_cache import PlannerCache, static_key
+from manip_planner.ros.run_log import QuietWrites
 from manip_planner.ros.run_log import RunLog as _RunLog
 from manip_planner.ros.runtime_obstacles import RuntimeObstacles
 from manip_planner.ros.sent_trajectory import checked_trajectory_message
@@ -263,7 +264,7 @@ class PlannerNode(LifecycleNode):
         self._duplicates: Tuple[str, ...] = ()
         self.settings_topic = self.resolve_topic_name("~/settings")
         self._service_name = self.resolve_service_name("~/plan")
-        self._service_lock = threading.Lock()
+        self._service_lock = threading.Condition()  # notified when the service goes idle
         self._service_active = 0
         self._service_idle_since = time.monotonic()
         self._workers: Dict[str, PlanWorker] = {}
@@ -352,7 +353,12 @@ class PlannerNode(LifecycleNode):
         )
         # trajectories go out through FollowJointTrajectory or the topic, monitored (ros/trajectory_execution.py)
         self._trajectory_execution = TrajectoryExecution(
-            self, self._traj_pub, lambda: self.settings.execution, JOINT_STATES_TOPIC, self._diag_pub, self.run_log
+            self,
+            self._traj_pub,
+            lambda: self.settings.execution,
+            JOINT_STATES_TOPIC,
+            self._diag_pub,
+            QuietWrites(self.run_log, self._wait_for_service_idle),  # execution records yield to the service too
         )
         self._interfaces = [self._js_sub, self._goal_sub, self._pose_sub, self._obstacles_sub, self._srv]
         if self.settings.robot_description_topic:
@@ -422,6 +428,8 @@ class PlannerNode(LifecycleNode):
         if not self._workers:
             return
         self._stop.set()
+        with self._service_lock:
+            self._service_lock.notify_all()  # threads waiting for the service to go idle see the stop
         self._mailbox.close()
         for worker in self._workers.values():
             worker.close()  # unblocks any thread waiting on a plan
@@ -792,34 +800,63 @@ class PlannerNode(LifecycleNode):
     # ------------------------------------------------------------------ service
     async def _on_plan_request(self, request, response):
         """Plan in a pool thread (which waits on the worker) and await it: the executor
-        keeps serving parameters, topics and shutdown meanwhile."""
+        keeps serving parameters, topics and shutdown meanwhile.
+
+        The request counts as being served (topic goals and reports yield, see
+        :meth:`_yield_to_service`) from this callback until its response has been handed to
+        the middleware: the executor sends it when this coroutine returns, and the task
+        created just before runs after that send. The plan's report is queued only then.
+        """
         received = time.monotonic()
         executor = self.executor
         if executor is None:  # not spinning in an executor (direct calls in tests)
             return self._serve_plan(request, response, received)
-        done = Future(executor=executor)
-        done.add_done_callback(lambda _f: None)  # set_result then wakes the executor
-
-        def run():
-            try:
-                done.set_result(self._serve_plan(request, response, received))
-            except BaseException as exc:  # noqa: BLE001 - delivered to the awaiting callback
-                done.set_exception(exc)
-
+        self._yield_to_service(True)
+        reports: list = []
         try:
-            self._service_pool.submit(run)
-        except RuntimeError:  # shutting down
-            return fill_error(response, "planner_unavailable", "the node is shutting down", 0.0)
-        return await done
+            done = Future(executor=executor)
+            done.add_done_callback(lambda _f: None)  # set_result then wakes the executor
+
+            def run():
+                try:
+                    done.set_result(self._plan_for_service(request, response, received, reports=reports))
+                except BaseException as exc:  # noqa: BLE001 - delivered to the awaiting callback
+                    done.set_exception(exc)
+
+            try:
+                self._service_pool.submit(run)
+            except RuntimeError:  # shutting down
+                response = fill_error(response, "planner_unavailable", "the node is shutting down", 0.0)
+            else:
+                response = await done
+        except BaseException:
+            self._service_answered(reports, None)
+            raise
+        executor.create_task(self._service_answered, reports, time.monotonic())
+        return response
+
+    def _service_answered(self, reports: list, resumed: Optional[float]) -> None:
+        """After a service response was sent (or the request failed): the service may go idle,
+        and the plan's report is queued with the times of its answer."""
+        sent = time.monotonic()
+        for args in reports:
+            context = args[7]
+            ready = context.pop("response_ready", None)
+            if ready is not None and resumed is not None:
+                context["resumed_s"] = resumed - ready  # response ready -> executor resumed the callback
+                context["sent_s"] = sent - ready  # response ready -> handed to the middleware
+            self._reports.plan(*args)
+        self._yield_to_service(False)
 
     def _serve_plan(self, request, response, received: float, job=None):
         """Serve one request (or, with ``job``, one action goal); topic planning and reporting
         yield meanwhile (see :meth:`_yield_to_service`)."""
         self._yield_to_service(True)
+        reports: list = []
         try:
-            return self._plan_for_service(request, response, received, job)
+            return self._plan_for_service(request, response, received, job, reports)
         finally:
-            self._yield_to_service(False)
+            self._service_answered(reports, None)
 
     def _plan_action_goal(self, job):
         """The action's plan function (in the action's planning thread): as a service request,
@@ -835,22 +872,35 @@ class PlannerNode(LifecycleNode):
             first, last = starting and self._service_active == 1, not starting and self._service_active == 0
             if last:
                 self._service_idle_since = time.monotonic()
+                self._service_lock.notify_all()
         if first:
             self._workers["topic"].pause()
         elif last:
             self._workers["topic"].resume()
 
     def _wait_for_service_idle(self) -> None:
-        """Until no service request is being served and its response had time to leave (bounded)."""
-        deadline = time.monotonic() + 2.0 * PARAMETER_CHECK_TIMEOUT_S
-        while not self._stop.is_set() and time.monotonic() < deadline:
-            with self._service_lock:
-                idle = self._service_active == 0 and time.monotonic() - self._service_idle_since > REPORT_QUIET_S
-            if idle:
-                return
-            time.sleep(0.002)
+        """Until no service request is being served and its response had time to leave (bounded).
 
-    def _plan_for_service(self, request, response, received: float, job=None):
+        The waiting threads sleep on a condition (no polling that would take the GIL from the
+        service's threads); woken when the service goes idle, they wait out :data:`REPORT_QUIET_S`.
+        """
+        deadline = time.monotonic() + 2.0 * PARAMETER_CHECK_TIMEOUT_S
+        with self._service_lock:
+            while not self._stop.is_set():
+                now = time.monotonic()
+                if now >= deadline:
+                    return
+                if self._service_active == 0:
+                    quiet_left = self._service_idle_since + REPORT_QUIET_S - now
+                    if quiet_left <= 0.0:
+                        return
+                    self._service_lock.wait(quiet_left)
+                else:
+                    self._service_lock.wait(min(deadline - now, 0.5))  # 0.5 s: the stop is seen too
+
+    def _plan_for_service(self, request, response, received: float, job=None, reports: Optional[list] = None):
+        """Plan one request; its report goes to ``reports`` (queued by the caller once the
+        response is out) or, without ``reports``, to the reporter at once."""
         source = "service" if job is None else "action"
         plan_id = self._next_plan_id()
         t_start = time.perf_counter()
@@ -923,6 +973,7 @@ class PlannerNode(LifecycleNode):
                 exc,
                 context,
                 inputs_logged(start_topic, js_msg, js_ns, goal_topic, request.goal, start_ns),
+                reports,
             )
             if job is not None and isinstance(exc, PlanningCanceledError):
                 raise  # the action ends the goal as canceled / preempted
@@ -970,6 +1021,7 @@ class PlannerNode(LifecycleNode):
             extra.append((self.resolve_topic_name(f"{prefix}/trajectory"), traj_msg, publish_ns))
         if executed:
             extra.append((self._traj_pub.topic_name, traj_msg, publish_ns))
+        context["response_ready"] = time.monotonic()
         self._finish(
             source,
             settings,
@@ -980,12 +1032,16 @@ class PlannerNode(LifecycleNode):
             error,
             context,
             inputs_logged(start_topic, js_msg, js_ns, goal_topic, request.goal, start_ns) + extra,
+            reports,
         )
         return response
 
     # ------------------------------------------------------------------ outputs
-    def _reject(self, source: str, exc: BaseException, context: Dict[str, Any], logged) -> Tuple[str, str]:
-        """Report an input that could not be planned: log line, diagnostics, run log."""
+    def _reject(
+        self, source: str, exc: BaseException, context: Dict[str, Any], logged, reports: Optional[list] = None
+    ) -> Tuple[str, str]:
+        """Report an input that could not be planned: log line, diagnostics, run log (queued, or
+        appended to ``reports``)."""
         code = error_code_for(exc)
         message = str(exc) if str(exc) else type(exc).__name__
         if code == "internal_error":
@@ -993,12 +1049,32 @@ class PlannerNode(LifecycleNode):
             self.get_logger().error(f"[internal_error] {source}: {message}\n{traceback.format_exc()}")
         else:
             self.get_logger().error(f"[{code}] {source}: {message}")
-        self._reports.plan(source, None, None, None, None, code, message, context, logged)
+        self._report((source, None, None, None, None, code, message, context, logged), reports)
         return code, message
 
-    def _finish(self, source: str, settings: NodeSettings, robot, result, sampled, goal, error: str, context, logged):
-        """Queue the markers, diagnostics and run log of a plan (the trajectory is out already)."""
-        self._reports.plan(source, settings, robot, result, sampled, error, "", context, logged, goal)
+    def _finish(
+        self,
+        source: str,
+        settings: NodeSettings,
+        robot,
+        result,
+        sampled,
+        goal,
+        error: str,
+        context,
+        logged,
+        reports: Optional[list] = None,
+    ):
+        """Queue the markers, diagnostics and run log of a plan (the trajectory is out already;
+        a service plan's go to ``reports``, queued once its response is out)."""
+        self._report((source, settings, robot, result, sampled, error, "", context, logged, goal), reports)
+
+    def _report(self, args: tuple, reports: Optional[list]) -> None:
+        """:meth:`PlanReporter.plan` of ``args`` now, or later: appended to ``reports``."""
+        if reports is None:
+            self._reports.plan(*args)
+        else:
+            reports.append(args)
 
     def _log_state(self) -> Dict[str, Any]:
         return {

@@ -29,7 +29,7 @@ What is recorded, and how (see :class:`RunLog`):
 from __future__ import annotations
 
 import threading
-from typing import Optional
+from typing import Callable, Optional
 
 import yaml
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -37,7 +37,7 @@ from std_msgs.msg import String
 
 from manip_planner.ros.bag.qos import offered_qos_profiles
 
-__all__ = ["LOG_PREFIX", "COMMAND_TYPES", "RunLog", "log_topic_name"]
+__all__ = ["LOG_PREFIX", "COMMAND_TYPES", "RunLog", "QuietWrites", "log_topic_name"]
 
 #: Prefix of the recorded name of a controller command topic.
 LOG_PREFIX = "/manip_planner/log"
@@ -221,18 +221,22 @@ class RunLog:
                 pass
             self._report(directory, exc)
 
-    def write_many(self, items) -> None:
+    def write_many(self, items, wait: Optional[Callable[[], None]] = None) -> None:
         """Write ``(topic, msg, stamp_ns[, qos])`` items as one group, then flush.
 
         ``qos`` is used only when the topic has no publisher in the graph. Flushing after
         every plan puts it on disk with a current summary and ``metadata.yaml``: a
-        ``kill -9`` loses nothing that was logged before it.
+        ``kill -9`` loses nothing that was logged before it. ``wait`` (optional) is called
+        before each item: the node's writers yield to a service request between messages
+        (serializing one is pure Python holding the GIL, ~2 ms for a 201-point trajectory).
         """
         self.attach_services()
         with self._lock:
             if self._closed or not self._open(self._node.settings.log_directory):
                 return
             for item in items:
+                if wait is not None:
+                    wait()
                 self._write_locked(*item)
             if self._logger is not None:
                 try:
@@ -277,3 +281,19 @@ class RunLog:
         with self._lock:
             self._close_locked()
             self._closed = True
+
+
+class QuietWrites:
+    """The writes of a :class:`RunLog` that wait for ``wait_quiet()`` before each message.
+
+    Given to writers in threads of their own (the execution records) so that they yield
+    to a service request as the node's reports do.
+    """
+
+    def __init__(self, run_log: RunLog, wait_quiet: Callable[[], None]):
+        self._run_log = run_log
+        self._wait_quiet = wait_quiet
+
+    def write_many(self, items) -> None:
+        """:meth:`RunLog.write_many` of ``items``, waiting before each one."""
+        self._run_log.write_many(items, wait=self._wait_quiet)
