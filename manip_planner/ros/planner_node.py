@@ -39,10 +39,14 @@ with the GIL held) is killed and replaced, and the plan is answered with ``timeo
 A worker that crashes is replaced too (``planner_crashed``). The executor only stores
 what arrives: the service callback is a coroutine awaiting a pool thread, so
 parameters, topics and SIGINT are served while any plan runs. Topic goals yield to the
-service: while a service request is served the topic worker is paused (SIGSTOP; its
-deadline is extended by the pause) and reports wait, so the service plans on a quiet
-node. The topic thread also waits for the service to go idle before it checks and publishes
-a topic plan. A parameter change that affects the planner is validated by building that planner
+service: a service request is being served from its callback until its response has been
+handed to the middleware (a task the executor runs after the send); meanwhile the topic
+worker is paused (SIGSTOP; its deadline is extended by the pause), goal messages wait in
+their reader queue, the topic thread holds back a finished topic plan, and the reports and
+execution records wait, also between the messages they write (a plan's report, the service
+plan's too, starts only after the response is out). The waiting threads sleep on a
+condition, so nothing polls, and they wait :data:`REPORT_QUIET_S` more for the response
+to reach its client. A parameter change that affects the planner is validated by building that planner
 in a throw-away worker, exactly as the first plan would (a value that crashes or hangs
 the planner is refused instead of failing every plan).
 

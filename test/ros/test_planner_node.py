@@ -116,6 +116,8 @@ def test_service_plan_succeeds_and_beats_plain_gpmp2(system):
     assert record["status"] in ("converged", "iteration_limit") and record["mean_manipulability"] == pytest.approx(
         ours.mean_manipulability
     )
+    # the record is written after the response was sent: it carries the times of that answer
+    assert record["sent_s"] >= record["resumed_s"] >= 0.0
     # a sanity bound on the service's own overhead (the overhead figures are in scripts/bench_node.py);
     # generous, as the first call also builds the worker's planner and the machine may be loaded
     assert ours.elapsed - ours.planning_time < 1.0

@@ -183,3 +183,45 @@ def test_service_introspection_is_enabled_and_events_recorded_on_request(
     assert ("/introspected/do/_service_event" in topics) == record_events
     server.destroy_node()
     client_node.destroy_node()
+
+
+class _FakeNode:
+    """What :class:`RunLog` reads from the planner node, without a ROS graph."""
+
+    services: list = []
+    settings_topic = "/planner_node/settings"
+
+    def __init__(self, directory):
+        from types import SimpleNamespace
+
+        self.settings = SimpleNamespace(log_directory=str(directory), values={"sample_rate": 100.0})
+
+    def get_name(self):
+        return "planner_node"
+
+    def get_fully_qualified_name(self):
+        return "/planner_node"
+
+    def get_publishers_info_by_topic(self, topic):
+        return []
+
+    def get_logger(self):
+        return rclpy.logging.get_logger("run_log_test")
+
+
+def test_quiet_writes_wait_before_each_message_and_write_them_all(tmp_path):
+    from std_msgs.msg import String
+
+    from manip_planner.ros.bag.reader import read_bag
+    from manip_planner.ros.run_log import QuietWrites, RunLog
+
+    log = RunLog(_FakeNode(tmp_path))
+    seen = []  # messages in the bag writer each time the writer waited
+    writes = QuietWrites(log, lambda: seen.append(log._logger.message_count))
+    items = [(f"/t{k}", String(data=f"m{k}"), 1_000 + k) for k in range(3)]
+    writes.write_many(items)
+    path = log.path
+    log.close()
+    assert seen == [1, 2, 3]  # after the settings record, before each of the three messages
+    got = [(topic, msg.data, stamp) for topic, msg, stamp in read_bag(path) if topic != _FakeNode.settings_topic]
+    assert got == [(topic, msg.data, stamp) for topic, msg, stamp in items]
