@@ -36,11 +36,14 @@ hold the Planner and the iSAM2 replanner. Every plan has a deadline,
 ``allowed_planning_time`` (parameter, or per request) plus
 :data:`PLANNING_GRACE_S`; a worker that misses it (e.g. a native library looping
 with the GIL held) is killed and replaced, and the plan is answered with ``timeout``.
-A worker that crashes is replaced too (``planner_crashed``). The executor only stores
-what arrives: the service callback is a coroutine awaiting a pool thread, so
-parameters, topics and SIGINT are served while any plan runs. Topic goals yield to the
+A worker that crashes is replaced too (``planner_crashed``). The node's executor only
+stores what arrives: ``~/plan`` is served in a thread of its own (a hidden node
+``_<name>_plan`` with its own executor, :mod:`manip_planner.ros.service_thread`), which
+takes a request, waits on the worker without the GIL and answers, so parameters, topics
+and SIGINT are served while any plan runs and the executor's work (a goal flood, joint
+states) is not on a request's path. Topic goals yield to the
 service: a service request is being served from its callback until its response has been
-handed to the middleware (a task the executor runs after the send); meanwhile the topic
+handed to the middleware (a task the service's executor runs after the send); meanwhile the topic
 worker is paused (SIGSTOP; its deadline is extended by the pause), goal messages wait in
 their reader queue, the topic thread holds back a finished topic plan, and the reports and
 execution records wait, also between the messages they write (a plan's report, the service
@@ -109,7 +112,6 @@ that cannot be written is reported once; planning continues without a log.
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
 import functools
 import gc
@@ -126,7 +128,6 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
@@ -177,6 +178,7 @@ from manip_planner.ros.run_log import QuietWrites
 from manip_planner.ros.run_log import RunLog as _RunLog
 from manip_planner.ros.runtime_obstacles import RuntimeObstacles
 from manip_planner.ros.sent_trajectory import checked_trajectory_message
+from manip_planner.ros.service_thread import ServiceThread
 from manip_planner.ros.trajectory_execution import TrajectoryExecution
 from manip_planner_msgs.action import PlanTrajectory as PlanTrajectoryAction
 from manip_planner_msgs.msg import ObstacleArray
@@ -216,6 +218,24 @@ _LATCHED = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+
+
+class _YieldingGroup(MutuallyExclusiveCallbackGroup):
+    """A callback group that executes nothing while ``busy()`` (then one callback at a time).
+
+    The executor leaves its entities out of the wait set meanwhile (their messages wait in
+    the reader queue); whoever ends ``busy`` wakes the executor.
+    """
+
+    def __init__(self, busy):
+        super().__init__()
+        self._busy = busy
+
+    def can_execute(self, entity) -> bool:
+        return not self._busy() and super().can_execute(entity)
+
+    def beginning_execution(self, entity) -> bool:
+        return not self._busy() and super().beginning_execution(entity)
 
 
 class _WorkerBackend:
@@ -274,6 +294,7 @@ class PlannerNode(LifecycleNode):
         self._workers: Dict[str, PlanWorker] = {}
         self._interfaces: list = []  # what activate creates and deactivate destroys
         self._action = None
+        self._plan_server: Optional[ServiceThread] = None
         self._trajectory_execution = None
         self.run_log = None
         self._stop = threading.Event()
@@ -305,9 +326,6 @@ class PlannerNode(LifecycleNode):
         }  # the service never waits behind topic goals
         for worker in self._workers.values():
             worker.start()
-        self._service_pool = concurrent.futures.ThreadPoolExecutor(
-            max_workers=4, thread_name_prefix="planner_node_service"
-        )
         self._traj_pub = self.create_lifecycle_publisher(JointTrajectory, self.settings.trajectory_topic, _RELIABLE)
         self._marker_pub = self.create_lifecycle_publisher(MarkerArray, "~/markers", _RELIABLE)
         self._diag_pub = self.create_lifecycle_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, _RELIABLE)
@@ -329,23 +347,21 @@ class PlannerNode(LifecycleNode):
         self._js_sub = self.create_subscription(
             JointState, JOINT_STATES_TOPIC, self._on_joint_state, qos_profile_sensor_data
         )
-        # Goal topics share the service's callback group: while a service request is served (its
-        # coroutine holds the group) goal messages wait in their reader queue (KEEP_LAST 10) instead
-        # of costing the executor a callback each; the latest are taken, and coalesced, after the answer.
-        self._service_group = MutuallyExclusiveCallbackGroup()
+        # Goal topics yield to the service: while a service request is served their group does not
+        # execute, so goal messages wait in their reader queue (KEEP_LAST 10) instead of costing the
+        # executor a callback each; the latest are taken, and coalesced, after the answer.
+        self._goal_group = _YieldingGroup(lambda: self._service_active > 0)
         self._goal_sub = self.create_subscription(
-            PointStamped, GOAL_TOPIC, self._on_goal, _RELIABLE, callback_group=self._service_group
+            PointStamped, GOAL_TOPIC, self._on_goal, _RELIABLE, callback_group=self._goal_group
         )
         self._pose_sub = self.create_subscription(
-            PoseStamped, GOAL_POSE_TOPIC, self._on_goal, _RELIABLE, callback_group=self._service_group
+            PoseStamped, GOAL_POSE_TOPIC, self._on_goal, _RELIABLE, callback_group=self._goal_group
         )
         self._obstacles_sub = self.create_subscription(ObstacleArray, OBSTACLES_TOPIC, self._on_obstacles, _RELIABLE)
-        # The service's own callback group: rclpy holds a callback group for as long as a
-        # coroutine callback of it runs, so in the default group a plan being awaited would
-        # block the parameter services and the topic callbacks.
-        self._srv = self.create_service(
-            PlanTrajectory, "~/plan", self._on_plan_request, callback_group=self._service_group
-        )
+        # The service in a thread of its own (a hidden node and executor): a request is taken,
+        # planned and answered there, never waiting on this executor (goal floods, joint states).
+        self._plan_server = ServiceThread(self, PlanTrajectory, self._service_name, self._on_plan_request, "plan")
+        self._srv = self._plan_server.service
         self.run_log.record_service(self._srv)
         # the action in its own group too (its goal, cancel and result requests never wait on other callbacks)
         self._action = PlanActionServer(
@@ -364,7 +380,7 @@ class PlannerNode(LifecycleNode):
             self._diag_pub,
             QuietWrites(self.run_log, self._wait_for_service_idle),  # execution records yield to the service too
         )
-        self._interfaces = [self._js_sub, self._goal_sub, self._pose_sub, self._obstacles_sub, self._srv]
+        self._interfaces = [self._js_sub, self._goal_sub, self._pose_sub, self._obstacles_sub]
         if self.settings.robot_description_topic:
             self._interfaces.append(
                 self.create_subscription(
@@ -412,6 +428,9 @@ class PlannerNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def _deactivate(self) -> None:
+        if self._plan_server is not None:
+            self._plan_server.destroy()
+            self._plan_server = None
         if self._action is not None:
             self._action.destroy()
             self._action = None
@@ -437,7 +456,6 @@ class PlannerNode(LifecycleNode):
         self._mailbox.close()
         for worker in self._workers.values():
             worker.close()  # unblocks any thread waiting on a plan
-        self._service_pool.shutdown(wait=False, cancel_futures=True)
         if self._worker.is_alive() and threading.current_thread() is not self._worker:
             self._worker.join(timeout=10.0)
         self._reports.close()
@@ -611,7 +629,7 @@ class PlannerNode(LifecycleNode):
             if self.count_services(self._service_name) > 1:
                 for name, namespace in self.get_node_names_and_namespaces():
                     path = _node_path(namespace, name)
-                    if path == own:
+                    if path == own or (self._plan_server is not None and path == self._plan_server.node_path):
                         continue
                     try:
                         served = self.get_service_names_and_types_by_node(name, namespace)
@@ -802,41 +820,28 @@ class PlannerNode(LifecycleNode):
             )
 
     # ------------------------------------------------------------------ service
-    async def _on_plan_request(self, request, response):
-        """Plan in a pool thread (which waits on the worker) and await it: the executor
-        keeps serving parameters, topics and shutdown meanwhile.
+    def _on_plan_request(self, request, response):
+        """Plan a request in the service's own thread (:class:`ServiceThread`; it waits on the
+        worker without the GIL): the node's executor keeps serving parameters, topics and
+        shutdown meanwhile, and is not on the request's path.
 
         The request counts as being served (topic goals and reports yield, see
         :meth:`_yield_to_service`) from this callback until its response has been handed to
-        the middleware: the executor sends it when this coroutine returns, and the task
-        created just before runs after that send. The plan's report is queued only then.
+        the middleware: the service's executor sends it when this callback returns, then runs
+        the task created just before. The plan's report is queued only then.
         """
         received = time.monotonic()
-        executor = self.executor
-        if executor is None:  # not spinning in an executor (direct calls in tests)
+        server = self._plan_server
+        if server is None:  # not served by the service thread (direct calls)
             return self._serve_plan(request, response, received)
         self._yield_to_service(True)
         reports: list = []
         try:
-            done = Future(executor=executor)
-            done.add_done_callback(lambda _f: None)  # set_result then wakes the executor
-
-            def run():
-                try:
-                    done.set_result(self._plan_for_service(request, response, received, reports=reports))
-                except BaseException as exc:  # noqa: BLE001 - delivered to the awaiting callback
-                    done.set_exception(exc)
-
-            try:
-                self._service_pool.submit(run)
-            except RuntimeError:  # shutting down
-                response = fill_error(response, "planner_unavailable", "the node is shutting down", 0.0)
-            else:
-                response = await done
+            response = self._plan_for_service(request, response, received, reports=reports)
         except BaseException:
             self._service_answered(reports, None)
             raise
-        executor.create_task(self._service_answered, reports, time.monotonic())
+        server.after_send(self._service_answered, reports, time.monotonic())
         return response
 
     def _service_answered(self, reports: list, resumed: Optional[float]) -> None:
@@ -847,7 +852,7 @@ class PlannerNode(LifecycleNode):
             context = args[7]
             ready = context.pop("response_ready", None)
             if ready is not None and resumed is not None:
-                context["resumed_s"] = resumed - ready  # response ready -> executor resumed the callback
+                context["resumed_s"] = resumed - ready  # response ready -> the callback returned it
                 context["sent_s"] = sent - ready  # response ready -> handed to the middleware
             self._reports.plan(*args)
         self._yield_to_service(False)
@@ -881,6 +886,9 @@ class PlannerNode(LifecycleNode):
             self._workers["topic"].pause()
         elif last:
             self._workers["topic"].resume()
+            executor = self.executor
+            if executor is not None:
+                executor.wake()  # the goal topics can execute again: waited on from now
 
     def _wait_for_service_idle(self) -> None:
         """Until no service request is being served and its response had time to leave (bounded).
