@@ -96,7 +96,11 @@ class Probe:
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 100)
         self.node.create_subscription(JointState, "/joint_states", self._on_js, qos_profile_sensor_data)
         self.goal_pub = self.node.create_publisher(PointStamped, "/goal_point", 100)
-        self.client = self.node.create_client(PlanTrajectory, "/planner_node/plan")
+        # the service client on a node and executor of its own, as a client that only calls the
+        # service would be: its answers never queue behind this probe's trajectories, diagnostics
+        # and joint states
+        self.client_node = rclpy.create_node("bench_probe_client", context=self.context)
+        self.client = self.client_node.create_client(PlanTrajectory, "/planner_node/plan")
         self.params = self.node.create_client(SetParameters, "/planner_node/set_parameters")
         self.PlanTrajectory = PlanTrajectory
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -106,6 +110,10 @@ class Probe:
         gc.freeze()  # as the node does: no full collector passes over the start-up objects
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()
+        self.client_executor = SingleThreadedExecutor(context=self.context)
+        self.client_executor.add_node(self.client_node)
+        self.client_thread = threading.Thread(target=self.client_executor.spin, daemon=True)
+        self.client_thread.start()
 
     def _on_traj(self, msg):
         with self.lock:
@@ -195,7 +203,9 @@ class Probe:
         import rclpy
 
         self.executor.shutdown()
+        self.client_executor.shutdown()
         self.node.destroy_node()
+        self.client_node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 
 
@@ -439,6 +449,7 @@ def main(argv=None) -> int:
     )
     p.add_argument("--domain-id", type=int, default=None)
     p.add_argument("--no-run-log", action="store_true", help="planner_node without run logs (log_directory empty)")
+    p.add_argument("--raw", default="", help="append the flood section's per-call parts (JSON lines) to this file")
     args = p.parse_args(argv)
 
     if args.post_only:
@@ -700,6 +711,11 @@ def main(argv=None) -> int:
         )
         for label, rows in (("without the flood", quiet), ("during the flood", service)):
             parts = breakdown(probe, rows)
+            if parts and args.raw:
+                import json
+
+                with open(args.raw, "a", encoding="utf-8") as fh:
+                    fh.write(json.dumps({"label": label, "prefix": str(prefix), "parts": parts}) + "\n")
             if parts:
                 print(f"   where the service's time goes {label} (p50 / p95 ms, {len(parts['total'])} calls):")
                 print("      " + "; ".join(f"{k} {fmt_ms(v)}" for k, v in parts.items()))
