@@ -48,6 +48,8 @@ class ServiceThread:
 
     def __init__(self, owner, srv_type, name: str, callback: Callable, suffix: str = "service"):
         self._owner = owner
+        self._lock = threading.Lock()
+        self._pending: list = []  # after_send calls not run yet
         self.node = rclpy.create_node(
             f"_{owner.get_name()}_{suffix}",
             namespace=owner.get_namespace(),
@@ -68,8 +70,29 @@ class ServiceThread:
 
     def after_send(self, function: Callable, *args) -> None:
         """Run ``function(*args)`` in the thread after the response being returned has been sent
-        (the executor sends it when the callback returns, then runs the tasks created meanwhile)."""
-        self._executor.create_task(function, *args)
+        (the executor sends it when the callback returns, then runs the tasks created meanwhile).
+
+        Each call runs exactly once: if the executor stops first, :meth:`destroy` runs it.
+        """
+        entry = (function, args)
+        with self._lock:
+            self._pending.append(entry)
+
+        def run():
+            if self._take(entry):
+                function(*args)
+
+        try:
+            self._executor.create_task(run)
+        except Exception:  # noqa: BLE001 - the executor was shut down meanwhile: nothing will be sent
+            run()
+
+    def _take(self, entry) -> bool:
+        with self._lock:
+            if not any(e is entry for e in self._pending):
+                return False
+            self._pending = [e for e in self._pending if e is not entry]
+            return True
 
     def _spin(self) -> None:
         try:
@@ -87,3 +110,7 @@ class ServiceThread:
             self._thread.join(timeout=DESTROY_WAIT_S)
         self.node.destroy_service(self.service)
         self.node.destroy_node()
+        with self._lock:
+            pending, self._pending = self._pending, []
+        for function, args in pending:  # e.g. a request answered after the executor stopped
+            function(*args)
