@@ -2,7 +2,8 @@
 """Benchmarks of the planner node (issue 3 targets); prints the figures.
 
 ``.venv/bin/python scripts/bench_node.py [--goals 20] [--replans 8] [--flood-seconds 10] [--flood-rate 200]
-[--service-period 0.25] [--joint-limits FILE] [--worker-only]``
+[--service-period 0.25] [--joint-limits FILE] [--worker-only] [--flood-only] [--prefix DIR] [--no-run-log]
+[--raw FILE]``
 
 Starts ``sim_arm`` and ``planner_node`` as processes (through the ament index, as
 ``ros2 run`` does; build first with ``bash scripts/setup_env.sh``) on a private
@@ -23,7 +24,11 @@ ROS_DOMAIN_ID and measures, from a probe node in this process:
    its own planning time (target: p95 <= 20 ms), its planning time against the same calls
    without the flood, the node's resident memory before and after, and whether the last
    goal got a plan, the node process's CPU, and where the service's time goes (client, callback,
-   before the plan, the worker round trip, after the plan, back to the client);
+   before the plan, the worker round trip, after the plan, back to the client: the node resuming
+   the request, sending the response, its delivery). The service client is on a node and
+   executor of its own in this probe (its answers do not queue behind the trajectories,
+   diagnostics and joint states the probe receives); ``--raw`` appends each call's parts to a
+   file (JSON lines) to pool interleaved runs;
 4. **post-processing** (in this process, no ROS graph): the node's work on a result before and
    now, side by side (see :func:`bench_post`).
 """
