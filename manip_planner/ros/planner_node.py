@@ -48,8 +48,9 @@ worker is paused (SIGSTOP; its deadline is extended by the pause), goal messages
 their reader queue, the topic thread holds back a finished topic plan, and the reports and
 execution records wait, also between the messages they write (a plan's report, the service
 plan's too, starts only after the response is out). The waiting threads sleep on a
-condition, so nothing polls, and they wait :data:`REPORT_QUIET_S` more for the response
-to reach its client. A parameter change that affects the planner is validated by building that planner
+condition, so nothing polls, and all of this waits :data:`REPORT_QUIET_S` more for the
+response to reach its client (a topic worker continuing at once took the CPU from the
+client receiving it). A parameter change that affects the planner is validated by building that planner
 in a throw-away worker, exactly as the first plan would (a value that crashes or hangs
 the planner is refused instead of failing every plan).
 
@@ -197,7 +198,8 @@ OBSTACLES_CHANGED = "obstacles_changed"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 #: Time a plan may overrun its allowed_planning_time before its worker is killed, s.
 PLANNING_GRACE_S = 0.2
-#: Quiet time after a service response before reports (markers, log, diagnostics) run, s.
+#: Quiet time after a service response was sent, for it to reach its client, before the topic
+#: worker continues, goal messages are taken and reports (markers, log, diagnostics) run, s.
 REPORT_QUIET_S = 0.01
 #: Period of the duplicate-node check, s.
 DUPLICATE_CHECK_PERIOD_S = 2.0
@@ -350,7 +352,7 @@ class PlannerNode(LifecycleNode):
         # Goal topics yield to the service: while a service request is served their group does not
         # execute, so goal messages wait in their reader queue (KEEP_LAST 10) instead of costing the
         # executor a callback each; the latest are taken, and coalesced, after the answer.
-        self._goal_group = _YieldingGroup(lambda: self._service_active > 0)
+        self._goal_group = _YieldingGroup(self._service_quiet)
         self._goal_sub = self.create_subscription(
             PointStamped, GOAL_TOPIC, self._on_goal, _RELIABLE, callback_group=self._goal_group
         )
@@ -884,11 +886,27 @@ class PlannerNode(LifecycleNode):
                 self._service_lock.notify_all()
         if first:
             self._workers["topic"].pause()
-        elif last:
-            self._workers["topic"].resume()
-            executor = self.executor
-            if executor is not None:
-                executor.wake()  # the goal topics can execute again: waited on from now
+        elif last:  # the topic goals go on once the response had REPORT_QUIET_S to reach its client
+            timer = threading.Timer(REPORT_QUIET_S, self._end_service_quiet, args=(self._service_idle_since,))
+            timer.daemon = True
+            timer.start()
+
+    def _end_service_quiet(self, idle_since: float) -> None:
+        """:data:`REPORT_QUIET_S` after the service went idle at ``idle_since`` (and stayed so): the
+        topic worker continues and the goal topics can execute again (the executor is woken)."""
+        with self._service_lock:
+            if self._service_active or self._service_idle_since != idle_since:
+                return  # a request came meanwhile: its end schedules this again
+            worker = self._workers.get("topic")
+        if worker is not None:
+            worker.resume()
+        executor = self.executor
+        if executor is not None:
+            executor.wake()  # the goal topics' group executes again: waited on from now
+
+    def _service_quiet(self) -> bool:
+        """True while a service request is served and for :data:`REPORT_QUIET_S` after its answer."""
+        return self._service_active > 0 or time.monotonic() - self._service_idle_since < REPORT_QUIET_S
 
     def _wait_for_service_idle(self) -> None:
         """Until no service request is being served and its response had time to leave (bounded).
