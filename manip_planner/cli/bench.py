@@ -6,8 +6,10 @@ planners) of the paper's scenarios and of a harder singular start
 (:data:`~manip_planner.scenarios.BENCH_SCENARIOS`), time per optimizer iteration,
 iSAM2 replanning after a 5 cm goal move against a batch re-solve of the same change,
 plan time against the number of support intervals (N = 10 .. 80), and the process
-wall time of a one-shot ``plan --json``. The UR10 has the shipped joint limits; lambda_max
-comes from the user cache (:mod:`manip_planner.io.lambda_cache`) and is not timed.
+wall time of a one-shot ``plan --json`` (which reads lambda_max, the self-collision pairs and
+the parsed joint limits from the user cache, METHOD.md section 25). The UR10 has the shipped
+joint limits; lambda_max comes from the user cache (:mod:`manip_planner.io.lambda_cache`) and
+is not timed.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from typing import Callable, List
 
 import numpy as np
 
-from manip_planner.cli.main import EXIT_OK
+from manip_planner.cli.output import EXIT_OK
 from manip_planner.config import PlannerConfig
 from manip_planner.io.joint_limits_file import load_joint_limits
 from manip_planner.io.lambda_cache import load_or_estimate

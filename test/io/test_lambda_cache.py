@@ -2,6 +2,7 @@
 
 import json
 import os
+import tempfile
 
 import numpy as np
 import pytest
@@ -130,7 +131,7 @@ def test_write_errors_fall_back_to_computing(ur10, fresh, monkeypatch):
     def refuse(*args, **kwargs):
         raise PermissionError(13, "Permission denied")
 
-    monkeypatch.setattr(lambda_cache.tempfile, "mkstemp", refuse)
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
     assert lambda_cache.load_or_estimate(ur10) == manip_mod.estimate_lambda_max(ur10)[0]
     assert not lambda_cache.cache_path(ur10).exists()
 
