@@ -36,13 +36,21 @@ hold the Planner and the iSAM2 replanner. Every plan has a deadline,
 ``allowed_planning_time`` (parameter, or per request) plus
 :data:`PLANNING_GRACE_S`; a worker that misses it (e.g. a native library looping
 with the GIL held) is killed and replaced, and the plan is answered with ``timeout``.
-A worker that crashes is replaced too (``planner_crashed``). The executor only stores
-what arrives: the service callback is a coroutine awaiting a pool thread, so
-parameters, topics and SIGINT are served while any plan runs. Topic goals yield to the
-service: while a service request is served the topic worker is paused (SIGSTOP; its
-deadline is extended by the pause) and reports wait, so the service plans on a quiet
-node. The topic thread also waits for the service to go idle before it checks and publishes
-a topic plan. A parameter change that affects the planner is validated by building that planner
+A worker that crashes is replaced too (``planner_crashed``). The node's executor only
+stores what arrives: ``~/plan`` is served in a thread of its own (a hidden node
+``_<name>_plan`` with its own executor, :mod:`manip_planner.ros.service_thread`), which
+takes a request, waits on the worker without the GIL and answers, so parameters, topics
+and SIGINT are served while any plan runs and the executor's work (a goal flood, joint
+states) is not on a request's path. Topic goals yield to the
+service: a service request is being served from its callback until its response has been
+handed to the middleware (a task the service's executor runs after the send); meanwhile the topic
+worker is paused (SIGSTOP; its deadline is extended by the pause), goal messages wait in
+their reader queue, the topic thread holds back a finished topic plan, and the reports and
+execution records wait, also between the messages they write (a plan's report, the service
+plan's too, starts only after the response is out). The waiting threads sleep on a
+condition, so nothing polls, and all of this waits :data:`REPORT_QUIET_S` more for the
+response to reach its client (a topic worker continuing at once took the CPU from the
+client receiving it). A parameter change that affects the planner is validated by building that planner
 in a throw-away worker, exactly as the first plan would (a value that crashes or hangs
 the planner is refused instead of failing every plan).
 
@@ -105,7 +113,6 @@ that cannot be written is reported once; planning continues without a log.
 
 from __future__ import annotations
 
-import concurrent.futures
 import dataclasses
 import functools
 import gc
@@ -122,7 +129,6 @@ from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy, qos_profile_sensor_data
-from rclpy.task import Future
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
@@ -169,9 +175,11 @@ from manip_planner.ros.plan_action import PlanActionServer
 from manip_planner.ros.plan_reports import PlanReporter, inputs_logged
 from manip_planner.ros.plan_worker import PlannerSpec, PlanningTimeoutError, PlanWorker
 from manip_planner.ros.planner_cache import PlannerCache, static_key
+from manip_planner.ros.run_log import QuietWrites
 from manip_planner.ros.run_log import RunLog as _RunLog
 from manip_planner.ros.runtime_obstacles import RuntimeObstacles
 from manip_planner.ros.sent_trajectory import checked_trajectory_message
+from manip_planner.ros.service_thread import ServiceThread
 from manip_planner.ros.trajectory_execution import TrajectoryExecution
 from manip_planner_msgs.action import PlanTrajectory as PlanTrajectoryAction
 from manip_planner_msgs.msg import ObstacleArray
@@ -190,7 +198,8 @@ OBSTACLES_CHANGED = "obstacles_changed"
 DIAGNOSTICS_TOPIC = "/diagnostics"
 #: Time a plan may overrun its allowed_planning_time before its worker is killed, s.
 PLANNING_GRACE_S = 0.2
-#: Quiet time after a service response before reports (markers, log, diagnostics) run, s.
+#: Quiet time after a service response was sent, for it to reach its client, before the topic
+#: worker continues, goal messages are taken and reports (markers, log, diagnostics) run, s.
 REPORT_QUIET_S = 0.01
 #: Period of the duplicate-node check, s.
 DUPLICATE_CHECK_PERIOD_S = 2.0
@@ -211,6 +220,24 @@ _LATCHED = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+
+
+class _YieldingGroup(MutuallyExclusiveCallbackGroup):
+    """A callback group that executes nothing while ``busy()`` (then one callback at a time).
+
+    The executor leaves its entities out of the wait set meanwhile (their messages wait in
+    the reader queue); whoever ends ``busy`` wakes the executor.
+    """
+
+    def __init__(self, busy):
+        super().__init__()
+        self._busy = busy
+
+    def can_execute(self, entity) -> bool:
+        return not self._busy() and super().can_execute(entity)
+
+    def beginning_execution(self, entity) -> bool:
+        return not self._busy() and super().beginning_execution(entity)
 
 
 class _WorkerBackend:
@@ -263,12 +290,13 @@ class PlannerNode(LifecycleNode):
         self._duplicates: Tuple[str, ...] = ()
         self.settings_topic = self.resolve_topic_name("~/settings")
         self._service_name = self.resolve_service_name("~/plan")
-        self._service_lock = threading.Lock()
+        self._service_lock = threading.Condition()  # notified when the service goes idle
         self._service_active = 0
         self._service_idle_since = time.monotonic()
         self._workers: Dict[str, PlanWorker] = {}
         self._interfaces: list = []  # what activate creates and deactivate destroys
         self._action = None
+        self._plan_server: Optional[ServiceThread] = None
         self._trajectory_execution = None
         self.run_log = None
         self._stop = threading.Event()
@@ -300,9 +328,6 @@ class PlannerNode(LifecycleNode):
         }  # the service never waits behind topic goals
         for worker in self._workers.values():
             worker.start()
-        self._service_pool = concurrent.futures.ThreadPoolExecutor(
-            max_workers=4, thread_name_prefix="planner_node_service"
-        )
         self._traj_pub = self.create_lifecycle_publisher(JointTrajectory, self.settings.trajectory_topic, _RELIABLE)
         self._marker_pub = self.create_lifecycle_publisher(MarkerArray, "~/markers", _RELIABLE)
         self._diag_pub = self.create_lifecycle_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, _RELIABLE)
@@ -324,23 +349,21 @@ class PlannerNode(LifecycleNode):
         self._js_sub = self.create_subscription(
             JointState, JOINT_STATES_TOPIC, self._on_joint_state, qos_profile_sensor_data
         )
-        # Goal topics share the service's callback group: while a service request is served (its
-        # coroutine holds the group) goal messages wait in their reader queue (KEEP_LAST 10) instead
-        # of costing the executor a callback each; the latest are taken, and coalesced, after the answer.
-        self._service_group = MutuallyExclusiveCallbackGroup()
+        # Goal topics yield to the service: while a service request is served their group does not
+        # execute, so goal messages wait in their reader queue (KEEP_LAST 10) instead of costing the
+        # executor a callback each; the latest are taken, and coalesced, after the answer.
+        self._goal_group = _YieldingGroup(self._service_quiet)
         self._goal_sub = self.create_subscription(
-            PointStamped, GOAL_TOPIC, self._on_goal, _RELIABLE, callback_group=self._service_group
+            PointStamped, GOAL_TOPIC, self._on_goal, _RELIABLE, callback_group=self._goal_group
         )
         self._pose_sub = self.create_subscription(
-            PoseStamped, GOAL_POSE_TOPIC, self._on_goal, _RELIABLE, callback_group=self._service_group
+            PoseStamped, GOAL_POSE_TOPIC, self._on_goal, _RELIABLE, callback_group=self._goal_group
         )
         self._obstacles_sub = self.create_subscription(ObstacleArray, OBSTACLES_TOPIC, self._on_obstacles, _RELIABLE)
-        # The service's own callback group: rclpy holds a callback group for as long as a
-        # coroutine callback of it runs, so in the default group a plan being awaited would
-        # block the parameter services and the topic callbacks.
-        self._srv = self.create_service(
-            PlanTrajectory, "~/plan", self._on_plan_request, callback_group=self._service_group
-        )
+        # The service in a thread of its own (a hidden node and executor): a request is taken,
+        # planned and answered there, never waiting on this executor (goal floods, joint states).
+        self._plan_server = ServiceThread(self, PlanTrajectory, self._service_name, self._on_plan_request, "plan")
+        self._srv = self._plan_server.service
         self.run_log.record_service(self._srv)
         # the action in its own group too (its goal, cancel and result requests never wait on other callbacks)
         self._action = PlanActionServer(
@@ -352,9 +375,14 @@ class PlannerNode(LifecycleNode):
         )
         # trajectories go out through FollowJointTrajectory or the topic, monitored (ros/trajectory_execution.py)
         self._trajectory_execution = TrajectoryExecution(
-            self, self._traj_pub, lambda: self.settings.execution, JOINT_STATES_TOPIC, self._diag_pub, self.run_log
+            self,
+            self._traj_pub,
+            lambda: self.settings.execution,
+            JOINT_STATES_TOPIC,
+            self._diag_pub,
+            QuietWrites(self.run_log, self._wait_for_service_idle),  # execution records yield to the service too
         )
-        self._interfaces = [self._js_sub, self._goal_sub, self._pose_sub, self._obstacles_sub, self._srv]
+        self._interfaces = [self._js_sub, self._goal_sub, self._pose_sub, self._obstacles_sub]
         if self.settings.robot_description_topic:
             self._interfaces.append(
                 self.create_subscription(
@@ -402,6 +430,9 @@ class PlannerNode(LifecycleNode):
         return TransitionCallbackReturn.SUCCESS
 
     def _deactivate(self) -> None:
+        if self._plan_server is not None:
+            self._plan_server.destroy()
+            self._plan_server = None
         if self._action is not None:
             self._action.destroy()
             self._action = None
@@ -422,10 +453,11 @@ class PlannerNode(LifecycleNode):
         if not self._workers:
             return
         self._stop.set()
+        with self._service_lock:
+            self._service_lock.notify_all()  # threads waiting for the service to go idle see the stop
         self._mailbox.close()
         for worker in self._workers.values():
             worker.close()  # unblocks any thread waiting on a plan
-        self._service_pool.shutdown(wait=False, cancel_futures=True)
         if self._worker.is_alive() and threading.current_thread() is not self._worker:
             self._worker.join(timeout=10.0)
         self._reports.close()
@@ -599,7 +631,7 @@ class PlannerNode(LifecycleNode):
             if self.count_services(self._service_name) > 1:
                 for name, namespace in self.get_node_names_and_namespaces():
                     path = _node_path(namespace, name)
-                    if path == own:
+                    if path == own or (self._plan_server is not None and path == self._plan_server.node_path):
                         continue
                     try:
                         served = self.get_service_names_and_types_by_node(name, namespace)
@@ -790,36 +822,52 @@ class PlannerNode(LifecycleNode):
             )
 
     # ------------------------------------------------------------------ service
-    async def _on_plan_request(self, request, response):
-        """Plan in a pool thread (which waits on the worker) and await it: the executor
-        keeps serving parameters, topics and shutdown meanwhile."""
+    def _on_plan_request(self, request, response):
+        """Plan a request in the service's own thread (:class:`ServiceThread`; it waits on the
+        worker without the GIL): the node's executor keeps serving parameters, topics and
+        shutdown meanwhile, and is not on the request's path.
+
+        The request counts as being served (topic goals and reports yield, see
+        :meth:`_yield_to_service`) from this callback until its response has been handed to
+        the middleware: the service's executor sends it when this callback returns, then runs
+        the task created just before. The plan's report is queued only then.
+        """
         received = time.monotonic()
-        executor = self.executor
-        if executor is None:  # not spinning in an executor (direct calls in tests)
+        server = self._plan_server
+        if server is None:  # not served by the service thread (direct calls)
             return self._serve_plan(request, response, received)
-        done = Future(executor=executor)
-        done.add_done_callback(lambda _f: None)  # set_result then wakes the executor
-
-        def run():
-            try:
-                done.set_result(self._serve_plan(request, response, received))
-            except BaseException as exc:  # noqa: BLE001 - delivered to the awaiting callback
-                done.set_exception(exc)
-
+        self._yield_to_service(True)
+        reports: list = []
         try:
-            self._service_pool.submit(run)
-        except RuntimeError:  # shutting down
-            return fill_error(response, "planner_unavailable", "the node is shutting down", 0.0)
-        return await done
+            response = self._plan_for_service(request, response, received, reports=reports)
+        except BaseException:
+            self._service_answered(reports, None)
+            raise
+        server.after_send(self._service_answered, reports, time.monotonic())
+        return response
+
+    def _service_answered(self, reports: list, resumed: Optional[float]) -> None:
+        """After a service response was sent (or the request failed): the service may go idle,
+        and the plan's report is queued with the times of its answer."""
+        sent = time.monotonic()
+        for args in reports:
+            context = args[7]
+            ready = context.pop("response_ready", None)
+            if ready is not None and resumed is not None:
+                context["resumed_s"] = resumed - ready  # response ready -> the callback returned it
+                context["sent_s"] = sent - ready  # response ready -> handed to the middleware
+            self._reports.plan(*args)
+        self._yield_to_service(False)
 
     def _serve_plan(self, request, response, received: float, job=None):
         """Serve one request (or, with ``job``, one action goal); topic planning and reporting
         yield meanwhile (see :meth:`_yield_to_service`)."""
         self._yield_to_service(True)
+        reports: list = []
         try:
-            return self._plan_for_service(request, response, received, job)
+            return self._plan_for_service(request, response, received, job, reports)
         finally:
-            self._yield_to_service(False)
+            self._service_answered(reports, None)
 
     def _plan_action_goal(self, job):
         """The action's plan function (in the action's planning thread): as a service request,
@@ -835,22 +883,54 @@ class PlannerNode(LifecycleNode):
             first, last = starting and self._service_active == 1, not starting and self._service_active == 0
             if last:
                 self._service_idle_since = time.monotonic()
+                self._service_lock.notify_all()
         if first:
             self._workers["topic"].pause()
-        elif last:
-            self._workers["topic"].resume()
+        elif last:  # the topic goals go on once the response had REPORT_QUIET_S to reach its client
+            timer = threading.Timer(REPORT_QUIET_S, self._end_service_quiet, args=(self._service_idle_since,))
+            timer.daemon = True
+            timer.start()
+
+    def _end_service_quiet(self, idle_since: float) -> None:
+        """:data:`REPORT_QUIET_S` after the service went idle at ``idle_since`` (and stayed so): the
+        topic worker continues and the goal topics can execute again (the executor is woken)."""
+        with self._service_lock:
+            if self._service_active or self._service_idle_since != idle_since:
+                return  # a request came meanwhile: its end schedules this again
+            worker = self._workers.get("topic")
+        if worker is not None:
+            worker.resume()
+        executor = self.executor
+        if executor is not None:
+            executor.wake()  # the goal topics' group executes again: waited on from now
+
+    def _service_quiet(self) -> bool:
+        """True while a service request is served and for :data:`REPORT_QUIET_S` after its answer."""
+        return self._service_active > 0 or time.monotonic() - self._service_idle_since < REPORT_QUIET_S
 
     def _wait_for_service_idle(self) -> None:
-        """Until no service request is being served and its response had time to leave (bounded)."""
-        deadline = time.monotonic() + 2.0 * PARAMETER_CHECK_TIMEOUT_S
-        while not self._stop.is_set() and time.monotonic() < deadline:
-            with self._service_lock:
-                idle = self._service_active == 0 and time.monotonic() - self._service_idle_since > REPORT_QUIET_S
-            if idle:
-                return
-            time.sleep(0.002)
+        """Until no service request is being served and its response had time to leave (bounded).
 
-    def _plan_for_service(self, request, response, received: float, job=None):
+        The waiting threads sleep on a condition (no polling that would take the GIL from the
+        service's threads); woken when the service goes idle, they wait out :data:`REPORT_QUIET_S`.
+        """
+        deadline = time.monotonic() + 2.0 * PARAMETER_CHECK_TIMEOUT_S
+        with self._service_lock:
+            while not self._stop.is_set():
+                now = time.monotonic()
+                if now >= deadline:
+                    return
+                if self._service_active == 0:
+                    quiet_left = self._service_idle_since + REPORT_QUIET_S - now
+                    if quiet_left <= 0.0:
+                        return
+                    self._service_lock.wait(quiet_left)
+                else:
+                    self._service_lock.wait(min(deadline - now, 0.5))  # 0.5 s: the stop is seen too
+
+    def _plan_for_service(self, request, response, received: float, job=None, reports: Optional[list] = None):
+        """Plan one request; its report goes to ``reports`` (queued by the caller once the
+        response is out) or, without ``reports``, to the reporter at once."""
         source = "service" if job is None else "action"
         plan_id = self._next_plan_id()
         t_start = time.perf_counter()
@@ -923,6 +1003,7 @@ class PlannerNode(LifecycleNode):
                 exc,
                 context,
                 inputs_logged(start_topic, js_msg, js_ns, goal_topic, request.goal, start_ns),
+                reports,
             )
             if job is not None and isinstance(exc, PlanningCanceledError):
                 raise  # the action ends the goal as canceled / preempted
@@ -970,6 +1051,7 @@ class PlannerNode(LifecycleNode):
             extra.append((self.resolve_topic_name(f"{prefix}/trajectory"), traj_msg, publish_ns))
         if executed:
             extra.append((self._traj_pub.topic_name, traj_msg, publish_ns))
+        context["response_ready"] = time.monotonic()
         self._finish(
             source,
             settings,
@@ -980,12 +1062,16 @@ class PlannerNode(LifecycleNode):
             error,
             context,
             inputs_logged(start_topic, js_msg, js_ns, goal_topic, request.goal, start_ns) + extra,
+            reports,
         )
         return response
 
     # ------------------------------------------------------------------ outputs
-    def _reject(self, source: str, exc: BaseException, context: Dict[str, Any], logged) -> Tuple[str, str]:
-        """Report an input that could not be planned: log line, diagnostics, run log."""
+    def _reject(
+        self, source: str, exc: BaseException, context: Dict[str, Any], logged, reports: Optional[list] = None
+    ) -> Tuple[str, str]:
+        """Report an input that could not be planned: log line, diagnostics, run log (queued, or
+        appended to ``reports``)."""
         code = error_code_for(exc)
         message = str(exc) if str(exc) else type(exc).__name__
         if code == "internal_error":
@@ -993,12 +1079,32 @@ class PlannerNode(LifecycleNode):
             self.get_logger().error(f"[internal_error] {source}: {message}\n{traceback.format_exc()}")
         else:
             self.get_logger().error(f"[{code}] {source}: {message}")
-        self._reports.plan(source, None, None, None, None, code, message, context, logged)
+        self._report((source, None, None, None, None, code, message, context, logged), reports)
         return code, message
 
-    def _finish(self, source: str, settings: NodeSettings, robot, result, sampled, goal, error: str, context, logged):
-        """Queue the markers, diagnostics and run log of a plan (the trajectory is out already)."""
-        self._reports.plan(source, settings, robot, result, sampled, error, "", context, logged, goal)
+    def _finish(
+        self,
+        source: str,
+        settings: NodeSettings,
+        robot,
+        result,
+        sampled,
+        goal,
+        error: str,
+        context,
+        logged,
+        reports: Optional[list] = None,
+    ):
+        """Queue the markers, diagnostics and run log of a plan (the trajectory is out already;
+        a service plan's go to ``reports``, queued once its response is out)."""
+        self._report((source, settings, robot, result, sampled, error, "", context, logged, goal), reports)
+
+    def _report(self, args: tuple, reports: Optional[list]) -> None:
+        """:meth:`PlanReporter.plan` of ``args`` now, or later: appended to ``reports``."""
+        if reports is None:
+            self._reports.plan(*args)
+        else:
+            reports.append(args)
 
     def _log_state(self) -> Dict[str, Any]:
         return {
