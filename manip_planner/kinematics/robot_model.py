@@ -30,7 +30,11 @@ from manip_planner.exceptions import InvalidInputError, RobotModelError, Unknown
 from manip_planner.kinematics.robot_data import default_panda_urdf_path, default_ur10_urdf_path
 from manip_planner.validation import check_vector
 
-__all__ = ["JointLimits", "RobotModel", "default_ur10_urdf_path", "default_panda_urdf_path"]
+__all__ = ["JointLimits", "RobotModel", "CONTINUOUS_RANGE", "default_ur10_urdf_path", "default_panda_urdf_path"]
+
+#: Position range (rad) a URDF ``continuous`` joint is planned in: two turns each way of 0,
+#: as the UR arms' own limits; a joint_limits.yaml ``has_position_limits`` entry narrows it.
+CONTINUOUS_RANGE = (-2.0 * math.pi, 2.0 * math.pi)
 
 
 def _limit_vector(field: str, value, n: int, allow_inf: bool) -> np.ndarray:
@@ -213,21 +217,26 @@ class RobotModel:
                 raise RobotModelError(
                     "joint_names",
                     pin_model.names[j],
-                    "only 1-DOF revolute or prismatic joints are supported (continuous joints have nq=2)",
+                    "only 1-DOF revolute, continuous or prismatic joints are supported (continuous joints "
+                    "must be loaded through from_urdf_string / from_urdf_file, which plan their angle)",
                 )
         self.joint_names = names
         self.n_dof = len(names)
-        if not pin_model.existFrame(base_frame):
-            raise UnknownFrameError("base_frame", base_frame, f"not a frame of the model; frames: {self.frame_names()}")
-        if not pin_model.existFrame(tool_frame):
-            raise UnknownFrameError("tool_frame", tool_frame, f"not a frame of the model; frames: {self.frame_names()}")
+        #: Planned joints that are ``continuous`` in the URDF (planned as revolute joints
+        #: within :data:`CONTINUOUS_RANGE`); set by :meth:`from_urdf_string`.
+        self.continuous_joints: tuple = ()
         self.base_frame = base_frame
         self.tool_frame = tool_frame
-        self.base_frame_id = pin_model.getFrameId(base_frame)
-        self.tool_frame_id = pin_model.getFrameId(tool_frame)
-        if pin_model.frames[self.base_frame_id].parentJoint != 0:
+        self.base_frame_id = _frame_id(pin_model, "base_frame", base_frame)
+        self.tool_frame_id = _frame_id(pin_model, "tool_frame", tool_frame)
+        base_joint = pin_model.frames[self.base_frame_id].parentJoint
+        if base_joint != 0:
+            moving = [pin_model.names[j] for j in pin_model.supports[base_joint] if j != 0]
             raise RobotModelError(
-                "base_frame", base_frame, "must be fixed to the root link (it is moved by a planned joint)"
+                "base_frame",
+                base_frame,
+                f"is moved by the planned joint(s) {moving}: plan only the joints between the base and the tool "
+                "(the default joint list) or choose a base frame above them",
             )
         self.tool_joint_id = pin_model.frames[self.tool_frame_id].parentJoint
         if self.tool_joint_id == 0:
@@ -258,8 +267,12 @@ class RobotModel:
                 "every planned joint needs finite position limits with lower < upper",
             )
         if not np.all(vel > 0) or not np.all(np.isfinite(vel)):
+            missing = [names[j] for j in np.flatnonzero(~((vel > 0) & np.isfinite(vel)))]
             raise RobotModelError(
-                "velocity limits", vel.tolist(), "every planned joint needs a finite positive velocity limit"
+                "velocity limits",
+                dict(zip(missing, vel[~((vel > 0) & np.isfinite(vel))].tolist())),
+                f"joint(s) {missing} have no finite positive velocity limit in the URDF (<limit velocity=...> "
+                "missing or 0): pass velocity_limits=... (rad/s or m/s, one per planned joint) or fix the URDF",
             )
         self.limits = JointLimits(lower=lower, upper=upper, velocity=vel)
 
@@ -308,21 +321,26 @@ class RobotModel:
                 (urdf_xml or "")[:80] if isinstance(urdf_xml, str) else urdf_xml,
                 "not a URDF document (no <robot> element)",
             )
+        model_xml, continuous = _continuous_as_revolute(urdf_xml, urdf_path)
         try:
-            full = pin.buildModelFromXML(urdf_xml)
+            full = pin.buildModelFromXML(model_xml)
         except Exception as exc:  # pinocchio raises ValueError/RuntimeError on malformed XML
             raise RobotModelError("urdf", urdf_path or "<xml string>", f"cannot be parsed: {exc}") from None
         if base_frame is None:
             base_frame = _root_link_name(full)
-        if not full.existFrame(tool_frame):
-            raise UnknownFrameError(
-                "tool_frame", tool_frame, f"not a frame of the model; frames: {[f.name for f in full.frames]}"
-            )
-        tool_joint = full.frames[full.getFrameId(tool_frame)].parentJoint
-        chain = [j for j in full.supports[tool_joint] if j != 0]
+        base_joint = full.frames[_frame_id(full, "base_frame", base_frame)].parentJoint
+        tool_joint = full.frames[_frame_id(full, "tool_frame", tool_frame)].parentJoint
+        # the joints between base and tool: the tool's ancestors that do not also move the base
+        # (a sub-chain of a bigger robot: torso, other arm, head and wheels are locked)
+        above_base = set(full.supports[base_joint])
+        chain = [j for j in full.supports[tool_joint] if j != 0 and j not in above_base]
         all_names = [full.names[j] for j in range(1, full.njoints)]
         if joint_names is None:
-            joint_names = [full.names[j] for j in chain if full.joints[j].nq == 1]
+            joint_names = [full.names[j] for j in chain]
+            if not joint_names:
+                raise RobotModelError(
+                    "tool_frame", tool_frame, f"no joint moves it relative to the base frame {base_frame!r}"
+                )
         joint_names = list(joint_names)
         for jname in joint_names:
             if jname not in all_names:
@@ -341,7 +359,11 @@ class RobotModel:
             if jname not in all_names:
                 raise UnknownJointError("locked_positions", jname, f"not a joint of the model; joints: {all_names}")
         q_ref = np.clip(q_ref, full.lowerPositionLimit, full.upperPositionLimit) if lock_ids else q_ref
-        model = pin.buildReducedModel(full, lock_ids, q_ref) if lock_ids else full
+        if lock_ids:
+            _rename_locked_joints_named_as_links(full, lock_ids)
+            model = pin.buildReducedModel(full, lock_ids, q_ref)
+        else:
+            model = full
         # Keep the requested joint order: pinocchio orders joints by tree depth; for a
         # serial chain that is the chain order, which we require.
         reduced_names = [model.names[j] for j in range(1, model.njoints)]
@@ -349,7 +371,7 @@ class RobotModel:
             raise RobotModelError(
                 "joint_names", joint_names, f"must list the chain's joints from base to tool, i.e. {reduced_names}"
             )
-        return cls(
+        robot = cls(
             model,
             base_frame,
             tool_frame,
@@ -358,6 +380,8 @@ class RobotModel:
             velocity_limits=velocity_limits,
             name=name if name is not None else (full.name or None),
         )
+        robot.continuous_joints = tuple(j for j in robot.joint_names if j in continuous)
+        return robot
 
     @classmethod
     def from_urdf_file(cls, path: str, **kwargs) -> RobotModel:
@@ -431,9 +455,7 @@ class RobotModel:
 
     def frame_id(self, name: str) -> int:
         """Pinocchio id of a frame; raises :class:`UnknownFrameError`."""
-        if not self._model.existFrame(name):
-            raise UnknownFrameError("frame", name, f"not a frame of the model; frames: {self.frame_names()}")
-        return self._model.getFrameId(name)
+        return _frame_id(self._model, "frame", name)
 
     def create_data(self) -> pin.Data:
         """A fresh work buffer for this model (one per thread)."""
@@ -573,3 +595,83 @@ def _root_link_name(model: pin.Model) -> str:
         if frame.parentJoint == 0 and frame.type == pin.FrameType.BODY:
             return frame.name
     return model.frames[0].name
+
+
+def _frame_id(model: pin.Model, field: str, name: str) -> int:
+    """Id of the frame ``name``; a link (BODY frame) wins over a joint or fixed joint of the same name.
+
+    Raises
+    ------
+    UnknownFrameError
+        When no frame has that name (the message lists the link names).
+    """
+    if not isinstance(name, str) or not model.existFrame(name):
+        links = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
+        raise UnknownFrameError(field, name, f"not a frame of the model; links: {links}")
+    for kind in (pin.FrameType.BODY, pin.FrameType.OP_FRAME, pin.FrameType.FIXED_JOINT, pin.FrameType.JOINT):
+        if model.existFrame(name, kind):
+            return model.getFrameId(name, kind)
+    return model.getFrameId(name)  # pragma: no cover - every frame has one of the types above
+
+
+def _continuous_as_revolute(urdf_xml: str, urdf_path: Optional[str] = None):
+    """The URDF with every ``continuous`` joint turned into a revolute joint within :data:`CONTINUOUS_RANGE`.
+
+    pinocchio models a continuous joint by (cos, sin) (nq = 2); the planner's configuration
+    is one angle per joint, so the angle is planned over two turns each way of 0. The
+    joint's ``<limit>`` velocity and effort are kept (a missing velocity is reported by
+    :class:`RobotModel`).
+
+    Returns
+    -------
+    xml : str
+        The document pinocchio builds the kinematics from (``urdf_xml`` itself when it has
+        no continuous joint).
+    names : frozenset of str
+        The converted joints.
+    """
+    if "continuous" not in urdf_xml:
+        return urdf_xml, frozenset()
+    import xml.etree.ElementTree as ET
+
+    try:
+        root = ET.fromstring(urdf_xml)
+    except ET.ParseError as exc:
+        raise RobotModelError("urdf", urdf_path or "<xml string>", f"cannot be parsed: {exc}") from None
+    names = []
+    for joint in root.iter("joint"):
+        if joint.get("type") != "continuous":
+            continue
+        joint.set("type", "revolute")
+        limit = joint.find("limit")
+        if limit is None:
+            limit = ET.SubElement(joint, "limit")
+        limit.set("lower", repr(CONTINUOUS_RANGE[0]))
+        limit.set("upper", repr(CONTINUOUS_RANGE[1]))
+        limit.attrib.setdefault("effort", "0")
+        limit.attrib.setdefault("velocity", "0")
+        names.append(joint.get("name"))
+    if not names:
+        return urdf_xml, frozenset()
+    return ET.tostring(root, encoding="unicode"), frozenset(names)
+
+
+def _rename_locked_joints_named_as_links(model: pin.Model, lock_ids) -> None:
+    """Rename (in place) locked joints that share their name with a link, as ``"<name> (joint)"``.
+
+    ``pin.buildReducedModel`` turns a locked joint into a fixed-joint frame of the joint's
+    name and refuses a name that a link frame already has (e.g. the SO-100's ``gripper``
+    joint and link). Locked joints are not planned, so their names are free.
+    """
+    links = {f.name for f in model.frames if f.type == pin.FrameType.BODY}
+    for j in lock_ids:
+        name = model.names[j]
+        if name not in links:
+            continue
+        new = f"{name} (joint)"
+        for fid in range(len(model.frames)):
+            frame = model.frames[fid]
+            if frame.type == pin.FrameType.JOINT and frame.name == name:
+                frame.name = new
+                model.frames[fid] = frame
+        model.names[j] = new

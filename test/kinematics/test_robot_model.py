@@ -115,8 +115,16 @@ def test_unknown_joint_raises():
 
 
 def test_base_moved_by_a_joint_is_rejected():
-    with pytest.raises(RobotModelError):
-        RobotModel.ur10(base_frame="forearm_link")
+    # planning a joint that moves the base is refused, and the message names the joints
+    every = [f"{p}_joint" for p in ("shoulder_pan", "shoulder_lift", "elbow", "wrist_1", "wrist_2", "wrist_3")]
+    with pytest.raises(RobotModelError, match="shoulder_pan_joint"):
+        RobotModel.ur10(base_frame="forearm_link", joint_names=every)
+
+
+def test_base_on_the_chain_plans_the_joints_below_it():
+    # by default only the joints between base and tool are planned; the others are locked
+    robot = RobotModel.ur10(base_frame="forearm_link")
+    assert robot.joint_names == ("wrist_1_joint", "wrist_2_joint", "wrist_3_joint")
 
 
 @pytest.mark.parametrize(
