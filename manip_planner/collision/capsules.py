@@ -36,7 +36,8 @@ Otherwise:
 
 2. If the link has any other geometry (meshes), it gets the segment from its frame
    origin to the origin of the next joint on the chain (for links of the last planned
-   joint: to the tool frame origin), inflated by the link's radius. A zero-length
+   joint: to the tool frame origin; for links fixed to the base: to the farthest child
+   link also fixed to the base), inflated by the link's radius. A zero-length
    segment gives a sphere at the link origin. This rule does not bound the meshes in
    general (measured on the UR10: vertices up to 0.115 m outside), hence the tables.
 
@@ -333,8 +334,25 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> floa
 
 
 def _next_point(model: pin.Model, robot: RobotModel, frame: pin.Frame) -> np.ndarray:
-    """Origin of the next joint on the chain (or of the tool frame) in ``frame``'s coordinates."""
+    """Origin of the next joint on the chain (or of the tool frame) in ``frame``'s coordinates.
+
+    For a link fixed to the base (``include_fixed``: e.g. the torso or the locked other arm
+    of a bigger robot) the next planned joint is not its own: the point is the origin of its
+    farthest child link that is also fixed to the base, or its own origin (a sphere).
+    """
     joint = frame.parentJoint
+    if joint == 0:
+        fid = model.getFrameId(frame.name, pin.FrameType.BODY)
+        best = np.zeros(3)
+        for child in model.frames:
+            if child.type != pin.FrameType.BODY or child.parentJoint != 0 or child.parentFrame >= len(model.frames):
+                continue
+            if model.frames[child.parentFrame].parentFrame != fid:
+                continue
+            p = frame.placement.actInv(child.placement.translation)
+            if float(p @ p) > float(best @ best):
+                best = p
+        return best
     if joint + 1 < model.njoints:
         jMnext = model.jointPlacements[joint + 1]
     else:
