@@ -2,9 +2,13 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
+import sys
 from typing import List
+
+import numpy as np
 
 from manip_planner.cli.output import EXIT_FAILURE, EXIT_OK, emit
 from manip_planner.collision.capsules import derive_link_capsules
@@ -110,6 +114,43 @@ def load_robot(name: str, base, tool, joints, joint_limits: str = "") -> RobotMo
     return load_joint_limits(joint_limits or "", robot)
 
 
+def _foreign_arm_settings(robot: RobotModel, config: PlannerConfig, manipulability_set: bool):
+    """Settings adjusted to the arm, and the warnings about what the arm's files leave out.
+
+    * fewer than 6 planned joints and ``manipulability`` not set: ``translation`` (the
+      6-row lambda = sqrt(det(J J^T)) of a 5-DOF arm is 0 everywhere, METHOD.md section 1);
+    * no acceleration limit on some joint (a URDF without a joint_limits.yaml): the plan
+      keeps to position and speed limits only;
+    * continuous joints: planned within ``CONTINUOUS_RANGE``.
+
+    Returns
+    -------
+    config : PlannerConfig
+    warnings : list of str
+    """
+    from manip_planner.kinematics.robot_model import CONTINUOUS_RANGE
+
+    warnings = []
+    if robot.n_dof < 6 and config.manipulability == "full" and not manipulability_set:
+        config = dataclasses.replace(config, manipulability="translation")
+        warnings.append(
+            f"the arm has {robot.n_dof} joints: the full 6-row manipulability vanishes identically; "
+            "using manipulability: translation (set it in --config to choose)"
+        )
+    no_acc = [j for j, a in zip(robot.joint_names, robot.limits.acceleration) if not np.isfinite(a)]
+    if no_acc:
+        warnings.append(
+            f"no acceleration limits for joints {no_acc} (the URDF has none and no joint_limits.yaml names them): "
+            "the plan keeps to position and speed limits only; pass --joint-limits FILE.yaml (max_acceleration)"
+        )
+    if getattr(robot, "continuous_joints", ()):
+        warnings.append(
+            f"continuous joints {list(robot.continuous_joints)} are planned within "
+            f"[{CONTINUOUS_RANGE[0]:.4f}, {CONTINUOUS_RANGE[1]:.4f}] rad (narrow it with --joint-limits)"
+        )
+    return config, warnings
+
+
 def parse_duration(text):
     """``--duration``: seconds > 0, or ``auto`` (0.0: the shortest feasible duration); None when absent."""
     if text is None:
@@ -159,6 +200,9 @@ def run_plan(args) -> int:
         raise InvalidInputError(
             "--start", args.start, f"expected {robot.n_dof} values for joints {list(robot.joint_names)}"
         )
+    config, warnings = _foreign_arm_settings(robot, config, "manipulability" in values)
+    for text in warnings:
+        print(f"manip-plan: warning: {text}", file=sys.stderr)
     lambda_max = load_or_estimate(robot, config.manipulability)  # cached across processes (io/lambda_cache.py)
     arm_capsules = derive_link_capsules(robot, overrides=capsules or None)
     # the self-collision pair selection, cached across processes as lambda_max (io/self_collision_cache.py)
@@ -200,6 +244,7 @@ def run_plan(args) -> int:
             "max_velocity": request_limits.max_velocity.tolist(),
             "max_acceleration": request_limits.max_acceleration.tolist(),
         },
+        "warnings": warnings,
         "attempts": [
             {
                 "name": a.name,
