@@ -289,8 +289,11 @@ def _primitive_segment(geometry: ET.Element, field: str):
     return None
 
 
-def _urdf_collisions(urdf_xml: str):
-    """The URDF's robot name and a map link name -> [(origin SE3, geometry element), ...]."""
+def _urdf_collisions(urdf_xml: str, with_tree: bool = False):
+    """The URDF's robot name and a map link name -> [(origin SE3, geometry element), ...].
+
+    With ``with_tree``, also the link tree: a map parent link -> [child links].
+    """
     try:
         root = ET.fromstring(urdf_xml)
     except ET.ParseError as exc:
@@ -305,7 +308,14 @@ def _urdf_collisions(urdf_xml: str):
                 items.append((_origin(col, f"{name}.collision[{k}]"), geometry))
         if items:
             out[name] = items
-    return root.get("name", ""), out
+    if not with_tree:
+        return root.get("name", ""), out
+    tree: Dict[str, list] = {}
+    for joint in root.findall("joint"):
+        parent, child = joint.find("parent"), joint.find("child")
+        if parent is not None and child is not None:
+            tree.setdefault(parent.get("link"), []).append(child.get("link"))
+    return root.get("name", ""), out, tree
 
 
 def collision_digest(items) -> str:
@@ -333,21 +343,22 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> floa
     return float(np.linalg.norm(p - (a + t * ab)))
 
 
-def _next_point(model: pin.Model, robot: RobotModel, frame: pin.Frame) -> np.ndarray:
+def _next_point(model: pin.Model, robot: RobotModel, frame: pin.Frame, children: Mapping[str, list]) -> np.ndarray:
     """Origin of the next joint on the chain (or of the tool frame) in ``frame``'s coordinates.
 
     For a link fixed to the base (``include_fixed``: e.g. the torso or the locked other arm
     of a bigger robot) the next planned joint is not its own: the point is the origin of its
-    farthest child link that is also fixed to the base, or its own origin (a sphere).
+    farthest child link (``children``: the URDF's link tree, parent -> child links) that is
+    also fixed to the base, or its own origin (a sphere).
     """
     joint = frame.parentJoint
     if joint == 0:
-        fid = model.getFrameId(frame.name, pin.FrameType.BODY)
         best = np.zeros(3)
-        for child in model.frames:
-            if child.type != pin.FrameType.BODY or child.parentJoint != 0 or child.parentFrame >= len(model.frames):
+        for name in children.get(frame.name, ()):
+            if not model.existFrame(name, pin.FrameType.BODY):
                 continue
-            if model.frames[child.parentFrame].parentFrame != fid:
+            child = model.frames[model.getFrameId(name, pin.FrameType.BODY)]
+            if child.parentJoint != 0:
                 continue
             p = frame.placement.actInv(child.placement.translation)
             if float(p @ p) > float(best @ best):
@@ -446,8 +457,9 @@ def derive_link_capsules(
         if frame.type == pin.FrameType.BODY and (frame.parentJoint != 0 or include_fixed):
             body_frames.setdefault(frame.name, fid)
 
+    children: Dict[str, list] = {}
     if robot.urdf_xml is not None:
-        robot_name, collisions = _urdf_collisions(robot.urdf_xml)
+        robot_name, collisions, children = _urdf_collisions(robot.urdf_xml, with_tree=True)
     else:
         robot_name = ""
         collisions = {}
@@ -481,7 +493,7 @@ def derive_link_capsules(
             p0, p1, r = seg
             caps.append(LinkCapsule(name, fid, lMg.act(p0), lMg.act(p1), r))
         if has_mesh:
-            p1 = _next_point(model, robot, frame)
+            p1 = _next_point(model, robot, frame, children)
             caps.append(LinkCapsule(name, fid, np.zeros(3), p1, _mesh_radius(radius, robot_name, name)))
         derived[name] = caps
     if isinstance(radius, Mapping):
