@@ -30,17 +30,36 @@ def _cli_row(spec) -> str:
     q0 = rng.uniform(robot.limits.lower + 0.1, robot.limits.upper - 0.1)
     goal = robot.tool_position(data, rng.uniform(robot.limits.lower + 0.1, robot.limits.upper - 0.1))
     base = [sys.executable, "-m", "manip_planner.cli.main", "plan", "--robot", arm_urdf_path(spec), "--base", spec.base]
-    cmd = base + ["--tool", spec.tool, "--start", ",".join(f"{x:.6f}" for x in q0), "--goal", ",".join(f"{x:.6f}" for x in goal), "--json"]
+    cmd = base + [
+        "--tool",
+        spec.tool,
+        "--start",
+        ",".join(f"{x:.6f}" for x in q0),
+        "--goal",
+        ",".join(f"{x:.6f}" for x in goal),
+        "--json",
+    ]
     if robot.n_dof < 6:
         cmd += ["--config", _translation_config()]
     t0 = time.perf_counter()
     run = subprocess.run(cmd, capture_output=True, text=True)
     wall = time.perf_counter() - t0
-    status = json.loads(run.stdout).get("status") if run.stdout.strip().startswith("{") else run.stdout[:60]
-    bad = subprocess.run(base + ["--tool", "no_such_frame", "--start", "0", "--goal", "0,0,0", "--json"], capture_output=True, text=True)
-    bad_status = json.loads(bad.stdout).get("status") if bad.stdout.strip().startswith("{") else bad.stdout[:60]
+    status = _field(run, "status")
+    shown = f"{run.returncode} ({status})"
+    if status == "duration_infeasible":  # the default 2 s is too short for the arm: as the sweep, --duration auto
+        run_auto = subprocess.run(cmd + ["--duration", "auto"], capture_output=True, text=True)
+        shown += f"; --duration auto: {run_auto.returncode} ({_field(run_auto, 'status')})"
+    bad_cmd = base + ["--tool", "no_such_frame", "--start", "0", "--goal", "0,0,0", "--json"]
+    bad = subprocess.run(bad_cmd, capture_output=True, text=True)
     tb = "Traceback" in run.stderr or "Traceback" in bad.stderr
-    return f"| {spec.name} | {run.returncode} ({status}) | {wall:.2f} | {bad.returncode} ({bad_status}) | {'YES' if tb else 'no'} |"
+    bad_shown = f"{bad.returncode} ({_field(bad, 'error_code')})"
+    return f"| {spec.name} | {shown} | {wall:.2f} | {bad_shown} | {'YES' if tb else 'no'} |"
+
+
+def _field(run, key: str) -> str:
+    """A field of the JSON object a ``manip-plan plan --json`` run printed (its output start otherwise)."""
+    text = run.stdout.strip()
+    return str(json.loads(text).get(key)) if text.startswith("{") else repr(text[:60])
 
 
 def _translation_config() -> str:
@@ -70,7 +89,7 @@ def main(argv=None) -> int:
         for crash in o.crashes:
             print(f"--- crash on {o.name}: {crash}")
     if args.cli:
-        print("| arm | manip-plan plan exit (status) | process s | bad --tool exit (status) | traceback |")
+        print("| arm | manip-plan plan exit (status) | process s | bad --tool exit (error_code) | traceback |")
         print("|---|---|---|---|---|")
         for name in names:
             print(_cli_row(ARMS[name]), flush=True)

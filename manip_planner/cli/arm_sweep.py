@@ -61,7 +61,11 @@ ARMS: Dict[str, ArmSpec] = {
     for a in (
         ArmSpec("ur3", ("ur_description", "urdf", "ur3_robot.urdf"), "base_link", "tool0"),
         ArmSpec(
-            "ur5", ("ur_description", "urdf", "ur5_robot.urdf"), "base_link", "tool0", ("ur_description", "srdf", "ur5.srdf")
+            "ur5",
+            ("ur_description", "urdf", "ur5_robot.urdf"),
+            "base_link",
+            "tool0",
+            ("ur_description", "srdf", "ur5.srdf"),
         ),
         ArmSpec(
             "kinova_j2s6s200",
@@ -244,7 +248,10 @@ def sweep_arm(spec: ArmSpec, problems: int = 4, seed: int = 0, variants: Optiona
     out.loads, out.n_dof, out.continuous = True, robot.n_dof, robot.continuous_joints
     out.has_acceleration_limits = robot.limits.has_acceleration_limits
     typed = 0
-    for kwargs in ({"base_frame": "no_such_frame", "tool_frame": spec.tool}, {"base_frame": spec.base, "tool_frame": "no_such_frame"}):
+    for kwargs in (
+        {"base_frame": "no_such_frame", "tool_frame": spec.tool},
+        {"base_frame": spec.base, "tool_frame": "no_such_frame"},
+    ):
         try:
             RobotModel.from_urdf_file(arm_urdf_path(spec), **kwargs)
         except UnknownFrameError:
@@ -263,7 +270,9 @@ def sweep_arm(spec: ArmSpec, problems: int = 4, seed: int = 0, variants: Optiona
     out.lambda_max = manip.lambda_max
     data = robot.create_data()
     lams = [manip.value(data, robot.random_configuration(rng)) for _ in range(200)]
-    out.lambda_max_bounds = bool(np.isfinite(out.lambda_max) and out.lambda_max > 0 and max(lams) <= out.lambda_max * (1 + 1e-6))
+    out.lambda_max_bounds = bool(
+        np.isfinite(out.lambda_max) and out.lambda_max > 0 and max(lams) <= out.lambda_max * (1 + 1e-6)
+    )
     srdf_path = arm_srdf_path(spec)
     srdf_xml = load_srdf(srdf_path, robot) if srdf_path else None
     out.has_srdf = srdf_xml is not None
@@ -299,7 +308,9 @@ def sweep_arm(spec: ArmSpec, problems: int = 4, seed: int = 0, variants: Optiona
                     obstacles = ()
                     if with_obstacle:
                         mid = 0.5 * (p0 + goal)
-                        obstacles = (Sphere(center=mid, radius=min(0.05, 0.2 * float(np.linalg.norm(goal - p0)) + 0.01)),)
+                        obstacles = (
+                            Sphere(center=mid, radius=min(0.05, 0.2 * float(np.linalg.norm(goal - p0)) + 0.01)),
+                        )
                     config = PlannerConfig(self_collision=self_collision, manipulability=out.kind)
                     planners[key] = Planner(robot, config, obstacles, lambda_max=manip.lambda_max, srdf_xml=srdf)
                 planner = planners[key]
@@ -338,14 +349,16 @@ def table(outcomes: Sequence[ArmOutcome]) -> str:
     rows = []
     for o in outcomes:
         if not o.loads:
-            rows.append(f"| {o.name} | - | no: {o.load_error[:80]} | - | - | - | - | - | - | - | {len(o.crashes)} | - | {o.wall_s:.1f} |")
+            dashes = " | ".join(["-"] * 7)
+            rows.append(f"| {o.name} | - | no: {o.load_error[:80]} | {dashes} | {len(o.crashes)} | - | {o.wall_s:.1f} |")
             continue
         counts = ", ".join(f"{k} {v}" for k, v in sorted(o.statuses.items()))
         med = f"{float(np.median(o.plan_times)):.3f}" if o.plan_times else "-"
         dof = f"{o.n_dof}" + (f" ({len(o.continuous)} continuous)" if o.continuous else "")
+        acc = "yes" if o.has_acceleration_limits else "none (speed only)"
         rows.append(
             f"| {o.name} | {dof} | yes | {'yes' if o.bad_frames_typed else 'NO'} | {o.lambda_max:.4g} ({o.kind}) "
-            f"| {'yes' if o.lambda_max_bounds else 'NO'} | {'yes' if o.has_acceleration_limits else 'none (speed only)'} "
+            f"| {'yes' if o.lambda_max_bounds else 'NO'} | {acc} "
             f"| {'yes' if o.has_srdf else 'no'} | {counts} | {o.ok_within_limits}/{o.ok_plans} | {len(o.crashes)} "
             f"| {med} | {o.wall_s:.1f} |"
         )
