@@ -350,7 +350,8 @@ def table(outcomes: Sequence[ArmOutcome]) -> str:
     for o in outcomes:
         if not o.loads:
             dashes = " | ".join(["-"] * 7)
-            rows.append(f"| {o.name} | - | no: {o.load_error[:80]} | {dashes} | {len(o.crashes)} | - | {o.wall_s:.1f} |")
+            err = o.load_error[:80]
+            rows.append(f"| {o.name} | - | no: {err} | {dashes} | {len(o.crashes)} | - | {o.wall_s:.1f} |")
             continue
         counts = ", ".join(f"{k} {v}" for k, v in sorted(o.statuses.items()))
         med = f"{float(np.median(o.plan_times)):.3f}" if o.plan_times else "-"
