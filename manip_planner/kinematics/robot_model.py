@@ -26,15 +26,17 @@ from typing import Optional, Sequence
 import numpy as np
 import pinocchio as pin
 
-from manip_planner.exceptions import InvalidInputError, RobotModelError, UnknownFrameError, UnknownJointError
+from manip_planner.exceptions import InvalidInputError, RobotModelError, UnknownJointError
 from manip_planner.kinematics.robot_data import default_panda_urdf_path, default_ur10_urdf_path
+from manip_planner.kinematics.urdf_chain import (
+    CONTINUOUS_RANGE,
+    continuous_as_revolute,
+    frame_id_by_name,
+    rename_locked_joints_named_as_links,
+)
 from manip_planner.validation import check_vector
 
 __all__ = ["JointLimits", "RobotModel", "CONTINUOUS_RANGE", "default_ur10_urdf_path", "default_panda_urdf_path"]
-
-#: Position range (rad) a URDF ``continuous`` joint is planned in: two turns each way of 0,
-#: as the UR arms' own limits; a joint_limits.yaml ``has_position_limits`` entry narrows it.
-CONTINUOUS_RANGE = (-2.0 * math.pi, 2.0 * math.pi)
 
 
 def _limit_vector(field: str, value, n: int, allow_inf: bool) -> np.ndarray:
@@ -227,8 +229,8 @@ class RobotModel:
         self.continuous_joints: tuple = ()
         self.base_frame = base_frame
         self.tool_frame = tool_frame
-        self.base_frame_id = _frame_id(pin_model, "base_frame", base_frame)
-        self.tool_frame_id = _frame_id(pin_model, "tool_frame", tool_frame)
+        self.base_frame_id = frame_id_by_name(pin_model, "base_frame", base_frame)
+        self.tool_frame_id = frame_id_by_name(pin_model, "tool_frame", tool_frame)
         base_joint = pin_model.frames[self.base_frame_id].parentJoint
         if base_joint != 0:
             moving = [pin_model.names[j] for j in pin_model.supports[base_joint] if j != 0]
@@ -321,15 +323,15 @@ class RobotModel:
                 (urdf_xml or "")[:80] if isinstance(urdf_xml, str) else urdf_xml,
                 "not a URDF document (no <robot> element)",
             )
-        model_xml, continuous = _continuous_as_revolute(urdf_xml, urdf_path)
+        model_xml, continuous = continuous_as_revolute(urdf_xml, urdf_path)
         try:
             full = pin.buildModelFromXML(model_xml)
         except Exception as exc:  # pinocchio raises ValueError/RuntimeError on malformed XML
             raise RobotModelError("urdf", urdf_path or "<xml string>", f"cannot be parsed: {exc}") from None
         if base_frame is None:
             base_frame = _root_link_name(full)
-        base_joint = full.frames[_frame_id(full, "base_frame", base_frame)].parentJoint
-        tool_joint = full.frames[_frame_id(full, "tool_frame", tool_frame)].parentJoint
+        base_joint = full.frames[frame_id_by_name(full, "base_frame", base_frame)].parentJoint
+        tool_joint = full.frames[frame_id_by_name(full, "tool_frame", tool_frame)].parentJoint
         # the joints between base and tool: the tool's ancestors that do not also move the base
         # (a sub-chain of a bigger robot: torso, other arm, head and wheels are locked)
         above_base = set(full.supports[base_joint])
@@ -360,7 +362,7 @@ class RobotModel:
                 raise UnknownJointError("locked_positions", jname, f"not a joint of the model; joints: {all_names}")
         q_ref = np.clip(q_ref, full.lowerPositionLimit, full.upperPositionLimit) if lock_ids else q_ref
         if lock_ids:
-            _rename_locked_joints_named_as_links(full, lock_ids)
+            rename_locked_joints_named_as_links(full, lock_ids)
             model = pin.buildReducedModel(full, lock_ids, q_ref)
         else:
             model = full
@@ -455,7 +457,7 @@ class RobotModel:
 
     def frame_id(self, name: str) -> int:
         """Pinocchio id of a frame; raises :class:`UnknownFrameError`."""
-        return _frame_id(self._model, "frame", name)
+        return frame_id_by_name(self._model, "frame", name)
 
     def create_data(self) -> pin.Data:
         """A fresh work buffer for this model (one per thread)."""
@@ -595,83 +597,3 @@ def _root_link_name(model: pin.Model) -> str:
         if frame.parentJoint == 0 and frame.type == pin.FrameType.BODY:
             return frame.name
     return model.frames[0].name
-
-
-def _frame_id(model: pin.Model, field: str, name: str) -> int:
-    """Id of the frame ``name``; a link (BODY frame) wins over a joint or fixed joint of the same name.
-
-    Raises
-    ------
-    UnknownFrameError
-        When no frame has that name (the message lists the link names).
-    """
-    if not isinstance(name, str) or not model.existFrame(name):
-        links = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
-        raise UnknownFrameError(field, name, f"not a frame of the model; links: {links}")
-    for kind in (pin.FrameType.BODY, pin.FrameType.OP_FRAME, pin.FrameType.FIXED_JOINT, pin.FrameType.JOINT):
-        if model.existFrame(name, kind):
-            return model.getFrameId(name, kind)
-    return model.getFrameId(name)  # pragma: no cover - every frame has one of the types above
-
-
-def _continuous_as_revolute(urdf_xml: str, urdf_path: Optional[str] = None):
-    """The URDF with every ``continuous`` joint turned into a revolute joint within :data:`CONTINUOUS_RANGE`.
-
-    pinocchio models a continuous joint by (cos, sin) (nq = 2); the planner's configuration
-    is one angle per joint, so the angle is planned over two turns each way of 0. The
-    joint's ``<limit>`` velocity and effort are kept (a missing velocity is reported by
-    :class:`RobotModel`).
-
-    Returns
-    -------
-    xml : str
-        The document pinocchio builds the kinematics from (``urdf_xml`` itself when it has
-        no continuous joint).
-    names : frozenset of str
-        The converted joints.
-    """
-    if "continuous" not in urdf_xml:
-        return urdf_xml, frozenset()
-    import xml.etree.ElementTree as ET
-
-    try:
-        root = ET.fromstring(urdf_xml)
-    except ET.ParseError as exc:
-        raise RobotModelError("urdf", urdf_path or "<xml string>", f"cannot be parsed: {exc}") from None
-    names = []
-    for joint in root.iter("joint"):
-        if joint.get("type") != "continuous":
-            continue
-        joint.set("type", "revolute")
-        limit = joint.find("limit")
-        if limit is None:
-            limit = ET.SubElement(joint, "limit")
-        limit.set("lower", repr(CONTINUOUS_RANGE[0]))
-        limit.set("upper", repr(CONTINUOUS_RANGE[1]))
-        limit.attrib.setdefault("effort", "0")
-        limit.attrib.setdefault("velocity", "0")
-        names.append(joint.get("name"))
-    if not names:
-        return urdf_xml, frozenset()
-    return ET.tostring(root, encoding="unicode"), frozenset(names)
-
-
-def _rename_locked_joints_named_as_links(model: pin.Model, lock_ids) -> None:
-    """Rename (in place) locked joints that share their name with a link, as ``"<name> (joint)"``.
-
-    ``pin.buildReducedModel`` turns a locked joint into a fixed-joint frame of the joint's
-    name and refuses a name that a link frame already has (e.g. the SO-100's ``gripper``
-    joint and link). Locked joints are not planned, so their names are free.
-    """
-    links = {f.name for f in model.frames if f.type == pin.FrameType.BODY}
-    for j in lock_ids:
-        name = model.names[j]
-        if name not in links:
-            continue
-        new = f"{name} (joint)"
-        for fid in range(len(model.frames)):
-            frame = model.frames[fid]
-            if frame.type == pin.FrameType.JOINT and frame.name == name:
-                frame.name = new
-                model.frames[fid] = frame
-        model.names[j] = new
