@@ -1,7 +1,7 @@
 """Turning a URDF into the serial chain a :class:`~manip_planner.kinematics.robot_model.RobotModel` plans.
 
 What pinocchio's URDF model needs before it is one angle (or length) per planned joint
-(METHOD.md section 26): continuous joints as revolute joints within
+(METHOD.md section 27): continuous joints as revolute joints within
 :data:`CONTINUOUS_RANGE`, locked joints that share a link's name renamed for
 ``pin.buildReducedModel``, and frame look-up by name that prefers the link.
 """
