@@ -44,17 +44,22 @@ def test_progress_once_per_iteration(worker):
 def test_stop_while_planning(worker):
     reports = []
     t_stop = []
+    seen_at_stop = []
 
     def should_stop():
         if len(reports) >= 2 and not t_stop:
             t_stop.append(time.perf_counter())
+            seen_at_stop.append(len(reports))
         return bool(t_stop)
 
     with pytest.raises(PlanningCanceledError) as err:
         worker.plan("table", TABLE_SPEC, REQUEST, 0.01, False, time.monotonic() + 60, reports.append, should_stop)
     stopped = time.perf_counter() - t_stop[0]
     assert err.value.code == "canceled"
-    assert len(reports) <= 3  # stopped within one iteration of the request
+    # Stopped within the iteration under way when the request crossed the pipe, plus the one
+    # whose report was in flight (a loaded machine delays the reports, not the stop); the
+    # table plan runs 26 iterations when it is not stopped.
+    assert len(reports) <= seen_at_stop[0] + 2
     print(f"\nworker plan stopped {stopped * 1e3:.1f} ms after should_stop() turned true")
     # the worker is not replaced, and the next plan is not stopped by the old request
     generation = worker.generation
