@@ -47,19 +47,20 @@ import json
 import math
 import sys
 from dataclasses import asdict, dataclass, field
-from typing import Any, Dict, List, Optional, Sequence
+from typing import Any, Dict, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 import yaml
 
-from manip_planner.exceptions import ManipPlannerError, NoJointStateError
+from manip_planner.exceptions import InvalidInputError, ManipPlannerError, NoJointStateError
 from manip_planner.execution import ExecutionTimeline, LocalBackend, ReplanPolicy, check_state_age, state_age
+from manip_planner.io.frame_settings import goal_frames
 from manip_planner.io.parameters import PARAMETERS
 from manip_planner.io.settings import capsules_from_settings, load_settings, robot_from_settings
 from manip_planner.msg_adapters.diagnostics import diagnostics_to_dicts
-from manip_planner.msg_adapters.goal import point_stamped_to_goal
 from manip_planner.msg_adapters.joint_state import joint_state_to_arrays
 from manip_planner.msg_adapters.plan_service import check_start_state, error_code_for, limit_violation
+from manip_planner.msg_adapters.pose_goal import point_stamped_to_pose_goal, pose_stamped_to_goal
 from manip_planner.msg_adapters.trajectory import joint_trajectory_to_arrays
 from manip_planner.planner import Planner
 from manip_planner.problem import PlanRequest
@@ -73,6 +74,7 @@ EXIT_PASS, EXIT_FAIL, EXIT_UNUSABLE, EXIT_NOTHING = 0, 1, 2, 3
 
 DEFAULT_JOINT_STATES_TOPIC = "/joint_states"
 DEFAULT_GOAL_TOPIC = "/goal_point"
+DEFAULT_GOAL_POSE_TOPIC = "/goal_pose"
 DEFAULT_TRAJECTORY_TOPIC = "/joint_trajectory_controller/joint_trajectory"
 #: Where planner_node logs the inputs and results of its ~/plan service (un-namespaced node; a
 #: bag of a node under a namespace or another name holds ``<node>/plan/{start,goal,trajectory}``,
@@ -87,6 +89,7 @@ DEFAULT_MAX_MANIPULABILITY_DROP = 0.05
 
 _JOINT_STATE = "sensor_msgs/msg/JointState"
 _POINT_STAMPED = "geometry_msgs/msg/PointStamped"
+_POSE_STAMPED = "geometry_msgs/msg/PoseStamped"
 _TRAJECTORY = "trajectory_msgs/msg/JointTrajectory"
 
 
@@ -292,16 +295,58 @@ def _service_topics(available, goal_topic: str):
     return base + "/start", chosen, base + "/trajectory"
 
 
-def _read(path: str, topics: Sequence[str], goal_topic: str):
+def parse_remap(rule: str) -> Tuple[str, str]:
+    """``(bag topic, topic replay reads it as)`` of a ``FROM:=TO`` rule (``ros2 bag play --remap`` style).
+
+    Raises
+    ------
+    InvalidInputError
+        ``remap`` when the rule has no ``:=`` or an empty side.
+    """
+    old, sep, new = str(rule).partition(":=")
+    old, new = old.strip(), new.strip()
+    if not sep or not old or not new:
+        raise InvalidInputError("remap", rule, "expected FROM:=TO, e.g. --remap /robot/joint_states:=/joint_states")
+    return ("/" + old.lstrip("/"), "/" + new.lstrip("/"))
+
+
+def _remapped_topics(bag: str, available, remap: Mapping[str, str]):
+    """``{name replay uses: (type, count)}`` and ``{name replay uses: bag topic}`` after ``remap``."""
+    from manip_planner.ros.bag.errors import BagLogError
+
+    renamed: Dict[str, Any] = {}
+    origin: Dict[str, str] = {}
+    for topic, info in available.items():
+        name = remap.get(topic, topic)
+        if name in origin:
+            raise BagLogError(
+                bag,
+                f"--remap maps bag topics {origin[name]!r} and {topic!r} both onto {name!r}",
+                code="bag_unusable",
+            )
+        renamed[name], origin[name] = info, topic
+    missing = sorted(set(remap) - set(available))
+    if missing:
+        raise BagLogError(
+            bag,
+            f"--remap names bag topics {missing} that the bag does not hold; topics: {sorted(available)}",
+            code="bag_unusable",
+        )
+    return renamed, origin
+
+
+def _read(path: str, topics: Sequence[str], goal_topic: str, remap: Mapping[str, str]):
     from manip_planner.ros.bag.reader import bag_topics, read_bag
 
-    available = bag_topics(path)
+    available, origin = _remapped_topics(path, bag_topics(path), remap)
     service = _service_topics(available, goal_topic) or ()
     wanted = [t for t in list(topics) + list(service) if t in available]
     extra = _diagnostics_topics(available) + [
         t for t, (type_name, _) in available.items() if type_name == "std_msgs/msg/String" and t.endswith("/settings")
     ]
-    return available, list(read_bag(path, topics=sorted(set(wanted + extra))))
+    names = {origin[t]: t for t in set(wanted + extra)}
+    messages = [(names[topic], msg, stamp) for topic, msg, stamp in read_bag(path, topics=sorted(names))]
+    return available, messages
 
 
 def _recorded_settings(messages) -> Optional[Dict[str, Any]]:
@@ -332,6 +377,8 @@ def replay_bag(
     max_manipulability_drop: float = DEFAULT_MAX_MANIPULABILITY_DROP,
     config: Optional[str] = None,
     include_service: bool = True,
+    goal_pose_topic: str = DEFAULT_GOAL_POSE_TOPIC,
+    remap: Optional[Mapping[str, str]] = None,
 ) -> ReplayReport:
     """Replay ``bag`` (see the module docstring).
 
@@ -341,6 +388,9 @@ def replay_bag(
         rosbag2 folder or ``.mcap`` file.
     joint_states_topic, goal_topic, trajectory_topic : str
         Topics of the JointState inputs, PointStamped goals and recorded trajectories.
+    goal_pose_topic : str
+        Topic of PoseStamped goals (the node's ``goal_pose``; position only unless
+        ``goal_pose_orientation`` is set), replayed with the PointStamped goals when present.
     max_joint_deviation : float
         rad.
     max_manipulability_drop : float
@@ -350,6 +400,9 @@ def replay_bag(
     include_service : bool
         Also replay the node's service plans (``<node>/plan/{start,goal,trajectory}``, e.g.
         ``/planner_node/plan/goal``) when the bag has them.
+    remap : mapping of str to str, optional
+        ``{bag topic: topic name replay reads it as}`` (``--remap FROM:=TO``), applied
+        before the topic options: e.g. ``{"/robot/joint_states": "/joint_states"}``.
 
     Returns
     -------
@@ -365,7 +418,10 @@ def replay_bag(
 
     logged_trajectory_topic = LOG_PREFIX + trajectory_topic
     available, messages = _read(
-        bag, [joint_states_topic, goal_topic, trajectory_topic, logged_trajectory_topic], goal_topic
+        bag,
+        [joint_states_topic, goal_topic, goal_pose_topic, trajectory_topic, logged_trajectory_topic],
+        goal_topic,
+        dict(remap or {}),
     )
     service_topics = _service_topics(available, goal_topic)
     diag_topics = set(_diagnostics_topics(available))
@@ -373,24 +429,28 @@ def replay_bag(
     def of_type(type_name: str) -> List[str]:
         return sorted(t for t, (ty, _) in available.items() if ty == type_name)
 
-    if goal_topic not in available:
+    goal_topics = tuple(t for t in (goal_topic, goal_pose_topic) if t in available)
+    if not goal_topics:
         raise BagLogError(
             bag,
-            f"no goal topic {goal_topic!r} in the bag (--goal-topic); PointStamped topics: "
-            f"{of_type(_POINT_STAMPED)}, all topics: {sorted(available)}",
+            f"no goal topic {goal_topic!r} (PointStamped, --goal-topic) or {goal_pose_topic!r} (PoseStamped, "
+            f"--goal-pose-topic) in the bag; name yours with those options or --remap BAG_TOPIC:={goal_topic}; "
+            f"PointStamped topics: {of_type(_POINT_STAMPED)}, PoseStamped topics: {of_type(_POSE_STAMPED)}, "
+            f"all topics: {sorted(available)}",
             code="bag_unusable",
         )
     if joint_states_topic not in available and (service_topics is None or goal_topic != service_topics[1]):
         raise BagLogError(
             bag,
-            f"no joint-states topic {joint_states_topic!r} in the bag (--joint-states-topic): no goal could be "
-            f"planned; JointState topics: {of_type(_JOINT_STATE)}",
+            f"no joint-states topic {joint_states_topic!r} in the bag (--joint-states-topic or --remap "
+            f"BAG_TOPIC:={joint_states_topic}): no goal could be planned; JointState topics: {of_type(_JOINT_STATE)}",
             code="bag_unusable",
         )
     if logged_trajectory_topic in available:
         trajectory_topic = logged_trajectory_topic
     for topic, expected in (
         (goal_topic, _POINT_STAMPED),
+        (goal_pose_topic, _POSE_STAMPED),
         (joint_states_topic, _JOINT_STATE),
         (trajectory_topic, _TRAJECTORY),
     ):
@@ -409,20 +469,20 @@ def replay_bag(
     t0 = messages[0][2] if messages else 0
 
     is_service_goal = service_topics is not None and goal_topic == service_topics[1]
-    streams = [(joint_states_topic, goal_topic, trajectory_topic, "service" if is_service_goal else "topic")]
+    streams = [(joint_states_topic, goal_topics, trajectory_topic, "service" if is_service_goal else "topic")]
     if include_service and service_topics is not None and not is_service_goal:
-        streams.append((*service_topics, "service"))
+        start, service_goal, service_trajectory = service_topics
+        streams.append((start, (service_goal,), service_trajectory, "service"))
     episodes_raw = sorted(
         (raw for stream in streams for raw in _split(messages, *stream, diag_topics)), key=lambda raw: raw["stamp"]
     )
     if not episodes_raw:
-        raise BagLogError(bag, f"no messages on the goal topic {goal_topic!r}", code="bag_unusable")
+        raise BagLogError(bag, f"no messages on the goal topics {list(goal_topics)}", code="bag_unusable")
 
     episodes = []
     replayer = _Replayer(planner, settings, (recorded or {}).get("duration"))
     for i, raw in enumerate(episodes_raw, start=1):
-        g = raw["goal"].point
-        episode = Episode(index=i, time_s=(raw["stamp"] - t0) * 1e-9, goal=[g.x, g.y, g.z], source=raw["source"])
+        episode = Episode(index=i, time_s=(raw["stamp"] - t0) * 1e-9, goal=_goal_xyz(raw["goal"]), source=raw["source"])
         diag = raw["diag"] or {}
         episode.recorded_method = str(diag.get("method") or "")
         episode.recorded_status = str(diag.get("status") or "")
@@ -460,6 +520,12 @@ def replay_bag(
     )
 
 
+def _goal_xyz(msg) -> List[float]:
+    """The position of a PointStamped or PoseStamped goal as given (its own frame), m."""
+    p = msg.pose.position if hasattr(msg, "pose") else msg.point
+    return [float(p.x), float(p.y), float(p.z)]
+
+
 def _same_goal(status: Dict[str, Any], point) -> bool:
     if "goal_x" not in status:  # rejected before the goal was read (e.g. NaN)
         return True
@@ -471,7 +537,7 @@ def _same_goal(status: Dict[str, Any], point) -> bool:
 
 
 def _split(
-    messages, js_topic: str, goal_topic: str, traj_topic: str, source: str, diag_topics=frozenset({"/diagnostics"})
+    messages, js_topic: str, goal_topics, traj_topic: str, source: str, diag_topics=frozenset({"/diagnostics"})
 ) -> List[Dict[str, Any]]:
     """The goals of one stream, each with the latest joint state logged before it, and
     the first trajectory and the diagnostics record of ``source`` after it (until the
@@ -481,7 +547,7 @@ def _split(
     for topic, msg, stamp in messages:
         if topic == js_topic:
             latest_js, js_stamp = msg, stamp
-        elif topic == goal_topic:
+        elif topic in goal_topics:
             out.append(
                 {
                     "goal": msg,
@@ -500,10 +566,17 @@ def _split(
             out[-1]["traj"], out[-1]["traj_stamp"] = msg, stamp
         elif topic in diag_topics:
             for status in diagnostics_to_dicts(msg):
-                if status.get("source") == source and _same_goal(status, out[-1]["goal"].point):
+                if status.get("source") == source and _same_goal(status, _GoalPoint(*_goal_xyz(out[-1]["goal"]))):
                     out[-1]["diag"] = status
                     break
     return out
+
+
+@dataclass
+class _GoalPoint:
+    x: float
+    y: float
+    z: float
 
 
 class _Replayer:
@@ -529,16 +602,25 @@ class _Replayer:
         self.timeline = ExecutionTimeline()
         self.policy = ReplanPolicy.of(settings)
         self.key = ("replay",)  # one planner for the whole bag
+        self.frames = goal_frames(planner.robot, settings.frames, None)  # no tf offline: URDF links, world
+
+    def _goal(self, msg, q):
+        """``(position (3,), rotation or None)`` in the base frame, as the node resolves a goal."""
+        if hasattr(msg, "pose"):
+            pose_goal = pose_stamped_to_goal(msg, self.settings.frames.goal_pose_orientation, field="goal")
+        else:
+            pose_goal = point_stamped_to_pose_goal(msg, field="goal")
+        return pose_goal.in_base(self.frames, q=q)
 
     def plan(self, raw: Dict[str, Any], diag: Dict[str, Any]):
         """``(result, t_offset)``: the new plan and the time of its timeline where the
         recorded trajectory starts (t_k for an iSAM2 replan, else 0)."""
         planner, settings = self.planner, self.settings
-        goal = point_stamped_to_goal(raw["goal"], settings.base_frame, field="goal")
         if raw["js"] is None:
             raise NoJointStateError("the bag")
         q, qd = joint_state_to_arrays(raw["js"], planner.robot.joint_names, field="joint_state")
         check_start_state(planner.robot, q, qd, field="joint_state")
+        goal, rotation = self._goal(raw["goal"], q)
         age = self._age(raw, diag)
         recorded_duration = diag.get("duration_s")
         k = diag.get("fixed_index")
@@ -547,7 +629,11 @@ class _Replayer:
                 n_left = max(diag["n_support"] - k, 1)
                 equivalent = planner.with_config(planner.config.with_changes(n_support=n_left))
                 request = PlanRequest(
-                    start_q=q, start_qd=qd, goal_position=goal, duration=recorded_duration - float(diag["t_fixed_s"])
+                    start_q=q,
+                    start_qd=qd,
+                    goal_position=goal,
+                    goal_rotation=rotation,
+                    duration=recorded_duration - float(diag["t_fixed_s"]),
                 )
                 return equivalent.plan(request, sample_dt=settings.sample_dt), 0.0
         options = {"use_singularity": _flag(diag.get("use_singularity_avoidance"), True)}
@@ -564,7 +650,7 @@ class _Replayer:
                 self.backend,
                 q,
                 qd,
-                (goal, None),
+                (goal, rotation),
                 age,
                 now_ns,
                 self.key,
@@ -575,10 +661,12 @@ class _Replayer:
                 limit_violation=lambda sampled: limit_violation(sampled, planner.robot.limits),
             )
             if self._sendable(plan.result, plan.sampled):
-                self.timeline.commit(plan, self._publish_ns(raw, now_ns), self.key, settings.obstacles, (goal, None))
+                self.timeline.commit(
+                    plan, self._publish_ns(raw, now_ns), self.key, settings.obstacles, (goal, rotation)
+                )
             return plan.result, plan.t_k
         executed = diag.get("executed") if diag else raw["traj"] is not None
-        request = PlanRequest(start_q=q, start_qd=qd, goal_position=goal, **options)
+        request = PlanRequest(start_q=q, start_qd=qd, goal_position=goal, goal_rotation=rotation, **options)
         result, handle, _ = self.backend.plan(request, bool(executed), float("inf"))
         if executed and self._sendable(result, result.sampled):
             self.timeline.commit(
@@ -586,7 +674,7 @@ class _Replayer:
                 self._publish_ns(raw, raw["stamp"]),
                 self.key,
                 settings.obstacles,
-                (goal, None),
+                (goal, rotation),
                 backend=self.backend,
                 handle=handle,
                 duration=float(result.trajectory.duration),
@@ -655,7 +743,8 @@ def _parser() -> argparse.ArgumentParser:
     )
     p.add_argument("bag", help="rosbag2 folder or .mcap file")
     p.add_argument("--joint-states-topic", default=DEFAULT_JOINT_STATES_TOPIC)
-    p.add_argument("--goal-topic", default=DEFAULT_GOAL_TOPIC)
+    p.add_argument("--goal-topic", default=DEFAULT_GOAL_TOPIC, help="PointStamped goals (default %(default)s)")
+    p.add_argument("--goal-pose-topic", default=DEFAULT_GOAL_POSE_TOPIC, help="PoseStamped goals (default %(default)s)")
     p.add_argument("--trajectory-topic", default=DEFAULT_TRAJECTORY_TOPIC)
     p.add_argument(
         "--max-joint-deviation",
@@ -676,15 +765,65 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--no-service", action="store_true", help="do not replay the planner_node service plans logged in the bag"
     )
+    p.add_argument(
+        "--remap",
+        action="append",
+        default=[],
+        metavar="BAG_TOPIC:=TOPIC",
+        help="read the bag's BAG_TOPIC as TOPIC (as `ros2 bag play --remap`), e.g. "
+        "--remap /robot/joint_states:=/joint_states; repeatable. The node's own remaps also work: "
+        "--ros-args -r joint_states:=/robot/joint_states",
+    )
     p.add_argument("--json", metavar="FILE", help="also write the report as JSON to FILE")
     return p
+
+
+def _joined_remap_values(argv: Sequence[str]) -> List[str]:
+    """``--remap VALUE`` before ``--ros-args`` as ``--remap=VALUE``."""
+    out: List[str] = []
+    argv = list(argv)
+    i = 0
+    while i < len(argv):
+        if argv[i] == "--ros-args":
+            return out + argv[i:]
+        if argv[i] == "--remap" and i + 1 < len(argv):
+            out.append("--remap=" + argv[i + 1])
+            i += 2
+            continue
+        out.append(argv[i])
+        i += 1
+    return out
+
+
+def _ros_remaps(argv: Sequence[str]) -> List[str]:
+    """The ``-r NODE_TOPIC:=BAG_TOPIC`` rules after ``--ros-args`` (the node's remaps), as
+    ``BAG_TOPIC:=NODE_TOPIC`` rules of ``--remap``; node-name rules (``__ns``, ``__node``) are skipped."""
+    out: List[str] = []
+    in_ros, i = False, 0
+    argv = list(argv)
+    while i < len(argv):
+        arg = argv[i]
+        if arg == "--ros-args":
+            in_ros = True
+        elif arg == "--":
+            in_ros = False
+        elif in_ros and arg in ("-r", "--remap") and i + 1 < len(argv):
+            i += 1
+            node_topic, sep, bag_topic = argv[i].partition(":=")
+            node_topic = node_topic.split(":", 1)[-1]  # a node-qualified rule: planner_node:goal_point:=...
+            if sep and not node_topic.startswith("__"):
+                out.append(f"{bag_topic}:={node_topic}")
+        i += 1
+    return out
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Console entry point; returns the exit status (0 pass, 1 regression, 2 unusable input, 3 nothing planned)."""
     if argv is None:
         argv = sys.argv[1:]
-    try:  # drop ROS arguments that ros2 run may append
+    ros_remaps = _ros_remaps(argv)
+    argv = _joined_remap_values(argv)  # rcl drops a bare FROM:=TO argument (ROS 1 remap syntax)
+    try:  # drop ROS arguments that ros2 run may append (their topic remaps were kept above)
         from rclpy.utilities import remove_ros_args
 
         argv = remove_ros_args(["replay"] + list(argv))[1:]
@@ -697,6 +836,7 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             print(f"replay: --{name.replace('_', '-')}={value} must be finite and >= 0", file=sys.stderr)
             return 2
     try:
+        remap = dict(parse_remap(rule) for rule in list(args.remap) + ros_remaps)
         report = replay_bag(
             args.bag,
             args.joint_states_topic,
@@ -706,6 +846,8 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
             args.max_manipulability_drop,
             args.config,
             include_service=not args.no_service,
+            goal_pose_topic=args.goal_pose_topic,
+            remap=remap,
         )
     except ManipPlannerError as exc:
         print(f"replay: [{getattr(exc, 'code', 'error')}] {exc}", file=sys.stderr)

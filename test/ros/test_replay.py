@@ -245,7 +245,8 @@ def test_a_bag_written_by_rosbags_with_goals_only_replays_and_prints_the_new_fig
         assert e.new_mean_manipulability > 0 and e.new_goal_error_m < 1e-3 and e.new_duration_s > 0
 
 
-def test_sqlite3_bags_are_refused_with_the_conversion_command(tmp_path, capsys):
+def test_sqlite3_bags_are_read_through_rosbags(tmp_path, capsys):
+    """(Without rosbags installed they are refused with the conversion command: test_replay_foreign_bags.)"""
     from rosbags.rosbag2 import StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
@@ -255,7 +256,7 @@ def test_sqlite3_bags_are_refused_with_the_conversion_command(tmp_path, capsys):
         writer.add_connection("/goal_point", "geometry_msgs/msg/PointStamped", typestore=store)
     assert replay_main([str(bag)]) == 2
     err = capsys.readouterr().err
-    assert "sqlite3 storage is not supported; convert" in err and "rosbags-convert" in err
+    assert "no joint-states topic '/joint_states'" in err  # read: the topics are listed
 
 
 def test_a_truncated_bag_replays_with_one_warning(tmp_path, capsys, caplog):

@@ -3,8 +3,9 @@
 :func:`read_bag` yields ``(topic, message, stamp_ns)`` with deserialized rclpy messages
 from a bag folder or a single ``.mcap`` file; a file without a valid summary (a writer
 killed while writing) is scanned record by record up to the last complete chunk.
-Storage formats other than MCAP are refused with a message saying how to convert them
-(:func:`check_storage`).
+sqlite3 bags are read through the ``rosbags`` package when it is installed
+(:mod:`~manip_planner.ros.bag.sqlite_reader`); other storages, and sqlite3 without
+``rosbags``, are refused with a message saying how to convert them (:func:`storage_of`).
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from manip_planner.ros.bag.errors import BagLogError
 from manip_planner.ros.bag.mcap_file import MCAP_MAGIC
 from manip_planner.ros.bag.schema import message_class
 
-__all__ = ["read_bag", "bag_topics", "bag_files", "check_storage"]
+__all__ = ["read_bag", "bag_topics", "bag_files", "check_storage", "storage_of"]
 
 _LOG = logging.getLogger(__name__)
 _SQLITE_MAGIC = b"SQLite format 3\x00"
@@ -43,28 +44,53 @@ def _unsupported(path: Path, what: str) -> BagLogError:
     return BagLogError(path, f"{what} storage is not supported; {CONVERT_HINT}", code="unsupported_storage")
 
 
-def check_storage(path) -> None:
-    """Raise a clear :class:`BagLogError` (code ``unsupported_storage``) for a non-MCAP bag.
+_ZSTD_MAGIC = b"\x28\xb5\x2f\xfd"
+_LZ4_FRAME_MAGIC = b"\x04\x22\x4d\x18"
+#: How to undo rosbag2's file compression (``--compression-mode file``), for the error message.
+DECOMPRESS_HINT = (
+    "decompress each file first (`zstd -d FILE.mcap.zstd`) and drop the .zstd suffix from "
+    "relative_file_paths and compression_mode in metadata.yaml, or `ros2 bag decompress BAG`"
+)
 
-    Recognized: rosbag2 folders whose ``metadata.yaml`` names another storage
-    (``sqlite3``) or that hold ``.db3`` files, SQLite files and ROS 1 ``.bag`` files.
+
+def _file_compressed(path: Path, what: str) -> BagLogError:
+    return BagLogError(
+        path,
+        f"the bag is file-compressed ({what}), which is not supported; {DECOMPRESS_HINT}",
+        code="unsupported_storage",
+    )
+
+
+def storage_of(path) -> str:
+    """``"mcap"`` or ``"sqlite3"``: the storage of a bag folder or file.
+
+    Raises
+    ------
+    BagLogError
+        ``unsupported_storage`` for another storage (named in ``metadata.yaml``), a
+        file-compressed bag (``.mcap.zstd``) or a ROS 1 bag; ``bag_unreadable`` for a file
+        that is neither MCAP nor SQLite.
     """
     path = Path(path)
     if path.is_dir():
         meta = path / "metadata.yaml"
-        storage = None
+        info = {}
         if meta.is_file():
             try:
-                storage = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"].get(
-                    "storage_identifier"
-                )
+                info = yaml.safe_load(meta.read_text(encoding="utf-8"))["rosbag2_bagfile_information"] or {}
             except (OSError, KeyError, TypeError, AttributeError, yaml.YAMLError):
-                storage = None
+                info = {}
+            if not isinstance(info, dict):
+                info = {}
+        storage = info.get("storage_identifier")
+        mode = str(info.get("compression_mode") or "").lower()
+        if mode == "file" or (not any(path.glob("*.mcap")) and any(path.glob("*.zstd"))):
+            raise _file_compressed(path, str(info.get("compression_format") or "zstd"))
+        if storage == "sqlite3" or (storage in (None, "") and not any(path.glob("*.mcap")) and any(path.glob("*.db3"))):
+            return "sqlite3"
         if storage not in (None, "", "mcap"):
             raise _unsupported(path, str(storage))
-        if not any(path.glob("*.mcap")) and any(path.glob("*.db3")):
-            raise _unsupported(path, "sqlite3")
-        return
+        return "mcap"
     if path.is_file():
         try:
             with open(path, "rb") as fh:
@@ -72,7 +98,7 @@ def check_storage(path) -> None:
         except OSError as exc:
             raise BagLogError(path, f"cannot read: {exc.strerror or exc}", code="bag_unreadable") from None
         if head.startswith(_SQLITE_MAGIC):
-            raise _unsupported(path, "sqlite3")
+            return "sqlite3"
         if head.startswith(_ROS1_MAGIC):
             raise BagLogError(
                 path,
@@ -80,8 +106,33 @@ def check_storage(path) -> None:
                 "--dst-storage mcap`",
                 code="unsupported_storage",
             )
+        if head.startswith((_ZSTD_MAGIC, _LZ4_FRAME_MAGIC)):
+            raise _file_compressed(path, "zstd" if head.startswith(_ZSTD_MAGIC) else "lz4")
         if not head.startswith(MCAP_MAGIC):
             raise BagLogError(path, "not an MCAP file (no MCAP magic at its start)", code="bag_unreadable")
+    return "mcap"
+
+
+def check_storage(path) -> None:
+    """Raise a clear :class:`BagLogError` (code ``unsupported_storage``) for a non-MCAP bag.
+
+    Recognized: rosbag2 folders whose ``metadata.yaml`` names another storage
+    (``sqlite3``) or that hold ``.db3`` files, SQLite files, file-compressed bags and
+    ROS 1 ``.bag`` files (see :func:`storage_of`).
+    """
+    if storage_of(path) == "sqlite3":
+        raise _unsupported(Path(path), "sqlite3")
+
+
+def _sqlite(path: Path) -> bool:
+    """True for a sqlite3 bag that can be read (``rosbags`` installed); raises when it cannot."""
+    if not Path(path).exists() or storage_of(path) != "sqlite3":
+        return False
+    from manip_planner.ros.bag.sqlite_reader import sqlite_supported
+
+    if not sqlite_supported():
+        raise _unsupported(Path(path), "sqlite3 (reading it needs the pip package rosbags, which is not installed)")
+    return True
 
 
 def bag_files(path: Path) -> List[Path]:
@@ -206,6 +257,12 @@ def read_bag(
     """
     root = Path(path)
     wanted = None if topics is None else set(topics)
+    if _sqlite(root):
+        from manip_planner.ros.bag.sqlite_reader import sqlite_messages
+
+        for topic, type_name, data, stamp in sqlite_messages(root, wanted):
+            yield topic, deserialize_message(data, message_class(type_name)), stamp
+        return
     for file_path in bag_files(root):
         try:
             for schema, channel, message in _iter_file(file_path, wanted, recover, log_time_order):
@@ -227,6 +284,10 @@ def read_bag(
 
 def bag_topics(path) -> Dict[str, Tuple[str, int]]:
     """Topics of a bag: ``{topic: (type, message_count)}`` (scans files without summary)."""
+    if _sqlite(Path(path)):
+        from manip_planner.ros.bag.sqlite_reader import sqlite_topics
+
+        return sqlite_topics(path)
     counts: Dict[str, Tuple[str, int]] = {}
     for file_path in bag_files(Path(path)):
         with open(file_path, "rb") as fh:

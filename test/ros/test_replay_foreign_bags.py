@@ -1,0 +1,422 @@
+"""Replay of bags written by other tools: a compatibility sweep.
+
+Every bag here is written from Python the way another recorder writes it (``ros2 bag
+record``'s MCAP layout through the ``mcap`` package, or ``rosbags``), from the inputs of
+the committed run log ``bags/ur10_goal_sequence`` (its joint states, goals and the
+trajectories the node sent). Each case either replays with the plans of the reference
+(the same inputs under their original names: the same episodes, and every recorded
+trajectory matched within 1e-6 rad) or exits 2 with a specific message, never a traceback.
+"""
+
+from __future__ import annotations
+
+import random
+from pathlib import Path
+
+import pytest
+import yaml
+
+from manip_planner.ros.bag import read_bag
+from manip_planner.ros.replay import main as replay_main
+from manip_planner.ros.replay import replay_bag
+from manip_planner.ros.run_log import LOG_PREFIX
+
+REPO = Path(__file__).resolve().parents[2]
+SOURCE = REPO / "bags" / "ur10_goal_sequence"
+COMMAND = "/joint_trajectory_controller/joint_trajectory"
+TYPES = {
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/goal_point": "geometry_msgs/msg/PointStamped",
+    COMMAND: "trajectory_msgs/msg/JointTrajectory",
+}
+QOS_YAML = (
+    "- history: 3\n  depth: 0\n  reliability: 1\n  durability: 2\n  deadline:\n    sec: 9223372036\n"
+    "    nsec: 854775807\n  lifespan:\n    sec: 9223372036\n    nsec: 854775807\n  liveliness: 1\n"
+    "  liveliness_lease_duration:\n    sec: 9223372036\n    nsec: 854775807\n"
+    "  avoid_ros_namespace_conventions: false\n"
+)
+
+
+def _inputs():
+    """``[(topic, msg, log_time_ns)]``: the source log's inputs under the plain ROS names."""
+    out = []
+    for topic, msg, stamp in read_bag(SOURCE, topics=["/joint_states", "/goal_point", LOG_PREFIX + COMMAND]):
+        out.append((COMMAND if topic == LOG_PREFIX + COMMAND else topic, msg, stamp))
+    return out
+
+
+@pytest.fixture(scope="module")
+def inputs():
+    return _inputs()
+
+
+def _definition(type_name: str) -> bytes:
+    """rosbag2's ``ros2msg`` schema text (root, then ``====``-separated ``MSG:`` dependencies), by rosbags."""
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    try:
+        return store.generate_msgdef(type_name, ros_version=2)[0].encode()
+    except Exception:  # noqa: BLE001 - a type the store lacks: any text (the reader does not parse it)
+        return b"# custom type\nuint8 data\n"
+
+
+def write_mcap(path: Path, records, compression="zstd", chunked=True, finish=True, chunk_size=1 << 20, types=None):
+    """An MCAP file as rosbag2's mcap storage plugin writes it (profile ``ros2``, ``ros2msg`` schemas,
+    ``cdr`` channels with ``offered_qos_profiles`` YAML text and ``topic_type_hash`` metadata).
+
+    ``records``: ``(topic, msg or bytes, log_time_ns)``; ``types`` maps topics to type names
+    (default: the message's). ``finish=False`` leaves the file as a killed writer does.
+    """
+    from mcap.writer import CompressionType, Writer
+
+    from manip_planner.ros.bag.cdr import serialize_cdr
+    from manip_planner.ros.bag.schema import message_type_name
+
+    fh = open(path, "wb")
+    writer = Writer(
+        fh,
+        chunk_size=chunk_size,
+        compression={"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "": CompressionType.NONE}[compression],
+        use_chunking=chunked,
+    )
+    writer.start(profile="ros2", library="mcap-python test writer (rosbag2 layout)")
+    channels = {}
+    for seq, (topic, msg, stamp) in enumerate(records):
+        if topic not in channels:
+            type_name = (types or {}).get(topic) or message_type_name(msg)
+            schema = writer.register_schema(type_name, "ros2msg", _definition(type_name))
+            channels[topic] = writer.register_channel(
+                topic, "cdr", schema, metadata={"offered_qos_profiles": QOS_YAML, "topic_type_hash": ""}
+            )
+        data = msg if isinstance(msg, bytes) else serialize_cdr(msg)
+        writer.add_message(channels[topic], log_time=stamp, data=data, publish_time=stamp, sequence=seq)
+    if finish:
+        writer.finish()
+    fh.close()
+
+
+def write_metadata(folder: Path, files, version=9, qos_as_list=True, records=()):
+    """``metadata.yaml`` with rosbag2's keys of ``version`` (5: Humble-era qos string ... 9: Jazzy list)."""
+    topics = {}
+    for topic, msg, _ in records:
+        entry = topics.setdefault(topic, {"type": type(msg).__name__, "count": 0})
+        entry["count"] += 1
+    qos = yaml.safe_load(QOS_YAML) if qos_as_list else QOS_YAML
+    info = {
+        "version": version,
+        "storage_identifier": "mcap",
+        "duration": {"nanoseconds": 1},
+        "starting_time": {"nanoseconds_since_epoch": 1},
+        "message_count": sum(e["count"] for e in topics.values()),
+        "topics_with_message_count": [
+            {
+                "topic_metadata": {
+                    "name": t,
+                    "type": TYPES.get(t, ""),
+                    "serialization_format": "cdr",
+                    "offered_qos_profiles": qos,
+                    **({"type_description_hash": ""} if version >= 8 else {}),
+                },
+                "message_count": e["count"],
+            }
+            for t, e in topics.items()
+        ],
+        "compression_format": "",
+        "compression_mode": "",
+        "relative_file_paths": list(files),
+    }
+    if version >= 6:
+        info["files"] = [{"path": f, "message_count": 0} for f in files]
+    if version >= 7:
+        info["custom_data"] = {}
+    if version >= 8:
+        info["ros_distro"] = "jazzy"
+    (folder / "metadata.yaml").write_text(yaml.safe_dump({"rosbag2_bagfile_information": info}))
+
+
+def ros2_bag(folder: Path, records, version=9, **kw) -> Path:
+    folder.mkdir()
+    write_mcap(folder / f"{folder.name}_0.mcap", records, **kw)
+    write_metadata(folder, [f"{folder.name}_0.mcap"], version=version, qos_as_list=version >= 9, records=records)
+    return folder
+
+
+@pytest.fixture(scope="module")
+def reference(inputs, tmp_path_factory):
+    bag = ros2_bag(tmp_path_factory.mktemp("ref") / "plain", inputs)
+    report = replay_bag(str(bag))
+    assert report.compared >= 3 and report.ok, report.format()
+    return report
+
+
+def assert_same_plans(report, reference):
+    assert [e.status for e in report.episodes] == [e.status for e in reference.episodes], report.format()
+    assert [e.goal for e in report.episodes] == [e.goal for e in reference.episodes]
+    assert report.compared == reference.compared and report.ok, report.format()
+    assert max(e.max_joint_deviation for e in report.episodes if e.compared) < 1e-6
+
+
+def test_reference_matches_the_node_log(reference):
+    """The inputs alone (no settings/diagnostics) plan what the node sent."""
+    assert reference.settings_source == "defaults"
+    assert max(e.max_joint_deviation for e in reference.episodes if e.compared) < 1e-6
+
+
+# ---------------------------------------------------------------------- storage layouts
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"compression": "zstd"},
+        {"compression": "lz4"},
+        {"compression": ""},
+        {"compression": "zstd", "chunk_size": 2048},  # many small chunks
+        {"chunked": False},
+        {"chunked": False, "finish": False},  # unchunked, writer killed: no summary, every message present
+    ],
+    ids=["zstd", "lz4", "uncompressed", "small_chunks", "unchunked", "unchunked_no_summary"],
+)
+def test_ros2_bag_record_layouts(tmp_path, inputs, reference, kw):
+    assert_same_plans(replay_bag(str(ros2_bag(tmp_path / "bag", inputs, **kw))), reference)
+
+
+@pytest.mark.parametrize("version", [5, 6, 7, 8, 9])
+def test_metadata_versions(tmp_path, inputs, reference, version):
+    assert_same_plans(replay_bag(str(ros2_bag(tmp_path / "bag", inputs, version=version))), reference)
+
+
+def test_single_mcap_file_path(tmp_path, inputs, reference):
+    bag = ros2_bag(tmp_path / "bag", inputs)
+    assert_same_plans(replay_bag(str(bag / "bag_0.mcap")), reference)
+
+
+def test_chunked_bag_of_a_killed_recorder_replays_what_was_written(tmp_path, inputs, reference, caplog):
+    bag = tmp_path / "crashed"
+    bag.mkdir()  # no metadata.yaml (rosbag2 writes it at the end), no summary, the open chunk lost
+    write_mcap(bag / "crashed_0.mcap", inputs, chunk_size=16384, finish=False)
+    with open(bag / "crashed_0.mcap", "r+b") as fh:  # killed while writing a chunk: a torn tail
+        fh.truncate(fh.seek(0, 2) - 10_000)
+    assert len(list(read_bag(bag))) < len(inputs)  # the open chunk is lost
+    report = replay_bag(str(bag))
+    n = len(report.episodes)
+    assert 1 <= n <= len(reference.episodes) and report.compared >= 1
+    assert [e.status for e in report.episodes] == [e.status for e in reference.episodes[:n]]
+    assert all(e.max_joint_deviation < 1e-6 for e in report.episodes if e.compared)
+
+
+@pytest.mark.parametrize("with_metadata", [True, False])
+def test_split_bag(tmp_path, inputs, reference, with_metadata):
+    bag = tmp_path / "split"
+    bag.mkdir()
+    parts = [
+        inputs[: len(inputs) // 3],
+        inputs[len(inputs) // 3 : 2 * len(inputs) // 3],
+        inputs[2 * len(inputs) // 3 :],
+    ]
+    names = [f"split_{i}.mcap" for i in range(len(parts))]
+    for name, part in zip(names, parts):
+        write_mcap(bag / name, part)
+    if with_metadata:
+        write_metadata(bag, names, records=inputs)
+    assert_same_plans(replay_bag(str(bag)), reference)
+
+
+def test_messages_out_of_log_time_order_in_the_file(tmp_path, inputs, reference):
+    shuffled = list(inputs)
+    random.Random(3).shuffle(shuffled)
+    assert_same_plans(replay_bag(str(ros2_bag(tmp_path / "bag", shuffled))), reference)
+    assert_same_plans(replay_bag(str(ros2_bag(tmp_path / "bag2", shuffled, chunked=False, finish=False))), reference)
+
+
+def test_rosbags_writer_mcap_and_sqlite3(tmp_path, inputs, reference):
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    from manip_planner.ros.bag.cdr import serialize_cdr
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    for plugin, version in (
+        (StoragePlugin.MCAP, 9),
+        (StoragePlugin.MCAP, 8),
+        (StoragePlugin.SQLITE3, 8),
+        (StoragePlugin.SQLITE3, 9),
+    ):
+        bag = tmp_path / f"{plugin.name}_{version}"
+        with Writer(bag, version=version, storage_plugin=plugin) as writer:
+            conns = {t: writer.add_connection(t, ty, typestore=store) for t, ty in TYPES.items()}
+            for topic, msg, stamp in inputs:
+                writer.write(conns[topic], stamp, serialize_cdr(msg))
+        assert_same_plans(replay_bag(str(bag)), reference)
+        if plugin is StoragePlugin.SQLITE3:
+            db3 = next(bag.glob("*.db3"))
+            assert_same_plans(replay_bag(str(db3)), reference)
+
+
+def test_sqlite3_without_rosbags_exits_2_with_the_conversion_command(tmp_path, inputs, monkeypatch, capsys):
+    import builtins
+
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    bag = tmp_path / "db3"
+    with Writer(bag, version=9, storage_plugin=StoragePlugin.SQLITE3) as writer:
+        writer.add_connection("/goal_point", "geometry_msgs/msg/PointStamped", typestore=store)
+    real_import = builtins.__import__
+
+    def no_rosbags(name, *args, **kwargs):
+        if name.startswith("rosbags"):
+            raise ImportError(name)
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_rosbags)
+    assert replay_main([str(bag)]) == 2
+    err = capsys.readouterr().err
+    assert "unsupported_storage" in err and "rosbags-convert" in err and "Traceback" not in err
+
+
+def test_file_compressed_bag_exits_2_naming_the_decompression(tmp_path, inputs, capsys):
+    bag = ros2_bag(tmp_path / "bag", inputs)
+    mcap = bag / "bag_0.mcap"
+    mcap.rename(bag / "bag_0.mcap.zstd")  # contents need not be zstd for the check
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())
+    meta["rosbag2_bagfile_information"].update(
+        compression_format="zstd", compression_mode="FILE", relative_file_paths=["bag_0.mcap.zstd"]
+    )
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    assert replay_main([str(bag)]) == 2
+    err = capsys.readouterr().err
+    assert "compressed" in err and "zstd -d" in err
+
+
+# ---------------------------------------------------------------------- contents
+def test_unrelated_topics_and_unknown_types_are_skipped(tmp_path, inputs, reference):
+    from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+    from geometry_msgs.msg import TransformStamped
+    from sensor_msgs.msg import Image
+
+    extra = []
+    t0 = inputs[0][2]
+    for k in range(40):
+        stamp = t0 + k * 50_000_000
+        extra.append(("/tf", _tf_bytes(TransformStamped(child_frame_id="tool0")), stamp))
+        diag = DiagnosticArray(
+            status=[DiagnosticStatus(name="motor", message="ok", values=[KeyValue(key="temp", value="not json {")])]
+        )
+        extra.append(("/diagnostics", diag, stamp + 1))
+        extra.append(("/vendor/status", b"\x00\x01\x00\x00\x05\x00\x00\x00", stamp + 2))
+    image = Image(height=480, width=640, encoding="rgb8", step=1920, data=bytes(480 * 1920))
+    extra += [("/camera/image_raw", image, t0 + k * 100_000_000) for k in range(10)]
+    records = sorted(inputs + extra, key=lambda r: r[2])
+    types = {"/vendor/status": "vendor_msgs/msg/Status", "/tf": "tf2_msgs/msg/TFMessage"}
+    bag = ros2_bag(tmp_path / "bag", records, types=types)
+    assert_same_plans(replay_bag(str(bag)), reference)
+
+
+def _tf_bytes(transform) -> bytes:
+    """CDR of a tf2_msgs/TFMessage with one transform (tf2_msgs may not be installed: a type unknown here)."""
+    from rclpy.serialization import serialize_message
+
+    one = serialize_message(transform)  # header + fields of TransformStamped, after the 4-byte encapsulation
+    return one[:4] + (1).to_bytes(4, "little") + one[4:]
+
+
+def test_joint_states_in_another_order_with_extra_joints(tmp_path, inputs, reference):
+    from sensor_msgs.msg import JointState
+
+    def reorder(topic, msg):
+        if topic != "/joint_states":
+            return msg
+        order = list(reversed(range(len(msg.name))))
+        vel = list(msg.velocity) or [0.0] * len(msg.name)
+        return JointState(
+            header=msg.header,
+            name=["gripper_finger_joint"] + [msg.name[i] for i in order],
+            position=[0.04] + [msg.position[i] for i in order],
+            velocity=[0.0] + [vel[i] for i in order],
+            effort=[],
+        )
+
+    records = [(t, reorder(t, m), s) for t, m, s in inputs]
+    assert_same_plans(replay_bag(str(ros2_bag(tmp_path / "bag", records))), reference)
+
+
+def test_zero_header_stamps(tmp_path, inputs, reference):
+    from builtin_interfaces.msg import Time
+
+    records = []
+    for topic, msg, stamp in inputs:
+        msg.header.stamp = Time()
+        records.append((topic, msg, stamp))
+    assert_same_plans(replay_bag(str(ros2_bag(tmp_path / "bag", records))), reference)
+
+
+def test_missing_arm_joint_rejects_each_goal_and_exits_3(tmp_path, inputs, capsys):
+    from sensor_msgs.msg import JointState
+
+    records = []
+    for topic, msg, stamp in inputs:
+        if topic == "/joint_states":
+            msg = JointState(header=msg.header, name=list(msg.name[:-1]), position=list(msg.position[:-1]))
+        if topic != COMMAND:
+            records.append((topic, msg, stamp))
+    assert replay_main([str(ros2_bag(tmp_path / "bag", records))]) == 3
+    out = capsys.readouterr().out
+    assert out.count("rejected: missing_joints") == 4, out
+
+
+# ---------------------------------------------------------------------- other topic names
+def _renamed(inputs, names):
+    return [(names.get(t, t), m, s) for t, m, s in inputs]
+
+
+def test_remap_option_and_ros_args_remap(tmp_path, inputs, reference):
+    names = {"/joint_states": "/robot/joint_states", "/goal_point": "/ui/target", COMMAND: "/arm/command"}
+    bag = str(ros2_bag(tmp_path / "bag", _renamed(inputs, names)))
+    assert_same_plans(replay_bag(bag, remap={v: k for k, v in names.items()}), reference)
+    argv = [bag, "--json", str(tmp_path / "a.json")]
+    for old, new in names.items():
+        argv += ["--remap", f"{new}:={old}"]
+    assert replay_main(argv) == 0
+    # the node's remaps (node topic:=actual topic), relative or absolute, also node-qualified
+    rules = ["joint_states:=/robot/joint_states", "planner_node:goal_point:=/ui/target", f"{COMMAND}:=/arm/command"]
+    assert replay_main([bag, "--ros-args"] + [a for r in rules for a in ("-r", r)]) == 0
+
+
+def test_remap_errors_exit_2(tmp_path, inputs, capsys):
+    bag = str(ros2_bag(tmp_path / "bag", inputs))
+    assert replay_main([bag, "--remap", "no_separator"]) == 2
+    assert "--remap" in capsys.readouterr().err
+    assert replay_main([bag, "--remap", "/joint_states:=/goal_point"]) == 2  # two bag topics onto one
+    assert "both onto '/goal_point'" in capsys.readouterr().err
+    assert replay_main([bag, "--remap", "/robot/joint_states:=/joint_states"]) == 2  # not in the bag
+    assert "'/robot/joint_states'] that the bag does not hold" in capsys.readouterr().err
+
+
+def test_pose_stamped_goals(tmp_path, inputs, reference):
+    from geometry_msgs.msg import Pose, PoseStamped
+
+    def as_pose(topic, msg):
+        if topic != "/goal_point":
+            return topic, msg
+        pose = Pose()
+        pose.position.x, pose.position.y, pose.position.z = msg.point.x, msg.point.y, msg.point.z
+        return "/goal_pose", PoseStamped(header=msg.header, pose=pose)
+
+    records = [(*as_pose(t, m), s) for t, m, s in inputs]
+    config = tmp_path / "position_only.yaml"
+    config.write_text("planner_node:\n  ros__parameters:\n    goal_pose_orientation: false\n")
+    bag = ros2_bag(tmp_path / "bag", records)
+    assert_same_plans(replay_bag(str(bag), config=str(config)), reference)
+    moved = ros2_bag(
+        tmp_path / "custom", [(("/my/pose_goal" if t == "/goal_pose" else t), m, s) for t, m, s in records]
+    )
+    assert_same_plans(replay_bag(str(moved), config=str(config), remap={"/my/pose_goal": "/goal_pose"}), reference)
+    assert replay_main([str(moved), "--config", str(config), "--goal-pose-topic", "/my/pose_goal"]) == 0
+
+
+def test_no_goal_topic_names_the_goal_topics_found(tmp_path, inputs, capsys):
+    bag = ros2_bag(tmp_path / "bag", _renamed(inputs, {"/goal_point": "/clicked_point"}))
+    assert replay_main([str(bag)]) == 2
+    err = capsys.readouterr().err
+    assert "/clicked_point" in err and "--remap" in err and "Traceback" not in err
