@@ -310,6 +310,12 @@ def parse_remap(rule: str) -> Tuple[str, str]:
     return ("/" + old.lstrip("/"), "/" + new.lstrip("/"))
 
 
+def _normal_type(type_name: str) -> str:
+    """``pkg/msg/Type`` of a schema name, also of ``pkg/Type`` (ROS 1 style, some converters)."""
+    parts = str(type_name).split("/")
+    return f"{parts[0]}/msg/{parts[1]}" if len(parts) == 2 and all(parts) else str(type_name)
+
+
 def _remapped_topics(bag: str, available, remap: Mapping[str, str]):
     """``{name replay uses: (type, count)}`` and ``{name replay uses: bag topic}`` after ``remap``."""
     from manip_planner.ros.bag.errors import BagLogError
@@ -324,7 +330,8 @@ def _remapped_topics(bag: str, available, remap: Mapping[str, str]):
                 f"--remap maps bag topics {origin[name]!r} and {topic!r} both onto {name!r}",
                 code="bag_unusable",
             )
-        renamed[name], origin[name] = info, topic
+        type_name, count = info
+        renamed[name], origin[name] = (_normal_type(type_name), count), topic
     missing = sorted(set(remap) - set(available))
     if missing:
         raise BagLogError(

@@ -420,3 +420,82 @@ def test_no_goal_topic_names_the_goal_topics_found(tmp_path, inputs, capsys):
     assert replay_main([str(bag)]) == 2
     err = capsys.readouterr().err
     assert "/clicked_point" in err and "--remap" in err and "Traceback" not in err
+
+
+# ---------------------------------------------------------------------- other MCAP writers' choices
+def _plain_mcap(path: Path, records, type_name=lambda t: t, **writer_options):
+    """An MCAP written with ``mcap``'s writer options (what other tools leave out), empty schema data."""
+    from mcap.writer import Writer
+
+    from manip_planner.ros.bag.cdr import serialize_cdr
+    from manip_planner.ros.bag.schema import message_type_name
+
+    with open(path, "wb") as fh:
+        writer = Writer(fh, **writer_options)
+        writer.start(profile="ros2", library="other writer")
+        channels = {}
+        for seq, (topic, msg, stamp) in enumerate(records):
+            if topic not in channels:
+                schema = writer.register_schema(type_name(message_type_name(msg)), "ros2msg", b"")
+                channels[topic] = writer.register_channel(topic, "cdr", schema, {})
+            writer.add_message(channels[topic], log_time=stamp, data=serialize_cdr(msg), publish_time=0, sequence=seq)
+        writer.finish()
+    return path
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {"use_statistics": False},
+        {"index_types": 0},  # no message indexes
+        {"use_summary_offsets": False},
+        {"repeat_channels": False, "repeat_schemas": False},  # chunk indexes naming channels the summary lacks
+        {"use_statistics": False, "index_types": 0, "use_summary_offsets": False, "repeat_channels": False},
+    ],
+    ids=["no_statistics", "no_message_index", "no_summary_offsets", "no_repeated_channels", "minimal_summary"],
+)
+def test_summaries_without_parts(tmp_path, inputs, reference, options):
+    from mcap.writer import IndexType
+
+    if "index_types" in options:
+        options = {**options, "index_types": IndexType.NONE}
+    assert_same_plans(replay_bag(str(_plain_mcap(tmp_path / "bag.mcap", inputs, **options))), reference)
+
+
+def test_ros1_style_type_names(tmp_path, inputs, reference):
+    bag = _plain_mcap(tmp_path / "bag.mcap", inputs, type_name=lambda t: t.replace("/msg/", "/"))
+    assert_same_plans(replay_bag(str(bag)), reference)
+
+
+def test_a_corrupt_chunk_exits_2_instead_of_replaying_garbage(tmp_path, inputs, capsys):
+    bag = ros2_bag(tmp_path / "bag", inputs, compression="", chunk_size=16384)
+    mcap = bag / "bag_0.mcap"
+    data = bytearray(mcap.read_bytes())
+    data[len(data) // 2] ^= 0xFF  # inside a trajectory message: still parses, the CRC tells
+    mcap.write_bytes(bytes(data))
+    assert replay_main([str(bag)]) == 2
+    err = capsys.readouterr().err
+    assert "[bag_unreadable]" in err and "crc validation failed" in err
+
+
+def test_empty_bags_exit_2(tmp_path, inputs, capsys):
+    assert replay_main([str(ros2_bag(tmp_path / "empty", []))]) == 2
+    assert "no goal topic '/goal_point'" in capsys.readouterr().err
+    only_state = [r for r in inputs if r[0] == "/joint_states"][:1]
+    bag = tmp_path / "goal_channel_only.mcap"
+    from mcap.writer import Writer
+
+    from manip_planner.ros.bag.cdr import serialize_cdr
+
+    with open(bag, "wb") as fh:
+        writer = Writer(fh)
+        writer.start(profile="ros2", library="other writer")
+        writer.register_channel("/goal_point", "cdr", writer.register_schema(TYPES["/goal_point"], "ros2msg", b""))
+        js = writer.register_channel("/joint_states", "cdr", writer.register_schema(TYPES["/joint_states"], "", b""))
+        writer.add_message(js, log_time=1, data=serialize_cdr(only_state[0][1]), publish_time=1)
+        writer.finish()
+    assert replay_main([str(bag)]) == 2
+    assert "no messages on the goal topics ['/goal_point']" in capsys.readouterr().err
+    (tmp_path / "zero.mcap").write_bytes(b"")
+    assert replay_main([str(tmp_path / "zero.mcap")]) == 2
+    assert "not an MCAP file" in capsys.readouterr().err

@@ -198,19 +198,38 @@ def _scan_records(
             )
 
 
+_READ_ERRORS = (McapError, struct.error, ValueError, EOFError, KeyError)
+
+
+def _usable_summary(reader):
+    """The file's summary when it can drive indexed reading, else None (then the file is scanned).
+
+    A writer may leave the summary out (killed, or unchunked without summary), or write one
+    without repeating the channels and schemas (``repeat_channels=False``): its chunk
+    indexes then name channels the summary does not define.
+    """
+    try:
+        summary = reader.get_summary()
+    except _READ_ERRORS:
+        return None
+    if summary is None or not summary.channels:
+        return None
+    if any(c.schema_id != 0 and c.schema_id not in summary.schemas for c in summary.channels.values()):
+        return None
+    if any(cid not in summary.channels for index in summary.chunk_indexes for cid in index.message_index_offsets):
+        return None
+    return summary
+
+
 def _iter_file(path: Path, topics: Optional[set], recover: bool, log_time_order: bool):
     with open(path, "rb") as fh:
-        summary = None
-        try:
-            reader = SeekingReader(fh)
-            summary = reader.get_summary()
-        except (McapError, struct.error, ValueError, EOFError):
-            summary = None
+        reader = SeekingReader(fh, validate_crcs=True)
+        summary = _usable_summary(reader)
         if summary is not None:
             try:
                 yield from reader.iter_messages(topics=topics, log_time_order=log_time_order)
                 return
-            except (McapError, struct.error, ValueError, EOFError) as exc:
+            except _READ_ERRORS as exc:
                 raise BagLogError(
                     path, f"corrupt MCAP file ({type(exc).__name__}: {exc})", code="bag_unreadable"
                 ) from None
@@ -291,11 +310,7 @@ def bag_topics(path) -> Dict[str, Tuple[str, int]]:
     counts: Dict[str, Tuple[str, int]] = {}
     for file_path in bag_files(Path(path)):
         with open(file_path, "rb") as fh:
-            summary = None
-            try:
-                summary = SeekingReader(fh).get_summary()
-            except (McapError, struct.error, ValueError, EOFError):
-                summary = None
+            summary = _usable_summary(SeekingReader(fh))
             if summary is not None and summary.statistics is not None:
                 for cid, channel in summary.channels.items():
                     schema = summary.schemas.get(channel.schema_id)
