@@ -26,6 +26,7 @@ from manip_planner.ros.bag import (
     BagLogError,
     BagLogger,
     bag_topics,
+    check_storage,
     message_definition,
     qos_profiles_yaml,
     read_bag,
@@ -516,8 +517,11 @@ def test_sqlite3_and_other_storages_get_a_clear_message(tmp_path):
         conn = writer.add_connection("/point", "geometry_msgs/msg/Point", typestore=store)
         writer.write(conn, T0, store.serialize_cdr(store.types["geometry_msgs/msg/Point"](1.0, 2.0, 3.0), conn.msgtype))
     for target in (path, next(path.glob("*.db3"))):
+        # read through rosbags (installed here); only MCAP can be reindexed
+        [(topic, point, stamp)] = list(read_bag(target))
+        assert topic == "/point" and (point.x, point.y, point.z) == (1.0, 2.0, 3.0) and stamp == T0
         with pytest.raises(BagLogError) as err:
-            list(read_bag(target))
+            check_storage(target)
         assert err.value.code == "unsupported_storage"
         assert "sqlite3 storage is not supported; convert" in str(err.value)
         assert "--dst-storage mcap" in str(err.value)

@@ -45,8 +45,9 @@ def _inputs():
     return out
 
 
-@pytest.fixture(scope="module")
+@pytest.fixture
 def inputs():
+    """Fresh messages for each test (tests edit them)."""
     return _inputs()
 
 
@@ -143,8 +144,8 @@ def ros2_bag(folder: Path, records, version=9, **kw) -> Path:
 
 
 @pytest.fixture(scope="module")
-def reference(inputs, tmp_path_factory):
-    bag = ros2_bag(tmp_path_factory.mktemp("ref") / "plain", inputs)
+def reference(tmp_path_factory):
+    bag = ros2_bag(tmp_path_factory.mktemp("ref") / "plain", _inputs())
     report = replay_bag(str(bag))
     assert report.compared >= 3 and report.ok, report.format()
     return report
@@ -499,3 +500,44 @@ def test_empty_bags_exit_2(tmp_path, inputs, capsys):
     (tmp_path / "zero.mcap").write_bytes(b"")
     assert replay_main([str(tmp_path / "zero.mcap")]) == 2
     assert "not an MCAP file" in capsys.readouterr().err
+
+
+def test_goals_in_a_urdf_frame_are_placed_as_the_node_places_them(tmp_path, inputs, reference):
+    """UR's ``base`` frame is ``base_link`` turned by pi about z: the same goals, given there."""
+    from geometry_msgs.msg import PointStamped
+
+    def in_base(topic, msg):
+        if topic != "/goal_point":
+            return msg
+        out = PointStamped(header=msg.header)
+        out.header.frame_id = "base"
+        out.point.x, out.point.y, out.point.z = -msg.point.x, -msg.point.y, msg.point.z
+        return out
+
+    report = replay_bag(str(ros2_bag(tmp_path / "bag", [(t, in_base(t, m), s) for t, m, s in inputs])))
+    assert [e.status for e in report.episodes] == [e.status for e in reference.episodes], report.format()
+    assert report.compared == reference.compared and report.ok
+    assert max(e.max_joint_deviation for e in report.episodes if e.compared) < 1e-6
+
+
+def test_split_files_listed_out_of_order_are_merged_by_log_time(tmp_path, inputs, reference):
+    bag = tmp_path / "split"
+    bag.mkdir()
+    half = len(inputs) // 2
+    write_mcap(bag / "split_0.mcap", inputs[:half])
+    write_mcap(bag / "split_1.mcap", inputs[half:])
+    write_metadata(bag, ["split_1.mcap", "split_0.mcap"], records=inputs)
+    assert_same_plans(replay_bag(str(bag)), reference)
+
+
+def test_a_message_of_another_layout_exits_2_naming_topic_and_type(tmp_path, inputs, capsys):
+    records = [(t, b"\x00\x01\x00\x00\x05" if t == "/goal_point" else m, s) for t, m, s in inputs]
+    bag = ros2_bag(tmp_path / "bag", records, types=TYPES)
+    assert replay_main([str(bag)]) == 2
+    err = capsys.readouterr().err
+    assert "'/goal_point'" in err and "cannot be read as geometry_msgs/msg/PointStamped" in err
+    assert "Traceback" not in err
+
+
+def test_log_times_all_zero_replay_in_file_order(tmp_path, inputs, reference):
+    assert_same_plans(replay_bag(str(ros2_bag(tmp_path / "bag", [(t, m, 0) for t, m, _ in inputs]))), reference)

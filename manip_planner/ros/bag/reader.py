@@ -10,6 +10,7 @@ sqlite3 bags are read through the ``rosbags`` package when it is installed
 
 from __future__ import annotations
 
+import heapq
 import logging
 import re
 import struct
@@ -257,7 +258,8 @@ def read_bag(
         For a file without summary (its writer crashed or was killed): read every message
         up to the last complete record (True, default) or raise.
     log_time_order : bool
-        Yield each file's messages sorted by log time (default) or in file order.
+        Yield the messages sorted by log time (default; the files of a split bag merged)
+        or in file order.
 
     Yields
     ------
@@ -280,25 +282,45 @@ def read_bag(
         from manip_planner.ros.bag.sqlite_reader import sqlite_messages
 
         for topic, type_name, data, stamp in sqlite_messages(root, wanted):
-            yield topic, deserialize_message(data, message_class(type_name)), stamp
+            yield topic, _deserialize(root, topic, type_name, data, stamp), stamp
         return
-    for file_path in bag_files(root):
-        try:
-            for schema, channel, message in _iter_file(file_path, wanted, recover, log_time_order):
-                if schema is None or not schema.name:
-                    raise BagLogError(
-                        file_path, f"channel {channel.topic!r} has no schema", code="unknown_message_type"
-                    )
-                if channel.message_encoding != "cdr":
-                    raise BagLogError(
-                        file_path,
-                        f"channel {channel.topic!r} is encoded as {channel.message_encoding!r}, not cdr",
-                        code="bag_unreadable",
-                    )
-                cls = message_class(schema.name)
-                yield channel.topic, deserialize_message(message.data, cls), int(message.log_time)
-        except OSError as exc:
-            raise BagLogError(file_path, f"cannot read: {exc.strerror or exc}", code="bag_unreadable") from None
+    streams = [_file_messages(f, wanted, recover, log_time_order) for f in bag_files(root)]
+    if log_time_order and len(streams) > 1:  # split files: one log-time order (files may overlap)
+        yield from heapq.merge(*streams, key=lambda item: item[2])
+    else:
+        for stream in streams:
+            yield from stream
+
+
+def _deserialize(path: Path, topic: str, type_name: str, data: bytes, stamp: int):
+    cls = message_class(type_name)
+    try:
+        return deserialize_message(data, cls)
+    except Exception as exc:  # noqa: BLE001 - rclpy raises RMWError (a RuntimeError) for bytes of another layout
+        raise BagLogError(
+            path,
+            f"a message on {topic!r} (log time {stamp} ns) cannot be read as {type_name} ({exc}); "
+            "was it recorded with another definition of the type?",
+            code="bag_unreadable",
+        ) from None
+
+
+def _file_messages(file_path: Path, wanted, recover: bool, log_time_order: bool):
+    """``(topic, message, log_time)`` of one ``.mcap`` file."""
+    try:
+        for schema, channel, message in _iter_file(file_path, wanted, recover, log_time_order):
+            if schema is None or not schema.name:
+                raise BagLogError(file_path, f"channel {channel.topic!r} has no schema", code="unknown_message_type")
+            if channel.message_encoding != "cdr":
+                raise BagLogError(
+                    file_path,
+                    f"channel {channel.topic!r} is encoded as {channel.message_encoding!r}, not cdr",
+                    code="bag_unreadable",
+                )
+            stamp = int(message.log_time)
+            yield channel.topic, _deserialize(file_path, channel.topic, schema.name, message.data, stamp), stamp
+    except OSError as exc:
+        raise BagLogError(file_path, f"cannot read: {exc.strerror or exc}", code="bag_unreadable") from None
 
 
 def bag_topics(path) -> Dict[str, Tuple[str, int]]:
