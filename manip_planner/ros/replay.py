@@ -802,10 +802,15 @@ def _joined_remap_values(argv: Sequence[str]) -> List[str]:
     return out
 
 
-def _ros_remaps(argv: Sequence[str]) -> List[str]:
-    """The ``-r NODE_TOPIC:=BAG_TOPIC`` rules after ``--ros-args`` (the node's remaps), as
-    ``BAG_TOPIC:=NODE_TOPIC`` rules of ``--remap``; node-name rules (``__ns``, ``__node``) are skipped."""
-    out: List[str] = []
+def _ros_remaps(argv: Sequence[str]) -> Tuple[List[str], str]:
+    """``(rules, namespace)`` of the node's ROS arguments after ``--ros-args``.
+
+    ``-r NODE_TOPIC:=BAG_TOPIC`` rules (the node's remaps) become ``BAG_TOPIC:=NODE_TOPIC``
+    rules of ``--remap``; ``-r __ns:=/NS`` is the node's namespace (``""`` when absent),
+    under which relative names are resolved. Other rules (``__node``) are skipped.
+    """
+    pairs: List[Tuple[str, str]] = []
+    namespace = ""
     in_ros, i = False, 0
     argv = list(argv)
     while i < len(argv):
@@ -818,17 +823,23 @@ def _ros_remaps(argv: Sequence[str]) -> List[str]:
             i += 1
             node_topic, sep, bag_topic = argv[i].partition(":=")
             node_topic = node_topic.split(":", 1)[-1]  # a node-qualified rule: planner_node:goal_point:=...
-            if sep and not node_topic.startswith("__"):
-                out.append(f"{bag_topic}:={node_topic}")
+            if sep and node_topic == "__ns":
+                namespace = "/" + bag_topic.strip("/") if bag_topic.strip("/") else ""
+            elif sep and not node_topic.startswith("__"):
+                pairs.append((node_topic, bag_topic))
         i += 1
-    return out
+
+    def resolve(name: str) -> str:
+        return name if name.startswith("/") else f"{namespace}/{name}"
+
+    return [f"{resolve(bag)}:={resolve(node)}" for node, bag in pairs], namespace
 
 
 def main(argv: Optional[Sequence[str]] = None) -> int:
     """Console entry point; returns the exit status (0 pass, 1 regression, 2 unusable input, 3 nothing planned)."""
     if argv is None:
         argv = sys.argv[1:]
-    ros_remaps = _ros_remaps(argv)
+    ros_remaps, namespace = _ros_remaps(argv)
     argv = _joined_remap_values(argv)  # rcl drops a bare FROM:=TO argument (ROS 1 remap syntax)
     try:  # drop ROS arguments that ros2 run may append (their topic remaps were kept above)
         from rclpy.utilities import remove_ros_args
@@ -841,6 +852,20 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
         value = getattr(args, name)
         if not math.isfinite(value) or value < 0:
             print(f"replay: --{name.replace('_', '-')}={value} must be finite and >= 0", file=sys.stderr)
+            return 2
+    for name, default in (
+        ("joint_states_topic", DEFAULT_JOINT_STATES_TOPIC),
+        ("goal_topic", DEFAULT_GOAL_TOPIC),
+        ("goal_pose_topic", DEFAULT_GOAL_POSE_TOPIC),
+        ("trajectory_topic", DEFAULT_TRAJECTORY_TOPIC),
+    ):
+        if namespace and getattr(args, name) == default:  # the node's relative names under -r __ns:=/NS
+            setattr(args, name, namespace + default)
+    if args.json:
+        try:
+            open(args.json, "a", encoding="utf-8").close()
+        except OSError as exc:
+            print(f"replay: --json {args.json}: cannot write: {exc.strerror or exc}", file=sys.stderr)
             return 2
     try:
         remap = dict(parse_remap(rule) for rule in list(args.remap) + ros_remaps)

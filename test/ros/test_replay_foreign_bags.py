@@ -10,6 +10,7 @@ trajectory matched within 1e-6 rad) or exits 2 with a specific message, never a 
 
 from __future__ import annotations
 
+import json
 import random
 from pathlib import Path
 
@@ -541,3 +542,22 @@ def test_a_message_of_another_layout_exits_2_naming_topic_and_type(tmp_path, inp
 
 def test_log_times_all_zero_replay_in_file_order(tmp_path, inputs, reference):
     assert_same_plans(replay_bag(str(ros2_bag(tmp_path / "bag", [(t, m, 0) for t, m, _ in inputs]))), reference)
+
+
+def test_a_namespaced_node_with_its_ros_args(tmp_path, inputs, reference):
+    """``--ros-args -r __ns:=/arm`` (as the node was started) moves the default topics under /arm."""
+    bag = ros2_bag(tmp_path / "bag", [("/arm" + t, m, s) for t, m, s in inputs])
+    assert replay_main([str(bag), "--ros-args", "-r", "__ns:=/arm"]) == 0
+    assert replay_main([str(bag)]) == 2
+    moved = [(("/arm/clicked" if t == "/goal_point" else "/arm" + t), m, s) for t, m, s in inputs]
+    bag = ros2_bag(tmp_path / "moved", moved)
+    assert replay_main([str(bag), "--ros-args", "-r", "__ns:=/arm", "-r", "goal_point:=clicked"]) == 0
+
+
+def test_cli_paths(tmp_path, inputs, reference, capsys):
+    bag = ros2_bag(tmp_path / "bag", inputs)
+    report = tmp_path / "report.json"
+    assert replay_main([str(bag / "metadata.yaml"), "--json", str(report)]) == 0
+    assert json.loads(report.read_text())["compared"] == reference.compared
+    assert replay_main([str(bag), "--json", str(tmp_path / "no_dir" / "r.json")]) == 2
+    assert "--json" in capsys.readouterr().err

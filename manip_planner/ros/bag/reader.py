@@ -276,7 +276,7 @@ def read_bag(
         ``bag_unreadable`` for a missing path, a non-MCAP file or a corrupt one (with
         ``recover=False``); ``unknown_message_type`` for a type not installed here.
     """
-    root = Path(path)
+    root = _bag_root(path)
     wanted = None if topics is None else set(topics)
     if _sqlite(root):
         from manip_planner.ros.bag.sqlite_reader import sqlite_messages
@@ -290,6 +290,12 @@ def read_bag(
     else:
         for stream in streams:
             yield from stream
+
+
+def _bag_root(path) -> Path:
+    """The bag folder of a ``metadata.yaml`` path (as ``ros2 bag`` accepts either), else the path."""
+    path = Path(path)
+    return path.parent if path.name == "metadata.yaml" and path.is_file() else path
 
 
 def _deserialize(path: Path, topic: str, type_name: str, data: bytes, stamp: int):
@@ -325,12 +331,13 @@ def _file_messages(file_path: Path, wanted, recover: bool, log_time_order: bool)
 
 def bag_topics(path) -> Dict[str, Tuple[str, int]]:
     """Topics of a bag: ``{topic: (type, message_count)}`` (scans files without summary)."""
-    if _sqlite(Path(path)):
+    path = _bag_root(path)
+    if _sqlite(path):
         from manip_planner.ros.bag.sqlite_reader import sqlite_topics
 
         return sqlite_topics(path)
     counts: Dict[str, Tuple[str, int]] = {}
-    for file_path in bag_files(Path(path)):
+    for file_path in bag_files(path):
         with open(file_path, "rb") as fh:
             summary = _usable_summary(SeekingReader(fh))
             if summary is not None and summary.statistics is not None:
