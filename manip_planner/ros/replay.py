@@ -2,9 +2,9 @@
 
 ``ros2 run manip_planner replay BAG [options]`` (or the ``replay`` console script)
 
-The joint states and goals of a rosbag2 MCAP bag (a planner_node run log, or any bag
-with sensor_msgs/JointState and geometry_msgs/PointStamped topics) are fed through
-:class:`~manip_planner.planner.Planner` without ROS communication: every goal is
+The joint states and goals of a rosbag2 bag (a planner_node run log, or any bag with
+sensor_msgs/JointState and geometry_msgs/PointStamped or PoseStamped topics) are fed
+through :class:`~manip_planner.planner.Planner` without ROS communication: every goal is
 planned from the latest joint state logged before it. When the bag holds a
 trajectory_msgs/JointTrajectory after the goal (and before the next goal), the new
 plan is compared with it:
@@ -28,14 +28,36 @@ A planner_node run log records the controller command topic as
 and other recorders. Goals with no recorded trajectory are planned all the same and the
 new plan's figures are printed (status, mean and final manipulability, goal error).
 
+Bags of other recorders
+-----------------------
+* Storage: MCAP as ``ros2 bag record`` writes it (any chunk compression, unchunked, a
+  split bag's files merged by log time, without summary after a crash: read up to the
+  last complete record, with a warning) and sqlite3 ``.db3`` bags when the ``rosbags``
+  package is installed. The path is the bag folder, its ``metadata.yaml`` or one file.
+* Topics: ``--joint-states-topic``, ``--goal-topic`` (PointStamped), ``--goal-pose-topic``
+  (PoseStamped; orientation constrained unless ``goal_pose_orientation`` is false, as in
+  the node) and ``--trajectory-topic`` name them; ``--remap BAG_TOPIC:=TOPIC`` (as
+  ``ros2 bag play --remap``) renames bag topics to those names, and the node's own ROS
+  arguments work too: ``--ros-args -r joint_states:=/robot/joint_states -r __ns:=/arm``.
+  Other topics and types (images, tf, types not installed here) are not read.
+* Goals are placed in the base frame as the node places them: the base frame, any URDF
+  link (a moving link at the logged joint state) or ``world_frame``; tf frames cannot be
+  resolved offline (``rejected: unknown_frame``). Joint states are matched by name
+  (other order and extra joints are fine; a missing arm joint rejects the goal).
+* Times: the log (receive) times order the messages and give the state's age; header
+  stamps may be zero.
+
 Exit status:
 
 * 0 (``RESULT: PASS``): at least one goal was planned, every comparison is within the
   thresholds and no plan fails that succeeded in the recording;
 * 1 (``RESULT: FAIL``): a threshold is exceeded or a plan that succeeded in the
   recording fails (or is rejected) now;
-* 2: the bag cannot be used: unreadable, not MCAP (``sqlite3 storage is not supported;
-  convert ...``), no goal topic, or the joint-states topic is missing or of another type;
+* 2: the bag cannot be used: unreadable or corrupt (``[bag_unreadable]``, also a message
+  that does not deserialize as its type), a storage not read here (``[unsupported_storage]``:
+  sqlite3 without ``rosbags``, file-compressed ``.mcap.zstd``, ROS 1; the message says how to
+  convert), no goal topic, the joint-states topic missing or of another type, a ``--remap``
+  naming a topic the bag lacks; or an invalid option;
 * 3 (``RESULT: NOTHING PLANNED``): no goal could be planned and nothing was compared
   (every goal rejected, e.g. ``no_joint_state``, ``unknown_frame``, or every plan failed).
 """
@@ -748,11 +770,18 @@ def _parser() -> argparse.ArgumentParser:
         description=__doc__.split("\n\n")[1].strip(),
         formatter_class=argparse.RawDescriptionHelpFormatter,
     )
-    p.add_argument("bag", help="rosbag2 folder or .mcap file")
-    p.add_argument("--joint-states-topic", default=DEFAULT_JOINT_STATES_TOPIC)
+    p.add_argument("bag", help="rosbag2 folder (MCAP or sqlite3), its metadata.yaml, or one .mcap / .db3 file")
+    p.add_argument(
+        "--joint-states-topic", default=DEFAULT_JOINT_STATES_TOPIC, help="JointState inputs (default %(default)s)"
+    )
     p.add_argument("--goal-topic", default=DEFAULT_GOAL_TOPIC, help="PointStamped goals (default %(default)s)")
     p.add_argument("--goal-pose-topic", default=DEFAULT_GOAL_POSE_TOPIC, help="PoseStamped goals (default %(default)s)")
-    p.add_argument("--trajectory-topic", default=DEFAULT_TRAJECTORY_TOPIC)
+    p.add_argument(
+        "--trajectory-topic",
+        default=DEFAULT_TRAJECTORY_TOPIC,
+        help="recorded JointTrajectory plans to compare with (default %(default)s; a run log's "
+        f"{LOG_PREFIX}<topic> is found too)",
+    )
     p.add_argument(
         "--max-joint-deviation",
         type=float,

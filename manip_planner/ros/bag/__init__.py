@@ -1,4 +1,4 @@
-"""rosbag2-layout MCAP bags: writing run logs, reading any MCAP bag, repairing a crashed one.
+"""rosbag2-layout MCAP bags: writing run logs, reading any rosbag2 bag, repairing a crashed one.
 
 Modules, by concern:
 
@@ -11,6 +11,7 @@ Modules, by concern:
 ``metadata``              ``metadata.yaml`` (rosbag2 version 9), written atomically
 ``writer``                :class:`BagLogger`: the run-log writer
 ``reader``                :func:`read_bag`, :func:`bag_topics`, unsupported-storage checks
+``sqlite_reader``         sqlite3 (``.db3``) bags through ``rosbags``, when installed
 ``reindex``               :func:`reindex_bag`: summary and metadata of a bag whose writer died
 ========================  ================================================================
 
