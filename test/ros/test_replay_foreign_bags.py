@@ -561,3 +561,24 @@ def test_cli_paths(tmp_path, inputs, reference, capsys):
     assert json.loads(report.read_text())["compared"] == reference.compared
     assert replay_main([str(bag), "--json", str(tmp_path / "no_dir" / "r.json")]) == 2
     assert "--json" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("compression", ["zstd", "lz4"])
+def test_reindex_repairs_another_recorders_crashed_bag(tmp_path, inputs, compression, capsys):
+    from manip_planner.ros.bag.reader import _usable_summary
+    from manip_planner.ros.reindex import main as reindex_main
+
+    bag = tmp_path / "crashed"
+    bag.mkdir()
+    write_mcap(bag / "crashed_0.mcap", inputs, compression=compression, chunk_size=16384, finish=False)
+    with open(bag / "crashed_0.mcap", "r+b") as fh:
+        fh.truncate(fh.seek(0, 2) - 10_000)
+    kept = len(list(read_bag(bag)))
+    assert 0 < kept < len(inputs)
+    assert reindex_main([str(bag)]) == 0
+    from mcap.reader import SeekingReader
+
+    with open(bag / "crashed_0.mcap", "rb") as fh:
+        assert _usable_summary(SeekingReader(fh)) is not None  # indexed now
+    assert len(list(read_bag(bag))) == kept and (bag / "metadata.yaml").is_file()
+    assert replay_main([str(bag)]) == 0
