@@ -46,8 +46,9 @@ ROSDEP_KEYS = {
 }
 #: Imports with no rosdep rule: installed from PyPI (requirements.txt), said so in the README.
 PIP_ONLY = {"gtsam": "gtsam", "mcap": "mcap", "qpsolvers": "qpsolvers"}
-#: Optional imports guarded by try/except ImportError (a full ROS install has them).
-OPTIONAL = {"rosidl_runtime_py"}
+#: Optional imports guarded by try/except ImportError (a full ROS install has rosidl_runtime_py;
+#: rosbags, a test dependency, lets replay read sqlite3 bags when installed).
+OPTIONAL = {"rosidl_runtime_py", "rosbags"}
 TEST_KEYS = {
     "pytest": "python3-pytest",
     "scipy": "python3-scipy",
