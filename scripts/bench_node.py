@@ -2,7 +2,8 @@
 """Benchmarks of the planner node (issue 3 targets); prints the figures.
 
 ``.venv/bin/python scripts/bench_node.py [--goals 20] [--replans 8] [--flood-seconds 10] [--flood-rate 200]
-[--service-period 0.25] [--joint-limits FILE] [--worker-only]``
+[--service-period 0.25] [--joint-limits FILE] [--worker-only] [--flood-only] [--prefix DIR] [--no-run-log]
+[--raw FILE]``
 
 Starts ``sim_arm`` and ``planner_node`` as processes (through the ament index, as
 ``ros2 run`` does; build first with ``bash scripts/setup_env.sh``) on a private
@@ -23,7 +24,11 @@ ROS_DOMAIN_ID and measures, from a probe node in this process:
    its own planning time (target: p95 <= 20 ms), its planning time against the same calls
    without the flood, the node's resident memory before and after, and whether the last
    goal got a plan, the node process's CPU, and where the service's time goes (client, callback,
-   before the plan, the worker round trip, after the plan, back to the client);
+   before the plan, the worker round trip, after the plan, back to the client: the node resuming
+   the request, sending the response, its delivery). The service client is on a node and
+   executor of its own in this probe (its answers do not queue behind the trajectories,
+   diagnostics and joint states the probe receives); ``--raw`` appends each call's parts to a
+   file (JSON lines) to pool interleaved runs;
 4. **post-processing** (in this process, no ROS graph): the node's work on a result before and
    now, side by side (see :func:`bench_post`).
 """
@@ -96,7 +101,11 @@ class Probe:
         self.node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, 100)
         self.node.create_subscription(JointState, "/joint_states", self._on_js, qos_profile_sensor_data)
         self.goal_pub = self.node.create_publisher(PointStamped, "/goal_point", 100)
-        self.client = self.node.create_client(PlanTrajectory, "/planner_node/plan")
+        # the service client on a node and executor of its own, as a client that only calls the
+        # service would be: its answers never queue behind this probe's trajectories, diagnostics
+        # and joint states
+        self.client_node = rclpy.create_node("bench_probe_client", context=self.context)
+        self.client = self.client_node.create_client(PlanTrajectory, "/planner_node/plan")
         self.params = self.node.create_client(SetParameters, "/planner_node/set_parameters")
         self.PlanTrajectory = PlanTrajectory
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -106,6 +115,10 @@ class Probe:
         gc.freeze()  # as the node does: no full collector passes over the start-up objects
         self.thread = threading.Thread(target=self.executor.spin, daemon=True)
         self.thread.start()
+        self.client_executor = SingleThreadedExecutor(context=self.context)
+        self.client_executor.add_node(self.client_node)
+        self.client_thread = threading.Thread(target=self.client_executor.spin, daemon=True)
+        self.client_thread.start()
 
     def _on_traj(self, msg):
         with self.lock:
@@ -164,14 +177,17 @@ class Probe:
         request.goal = goal_to_point_stamped(goal, "base_link")
         request.duration = float(duration)  # the configured default (0 = the shortest feasible)
         done = {}
+        answered = threading.Event()  # waited on, not polled: this thread takes no GIL from the executor
+
+        def on_done(_future):
+            done.setdefault("t", time.perf_counter())
+            answered.set()
+
         self.last_call_ns = time.time_ns()  # the node's clock is the system clock: request -> callback
         t0 = time.perf_counter()
         future = self.client.call_async(request)
-        future.add_done_callback(lambda f: done.setdefault("t", time.perf_counter()))
-        deadline = time.monotonic() + timeout
-        while "t" not in done and time.monotonic() < deadline:
-            time.sleep(0.001)
-        if "t" not in done:
+        future.add_done_callback(on_done)
+        if not answered.wait(timeout):
             return None, None
         return done["t"] - t0, future.result()
 
@@ -192,7 +208,9 @@ class Probe:
         import rclpy
 
         self.executor.shutdown()
+        self.client_executor.shutdown()
         self.node.destroy_node()
+        self.client_node.destroy_node()
         rclpy.try_shutdown(context=self.context)
 
 
@@ -218,6 +236,9 @@ SERVICE_PARTS = {
     "worker_ipc": "planning minus the worker's own time (pipe, pickling)",
     "after_plan": "plan back -> response ready (limit check, message, response)",
     "to_client": "response ready -> answer in this probe (executor resuming the callback, serializing, DDS)",
+    "resume": "of to_client: response ready -> the node's executor resumed the service callback",
+    "send": "of to_client: resumed -> response handed to the middleware (serializing, writing)",
+    "delivery": "of to_client: response sent -> answer in this probe (DDS, the probe's executor)",
 }
 
 
@@ -246,6 +267,9 @@ def breakdown(probe, rows) -> dict:
             "worker_ipc": planning - d["worker_time_s"],
             "after_plan": d.get("post_plan_s", float("nan")),
             "to_client": dt - to_callback - d["in_node_s"],
+            "resume": d.get("resumed_s", float("nan")),
+            "send": d.get("sent_s", float("nan")) - d.get("resumed_s", float("nan")),
+            "delivery": dt - to_callback - d["in_node_s"] - d.get("sent_s", float("nan")),
         }
         for k, v in values.items():
             parts[k].append(v)
@@ -429,6 +453,8 @@ def main(argv=None) -> int:
         "--prefix", default="", help="install prefix of the nodes (e.g. another checkout's install/manip_planner)"
     )
     p.add_argument("--domain-id", type=int, default=None)
+    p.add_argument("--no-run-log", action="store_true", help="planner_node without run logs (log_directory empty)")
+    p.add_argument("--raw", default="", help="append the flood section's per-call parts (JSON lines) to this file")
     args = p.parse_args(argv)
 
     if args.post_only:
@@ -450,7 +476,11 @@ def main(argv=None) -> int:
     limits = ["-p", f"joint_limits:={args.joint_limits}"] if args.joint_limits else []
     sim = start_executable(prefix, "sim_arm", ["-p", f"initial_positions:={start}"] + limits, env, out / "sim_arm.log")
     planner = start_executable(
-        prefix, "planner_node", ["-p", f"log_directory:={out / 'logs'}"] + limits, env, out / "planner_node.log"
+        prefix,
+        "planner_node",
+        ["-p", "log_directory:=" + ("''" if args.no_run_log else str(out / "logs"))] + limits,
+        env,
+        out / "planner_node.log",
     )
     probe = None
     try:
@@ -686,6 +716,11 @@ def main(argv=None) -> int:
         )
         for label, rows in (("without the flood", quiet), ("during the flood", service)):
             parts = breakdown(probe, rows)
+            if parts and args.raw:
+                import json
+
+                with open(args.raw, "a", encoding="utf-8") as fh:
+                    fh.write(json.dumps({"label": label, "prefix": str(prefix), "parts": parts}) + "\n")
             if parts:
                 print(f"   where the service's time goes {label} (p50 / p95 ms, {len(parts['total'])} calls):")
                 print("      " + "; ".join(f"{k} {fmt_ms(v)}" for k, v in parts.items()))
