@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from typing import List
 
 from manip_planner.cli.output import EXIT_FAILURE, EXIT_OK, emit
 from manip_planner.collision.capsules import derive_link_capsules
 from manip_planner.config import PlannerConfig
-from manip_planner.exceptions import InvalidInputError
+from manip_planner.exceptions import InvalidInputError, StartInSelfCollisionError
+from manip_planner.io.collision_meshes import mesh_retry_planner
 from manip_planner.io.joint_limits_file import load_joint_limits
 from manip_planner.io.lambda_cache import load_or_estimate
 from manip_planner.io.self_collision_cache import load_or_select_pairs
@@ -171,7 +173,16 @@ def run_plan(args) -> int:
         lambda_max=lambda_max,
         self_collision_pairs=self_pairs,
     )
-    result = planner.plan(request, sample_dt=args.sample_dt)
+    try:
+        result = planner.plan(request, sample_dt=args.sample_dt)
+    except StartInSelfCollisionError as exc:  # capsules overlap: decided on the meshes (METHOD.md section 26)
+        retry, warning = mesh_retry_planner(planner, exc)
+        if retry is None:
+            if warning:
+                print(f"warning: {warning}", file=sys.stderr)
+            raise
+        planner = retry
+        result = planner.plan(request, sample_dt=args.sample_dt)
     request_limits = planner.request_limits(request)
     status = "ok" if result.success else result.status.value
     s = result.sampled

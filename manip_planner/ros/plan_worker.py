@@ -61,6 +61,7 @@ FAULT_ENV = "MANIP_PLANNER_WORKER_FAULT"
 _PRELOAD = ("numpy", "gtsam", "pinocchio", "manip_planner.planner", "manip_planner.solvers.replanner")
 _context_lock = threading.Lock()
 _context = None
+_logged: set = set()  # the worker warnings logged so far (each once per node process)
 
 
 class PlanningTimeoutError(ManipPlannerError):
@@ -198,6 +199,7 @@ class _WorkerState:
         self.bases: Dict[Any, Any] = {}
         self.replanners: Dict[int, Any] = {}
         self.handles = itertools.count(1)
+        self.meshes: Dict[tuple, Any] = {}  # collision geometry by robot, None = cannot be loaded
 
     def planner(self, spec_id: int, spec: Optional[PlannerSpec]):
         from manip_planner.planner import Planner
@@ -224,7 +226,22 @@ class _WorkerState:
                 lam = load_or_estimate(robot, spec.config.manipulability)
             else:
                 lam = base.lambda_max
-            planner = Planner(spec.robot, spec.config, spec.obstacles, spec.capsules, lambda_max=lam)
+            pairs = None
+            if spec.config.self_collision:  # the pair selection, cached across processes
+                from manip_planner.io.self_collision_cache import load_or_select_pairs
+
+                pairs = load_or_select_pairs(robot, spec.capsules)
+            from manip_planner.io.collision_meshes import meshes_key
+
+            planner = Planner(
+                spec.robot,
+                spec.config,
+                spec.obstacles,
+                spec.capsules,
+                lambda_max=lam,
+                collision_meshes=self.meshes.get(meshes_key(robot)),
+                self_collision_pairs=pairs,
+            )
             self.bases.setdefault(base_key, planner)
             self.planners[spec_id] = planner
             if len(self.planners) > 8:  # keep the cache small: drop the oldest
@@ -242,11 +259,40 @@ class _WorkerState:
         return _shippable(result), handle, _executable(result, limits)
 
     def _plan(self, spec_id, spec, request, sample_dt, keep, progress, conn, seq, cancel):
+        _inject(_fault_for(self.fault, request.goal_position))
+        planner = self.planner(spec_id, spec)
+        try:
+            return self._plan_with(planner, request, sample_dt, keep, progress, conn, seq, cancel)
+        except ManipPlannerError as exc:  # a start refused on its capsules: decided on the meshes
+            retry = self._mesh_planner(spec_id, planner, exc, conn, seq)
+            if retry is None:
+                raise
+        return self._plan_with(retry, request, sample_dt, keep, progress, conn, seq, cancel)
+
+    def _mesh_planner(self, spec_id, planner, exc, conn, seq):
+        """The planner of ``spec_id`` with the collision meshes, loaded once per robot (METHOD.md
+        section 26), when ``exc`` refused a start on its capsules alone; else None. A URDF whose
+        meshes cannot be loaded keeps the capsule decision, with one warning to the node."""
+        from manip_planner.exceptions import StartInSelfCollisionError
+        from manip_planner.io.collision_meshes import mesh_retry_planner, meshes_key
+
+        if not isinstance(exc, StartInSelfCollisionError) or planner.collision_meshes is not None:
+            return None
+        key = meshes_key(planner.robot)
+        if key in self.meshes and self.meshes[key] is None:
+            return None
+        retry, warning = mesh_retry_planner(planner, exc, self.meshes.get(key))
+        self.meshes[key] = None if retry is None else retry.collision_meshes
+        if warning is not None and conn is not None:
+            conn.send(("log", seq, "warn", f"collision meshes: {warning}"))
+        if retry is not None:
+            self.planners[spec_id] = retry
+        return retry
+
+    def _plan_with(self, planner, request, sample_dt, keep, progress, conn, seq, cancel):
         from manip_planner.solvers.progress import monitoring
         from manip_planner.solvers.replanner import Replanner
 
-        _inject(_fault_for(self.fault, request.goal_position))
-        planner = self.planner(spec_id, spec)
         with monitoring(_plan_monitor(planner, progress, conn, seq, cancel)):
             if not keep:
                 return planner.plan(request, sample_dt=sample_dt), None
@@ -641,6 +687,11 @@ class PlanWorker:
                             self.startup_s = self.last_restart_s
                         continue
                     if message[1] != seq:
+                        continue
+                    if message[0] == "log":  # a worker's warning, logged once per text
+                        if message[3] not in _logged:
+                            _logged.add(message[3])
+                            self._log(message[2], message[3])
                         continue
                     if message[0] == "progress":
                         if on_progress is not None:

@@ -158,6 +158,9 @@ class Replanner(ReplanFactors):
             problem = planner.prepare(request)
             self.result = plan_problem(planner, problem, self.sample_dt, deadline)
         self._limits = problem.limits
+        # the start's capsule overlaps the meshes clear (METHOD.md section 26): every update is
+        # judged with them, where those capsules still overlap (self_clearance_along)
+        self.start_contacts = problem.start_contacts
         self.request = request
         chosen = self.result.graph if self.result.graph is not None else planner.builder.build(problem.spec)
         self.spec: GraphSpec = replace(
@@ -357,7 +360,13 @@ class Replanner(ReplanFactors):
             failure=failure,
         )
         result = self.planner.make_result(
-            self._result_spec(), outcome, 0.0, self.sample_dt, method="isam2", limits=self._limits
+            self._result_spec(),
+            outcome,
+            0.0,
+            self.sample_dt,
+            method="isam2",
+            limits=self._limits,
+            start_contacts=self.start_contacts,
         )
         extras = dict(result.extras or {})
         extras.update(
@@ -479,7 +488,11 @@ class Replanner(ReplanFactors):
             if round_ == cfg.feasibility_rounds:
                 break
             limits_bad, goal_bad, _ = _infeasible(
-                self.planner, self._result_spec(), SimpleNamespace(values=states_to_values(self._states)), self._limits
+                self.planner,
+                self._result_spec(),
+                SimpleNamespace(values=states_to_values(self._states)),
+                self._limits,
+                self.start_contacts,
             )
             if not (limits_bad or goal_bad):
                 break
