@@ -360,13 +360,7 @@ class Replanner(ReplanFactors):
             failure=failure,
         )
         result = self.planner.make_result(
-            self._result_spec(),
-            outcome,
-            0.0,
-            self.sample_dt,
-            method="isam2",
-            limits=self._limits,
-            start_contacts=self.start_contacts,
+            self._result_spec(), outcome, 0.0, self.sample_dt, "isam2", self._limits, start_contacts=self.start_contacts
         )
         extras = dict(result.extras or {})
         extras.update(
