@@ -183,6 +183,7 @@ class Planner:
             lambda_max=lam,
             srdf_xml=self.srdf_xml,
             collision_meshes=self.collision_meshes,
+            self_collision_pairs=self._checked_pairs(),
         )
 
     def with_obstacles(self, obstacles: Sequence) -> Planner:
@@ -195,7 +196,12 @@ class Planner:
             lambda_max=self.lambda_max,
             srdf_xml=self.srdf_xml,
             collision_meshes=self.collision_meshes,
+            self_collision_pairs=self._checked_pairs(),
         )
+
+    def _checked_pairs(self):
+        """The self-collision pairs already selected (same robot, shapes and SRDF), or None."""
+        return self.self_checker.pairs if self.self_checker is not None else None
 
     # ------------------------------------------------------------------ planning
     def prepare(self, request: PlanRequest) -> PreparedProblem:

@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from manip_planner.collision.obstacles import Box
+from manip_planner.collision.obstacles import Box, Sphere
 from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import InvalidInputError, StartInCollisionError, UnreachableGoalError
+from manip_planner.kinematics.robot_model import RobotModel
 from manip_planner.planner import Planner
 from manip_planner.problem import PlanRequest
 from manip_planner.results import PlanStatus
@@ -220,3 +221,19 @@ def test_a_missed_goal_orientation_is_not_a_success(ur10):
 
 def result_request(q0, p, R):
     return PlanRequest(start_q=q0, goal_position=p, goal_rotation=R)
+
+
+def test_variants_keep_the_selected_self_collision_pairs(monkeypatch):
+    import manip_planner.collision.self_collision as self_collision
+
+    planner = Planner(RobotModel.ur10())
+    selected = planner.self_checker.pairs
+
+    def no_selection(*args, **kwargs):
+        raise AssertionError("the pairs were selected again")
+
+    monkeypatch.setattr(self_collision, "self_collision_pairs", no_selection)
+    with_ball = planner.with_obstacles([Sphere([1.0, 0.0, 0.5], 0.1)])
+    stricter = planner.with_config(planner.config.with_changes(sigma_goal=1e-5))
+    assert with_ball.self_checker.pairs == selected
+    assert stricter.self_checker.pairs == selected
