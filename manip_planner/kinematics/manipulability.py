@@ -183,7 +183,8 @@ class ManipulabilityModel:
             raise InvalidInputError(
                 "kind",
                 kind,
-                f"needs at least {rows} joints (the robot has {robot.n_dof}): lambda would vanish identically",
+                f"needs at least {rows} joints (the robot has {robot.n_dof}): lambda would vanish identically"
+                + ("; set manipulability: translation" if rows == 6 and robot.n_dof >= 3 else ""),
             )
         # The fast LU gradient needs a square J (6 joints for "full").
         self._square = kind == "full" and robot.n_dof == 6
