@@ -180,12 +180,9 @@ class ManipulabilityModel:
             raise InvalidInputError("kind", kind, f"must be one of {KINDS}")
         rows = 6 if kind == "full" else 3
         if robot.n_dof < rows:
-            raise InvalidInputError(
-                "kind",
-                kind,
-                f"needs at least {rows} joints (the robot has {robot.n_dof}): lambda would vanish identically"
-                + ("; set manipulability: translation" if rows == 6 and robot.n_dof >= 3 else ""),
-            )
+            hint = "; set manipulability: translation" if rows == 6 else ""
+            why = f"needs at least {rows} joints (the robot has {robot.n_dof}): lambda would vanish identically"
+            raise InvalidInputError("kind", kind, why + hint)
         # The fast LU gradient needs a square J (6 joints for "full").
         self._square = kind == "full" and robot.n_dof == 6
         self.robot = robot
