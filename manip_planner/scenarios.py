@@ -16,7 +16,16 @@ import numpy as np
 
 from manip_planner.collision.obstacles import Box
 
-__all__ = ["Scenario", "UNCONSTRAINED", "TABLE", "SINGULAR_FAR", "SCENARIOS", "BENCH_SCENARIOS"]
+__all__ = [
+    "Scenario",
+    "UNCONSTRAINED",
+    "TABLE",
+    "SINGULAR_FAR",
+    "SCENARIOS",
+    "BENCH_SCENARIOS",
+    "START_CONTACT_APART",
+    "START_CONTACT_TOUCHING",
+]
 
 
 @dataclass(frozen=True)
@@ -89,3 +98,33 @@ SINGULAR_FAR = Scenario(
 SCENARIOS = {s.name: s for s in (UNCONSTRAINED, TABLE)}
 #: What ``manip-plan bench`` times: the paper's experiments and the harder singular start.
 BENCH_SCENARIOS = {s.name: s for s in (UNCONSTRAINED, SINGULAR_FAR, TABLE)}
+
+#: Starts whose self-collision capsules overlap (METHOD.md section 26), two UR10 starts of
+#: ``manip-plan random --seed 0``. Apart: the forearm and wrist_2 capsules overlap by 5.5 mm
+#: while their meshes are 11.2 mm apart, so the start is planned.
+START_CONTACT_APART = Scenario(
+    name="start_contact_apart",
+    start_q=(
+        -0.44377702214662884,
+        -2.2822584591202926,
+        0.9957185181103152,
+        1.5705182953814445,
+        -2.1115105837343426,
+        1.1894178921033083,
+    ),
+    goal_position=(-0.5031836174144823, 0.7710199233599141, 0.3877398517205932),
+)
+#: Touching: the forearm and wrist_3 capsules overlap by 10 mm and their meshes touch, so the
+#: start is refused (same goal).
+START_CONTACT_TOUCHING = Scenario(
+    name="start_contact_touching",
+    start_q=(
+        1.912533706201752,
+        -1.6259933934399624,
+        -0.3639802347220261,
+        0.9938497447921478,
+        3.013572132267023,
+        1.9655664484867819,
+    ),
+    goal_position=START_CONTACT_APART.goal_position,
+)

@@ -14,27 +14,12 @@ import re
 import pytest
 
 from manip_planner.kinematics.robot_model import default_ur10_urdf_path
+from manip_planner.scenarios import START_CONTACT_APART, START_CONTACT_TOUCHING
 
-#: Random-benchmark UR10 starts (seed 0, as in test/collision/test_start_contact.py). APART: the
-#: forearm and wrist_2 capsules overlap by 5.5 mm, the meshes are 11.2 mm apart. TOUCHING: the
-#: forearm and wrist_3 capsules overlap by 10 mm and the meshes touch.
-APART = [
-    -0.44377702214662884,
-    -2.2822584591202926,
-    0.9957185181103152,
-    1.5705182953814445,
-    -2.1115105837343426,
-    1.1894178921033083,
-]
-GOAL = (-0.5031836174144823, 0.7710199233599141, 0.3877398517205932)
-TOUCHING = [
-    1.912533706201752,
-    -1.6259933934399624,
-    -0.3639802347220261,
-    0.9938497447921478,
-    3.013572132267023,
-    1.9655664484867819,
-]
+#: UR10 starts in capsule contact (METHOD.md section 26).
+APART = list(START_CONTACT_APART.start_q)
+GOAL = START_CONTACT_APART.goal_position
+TOUCHING = list(START_CONTACT_TOUCHING.start_q)
 WARNING = "collision meshes cannot be loaded"
 
 

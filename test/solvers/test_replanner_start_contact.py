@@ -9,19 +9,12 @@ from manip_planner.io.joint_limits_file import load_joint_limits
 from manip_planner.kinematics.robot_model import RobotModel
 from manip_planner.planner import Planner
 from manip_planner.problem import PlanRequest
+from manip_planner.scenarios import START_CONTACT_APART
 from manip_planner.solvers.replanner import Replanner
 
-#: Random-benchmark UR10 start (seed 0, as in test/collision/test_start_contact.py): the forearm and
-#: wrist_2 capsules overlap by 5.5 mm, the meshes are 11.2 mm apart.
-APART = [
-    -0.44377702214662884,
-    -2.2822584591202926,
-    0.9957185181103152,
-    1.5705182953814445,
-    -2.1115105837343426,
-    1.1894178921033083,
-]
-APART_GOAL = [-0.5031836174144823, 0.7710199233599141, 0.3877398517205932]
+#: A UR10 start in capsule contact whose meshes are apart (METHOD.md section 26).
+APART = list(START_CONTACT_APART.start_q)
+APART_GOAL = list(START_CONTACT_APART.goal_position)
 PAIR = frozenset(("forearm_link", "wrist_2_link"))
 
 
