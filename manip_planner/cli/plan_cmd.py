@@ -16,6 +16,7 @@ from manip_planner.config import PlannerConfig
 from manip_planner.exceptions import InvalidInputError
 from manip_planner.io.joint_limits_file import load_joint_limits
 from manip_planner.io.lambda_cache import load_or_estimate
+from manip_planner.io.mesh_capsules import default_fitted_capsules
 from manip_planner.io.self_collision_cache import load_or_select_pairs
 from manip_planner.io.settings import load_settings
 from manip_planner.kinematics.robot_model import RobotModel
@@ -204,7 +205,12 @@ def run_plan(args) -> int:
     for text in warnings:
         print(f"manip-plan: warning: {text}", file=sys.stderr)
     lambda_max = load_or_estimate(robot, config.manipulability)  # cached across processes (io/lambda_cache.py)
-    arm_capsules = derive_link_capsules(robot, overrides=capsules or None)
+    # arms without a shipped capsule table: capsules fitted to their meshes, cached (io/mesh_capsules.py)
+    fitted, mesh_warning = default_fitted_capsules(robot)
+    if mesh_warning is not None:
+        print(f"manip-plan: warning: {mesh_warning}", file=sys.stderr)
+        warnings = list(warnings) + [mesh_warning]
+    arm_capsules = derive_link_capsules(robot, overrides=capsules or None, fitted=fitted)
     # the self-collision pair selection, cached across processes as lambda_max (io/self_collision_cache.py)
     self_pairs = load_or_select_pairs(robot, arm_capsules) if config.self_collision else None
     planner = Planner(

@@ -23,6 +23,10 @@ self-collision) that has ``<collision>`` elements in the URDF:
    contain the meshes themselves: a configuration whose capsules are apart has its
    collision meshes apart (the planner's capsules are conservative).
 
+0b. Else, if the caller passes ``fitted`` capsules for the link (fitted to this robot's own
+   collision meshes and primitives at the edge, :mod:`manip_planner.io.mesh_capsules`:
+   one capsule containing every vertex of their convex hull), the link gets those.
+
 Otherwise:
 
 1. Each primitive ``<collision>`` geometry gives the capsule bounding it, placed by the
@@ -85,7 +89,7 @@ import hashlib
 import math
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
-from typing import Dict, Mapping, Optional, Tuple, Union
+from typing import Dict, Mapping, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import pinocchio as pin
@@ -93,7 +97,14 @@ import pinocchio as pin
 from manip_planner.exceptions import InvalidInputError, RobotModelError, UnknownFrameError
 from manip_planner.kinematics.robot_model import RobotModel
 
-__all__ = ["LinkCapsule", "derive_link_capsules", "DEFAULT_RADIUS", "ROBOT_LINK_RADII", "ROBOT_LINK_CAPSULES"]
+__all__ = [
+    "LinkCapsule",
+    "derive_link_capsules",
+    "links_without_table",
+    "DEFAULT_RADIUS",
+    "ROBOT_LINK_RADII",
+    "ROBOT_LINK_CAPSULES",
+]
 
 #: Radius (m) of mesh links of robots without a per-link table.
 DEFAULT_RADIUS = 0.05
@@ -419,6 +430,7 @@ def derive_link_capsules(
     radius: Union[None, float, Mapping[str, float]] = None,
     overrides: Optional[Mapping[str, Mapping]] = None,
     include_fixed: bool = False,
+    fitted: Optional[Mapping[str, Sequence[tuple]]] = None,
 ) -> Tuple[LinkCapsule, ...]:
     """Collision capsules of the links moved by the planned joints (rule in the module docstring).
 
@@ -436,6 +448,11 @@ def derive_link_capsules(
     include_fixed : bool
         Also give shapes to links fixed to the base (for self-collision); they are
         first in the result.
+    fitted : mapping, optional
+        ``link -> ((p0, p1, radius), ...)`` (link frame, m): capsules containing the link's
+        collision geometry, fitted by the caller to this robot's meshes (rule 0b; e.g.
+        :func:`manip_planner.io.mesh_capsules.load_or_fit_capsules`). Used for links
+        without a matching shipped table; ignored for links that are not moving bodies.
 
     Returns
     -------
@@ -473,14 +490,17 @@ def derive_link_capsules(
         if name not in collisions:
             continue
         frame = model.frames[fid]
-        fitted = ROBOT_LINK_CAPSULES.get(robot_name, {}).get(name)
-        if fitted is not None and fitted[0] == collision_digest(collisions[name]):
+        table = ROBOT_LINK_CAPSULES.get(robot_name, {}).get(name)
+        table = table[1] if table is not None and table[0] == collision_digest(collisions[name]) else None
+        if table is None and fitted is not None:
+            table = fitted.get(name)
+        if table:
             explicit = (
                 isinstance(radius, Mapping) and name in radius or not (radius is None or isinstance(radius, Mapping))
             )
             derived[name] = [
                 LinkCapsule(name, fid, p0, p1, _mesh_radius(radius, robot_name, name) if explicit else r)
-                for p0, p1, r in fitted[1]
+                for p0, p1, r in table
             ]
             continue
         caps = []
@@ -545,3 +565,25 @@ def derive_link_capsules(
     capsules = _drop_contained(model, capsules)
     capsules.sort(key=lambda c: (model.frames[c.frame_id].parentJoint, c.frame_id))
     return tuple(capsules)
+
+
+def links_without_table(robot: RobotModel, include_fixed: bool = True) -> Tuple[str, ...]:
+    """The links with ``<collision>`` geometry that no shipped fitted table (rule 0) covers.
+
+    Empty for the example-robot-data UR10 and Panda; every collision link of other arms.
+    """
+    if robot.urdf_xml is None:
+        return ()
+    robot_name, collisions = _urdf_collisions(robot.urdf_xml)
+    model = robot.pin_model
+    table = ROBOT_LINK_CAPSULES.get(robot_name, {})
+    out = []
+    for name, items in collisions.items():
+        if not model.existFrame(name, pin.FrameType.BODY):
+            continue
+        if not include_fixed and model.frames[model.getFrameId(name, pin.FrameType.BODY)].parentJoint == 0:
+            continue
+        entry = table.get(name)
+        if entry is None or entry[0] != collision_digest(items):
+            out.append(name)
+    return tuple(out)

@@ -312,15 +312,25 @@ def parse_link_capsules(text: str) -> Dict[str, Dict[str, Any]]:
 def capsules_from_settings(robot, settings: NodeSettings):
     """The arm's collision capsules: derived from the URDF with ``link_capsules`` applied.
 
+    Arms without a shipped capsule table get capsules fitted to their collision meshes
+    (:func:`~manip_planner.io.mesh_capsules.default_fitted_capsules`, cached per robot); when
+    the meshes cannot be loaded the heuristic capsules stay, with a logged warning.
+
     Raises
     ------
     UnknownFrameError, InvalidInputError
         When an override names an unknown link or holds an invalid value.
     """
     from manip_planner.collision.capsules import derive_link_capsules
+    from manip_planner.io.mesh_capsules import default_fitted_capsules
 
+    fitted, warning = default_fitted_capsules(robot)  # arms without a shipped table (io/mesh_capsules.py)
+    if warning is not None:
+        import logging
+
+        logging.getLogger(__name__).warning("%s", warning)
     try:
-        return derive_link_capsules(robot, overrides=settings.capsule_overrides or None)
+        return derive_link_capsules(robot, overrides=settings.capsule_overrides or None, fitted=fitted)
     except InvalidInputError as exc:  # named after the parameter the value came from
         field = str(exc.field)
         if not field.startswith("link_capsules"):
