@@ -283,7 +283,14 @@ def sweep_arm(spec: ArmSpec, problems: int = 4, seed: int = 0, variants: Optiona
     hi = robot.limits.upper - margin
     # starts and goal configurations clear of self-collision by the planner's own check
     # (capsules, the robot's SRDF when it has one): random ones often fold into the body
-    screen = Planner(robot, PlannerConfig(manipulability=out.kind), lambda_max=manip.lambda_max, srdf_xml=srdf_xml)
+    # the capsules a user gets: fitted to the meshes for an arm without a shipped table (io/mesh_capsules.py)
+    from manip_planner.collision.capsules import derive_link_capsules
+    from manip_planner.io.mesh_capsules import default_fitted_capsules
+
+    capsules = derive_link_capsules(robot, fitted=default_fitted_capsules(robot)[0])
+    screen = Planner(
+        robot, PlannerConfig(manipulability=out.kind), capsules=capsules, lambda_max=manip.lambda_max, srdf_xml=srdf_xml
+    )
 
     def draw(near_singular: bool):
         for _ in range(SELF_CLEAR_DRAWS):
@@ -312,7 +319,9 @@ def sweep_arm(spec: ArmSpec, problems: int = 4, seed: int = 0, variants: Optiona
                             Sphere(center=mid, radius=min(0.05, 0.2 * float(np.linalg.norm(goal - p0)) + 0.01)),
                         )
                     config = PlannerConfig(self_collision=self_collision, manipulability=out.kind)
-                    planners[key] = Planner(robot, config, obstacles, lambda_max=manip.lambda_max, srdf_xml=srdf)
+                    planners[key] = Planner(
+                        robot, config, obstacles, capsules=capsules, lambda_max=manip.lambda_max, srdf_xml=srdf
+                    )
                 planner = planners[key]
                 request = PlanRequest(start_q=q0, goal_position=goal)
                 t0 = time.perf_counter()
