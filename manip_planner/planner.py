@@ -120,10 +120,15 @@ class Planner:
         (METHOD.md section 26).
     self_collision_pairs : sequence of (int, int), optional
         The checked self-collision pairs, indices into
-        ``self_collision_shapes(robot, capsules)``, when already known (the selection of
+        ``self_collision_shapes(robot, capsules, fitted_capsules)``, when already known (the selection of
         :func:`~manip_planner.collision.self_collision.self_collision_pairs` for these
         arguments, e.g. kept across processes by
         :func:`~manip_planner.io.self_collision_cache.load_or_select_pairs`); selected when omitted.
+    fitted_capsules : mapping, optional
+        ``link -> ((p0, p1, radius), ...)``: capsules fitted to the robot's meshes (e.g.
+        :func:`~manip_planner.io.mesh_capsules.default_fitted_capsules`), for the
+        self-collision shapes of links fixed to the base, which ``capsules`` (the moving
+        links) do not hold (METHOD.md section 28).
 
     Notes
     -----
@@ -141,6 +146,7 @@ class Planner:
         srdf_xml: Optional[str] = None,
         collision_meshes=None,
         self_collision_pairs: Optional[Sequence[Tuple[int, int]]] = None,
+        fitted_capsules=None,
     ):
         if not isinstance(robot, RobotModel):
             raise InvalidInputError("robot", robot, "must be a RobotModel")
@@ -160,8 +166,11 @@ class Planner:
 
             self.checker = ArmCollisionChecker(robot, self.capsules, self.obstacles)
         self.srdf_xml = srdf_xml
+        self.fitted_capsules = fitted_capsules
         self.self_checker = (
-            SelfCollisionChecker.for_robot(robot, capsules, srdf_xml, pairs=self_collision_pairs)
+            SelfCollisionChecker.for_robot(
+                robot, capsules, srdf_xml, pairs=self_collision_pairs, fitted=fitted_capsules
+            )
             if self.config.self_collision
             else None
         )
@@ -175,33 +184,31 @@ class Planner:
     def with_config(self, config: PlannerConfig) -> Planner:
         """A planner with another configuration (shares the robot, shapes and lambda_max)."""
         lam = self.lambda_max if config.manipulability == self.config.manipulability else None
-        return Planner(
-            self.robot,
-            config,
-            self.obstacles,
-            self.capsules,
-            lambda_max=lam,
-            srdf_xml=self.srdf_xml,
-            collision_meshes=self.collision_meshes,
-            self_collision_pairs=self._checked_pairs(),
-        )
+        return self._variant(config=config, lambda_max=lam)
 
     def with_obstacles(self, obstacles: Sequence) -> Planner:
         """A planner with another obstacle set."""
-        return Planner(
-            self.robot,
-            self.config,
-            obstacles,
-            self.capsules,
+        return self._variant(obstacles=obstacles)
+
+    def with_collision_meshes(self, collision_meshes) -> Planner:
+        """A planner with the robot's collision geometry (``pinocchio.GeometryModel``), everything else kept."""
+        return self._variant(collision_meshes=collision_meshes)
+
+    def _variant(self, **changes) -> Planner:
+        """This planner rebuilt with ``changes`` to its constructor arguments; the selected
+        self-collision pairs are kept (same robot, shapes and SRDF)."""
+        arguments = dict(
+            config=self.config,
+            obstacles=self.obstacles,
+            capsules=self.capsules,
             lambda_max=self.lambda_max,
             srdf_xml=self.srdf_xml,
             collision_meshes=self.collision_meshes,
-            self_collision_pairs=self._checked_pairs(),
+            self_collision_pairs=self.self_checker.pairs if self.self_checker is not None else None,
+            fitted_capsules=self.fitted_capsules,
         )
-
-    def _checked_pairs(self):
-        """The self-collision pairs already selected (same robot, shapes and SRDF), or None."""
-        return self.self_checker.pairs if self.self_checker is not None else None
+        arguments.update(changes)
+        return Planner(self.robot, **arguments)
 
     # ------------------------------------------------------------------ planning
     def prepare(self, request: PlanRequest) -> PreparedProblem:

@@ -287,9 +287,15 @@ def sweep_arm(spec: ArmSpec, problems: int = 4, seed: int = 0, variants: Optiona
     from manip_planner.collision.capsules import derive_link_capsules
     from manip_planner.io.mesh_capsules import default_fitted_capsules
 
-    capsules = derive_link_capsules(robot, fitted=default_fitted_capsules(robot)[0])
+    fitted = default_fitted_capsules(robot)[0]
+    capsules = derive_link_capsules(robot, fitted=fitted)
     screen = Planner(
-        robot, PlannerConfig(manipulability=out.kind), capsules=capsules, lambda_max=manip.lambda_max, srdf_xml=srdf_xml
+        robot,
+        PlannerConfig(manipulability=out.kind),
+        capsules=capsules,
+        lambda_max=manip.lambda_max,
+        srdf_xml=srdf_xml,
+        fitted_capsules=fitted,
     )
 
     def draw(near_singular: bool):
@@ -320,7 +326,13 @@ def sweep_arm(spec: ArmSpec, problems: int = 4, seed: int = 0, variants: Optiona
                         )
                     config = PlannerConfig(self_collision=self_collision, manipulability=out.kind)
                     planners[key] = Planner(
-                        robot, config, obstacles, capsules=capsules, lambda_max=manip.lambda_max, srdf_xml=srdf
+                        robot,
+                        config,
+                        obstacles,
+                        capsules=capsules,
+                        lambda_max=manip.lambda_max,
+                        srdf_xml=srdf,
+                        fitted_capsules=fitted,
                     )
                 planner = planners[key]
                 request = PlanRequest(start_q=q0, goal_position=goal)

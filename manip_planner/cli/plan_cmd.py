@@ -213,7 +213,7 @@ def run_plan(args) -> int:
         warnings = list(warnings) + [mesh_warning]
     arm_capsules = derive_link_capsules(robot, overrides=capsules or None, fitted=fitted)
     # the self-collision pair selection, cached across processes as lambda_max (io/self_collision_cache.py)
-    self_pairs = load_or_select_pairs(robot, arm_capsules) if config.self_collision else None
+    self_pairs = load_or_select_pairs(robot, arm_capsules, fitted=fitted) if config.self_collision else None
     planner = Planner(
         robot,
         config,
@@ -221,6 +221,7 @@ def run_plan(args) -> int:
         capsules=arm_capsules,
         lambda_max=lambda_max,
         self_collision_pairs=self_pairs,
+        fitted_capsules=fitted,
     )
     try:
         result = planner.plan(request, sample_dt=args.sample_dt)

@@ -51,7 +51,7 @@ all pairs of all states of a trajectory in one evaluation (METHOD.md section 17)
 from __future__ import annotations
 
 import math
-from typing import FrozenSet, List, Optional, Sequence, Tuple
+from typing import FrozenSet, List, Mapping, Optional, Sequence, Tuple
 
 import numpy as np
 import pinocchio as pin
@@ -263,11 +263,13 @@ class SelfCollisionChecker:
         capsules: Optional[Sequence[LinkCapsule]] = None,
         srdf_xml: Optional[str] = None,
         pairs: Optional[Sequence[Tuple[int, int]]] = None,
+        fitted: Optional[Mapping[str, Sequence[tuple]]] = None,
     ) -> SelfCollisionChecker:
-        """The checker of a planner: the shapes of :func:`self_collision_shapes`, pairs by
-        :func:`self_collision_pairs` unless ``pairs`` (indices into those shapes, e.g. that
-        selection kept across processes by :mod:`manip_planner.io.self_collision_cache`) are given."""
-        return cls(robot, self_collision_shapes(robot, capsules), pairs=pairs, srdf_xml=srdf_xml)
+        """The checker of a planner: the shapes of :func:`self_collision_shapes` (``fitted`` as
+        there), pairs by :func:`self_collision_pairs` unless ``pairs`` (indices into those
+        shapes, e.g. that selection kept across processes by
+        :mod:`manip_planner.io.self_collision_cache`) are given."""
+        return cls(robot, self_collision_shapes(robot, capsules, fitted), pairs=pairs, srdf_xml=srdf_xml)
 
     # ------------------------------------------------------------------ batched kernel
     def _pair_geometry(self, A, U, cutoff: Optional[float] = None):
@@ -472,14 +474,18 @@ class SelfCollisionChecker:
 
 
 def self_collision_shapes(
-    robot: RobotModel, capsules: Optional[Sequence[LinkCapsule]] = None
+    robot: RobotModel,
+    capsules: Optional[Sequence[LinkCapsule]] = None,
+    fitted: Optional[Mapping[str, Sequence[tuple]]] = None,
 ) -> Tuple[LinkCapsule, ...]:
     """The capsules of a planner's self-collision checker: ``capsules`` (default derived from
     the URDF) plus the derived capsules of links fixed to the base (which replace given ones
-    of the same link)."""
+    of the same link). ``fitted`` (``link -> ((p0, p1, radius), ...)``, capsules fitted to
+    the robot's meshes, as for :func:`~manip_planner.collision.capsules.derive_link_capsules`)
+    gives the base links' shapes of an arm without a shipped table (METHOD.md section 28)."""
     from manip_planner.collision.capsules import derive_link_capsules
 
-    derived = derive_link_capsules(robot, include_fixed=True)
+    derived = derive_link_capsules(robot, include_fixed=True, fitted=fitted)
     if capsules is None:
         return tuple(derived)
     model = robot.pin_model

@@ -110,16 +110,4 @@ def mesh_retry_planner(planner, exc: BaseException, meshes=None) -> Tuple[Option
 
 def with_collision_meshes(planner, meshes):
     """``planner`` rebuilt with the collision geometry ``meshes`` (everything else kept)."""
-    from manip_planner.planner import Planner
-
-    checker = planner.self_checker
-    return Planner(
-        planner.robot,
-        planner.config,
-        planner.obstacles,
-        planner.capsules,
-        lambda_max=planner.lambda_max,
-        srdf_xml=planner.srdf_xml,
-        collision_meshes=meshes,
-        self_collision_pairs=checker.pairs if checker is not None else None,
-    )
+    return planner.with_collision_meshes(meshes)

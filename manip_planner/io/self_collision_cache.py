@@ -102,6 +102,7 @@ def load_or_select_pairs(
     capsules: Optional[Sequence[LinkCapsule]] = None,
     srdf_xml: Optional[str] = None,
     directory: Optional[os.PathLike] = None,
+    fitted=None,
 ) -> Tuple[Tuple[int, int], ...]:
     """The self-collision pairs a :class:`~manip_planner.planner.Planner` with these arguments checks.
 
@@ -114,12 +115,14 @@ def load_or_select_pairs(
         The planner's SRDF text.
     directory : path, optional
         Cache directory (default :func:`~manip_planner.io.cache_files.cache_directory`).
+    fitted : mapping, optional
+        The planner's ``fitted_capsules``.
 
     Returns
     -------
     tuple of (int, int)
-        Indices into ``self_collision_shapes(robot, capsules)``, exactly
-        ``self_collision_pairs(robot, self_collision_shapes(robot, capsules), srdf_xml)``:
+        Indices into ``self_collision_shapes(robot, capsules, fitted)``, exactly
+        ``self_collision_pairs(robot, self_collision_shapes(robot, capsules, fitted), srdf_xml)``:
         pass them as ``Planner(..., self_collision_pairs=...)``.
 
     Raises
@@ -127,7 +130,7 @@ def load_or_select_pairs(
     InvalidInputError
         As :func:`~manip_planner.collision.self_collision.self_collision_pairs` (invalid SRDF text).
     """
-    shapes = self_collision_shapes(robot, capsules)
+    shapes = self_collision_shapes(robot, capsules, fitted)
     if cache_disabled():
         return self_collision_pairs(robot, shapes, srdf_xml)
     key = pairs_key(robot, shapes, srdf_xml)

@@ -227,10 +227,15 @@ class _WorkerState:
             else:
                 lam = base.lambda_max
             pairs = None
+            fitted = None
             if spec.config.self_collision:  # the pair selection, cached across processes
+                from manip_planner.io.mesh_capsules import default_fitted_capsules
                 from manip_planner.io.self_collision_cache import load_or_select_pairs
 
-                pairs = load_or_select_pairs(robot, spec.capsules)
+                # base links' shapes of an arm without a shipped table (read from the user cache the
+                # node's capsules_from_settings filled; its warning was logged there)
+                fitted = default_fitted_capsules(robot)[0]
+                pairs = load_or_select_pairs(robot, spec.capsules, fitted=fitted)
             from manip_planner.io.collision_meshes import meshes_key
 
             planner = Planner(
@@ -241,6 +246,7 @@ class _WorkerState:
                 lambda_max=lam,
                 collision_meshes=self.meshes.get(meshes_key(robot)),
                 self_collision_pairs=pairs,
+                fitted_capsules=fitted,
             )
             self.bases.setdefault(base_key, planner)
             self.planners[spec_id] = planner

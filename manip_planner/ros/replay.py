@@ -77,6 +77,7 @@ import yaml
 from manip_planner.exceptions import InvalidInputError, ManipPlannerError, NoJointStateError
 from manip_planner.execution import ExecutionTimeline, LocalBackend, ReplanPolicy, check_state_age, state_age
 from manip_planner.io.frame_settings import goal_frames
+from manip_planner.io.mesh_capsules import default_fitted_capsules
 from manip_planner.io.parameters import PARAMETERS
 from manip_planner.io.settings import capsules_from_settings, load_settings, robot_from_settings
 from manip_planner.msg_adapters.diagnostics import diagnostics_to_dicts
@@ -493,7 +494,13 @@ def replay_bag(
         source += f" + {config}"
     settings = load_settings(recorded, files=[config] if config else ())
     robot = robot_from_settings(settings)
-    planner = Planner(robot, settings.planner, settings.obstacles, capsules=capsules_from_settings(robot, settings))
+    planner = Planner(
+        robot,
+        settings.planner,
+        settings.obstacles,
+        capsules=capsules_from_settings(robot, settings),
+        fitted_capsules=default_fitted_capsules(robot)[0],  # base links of an arm without a shipped table
+    )
     data = robot.create_data()
     t0 = messages[0][2] if messages else 0
 

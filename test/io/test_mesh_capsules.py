@@ -126,3 +126,25 @@ def test_without_meshes_the_heuristic_stays_with_a_warning(fresh):
     assert table is None and "heuristic" in warning
     unresolved = mc.load_or_fit_capsules(robot, package_dirs=[str(fresh)])
     assert unresolved is None
+
+
+@pytest.mark.parametrize("arm", ["pr2_left", "tiago_arm"])
+def test_self_collision_shapes_of_base_links_contain_their_meshes(arm, fresh):
+    from manip_planner.collision.self_collision import self_collision_shapes
+    from manip_planner.planner import Planner
+
+    robot = load_arm(ARMS[arm])
+    vertices = mc.link_vertices(robot, load_collision_meshes(robot))
+    table, _ = mc.default_fitted_capsules(robot)
+    moving = derive_link_capsules(robot, fitted=table)
+    shapes = self_collision_shapes(robot, moving, table)
+    model = robot.pin_model
+    base = [c for c in shapes if model.frames[c.frame_id].parentJoint == 0]
+    assert base, f"{arm} has no base link with collision geometry"
+    for cap in base:
+        excess = _segment_distance(vertices[cap.link], cap.p0, cap.p1) - cap.radius
+        assert excess.max() <= 0.0, f"{arm} {cap.link}: a vertex {excess.max():.2e} m outside"
+    # the planner's checker has exactly these shapes (and its variants keep them)
+    planner = Planner(robot, capsules=moving, fitted_capsules=table)
+    assert planner.self_checker.capsules == shapes
+    assert planner.with_obstacles(()).self_checker.capsules == shapes
