@@ -381,6 +381,9 @@ def test_follow_joint_trajectory_cancel_and_preemption(ros_process, probe, actio
     assert probe.spin_until(cancel.done, 5.0)
     response = action_probe.result(second)
     assert response.status == GoalStatus.STATUS_CANCELED
+    # joint states published before the cancel took effect may arrive after its result (two
+    # topics, no ordering between them): let them in, then the position must stay put
+    probe.spin_for(0.1)
     held = probe.position()
     assert not np.allclose(held, GOAL, atol=1e-3)
     probe.spin_for(0.3)
