@@ -29,7 +29,6 @@ table row per arm (and, with ``--cli``, runs ``manip-plan plan`` once per arm).
 
 from __future__ import annotations
 
-import math
 import time
 import traceback
 from collections import Counter
@@ -190,19 +189,6 @@ class ArmOutcome:
 SELF_CLEAR_DRAWS = 30
 
 
-def _near_singular(manip, data, q, lo, hi, target: float):
-    """Walk ``q`` down the gradient of ln lambda (0.05 rad steps) until lambda < target; None if stuck."""
-    for _ in range(400):
-        log_lam, g = manip.log_lambda_and_gradient(data, q)
-        if math.exp(log_lam) < target:
-            return q
-        norm = float(np.linalg.norm(g))
-        if norm < 1e-12:
-            return None
-        q = np.clip(q - 0.05 * g / norm, lo, hi)
-    return None
-
-
 def _variants(srdf_xml: Optional[str]):
     """(label, self_collision, srdf_xml, with_obstacle) of every planned variant of a problem."""
     out = [("free", False, None, False), ("self", True, None, False)]
@@ -284,6 +270,7 @@ def sweep_arm(spec: ArmSpec, problems: int = 4, seed: int = 0, variants: Optiona
     # starts and goal configurations clear of self-collision by the planner's own check
     # (capsules, the robot's SRDF when it has one): random ones often fold into the body
     # the capsules a user gets: fitted to the meshes for an arm without a shipped table (io/mesh_capsules.py)
+    from manip_planner.cli.random_bench import descend_to_singularity
     from manip_planner.collision.capsules import derive_link_capsules
     from manip_planner.io.mesh_capsules import default_fitted_capsules
 
@@ -302,7 +289,7 @@ def sweep_arm(spec: ArmSpec, problems: int = 4, seed: int = 0, variants: Optiona
         for _ in range(SELF_CLEAR_DRAWS):
             q = rng.uniform(lo, hi)
             if near_singular:
-                q = _near_singular(manip, data, q, lo, hi, 0.01 * manip.lambda_max)
+                q = descend_to_singularity(manip, data, q, lo, hi, 0.01 * manip.lambda_max)
                 if q is None:
                     continue
             if screen.self_checker.min_clearance(data, q)[0] > 0.0:

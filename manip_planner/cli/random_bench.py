@@ -70,6 +70,7 @@ __all__ = [
     "PlanRecord",
     "ProblemOutcome",
     "make_problems",
+    "descend_to_singularity",
     "check_samples",
     "hermite_accelerations",
     "run_problem",
@@ -183,8 +184,9 @@ def load_bench_robot(name: str) -> RobotModel:
 
 
 # ---------------------------------------------------------------------------- problems
-def _descend_to_singularity(manip: ManipulabilityModel, data, q: np.ndarray, lo, hi, target: float):
-    """Move ``q`` down the gradient of ln(lambda) in 0.05 rad steps until lambda < target."""
+def descend_to_singularity(manip: ManipulabilityModel, data, q: np.ndarray, lo, hi, target: float):
+    """Move ``q`` down the gradient of ln(lambda) in 0.05 rad steps until lambda < target (None if stuck);
+    the near-singular starts of this benchmark and of ``scripts/arm_sweep.py``."""
     q = q.copy()
     for _ in range(400):
         log_lam, g = manip.log_lambda_and_gradient(data, q)
@@ -237,7 +239,7 @@ def make_problems(
         for _attempt in range(1000):
             q0 = rng.uniform(lo, hi)
             if kind == "near-singular":
-                q0 = _descend_to_singularity(manip, data, q0, lo, hi, NEAR_SINGULAR_FRACTION * manip.lambda_max)
+                q0 = descend_to_singularity(manip, data, q0, lo, hi, NEAR_SINGULAR_FRACTION * manip.lambda_max)
                 if q0 is None:
                     continue
             p0 = robot.tool_position(data, q0)
