@@ -199,9 +199,11 @@ def test_chunked_bag_of_a_killed_recorder_replays_what_was_written(tmp_path, inp
     with open(bag / "crashed_0.mcap", "r+b") as fh:  # killed while writing a chunk: a torn tail
         fh.truncate(fh.seek(0, 2) - 10_000)
     assert len(list(read_bag(bag))) < len(inputs)  # the open chunk is lost
+    goals_kept = sum(1 for topic, _, _ in read_bag(bag) if topic == "/goal_point")
+    assert goals_kept >= 1
     report = replay_bag(str(bag))
     n = len(report.episodes)
-    assert 1 <= n <= len(reference.episodes) and report.compared >= 1
+    assert n == goals_kept and report.compared >= 1  # one episode per goal that survived
     assert [e.status for e in report.episodes] == [e.status for e in reference.episodes[:n]]
     assert all(e.max_joint_deviation < 1e-6 for e in report.episodes if e.compared)
 
