@@ -105,9 +105,4 @@ def mesh_retry_planner(planner, exc: BaseException, meshes=None) -> Tuple[Option
                 f"{err}; a start whose self-collision capsules overlap is refused without the mesh check "
                 "(METHOD.md section 26)"
             )
-    return with_collision_meshes(planner, meshes), None
-
-
-def with_collision_meshes(planner, meshes):
-    """``planner`` rebuilt with the collision geometry ``meshes`` (everything else kept)."""
-    return planner.with_collision_meshes(meshes)
+    return planner.with_collision_meshes(meshes), None
